@@ -1,0 +1,327 @@
+"""Controller-side robot model (Pinocchio) and the task-space linearization.
+
+Paper (Bednarczyk, Omran, Bayle, "Model Predictive Impedance Control"), section II-A:
+
+    M(q) q'' + C(q, q') + G(q) = tau_c - J(q)^T f_ext                        (1)
+    tau_c = M(q) nu + C(q, q') + G(q) + J(q)^T f_ext   =>   q'' = nu        (2)
+    p'' = J(q) q'' + J'(q, q') q'                                           (3)
+    nu = J^+ (u - J' q')                               =>   p'' = u         (4)
+
+Conventions used everywhere in mpic:
+
+* Task space, m = 6: p = [position of the end-effector frame in the task frame [m];
+  orientation error [rad]], task-frame axes are parallel to the world axes.
+* Orientation: the rotation-vector error of the end-effector rotation R relative to the
+  reference orientation R_ref, ``log(R_ref^T R)``, expressed in the task (world) axes,
+  i.e. ``R_ref log(R_ref^T R) = log(R R_ref^T)``.  The paper treats p as a vector whose
+  derivative is the task velocity; with this choice p_dot = omega (world angular
+  velocity) and p_ddot = omega_dot hold exactly at the reference and to first order
+  near it (the error of the approximation grows with the square of the angle), which
+  is what the high orientation stiffness of the paper keeps small.
+* J is the 6 x n world-aligned (LOCAL_WORLD_ALIGNED) Jacobian of the end-effector frame,
+  [linear; angular]; J'q' is the classical acceleration drift of that frame.
+* f_ext (eqs. 1, 5) is the wrench the END EFFECTOR EXERTS ON THE ENVIRONMENT, in task
+  axes, force [N] and moment [Nm] about the end-effector point.  The environment
+  applies -f_ext on the robot, which enters eq. (1) as -J^T f_ext.  Example: pressing
+  down on the table gives f_z < 0; pushing the tool with a force F (environment on
+  robot) gives f_ext = -F, and the impedance (5) then deflects the tool along F by
+  F / K_v in steady state.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import lapack
+
+from mpic.models import IIWA14_XML, TORQUE_LIMITS
+
+__all__ = ["RobotModel", "rotation_error", "LWA"]
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def rotation_error(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
+    """Orientation part of p [rad]: log(R_ref^T R) expressed in the task axes = log(R R_ref^T)."""
+    return pin.log3(R @ R_ref.T)
+
+
+class RobotModel:
+    """Pinocchio model of the robot as the controller knows it.
+
+    Parameters
+    ----------
+    path: MJCF (``.xml``) or URDF (``.urdf``) file; default: the bundled iiwa 14 MJCF.
+    ee_frame: name of the end-effector frame (MJCF site / URDF link), default ``"tip"``.
+    sensor_frame: optional name of the F/T sensor frame (rigidly attached to the same
+        joint as ``ee_frame``), used to move measured wrenches to the end effector.
+    armature: rotor inertia added to diag(M) [kg m^2] (length n); default: from the file
+        (MJCF ``armature``; zero for URDF).
+    damping: viscous joint friction [Nms/rad] (length n), compensated by
+        :meth:`joint_torque` when ``friction_compensation`` is True; default: from the
+        file (MJCF/URDF ``damping``).
+    torque_limits: |tau| bounds [Nm] (length n); default: the iiwa 14 data sheet values
+        (or the URDF ``effort`` limits when finite).
+    task_origin: world position of the task-frame origin [m] (task axes = world axes).
+    R_ref: 3x3 reference orientation of the end-effector frame (default identity).
+    pinv_damping: maximum damping lambda_max of the damped pseudo-inverse [-];
+    pinv_threshold: manipulability below which the damping starts [m^3 rad^3 units].
+    """
+
+    def __init__(self, path: str | os.PathLike | None = None, ee_frame: str = "tip", *,
+                 sensor_frame: str | None = None,
+                 armature: Sequence[float] | None = None,
+                 damping: Sequence[float] | None = None,
+                 torque_limits: Sequence[float] | None = None,
+                 friction_compensation: bool = True,
+                 task_origin: Sequence[float] = (0.0, 0.0, 0.0),
+                 R_ref: np.ndarray | None = None,
+                 pinv_damping: float = 0.05,
+                 pinv_threshold: float = 1e-3):
+        path = Path(IIWA14_XML if path is None else path)
+        if not path.is_file():
+            raise ValueError(f"path={str(path)!r}: file not found")
+        suffix = path.suffix.lower()
+        if suffix == ".urdf":
+            self.model = pin.buildModelFromUrdf(str(path))
+        elif suffix in (".xml", ".mjcf"):
+            self.model = pin.buildModelFromMJCF(str(path))
+        else:
+            raise ValueError(f"path={str(path)!r}: expected a .xml (MJCF) or .urdf file")
+        self.path = path
+        model = self.model
+        self.n = n = model.nv
+        if model.nq != n:
+            raise ValueError(f"path={str(path)!r}: only revolute/prismatic joints supported "
+                             f"(nq={model.nq} != nv={n})")
+        if not model.existFrame(ee_frame):
+            raise ValueError(f"ee_frame={ee_frame!r}: no such frame in {path.name} "
+                             f"(frames: {[f.name for f in model.frames]})")
+        self.ee_frame = ee_frame
+        self.fid = model.getFrameId(ee_frame)
+
+        def vec(name, value, default):
+            if value is None:
+                return np.array(default, dtype=float)
+            v = np.asarray(value, dtype=float).reshape(-1)
+            if v.shape != (n,):
+                raise ValueError(f"{name}: expected {n} values, got {v.shape[0]}")
+            if not np.all(v >= 0):
+                raise ValueError(f"{name}: values must be >= 0, got {v}")
+            return v
+
+        model.armature = vec("armature", armature, model.armature)
+        self.damping = vec("damping", damping, model.damping)
+        model.damping = self.damping.copy()
+        if torque_limits is None:
+            eff = np.asarray(model.effortLimit, float)
+            torque_limits = eff if np.all(np.isfinite(eff)) and np.all(eff > 0) else (
+                TORQUE_LIMITS if n == len(TORQUE_LIMITS) else np.full(n, np.inf))
+        self.tau_max = vec("torque_limits", torque_limits, None)
+        self.friction_compensation = bool(friction_compensation)
+        self.task_origin = np.asarray(task_origin, float).reshape(3)
+        self.R_ref = np.eye(3) if R_ref is None else self._check_rot("R_ref", R_ref)
+        if not pinv_damping >= 0 or not pinv_threshold > 0:
+            raise ValueError("pinv_damping must be >= 0 and pinv_threshold > 0")
+        self.pinv_damping = float(pinv_damping)
+        self.pinv_threshold = float(pinv_threshold)
+
+        self.sensor_frame = sensor_frame
+        self.X_ee_sensor = None  # placement of the sensor frame in the ee frame
+        if sensor_frame is not None:
+            if not model.existFrame(sensor_frame):
+                raise ValueError(f"sensor_frame={sensor_frame!r}: no such frame in {path.name}")
+            sf = model.frames[model.getFrameId(sensor_frame)]
+            ef = model.frames[self.fid]
+            if sf.parentJoint != ef.parentJoint:
+                raise ValueError(f"sensor_frame={sensor_frame!r}: must be rigidly attached to "
+                                 f"the joint of ee_frame={ee_frame!r}")
+            self.X_ee_sensor = ef.placement.inverse() * sf.placement
+
+        self.data = model.createData()
+        self.q_lower = np.asarray(model.lowerPositionLimit, float).copy()
+        self.q_upper = np.asarray(model.upperPositionLimit, float).copy()
+        self._zero = np.zeros(n)
+        self._eye6 = np.eye(6)
+        # quantities filled by update()
+        self.q = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.M = np.zeros((n, n))
+        self.Minv = np.zeros((n, n))
+        self.nle = np.zeros(n)
+        self.J = np.zeros((6, n))
+        self.Jdot_qdot = np.zeros(6)
+        self.x = np.zeros(3)       # ee position, world [m]
+        self.R = np.eye(3)         # ee orientation, world
+        self.twist = np.zeros(6)   # [v; omega], world axes [m/s, rad/s]
+        self.saturated = False     # last joint_torque() clipped at least one joint
+        self.tau_unclipped = np.zeros(n)
+        self.manipulability = 0.0
+
+    @staticmethod
+    def _check_rot(name, R):
+        R = np.asarray(R, float)
+        if R.shape != (3, 3) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise ValueError(f"{name}: expected a 3x3 rotation matrix")
+        return R.copy()
+
+    @classmethod
+    def from_mjcf(cls, path=None, ee_frame="tip", **kw) -> "RobotModel":
+        """Model from an MJCF file (default: bundled iiwa 14, ``sensor_frame="ft_site"``)."""
+        if path is None:
+            kw.setdefault("sensor_frame", "ft_site")
+        return cls(path, ee_frame, **kw)
+
+    @classmethod
+    def from_urdf(cls, path, ee_frame, **kw) -> "RobotModel":
+        """Model from a URDF file, e.g. Drake's iiwa14 with ``ee_frame="iiwa_link_ee_kuka"``."""
+        return cls(path, ee_frame, **kw)
+
+    # ------------------------------------------------------------------ per step
+    def _check_q(self, q, name="q"):
+        q = np.asarray(q, float)
+        if q.shape != (self.n,):
+            raise ValueError(f"{name}: expected shape ({self.n},), got {q.shape}")
+        return q
+
+    def update(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Compute every term for one control step (one pass of each algorithm).
+
+        q [rad], dq [rad/s] are the MEASURED joint positions/velocities.
+        Fills M (with armature), Minv, nle = C(q,dq) dq + G(q), J, Jdot_qdot, x, R, twist.
+        """
+        q = self._check_q(q)
+        dq = self._check_q(dq, "dq")
+        m, d = self.model, self.data
+        self.q[:] = q
+        self.dq[:] = dq
+        pin.computeAllTerms(m, d, q, dq)            # M (crba, + armature), nle, joint Jacobians
+        pin.computeMinverse(m, d)                   # M^-1 (uses the pass above)
+        pin.forwardKinematics(m, d, q, dq, self._zero)   # a = 0  ->  drift J'q'  (eq. 3)
+        X = pin.updateFramePlacement(m, d, self.fid)
+        self.J[:] = pin.getFrameJacobian(m, d, self.fid, LWA)
+        self.Jdot_qdot[:] = pin.getFrameClassicalAcceleration(m, d, self.fid, LWA).vector
+        self.M[:] = d.M
+        self.Minv[:] = d.Minv
+        self.nle[:] = d.nle
+        self.x[:] = X.translation
+        self.R[:] = X.rotation
+        self.twist[:] = self.J @ dq
+
+    # task-space state from the last update()
+    def task_pose(self, R_ref: np.ndarray | None = None) -> np.ndarray:
+        """p (6,) = [ee position in the task frame [m]; log(R R_ref^T) [rad]]."""
+        R_ref = self.R_ref if R_ref is None else R_ref
+        p = np.empty(6)
+        p[:3] = self.x - self.task_origin
+        p[3:] = pin.log3(self.R @ R_ref.T)
+        return p
+
+    def task_velocity(self) -> np.ndarray:
+        """p_dot (6,) = J q_dot = [linear [m/s]; angular [rad/s]] in task axes."""
+        return self.twist.copy()
+
+    def sensor_to_ee_wrench(self, force_s: np.ndarray, torque_s: np.ndarray) -> np.ndarray:
+        """Move a wrench given in the sensor frame (about the sensor origin) to the end
+        effector: returns [force; moment about the ee point] in task (world) axes."""
+        if self.X_ee_sensor is None:
+            raise ValueError("sensor_to_ee_wrench: model built without sensor_frame")
+        R_s = self.R @ self.X_ee_sensor.rotation          # sensor orientation, world
+        r = self.R @ self.X_ee_sensor.translation          # ee -> sensor origin, world [m]
+        F = R_s @ force_s
+        w = np.empty(6)
+        w[:3] = F
+        w[3:] = R_s @ torque_s + np.cross(r, F)            # moment about the ee point
+        return w
+
+    def joint_torque(self, u: np.ndarray, f_ext: np.ndarray | None = None,
+                     tau_posture: np.ndarray | None = None, clip: bool = True) -> np.ndarray:
+        """Joint torques [Nm] realising the task acceleration u (eqs. 2-4).
+
+        tau = M nu + C + G + J^T f_ext + N^T tau_posture (+ friction compensation),
+        nu = J^+ (u - J'q')  with a damped pseudo-inverse near singularities,
+        N = I - J^+_M J, J^+_M = M^-1 J^T (J M^-1 J^T)^-1 (dynamically consistent), so
+        the posture torque produces no task acceleration.
+
+        u: (6,) task acceleration [m/s^2; rad/s^2]; f_ext: (6,) wrench the ee exerts on
+        the environment [N; Nm] (None = 0); tau_posture: (n,) joint torque [Nm] for the
+        redundancy (None = 0); clip: saturate at the torque limits.
+        """
+        u = np.asarray(u, float)
+        if u.shape != (6,):
+            raise ValueError(f"u: expected shape (6,), got {u.shape}")
+        J = self.J
+        # damped pseudo-inverse J^+ = J^T (J J^T + lambda^2 I)^-1  (eq. 4)
+        A = J @ J.T
+        c, info = lapack.dpotrf(A)
+        w = np.prod(np.diag(c)) if info == 0 else 0.0     # manipulability sqrt(det(J J^T))
+        self.manipulability = w
+        if w < self.pinv_threshold:
+            lam2 = (self.pinv_damping * (1.0 - w / self.pinv_threshold)) ** 2
+            c, info = lapack.dpotrf(A + lam2 * self._eye6)
+        y, info = lapack.dpotrs(c, u - self.Jdot_qdot)
+        nu = J.T @ y                                          # nu = J^+ (u - J'q')
+        tau = self.M @ nu + self.nle                          # eq. (2)
+        if f_ext is not None:
+            tau += J.T @ f_ext                                # + J^T f_ext  (eq. 1)
+        if self.friction_compensation:
+            tau += self.damping * self.dq
+        if tau_posture is not None:
+            # N^T tau0 = tau0 - J^T (J M^-1 J^T)^-1 J M^-1 tau0
+            JMinv = J @ self.Minv
+            L, info = lapack.dpotrf(JMinv @ J.T)
+            if info == 0:
+                z, info = lapack.dpotrs(L, JMinv @ tau_posture)
+                tau += tau_posture - J.T @ z
+        self.tau_unclipped = tau
+        if clip:
+            out = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
+            self.saturated = bool(np.any(out != tau))
+            return out
+        self.saturated = False
+        return tau
+
+    def posture_torque(self, q0: np.ndarray, stiffness: float | np.ndarray = 20.0,
+                       damping: float | np.ndarray = 5.0) -> np.ndarray:
+        """Joint-space posture torque tau0 = K (q0 - q) - D dq [Nm] (project it with
+        :meth:`joint_torque`)."""
+        return stiffness * (q0 - self.q) - damping * self.dq
+
+    # -------------------------------------------------------- stand-alone queries
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q) (n, n) including armature [kg m^2]."""
+        M = pin.crba(self.model, self.data, self._check_q(q)).copy()
+        return np.triu(M) + np.triu(M, 1).T
+
+    def nonlinear_effects(self, q, dq) -> np.ndarray:
+        """C(q, dq) dq + G(q) [Nm]."""
+        return pin.nonLinearEffects(self.model, self.data, self._check_q(q), self._check_q(dq, "dq")).copy()
+
+    def gravity(self, q) -> np.ndarray:
+        """G(q) [Nm]."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self._check_q(q)).copy()
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """C(q, dq) dq [Nm]."""
+        return self.nonlinear_effects(q, dq) - self.gravity(q)
+
+    def jacobian(self, q) -> np.ndarray:
+        """6 x n world-aligned Jacobian of the ee frame [linear; angular]."""
+        return pin.computeFrameJacobian(self.model, self.data, self._check_q(q), self.fid, LWA).copy()
+
+    def jdot_qdot(self, q, dq) -> np.ndarray:
+        """Classical acceleration drift J'(q, dq) dq of the ee frame (6,), world axes."""
+        pin.forwardKinematics(self.model, self.data, self._check_q(q), self._check_q(dq, "dq"), self._zero)
+        return pin.getFrameClassicalAcceleration(self.model, self.data, self.fid, LWA).vector.copy()
+
+    def frame_pose(self, q, frame: str | None = None):
+        """(position [m], rotation) of a frame (default: ee) in the world."""
+        fid = self.fid if frame is None else self.model.getFrameId(frame)
+        if frame is not None and not self.model.existFrame(frame):
+            raise ValueError(f"frame={frame!r}: no such frame")
+        pin.framesForwardKinematics(self.model, self.data, self._check_q(q))
+        X = self.data.oMf[fid]
+        return X.translation.copy(), X.rotation.copy()

@@ -1,0 +1,203 @@
+"""Scene of the paper's Fig. 1: the iiwa 14 next to a table with a box obstacle on it.
+
+World frame: origin at the robot base, z up.  The table top is the plane
+``z = table_height``; the task frame (site ``task_frame``) has its origin on the table
+top and axes aligned with the world, so the task (x, y) plane is the table top.
+
+The robot is ``mpic/models/iiwa14.xml``; the table and the obstacle are added with
+``mujoco.MjSpec``.  Optional visual meshes come from a MuJoCo Menagerie checkout
+(``kuka_iiwa_14/assets``), loaded at run time and never copied; they are visual only
+(no collision, no mass), so the dynamics are identical with and without them.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from mpic.models import IIWA14_XML, menagerie_iiwa_dir
+
+__all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_frame",
+           "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP"]
+
+#: contact parameters of table / obstacle / probe (stiff but stable at dt <= 1 ms).
+#: solref = (time constant [s], damping ratio); the time constant is raised to
+#: 2*timestep if smaller (MuJoCo's own stability rule).
+CONTACT_SOLREF = (0.004, 1.0)
+#: solimp = (d0, dwidth, width [m], midpoint, power): impedance 0.95 -> 0.99 within 1 mm
+CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+# collision bits: robot geoms have contype 1 / conaffinity 0 (they never collide with
+# each other); environment geoms have contype 0 / conaffinity 1.
+_ENV_CONTYPE, _ENV_CONAFFINITY = 0, 1
+
+
+@dataclass(frozen=True)
+class Box:
+    """A rigid box resting on the table top.
+
+    center_xy: (x, y) of the box centre in the world frame [m]
+    half_size: (hx, hy, hz) half extents [m]
+    yaw: rotation about the vertical axis [rad]
+    """
+    center_xy: Sequence[float] = (0.55, 0.12)
+    half_size: Sequence[float] = (0.10, 0.015, 0.03)
+    yaw: float = 0.0
+
+    def __post_init__(self):
+        c = np.asarray(self.center_xy, dtype=float)
+        h = np.asarray(self.half_size, dtype=float)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"Box center_xy={self.center_xy!r}: need 2 finite numbers [m]")
+        if h.shape != (3,) or not np.all(h > 0) or not np.all(np.isfinite(h)):
+            raise ValueError(f"Box half_size={self.half_size!r}: need 3 positive finite numbers [m]")
+
+
+#: default obstacle: a bar lying on the table beside the home position
+DEFAULT_OBSTACLE = Box()
+
+#: Menagerie mesh files per body of our model, with an RGBA colour
+MENAGERIE_VISUALS = {
+    "base": [("link_0", (0.4, 0.4, 0.4, 1))],
+    "link1": [("link_1", (0.4, 0.4, 0.4, 1))],
+    "link2": [("link_2_orange", (1.0, 0.4235, 0.0392, 1)), ("link_2_grey", (0.4, 0.4, 0.4, 1))],
+    "link3": [("link_3", (0.4, 0.4, 0.4, 1)), ("band", (0.6, 0.6, 0.6, 1)), ("kuka", (0, 0, 0, 1))],
+    "link4": [("link_4_orange", (1.0, 0.4235, 0.0392, 1)), ("link_4_grey", (0.4, 0.4, 0.4, 1))],
+    "link5": [("link_5", (0.4, 0.4, 0.4, 1)), ("band", (0.6, 0.6, 0.6, 1)), ("kuka", (0, 0, 0, 1))],
+    "link6": [("link_6_orange", (1.0, 0.4235, 0.0392, 1)), ("link_6_grey", (0.4, 0.4, 0.4, 1))],
+    "link7": [("link_7", (0.4, 0.4, 0.4, 1))],
+}
+
+
+def _check_vec(name, value, n):
+    v = np.asarray(value, dtype=float).reshape(-1)
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name}={value!r}: need {n} finite numbers")
+    return v
+
+
+def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
+                     table_height: float = 0.0,
+                     timestep: float = 0.001,
+                     meshes: str | os.PathLike | None = None,
+                     *,
+                     table: bool = True,
+                     task_origin_xy: Sequence[float] = (0.55, 0.0),
+                     table_center_xy: Sequence[float] = (0.60, 0.0),
+                     table_half_size_xy: Sequence[float] = (0.45, 0.60),
+                     friction: float = 0.1,
+                     solref: Sequence[float] = CONTACT_SOLREF,
+                     solimp: Sequence[float] = CONTACT_SOLIMP,
+                     robot_xml: str | os.PathLike = IIWA14_XML) -> mujoco.MjSpec:
+    """The scene as an editable ``mujoco.MjSpec`` (see :func:`build_scene`)."""
+    timestep = float(timestep)
+    if not (0.0 < timestep <= 0.001):
+        raise ValueError(f"timestep={timestep!r}: must be in (0, 0.001] s")
+    table_height = float(table_height)
+    if not np.isfinite(table_height):
+        raise ValueError(f"table_height={table_height!r}: must be finite [m]")
+    if isinstance(obstacle, dict):
+        obstacle = Box(**obstacle)
+    if obstacle is not None and not isinstance(obstacle, Box):
+        raise ValueError(f"obstacle={obstacle!r}: expected a Box, a dict of Box fields, or None")
+    if obstacle is not None and not table:
+        raise ValueError("obstacle: the obstacle rests on the table; pass obstacle=None with table=False")
+    origin_xy = _check_vec("task_origin_xy", task_origin_xy, 2)
+    tc = _check_vec("table_center_xy", table_center_xy, 2)
+    th = _check_vec("table_half_size_xy", table_half_size_xy, 2)
+    solref = _check_vec("solref", solref, 2)
+    solimp = _check_vec("solimp", solimp, 5)
+    if not friction >= 0:
+        raise ValueError(f"friction={friction!r}: must be >= 0")
+    solref = np.array([max(solref[0], 2.0 * timestep), solref[1]])
+
+    spec = mujoco.MjSpec.from_file(str(robot_xml))
+    spec.modelname = "mpic_iiwa14_table"
+    spec.option.timestep = timestep
+    wb = spec.worldbody
+
+    # probe ball gets the same contact parameters as the environment
+    ball = spec.geom("probe_ball")
+    ball.solref = solref
+    ball.solimp = solimp
+    ball.friction = [friction, 0.005, 0.0001]
+
+    wb.add_light(name="top", pos=[0.5, 0.0, table_height + 2.0], dir=[0, 0, -1])
+    wb.add_camera(name="overview", pos=[1.9, -1.4, table_height + 1.2],
+                  xyaxes=[0.6, 0.8, 0, -0.3, 0.22, 0.93])
+
+    if table:
+        thick = 0.025  # half thickness of the table top [m]
+        wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
+                    size=[th[0], th[1], thick], pos=[tc[0], tc[1], table_height - thick],
+                    rgba=[0.75, 0.6, 0.45, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
+                    condim=3, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
+    if obstacle is not None:
+        h = np.asarray(obstacle.half_size, float)
+        c = np.asarray(obstacle.center_xy, float)
+        body = wb.add_body(name="obstacle", pos=[c[0], c[1], table_height + h[2]],
+                           quat=[np.cos(obstacle.yaw / 2), 0, 0, np.sin(obstacle.yaw / 2)])
+        body.add_geom(name="obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=h.tolist(),
+                      rgba=[0.2, 0.35, 0.8, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
+                      condim=3, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
+
+    # task frame: origin on the table top, axes aligned with the world
+    wb.add_site(name="task_frame", pos=[origin_xy[0], origin_xy[1], table_height],
+                size=[0.01, 0.01, 0.01], rgba=[0, 1, 0, 0.5], group=4)
+
+    if meshes is not None:
+        mdir = menagerie_iiwa_dir(meshes)
+        if mdir is None:
+            raise ValueError(f"meshes={str(meshes)!r}: no kuka_iiwa_14/assets directory there")
+        _add_menagerie_visuals(spec, mdir / "assets")
+    return spec
+
+
+def _add_menagerie_visuals(spec: mujoco.MjSpec, assets: Path) -> None:
+    """Visual-only mesh geoms (group 2, no contact, no mass) from Menagerie files."""
+    names = sorted({m for v in MENAGERIE_VISUALS.values() for m, _ in v})
+    for n in names:
+        f = assets / f"{n}.obj"
+        if not f.is_file():
+            raise ValueError(f"meshes: missing mesh file {f}")
+        spec.add_mesh(name=f"vis_{n}", file=str(f))
+    for bname, items in MENAGERIE_VISUALS.items():
+        b = spec.body(bname)
+        for k, (n, rgba) in enumerate(items):
+            b.add_geom(name=f"{bname}_vis{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"vis_{n}",
+                       contype=0, conaffinity=0, group=2, rgba=list(rgba), mass=0.0, density=0.0)
+        # primitive collision shapes stay (same contacts), but are hidden in group 3
+        for g in b.geoms:
+            if g.type != mujoco.mjtGeom.mjGEOM_MESH:
+                g.group = 3
+
+
+def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
+                table_height: float = 0.0,
+                timestep: float = 0.001,
+                meshes: str | os.PathLike | None = None,
+                **kwargs) -> mujoco.MjModel:
+    """Compile the table scene.
+
+    obstacle: a :class:`Box` (or dict of its fields) fixed on the table, or None.
+    table_height: z of the table top in the world (robot base) frame [m].
+    timestep: physics step [s], 0 < timestep <= 1e-3.
+    meshes: None for primitive geometry only, or a Menagerie root (directory holding
+        ``kuka_iiwa_14/``) / the ``kuka_iiwa_14`` directory itself for visual meshes.
+    Keyword-only extras: ``table`` (bool, default True), ``task_origin_xy`` (world
+    (x, y) of the task-frame origin on the table top, default (0.55, 0)),
+    ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``.
+    """
+    return build_scene_spec(obstacle, table_height, timestep, meshes, **kwargs).compile()
+
+
+def task_frame(model: mujoco.MjModel) -> np.ndarray:
+    """World position [m] of the task-frame origin (site ``task_frame``); axes = world."""
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "task_frame")
+    if sid < 0:
+        return np.zeros(3)
+    return model.site_pos[sid].copy()
