@@ -1,0 +1,126 @@
+cmake_minimum_required(VERSION 3.18)
+project(mpic VERSION 0.1.0 LANGUAGES CXX)
+
+# ---------------------------------------------------------------------------
+# mpic: Model Predictive Impedance Control (C++17 core + optional Python binding)
+# The core depends on Eigen and the QP backends only.
+# ---------------------------------------------------------------------------
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(MPIC_BUILD_PYTHON "Build the nanobind extension mpic._core" ${SKBUILD})
+option(MPIC_BUILD_TESTS "Build the C++ tests (GoogleTest)" OFF)
+option(MPIC_BUILD_BENCHMARKS "Build the C++ benchmark driver" OFF)
+option(MPIC_WITH_QPOASES "Build the qpOASES backend" ON)
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+
+# Dependencies come from PyPI wheels (cmeel-eigen, cmeel-qpoases): `python -m cmeel cmake`
+# prints the prefix. scikit-build-core passes it through CMAKE_PREFIX_PATH (see pyproject.toml).
+find_package(Python 3.9 COMPONENTS Interpreter)
+if(Python_Interpreter_FOUND)
+  execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+                  OUTPUT_VARIABLE MPIC_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET
+                  RESULT_VARIABLE _cmeel_rv)
+  if(_cmeel_rv EQUAL 0 AND EXISTS "${MPIC_CMEEL_PREFIX}")
+    list(APPEND CMAKE_PREFIX_PATH "${MPIC_CMEEL_PREFIX}")
+    message(STATUS "mpic: cmeel prefix ${MPIC_CMEEL_PREFIX}")
+  endif()
+endif()
+find_package(Eigen3 3.3 REQUIRED CONFIG)
+if(MPIC_WITH_QPOASES)
+  include(mpicQpOASES)   # defines the imported target mpic::qpOASES
+endif()
+
+set(MPIC_SOURCES
+  src/impedance.cpp
+  src/limits.cpp
+  src/prediction.cpp
+  src/condensed.cpp
+  src/dual_active_set.cpp
+  src/qp_solver.cpp
+  src/controller.cpp)
+if(MPIC_WITH_QPOASES)
+  list(APPEND MPIC_SOURCES src/qpoases_backend.cpp)
+endif()
+
+add_library(mpic STATIC ${MPIC_SOURCES})
+add_library(mpic::mpic ALIAS mpic)
+target_include_directories(mpic PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(mpic PUBLIC Eigen3::Eigen)
+if(MPIC_WITH_QPOASES)
+  target_link_libraries(mpic PRIVATE mpic::qpOASES)
+  target_compile_definitions(mpic PUBLIC MPIC_WITH_QPOASES=1)
+endif()
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(mpic PRIVATE -Wall -Wextra -Wpedantic)
+endif()
+
+# ---------------------------------------------------------------------------
+# Install: headers, static library and an exported mpic::mpic target.
+# In a wheel everything goes below <site-packages>/mpic/ so that
+# `python -c "import mpic; print(mpic.cmake_prefix())"` is a CMAKE_PREFIX_PATH.
+# ---------------------------------------------------------------------------
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+if(SKBUILD)
+  set(MPIC_INSTALL_PREFIX "mpic/cpp")
+else()
+  set(MPIC_INSTALL_PREFIX ".")
+endif()
+set(MPIC_CMAKE_DIR "${MPIC_INSTALL_PREFIX}/lib/cmake/mpic")
+install(TARGETS mpic EXPORT mpicTargets
+  ARCHIVE DESTINATION ${MPIC_INSTALL_PREFIX}/lib
+  LIBRARY DESTINATION ${MPIC_INSTALL_PREFIX}/lib
+  INCLUDES DESTINATION ${MPIC_INSTALL_PREFIX}/include)
+install(DIRECTORY include/mpic DESTINATION ${MPIC_INSTALL_PREFIX}/include)
+install(EXPORT mpicTargets NAMESPACE mpic:: DESTINATION ${MPIC_CMAKE_DIR})
+configure_package_config_file(cmake/mpicConfig.cmake.in
+  "${CMAKE_CURRENT_BINARY_DIR}/mpicConfig.cmake"
+  INSTALL_DESTINATION ${MPIC_CMAKE_DIR})
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/mpicConfigVersion.cmake"
+  COMPATIBILITY SameMinorVersion)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/mpicConfig.cmake"
+  "${CMAKE_CURRENT_BINARY_DIR}/mpicConfigVersion.cmake"
+  cmake/mpicQpOASES.cmake
+  DESTINATION ${MPIC_CMAKE_DIR})
+
+# ---------------------------------------------------------------------------
+if(MPIC_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+                  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
+  find_package(nanobind CONFIG REQUIRED)
+  nanobind_add_module(_core NB_STATIC bindings/module.cpp)
+  target_link_libraries(_core PRIVATE mpic)
+  if(MPIC_WITH_QPOASES)
+    # the qpOASES shared library lives in <site-packages>/cmeel.prefix/lib
+    set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${qpOASES_LIBRARY_DIR}")
+  endif()
+  install(TARGETS _core LIBRARY DESTINATION mpic)
+endif()
+
+if(MPIC_BUILD_BENCHMARKS)
+  add_executable(mpic_bench benchmarks/bench_qp.cpp)
+  target_link_libraries(mpic_bench PRIVATE mpic)
+  if(MPIC_WITH_QPOASES)
+    target_link_libraries(mpic_bench PRIVATE mpic::qpOASES)
+    set_target_properties(mpic_bench PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib;${qpOASES_LIBRARY_DIR}")
+  endif()
+  if(SKBUILD)
+    install(TARGETS mpic_bench RUNTIME DESTINATION mpic/bin)
+  else()
+    install(TARGETS mpic_bench RUNTIME DESTINATION bin)
+  endif()
+endif()
+
+if(MPIC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/cpp)
+endif()

@@ -1,0 +1,398 @@
+// Python binding of the mpic core (nanobind). Names mirror the C++ API one to one;
+// Python-specific conveniences (vector-or-matrix impedance, broadcast references) are noted.
+#include <nanobind/nanobind.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <nanobind/stl/pair.h>
+
+#include <mpic/mpic.hpp>
+
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using mpic::RowMatrixXd;
+
+namespace {
+
+using Arr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+/// Any array-like (ndarray, list, tuple, scalar) as a C-contiguous float64 array.
+Arr as_array(nb::handle h, nb::object& keep, const char* name) {
+  Arr a;
+  if (nb::try_cast(h, a, true)) return a;
+  nb::module_ np = nb::module_::import_("numpy");
+  try {
+    keep = np.attr("ascontiguousarray")(h, "dtype"_a = "float64");
+  } catch (nb::python_error&) {
+    throw nb::value_error((std::string(name) + ": must be a numeric array").c_str());
+  }
+  return nb::cast<Arr>(keep);
+}
+
+MatrixXd as_matrix_or_diag(nb::handle h, const char* name) {
+  nb::object keep;
+  Arr a = as_array(h, keep, name);
+  if (a.ndim() == 1) {
+    VectorXd v(a.shape(0));
+    std::memcpy(v.data(), a.data(), sizeof(double) * v.size());
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+      if (!(v[i] > 0.0) || !std::isfinite(v[i]))
+        throw nb::value_error((std::string(name) + "[" + std::to_string(i) +
+                               "]: must be finite and > 0 (positive definite), got " + std::to_string(v[i]))
+                                  .c_str());
+    return MatrixXd(v.asDiagonal());
+  }
+  if (a.ndim() == 2) {
+    MatrixXd M(a.shape(0), a.shape(1));
+    for (size_t i = 0; i < a.shape(0); ++i)
+      for (size_t j = 0; j < a.shape(1); ++j) M(i, j) = a.data()[i * a.shape(1) + j];
+    return M;
+  }
+  throw nb::value_error((std::string(name) + ": must be a length-m vector or an m x m matrix, got ndim=" +
+                         std::to_string(a.ndim())).c_str());
+}
+
+void copy_vector(nb::handle h, VectorXd& dst, const char* name) {
+  nb::object keep;
+  Arr a = as_array(h, keep, name);
+  if (a.ndim() != 1 || static_cast<Eigen::Index>(a.shape(0)) != dst.size())
+    throw nb::value_error((std::string(name) + ": expected shape (" + std::to_string(dst.size()) + ",)").c_str());
+  std::memcpy(dst.data(), a.data(), sizeof(double) * dst.size());
+}
+
+/// (cols,) broadcast to every row, or (rows, cols).
+void copy_rows(nb::handle h, RowMatrixXd& dst, const char* name) {
+  nb::object keep;
+  Arr a = as_array(h, keep, name);
+  const size_t rows = dst.rows(), cols = dst.cols();
+  if (a.ndim() == 1 && a.shape(0) == cols) {
+    for (size_t k = 0; k < rows; ++k) std::memcpy(dst.row(k).data(), a.data(), sizeof(double) * cols);
+  } else if (a.ndim() == 2 && a.shape(0) == rows && a.shape(1) == cols) {
+    std::memcpy(dst.data(), a.data(), sizeof(double) * rows * cols);
+  } else {
+    throw nb::value_error((std::string(name) + ": expected shape (" + std::to_string(cols) + ",) or (" +
+                           std::to_string(rows) + ", " + std::to_string(cols) + ")").c_str());
+  }
+}
+
+mpic::QpBackend parse_backend(nb::handle h) {
+  mpic::QpBackend b;
+  if (nb::try_cast(h, b, false)) return b;
+  std::string s;
+  if (nb::try_cast(h, s)) {
+    if (s == "dual_active_set" || s == "das") return mpic::QpBackend::kDualActiveSet;
+    if (s == "qpoases") return mpic::QpBackend::kQpOases;
+    throw nb::value_error(("backend: unknown backend '" + s + "' (expected 'dual_active_set' or 'qpoases')").c_str());
+  }
+  throw nb::value_error("backend: must be a QpBackend or a string");
+}
+
+/// Python-side MPIC: owns the controller and its preallocated input/output.
+struct PyMPIC {
+  mpic::MPIC ctrl;
+  mpic::MpicInput in;
+  mpic::MpicOutput out;
+  PyMPIC(const mpic::Impedance& imp, const mpic::Limits& lim, const mpic::MpicSettings& s)
+      : ctrl(imp, lim, s), in(ctrl.make_input()), out(ctrl.make_output()) {}
+};
+
+// A Limits vector attribute as a writable numpy view, with a size-checked setter.
+template <VectorXd mpic::Limits::*Member>
+void limits_vec(nb::class_<mpic::Limits>& cls, const char* name, const char* doc) {
+  std::string nm = name;
+  cls.def_prop_rw(
+      name,
+      [](nb::handle self) {
+        mpic::Limits& L = nb::cast<mpic::Limits&>(self);
+        VectorXd& v = L.*Member;
+        size_t shape[1] = {static_cast<size_t>(v.size())};
+        return nb::ndarray<nb::numpy, double, nb::ndim<1>>(v.data(), 1, shape, self);
+      },
+      [nm](mpic::Limits& L, nb::handle value) {
+        VectorXd& v = L.*Member;
+        VectorXd tmp(v.size());
+        nb::object keep;
+        Arr a = as_array(value, keep, ("limits." + nm).c_str());
+        if (a.ndim() == 0 || (a.ndim() == 1 && a.shape(0) == 1 && v.size() != 1)) {
+          tmp.setConstant(a.data()[0]);
+        } else if (a.ndim() == 1 && static_cast<Eigen::Index>(a.shape(0)) == v.size()) {
+          std::memcpy(tmp.data(), a.data(), sizeof(double) * v.size());
+        } else {
+          throw nb::value_error(("limits." + nm + ": expected a scalar or shape (" + std::to_string(v.size()) +
+                                 ",), got ndim=" + std::to_string(a.ndim()))
+                                    .c_str());
+        }
+        for (Eigen::Index i = 0; i < tmp.size(); ++i)
+          if (std::isnan(tmp[i]))
+            throw nb::value_error(("limits." + nm + "[" + std::to_string(i) + "]: must not be NaN").c_str());
+        v = tmp;
+      },
+      doc);
+}
+
+}  // namespace
+
+NB_MODULE(_core, mod) {
+  mod.doc() = "mpic core: model predictive impedance control (C++17, Eigen)";
+  mod.attr("__version__") = MPIC_VERSION_STRING;
+
+  nb::enum_<mpic::Status>(mod, "Status", "Outcome of one controller update (every status has a finite command).")
+      .value("OPTIMAL", mpic::Status::kOptimal)
+      .value("SOFT_CONSTRAINTS_RELAXED", mpic::Status::kSoftConstraintsRelaxed)
+      .value("INFEASIBLE", mpic::Status::kInfeasible)
+      .value("ITERATION_LIMIT", mpic::Status::kIterationLimit)
+      .value("INVALID_INPUT", mpic::Status::kInvalidInput)
+      .value("SOLVER_ERROR", mpic::Status::kSolverError);
+  mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
+
+  nb::enum_<mpic::QpBackend>(mod, "QpBackend")
+      .value("DUAL_ACTIVE_SET", mpic::QpBackend::kDualActiveSet)
+      .value("QPOASES", mpic::QpBackend::kQpOases);
+  nb::enum_<mpic::QpStatus>(mod, "QpStatus")
+      .value("OPTIMAL", mpic::QpStatus::kOptimal)
+      .value("INFEASIBLE", mpic::QpStatus::kInfeasible)
+      .value("ITERATION_LIMIT", mpic::QpStatus::kIterationLimit)
+      .value("ERROR", mpic::QpStatus::kError);
+
+  // ------------------------------------------------------------------ Impedance (eq. 5, 11)
+  nb::class_<mpic::Impedance>(mod, "Impedance",
+                              "Target impedance M_v, D_v, K_v (eq. 5). Each a length-m vector (diagonal) or an "
+                              "m x m SPD matrix. f_ext is the wrench the end effector exerts on the environment.")
+      .def("__init__",
+           [](mpic::Impedance* self, nb::handle mass, nb::handle damping, nb::handle stiffness) {
+             new (self) mpic::Impedance(as_matrix_or_diag(mass, "mass"), as_matrix_or_diag(damping, "damping"),
+                                        as_matrix_or_diag(stiffness, "stiffness"));
+           },
+           "mass"_a, "damping"_a, "stiffness"_a)
+      .def_prop_ro("dim", &mpic::Impedance::dim)
+      .def_prop_ro("mass", [](const mpic::Impedance& i) { return MatrixXd(i.mass()); })
+      .def_prop_ro("damping", [](const mpic::Impedance& i) { return MatrixXd(i.damping()); })
+      .def_prop_ro("stiffness", [](const mpic::Impedance& i) { return MatrixXd(i.stiffness()); })
+      .def_prop_ro("gain", [](const mpic::Impedance& i) { return MatrixXd(i.gain()); },
+                   "K = M_v^-1 [D_v K_v I] (eq. 11)")
+      .def_prop_ro("is_diagonal", &mpic::Impedance::is_diagonal);
+
+  // ------------------------------------------------------------------ Limits (eq. 25)
+  auto lim = nb::class_<mpic::Limits>(mod, "Limits",
+                                      "Per-axis bounds (length-m arrays, +-inf = none) on predicted position, "
+                                      "velocity, acceleration and delta_u.");
+  lim.def(nb::init<int>(), "m"_a)
+      .def_prop_ro("dim", &mpic::Limits::dim)
+      .def_rw("soft_position", &mpic::Limits::soft_position)
+      .def_rw("soft_velocity", &mpic::Limits::soft_velocity)
+      .def("set_jerk",
+           [](mpic::Limits& L, nb::handle jmin, nb::handle jmax, double dt) {
+             VectorXd a(L.dim()), b(L.dim());
+             copy_vector(jmin, a, "jerk_min");
+             copy_vector(jmax, b, "jerk_max");
+             L.set_jerk(a, b, dt);
+           },
+           "jerk_min"_a, "jerk_max"_a, "dt"_a, "Sets the delta_u box to dt*[jerk_min, jerk_max] (jerk in m/s^3).")
+      .def("validate", &mpic::Limits::validate, "m"_a)
+      .def("__repr__", [](const mpic::Limits& L) { return "<mpic.Limits m=" + std::to_string(L.dim()) + ">"; });
+  limits_vec<&mpic::Limits::position_min>(lim, "position_min", "[m] lower bound on predicted p");
+  limits_vec<&mpic::Limits::position_max>(lim, "position_max", "[m] upper bound on predicted p");
+  limits_vec<&mpic::Limits::velocity_min>(lim, "velocity_min", "[m/s] lower bound on predicted pdot");
+  limits_vec<&mpic::Limits::velocity_max>(lim, "velocity_max", "[m/s] upper bound on predicted pdot");
+  limits_vec<&mpic::Limits::acceleration_min>(lim, "acceleration_min", "[m/s^2] lower bound on u");
+  limits_vec<&mpic::Limits::acceleration_max>(lim, "acceleration_max", "[m/s^2] upper bound on u");
+  limits_vec<&mpic::Limits::delta_u_min>(lim, "delta_u_min", "[m/s^2] lower bound on delta_u per step");
+  limits_vec<&mpic::Limits::delta_u_max>(lim, "delta_u_max", "[m/s^2] upper bound on delta_u per step");
+
+  // ------------------------------------------------------------------ prediction model (eq. 7, 13)
+  nb::class_<mpic::DiscreteModel>(mod, "DiscreteModel", "Task-space double integrator, exact ZOH (eq. 7, 13).")
+      .def(nb::init<int, double>(), "m"_a, "dt"_a)
+      .def_ro("m", &mpic::DiscreteModel::m)
+      .def_ro("dt", &mpic::DiscreteModel::dt)
+      .def_ro("Ac", &mpic::DiscreteModel::Ac)
+      .def_ro("Bc", &mpic::DiscreteModel::Bc)
+      .def_ro("A", &mpic::DiscreteModel::A)
+      .def_ro("B", &mpic::DiscreteModel::B);
+
+  // ------------------------------------------------------------------ IC (eq. 6, 14)
+  nb::class_<mpic::ImpedanceController>(mod, "ImpedanceController", "Impedance control u = u_r + K(x_r - x) (eq. 6).")
+      .def(nb::init<const mpic::Impedance&>(), "impedance"_a)
+      .def_prop_ro("dim", &mpic::ImpedanceController::dim)
+      .def_prop_ro("gain", [](const mpic::ImpedanceController& c) { return MatrixXd(c.gain()); })
+      .def("update",
+           [](const mpic::ImpedanceController& c, nb::handle x0, nb::handle x_ref, nb::handle u_ref) {
+             const int m = c.dim();
+             VectorXd x(3 * m), xr(3 * m), ur(m), u(m);
+             copy_vector(x0, x, "x0");
+             copy_vector(x_ref, xr, "x_ref");
+             copy_vector(u_ref, ur, "u_ref");
+             c.update(x, xr, ur, u);
+             return u;
+           },
+           "x0"_a, "x_ref"_a, "u_ref"_a, "u = u_ref + K (x_ref - x0); x0, x_ref shape (3m,), u_ref shape (m,).");
+
+  // ------------------------------------------------------------------ condensed problem (eq. 18-25)
+  nb::class_<mpic::ConstraintRow>(mod, "ConstraintRow")
+      .def_prop_ro("kind", [](const mpic::ConstraintRow& r) {
+        return std::string(r.kind == mpic::RowKind::kVelocity ? "velocity"
+                           : r.kind == mpic::RowKind::kPosition ? "position" : "acceleration");
+      })
+      .def_ro("axis", &mpic::ConstraintRow::axis)
+      .def_ro("step", &mpic::ConstraintRow::step)
+      .def_ro("slack", &mpic::ConstraintRow::slack)
+      .def_ro("side", &mpic::ConstraintRow::side)
+      .def_ro("scale", &mpic::ConstraintRow::scale);
+
+  nb::class_<mpic::CondensedProblem>(mod, "CondensedProblem", "The condensed QP of eq. 19-25, built at setup.")
+      .def_prop_ro("m", &mpic::CondensedProblem::m)
+      .def_prop_ro("horizon", &mpic::CondensedProblem::horizon)
+      .def_prop_ro("n_du", &mpic::CondensedProblem::n_du)
+      .def_prop_ro("n_slack", &mpic::CondensedProblem::n_slack)
+      .def_prop_ro("n_var", &mpic::CondensedProblem::n_var)
+      .def_prop_ro("n_rows", &mpic::CondensedProblem::n_rows)
+      .def_prop_ro("theta_dim", &mpic::CondensedProblem::theta_dim)
+      .def_prop_ro("K", [](const mpic::CondensedProblem& p) { return MatrixXd(p.K()); })
+      .def_prop_ro("R", [](const mpic::CondensedProblem& p) { return MatrixXd(p.R()); })
+      .def_prop_ro("A", [](const mpic::CondensedProblem& p) { return MatrixXd(p.model().A); })
+      .def_prop_ro("B", [](const mpic::CondensedProblem& p) { return MatrixXd(p.model().B); })
+      .def_prop_ro("Sx", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Sx()); })
+      .def_prop_ro("Su", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Su()); })
+      .def_prop_ro("Sdu", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Sdu()); })
+      .def_prop_ro("T", [](const mpic::CondensedProblem& p) { return MatrixXd(p.T()); })
+      .def_prop_ro("Gamma", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Gamma()); })
+      .def_prop_ro("Hess", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Hess()); }, "calligraphic H (eq. 22)")
+      .def_prop_ro("F", [](const mpic::CondensedProblem& p) { return MatrixXd(p.F()); }, "calligraphic F (eq. 22)")
+      .def_prop_ro("unconstrained_gain", [](const mpic::CondensedProblem& p) { return MatrixXd(p.unconstrained_gain()); },
+                   "first-move gain of eq. 24: du_0 = gain @ theta")
+      .def_prop_ro("P", [](const mpic::CondensedProblem& p) { return MatrixXd(p.P()); })
+      .def_prop_ro("G", [](const mpic::CondensedProblem& p) { return MatrixXd(p.G()); })
+      .def_prop_ro("rows", [](const mpic::CondensedProblem& p) { return p.rows(); })
+      .def("theta",
+           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
+             const int m = p.m(), H = p.horizon();
+             VectorXd x(3 * m), u(m);
+             RowMatrixXd xr(H, 3 * m), ur(H, m);
+             copy_vector(x0, x, "x0");
+             copy_vector(u_prev, u, "u_prev");
+             copy_rows(x_ref, xr, "x_ref");
+             copy_rows(u_ref, ur, "u_ref");
+             return p.theta(x, u, xr, ur);
+           },
+           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a, "theta = [x0; u_prev; rho] of eq. 18")
+      .def("qp",
+           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
+             const int m = p.m(), H = p.horizon(), nv = p.n_var(), nr = p.n_rows();
+             VectorXd x(3 * m), u(m), c(p.n_du()), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr);
+             RowMatrixXd xr(H, 3 * m), ur(H, m);
+             copy_vector(x0, x, "x0");
+             copy_vector(u_prev, u, "u_prev");
+             copy_rows(x_ref, xr, "x_ref");
+             copy_rows(u_ref, ur, "u_ref");
+             p.residual_offset(x, u, xr, ur, c);
+             p.linear_term(c, q);
+             p.bounds(x, u, lb, ub, lbA, ubA);
+             nb::dict d;
+             d["P"] = MatrixXd(p.P());
+             d["q"] = q;
+             d["G"] = MatrixXd(p.G());
+             d["lb"] = lb;
+             d["ub"] = ub;
+             d["lbA"] = lbA;
+             d["ubA"] = ubA;
+             return d;
+           },
+           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
+           "The QP handed to the backend: min 1/2 z'Pz + q'z, lb <= z <= ub, lbA <= G z <= ubA.");
+
+  // ------------------------------------------------------------------ MPIC (eq. 15-25)
+  nb::class_<mpic::MpicOutput>(mod, "MpicOutput", "Result of one MPIC update.")
+      .def_ro("u", &mpic::MpicOutput::u, "command u_0 = u_prev + du_0 [m/s^2]")
+      .def_ro("du", &mpic::MpicOutput::du, "planned du_0..du_{H-1}, flattened (mH,)")
+      .def_ro("x_pred", &mpic::MpicOutput::x_pred, "predicted x_1..x_H, shape (H, 3m)")
+      .def_ro("slack_variables", &mpic::MpicOutput::slack_variables)
+      .def_prop_ro("status", [](const mpic::MpicOutput& o) { return o.status; })
+      .def_ro("iterations", &mpic::MpicOutput::iterations)
+      .def_ro("slack", &mpic::MpicOutput::slack, "largest predicted soft-bound violation (physical units)")
+      .def_ro("solve_time", &mpic::MpicOutput::solve_time, "wall time of update() [s]")
+      .def("__repr__", [](const mpic::MpicOutput& o) {
+        return std::string("<mpic.MpicOutput status=") + mpic::to_string(o.status) +
+               " iterations=" + std::to_string(o.iterations) + ">";
+      });
+
+  nb::class_<PyMPIC>(mod, "MPIC", "Model predictive impedance controller (eq. 15-25).")
+      .def("__init__",
+           [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
+              nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
+              double soft_penalty_quadratic, double max_abs_input) {
+             mpic::MpicSettings s;
+             s.dt = dt;
+             s.horizon = horizon;
+             if (!weight.is_none()) s.weight = as_matrix_or_diag(weight, "weight");
+             s.backend = parse_backend(backend);
+             s.max_iterations = max_iterations;
+             s.soft_penalty_linear = soft_penalty_linear;
+             s.soft_penalty_quadratic = soft_penalty_quadratic;
+             s.max_abs_input = max_abs_input;
+             new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
+           },
+           "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
+           "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 200,
+           "soft_penalty_linear"_a = 1e5, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6)
+      .def(
+          "update",
+          [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
+            copy_vector(x0, self.in.x0, "x0");
+            copy_vector(u_prev, self.in.u_prev, "u_prev");
+            copy_rows(x_ref, self.in.x_ref, "x_ref");
+            copy_rows(u_ref, self.in.u_ref, "u_ref");
+            self.ctrl.update(self.in, self.out);
+            return self.out;  // a copy
+          },
+          "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
+          "One control step. x0 (3m,) = [pdot, p, f_ext]; u_prev (m,); x_ref (H,3m) or (3m,); u_ref (H,m) or (m,).")
+      .def("reset",
+           [](PyMPIC& self, nb::handle u_prev) {
+             VectorXd u(self.ctrl.dim());
+             copy_vector(u_prev, u, "u_prev");
+             self.ctrl.reset(u);
+           },
+           "u_prev"_a, "Clears the warm start.")
+      .def_prop_ro("dim", [](const PyMPIC& s) { return s.ctrl.dim(); })
+      .def_prop_ro("horizon", [](const PyMPIC& s) { return s.ctrl.horizon(); })
+      .def_prop_ro("dt", [](const PyMPIC& s) { return s.ctrl.settings().dt; })
+      .def_prop_ro("backend", [](const PyMPIC& s) { return s.ctrl.settings().backend; })
+      .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
+                   nb::rv_policy::reference_internal)
+      .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
+      .def("status_counts", [](const PyMPIC& s) {
+        nb::dict d;
+        const auto& c = s.ctrl.status_counts();
+        for (int i = 0; i < mpic::kStatusCount; ++i)
+          d[mpic::to_string(static_cast<mpic::Status>(i))] = c[i];
+        return d;
+      });
+
+  // ------------------------------------------------------------------ raw QP access (tests, benchmarks)
+  mod.def(
+      "solve_qp",
+      [](const MatrixXd& P, const VectorXd& q, const MatrixXd& G, const VectorXd& lb, const VectorXd& ub,
+         const VectorXd& lbA, const VectorXd& ubA, nb::handle backend, int max_iterations) {
+        auto solver = mpic::make_qp_solver(parse_backend(backend));
+        mpic::QpSettings s;
+        s.max_iterations = max_iterations;
+        const Eigen::Index n = P.rows();
+        if (q.size() != n || lb.size() != n || ub.size() != n || (G.rows() > 0 && G.cols() != n) ||
+            lbA.size() != G.rows() || ubA.size() != G.rows())
+          throw nb::value_error("solve_qp: inconsistent sizes");
+        solver->setup(P, G, s);
+        VectorXd z = VectorXd::Zero(n), y = VectorXd::Zero(n + G.rows());
+        mpic::QpResult r = solver->solve(q, lb, ub, lbA, ubA, z, y);
+        return nb::make_tuple(r.status, z, y, r.iterations);
+      },
+      "P"_a, "q"_a, "G"_a, "lb"_a, "ub"_a, "lbA"_a, "ubA"_a, "backend"_a = "dual_active_set",
+      "max_iterations"_a = 1000,
+      "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
+      "P z + q = y[:n] + G' y[n:].");
+}

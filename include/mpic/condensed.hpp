@@ -1,0 +1,111 @@
+// mpic: the condensed MPIC problem (paper eq. 15–25), built once at setup.
+#pragma once
+
+#include "mpic/impedance.hpp"
+#include "mpic/limits.hpp"
+#include "mpic/prediction.hpp"
+#include "mpic/qp_solver.hpp"
+
+#include <vector>
+
+namespace mpic {
+
+/// What a constraint row bounds.
+enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2 };
+
+/// One general constraint row of the QP (eq. 25), in physical units before normalization.
+struct ConstraintRow {
+  RowKind kind;
+  int axis;        ///< task axis 0..m-1
+  int step;        ///< predicted x_step (1..H) for velocity/position, u_step (0..H-1) for acceleration
+  int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
+  int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
+  double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
+};
+
+/// The condensed problem of eq. 19–23 with the decision vector Δu = [Δu_0; …; Δu_{H−1}].
+///
+/// Prediction (eq. 13, 20), stacked for k = 0..H:
+///   x_k = Sx_k x_0 + Su_k u_{−1} + Sdu_k Δu,     u_k = u_{−1} + T_k Δu  (k = 0..H−1)
+/// Stage residual of the zero-value cost (eq. 15):
+///   e_k = u_k + K(x_k − x^r_k) − u^r_k,   e = Γ Δu + c(θ),   J = eᵀ R̄ e,  R̄ = diag(R, …, R)
+/// which gives eq. 22–23 with 𝓗 = Γᵀ R̄ Γ and 𝓕θ = Γᵀ R̄ c(θ),
+///   θ = [x_0; u_{−1}; ρ],  ρ = [u^r_0; …; u^r_{H−1}; x^r_0; …; x^r_{H−1}]  (eq. 18).
+/// Γ is block lower triangular with identity diagonal blocks, so 𝓗 ≻ 0 for any R ≻ 0.
+///
+/// The QP handed to the backend is  min ½ zᵀPz + qᵀz  with z = [Δu; s], P = blkdiag(𝓗, w₂ I),
+/// q = [𝓕θ; w₁ 1]: half the cost of eq. 23 plus the exact-penalty terms of the soft slacks
+/// s ≥ 0 (one slack per soft family and axis, shared by the whole horizon and both sides).
+class CondensedProblem {
+ public:
+  CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
+                   const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic);
+
+  int m() const { return m_; }
+  int horizon() const { return H_; }
+  int n_du() const { return m_ * H_; }                ///< number of Δu variables
+  int n_slack() const { return ns_; }                 ///< number of slack variables
+  int n_var() const { return m_ * H_ + ns_; }         ///< QP variables
+  int n_rows() const { return static_cast<int>(rows_.size()); }  ///< general constraint rows
+  int theta_dim() const { return 4 * m_ + 4 * m_ * H_; }
+  bool has_constraints() const { return n_rows() > 0 || has_du_box_; }
+
+  const DiscreteModel& model() const { return model_; }
+  const Eigen::MatrixXd& K() const { return K_; }
+  const Eigen::MatrixXd& R() const { return R_; }
+
+  // Prediction matrices (eq. 20) for x_0..x_H, and u_0..u_{H−1} = u_{−1} + T Δu.
+  const Eigen::MatrixXd& Sx() const { return Sx_; }    ///< 3m(H+1) × 3m   (𝓐, extended to x_H)
+  const Eigen::MatrixXd& Su() const { return Su_; }    ///< 3m(H+1) × m    (𝓒𝓘)
+  const Eigen::MatrixXd& Sdu() const { return Sdu_; }  ///< 3m(H+1) × mH   (𝓒𝓣)
+  const Eigen::MatrixXd& T() const { return T_; }      ///< mH × mH
+  const Eigen::MatrixXd& Gamma() const { return Gamma_; }   ///< mH × mH
+  const Eigen::MatrixXd& Hess() const { return Hc_; }       ///< 𝓗 (eq. 22)
+  const Eigen::MatrixXd& F() const { return Fc_; }          ///< 𝓕 (eq. 22), mH × theta_dim
+  /// First-move gain of the unconstrained solution (eq. 24): Δu_0 = gain · θ.
+  const Eigen::MatrixXd& unconstrained_gain() const { return gain24_; }
+
+  // QP data (fixed).
+  const Eigen::MatrixXd& P() const { return P_; }
+  const Eigen::MatrixXd& G() const { return Gc_; }
+  const std::vector<ConstraintRow>& rows() const { return rows_; }
+
+  /// c(θ) of the residual, without allocation. x_ref is H × 3m, u_ref H × m (row k = stage k).
+  void residual_offset(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
+                       const RowMatrixXd& u_ref, Eigen::VectorXd& c) const;
+  /// q = [𝓕θ; w₁ 1] from c(θ), without allocation.
+  void linear_term(const Eigen::VectorXd& c, Eigen::VectorXd& q) const;
+  /// QP bounds for the current x0, u_{−1}, without allocation.
+  void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb, Eigen::VectorXd& ub,
+              Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
+  /// Largest violation of the physical soft/hard state rows by a plan z, in physical units.
+  double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z,
+                       bool soft_only) const;
+  /// Predicted x_1..x_H (H × 3m) for a Δu plan, without allocation.
+  void predict(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& du,
+               RowMatrixXd& x_pred) const;
+  /// θ stacked as in eq. 18 (allocates; for tests and inspection).
+  Eigen::VectorXd theta(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
+                        const RowMatrixXd& u_ref) const;
+
+  const Limits& limits() const { return lim_; }
+
+ private:
+  double row_value(int r, const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z) const;
+
+  int m_, H_, ns_ = 0;
+  bool has_du_box_ = false;
+  DiscreteModel model_;
+  Limits lim_;
+  Eigen::MatrixXd K_, R_, Rbar_;
+  Eigen::MatrixXd Sx_, Su_, Sdu_, T_, Gamma_, Hc_, Fc_, gain24_;
+  Eigen::MatrixXd Ex_, Eu_;    // c = Ex x0 + Eu u_{−1} − u^r − K x^r (per stage)
+  Eigen::MatrixXd W_;          // Γᵀ R̄ (mH × mH)
+  Eigen::MatrixXd P_, Gc_;
+  Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
+  std::vector<ConstraintRow> rows_;
+  Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
+  double soft_linear_, soft_quadratic_;
+};
+
+}  // namespace mpic

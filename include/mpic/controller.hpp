@@ -1,0 +1,110 @@
+// mpic: the impedance controller (eq. 6, 14) and the model predictive impedance controller (eq. 15–25).
+#pragma once
+
+#include "mpic/condensed.hpp"
+#include "mpic/impedance.hpp"
+#include "mpic/limits.hpp"
+#include "mpic/qp_solver.hpp"
+#include "mpic/status.hpp"
+
+#include <array>
+#include <cstdint>
+#include <memory>
+
+namespace mpic {
+
+/// Classical impedance control, eq. 6 in the state-feedback form of eq. 8 / 14:
+///   u = u^r + K (x^r − x),  x = [ṗ; p; f_ext],  x^r = [ṗ_r; p_r; 0],  u^r = p̈_r.
+class ImpedanceController {
+ public:
+  explicit ImpedanceController(const Impedance& imp);
+  int dim() const { return m_; }
+  /// u = u^r + K(x^r − x); x0, x_ref of size 3m, u_ref and u of size m. No allocation.
+  void update(const Eigen::Ref<const Eigen::VectorXd>& x0, const Eigen::Ref<const Eigen::VectorXd>& x_ref,
+              const Eigen::Ref<const Eigen::VectorXd>& u_ref, Eigen::Ref<Eigen::VectorXd> u) const;
+  const Eigen::MatrixXd& gain() const { return K_; }
+
+ private:
+  int m_;
+  Eigen::MatrixXd K_;
+};
+
+struct MpicSettings {
+  double dt = 0.002;                   ///< sampling period T_s [s]
+  int horizon = 5;                     ///< H (eq. 15)
+  Eigen::MatrixXd weight;              ///< R (m×m SPD), empty = identity
+  QpBackend backend = QpBackend::kDualActiveSet;
+  int max_iterations = 200;            ///< QP iteration cap per update
+  double soft_penalty_linear = 1e5;    ///< w₁: exact-penalty weight on normalized slack
+  double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
+  double max_abs_input = 1e6;          ///< plausibility bound on every input entry
+  void validate() const;               ///< throws std::invalid_argument
+};
+
+/// Inputs of one update (sized by MPIC::make_input()).
+struct MpicInput {
+  Eigen::VectorXd x0;      ///< measured state [ṗ; p; f_ext] (3m)
+  Eigen::VectorXd u_prev;  ///< last applied input u_{−1} (m) [m/s²]
+  RowMatrixXd x_ref;       ///< H × 3m, row k = x^r_k = [ṗ_r; p_r; 0] at stage k
+  RowMatrixXd u_ref;       ///< H × m, row k = u^r_k = p̈_r at stage k
+  /// Same reference at every stage.
+  void set_constant_reference(const Eigen::Ref<const Eigen::VectorXd>& x_ref_row,
+                              const Eigen::Ref<const Eigen::VectorXd>& u_ref_row);
+};
+
+/// Outputs of one update (sized by MPIC::make_output()).
+struct MpicOutput {
+  Eigen::VectorXd u;        ///< command u_0 = u_{−1} + Δu_0 (m) [m/s²]
+  Eigen::VectorXd du;       ///< planned Δu_0..Δu_{H−1} (mH)
+  RowMatrixXd x_pred;       ///< predicted x_1..x_H (H × 3m)
+  Eigen::VectorXd slack_variables;  ///< QP slack variables (normalized units)
+  Status status = Status::kOptimal;
+  int iterations = 0;       ///< QP active-set iterations
+  double slack = 0.0;       ///< largest predicted violation of a soft bound, physical units
+  double solve_time = 0.0;  ///< wall time of update() [s]
+};
+
+/// Model predictive impedance controller (the paper's MPIC).
+///
+/// Allocation: the constructor is the only function that allocates (with the default
+/// backend). update() allocates nothing, has a bounded cost (iteration cap), never throws
+/// and always returns a finite command with a status.
+class MPIC {
+ public:
+  MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& settings = {});
+
+  int dim() const { return problem_.m(); }
+  int horizon() const { return problem_.horizon(); }
+  MpicInput make_input() const;
+  MpicOutput make_output() const;
+
+  /// One control step. Never throws; see Status for the fallbacks.
+  Status update(const MpicInput& in, MpicOutput& out) noexcept;
+  /// Clears the warm start and sets the last valid applied input.
+  void reset(const Eigen::VectorXd& u_prev);
+
+  const CondensedProblem& problem() const { return problem_; }
+  const MpicSettings& settings() const { return settings_; }
+  const Impedance& impedance() const { return imp_; }
+  /// How often each Status was returned since construction (index = int(Status)).
+  const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
+  void set_max_iterations(int n);
+
+ private:
+  bool input_valid(const MpicInput& in) const;
+  void fallback(const MpicInput& in, bool sanitize, MpicOutput& out);
+
+  Impedance imp_;
+  MpicSettings settings_;
+  CondensedProblem problem_;
+  std::unique_ptr<QpSolver> solver_;
+  Eigen::MatrixXd Hinv_;  // 𝓗⁻¹ for the unconstrained solution (eq. 24)
+  // workspace
+  Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, y_;
+  Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_;
+  // last valid data for the fallback
+  Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
+  std::array<std::uint64_t, kStatusCount> counts_{};
+};
+
+}  // namespace mpic

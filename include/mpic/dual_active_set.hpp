@@ -1,0 +1,46 @@
+// mpic: dense dual active-set QP solver (Goldfarb & Idnani, Math. Programming 27, 1983).
+#pragma once
+
+#include "mpic/qp_solver.hpp"
+
+#include <vector>
+
+namespace mpic {
+
+/// Goldfarb–Idnani dual active-set method for strictly convex QPs with box and two-sided
+/// linear constraints. P = L Lᵀ is factorized once in setup(); every solve starts from the
+/// unconstrained minimizer −P⁻¹q and adds the most violated constraint (row-normalized)
+/// until the iterate is primal feasible, keeping dual feasibility throughout. The active
+/// set is represented by J (columns orthonormal in the P metric) and an upper-triangular R,
+/// updated by Givens rotations: O(n²) per iteration, no allocation after setup().
+class DualActiveSetSolver final : public QpSolver {
+ public:
+  void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
+  QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+                 const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                 Eigen::VectorXd& y) override;
+  void reset() override {}
+  const char* name() const override { return "dual_active_set"; }
+  void set_max_iterations(int n) override { settings_.max_iterations = n; }
+
+ private:
+  // constraint normal of constraint c (bounds first, then rows), times side sign
+  double dot_normal(int c, const Eigen::VectorXd& v) const;
+  void jt_times_normal(int c, double sign, Eigen::VectorXd& d) const;
+  bool add_constraint(int qa);
+  void drop_constraint(int k, int qa);
+
+  int n_ = 0, nc_ = 0;
+  QpSettings settings_;
+  Eigen::MatrixXd G_;          // nc × n (rows are normalized in ‖·‖ = 1 units via row_scale_)
+  Eigen::VectorXd row_inv_norm_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Eigen::MatrixXd J0_;         // L⁻ᵀ
+  Eigen::MatrixXd J_, R_;
+  Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_;
+  std::vector<int> active_idx_;   // constraint index of active k
+  std::vector<signed char> active_side_;  // +1 lower, −1 upper
+  std::vector<signed char> is_active_;    // per constraint: 0 / ±1
+};
+
+}  // namespace mpic

@@ -1,0 +1,61 @@
+// mpic: QP backend interface.
+//
+//   minimize    ½ zᵀ P z + qᵀ z
+//   subject to  lb  ≤ z   ≤ ub
+//               lbA ≤ G z ≤ ubA          (±infinity = no bound)
+//
+// P (SPD) and G are fixed at setup(); q and all bounds change at every solve().
+// Allocation: setup() is the only function that allocates. solve() of the built-in
+// DualActiveSetSolver allocates nothing; the qpOASES backend's hotstart is outside our
+// control and may allocate internally (see qpoases_backend.cpp), so it is a cross-checking
+// backend, not the real-time default.
+#pragma once
+
+#include <Eigen/Dense>
+#include <memory>
+#include <string>
+
+namespace mpic {
+
+using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+enum class QpBackend : int {
+  kDualActiveSet = 0,  ///< built-in Goldfarb–Idnani dual active-set method (default, allocation free)
+  kQpOases = 1,        ///< qpOASES 3.2 QProblem with hot start (the paper's solver)
+};
+
+enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError };
+
+struct QpSettings {
+  int max_iterations = 200;        ///< active-set changes per solve (cap)
+  double feasibility_tol = 1e-10;  ///< primal tolerance on (row-normalized) constraints
+};
+
+struct QpResult {
+  QpStatus status = QpStatus::kError;
+  int iterations = 0;
+};
+
+class QpSolver {
+ public:
+  virtual ~QpSolver() = default;
+  /// Allocates and factorizes. Throws std::invalid_argument if P is not SPD or sizes mismatch.
+  virtual void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) = 0;
+  /// Solves with new linear term and bounds; z holds the solution (or the last iterate).
+  /// y (size nV + nC, may be empty) receives multipliers with P z + q = y_b + Gᵀ y_c,
+  /// y ≥ 0 on active lower bounds and y ≤ 0 on active upper bounds.
+  virtual QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+                         const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                         Eigen::VectorXd& y) = 0;
+  /// Forgets warm-start information.
+  virtual void reset() = 0;
+  virtual const char* name() const = 0;
+  /// Changes the iteration cap without reallocating.
+  virtual void set_max_iterations(int n) = 0;
+};
+
+/// Creates a backend. Throws std::invalid_argument if it was not compiled in.
+std::unique_ptr<QpSolver> make_qp_solver(QpBackend backend);
+const char* to_string(QpBackend b) noexcept;
+
+}  // namespace mpic

@@ -1,0 +1,52 @@
+"""mpic: Model Predictive Impedance Control for torque-controlled robot arms.
+
+The C++ core (``mpic._core``) provides the impedance model (paper eq. 5, 11), the exact
+zero-order-hold prediction model (eq. 7, 13), the impedance controller (eq. 6, 14) and the
+model predictive impedance controller with its condensed QP (eq. 15-25).
+
+Sign convention: ``f_ext`` is the wrench the end effector exerts *on the environment*
+(paper eq. 1 and 5); the environment pushes back on the robot with ``-f_ext``.
+"""
+from __future__ import annotations
+
+import os as _os
+
+from ._core import (  # noqa: F401
+    CondensedProblem,
+    ConstraintRow,
+    DiscreteModel,
+    Impedance,
+    ImpedanceController,
+    Limits,
+    MPIC,
+    MpicOutput,
+    QpBackend,
+    QpStatus,
+    Status,
+    __version__,
+    solve_qp,
+    status_name,
+)
+
+
+def cmake_prefix() -> str:
+    """Prefix to put on CMAKE_PREFIX_PATH for ``find_package(mpic)`` (target ``mpic::mpic``)."""
+    return _os.path.join(_os.path.dirname(__file__), "cpp")
+
+
+__all__ = [
+    "CondensedProblem",
+    "ConstraintRow",
+    "DiscreteModel",
+    "Impedance",
+    "ImpedanceController",
+    "Limits",
+    "MPIC",
+    "MpicOutput",
+    "QpBackend",
+    "QpStatus",
+    "Status",
+    "cmake_prefix",
+    "solve_qp",
+    "status_name",
+]

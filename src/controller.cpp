@@ -1,0 +1,217 @@
+#include "mpic/controller.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include "validate.hpp"
+
+namespace mpic {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+// ---------------------------------------------------------------- IC (eq. 6, 8, 14)
+ImpedanceController::ImpedanceController(const Impedance& imp) : m_(imp.dim()), K_(imp.gain()) {}
+
+void ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const VectorXd>& x_ref,
+                                 const Eigen::Ref<const VectorXd>& u_ref, Eigen::Ref<VectorXd> u) const {
+  // u = u^r + K (x^r − x)   (eq. 8); with x^r = [ṗ_r; p_r; 0] this is eq. 6.
+  u = u_ref;
+  u.noalias() += K_ * x_ref;
+  u.noalias() -= K_ * x0;
+}
+
+// ---------------------------------------------------------------- settings / io
+void MpicSettings::validate() const {
+  if (!(dt > 0.0) || !std::isfinite(dt)) detail::fail("dt: must be > 0 and finite, got " + detail::num(dt));
+  if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
+  if (max_iterations < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(max_iterations));
+  if (!(soft_penalty_linear >= 0.0) || !std::isfinite(soft_penalty_linear))
+    detail::fail("soft_penalty_linear: must be >= 0 and finite, got " + detail::num(soft_penalty_linear));
+  if (!(soft_penalty_quadratic > 0.0) || !std::isfinite(soft_penalty_quadratic))
+    detail::fail("soft_penalty_quadratic: must be > 0 and finite, got " + detail::num(soft_penalty_quadratic));
+  if (!(max_abs_input > 0.0)) detail::fail("max_abs_input: must be > 0, got " + detail::num(max_abs_input));
+}
+
+void MpicInput::set_constant_reference(const Eigen::Ref<const VectorXd>& x_ref_row,
+                                       const Eigen::Ref<const VectorXd>& u_ref_row) {
+  for (Eigen::Index k = 0; k < x_ref.rows(); ++k) {
+    x_ref.row(k) = x_ref_row.transpose();
+    u_ref.row(k) = u_ref_row.transpose();
+  }
+}
+
+
+
+static MpicSettings validated(const MpicSettings& s) {
+  s.validate();
+  return s;
+}
+
+// ---------------------------------------------------------------- MPIC
+MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& settings)
+    : imp_(imp),
+      settings_(validated(settings)),
+      problem_(imp, limits, settings.dt, settings.horizon, settings.weight, settings.soft_penalty_linear,
+               settings.soft_penalty_quadratic) {
+
+  const int m = problem_.m(), n = 3 * m, nu = problem_.n_du(), nv = problem_.n_var(), nr = problem_.n_rows();
+  solver_ = make_qp_solver(settings_.backend);
+  QpSettings qs;
+  qs.max_iterations = settings_.max_iterations;
+  solver_->setup(problem_.P(), problem_.G(), qs);
+  Eigen::LLT<MatrixXd> llt(problem_.Hess());
+  Hinv_ = llt.solve(MatrixXd::Identity(nu, nu));
+  c_.setZero(nu);
+  q_.setZero(nv);
+  lb_.setZero(nv);
+  ub_.setZero(nv);
+  lbA_.setZero(nr);
+  ubA_.setZero(nr);
+  z_.setZero(nv);
+  y_.setZero(nv + nr);
+  x_s_.setZero(n);
+  u_s_.setZero(m);
+  xr_s_.setZero(n);
+  ur_s_.setZero(m);
+  uic_.setZero(m);
+  last_x0_.setZero(n);
+  last_u_.setZero(m);
+  last_xr_.setZero(n);
+  last_ur_.setZero(m);
+}
+
+MpicInput MPIC::make_input() const {
+  const int m = problem_.m(), H = problem_.horizon();
+  MpicInput in;
+  in.x0 = VectorXd::Zero(3 * m);
+  in.u_prev = VectorXd::Zero(m);
+  in.x_ref = RowMatrixXd::Zero(H, 3 * m);
+  in.u_ref = RowMatrixXd::Zero(H, m);
+  return in;
+}
+
+MpicOutput MPIC::make_output() const {
+  const int m = problem_.m(), H = problem_.horizon();
+  MpicOutput out;
+  out.u = VectorXd::Zero(m);
+  out.du = VectorXd::Zero(m * H);
+  out.x_pred = RowMatrixXd::Zero(H, 3 * m);
+  out.slack_variables = VectorXd::Zero(problem_.n_slack());
+  return out;
+}
+
+void MPIC::reset(const VectorXd& u_prev) {
+  detail::check_size("u_prev", u_prev.size(), problem_.m());
+  detail::check_finite("u_prev", u_prev);
+  solver_->reset();
+  last_u_ = u_prev;
+}
+
+void MPIC::set_max_iterations(int n) {
+  if (n < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(n));
+  settings_.max_iterations = n;
+  solver_->set_max_iterations(n);
+}
+
+bool MPIC::input_valid(const MpicInput& in) const {
+  const double big = settings_.max_abs_input;
+  auto ok = [big](const auto& a) {
+    for (Eigen::Index i = 0; i < a.size(); ++i) {
+      const double v = a.data()[i];
+      if (!(std::abs(v) <= big)) return false;  // false for NaN too
+    }
+    return true;
+  };
+  return ok(in.x0) && ok(in.u_prev) && ok(in.x_ref) && ok(in.u_ref);
+}
+
+void MPIC::fallback(const MpicInput& in, bool sanitize, MpicOutput& out) {
+  // Closest admissible command: the IC law (eq. 6) on the (last valid) data, clamped to the
+  // acceleration bounds, then moved from u_{−1} as far as the Δu box allows.
+  const int m = problem_.m(), n = 3 * m;
+  const double big = settings_.max_abs_input;
+  auto pick = [big](double v, double last) { return std::abs(v) <= big ? v : last; };
+  for (int i = 0; i < n; ++i) {
+    x_s_[i] = sanitize ? pick(in.x0[i], last_x0_[i]) : in.x0[i];
+    xr_s_[i] = sanitize ? pick(in.x_ref(0, i), last_xr_[i]) : in.x_ref(0, i);
+  }
+  for (int i = 0; i < m; ++i) {
+    u_s_[i] = sanitize ? pick(in.u_prev[i], last_u_[i]) : in.u_prev[i];
+    ur_s_[i] = sanitize ? pick(in.u_ref(0, i), last_ur_[i]) : in.u_ref(0, i);
+  }
+  uic_ = ur_s_;
+  uic_.noalias() += problem_.K() * xr_s_;
+  uic_.noalias() -= problem_.K() * x_s_;
+  const Limits& L = problem_.limits();
+  out.du.setZero();
+  for (int i = 0; i < m; ++i) {
+    double target = std::min(std::max(uic_[i], L.acceleration_min[i]), L.acceleration_max[i]);
+    if (!std::isfinite(target)) target = u_s_[i];
+    const double d = std::min(std::max(target - u_s_[i], L.delta_u_min[i]), L.delta_u_max[i]);
+    out.du[i] = std::isfinite(d) ? d : 0.0;
+    out.u[i] = u_s_[i] + out.du[i];
+  }
+  problem_.predict(x_s_, u_s_, out.du, out.x_pred);
+  out.slack = 0.0;
+  out.slack_variables.setZero();
+}
+
+Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
+  Status st = Status::kOptimal;
+  out.iterations = 0;
+  if (!input_valid(in)) {
+    st = Status::kInvalidInput;
+    fallback(in, true, out);
+  } else {
+    last_x0_ = in.x0;
+    last_xr_ = in.x_ref.row(0).transpose();
+    last_ur_ = in.u_ref.row(0).transpose();
+    problem_.residual_offset(in.x0, in.u_prev, in.x_ref, in.u_ref, c_);
+    problem_.linear_term(c_, q_);
+    if (!problem_.has_constraints()) {
+      // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
+      z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
+    } else {
+      problem_.bounds(in.x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
+      out.iterations = r.iterations;
+      switch (r.status) {
+        case QpStatus::kOptimal: st = Status::kOptimal; break;
+        case QpStatus::kInfeasible: st = Status::kInfeasible; break;
+        case QpStatus::kIterationLimit: st = Status::kIterationLimit; break;
+        default: st = Status::kSolverError; break;
+      }
+    }
+    if (is_solved(st) && z_.allFinite()) {
+      out.du = z_.head(nu);
+      out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
+      problem_.predict(in.x0, in.u_prev, out.du, out.x_pred);
+      if (ns > 0) {
+        out.slack_variables = z_.tail(ns);
+        out.slack = std::max(0.0, problem_.max_violation(in.x0, in.u_prev, z_, true));
+        if (out.slack_variables.maxCoeff() > 1e-9) st = Status::kSoftConstraintsRelaxed;
+      } else {
+        out.slack = 0.0;
+      }
+    } else {
+      if (is_solved(st)) st = Status::kSolverError;
+      fallback(in, false, out);
+    }
+  }
+  if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence
+    st = Status::kInvalidInput;
+    out.du.setZero();
+    for (int i = 0; i < m; ++i) out.u[i] = std::isfinite(last_u_[i]) ? last_u_[i] : 0.0;
+    out.x_pred.setZero();
+  }
+  last_u_ = out.u;
+  out.status = st;
+  counts_[static_cast<int>(st)]++;
+  out.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return st;
+}
+
+}  // namespace mpic

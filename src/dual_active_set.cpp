@@ -1,0 +1,240 @@
+// Goldfarb–Idnani dual active-set method (D. Goldfarb, A. Idnani, "A numerically stable dual
+// method for solving strictly convex quadratic programs", Math. Programming 27:1–33, 1983).
+// Written for mpic: dense, box + two-sided rows, no allocation after setup().
+#include "mpic/dual_active_set.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "validate.hpp"
+
+namespace mpic {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+constexpr double kInfD = std::numeric_limits<double>::infinity();
+
+inline void givens(double a, double b, double& c, double& s, double& h) {
+  h = std::hypot(a, b);
+  c = a / h;
+  s = b / h;
+}
+}  // namespace
+
+void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettings& settings) {
+  n_ = static_cast<int>(P.rows());
+  if (P.cols() != n_) detail::fail("qp: P must be square");
+  if (G.rows() > 0 && G.cols() != n_) detail::fail("qp: G must have as many columns as P");
+  nc_ = static_cast<int>(G.rows());
+  settings_ = settings;
+  G_ = G;
+  row_inv_norm_.resize(nc_);
+  for (int j = 0; j < nc_; ++j) {
+    const double nrm = G_.row(j).norm();
+    row_inv_norm_[j] = nrm > 0 ? 1.0 / nrm : 0.0;
+  }
+  llt_.compute(P);
+  if (llt_.info() != Eigen::Success) detail::fail("qp: P is not positive definite");
+  // J0 = L⁻ᵀ so that J0ᵀ P J0 = I
+  MatrixXd Linv = llt_.matrixL().solve(MatrixXd::Identity(n_, n_));
+  J0_ = Linv.transpose();
+  J_ = J0_;
+  R_ = MatrixXd::Zero(n_, n_);
+  d_.resize(n_);
+  step_.resize(n_);
+  r_.resize(n_);
+  u_.resize(n_);
+  tmp_.resize(n_);
+  gz_.resize(nc_);
+  gstep_.resize(nc_);
+  active_idx_.assign(n_, -1);
+  active_side_.assign(n_, 0);
+  is_active_.assign(n_ + nc_, 0);
+}
+
+double DualActiveSetSolver::dot_normal(int c, const VectorXd& v) const {
+  return c < n_ ? v[c] : G_.row(c - n_).dot(v);
+}
+
+void DualActiveSetSolver::jt_times_normal(int c, double sign, VectorXd& d) const {
+  if (c < n_) {
+    d.noalias() = sign * J_.row(c).transpose();
+  } else {
+    d.noalias() = J_.transpose() * G_.row(c - n_).transpose();
+    d *= sign;
+  }
+}
+
+bool DualActiveSetSolver::add_constraint(int qa) {
+  // Rotate d (= Jᵀ n⁺) so that d[qa+1:] = 0, applying the same rotations to the columns of J.
+  for (int j = n_ - 1; j > qa; --j) {
+    const double a = d_[j - 1], b = d_[j];
+    if (b == 0.0) continue;
+    double c, s, h;
+    givens(a, b, c, s, h);
+    d_[j - 1] = h;
+    d_[j] = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double x1 = J_(i, j - 1), x2 = J_(i, j);
+      J_(i, j - 1) = c * x1 + s * x2;
+      J_(i, j) = -s * x1 + c * x2;
+    }
+  }
+  if (std::abs(d_[qa]) <= 1e-14) return false;  // linearly dependent (cannot happen after a full step)
+  R_.col(qa).head(qa + 1) = d_.head(qa + 1);
+  return true;
+}
+
+void DualActiveSetSolver::drop_constraint(int k, int qa) {
+  is_active_[active_idx_[k]] = 0;
+  for (int col = k; col < qa - 1; ++col) {
+    R_.col(col).head(qa) = R_.col(col + 1).head(qa);
+    u_[col] = u_[col + 1];
+    active_idx_[col] = active_idx_[col + 1];
+    active_side_[col] = active_side_[col + 1];
+  }
+  // R is now upper Hessenberg from column k: restore the triangle by row rotations.
+  for (int col = k; col < qa - 1; ++col) {
+    const double a = R_(col, col), b = R_(col + 1, col);
+    if (b == 0.0) continue;
+    double c, s, h;
+    givens(a, b, c, s, h);
+    for (int cc = col; cc < qa - 1; ++cc) {
+      const double r1 = R_(col, cc), r2 = R_(col + 1, cc);
+      R_(col, cc) = c * r1 + s * r2;
+      R_(col + 1, cc) = -s * r1 + c * r2;
+    }
+    R_(col + 1, col) = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double x1 = J_(i, col), x2 = J_(i, col + 1);
+      J_(i, col) = c * x1 + s * x2;
+      J_(i, col + 1) = -s * x1 + c * x2;
+    }
+  }
+  R_.col(qa - 1).setZero();
+}
+
+QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
+                                    const VectorXd& ubA, VectorXd& x, VectorXd& y) {
+  QpResult res;
+  // Unconstrained minimizer x = −P⁻¹ q.
+  x = -q;
+  llt_.solveInPlace(x);
+  J_ = J0_;
+  int qa = 0;
+  std::fill(is_active_.begin(), is_active_.end(), 0);
+  if (nc_ > 0) gz_.noalias() = G_ * x;
+  const double tol = settings_.feasibility_tol;
+  int iter = 0;
+
+  auto bound_of = [&](int c, int side) -> double {
+    if (c < n_) return side > 0 ? lb[c] : ub[c];
+    return side > 0 ? lbA[c - n_] : ubA[c - n_];
+  };
+  auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
+
+  for (;;) {
+    // Step 1: the most violated inactive constraint (row-normalized).
+    int p = -1, pside = 0;
+    double worst = tol;
+    for (int i = 0; i < n_; ++i) {
+      if (is_active_[i]) continue;
+      const double lo = lb[i] - x[i], hi = x[i] - ub[i];
+      if (lo > worst) { worst = lo; p = i; pside = +1; }
+      if (hi > worst) { worst = hi; p = i; pside = -1; }
+    }
+    for (int j = 0; j < nc_; ++j) {
+      if (is_active_[n_ + j]) continue;
+      const double lo = (lbA[j] - gz_[j]) * row_inv_norm_[j], hi = (gz_[j] - ubA[j]) * row_inv_norm_[j];
+      if (lo > worst) { worst = lo; p = n_ + j; pside = +1; }
+      if (hi > worst) { worst = hi; p = n_ + j; pside = -1; }
+    }
+    if (p < 0) {
+      res.status = QpStatus::kOptimal;
+      break;
+    }
+    if (iter >= settings_.max_iterations) {
+      res.status = QpStatus::kIterationLimit;
+      break;
+    }
+    const double sgn = static_cast<double>(pside);
+    const double bnd = bound_of(p, pside);
+    double uplus = 0.0;
+    bool added = false;
+    while (!added) {
+      // Step 2a: primal direction step = J₂ J₂ᵀ n⁺, dual direction r = R⁻¹ J₁ᵀ n⁺.
+      jt_times_normal(p, sgn, d_);
+      step_.noalias() = J_.rightCols(n_ - qa) * d_.tail(n_ - qa);
+      if (qa > 0) {
+        r_.head(qa) = d_.head(qa);
+        R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(r_.head(qa));
+      }
+      // Step 2b: partial (dual) step t1, full (primal) step t2.
+      double t1 = kInfD;
+      int k = -1;
+      for (int j = 0; j < qa; ++j) {
+        if (r_[j] > 1e-14) {
+          const double ratio = u_[j] / r_[j];
+          if (ratio < t1) { t1 = ratio; k = j; }
+        }
+      }
+      const double nz = sgn * dot_normal(p, step_);  // n⁺ᵀ step ≥ 0
+      const double s = sgn * (value_of(p) - bnd);    // < 0 while violated
+      const double t2 = (nz > 1e-14 * (1.0 + d_.squaredNorm())) ? -s / nz : kInfD;
+      const double t = std::min(t1, t2);
+      if (t == kInfD) {
+        res.status = QpStatus::kInfeasible;
+        res.iterations = iter;
+        goto done;
+      }
+      ++iter;
+      if (t2 == kInfD) {
+        // dual step only, then drop the blocking constraint
+        for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];
+        uplus += t;
+        drop_constraint(k, qa);
+        --qa;
+      } else {
+        x.noalias() += t * step_;
+        if (nc_ > 0) {
+          gstep_.noalias() = G_ * step_;
+          gz_.noalias() += t * gstep_;
+        }
+        for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];
+        uplus += t;
+        if (t2 <= t1) {
+          if (!add_constraint(qa)) {
+            res.status = QpStatus::kInfeasible;
+            res.iterations = iter;
+            goto done;
+          }
+          active_idx_[qa] = p;
+          active_side_[qa] = static_cast<signed char>(pside);
+          u_[qa] = uplus;
+          is_active_[p] = static_cast<signed char>(pside);
+          ++qa;
+          added = true;
+        } else {
+          drop_constraint(k, qa);
+          --qa;
+        }
+      }
+      if (iter >= settings_.max_iterations && !added) {
+        res.status = QpStatus::kIterationLimit;
+        res.iterations = iter;
+        goto done;
+      }
+    }
+  }
+  res.iterations = iter;
+done:
+  if (y.size() == n_ + nc_) {
+    y.setZero();
+    for (int j = 0; j < qa; ++j) y[active_idx_[j]] = active_side_[j] * u_[j];
+  }
+  return res;
+}
+
+}  // namespace mpic

@@ -1,0 +1,58 @@
+#include "mpic/limits.hpp"
+
+#include "validate.hpp"
+
+namespace mpic {
+
+Limits::Limits(int m) {
+  if (m < 1 || m > 6) detail::fail("Limits: task dimension m must be in 1..6, got " + std::to_string(m));
+  const Eigen::VectorXd lo = Eigen::VectorXd::Constant(m, -kInf), hi = Eigen::VectorXd::Constant(m, kInf);
+  position_min = velocity_min = acceleration_min = delta_u_min = lo;
+  position_max = velocity_max = acceleration_max = delta_u_max = hi;
+}
+
+void Limits::set_jerk(const Eigen::VectorXd& jerk_min, const Eigen::VectorXd& jerk_max, double dt) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) detail::fail("dt: must be > 0, got " + detail::num(dt));
+  delta_u_min = jerk_min * dt;  // Δu = jerk · dt
+  delta_u_max = jerk_max * dt;
+}
+
+static bool finite_any(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) {
+  return lo.array().isFinite().any() || hi.array().isFinite().any();
+}
+bool Limits::has_position() const { return finite_any(position_min, position_max); }
+bool Limits::has_velocity() const { return finite_any(velocity_min, velocity_max); }
+bool Limits::has_acceleration() const { return finite_any(acceleration_min, acceleration_max); }
+bool Limits::has_delta_u() const { return finite_any(delta_u_min, delta_u_max); }
+
+void Limits::validate(int m) const {
+  const std::pair<const char*, const Eigen::VectorXd*> lo[4] = {{"position_min", &position_min},
+                                                                  {"velocity_min", &velocity_min},
+                                                                  {"acceleration_min", &acceleration_min},
+                                                                  {"delta_u_min", &delta_u_min}};
+  const std::pair<const char*, const Eigen::VectorXd*> hi[4] = {{"position_max", &position_max},
+                                                                  {"velocity_max", &velocity_max},
+                                                                  {"acceleration_max", &acceleration_max},
+                                                                  {"delta_u_max", &delta_u_max}};
+  for (int k = 0; k < 4; ++k) {
+    detail::check_size(std::string("limits.") + lo[k].first, lo[k].second->size(), m);
+    detail::check_size(std::string("limits.") + hi[k].first, hi[k].second->size(), m);
+    detail::check_no_nan(std::string("limits.") + lo[k].first, *lo[k].second);
+    detail::check_no_nan(std::string("limits.") + hi[k].first, *hi[k].second);
+    for (int i = 0; i < m; ++i) {
+      const double a = (*lo[k].second)[i], b = (*hi[k].second)[i];
+      if (a > b)
+        detail::fail(std::string("limits.") + lo[k].first + "[" + std::to_string(i) + "]: min > max (" +
+                     detail::num(a) + " > " + detail::num(b) + ")");
+      if (a == kInf) detail::fail(std::string("limits.") + lo[k].first + "[" + std::to_string(i) + "]: must not be +inf");
+      if (b == -kInf) detail::fail(std::string("limits.") + hi[k].first + "[" + std::to_string(i) + "]: must not be -inf");
+    }
+  }
+  // A Δu box that excludes zero would forbid holding the input.
+  for (int i = 0; i < m; ++i)
+    if (delta_u_min[i] > 0.0 || delta_u_max[i] < 0.0)
+      detail::fail("limits.delta_u_min/max[" + std::to_string(i) + "]: the Δu box must contain 0, got [" +
+                   detail::num(delta_u_min[i]) + ", " + detail::num(delta_u_max[i]) + "]");
+}
+
+}  // namespace mpic

@@ -1,0 +1,37 @@
+// qpOASES 3.2 backend (the paper's solver). Internal header.
+#pragma once
+
+#include "mpic/qp_solver.hpp"
+
+#include <memory>
+
+namespace qpOASES {
+class QProblem;
+}
+
+namespace mpic {
+
+/// qpOASES QProblem with MPC options, initialized on the first solve and hot-started from
+/// the previous active set afterwards. After a failed solve the next one re-initializes.
+class QpOasesSolver final : public QpSolver {
+ public:
+  QpOasesSolver();
+  ~QpOasesSolver() override;
+  void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
+  QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+                 const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                 Eigen::VectorXd& y) override;
+  void reset() override { initialized_ = false; }
+  const char* name() const override { return "qpoases"; }
+  void set_max_iterations(int n) override { settings_.max_iterations = n; }
+
+ private:
+  int n_ = 0, nc_ = 0;
+  QpSettings settings_;
+  RowMatrixXd P_, G_;
+  Eigen::VectorXd lb_, ub_, lbA_, ubA_, ydual_;
+  std::unique_ptr<qpOASES::QProblem> qp_;
+  bool initialized_ = false;
+};
+
+}  // namespace mpic
