@@ -171,7 +171,7 @@ class RobotModel:
     @classmethod
     def from_mjcf(cls, path=None, ee_frame="tip", **kw) -> "RobotModel":
         """Model from an MJCF file (default: bundled iiwa 14, ``sensor_frame="ft_site"``)."""
-        if path is None:
+        if path is None or Path(path).resolve() == IIWA14_XML.resolve():
             kw.setdefault("sensor_frame", "ft_site")
         return cls(path, ee_frame, **kw)
 
@@ -199,7 +199,7 @@ class RobotModel:
         self.q[:] = q
         self.dq[:] = dq
         pin.computeAllTerms(m, d, q, dq)            # M (crba, + armature), nle, joint Jacobians
-        pin.computeMinverse(m, d)                   # M^-1 (uses the pass above)
+        pin.computeMinverse(m, d, q)                # M^-1 (full symmetric matrix)
         pin.forwardKinematics(m, d, q, dq, self._zero)   # a = 0  ->  drift J'q'  (eq. 3)
         X = pin.updateFramePlacement(m, d, self.fid)
         self.J[:] = pin.getFrameJacobian(m, d, self.fid, LWA)

@@ -27,9 +27,12 @@ __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_f
 #: contact parameters of table / obstacle / probe (stiff but stable at dt <= 1 ms).
 #: solref = (time constant [s], damping ratio); the time constant is raised to
 #: 2*timestep if smaller (MuJoCo's own stability rule).
-CONTACT_SOLREF = (0.004, 1.0)
-#: solimp = (d0, dwidth, width [m], midpoint, power): impedance 0.95 -> 0.99 within 1 mm
-CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+#: Chosen with the 500 Hz controller in the loop: stiffer/more rigid contacts (time
+#: constant 4 ms, impedance 0.99) make the sampled force feedback of IC chatter.  The
+#: static penetration stays around 0.1 mm at 30 N.
+CONTACT_SOLREF = (0.02, 1.0)
+#: solimp = (d0, dwidth, width [m], midpoint, power): impedance 0.9 -> 0.95 within 1 mm
+CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 
 # collision bits: robot geoms have contype 1 / conaffinity 0 (they never collide with
 # each other); environment geoms have contype 0 / conaffinity 1.
@@ -114,6 +117,8 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     if not friction >= 0:
         raise ValueError(f"friction={friction!r}: must be >= 0")
     solref = np.array([max(solref[0], 2.0 * timestep), solref[1]])
+    # MuJoCo's pyramidal cone degenerates with zero friction: use frictionless contacts
+    condim = 3 if friction > 0 else 1
 
     spec = mujoco.MjSpec.from_file(str(robot_xml))
     spec.modelname = "mpic_iiwa14_table"
@@ -125,6 +130,7 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     ball.solref = solref
     ball.solimp = solimp
     ball.friction = [friction, 0.005, 0.0001]
+    ball.condim = condim
 
     wb.add_light(name="top", pos=[0.5, 0.0, table_height + 2.0], dir=[0, 0, -1])
     wb.add_camera(name="overview", pos=[1.9, -1.4, table_height + 1.2],
@@ -135,7 +141,7 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
         wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
                     size=[th[0], th[1], thick], pos=[tc[0], tc[1], table_height - thick],
                     rgba=[0.75, 0.6, 0.45, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
-                    condim=3, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
+                    condim=condim, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
     if obstacle is not None:
         h = np.asarray(obstacle.half_size, float)
         c = np.asarray(obstacle.center_xy, float)
@@ -143,7 +149,7 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
                            quat=[np.cos(obstacle.yaw / 2), 0, 0, np.sin(obstacle.yaw / 2)])
         body.add_geom(name="obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=h.tolist(),
                       rgba=[0.2, 0.35, 0.8, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
-                      condim=3, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
+                      condim=condim, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
 
     # task frame: origin on the table top, axes aligned with the world
     wb.add_site(name="task_frame", pos=[origin_xy[0], origin_xy[1], table_height],

@@ -1,0 +1,509 @@
+"""Closed-loop simulation: MuJoCo plant, real-robot-like sensing, IC or MPIC.
+
+One control step (default 500 Hz, paper IV-B) does:
+
+1. sense (encoders, filtered velocity, FK, F/T sensor) -> p, p_dot, f_ext (task frame);
+2. controller: IC (eq. 6) or MPIC (eq. 23, QP over the horizon) -> task acceleration u;
+3. task-space linearization (eqs. 1-4) + nullspace posture -> joint torques, clipped;
+4. hold the torques for control_period / timestep physics steps (``mj_step`` with nstep);
+5. log one row.
+
+Python API: :class:`Simulation`, :func:`run_closed_loop`; CLI: :func:`simulate_main`.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from mpic.models import IIWA14_XML
+from mpic.robot.model import RobotModel
+from mpic.sim.log import SimLog
+from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
+from mpic.sim.sensors import RobotSensors
+
+__all__ = [
+    "PAPER_IMPEDANCE", "Reference", "ConstantReference", "StepReference", "SinusoidReference",
+    "FunctionReference", "PolynomialPathReference", "default_task_reference",
+    "NumpyImpedanceController", "make_controller", "core_module",
+    "Simulation", "run_closed_loop", "simulate_main",
+]
+
+M_TASK = 6  # task dimension m (3 translation + 3 rotation)
+
+#: impedance of the paper, section IV-B (mass [kg | kg m^2], damping [Ns/m | Nms/rad],
+#: stiffness [N/m | Nm/rad]), diagonal, order x y z rx ry rz
+PAPER_IMPEDANCE = dict(
+    mass=np.array([5.0, 5.0, 5.0, 2.0, 2.0, 2.0]),
+    damping=np.array([77.5, 77.5, 31.6, 63.2, 63.2, 63.2]),
+    stiffness=np.array([300.0, 300.0, 50.0, 500.0, 500.0, 500.0]),
+)
+
+
+# ---------------------------------------------------------------------------- references
+class Reference:
+    """Task reference p_r(t), p_dot_r(t), p_ddot_r(t), each 6-D (task frame; the
+    orientation part is relative to the reference orientation, usually 0).
+
+    Subclasses implement :meth:`sample` for an array of times; ``ref(t)`` gives one
+    time, :meth:`horizon` the H rows at t + k dt (k = 0..H-1) for MPIC.
+    """
+
+    def sample(self, t: np.ndarray):
+        raise NotImplementedError
+
+    def __call__(self, t: float):
+        P, V, A = self.sample(np.array([t], float))
+        return P[0], V[0], A[0]
+
+    def horizon(self, t: float, dt: float, H: int):
+        return self.sample(t + dt * np.arange(H))
+
+
+def _pose6(p, name="p"):
+    p = np.asarray(p, float).reshape(-1)
+    if p.shape[0] == 3:
+        p = np.r_[p, 0.0, 0.0, 0.0]
+    if p.shape != (6,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"{name}={p!r}: need 3 or 6 finite numbers [m (, rad)]")
+    return p
+
+
+class ConstantReference(Reference):
+    """Hold p (3 or 6 values)."""
+
+    def __init__(self, p):
+        self.p = _pose6(p)
+
+    def sample(self, t):
+        n = len(t)
+        return np.tile(self.p, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
+
+
+class StepReference(Reference):
+    """p0 for t < t_step, p1 afterwards (velocity and acceleration references 0)."""
+
+    def __init__(self, p0, p1, t_step: float = 0.0):
+        self.p0, self.p1, self.t_step = _pose6(p0, "p0"), _pose6(p1, "p1"), float(t_step)
+
+    def sample(self, t):
+        P = np.where((np.asarray(t) >= self.t_step)[:, None], self.p1, self.p0)
+        return P, np.zeros_like(P), np.zeros_like(P)
+
+
+class SinusoidReference(Reference):
+    """p0 + amp * sin(2 pi freq t + phase), per component (6-vectors)."""
+
+    def __init__(self, p0, amplitude, freq_hz, phase=0.0):
+        self.p0 = _pose6(p0, "p0")
+        self.amp = np.broadcast_to(np.asarray(amplitude, float), (6,)).copy()
+        self.w = 2 * np.pi * np.broadcast_to(np.asarray(freq_hz, float), (6,)).copy()
+        self.phase = np.broadcast_to(np.asarray(phase, float), (6,)).copy()
+
+    def sample(self, t):
+        arg = np.outer(t, self.w) + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return self.p0 + self.amp * s, self.amp * self.w * c, -self.amp * self.w ** 2 * s
+
+
+class FunctionReference(Reference):
+    """Wrap ``fn(t_array) -> (P, V, A)`` with arrays of shape (len(t), 6)."""
+
+    def __init__(self, fn: Callable):
+        self.fn = fn
+
+    def sample(self, t):
+        return self.fn(np.asarray(t, float))
+
+
+class PolynomialPathReference(Reference):
+    """Smooth path through waypoints: quintic (minimum-jerk) segments with zero
+    velocity and acceleration at every waypoint.
+
+    waypoints: (k, 3) or (k, 6) task poses; durations: (k-1,) segment times [s];
+    t0: start time [s] (the first waypoint is held before t0, the last after the end).
+    """
+
+    def __init__(self, waypoints, durations, t0: float = 0.0):
+        W = np.asarray(waypoints, float)
+        if W.ndim != 2 or W.shape[1] not in (3, 6) or len(W) < 2:
+            raise ValueError(f"waypoints: need shape (k >= 2, 3 or 6), got {W.shape}")
+        if W.shape[1] == 3:
+            W = np.hstack([W, np.zeros((len(W), 3))])
+        T = np.asarray(durations, float).reshape(-1)
+        if T.shape != (len(W) - 1,) or not np.all(T > 0):
+            raise ValueError(f"durations: need {len(W) - 1} positive values [s], got {T}")
+        self.W, self.T, self.t0 = W, T, float(t0)
+        self.tk = self.t0 + np.r_[0.0, np.cumsum(T)]
+
+    @property
+    def t_end(self) -> float:
+        return float(self.tk[-1])
+
+    def sample(self, t):
+        t = np.asarray(t, float)
+        i = np.clip(np.searchsorted(self.tk, t, side="right") - 1, 0, len(self.T) - 1)
+        T = self.T[i]
+        s = np.clip((t - self.tk[i]) / T, 0.0, 1.0)
+        # minimum-jerk profile: 10 s^3 - 15 s^4 + 6 s^5 and its derivatives
+        h = s ** 3 * (10 - 15 * s + 6 * s * s)
+        hd = 30 * s ** 2 * (1 - s) ** 2 / T
+        hdd = 60 * s * (1 - s) * (1 - 2 * s) / T ** 2
+        D = self.W[i + 1] - self.W[i]
+        return self.W[i] + h[:, None] * D, hd[:, None] * D, hdd[:, None] * D
+
+
+def default_task_reference(p0, depth: float = 0.02) -> PolynomialPathReference:
+    """The CLI's table task (Fig. 1 style): from the start pose p0 go down to ``depth``
+    below the table top, trace a 0.15 x 0.2 m rectangle on the table that crosses the
+    default obstacle twice, come back.  About 9.5 s long."""
+    p0 = _pose6(p0, "p0")
+    z = -abs(depth)
+    pts = [p0[:3], (0, 0, z), (0.1, 0, z), (0.1, 0.2, z), (-0.05, 0.2, z), (-0.05, 0, z), (0, 0, z)]
+    W = np.hstack([np.array(pts, float), np.zeros((len(pts), 3))])
+    W[0, 3:] = p0[3:]
+    return PolynomialPathReference(W, [1.5, 1.0, 2.0, 1.5, 2.0, 1.0], t0=0.3)
+
+
+# ---------------------------------------------------------------------------- controllers
+def core_module():
+    """The compiled binding ``mpic._core`` or None if it is not built yet."""
+    try:
+        from mpic import _core  # noqa: WPS433
+        return _core
+    except ImportError:
+        return None
+
+
+class NumpyImpedanceController:
+    """Pure-numpy IC, eq. (6): u = u_r + M_v^-1 (D_v (v_r - v) + K_v (p_r - p) - f),
+    with the core binding's call signature ``update(x0, x_ref, u_ref)``,
+    x0 = [p_dot, p, f_ext] (3m,), x_ref = [p_dot_r, p_r, 0] (3m,), u_ref = p_ddot_r (m,)."""
+
+    def __init__(self, mass, damping, stiffness):
+        self.Minv = np.linalg.inv(_spd("mass", mass))
+        D, K = _spd("damping", damping), _spd("stiffness", stiffness)
+        m = len(self.Minv)
+        if D.shape != (m, m) or K.shape != (m, m):
+            raise ValueError("mass, damping, stiffness: sizes differ")
+        self.m = m
+        self.K = self.Minv @ np.hstack([D, K, np.eye(m)])   # eq. (11)
+
+    def update(self, x0, x_ref, u_ref):
+        return u_ref + self.K @ (x_ref - x0)                 # eqs. (8)-(10)
+
+
+def _spd(name, v):
+    a = np.asarray(v, float)
+    if a.ndim == 1:
+        a = np.diag(a)
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or np.abs(a - a.T).max() > 1e-12 or \
+            np.linalg.eigvalsh(a).min() <= 0:
+        raise ValueError(f"{name}: need a positive vector or an SPD matrix")
+    return a
+
+
+def make_controller(kind: str = "ic", impedance: dict | None = None, dt: float = 0.002,
+                    horizon: int = 5, limits=None, weight=None, use_core: bool | None = None):
+    """Build ``"ic"`` (core ImpedanceController, or the numpy stand-in when the core is
+    not built or ``use_core=False``) or ``"mpic"`` (core MPIC only)."""
+    imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
+    for k in ("mass", "damping", "stiffness"):
+        if k not in imp:
+            raise ValueError(f"impedance: missing {k!r} (need mass, damping, stiffness)")
+    core = core_module() if use_core in (None, True) else None
+    if use_core and core is None:
+        raise RuntimeError("use_core=True: mpic._core is not importable (build the package first)")
+    if kind == "ic":
+        if core is None:
+            return NumpyImpedanceController(imp["mass"], imp["damping"], imp["stiffness"])
+        return core.ImpedanceController(core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]))
+    if kind == "mpic":
+        if core is None:
+            raise RuntimeError("controller='mpic': needs the compiled core mpic._core, which is "
+                               "not importable (build/install the package first)")
+        if limits is None:
+            limits = core.Limits(M_TASK)
+        return core.MPIC(core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]),
+                         dt=dt, horizon=horizon, limits=limits, weight=weight)
+    raise ValueError(f"kind={kind!r}: expected 'ic' or 'mpic'")
+
+
+# ---------------------------------------------------------------------------- simulation
+@dataclass
+class StepTimes:
+    """Per-control-step wall times [s] when profiling is on."""
+    physics: np.ndarray
+    sensing: np.ndarray      # encoders, filters, FK + dynamics terms (Pinocchio), F/T
+    controller: np.ndarray   # reference sampling + IC / MPIC update
+    torque: np.ndarray       # linearization eqs. 2-4 + nullspace + clipping
+    logging: np.ndarray
+
+
+class Simulation:
+    """Closed-loop simulation of the iiwa 14 on the table.
+
+    controller: "ic", "mpic", or an object with ``update(x0, x_ref, u_ref)`` (IC-like,
+        returns u) or, if it has an attribute ``horizon``, MPIC-like
+        ``update(x0, u_prev, x_ref (H,3m), u_ref (H,m))`` returning an object with
+        ``u, status, slack, solve_time``.
+    reference: a :class:`Reference` (default: hold the initial pose), or a callable
+        ``fn(sim) -> Reference`` evaluated after the initial state is known.
+    control_rate: [Hz]; timestep: physics step [s] (<= 1 ms); control_period must be
+        an integer multiple of timestep.
+    q0: initial joint positions [rad] (default: keyframe "home"), robot at rest.
+    R_ref: reference orientation (default: the initial ee orientation).
+    posture: (q_target, stiffness [Nm/rad], damping [Nms/rad]) of the nullspace term;
+        q_target None = q0; set stiffness = damping = 0 to disable.
+    disturbance: ``fn(sim, t)`` called before the physics of every control step
+        (e.g. to set ``sim.data.xfrc_applied``).
+    callback: ``fn(sim, k)`` called after every control step k (truth logging in tests).
+    scene: keyword arguments for :func:`mpic.sim.scene.build_scene`, or ``model`` a
+        compiled MjModel to use instead.
+    sensors: keyword arguments for :class:`mpic.sim.sensors.RobotSensors`.
+    out: CSV path (optional), flushed about once per simulated second.
+    """
+
+    def __init__(self, controller="ic", reference=None, *, duration: float = 10.0,
+                 control_rate: float = 500.0, timestep: float = 0.001,
+                 impedance: dict | None = None, horizon: int = 5, limits=None, weight=None,
+                 q0=None, R_ref=None, posture=(None, 10.0, 4.0),
+                 disturbance: Callable | None = None, callback: Callable | None = None,
+                 scene: dict | None = None, model: mujoco.MjModel | None = None,
+                 sensors: dict | None = None, robot: RobotModel | None = None,
+                 out: str | os.PathLike | None = None, profile: bool = False,
+                 use_core: bool | None = None, seed: int = 0):
+        if not control_rate > 0:
+            raise ValueError(f"control_rate={control_rate!r}: must be > 0 [Hz]")
+        if not duration >= 0:
+            raise ValueError(f"duration={duration!r}: must be >= 0 [s]")
+        self.dt = 1.0 / float(control_rate)
+        if model is None:
+            sc = dict(scene or {})
+            sc.setdefault("timestep", timestep)
+            model = build_scene(**sc)
+        self.model = model
+        self.timestep = float(model.opt.timestep)
+        nsub = self.dt / self.timestep
+        self.nsub = int(round(nsub))
+        if self.nsub < 1 or abs(nsub - self.nsub) > 1e-9 * max(1.0, nsub):
+            raise ValueError(f"control_rate={control_rate!r}: the control period {self.dt} s must "
+                             f"be an integer multiple of the physics timestep {self.timestep} s")
+        self.data = mujoco.MjData(model)
+        if q0 is None:
+            kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+            if kid >= 0:
+                mujoco.mj_resetDataKeyframe(model, self.data, kid)
+        else:
+            q0 = np.asarray(q0, float)
+            if q0.shape != (7,):
+                raise ValueError(f"q0: expected 7 joint positions [rad], got shape {q0.shape}")
+            self.data.qpos[:7] = q0
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(model, self.data)
+
+        self.robot = robot if robot is not None else RobotModel.from_mjcf(
+            IIWA14_XML, task_origin=task_frame(model))
+        self.robot.task_origin = task_frame(model)
+        skw = dict(sensors or {})
+        skw.setdefault("seed", seed)
+        self.sensors = RobotSensors(model, self.robot, self.dt, **skw)
+        self.sensors.reset(self.data)
+        self.q0 = self.sensors.joints.q.copy()
+        # reference orientation: initial orientation from FK of the measured q
+        self.robot.R_ref = self.robot.R.copy() if R_ref is None else RobotModel._check_rot("R_ref", R_ref)
+        self.p0 = self.robot.task_pose()
+
+        q_t, kp, kd = posture
+        self.q_posture = self.q0.copy() if q_t is None else np.asarray(q_t, float).reshape(7)
+        self.kp_posture, self.kd_posture = kp, kd
+
+        if isinstance(controller, str):
+            self.kind = controller
+            controller = make_controller(controller, impedance, self.dt, horizon, limits, weight,
+                                         use_core=use_core)
+        else:
+            self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
+        self.controller = controller
+        self.mpc = hasattr(controller, "horizon") if self.kind != "ic" else False
+        self.horizon = int(getattr(controller, "horizon", horizon)) if self.mpc else 1
+        if reference is None:
+            reference = ConstantReference(self.p0)
+        elif not isinstance(reference, Reference) and callable(reference):
+            reference = reference(self)
+        if not isinstance(reference, Reference):
+            raise ValueError("reference: expected a mpic.sim.loop.Reference or fn(sim) -> Reference")
+        self.reference = reference
+        self.disturbance, self.callback = disturbance, callback
+        self.duration = float(duration)
+        self.out = out
+        self.profile = profile
+        self.u_prev = np.zeros(M_TASK)
+        self.k = 0
+        self.t = 0.0
+        self.log: SimLog | None = None
+        self.times: StepTimes | None = None
+        self.last = None  # last Measurement
+
+    # ------------------------------------------------------------------
+    def run(self, duration: float | None = None, progress: bool = False) -> SimLog:
+        """Run ``duration`` seconds (default: the constructor's) and return the log."""
+        duration = self.duration if duration is None else float(duration)
+        n = int(round(duration / self.dt))
+        log = SimLog(n, self.out, flush_rows=max(1, int(round(1.0 / self.dt))))
+        self.log = log
+        prof = self.profile
+        if prof:
+            self.times = StepTimes(*(np.zeros(n) for _ in range(5)))
+            T = self.times
+        m, d = self.model, self.data
+        robot, sensors, ctrl, ref = self.robot, self.sensors, self.controller, self.reference
+        nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
+        qp, kp, kd = self.q_posture, self.kp_posture, self.kd_posture
+        use_posture = bool(np.any(np.asarray(kp) != 0) or np.any(np.asarray(kd) != 0))
+        disturbance, callback = self.disturbance, self.callback
+        x0 = np.zeros(3 * M_TASK)
+        xr = np.zeros((H, 3 * M_TASK))
+        u_prev = self.u_prev
+        pc = time.perf_counter
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True)
+            bar_every = max(1, int(round(0.1 / dt)))
+        status, slack, solve_time = 0.0, 0.0, 0.0
+        try:
+            for k in range(n):
+                t = self.t
+                t0 = pc()
+                meas = sensors.measure(d)                              # 1. sensing
+                self.last = meas
+                t1 = pc()
+                x0[0:6] = meas.v                                       # x = [p_dot, p, f]
+                x0[6:12] = meas.p
+                x0[12:18] = meas.f
+                if mpc:                                                # 2. controller
+                    P, V, A = ref.horizon(t, dt, H)
+                    xr[:, 0:6] = V
+                    xr[:, 6:12] = P
+                    out = ctrl.update(x0, u_prev, xr, A)
+                    u = np.asarray(out.u, float)
+                    st = out.status
+                    status = float(getattr(st, "value", st))
+                    slack, solve_time = float(out.slack), float(out.solve_time)
+                    pr, vr, ar = P[0], V[0], A[0]
+                else:
+                    P, V, A = ref.sample(np.array((t,)))
+                    pr, vr, ar = P[0], V[0], A[0]
+                    xr[0, 0:6] = vr
+                    xr[0, 6:12] = pr
+                    ts = pc()
+                    u = np.asarray(ctrl.update(x0, xr[0], ar), float)
+                    solve_time = pc() - ts
+                t2 = pc()
+                tau0 = robot.posture_torque(qp, kp, kd) if use_posture else None
+                tau = robot.joint_torque(u, meas.f, tau0)              # 3. eqs. 1-4
+                t3 = pc()
+                d.ctrl[:7] = tau
+                if disturbance is not None:
+                    disturbance(self, t)
+                mujoco.mj_step(m, d, nsub)                             # 4. physics
+                t4 = pc()
+                u_prev[:] = u
+                row = log.next_row()                                   # 5. log
+                row[0] = t
+                p, v, a, f = meas.p, meas.v, meas.a, meas.f
+                row[1:4] = p[:3]
+                row[4:7] = v[:3]
+                row[7:10] = a[:3]
+                row[10:13] = u[:3]
+                row[13:16] = f[:3]
+                row[16:19] = pr[:3]
+                row[19:22] = vr[:3]
+                row[22:25] = ar[:3]
+                row[25] = status
+                row[26] = slack
+                row[27] = solve_time
+                row[28:31] = p[3:]
+                row[31:34] = v[3:]
+                row[34:37] = u[3:]
+                row[37:40] = f[3:]
+                row[40:47] = meas.q
+                row[47:54] = meas.dq
+                row[54:61] = tau
+                self.k += 1
+                self.t = self.k * dt
+                if callback is not None:
+                    callback(self, k)
+                if prof:
+                    t5 = pc()
+                    T.sensing[k] = t1 - t0
+                    T.controller[k] = t2 - t1
+                    T.torque[k] = t3 - t2
+                    T.physics[k] = t4 - t3
+                    T.logging[k] = t5 - t4
+                if bar is not None and (k + 1) % bar_every == 0:
+                    bar.update(round(bar_every * dt, 6))
+        finally:
+            log.close()
+            if bar is not None:
+                bar.close()
+        return log
+
+
+def run_closed_loop(controller="ic", reference=None, duration: float = 10.0, **kwargs) -> SimLog:
+    """Build a :class:`Simulation` and run it; returns the :class:`SimLog`."""
+    progress = kwargs.pop("progress", False)
+    return Simulation(controller, reference, duration=duration, **kwargs).run(progress=progress)
+
+
+# ---------------------------------------------------------------------------- CLI
+def simulate_main(argv: Sequence[str] | None = None) -> int:
+    """``mpic simulate --controller {ic,mpic} --duration 10 [--out FILE.csv] [--rate 500]``."""
+    ap = argparse.ArgumentParser(prog="mpic simulate",
+                                 description="Closed-loop simulation of the iiwa 14 table task "
+                                             "(paper Fig. 1) under IC or MPIC.")
+    ap.add_argument("--controller", choices=("ic", "mpic"), default="mpic")
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    ap.add_argument("--out", default=None, help="CSV log file")
+    ap.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
+    ap.add_argument("--timestep", type=float, default=0.001, help="physics step [s] (<= 0.001)")
+    ap.add_argument("--horizon", type=int, default=5, help="MPIC horizon H")
+    ap.add_argument("--depth", type=float, default=0.02, help="reference depth below the table [m]")
+    ap.add_argument("--no-obstacle", action="store_true", help="remove the box obstacle")
+    ap.add_argument("--meshes", default=None,
+                    help="Menagerie root for visual meshes (default: $MENAGERIE_ROOT if set)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        scene = dict(timestep=args.timestep,
+                     obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
+                     meshes=args.meshes)
+        sim = Simulation(args.controller, lambda s: default_task_reference(s.p0, args.depth),
+                         duration=args.duration, control_rate=args.rate, horizon=args.horizon,
+                         scene=scene, out=args.out, seed=args.seed)
+    except (ValueError, RuntimeError) as e:
+        print(f"mpic simulate: error: {e}", file=sys.stderr)
+        return 2
+    w0 = time.perf_counter()
+    log = sim.run(progress=not args.quiet)
+    wall = time.perf_counter() - w0
+    f = log.block("f")
+    tau = log.block("tau")
+    print(f"{args.controller}: {log.n} steps, {args.duration:g} s simulated in {wall:.2f} s "
+          f"({args.duration / max(wall, 1e-9):.1f}x real time); max |f| = "
+          f"{np.abs(f).max() if log.n else 0:.2f} N; max |tau|/limit = "
+          f"{(np.abs(tau) / sim.robot.tau_max).max() if log.n else 0:.2f}"
+          + (f"; log: {args.out}" if args.out else ""))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(simulate_main())
