@@ -338,8 +338,8 @@ NB_MODULE(_core, mod) {
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
            },
            "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
-           "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 200,
-           "soft_penalty_linear"_a = 1e5, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6)
+           "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
+           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6)
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
@@ -363,6 +363,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("horizon", [](const PyMPIC& s) { return s.ctrl.horizon(); })
       .def_prop_ro("dt", [](const PyMPIC& s) { return s.ctrl.settings().dt; })
       .def_prop_ro("backend", [](const PyMPIC& s) { return s.ctrl.settings().backend; })
+      .def_prop_ro("max_iterations", [](const PyMPIC& s) { return s.ctrl.settings().max_iterations; })
       .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)

@@ -133,7 +133,15 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   for (int r = 0; r < nr; ++r) {
     const ConstraintRow& cr = rows_[r];
     Gc_.row(r).head(nu) = cr.scale * phys[r].transpose();
-    if (cr.slack >= 0) Gc_(r, nu + cr.slack) = cr.side > 0 ? 1.0 : -1.0;  // a·Δu + s ≥ lb, a·Δu − s ≤ ub
+    if (cr.slack >= 0) {
+      // Slack σ ≥ 0 in "stage-1 Δu units": the physical relaxation is σ·s₁ with s₁ = ∂y_1/∂Δu_0
+      // (dt for velocity, dt²/2 for position). One unit of Δu_0 thus buys at most one unit of σ,
+      // so the penalty w₁ bounds how far the optimizer departs from the impedance law to reduce
+      // an unavoidable violation (no wind-up), while w₁ above the multiplier keeps it exact.
+      const double s1 = cr.kind == RowKind::kVelocity ? dt : 0.5 * dt * dt;
+      const double coef = cr.scale * s1;
+      Gc_(r, nu + cr.slack) = cr.side > 0 ? coef : -coef;  // y + σ s₁ ≥ lb,  y − σ s₁ ≤ ub
+    }
     row_x0_.row(r) = offx[r].transpose();
     row_u_.row(r) = offu[r].transpose();
     row_lo_[r] = lo_v[r];

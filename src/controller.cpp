@@ -1,5 +1,6 @@
 #include "mpic/controller.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -25,7 +26,7 @@ void ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eig
 void MpicSettings::validate() const {
   if (!(dt > 0.0) || !std::isfinite(dt)) detail::fail("dt: must be > 0 and finite, got " + detail::num(dt));
   if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
-  if (max_iterations < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(max_iterations));
+  if (max_iterations < 0) detail::fail("max_iterations: must be >= 0 (0 = auto), got " + std::to_string(max_iterations));
   if (!(soft_penalty_linear >= 0.0) || !std::isfinite(soft_penalty_linear))
     detail::fail("soft_penalty_linear: must be >= 0 and finite, got " + detail::num(soft_penalty_linear));
   if (!(soft_penalty_quadratic > 0.0) || !std::isfinite(soft_penalty_quadratic))
@@ -56,6 +57,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
                settings.soft_penalty_quadratic) {
 
   const int m = problem_.m(), n = 3 * m, nu = problem_.n_du(), nv = problem_.n_var(), nr = problem_.n_rows();
+  if (settings_.max_iterations == 0) settings_.max_iterations = std::max(100, 3 * (nv + nr));
   solver_ = make_qp_solver(settings_.backend);
   QpSettings qs;
   qs.max_iterations = settings_.max_iterations;

@@ -35,7 +35,9 @@ struct ConstraintRow {
 ///
 /// The QP handed to the backend is  min ½ zᵀPz + qᵀz  with z = [Δu; s], P = blkdiag(𝓗, w₂ I),
 /// q = [𝓕θ; w₁ 1]: half the cost of eq. 23 plus the exact-penalty terms of the soft slacks
-/// s ≥ 0 (one slack per soft family and axis, shared by the whole horizon and both sides).
+/// σ ≥ 0 (one slack per soft family and axis, shared by the whole horizon and both sides).
+/// The physical relaxation is σ·s₁, where s₁ = ∂y_1/∂Δu_0 is the stage-1 sensitivity of the
+/// bounded quantity (dt for velocity, dt²/2 for position): σ is measured in the units of Δu.
 class CondensedProblem {
  public:
   CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,

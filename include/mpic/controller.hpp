@@ -34,8 +34,8 @@ struct MpicSettings {
   int horizon = 5;                     ///< H (eq. 15)
   Eigen::MatrixXd weight;              ///< R (m×m SPD), empty = identity
   QpBackend backend = QpBackend::kDualActiveSet;
-  int max_iterations = 200;            ///< QP iteration cap per update
-  double soft_penalty_linear = 1e5;    ///< w₁: exact-penalty weight on normalized slack
+  int max_iterations = 0;              ///< QP iteration cap per update; 0 = auto, 3·(variables + rows), ≥ 100
+  double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)
   double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
   void validate() const;               ///< throws std::invalid_argument

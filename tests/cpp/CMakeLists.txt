@@ -1,0 +1,22 @@
+find_package(GTest REQUIRED)
+
+# The core is compiled again into the test with EIGEN_RUNTIME_NO_MALLOC so that Eigen itself
+# asserts on any heap allocation while allocation is switched off (see test_no_alloc.cpp).
+set(_core_sources)
+foreach(src ${MPIC_SOURCES})
+  list(APPEND _core_sources "${PROJECT_SOURCE_DIR}/${src}")
+endforeach()
+
+add_executable(mpic_tests test_no_alloc.cpp test_validation.cpp test_solver.cpp ${_core_sources})
+target_include_directories(mpic_tests PRIVATE "${PROJECT_SOURCE_DIR}/include" "${PROJECT_SOURCE_DIR}/src")
+target_compile_definitions(mpic_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+# eigen_assert (used by EIGEN_RUNTIME_NO_MALLOC) must stay active in every build type
+target_compile_options(mpic_tests PRIVATE -UNDEBUG)
+target_link_libraries(mpic_tests PRIVATE Eigen3::Eigen GTest::gtest GTest::gtest_main)
+if(MPIC_WITH_QPOASES)
+  target_link_libraries(mpic_tests PRIVATE mpic::qpOASES)
+  target_compile_definitions(mpic_tests PRIVATE MPIC_WITH_QPOASES=1)
+  set_target_properties(mpic_tests PROPERTIES BUILD_RPATH "${qpOASES_LIBRARY_DIR}")
+endif()
+include(GoogleTest)
+gtest_discover_tests(mpic_tests)

@@ -1,0 +1,44 @@
+// Shared helpers for the C++ tests.
+#pragma once
+
+#include <mpic/mpic.hpp>
+
+#include <random>
+
+namespace mpic_test {
+
+inline mpic::Impedance paper_impedance() {
+  Eigen::VectorXd M(6), D(6), K(6);
+  M << 5, 5, 5, 2, 2, 2;
+  D << 77.5, 77.5, 31.6, 63.2, 63.2, 63.2;
+  K << 300, 300, 50, 500, 500, 500;
+  return mpic::Impedance::diagonal(M, D, K);
+}
+
+inline Eigen::MatrixXd random_spd(int m, std::mt19937& rng, double lo, double hi) {
+  std::uniform_real_distribution<double> U(-1.0, 1.0), E(lo, hi);
+  Eigen::MatrixXd A(m, m);
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < m; ++j) A(i, j) = U(rng);
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
+  Eigen::MatrixXd Q = qr.householderQ();
+  Eigen::VectorXd ev(m);
+  for (int i = 0; i < m; ++i) ev[i] = E(rng);
+  return Q * ev.asDiagonal() * Q.transpose();
+}
+
+/// The paper's limits: Δu box, p_x ≥ −0.006, v_x, v_y ≤ 0.02, a_y ≥ −0.4.
+inline mpic::Limits paper_limits(bool soft) {
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.position_min[0] = -0.006;
+  L.velocity_max[0] = 0.02;
+  L.velocity_max[1] = 0.02;
+  L.acceleration_min[1] = -0.4;
+  L.soft_position = soft;
+  L.soft_velocity = soft;
+  return L;
+}
+
+}  // namespace mpic_test

@@ -1,0 +1,168 @@
+// update() must not allocate: checked twice, by Eigen's EIGEN_RUNTIME_NO_MALLOC assertion and by
+// interposing malloc/calloc/realloc/free-family functions of the C library (which also catches
+// operator new and anything a backend allocates).
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <random>
+
+#include "common.hpp"
+
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* __libc_memalign(size_t, size_t);
+}
+
+static std::atomic<long> g_allocs{0};
+static std::atomic<bool> g_tracking{false};
+
+extern "C" void* malloc(size_t n) {
+  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+  return __libc_malloc(n);
+}
+extern "C" void* calloc(size_t a, size_t b) {
+  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+  return __libc_calloc(a, b);
+}
+extern "C" void* realloc(void* p, size_t n) {
+  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+  return __libc_realloc(p, n);
+}
+extern "C" int posix_memalign(void** p, size_t a, size_t n) {
+  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+  *p = __libc_memalign(a, n);
+  return *p ? 0 : 12;
+}
+extern "C" void* aligned_alloc(size_t a, size_t n) {
+  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
+  return __libc_memalign(a, n);
+}
+
+namespace {
+
+struct Tracker {
+  Tracker() {
+    g_allocs = 0;
+    Eigen::internal::set_is_malloc_allowed(false);
+    g_tracking = true;
+  }
+  ~Tracker() {
+    g_tracking = false;
+    Eigen::internal::set_is_malloc_allowed(true);
+  }
+  long count() const { return g_allocs.load(); }
+};
+
+/// Runs `steps` closed-loop updates on the discrete model with a push, odd inputs mixed in,
+/// and returns the number of allocations seen inside update().
+long allocations_in_loop(mpic::MPIC& ctrl, int steps, unsigned seed, bool adversarial) {
+  const int m = ctrl.dim();
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output();
+  const auto& A = ctrl.problem().model().A;
+  const auto& B = ctrl.problem().model().B;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * m), xn(3 * m), u = Eigen::VectorXd::Zero(m);
+  Eigen::VectorXd xr = Eigen::VectorXd::Zero(3 * m), ur = Eigen::VectorXd::Zero(m);
+  const double bad[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                        -std::numeric_limits<double>::infinity(), 1e300, 4.9e-324};
+  ctrl.update(in, out);  // warm-up outside the tracked region
+  long allocs = 0;
+  for (int k = 0; k < steps; ++k) {
+    for (int i = 0; i < m; ++i) {
+      xr[m + i] = 0.05 * std::sin(0.01 * k + i);
+      xr[i] = 0.05 * 0.01 / ctrl.settings().dt * std::cos(0.01 * k + i);
+    }
+    for (int i = 0; i < m; ++i) x[2 * m + i] = (k > steps / 3 && k < steps / 2) ? 5.0 : 0.0;  // 5 N push
+    in.x0 = x;
+    in.u_prev = u;
+    in.set_constant_reference(xr, ur);
+    if (adversarial && k % 7 == 3) in.x0[k % (3 * m)] = bad[k % 5];
+    if (adversarial && k % 11 == 5) in.x_ref(0, k % (3 * m)) = bad[(k / 11) % 5];
+    {
+      Tracker t;
+      ctrl.update(in, out);
+      allocs += t.count();
+    }
+    EXPECT_TRUE(out.u.allFinite());
+    u = out.u;
+    // plant: p̈ = u − f/M (the push), discrete model as the simulator
+    xn = A * x + B * u;
+    x = xn;
+  }
+  return allocs;
+}
+
+}  // namespace
+
+TEST(NoAlloc, UnconstrainedPaperImpedance) {
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic::Limits(6));
+  EXPECT_EQ(allocations_in_loop(ctrl, 500, 1, true), 0);
+}
+
+TEST(NoAlloc, PaperConstraintsSoft) {
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(true));
+  EXPECT_EQ(allocations_in_loop(ctrl, 1000, 2, true), 0);
+}
+
+TEST(NoAlloc, PaperConstraintsHardLongHorizon) {
+  mpic::MpicSettings s;
+  s.horizon = 20;
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(false), s);
+  EXPECT_EQ(allocations_in_loop(ctrl, 500, 3, true), 0);
+}
+
+TEST(NoAlloc, CoupledImpedanceAndIterationCap) {
+  std::mt19937 rng(4);
+  const int m = 3;
+  mpic::Impedance imp(mpic_test::random_spd(m, rng, 1, 5), mpic_test::random_spd(m, rng, 20, 80),
+                      mpic_test::random_spd(m, rng, 100, 500));
+  mpic::Limits L(m);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.velocity_max.setConstant(0.01);
+  L.acceleration_min.setConstant(-0.2);
+  mpic::MpicSettings s;
+  s.horizon = 10;
+  s.max_iterations = 1;
+  mpic::MPIC ctrl(imp, L, s);
+  EXPECT_EQ(allocations_in_loop(ctrl, 500, 5, true), 0);
+}
+
+TEST(NoAlloc, TrackerSeesAllocations) {
+  // The tracker must be able to fail: an allocation inside the tracked region is counted.
+  g_allocs = 0;
+  g_tracking = true;
+  void* p = std::malloc(64);
+  g_tracking = false;
+  std::free(p);
+  EXPECT_EQ(g_allocs.load(), 1);
+}
+
+#ifdef MPIC_WITH_QPOASES
+TEST(NoAlloc, QpOasesBackendReport) {
+  // qpOASES's hotstart is third-party code: report (not assert) what it allocates, which is
+  // why it is a cross-checking backend and not the real-time default.
+  mpic::MpicSettings s;
+  s.backend = mpic::QpBackend::kQpOases;
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(true), s);
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output();
+  ctrl.update(in, out);
+  g_allocs = 0;
+  g_tracking = true;
+  for (int k = 0; k < 100; ++k) {
+    in.x0[2 * 6] = 5.0 * std::sin(0.1 * k);
+    ctrl.update(in, out);
+  }
+  g_tracking = false;
+  std::printf("[ info ] qpOASES backend: %ld allocations in 100 updates\n", g_allocs.load());
+  SUCCEED();
+}
+#endif

@@ -1,0 +1,108 @@
+// The dual active-set solver against the KKT conditions and against qpOASES on random QPs.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "common.hpp"
+
+namespace {
+
+struct RandomQp {
+  Eigen::MatrixXd P, G;
+  Eigen::VectorXd q, lb, ub, lbA, ubA;
+};
+
+RandomQp make_qp(int n, int nc, std::mt19937& rng) {
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  RandomQp p;
+  p.P = mpic_test::random_spd(n, rng, 0.1, 10.0);
+  p.G.resize(nc, n);
+  for (int i = 0; i < nc; ++i)
+    for (int j = 0; j < n; ++j) p.G(i, j) = N(rng);
+  p.q.resize(n);
+  for (int i = 0; i < n; ++i) p.q[i] = 3 * N(rng);
+  // feasible by construction: bounds around a random point z0
+  Eigen::VectorXd z0(n);
+  for (int i = 0; i < n; ++i) z0[i] = 0.3 * N(rng);
+  p.lb = z0.array() - U(rng) - 0.01;
+  p.ub = z0.array() + U(rng) + 0.01;
+  for (int i = 0; i < n; ++i)
+    if (U(rng) < 0.3) p.ub[i] = mpic::kInf;
+  Eigen::VectorXd g0 = p.G * z0;
+  p.lbA.resize(nc);
+  p.ubA.resize(nc);
+  for (int i = 0; i < nc; ++i) {
+    p.lbA[i] = U(rng) < 0.5 ? g0[i] - 0.5 * U(rng) : -mpic::kInf;
+    p.ubA[i] = U(rng) < 0.7 ? g0[i] + 0.5 * U(rng) : mpic::kInf;
+  }
+  return p;
+}
+
+double kkt_residual(const RandomQp& p, const Eigen::VectorXd& z, const Eigen::VectorXd& y) {
+  const int n = static_cast<int>(z.size()), nc = static_cast<int>(p.G.rows());
+  double res = (p.P * z + p.q - y.head(n) - p.G.transpose() * y.tail(nc)).cwiseAbs().maxCoeff();
+  Eigen::VectorXd gz = p.G * z;
+  for (int i = 0; i < n; ++i) {
+    res = std::max(res, std::max(p.lb[i] - z[i], z[i] - p.ub[i]));  // primal
+    if (y[i] > 0) res = std::max(res, std::abs(y[i] * (z[i] - p.lb[i])));  // complementarity
+    if (y[i] < 0) res = std::max(res, std::abs(y[i] * (p.ub[i] - z[i])));
+  }
+  for (int j = 0; j < nc; ++j) {
+    res = std::max(res, std::max(p.lbA[j] - gz[j], gz[j] - p.ubA[j]));
+    if (y[n + j] > 0) res = std::max(res, std::abs(y[n + j] * (gz[j] - p.lbA[j])));
+    if (y[n + j] < 0) res = std::max(res, std::abs(y[n + j] * (p.ubA[j] - gz[j])));
+  }
+  return res;
+}
+
+}  // namespace
+
+TEST(DualActiveSet, KktOnRandomFeasibleQps) {
+  std::mt19937 rng(42);
+  for (int trial = 0; trial < 300; ++trial) {
+    const int n = 2 + trial % 25, nc = trial % 40;
+    RandomQp p = make_qp(n, nc, rng);
+    mpic::DualActiveSetSolver s;
+    mpic::QpSettings qs;
+    qs.max_iterations = 1000;
+    s.setup(p.P, p.G, qs);
+    Eigen::VectorXd z(n), y(n + nc);
+    auto r = s.solve(p.q, p.lb, p.ub, p.lbA, p.ubA, z, y);
+    ASSERT_EQ(r.status, mpic::QpStatus::kOptimal) << "trial " << trial;
+    EXPECT_LT(kkt_residual(p, z, y), 1e-8) << "trial " << trial;
+  }
+}
+
+TEST(DualActiveSet, DetectsInfeasibility) {
+  Eigen::MatrixXd P = Eigen::MatrixXd::Identity(2, 2), G(1, 2);
+  G << 1, 1;
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(2), lb = Eigen::VectorXd::Constant(2, -1), ub = -lb;
+  Eigen::VectorXd lbA(1), ubA(1);
+  lbA << 3.0;  // x1 + x2 >= 3 with |x| <= 1: infeasible
+  ubA << mpic::kInf;
+  mpic::DualActiveSetSolver s;
+  s.setup(P, G, {});
+  Eigen::VectorXd z(2), y(3);
+  EXPECT_EQ(s.solve(q, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kInfeasible);
+}
+
+#ifdef MPIC_WITH_QPOASES
+TEST(DualActiveSet, AgreesWithQpOases) {
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int n = 3 + trial % 20, nc = trial % 30;
+    RandomQp p = make_qp(n, nc, rng);
+    auto a = mpic::make_qp_solver(mpic::QpBackend::kDualActiveSet);
+    auto b = mpic::make_qp_solver(mpic::QpBackend::kQpOases);
+    mpic::QpSettings qs;
+    qs.max_iterations = 1000;
+    a->setup(p.P, p.G, qs);
+    b->setup(p.P, p.G, qs);
+    Eigen::VectorXd za(n), zb(n), ya(n + nc), yb(n + nc);
+    ASSERT_EQ(a->solve(p.q, p.lb, p.ub, p.lbA, p.ubA, za, ya).status, mpic::QpStatus::kOptimal);
+    ASSERT_EQ(b->solve(p.q, p.lb, p.ub, p.lbA, p.ubA, zb, yb).status, mpic::QpStatus::kOptimal);
+    EXPECT_LT((za - zb).cwiseAbs().maxCoeff(), 1e-7) << "trial " << trial;
+  }
+}
+#endif

@@ -1,0 +1,132 @@
+"""Independent reference implementations used as test oracles.
+
+Nothing here calls the code under test: the discrete model comes from scipy's matrix
+exponential, predictions from explicit rollouts, and the QP from Clarabel (interior point).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+
+def random_spd(rng, m, lo, hi):
+    q, _ = np.linalg.qr(rng.normal(size=(m, m)))
+    return q @ np.diag(rng.uniform(lo, hi, size=m)) @ q.T
+
+
+def zoh(m, dt):
+    """Exact ZOH of x' = Ac x + Bc u, x = [v; p; f] (eq. 7, 13), via the augmented exponential."""
+    n = 3 * m
+    Ac = np.zeros((n, n))
+    Ac[m:2 * m, 0:m] = np.eye(m)
+    Bc = np.zeros((n, m))
+    Bc[0:m] = np.eye(m)
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = Ac
+    aug[:n, n:] = Bc
+    E = scipy.linalg.expm(aug * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def ic_gain(M, D, K):
+    m = M.shape[0]
+    return np.linalg.solve(M, np.hstack([D, K, np.eye(m)]))
+
+
+def rollout(A, B, x0, u_prev, du):
+    """States x_0..x_H and inputs u_0..u_{H-1} for a Δu plan (H, m)."""
+    H = du.shape[0]
+    xs = [x0]
+    us = []
+    u = u_prev.copy()
+    for k in range(H):
+        u = u + du[k]
+        us.append(u)
+        xs.append(A @ xs[-1] + B @ u)
+    return np.array(xs), np.array(us)
+
+
+def ic_rollout(A, B, Kg, x0, u_prev, x_ref, u_ref):
+    """Δu plan that makes every stage obey the IC law u_k = u^r_k + K(x^r_k − x_k) (eq. 14)."""
+    H = x_ref.shape[0]
+    x = x0.copy()
+    u_last = u_prev.copy()
+    du = []
+    for k in range(H):
+        u = u_ref[k] + Kg @ (x_ref[k] - x)
+        du.append(u - u_last)
+        u_last = u
+        x = A @ x + B @ u
+    return np.array(du)
+
+
+def prediction_matrices(A, B, H, m):
+    """Affine maps of the plan Δu (flattened) to stacked x_1..x_H and u_0..u_{H-1}, by impulse rollouts."""
+    n = A.shape[0]
+    zero_du = np.zeros((H, m))
+
+    def traj(x0, u_prev, du_flat):
+        xs, us = rollout(A, B, x0, u_prev, du_flat.reshape(H, m))
+        return xs[1:].reshape(-1), us.reshape(-1)
+
+    cols_x, cols_u = [], []
+    for j in range(m * H):
+        e = np.zeros(m * H)
+        e[j] = 1.0
+        xj, uj = traj(np.zeros(n), np.zeros(m), e)
+        cols_x.append(xj)
+        cols_u.append(uj)
+    return np.array(cols_x).T, np.array(cols_u).T, traj, zero_du
+
+
+def mpic_qp(A, B, Kg, R, H, x0, u_prev, x_ref, u_ref):
+    """Cost of eq. 15 as ½ Δuᵀ P Δu + qᵀ Δu + const, built from rollouts (no condensing formulas)."""
+    m = u_prev.size
+    n = A.shape[0]
+    Sx_du, Su_du, traj, _ = prediction_matrices(A, B, H, m)
+    x_free, u_free = traj(x0, u_prev, np.zeros(m * H))
+    # stage residuals e_k = u_k + K(x_k − x^r_k) − u^r_k for k = 0..H-1 (x_0 fixed)
+    X_all_du = np.vstack([np.zeros((n, m * H)), Sx_du[: n * (H - 1)]])
+    X_all_free = np.concatenate([x0, x_free[: n * (H - 1)]])
+    Kbar = np.kron(np.eye(H), Kg)
+    Gam = Su_du + Kbar @ X_all_du
+    c = u_free + Kbar @ (X_all_free - x_ref.reshape(-1)) - u_ref.reshape(-1)
+    Rbar = np.kron(np.eye(H), R)
+    P = Gam.T @ Rbar @ Gam
+    q = Gam.T @ Rbar @ c
+    return P, q, c, Sx_du, Su_du, x_free, u_free
+
+
+def clarabel_qp(P, q, Gin, hin, tol=1e-11):
+    """min ½zᵀPz + qᵀz s.t. Gin z ≤ hin with Clarabel (interior point)."""
+    import clarabel
+    from scipy import sparse
+
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.tol_gap_abs = tol
+    s.tol_gap_rel = tol
+    s.tol_feas = tol
+    s.tol_ktratio = 1e-9
+    s.max_iter = 500
+    # unit-norm rows: position rows have coefficients ~dt², which an interior-point method
+    # resolves poorly without this equilibration
+    nrm = np.linalg.norm(Gin, axis=1)
+    nrm[nrm == 0] = 1.0
+    Gin, hin = Gin / nrm[:, None], hin / nrm
+    Pu = sparse.triu(sparse.csc_matrix(P), format="csc")
+    solver = clarabel.DefaultSolver(Pu, q, sparse.csc_matrix(Gin), hin, [clarabel.NonnegativeConeT(Gin.shape[0])], s)
+    sol = solver.solve()
+    z = np.array(sol.x)
+    # Polish: take the active set the interior-point solution reveals and solve its KKT system
+    # exactly; keep the polished point only if it is primal and dual feasible.
+    act = Gin @ z - hin > -1e-7
+    n, na = z.size, int(act.sum())
+    if na:
+        Ga = Gin[act]
+        kkt = np.block([[P, Ga.T], [Ga, np.zeros((na, na))]])
+        sol2 = np.linalg.lstsq(kkt, np.r_[-q, hin[act]], rcond=None)[0]
+        zp, lam = sol2[:n], sol2[n:]
+        if np.all(Gin @ zp - hin <= 1e-10) and np.all(lam >= -1e-9):
+            z = zp
+    return z, str(sol.status)
