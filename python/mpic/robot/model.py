@@ -160,6 +160,11 @@ class RobotModel:
         self.saturated = False     # last joint_torque() clipped at least one joint
         self.tau_unclipped = np.zeros(n)
         self.manipulability = 0.0
+        self.payload_removed = False
+        #: friction compensation uses dq + velocity_lead * nu_prev [s]: the measured
+        #: velocity lags (filter + finite difference) and the torque is held for a period
+        self.velocity_lead = 0.0
+        self._nu_prev = np.zeros(n)
 
     @staticmethod
     def _check_rot(name, R):
@@ -179,6 +184,24 @@ class RobotModel:
     def from_urdf(cls, path, ee_frame, **kw) -> "RobotModel":
         """Model from a URDF file, e.g. Drake's iiwa14 with ``ee_frame="iiwa_link_ee_kuka"``."""
         return cls(path, ee_frame, **kw)
+
+    def remove_payload(self, inertia: "pin.Inertia", joint: int | None = None) -> None:
+        """Take a payload (e.g. everything after the F/T sensor) out of the model.
+
+        ``inertia``: the payload's spatial inertia expressed in the frame of ``joint``
+        (default: the joint carrying the end-effector frame).  With the payload
+        removed, feed the RAW sensor wrench (robot on payload, moved to the ee point)
+        to :meth:`joint_torque` as f_ext: eq. (1) then holds exactly for the arm up to
+        the sensor, whatever the payload's weight, inertia or contacts.
+        """
+        j = self.model.frames[self.fid].parentJoint if joint is None else int(joint)
+        if not 0 < j < self.model.njoints:
+            raise ValueError(f"joint={joint!r}: no such joint")
+        if not inertia.mass < self.model.inertias[j].mass:
+            raise ValueError(f"inertia: payload mass {inertia.mass} >= body mass "
+                             f"{self.model.inertias[j].mass}")
+        self.model.inertias[j] = self.model.inertias[j] - inertia
+        self.payload_removed = True
 
     # ------------------------------------------------------------------ per step
     def _check_q(self, q, name="q"):
@@ -268,7 +291,8 @@ class RobotModel:
         if f_ext is not None:
             tau += J.T @ f_ext                                # + J^T f_ext  (eq. 1)
         if self.friction_compensation:
-            tau += self.damping * self.dq
+            tau += self.damping * (self.dq + self.velocity_lead * self._nu_prev)
+        self._nu_prev = nu
         if tau_posture is not None:
             # N^T tau0 = tau0 - J^T (J M^-1 J^T)^-1 J M^-1 tau0
             JMinv = J @ self.Minv

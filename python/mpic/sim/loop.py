@@ -26,7 +26,7 @@ from mpic.models import IIWA14_XML
 from mpic.robot.model import RobotModel
 from mpic.sim.log import SimLog
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
-from mpic.sim.sensors import RobotSensors
+from mpic.sim.sensors import RobotSensors, payload_inertia
 
 __all__ = [
     "PAPER_IMPEDANCE", "Reference", "ConstantReference", "StepReference", "SinusoidReference",
@@ -308,13 +308,21 @@ class Simulation:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(model, self.data)
 
-        self.robot = robot if robot is not None else RobotModel.from_mjcf(
-            IIWA14_XML, task_origin=task_frame(model))
+        if robot is None:
+            # the tool after the F/T sensor is taken out of the controller's model and the
+            # raw sensor wrench is fed forward instead (exact linearization of the arm)
+            robot = RobotModel.from_mjcf(IIWA14_XML, task_origin=task_frame(model))
+            robot.remove_payload(payload_inertia(model))
+        self.robot = robot
         self.robot.task_origin = task_frame(model)
         skw = dict(sensors or {})
         skw.setdefault("seed", seed)
         self.sensors = RobotSensors(model, self.robot, self.dt, **skw)
         self.sensors.reset(self.data)
+        # velocity lag of the estimate (finite difference dt/2 + low-pass) plus half a
+        # hold period: friction compensation looks ahead by this much
+        a = self.sensors.joints.filter.alpha
+        self.robot.velocity_lead = self.dt * (1.0 + (1.0 - a) / a)
         self.q0 = self.sensors.joints.q.copy()
         # reference orientation: initial orientation from FK of the measured q
         self.robot.R_ref = self.robot.R.copy() if R_ref is None else RobotModel._check_rot("R_ref", R_ref)
@@ -408,7 +416,8 @@ class Simulation:
                     solve_time = pc() - ts
                 t2 = pc()
                 tau0 = robot.posture_torque(qp, kp, kd) if use_posture else None
-                tau = robot.joint_torque(u, meas.f, tau0)              # 3. eqs. 1-4
+                f_ff = meas.f_ff if robot.payload_removed else meas.f
+                tau = robot.joint_torque(u, f_ff, tau0)                # 3. eqs. 1-4
                 t3 = pc()
                 d.ctrl[:7] = tau
                 if disturbance is not None:

@@ -155,6 +155,7 @@ class Measurement:
     v: np.ndarray          # (6,) velocity [m/s; rad/s]
     a: np.ndarray          # (6,) filtered difference of v [m/s^2; rad/s^2] (logging only)
     f: np.ndarray          # (6,) f_ext [N; Nm], ee on environment, about the ee point
+    f_ff: np.ndarray = None  # (6,) raw sensor wrench (robot on tool) at the ee point, task axes
     wrench_raw: np.ndarray = field(default_factory=lambda: np.zeros(6))  # sensor output
 
 
@@ -208,6 +209,7 @@ class RobotSensors:
                            tare_samples=ft_tare_samples, seed=seed)
         self.v_prev = np.zeros(6)
         self.force_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
+        self.ff_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
         self.acc_filter = LowPass(accel_cutoff_hz, dt, np.zeros(6))
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
@@ -222,6 +224,13 @@ class RobotSensors:
         self.acc_filter.reset(0.0)
         if self.force_filter is not None:
             self.force_filter.reset(0.0)
+            # raw reading at rest = tool weight, moved to the ee point
+            w = np.zeros(6)
+            self.ff_filter.reset(0.0)
+            R_s = self.robot.R @ self._R_es
+            g_s = R_s.T @ (self.ft.tool_mass * self.ft.gravity)
+            w[:3], w[3:] = -g_s, -np.cross(self.ft.tool_com, g_s)
+            self.ff_filter.reset(self.robot.sensor_to_ee_wrench(w[:3], w[3:]))
 
     def read_joints(self, data: mujoco.MjData):
         q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
@@ -239,9 +248,30 @@ class RobotSensors:
         raw = self.ft.reading(data.sensordata[self.sadr])
         w_s = self.ft.compensate(raw, robot.R @ self._R_es)
         f = robot.sensor_to_ee_wrench(w_s[:3], w_s[3:])
+        f_ff = robot.sensor_to_ee_wrench(raw[:3], raw[3:])
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
-        return Measurement(q=q, dq=dq, p=p, v=v, a=a.copy(), f=f, wrench_raw=raw)
+            f_ff = self.ff_filter(f_ff).copy()
+        return Measurement(q=q, dq=dq, p=p, v=v, a=a.copy(), f=f, f_ff=f_ff, wrench_raw=raw)
+
+
+def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY):
+    """Spatial inertia (pinocchio.Inertia) of a body (no children allowed) expressed in
+    its parent body's frame, from the compiled MuJoCo model."""
+    import pinocchio as pin
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
+    if b < 0:
+        raise ValueError(f"body_name={body_name!r}: no such body")
+    if np.any(m.body_parentid[1:] == b):
+        raise ValueError(f"body_name={body_name!r}: has child bodies (not supported)")
+    def rot(quat):
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, quat)
+        return R.reshape(3, 3)
+    Ri = rot(m.body_iquat[b])
+    I_body = pin.Inertia(float(m.body_mass[b]), m.body_ipos[b].copy(),
+                         Ri @ np.diag(m.body_inertia[b]) @ Ri.T)
+    return pin.SE3(rot(m.body_quat[b]), m.body_pos[b].copy()).act(I_body)
 
 
 def _subtree_mass_com_in_site(m: mujoco.MjModel, body: int, site: int):

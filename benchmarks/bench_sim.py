@@ -1,0 +1,55 @@
+"""Where the time goes in the closed loop (per control step), and the real-time factor.
+
+    python benchmarks/bench_sim.py [--controller mpic|ic] [--duration 10] [--horizon 5]
+
+Prints median / p99 per control step of: physics (mj_step x nsub), sensing + dynamics
+model (encoders, filters, Pinocchio FK/M/C/G/J/J'q', F/T), controller (reference + IC /
+MPIC), torque (linearization eqs. 2-4 + nullspace + clip), logging; and the wall time of
+the whole run (target: 10 s simulated with MPIC H=5 in <= 1 s).
+"""
+import argparse
+import time
+
+import numpy as np
+
+from mpic.sim.loop import Simulation, core_module, default_task_reference
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--controller", default="mpic" if core_module() is not None else "ic")
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--horizon", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    best = None
+    for _ in range(args.repeat):
+        sim = Simulation(args.controller, lambda s: default_task_reference(s.p0),
+                         duration=args.duration, horizon=args.horizon)
+        w0 = time.perf_counter()
+        sim.run()
+        wall = time.perf_counter() - w0
+        if best is None or wall < best[0]:
+            best = (wall, sim)
+    wall, _ = best
+    # a separate profiled run for the breakdown (timers add a little overhead)
+    sim = Simulation(args.controller, lambda s: default_task_reference(s.p0),
+                     duration=args.duration, horizon=args.horizon, profile=True)
+    sim.run()
+    T = sim.times
+    print(f"controller={args.controller} H={args.horizon} steps={len(T.physics)} "
+          f"(control {1 / sim.dt:.0f} Hz, {sim.nsub} physics steps of {sim.timestep * 1e3:g} ms)")
+    print(f"{'stage':<22}{'median [us]':>12}{'p99 [us]':>12}{'mean [us]':>12}")
+    total = 0
+    for name in ("physics", "sensing", "controller", "torque", "logging"):
+        a = getattr(T, name) * 1e6
+        total += a.mean()
+        label = {"sensing": "sensing+dyn. model", "torque": "torque (dyn. model)"}.get(name, name)
+        print(f"{label:<22}{np.median(a):12.1f}{np.percentile(a, 99):12.1f}{a.mean():12.1f}")
+    print(f"{'sum of stages':<22}{'':12}{'':12}{total:12.1f}")
+    print(f"wall time for {args.duration:g} s simulated: {wall:.3f} s (best of {args.repeat}) "
+          f"-> {args.duration / wall:.1f}x real time")
+
+
+if __name__ == "__main__":
+    main()
