@@ -140,6 +140,14 @@ class RobotModel:
                 raise ValueError(f"sensor_frame={sensor_frame!r}: must be rigidly attached to "
                                  f"the joint of ee_frame={ee_frame!r}")
             self.X_ee_sensor = ef.placement.inverse() * sf.placement
+        self._X_wrench = None
+        if self.X_ee_sensor is not None:
+            Res, r = self.X_ee_sensor.rotation, self.X_ee_sensor.translation
+            X = np.zeros((6, 6))
+            X[:3, :3] = Res
+            X[3:, 3:] = Res
+            X[3:, :3] = pin.skew(r) @ Res
+            self._X_wrench = X
 
         self.data = model.createData()
         self.q_lower = np.asarray(model.lowerPositionLimit, float).copy()
@@ -249,15 +257,18 @@ class RobotModel:
 
     def sensor_to_ee_wrench(self, force_s: np.ndarray, torque_s: np.ndarray) -> np.ndarray:
         """Move a wrench given in the sensor frame (about the sensor origin) to the end
-        effector: returns [force; moment about the ee point] in task (world) axes."""
-        if self.X_ee_sensor is None:
+        effector: returns [force; moment about the ee point] in task (world) axes.
+        In ee coordinates: F_e = R_es F_s, M_e = R_es M_s + r_es x (R_es F_s)."""
+        X = self._X_wrench
+        if X is None:
             raise ValueError("sensor_to_ee_wrench: model built without sensor_frame")
-        R_s = self.R @ self.X_ee_sensor.rotation          # sensor orientation, world
-        r = self.R @ self.X_ee_sensor.translation          # ee -> sensor origin, world [m]
-        F = R_s @ force_s
         w = np.empty(6)
-        w[:3] = F
-        w[3:] = R_s @ torque_s + np.cross(r, F)            # moment about the ee point
+        w[:3] = force_s
+        w[3:] = torque_s
+        wl = X @ w                                        # ee frame, about the ee point
+        R = self.R
+        w[:3] = R @ wl[:3]
+        w[3:] = R @ wl[3:]
         return w
 
     def joint_torque(self, u: np.ndarray, f_ext: np.ndarray | None = None,

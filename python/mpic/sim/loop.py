@@ -148,9 +148,9 @@ class PolynomialPathReference(Reference):
 
     def sample(self, t):
         t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self.tk, t, side="right") - 1, 0, len(self.T) - 1)
+        i = np.minimum(np.maximum(np.searchsorted(self.tk, t, side="right") - 1, 0), len(self.T) - 1)
         T = self.T[i]
-        s = np.clip((t - self.tk[i]) / T, 0.0, 1.0)
+        s = np.minimum(np.maximum((t - self.tk[i]) / T, 0.0), 1.0)
         # minimum-jerk profile: 10 s^3 - 15 s^4 + 6 s^5 and its derivatives
         h = s ** 3 * (10 - 15 * s + 6 * s * s)
         hd = 30 * s ** 2 * (1 - s) ** 2 / T

@@ -114,6 +114,8 @@ class FTSensor:
             bias = self.rng.normal(0.0, np.repeat(np.asarray(bias_std, float), 3))
         self.bias = np.asarray(bias, float).reshape(6)
         self.gravity = np.asarray(gravity, float).reshape(3)
+        c = self.tool_com
+        self._com_skew = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
         if tare_samples < 0:
             raise ValueError(f"tare_samples={tare_samples!r}: must be >= 0")
         self.offset = np.zeros(6)
@@ -142,7 +144,7 @@ class FTSensor:
         g_s = R_sensor.T @ (self.tool_mass * self.gravity)   # tool weight, sensor axes [N]
         w = reading.copy()
         w[:3] += g_s
-        w[3:] += np.cross(self.tool_com, g_s)
+        w[3:] += self._com_skew @ g_s                        # c x g_s
         return w
 
 
