@@ -50,9 +50,14 @@ endif()
 
 add_library(mpic STATIC ${MPIC_SOURCES})
 add_library(mpic::mpic ALIAS mpic)
+if(SKBUILD)
+  set(MPIC_INSTALL_PREFIX "mpic/cpp")
+else()
+  set(MPIC_INSTALL_PREFIX ".")
+endif()
 target_include_directories(mpic PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<INSTALL_INTERFACE:include>)
+  $<INSTALL_INTERFACE:${MPIC_INSTALL_PREFIX}/include>)
 target_link_libraries(mpic PUBLIC Eigen3::Eigen)
 if(MPIC_WITH_QPOASES)
   target_link_libraries(mpic PRIVATE mpic::qpOASES)
@@ -69,11 +74,6 @@ endif()
 # ---------------------------------------------------------------------------
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
-if(SKBUILD)
-  set(MPIC_INSTALL_PREFIX "mpic/cpp")
-else()
-  set(MPIC_INSTALL_PREFIX ".")
-endif()
 set(MPIC_CMAKE_DIR "${MPIC_INSTALL_PREFIX}/lib/cmake/mpic")
 install(TARGETS mpic EXPORT mpicTargets
   ARCHIVE DESTINATION ${MPIC_INSTALL_PREFIX}/lib

@@ -325,7 +325,7 @@ NB_MODULE(_core, mod) {
       .def("__init__",
            [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
               nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
-              double soft_penalty_quadratic, double max_abs_input) {
+              double soft_penalty_quadratic, double max_abs_input, int lookahead_steps) {
              mpic::MpicSettings s;
              s.dt = dt;
              s.horizon = horizon;
@@ -335,11 +335,12 @@ NB_MODULE(_core, mod) {
              s.soft_penalty_linear = soft_penalty_linear;
              s.soft_penalty_quadratic = soft_penalty_quadratic;
              s.max_abs_input = max_abs_input;
+             s.lookahead_steps = lookahead_steps;
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
            },
            "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
            "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
-           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6)
+           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1)
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {

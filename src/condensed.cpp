@@ -1,5 +1,7 @@
 #include "mpic/condensed.hpp"
 
+#include <algorithm>
+
 #include "validate.hpp"
 
 namespace mpic {
@@ -8,7 +10,8 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
 CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
-                                   const MatrixXd& weight, double soft_linear, double soft_quadratic)
+                                   const MatrixXd& weight, double soft_linear, double soft_quadratic,
+                                   int lookahead)
     : m_(imp.dim()), H_(horizon), model_(imp.dim(), dt), lim_(lim), soft_linear_(soft_linear),
       soft_quadratic_(soft_quadratic) {
   if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
@@ -87,14 +90,36 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   std::vector<VectorXd> phys;  // physical rows over Δu
   std::vector<VectorXd> offx, offu;
   std::vector<double> lo_v, hi_v;
+  // Look-ahead stages H+1..H+L with the last planned input held (Δu_k = 0 for k ≥ H), on which
+  // the position and velocity bounds are imposed too (every `stride`-th stage): they let a short
+  // horizon see that, under a Δu (jerk) box, braking must start early, which keeps the closed
+  // loop stable near position bounds instead of hitting them too fast and winding up the slack.
+  const int L = std::max(0, lookahead), Hc = H + L;
+  MatrixXd Sx_e = MatrixXd::Zero(n * (Hc + 1), n), Su_e = MatrixXd::Zero(n * (Hc + 1), m),
+           Sdu_e = MatrixXd::Zero(n * (Hc + 1), nu);
+  Sx_e.topRows(n * (H + 1)) = Sx_;
+  Su_e.topRows(n * (H + 1)) = Su_;
+  Sdu_e.topRows(n * (H + 1)) = Sdu_;
+  for (int k = H; k < Hc; ++k) {
+    Sx_e.middleRows((k + 1) * n, n) = A * Sx_e.middleRows(k * n, n);
+    Su_e.middleRows((k + 1) * n, n) = A * Su_e.middleRows(k * n, n) + B;
+    Sdu_e.middleRows((k + 1) * n, n) = A * Sdu_e.middleRows(k * n, n) + B * T_.middleRows((H - 1) * m, m);
+  }
+  const int stride = std::max(1, (L + 7) / 8);  // at most ~8 look-ahead rows per bound
   for (const Fam& f : fams) {
     for (int i = 0; i < m; ++i) {
       const double lo = (*f.lo)[i], hi = (*f.hi)[i];
       const bool has_lo = std::isfinite(lo), has_hi = std::isfinite(hi);
       if (!has_lo && !has_hi) continue;
       const int slack = f.soft ? ns_++ : -1;
-      for (int k = (f.kind == RowKind::kAcceleration ? 0 : 1); k <= (f.kind == RowKind::kAcceleration ? H - 1 : H);
-           ++k) {
+      std::vector<int> steps;
+      if (f.kind == RowKind::kAcceleration) {
+        for (int k = 0; k < H; ++k) steps.push_back(k);
+      } else {
+        for (int k = 1; k <= H; ++k) steps.push_back(k);
+        for (int k = H + stride; k <= Hc; k += stride) steps.push_back(k);
+      }
+      for (int k : steps) {
         VectorXd a, ox, ou;
         if (f.kind == RowKind::kAcceleration) {
           a = T_.row(k * m + i).transpose();
@@ -102,9 +127,9 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
           ou = VectorXd::Unit(m, i);
         } else {
           const int r = k * n + (f.kind == RowKind::kPosition ? m : 0) + i;
-          a = Sdu_.row(r).transpose();
-          ox = Sx_.row(r).transpose();
-          ou = Su_.row(r).transpose();
+          a = Sdu_e.row(r).transpose();
+          ox = Sx_e.row(r).transpose();
+          ou = Su_e.row(r).transpose();
         }
         const double scale = 1.0 / a.norm();
         auto push = [&](int side) {

@@ -31,6 +31,8 @@ void MpicSettings::validate() const {
     detail::fail("soft_penalty_linear: must be >= 0 and finite, got " + detail::num(soft_penalty_linear));
   if (!(soft_penalty_quadratic > 0.0) || !std::isfinite(soft_penalty_quadratic))
     detail::fail("soft_penalty_quadratic: must be > 0 and finite, got " + detail::num(soft_penalty_quadratic));
+  if (lookahead_steps < -1 || lookahead_steps > 10000)
+    detail::fail("lookahead_steps: must be -1 (auto) or in 0..10000, got " + std::to_string(lookahead_steps));
   if (!(max_abs_input > 0.0)) detail::fail("max_abs_input: must be > 0, got " + detail::num(max_abs_input));
 }
 
@@ -44,6 +46,12 @@ void MpicInput::set_constant_reference(const Eigen::Ref<const VectorXd>& x_ref_r
 
 
 
+static int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
+  if (s.lookahead_steps >= 0) return s.lookahead_steps;
+  if (!lim.has_delta_u() || !(lim.has_position() || lim.has_velocity())) return 0;
+  return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
+}
+
 static MpicSettings validated(const MpicSettings& s) {
   s.validate();
   return s;
@@ -54,7 +62,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     : imp_(imp),
       settings_(validated(settings)),
       problem_(imp, limits, settings.dt, settings.horizon, settings.weight, settings.soft_penalty_linear,
-               settings.soft_penalty_quadratic) {
+               settings.soft_penalty_quadratic, resolve_lookahead(settings, limits)) {
 
   const int m = problem_.m(), n = 3 * m, nu = problem_.n_du(), nv = problem_.n_var(), nr = problem_.n_rows();
   if (settings_.max_iterations == 0) settings_.max_iterations = std::max(100, 3 * (nv + nr));

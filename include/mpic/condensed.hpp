@@ -17,7 +17,7 @@ enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2 };
 struct ConstraintRow {
   RowKind kind;
   int axis;        ///< task axis 0..m-1
-  int step;        ///< predicted x_step (1..H) for velocity/position, u_step (0..H-1) for acceleration
+  int step;        ///< predicted x_step (1..H+L) for velocity/position, u_step (0..H-1) for acceleration
   int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
   int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
   double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
@@ -41,7 +41,7 @@ struct ConstraintRow {
 class CondensedProblem {
  public:
   CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
-                   const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic);
+                   const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic, int lookahead = 0);
 
   int m() const { return m_; }
   int horizon() const { return H_; }

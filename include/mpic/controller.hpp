@@ -38,6 +38,10 @@ struct MpicSettings {
   double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)
   double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
+  /// L: position/velocity bounds are also imposed on L look-ahead stages after the horizon with
+  /// the last planned input held (≤ 8 sampled rows per bound). −1 = auto: 0 without a Δu box,
+  /// otherwise enough stages to cover 40 ms. 0 = the paper's formulation.
+  int lookahead_steps = -1;
   void validate() const;               ///< throws std::invalid_argument
 };
 

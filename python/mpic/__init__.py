@@ -31,7 +31,10 @@ from ._core import (  # noqa: F401
 
 def cmake_prefix() -> str:
     """Prefix to put on CMAKE_PREFIX_PATH for ``find_package(mpic)`` (target ``mpic::mpic``)."""
-    return _os.path.join(_os.path.dirname(__file__), "cpp")
+    from . import _core
+
+    # next to the compiled extension (also right for editable installs)
+    return _os.path.join(_os.path.dirname(_os.path.abspath(_core.__file__)), "cpp")
 
 
 __all__ = [
