@@ -10,7 +10,9 @@ from mpic.models import IIWA14_XML, TORQUE_LIMITS
 from mpic.robot.model import RobotModel, rotation_error
 from mpic.sim.scene import build_scene
 
-DRAKE_URDF = Path("/work/shared/robots/drake/iiwa14_no_collision_core.urdf")
+from conftest import SHARED_DIR
+
+DRAKE_URDF = SHARED_DIR / "robots" / "drake" / "iiwa14_no_collision_core.urdf"
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,9 @@ from mpic.sim import (PAPER_IMPEDANCE, Box, ConstantReference, FunctionReference
 from mpic.sim.loop import PolynomialPathReference, core_module
 from mpic.sim.sensors import LowPass
 
-MENAGERIE = Path("/work/shared/robots/menagerie")
+from conftest import SHARED_DIR
+
+MENAGERIE = SHARED_DIR / "robots" / "menagerie"
 K_V = PAPER_IMPEDANCE["stiffness"]
 
 
