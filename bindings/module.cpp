@@ -10,6 +10,7 @@
 #include <mpic/mpic.hpp>
 
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -149,7 +150,16 @@ NB_MODULE(_core, mod) {
       .value("INFEASIBLE", mpic::Status::kInfeasible)
       .value("ITERATION_LIMIT", mpic::Status::kIterationLimit)
       .value("INVALID_INPUT", mpic::Status::kInvalidInput)
-      .value("SOLVER_ERROR", mpic::Status::kSolverError);
+      .value("SOLVER_ERROR", mpic::Status::kSolverError)
+      .value("STALE_INPUT", mpic::Status::kStaleInput);
+  nb::enum_<mpic::Flag>(mod, "Flag", nb::is_arithmetic(), "Bits of MpicOutput.flags.")
+      .value("NONE", mpic::kFlagNone)
+      .value("NON_FINITE", mpic::kFlagNonFinite)
+      .value("OUT_OF_RANGE", mpic::kFlagOutOfRange)
+      .value("FORCE_JUMP", mpic::kFlagForceJump)
+      .value("TIME_BACKWARDS", mpic::kFlagTimeBackwards)
+      .value("TIME_GAP", mpic::kFlagTimeGap)
+      .value("FALLBACK", mpic::kFlagFallback);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")
@@ -205,6 +215,28 @@ NB_MODULE(_core, mod) {
   limits_vec<&mpic::Limits::acceleration_max>(lim, "acceleration_max", "[m/s^2] upper bound on u");
   limits_vec<&mpic::Limits::delta_u_min>(lim, "delta_u_min", "[m/s^2] lower bound on delta_u per step");
   limits_vec<&mpic::Limits::delta_u_max>(lim, "delta_u_max", "[m/s^2] upper bound on delta_u per step");
+  limits_vec<&mpic::Limits::force_max>(lim, "force_max", "[N] bound on |K_v (p_r - p_k)| per axis (+inf = none)");
+  lim.def_rw("soft_force", &mpic::Limits::soft_force)
+      .def("set_velocity_directions",
+           [](mpic::Limits& L, nb::handle dirs, nb::handle vmax) {
+             nb::object k1, k2;
+             Arr d = as_array(dirs, k1, "limits.velocity_directions");
+             Arr v = as_array(vmax, k2, "limits.velocity_direction_max");
+             if (d.ndim() != 2) throw nb::value_error("limits.velocity_directions: must be a 2-D array (r, m)");
+             if (v.ndim() != 1) throw nb::value_error("limits.velocity_direction_max: must be a 1-D array (r,)");
+             MatrixXd directions(d.shape(0), d.shape(1));
+             for (size_t i = 0; i < d.shape(0); ++i)
+               for (size_t j = 0; j < d.shape(1); ++j) directions(i, j) = d.data()[i * d.shape(1) + j];
+             VectorXd max_speed(v.shape(0));
+             std::memcpy(max_speed.data(), v.data(), sizeof(double) * max_speed.size());
+             if (directions.rows() > 0 && directions.cols() != L.dim())
+               throw nb::value_error(("limits.velocity_directions: expected " + std::to_string(L.dim()) +
+                                      " columns, got " + std::to_string(directions.cols())).c_str());
+             L.set_velocity_directions(directions, max_speed);
+           },
+           "directions"_a, "max_speed"_a, "Rows d_j' pdot_k <= max_speed[j] on predicted velocities.")
+      .def_prop_ro("velocity_directions", [](const mpic::Limits& L) { return MatrixXd(L.velocity_directions); })
+      .def_prop_ro("velocity_direction_max", [](const mpic::Limits& L) { return VectorXd(L.velocity_direction_max); });
 
   // ------------------------------------------------------------------ prediction model (eq. 7, 13)
   nb::class_<mpic::DiscreteModel>(mod, "DiscreteModel", "Task-space double integrator, exact ZOH (eq. 7, 13).")
@@ -236,8 +268,14 @@ NB_MODULE(_core, mod) {
   // ------------------------------------------------------------------ condensed problem (eq. 18-25)
   nb::class_<mpic::ConstraintRow>(mod, "ConstraintRow")
       .def_prop_ro("kind", [](const mpic::ConstraintRow& r) {
-        return std::string(r.kind == mpic::RowKind::kVelocity ? "velocity"
-                           : r.kind == mpic::RowKind::kPosition ? "position" : "acceleration");
+        switch (r.kind) {
+          case mpic::RowKind::kVelocity: return std::string("velocity");
+          case mpic::RowKind::kPosition: return std::string("position");
+          case mpic::RowKind::kAcceleration: return std::string("acceleration");
+          case mpic::RowKind::kVelocityDirection: return std::string("velocity_direction");
+          case mpic::RowKind::kForce: return std::string("force");
+        }
+        return std::string("unknown");
       })
       .def_ro("axis", &mpic::ConstraintRow::axis)
       .def_ro("step", &mpic::ConstraintRow::step)
@@ -292,7 +330,7 @@ NB_MODULE(_core, mod) {
              copy_rows(u_ref, ur, "u_ref");
              p.residual_offset(x, u, xr, ur, c);
              p.linear_term(c, q);
-             p.bounds(x, u, lb, ub, lbA, ubA);
+             p.bounds(x, u, xr, lb, ub, lbA, ubA);
              nb::dict d;
              d["P"] = MatrixXd(p.P());
              d["q"] = q;
@@ -313,6 +351,7 @@ NB_MODULE(_core, mod) {
       .def_ro("x_pred", &mpic::MpicOutput::x_pred, "predicted x_1..x_H, shape (H, 3m)")
       .def_ro("slack_variables", &mpic::MpicOutput::slack_variables)
       .def_prop_ro("status", [](const mpic::MpicOutput& o) { return o.status; })
+      .def_ro("flags", &mpic::MpicOutput::flags, "bitwise OR of mpic.Flag values")
       .def_ro("iterations", &mpic::MpicOutput::iterations)
       .def_ro("slack", &mpic::MpicOutput::slack, "largest predicted soft-bound violation (physical units)")
       .def_ro("solve_time", &mpic::MpicOutput::solve_time, "wall time of update() [s]")
@@ -325,7 +364,8 @@ NB_MODULE(_core, mod) {
       .def("__init__",
            [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
               nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
-              double soft_penalty_quadratic, double max_abs_input, int lookahead_steps) {
+              double soft_penalty_quadratic, double max_abs_input, int lookahead_steps, double max_force_jump,
+              int force_jump_hold, double max_time_gap) {
              mpic::MpicSettings s;
              s.dt = dt;
              s.horizon = horizon;
@@ -336,14 +376,19 @@ NB_MODULE(_core, mod) {
              s.soft_penalty_quadratic = soft_penalty_quadratic;
              s.max_abs_input = max_abs_input;
              s.lookahead_steps = lookahead_steps;
+             s.max_force_jump = max_force_jump;
+             s.force_jump_hold = force_jump_hold;
+             s.max_time_gap = max_time_gap;
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
            },
            "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
            "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
-           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1)
+           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1,
+           "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0)
       .def(
           "update",
-          [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
+          [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref, double t) {
+            self.in.t = t;
             copy_vector(x0, self.in.x0, "x0");
             copy_vector(u_prev, self.in.u_prev, "u_prev");
             copy_rows(x_ref, self.in.x_ref, "x_ref");
@@ -351,8 +396,8 @@ NB_MODULE(_core, mod) {
             self.ctrl.update(self.in, self.out);
             return self.out;  // a copy
           },
-          "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
-          "One control step. x0 (3m,) = [pdot, p, f_ext]; u_prev (m,); x_ref (H,3m) or (3m,); u_ref (H,m) or (m,).")
+          "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a, "t"_a = std::numeric_limits<double>::quiet_NaN(),
+          "One control step (t: measurement time [s], NaN = unchecked). x0 (3m,) = [pdot, p, f_ext]; u_prev (m,); x_ref (H,3m) or (3m,); u_ref (H,m) or (m,).")
       .def("reset",
            [](PyMPIC& self, nb::handle u_prev) {
              VectorXd u(self.ctrl.dim());

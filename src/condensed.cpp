@@ -76,24 +76,12 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   if (llt.info() != Eigen::Success) detail::fail("internal: condensed Hessian is not positive definite");
   gain24_ = -(llt.solve(Fc_)).topRows(m);
 
-  // Constraint rows of eq. 25, one per (family, axis, step[, side])
+  // ---------------------------------------------------------------- constraint rows (eq. 25)
   has_du_box_ = lim.has_delta_u();
-  struct Fam {
-    RowKind kind;
-    const VectorXd* lo;
-    const VectorXd* hi;
-    bool soft;
-  };
-  const Fam fams[3] = {{RowKind::kVelocity, &lim.velocity_min, &lim.velocity_max, lim.soft_velocity},
-                       {RowKind::kPosition, &lim.position_min, &lim.position_max, lim.soft_position},
-                       {RowKind::kAcceleration, &lim.acceleration_min, &lim.acceleration_max, false}};
-  std::vector<VectorXd> phys;  // physical rows over Δu
-  std::vector<VectorXd> offx, offu;
-  std::vector<double> lo_v, hi_v;
   // Look-ahead stages H+1..H+L with the last planned input held (Δu_k = 0 for k ≥ H), on which
-  // the position and velocity bounds are imposed too (every `stride`-th stage): they let a short
-  // horizon see that, under a Δu (jerk) box, braking must start early, which keeps the closed
-  // loop stable near position bounds instead of hitting them too fast and winding up the slack.
+  // the state bounds are imposed too (every `stride`-th stage): they let a short horizon see
+  // that, under a Δu (jerk) box, braking must start early, which keeps the closed loop stable
+  // near position bounds instead of hitting them too fast and winding up the slack.
   const int L = std::max(0, lookahead), Hc = H + L;
   MatrixXd Sx_e = MatrixXd::Zero(n * (Hc + 1), n), Su_e = MatrixXd::Zero(n * (Hc + 1), m),
            Sdu_e = MatrixXd::Zero(n * (Hc + 1), nu);
@@ -106,71 +94,121 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     Sdu_e.middleRows((k + 1) * n, n) = A * Sdu_e.middleRows(k * n, n) + B * T_.middleRows((H - 1) * m, m);
   }
   const int stride = std::max(1, (L + 7) / 8);  // at most ~8 look-ahead rows per bound
-  for (const Fam& f : fams) {
+  std::vector<int> state_steps;
+  for (int k = 1; k <= H; ++k) state_steps.push_back(k);
+  for (int k = H + stride; k <= Hc; k += stride) state_steps.push_back(k);
+
+  struct Pending {
+    ConstraintRow row;
+    VectorXd a, ox, ou, oref;
+    double lo, hi;
+  };
+  std::vector<Pending> pend;
+  const VectorXd zero_n = VectorXd::Zero(n);
+  // One physical row y = a·Δu + ox·x0 + ou·u_{−1}, bounded by lo/hi + oref·x^r_{ref_stage};
+  // s1 = ∂y_1/∂Δu_0 of the family is the slack unit (see below).
+  auto add = [&](RowKind kind, int axis, int step, int slack, const VectorXd& a, const VectorXd& ox,
+                 const VectorXd& ou, double lo, double hi, const VectorXd& oref, int ref_stage, double s1) {
+    const double nrm = a.norm();
+    if (!(nrm > 0.0)) return;  // does not depend on Δu (cannot happen for the families below)
+    ConstraintRow cr{kind, axis, step, slack, 0, 1.0 / nrm, ref_stage, s1};
+    auto push = [&](int side) {
+      cr.side = side;
+      pend.push_back({cr, a, ox, ou, oref, lo, hi});
+    };
+    if (slack < 0) {
+      push(0);
+    } else {
+      if (std::isfinite(lo)) push(+1);
+      if (std::isfinite(hi)) push(-1);
+    }
+  };
+  // box bounds on predicted velocity and position
+  struct Fam {
+    RowKind kind;
+    const VectorXd* lo;
+    const VectorXd* hi;
+    bool soft;
+    int offset;
+    double s1;
+  };
+  const Fam fams[2] = {{RowKind::kVelocity, &lim.velocity_min, &lim.velocity_max, lim.soft_velocity, 0, dt},
+                       {RowKind::kPosition, &lim.position_min, &lim.position_max, lim.soft_position, m, 0.5 * dt * dt}};
+  for (const Fam& f : fams)
     for (int i = 0; i < m; ++i) {
       const double lo = (*f.lo)[i], hi = (*f.hi)[i];
-      const bool has_lo = std::isfinite(lo), has_hi = std::isfinite(hi);
-      if (!has_lo && !has_hi) continue;
+      if (!std::isfinite(lo) && !std::isfinite(hi)) continue;
       const int slack = f.soft ? ns_++ : -1;
-      std::vector<int> steps;
-      if (f.kind == RowKind::kAcceleration) {
-        for (int k = 0; k < H; ++k) steps.push_back(k);
-      } else {
-        for (int k = 1; k <= H; ++k) steps.push_back(k);
-        for (int k = H + stride; k <= Hc; k += stride) steps.push_back(k);
+      for (int k : state_steps) {
+        const int r = k * n + f.offset + i;
+        add(f.kind, i, k, slack, Sdu_e.row(r).transpose(), Sx_e.row(r).transpose(), Su_e.row(r).transpose(), lo, hi,
+            zero_n, -1, f.s1);
       }
-      for (int k : steps) {
-        VectorXd a, ox, ou;
-        if (f.kind == RowKind::kAcceleration) {
-          a = T_.row(k * m + i).transpose();
-          ox = VectorXd::Zero(n);
-          ou = VectorXd::Unit(m, i);
-        } else {
-          const int r = k * n + (f.kind == RowKind::kPosition ? m : 0) + i;
-          a = Sdu_e.row(r).transpose();
-          ox = Sx_e.row(r).transpose();
-          ou = Su_e.row(r).transpose();
-        }
-        const double scale = 1.0 / a.norm();
-        auto push = [&](int side) {
-          rows_.push_back({f.kind, i, k, slack, side, scale});
-          phys.push_back(a);
-          offx.push_back(ox);
-          offu.push_back(ou);
-          lo_v.push_back(lo);
-          hi_v.push_back(hi);
-        };
-        if (slack < 0) {
-          push(0);
-        } else {
-          if (has_lo) push(+1);
-          if (has_hi) push(-1);
-        }
+    }
+  // box bounds on the input u_0..u_{H−1} (always hard)
+  for (int i = 0; i < m; ++i) {
+    const double lo = lim.acceleration_min[i], hi = lim.acceleration_max[i];
+    if (!std::isfinite(lo) && !std::isfinite(hi)) continue;
+    for (int k = 0; k < H; ++k)
+      add(RowKind::kAcceleration, i, k, -1, T_.row(k * m + i).transpose(), zero_n, VectorXd::Unit(m, i), lo, hi, zero_n,
+          -1, 0.0);
+  }
+  // speed along directions: dᵀ ṗ_k ≤ v_max (a general row of eq. 25; one slack for the family)
+  const int nd = static_cast<int>(lim.velocity_directions.rows());
+  if (nd > 0) {
+    const int slack = lim.soft_velocity ? ns_++ : -1;
+    for (int j = 0; j < nd; ++j) {
+      const VectorXd d = lim.velocity_directions.row(j).transpose();
+      for (int k : state_steps) {
+        const auto rows = Eigen::seqN(k * n, m);
+        add(RowKind::kVelocityDirection, j, k, slack, Sdu_e(rows, Eigen::all).transpose() * d,
+            Sx_e(rows, Eigen::all).transpose() * d, Su_e(rows, Eigen::all).transpose() * d, -kInf,
+            lim.velocity_direction_max[j], zero_n, -1, dt * d.norm());
       }
     }
   }
-  const int nr = static_cast<int>(rows_.size()), nv = nu + ns_;
+  // impedance force |[K_v (p^r_k − p_k)]_i| ≤ F_i on the predicted positions
+  const MatrixXd& Kv = imp.stiffness();
+  for (int i = 0; i < m; ++i) {
+    const double F = lim.force_max[i];
+    if (!std::isfinite(F)) continue;
+    const int slack = lim.soft_force ? ns_++ : -1;
+    const VectorXd kr = Kv.row(i).transpose();
+    VectorXd oref = VectorXd::Zero(n);
+    oref.segment(m, m) = kr;  // bounds move with K_v,i p^r
+    for (int k : state_steps) {
+      const auto rows = Eigen::seqN(k * n + m, m);
+      add(RowKind::kForce, i, k, slack, Sdu_e(rows, Eigen::all).transpose() * kr,
+          Sx_e(rows, Eigen::all).transpose() * kr, Su_e(rows, Eigen::all).transpose() * kr, -F, F, oref,
+          std::min(k, H - 1), 0.5 * dt * dt * kr.norm());
+    }
+  }
+
+  const int nr = static_cast<int>(pend.size()), nv = nu + ns_;
+  rows_.clear();
   Gc_ = MatrixXd::Zero(nr, nv);
   row_x0_.resize(nr, n);
   row_u_.resize(nr, m);
+  row_ref_.resize(nr, n);
   row_lo_.resize(nr);
   row_hi_.resize(nr);
   for (int r = 0; r < nr; ++r) {
-    const ConstraintRow& cr = rows_[r];
-    Gc_.row(r).head(nu) = cr.scale * phys[r].transpose();
+    const ConstraintRow& cr = pend[r].row;
+    rows_.push_back(cr);
+    Gc_.row(r).head(nu) = cr.scale * pend[r].a.transpose();
     if (cr.slack >= 0) {
       // Slack σ ≥ 0 in "stage-1 Δu units": the physical relaxation is σ·s₁ with s₁ = ∂y_1/∂Δu_0
       // (dt for velocity, dt²/2 for position). One unit of Δu_0 thus buys at most one unit of σ,
       // so the penalty w₁ bounds how far the optimizer departs from the impedance law to reduce
       // an unavoidable violation (no wind-up), while w₁ above the multiplier keeps it exact.
-      const double s1 = cr.kind == RowKind::kVelocity ? dt : 0.5 * dt * dt;
-      const double coef = cr.scale * s1;
+      const double coef = cr.scale * cr.slack_unit;
       Gc_(r, nu + cr.slack) = cr.side > 0 ? coef : -coef;  // y + σ s₁ ≥ lb,  y − σ s₁ ≤ ub
     }
-    row_x0_.row(r) = offx[r].transpose();
-    row_u_.row(r) = offu[r].transpose();
-    row_lo_[r] = lo_v[r];
-    row_hi_[r] = hi_v[r];
+    row_x0_.row(r) = pend[r].ox.transpose();
+    row_u_.row(r) = pend[r].ou.transpose();
+    row_ref_.row(r) = pend[r].oref.transpose();
+    row_lo_[r] = pend[r].lo;
+    row_hi_[r] = pend[r].hi;
   }
   P_ = MatrixXd::Zero(nv, nv);
   P_.topLeftCorner(nu, nu) = Hc_;
@@ -193,8 +231,8 @@ void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
   if (ns_ > 0) q.tail(ns_).setConstant(soft_linear_);
 }
 
-void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub, VectorXd& lbA,
-                              VectorXd& ubA) const {
+void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref, VectorXd& lb,
+                              VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
   const int nu = n_du();
   for (int k = 0; k < H_; ++k) {
     lb.segment(k * m_, m_) = lim_.delta_u_min;
@@ -208,23 +246,27 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
   const int nr = n_rows();
   for (int r = 0; r < nr; ++r) {
     const ConstraintRow& cr = rows_[r];
-    const double off = row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);  // free response (eq. 25: Ω[x0; u_{−1}])
+    double off = row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);  // free response (eq. 25: Ω[x0; u_{−1}])
+    if (cr.ref_stage >= 0) off -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));  // reference-dependent bound
     lbA[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * (row_lo_[r] - off) : -kInf;
     ubA[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * (row_hi_[r] - off) : kInf;
   }
 }
 
-double CondensedProblem::row_value(int r, const VectorXd& x0, const VectorXd& u_prev, const VectorXd& z) const {
+double CondensedProblem::row_value(int r, const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
+                                   const VectorXd& z) const {
   const ConstraintRow& cr = rows_[r];
-  return Gc_.row(r).head(n_du()).dot(z.head(n_du())) / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
+  double v = Gc_.row(r).head(n_du()).dot(z.head(n_du())) / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
+  if (cr.ref_stage >= 0) v -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));
+  return v;
 }
 
-double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev, const VectorXd& z,
-                                       bool soft_only) const {
+double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
+                                       const VectorXd& z, bool soft_only) const {
   double worst = 0.0;
   for (int r = 0; r < n_rows(); ++r) {
     if (soft_only && rows_[r].slack < 0) continue;
-    const double v = row_value(r, x0, u_prev, z);
+    const double v = row_value(r, x0, u_prev, x_ref, z);
     worst = std::max(worst, std::max(row_lo_[r] - v, v - row_hi_[r]));
   }
   return worst;

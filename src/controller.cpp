@@ -33,6 +33,9 @@ void MpicSettings::validate() const {
     detail::fail("soft_penalty_quadratic: must be > 0 and finite, got " + detail::num(soft_penalty_quadratic));
   if (lookahead_steps < -1 || lookahead_steps > 10000)
     detail::fail("lookahead_steps: must be -1 (auto) or in 0..10000, got " + std::to_string(lookahead_steps));
+  if (!(max_force_jump > 0.0)) detail::fail("max_force_jump: must be > 0 (or inf), got " + detail::num(max_force_jump));
+  if (force_jump_hold < 0) detail::fail("force_jump_hold: must be >= 0, got " + std::to_string(force_jump_hold));
+  if (!(max_time_gap >= 0.0)) detail::fail("max_time_gap: must be >= 0 (0 = auto), got " + detail::num(max_time_gap));
   if (!(max_abs_input > 0.0)) detail::fail("max_abs_input: must be > 0, got " + detail::num(max_abs_input));
 }
 
@@ -85,6 +88,9 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   xr_s_.setZero(n);
   ur_s_.setZero(m);
   uic_.setZero(m);
+  xw_.setZero(n);
+  force_rejects_.setZero(m);
+  if (settings_.max_time_gap == 0.0) settings_.max_time_gap = 5.0 * settings_.dt;
   last_x0_.setZero(n);
   last_u_.setZero(m);
   last_xr_.setZero(n);
@@ -124,35 +130,50 @@ void MPIC::set_max_iterations(int n) {
   solver_->set_max_iterations(n);
 }
 
-bool MPIC::input_valid(const MpicInput& in) const {
+bool MPIC::input_valid(const MpicInput& in, unsigned& flags) const {
   const double big = settings_.max_abs_input;
-  auto ok = [big](const auto& a) {
-    for (Eigen::Index i = 0; i < a.size(); ++i) {
-      const double v = a.data()[i];
-      if (!(std::abs(v) <= big)) return false;  // false for NaN too
+  bool valid = true;
+  auto check = [&](const double* a, Eigen::Index size) {
+    for (Eigen::Index i = 0; i < size; ++i) {
+      const double v = a[i];
+      if (!std::isfinite(v)) {
+        flags |= kFlagNonFinite;
+        valid = false;
+      } else if (!(std::abs(v) <= big)) {
+        flags |= kFlagOutOfRange;
+        valid = false;
+      }
     }
-    return true;
   };
-  return ok(in.x0) && ok(in.u_prev) && ok(in.x_ref) && ok(in.u_ref);
+  check(xw_.data(), xw_.size());
+  check(in.u_prev.data(), in.u_prev.size());
+  check(in.x_ref.data(), in.x_ref.size());
+  check(in.u_ref.data(), in.u_ref.size());
+  return valid;
 }
 
-void MPIC::fallback(const MpicInput& in, bool sanitize, MpicOutput& out) {
+void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out) {
   // Closest admissible command: the IC law (eq. 6) on the (last valid) data, clamped to the
-  // acceleration bounds, then moved from u_{−1} as far as the Δu box allows.
+  // acceleration bounds, then moved from u_{−1} as far as the Δu box allows. With `brake`
+  // (stale data) the target is the damping term alone, u = −M_v⁻¹ D_v ṗ, which stops the tool.
   const int m = problem_.m(), n = 3 * m;
   const double big = settings_.max_abs_input;
   auto pick = [big](double v, double last) { return std::abs(v) <= big ? v : last; };
   for (int i = 0; i < n; ++i) {
-    x_s_[i] = sanitize ? pick(in.x0[i], last_x0_[i]) : in.x0[i];
+    x_s_[i] = sanitize ? pick(xw_[i], last_x0_[i]) : xw_[i];
     xr_s_[i] = sanitize ? pick(in.x_ref(0, i), last_xr_[i]) : in.x_ref(0, i);
   }
   for (int i = 0; i < m; ++i) {
     u_s_[i] = sanitize ? pick(in.u_prev[i], last_u_[i]) : in.u_prev[i];
     ur_s_[i] = sanitize ? pick(in.u_ref(0, i), last_ur_[i]) : in.u_ref(0, i);
   }
-  uic_ = ur_s_;
-  uic_.noalias() += problem_.K() * xr_s_;
-  uic_.noalias() -= problem_.K() * x_s_;
+  if (brake) {
+    uic_.noalias() = -problem_.K().leftCols(m) * x_s_.head(m);
+  } else {
+    uic_ = ur_s_;
+    uic_.noalias() += problem_.K() * xr_s_;
+    uic_.noalias() -= problem_.K() * x_s_;
+  }
   const Limits& L = problem_.limits();
   out.du.setZero();
   for (int i = 0; i < m; ++i) {
@@ -171,21 +192,57 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
   Status st = Status::kOptimal;
+  unsigned flags = 0;
   out.iterations = 0;
-  if (!input_valid(in)) {
+  xw_ = in.x0;
+  // timestamps: stale (not after the previous one) or a gap in the stream
+  bool stale = false;
+  if (std::isfinite(in.t)) {
+    if (std::isfinite(last_t_) && !(in.t > last_t_)) {
+      flags |= kFlagTimeBackwards;
+      stale = true;
+    } else {
+      if (std::isfinite(last_t_) && in.t - last_t_ > settings_.max_time_gap) {
+        flags |= kFlagTimeGap;
+        stale = true;
+      }
+      last_t_ = in.t;
+    }
+  }
+  // force plausibility: reject single-sample jumps of f_ext (held for at most force_jump_hold)
+  if (std::isfinite(settings_.max_force_jump)) {
+    for (int i = 0; i < m; ++i) {
+      double& f = xw_[2 * m + i];
+      if (!std::isfinite(f)) continue;
+      if (have_force_ && std::abs(f - last_x0_[2 * m + i]) > settings_.max_force_jump &&
+          force_rejects_[i] < settings_.force_jump_hold) {
+        f = last_x0_[2 * m + i];
+        force_rejects_[i]++;
+        flags |= kFlagForceJump;
+      } else {
+        force_rejects_[i] = 0;
+      }
+    }
+  }
+  const bool valid = input_valid(in, flags);
+  if (stale) {
+    st = Status::kStaleInput;
+    fallback(in, true, true, out);
+  } else if (!valid) {
     st = Status::kInvalidInput;
-    fallback(in, true, out);
+    fallback(in, true, false, out);
   } else {
-    last_x0_ = in.x0;
+    last_x0_ = xw_;
+    have_force_ = true;
     last_xr_ = in.x_ref.row(0).transpose();
     last_ur_ = in.u_ref.row(0).transpose();
-    problem_.residual_offset(in.x0, in.u_prev, in.x_ref, in.u_ref, c_);
+    problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
     problem_.linear_term(c_, q_);
     if (!problem_.has_constraints()) {
       // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
       z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
     } else {
-      problem_.bounds(in.x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      problem_.bounds(xw_, in.u_prev, in.x_ref, lb_, ub_, lbA_, ubA_);
       const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
       out.iterations = r.iterations;
       switch (r.status) {
@@ -198,17 +255,17 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     if (is_solved(st) && z_.allFinite()) {
       out.du = z_.head(nu);
       out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
-      problem_.predict(in.x0, in.u_prev, out.du, out.x_pred);
+      problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
       if (ns > 0) {
         out.slack_variables = z_.tail(ns);
-        out.slack = std::max(0.0, problem_.max_violation(in.x0, in.u_prev, z_, true));
+        out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
         if (out.slack_variables.maxCoeff() > 1e-9) st = Status::kSoftConstraintsRelaxed;
       } else {
         out.slack = 0.0;
       }
     } else {
       if (is_solved(st)) st = Status::kSolverError;
-      fallback(in, false, out);
+      fallback(in, false, false, out);
     }
   }
   if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence
@@ -218,6 +275,8 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     out.x_pred.setZero();
   }
   last_u_ = out.u;
+  if (!is_solved(st)) flags |= kFlagFallback;
+  out.flags = flags;
   out.status = st;
   counts_[static_cast<int>(st)]++;
   out.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

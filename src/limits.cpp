@@ -9,7 +9,20 @@ Limits::Limits(int m) {
   const Eigen::VectorXd lo = Eigen::VectorXd::Constant(m, -kInf), hi = Eigen::VectorXd::Constant(m, kInf);
   position_min = velocity_min = acceleration_min = delta_u_min = lo;
   position_max = velocity_max = acceleration_max = delta_u_max = hi;
+  force_max = hi;
+  velocity_directions.resize(0, m);
+  velocity_direction_max.resize(0);
 }
+
+void Limits::set_velocity_directions(const Eigen::MatrixXd& directions, const Eigen::VectorXd& max_speed) {
+  if (directions.rows() != max_speed.size())
+    detail::fail("limits.velocity_direction_max: expected " + std::to_string(directions.rows()) + " entries (one per direction), got " +
+                 std::to_string(max_speed.size()));
+  velocity_directions = directions;
+  velocity_direction_max = max_speed;
+}
+
+bool Limits::has_force() const { return force_max.array().isFinite().any(); }
 
 void Limits::set_jerk(const Eigen::VectorXd& jerk_min, const Eigen::VectorXd& jerk_max, double dt) {
   if (!(dt > 0.0) || !std::isfinite(dt)) detail::fail("dt: must be > 0, got " + detail::num(dt));
@@ -47,6 +60,22 @@ void Limits::validate(int m) const {
       if (a == kInf) detail::fail(std::string("limits.") + lo[k].first + "[" + std::to_string(i) + "]: must not be +inf");
       if (b == -kInf) detail::fail(std::string("limits.") + hi[k].first + "[" + std::to_string(i) + "]: must not be -inf");
     }
+  }
+  detail::check_size("limits.force_max", force_max.size(), m);
+  for (int i = 0; i < m; ++i)
+    if (!(force_max[i] > 0.0))
+      detail::fail("limits.force_max[" + std::to_string(i) + "]: must be > 0 (or +inf for none), got " + detail::num(force_max[i]));
+  if (velocity_directions.rows() > 0 && velocity_directions.cols() != m)
+    detail::fail("limits.velocity_directions: expected " + std::to_string(m) + " columns, got " +
+                 std::to_string(velocity_directions.cols()));
+  detail::check_size("limits.velocity_direction_max", velocity_direction_max.size(), velocity_directions.rows());
+  for (Eigen::Index j = 0; j < velocity_directions.rows(); ++j) {
+    const std::string idx = "[" + std::to_string(j) + "]";
+    if (!velocity_directions.row(j).allFinite() || !(velocity_directions.row(j).norm() > 0.0))
+      detail::fail("limits.velocity_directions" + idx + ": must be finite and nonzero");
+    if (!(velocity_direction_max[j] >= 0.0) || !std::isfinite(velocity_direction_max[j]))
+      detail::fail("limits.velocity_direction_max" + idx + ": must be finite and >= 0, got " +
+                   detail::num(velocity_direction_max[j]));
   }
   // A Δu box that excludes zero would forbid holding the input.
   for (int i = 0; i < m; ++i)

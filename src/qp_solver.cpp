@@ -39,6 +39,7 @@ const char* to_string(Status s) noexcept {
     case Status::kIterationLimit: return "iteration_limit";
     case Status::kInvalidInput: return "invalid_input";
     case Status::kSolverError: return "solver_error";
+    case Status::kStaleInput: return "stale_input";
   }
   return "unknown";
 }

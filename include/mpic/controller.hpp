@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 
 namespace mpic {
@@ -42,6 +43,13 @@ struct MpicSettings {
   /// the last planned input held (≤ 8 sampled rows per bound). −1 = auto: 0 without a Δu box,
   /// otherwise enough stages to cover 40 ms. 0 = the paper's formulation.
   int lookahead_steps = -1;
+  /// Force plausibility: a force entry that jumps by more than this from the last accepted
+  /// sample is rejected (last value kept, kFlagForceJump) for at most force_jump_hold samples.
+  double max_force_jump = std::numeric_limits<double>::infinity();  // [N]
+  int force_jump_hold = 2;
+  /// With finite timestamps MpicInput::t: a timestamp not after the previous one, or more than
+  /// max_time_gap after it, gives Status::kStaleInput and a braking command. 0 = auto (5·dt).
+  double max_time_gap = 0.0;  // [s]
   void validate() const;               ///< throws std::invalid_argument
 };
 
@@ -51,6 +59,7 @@ struct MpicInput {
   Eigen::VectorXd u_prev;  ///< last applied input u_{−1} (m) [m/s²]
   RowMatrixXd x_ref;       ///< H × 3m, row k = x^r_k = [ṗ_r; p_r; 0] at stage k
   RowMatrixXd u_ref;       ///< H × m, row k = u^r_k = p̈_r at stage k
+  double t = std::numeric_limits<double>::quiet_NaN();  ///< measurement time [s]; NaN = unchecked
   /// Same reference at every stage.
   void set_constant_reference(const Eigen::Ref<const Eigen::VectorXd>& x_ref_row,
                               const Eigen::Ref<const Eigen::VectorXd>& u_ref_row);
@@ -63,6 +72,7 @@ struct MpicOutput {
   RowMatrixXd x_pred;       ///< predicted x_1..x_H (H × 3m)
   Eigen::VectorXd slack_variables;  ///< QP slack variables (normalized units)
   Status status = Status::kOptimal;
+  unsigned flags = 0;       ///< bitwise OR of mpic::Flag
   int iterations = 0;       ///< QP active-set iterations
   double slack = 0.0;       ///< largest predicted violation of a soft bound, physical units
   double solve_time = 0.0;  ///< wall time of update() [s]
@@ -95,8 +105,8 @@ class MPIC {
   void set_max_iterations(int n);
 
  private:
-  bool input_valid(const MpicInput& in) const;
-  void fallback(const MpicInput& in, bool sanitize, MpicOutput& out);
+  bool input_valid(const MpicInput& in, unsigned& flags) const;
+  void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
 
   Impedance imp_;
   MpicSettings settings_;
@@ -105,7 +115,10 @@ class MPIC {
   Eigen::MatrixXd Hinv_;  // 𝓗⁻¹ for the unconstrained solution (eq. 24)
   // workspace
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, y_;
-  Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_;
+  Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_, xw_;
+  Eigen::VectorXi force_rejects_;
+  double last_t_ = std::numeric_limits<double>::quiet_NaN();
+  bool have_force_ = false;
   // last valid data for the fallback
   Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
   std::array<std::uint64_t, kStatusCount> counts_{};

@@ -20,7 +20,17 @@ struct Limits {
   Eigen::VectorXd acceleration_min, acceleration_max;  // [m/s²]
   Eigen::VectorXd delta_u_min, delta_u_max;            // [m/s²] per control step
   bool soft_position = true;  ///< soft (default) or hard position bounds
-  bool soft_velocity = true;  ///< soft (default) or hard velocity bounds
+  bool soft_velocity = true;  ///< soft (default) or hard velocity (and direction) bounds
+
+  /// Speed along directions: row j gives dⱼᵀ ṗ_k ≤ velocity_direction_max[j] on the predicted
+  /// velocities (r × m and r; empty by default). A polytope of such rows bounds the speed norm.
+  Eigen::MatrixXd velocity_directions;     // [-] (rows need not be unit)
+  Eigen::VectorXd velocity_direction_max;  // [m/s] along each row's direction (times its norm)
+  /// Interaction-force limit |[K_v (p_r − p_k)]_i| ≤ force_max[i] on the predicted positions:
+  /// how hard the impedance spring may push into an obstacle or a person (+inf = none).
+  Eigen::VectorXd force_max;               // [N]
+  bool soft_force = true;                  ///< soft (default) or hard force limit
+  void set_velocity_directions(const Eigen::MatrixXd& directions, const Eigen::VectorXd& max_speed);
 
   /// Jerk convenience: sets the Δu box to dt·[jerk_min, jerk_max] (jerk in [m/s³]).
   void set_jerk(const Eigen::VectorXd& jerk_min, const Eigen::VectorXd& jerk_max, double dt);
@@ -29,7 +39,12 @@ struct Limits {
   bool has_velocity() const;
   bool has_acceleration() const;
   bool has_delta_u() const;
-  bool any() const { return has_position() || has_velocity() || has_acceleration() || has_delta_u(); }
+  bool has_velocity_directions() const { return velocity_directions.rows() > 0; }
+  bool has_force() const;
+  bool any() const {
+    return has_position() || has_velocity() || has_acceleration() || has_delta_u() || has_velocity_directions() ||
+           has_force();
+  }
 
   /// Throws std::invalid_argument (parameter, index, value, reason) on a size mismatch with
   /// m, NaN, or min > max.

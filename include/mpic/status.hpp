@@ -14,10 +14,22 @@ enum class Status : int {
   kIterationLimit,          ///< the solver hit its iteration cap: clamped IC command applied.
   kInvalidInput,            ///< non-finite or out-of-range input: clamped IC on the last valid data.
   kSolverError,             ///< the backend reported an error: clamped IC command applied.
+  kStaleInput,              ///< timestamp went backwards, repeated or jumped: braking command applied.
 };
 
 /// Number of distinct statuses (for counters).
-inline constexpr int kStatusCount = 6;
+inline constexpr int kStatusCount = 7;
+
+/// Bits of MpicOutput::flags: what the input checks found (several may be set at once).
+enum Flag : unsigned {
+  kFlagNone = 0,
+  kFlagNonFinite = 1u << 0,      ///< a NaN/Inf entry was replaced by its last valid value
+  kFlagOutOfRange = 1u << 1,     ///< an entry beyond max_abs_input was replaced
+  kFlagForceJump = 1u << 2,      ///< a force sample jumped beyond max_force_jump and was rejected
+  kFlagTimeBackwards = 1u << 3,  ///< timestamp not after the previous one (stale or reordered)
+  kFlagTimeGap = 1u << 4,        ///< timestamp jumped by more than max_time_gap
+  kFlagFallback = 1u << 5,       ///< the command is a fallback, not the optimizer's
+};
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).
 const char* to_string(Status s) noexcept;

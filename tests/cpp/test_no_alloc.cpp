@@ -135,6 +135,35 @@ TEST(NoAlloc, CoupledImpedanceAndIterationCap) {
   EXPECT_EQ(allocations_in_loop(ctrl, 500, 5, true), 0);
 }
 
+TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
+  mpic::Limits L = mpic_test::paper_limits(true);
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
+  for (int j = 0; j < 8; ++j) {
+    dirs(j, 0) = std::cos(j * M_PI / 4);
+    dirs(j, 1) = std::sin(j * M_PI / 4);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  L.force_max.setConstant(20.0);
+  mpic::MpicSettings s;
+  s.max_force_jump = 50.0;
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), L, s);
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output();
+  ctrl.update(in, out);
+  long allocs = 0;
+  for (int k = 0; k < 500; ++k) {
+    in.t = (k % 37 == 5) ? (k - 3) * 0.002 : k * 0.002;  // now and then a stale stamp
+    in.x0[12] = (k % 13 == 0) ? 500.0 : 2.0;             // force spikes
+    in.x_ref(0, 6) = 0.01 * std::sin(0.01 * k);
+    Tracker t;
+    ctrl.update(in, out);
+    allocs += t.count();
+    in.u_prev = out.u;
+  }
+  EXPECT_EQ(allocs, 0);
+  EXPECT_GT(ctrl.status_counts()[static_cast<int>(mpic::Status::kStaleInput)], 0u);
+}
+
 TEST(NoAlloc, TrackerSeesAllocations) {
   // The tracker must be able to fail: an allocation inside the tracked region is counted.
   g_allocs = 0;
