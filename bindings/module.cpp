@@ -365,7 +365,7 @@ NB_MODULE(_core, mod) {
            [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
               nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
               double soft_penalty_quadratic, double max_abs_input, int lookahead_steps, double max_force_jump,
-              int force_jump_hold, double max_time_gap) {
+              int force_jump_hold, double max_time_gap, int decouple) {
              mpic::MpicSettings s;
              s.dt = dt;
              s.horizon = horizon;
@@ -379,12 +379,14 @@ NB_MODULE(_core, mod) {
              s.max_force_jump = max_force_jump;
              s.force_jump_hold = force_jump_hold;
              s.max_time_gap = max_time_gap;
+             s.decouple = decouple;
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
            },
            "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
            "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
            "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1,
-           "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0)
+           "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0,
+           "decouple"_a = -1)
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref, double t) {
@@ -410,6 +412,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("dt", [](const PyMPIC& s) { return s.ctrl.settings().dt; })
       .def_prop_ro("backend", [](const PyMPIC& s) { return s.ctrl.settings().backend; })
       .def_prop_ro("max_iterations", [](const PyMPIC& s) { return s.ctrl.settings().max_iterations; })
+      .def_prop_ro("decoupled", [](const PyMPIC& s) { return s.ctrl.decoupled(); })
       .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)

@@ -31,6 +31,7 @@ void MpicSettings::validate() const {
     detail::fail("soft_penalty_linear: must be >= 0 and finite, got " + detail::num(soft_penalty_linear));
   if (!(soft_penalty_quadratic > 0.0) || !std::isfinite(soft_penalty_quadratic))
     detail::fail("soft_penalty_quadratic: must be > 0 and finite, got " + detail::num(soft_penalty_quadratic));
+  if (decouple < -1 || decouple > 1) detail::fail("decouple: must be -1 (auto), 0 (off) or 1 (required), got " + std::to_string(decouple));
   if (lookahead_steps < -1 || lookahead_steps > 10000)
     detail::fail("lookahead_steps: must be -1 (auto) or in 0..10000, got " + std::to_string(lookahead_steps));
   if (!(max_force_jump > 0.0)) detail::fail("max_force_jump: must be > 0 (or inf), got " + detail::num(max_force_jump));
@@ -68,13 +69,64 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
                settings.soft_penalty_quadratic, resolve_lookahead(settings, limits)) {
 
   const int m = problem_.m(), n = 3 * m, nu = problem_.n_du(), nv = problem_.n_var(), nr = problem_.n_rows();
-  if (settings_.max_iterations == 0) settings_.max_iterations = std::max(100, 3 * (nv + nr));
-  solver_ = make_qp_solver(settings_.backend);
-  QpSettings qs;
-  qs.max_iterations = settings_.max_iterations;
-  solver_->setup(problem_.P(), problem_.G(), qs);
-  Eigen::LLT<MatrixXd> llt(problem_.Hess());
-  Hinv_ = llt.solve(MatrixXd::Identity(nu, nu));
+  const bool separable = m > 1 && imp.is_diagonal() && !limits.has_velocity_directions() &&
+                         (problem_.R() - MatrixXd(problem_.R().diagonal().asDiagonal())).cwiseAbs().maxCoeff() == 0.0;
+  if (settings_.decouple == 1 && !separable)
+    detail::fail("decouple: the problem does not split per axis (needs diagonal M_v, D_v, K_v, R and no direction rows)");
+  const bool user_cap = settings_.max_iterations > 0;
+  if (separable && settings_.decouple != 0) {
+    const int L = resolve_lookahead(settings, limits);
+    for (int i = 0; i < m; ++i) {
+      Eigen::VectorXd Mi(1), Di(1), Ki(1);
+      Mi << imp.mass()(i, i);
+      Di << imp.damping()(i, i);
+      Ki << imp.stiffness()(i, i);
+      Limits Li(1);
+      Li.position_min[0] = limits.position_min[i];
+      Li.position_max[0] = limits.position_max[i];
+      Li.velocity_min[0] = limits.velocity_min[i];
+      Li.velocity_max[0] = limits.velocity_max[i];
+      Li.acceleration_min[0] = limits.acceleration_min[i];
+      Li.acceleration_max[0] = limits.acceleration_max[i];
+      Li.delta_u_min[0] = limits.delta_u_min[i];
+      Li.delta_u_max[0] = limits.delta_u_max[i];
+      Li.force_max[0] = limits.force_max[i];
+      Li.soft_position = limits.soft_position;
+      Li.soft_velocity = limits.soft_velocity;
+      Li.soft_force = limits.soft_force;
+      MpicSettings si = settings_;
+      si.weight = problem_.R().block(i, i, 1, 1);
+      si.decouple = 0;
+      si.lookahead_steps = L;
+      si.max_force_jump = std::numeric_limits<double>::infinity();
+      si.max_iterations = user_cap ? settings_.max_iterations : 0;
+      axes_.push_back(std::make_unique<MPIC>(Impedance::diagonal(Mi, Di, Ki), Li, si));
+      axis_in_.push_back(axes_.back()->make_input());
+      axis_out_.push_back(axes_.back()->make_output());
+      // map the axis' slacks onto the slack order of the full problem (same family and axis)
+      std::vector<int> map;
+      const auto& sub_rows = axes_.back()->problem().rows();
+      for (int j = 0; j < axes_.back()->problem().n_slack(); ++j) {
+        RowKind kind = RowKind::kVelocity;
+        for (const auto& r : sub_rows)
+          if (r.slack == j) kind = r.kind;
+        int full = 0;
+        for (const auto& r : problem_.rows())
+          if (r.slack >= 0 && r.kind == kind && r.axis == i) full = r.slack;
+        map.push_back(full);
+      }
+      slack_map_.push_back(map);
+    }
+    if (!user_cap) settings_.max_iterations = axes_[0]->settings().max_iterations;
+  } else {
+    if (!user_cap) settings_.max_iterations = std::max(100, 3 * (nv + nr));
+    solver_ = make_qp_solver(settings_.backend);
+    QpSettings qs;
+    qs.max_iterations = settings_.max_iterations;
+    solver_->setup(problem_.P(), problem_.G(), qs);
+    Eigen::LLT<MatrixXd> llt(problem_.Hess());
+    Hinv_ = llt.solve(MatrixXd::Identity(nu, nu));
+  }
   c_.setZero(nu);
   q_.setZero(nv);
   lb_.setZero(nv);
@@ -120,14 +172,20 @@ MpicOutput MPIC::make_output() const {
 void MPIC::reset(const VectorXd& u_prev) {
   detail::check_size("u_prev", u_prev.size(), problem_.m());
   detail::check_finite("u_prev", u_prev);
-  solver_->reset();
+  if (solver_) solver_->reset();
+  for (std::size_t i = 0; i < axes_.size(); ++i) {
+    Eigen::VectorXd ui(1);
+    ui << u_prev[static_cast<Eigen::Index>(i)];
+    axes_[i]->reset(ui);
+  }
   last_u_ = u_prev;
 }
 
 void MPIC::set_max_iterations(int n) {
   if (n < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(n));
   settings_.max_iterations = n;
-  solver_->set_max_iterations(n);
+  if (solver_) solver_->set_max_iterations(n);
+  for (auto& a : axes_) a->set_max_iterations(n);
 }
 
 bool MPIC::input_valid(const MpicInput& in, unsigned& flags) const {
@@ -188,6 +246,49 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
   out.slack_variables.setZero();
 }
 
+// Severity order used to merge the per-axis statuses of the decoupled path.
+static int severity(Status s) {
+  switch (s) {
+    case Status::kOptimal: return 0;
+    case Status::kSoftConstraintsRelaxed: return 1;
+    case Status::kInfeasible: return 2;
+    case Status::kIterationLimit: return 3;
+    case Status::kSolverError: return 4;
+    default: return 5;
+  }
+}
+
+Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
+  // With diagonal M_v, D_v, K_v, R and per-axis bounds, 𝓗 and 𝓕 have no cross-axis terms:
+  // the QP of eq. 23 is m independent QPs of H variables (one per task axis).
+  const int m = problem_.m(), H = problem_.horizon();
+  Status st = Status::kOptimal;
+  out.iterations = 0;
+  out.slack = 0.0;
+  for (int i = 0; i < m; ++i) {
+    MpicInput& ai = axis_in_[i];
+    MpicOutput& ao = axis_out_[i];
+    for (int c = 0; c < 3; ++c) ai.x0[c] = xw_[c * m + i];
+    ai.u_prev[0] = in.u_prev[i];
+    for (int k = 0; k < H; ++k) {
+      for (int c = 0; c < 3; ++c) ai.x_ref(k, c) = in.x_ref(k, c * m + i);
+      ai.u_ref(k, 0) = in.u_ref(k, i);
+    }
+    const Status si = axes_[i]->update(ai, ao);
+    if (severity(si) > severity(st)) st = si;
+    out.iterations += ao.iterations;
+    out.slack = std::max(out.slack, ao.slack);
+    out.u[i] = ao.u[0];
+    for (int k = 0; k < H; ++k) {
+      out.du[k * m + i] = ao.du[k];
+      for (int c = 0; c < 3; ++c) out.x_pred(k, c * m + i) = ao.x_pred(k, c);
+    }
+    for (int j = 0; j < static_cast<int>(ao.slack_variables.size()); ++j)
+      out.slack_variables[slack_map_[i][j]] = ao.slack_variables[j];
+  }
+  return st;
+}
+
 Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
@@ -236,6 +337,9 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     have_force_ = true;
     last_xr_ = in.x_ref.row(0).transpose();
     last_ur_ = in.u_ref.row(0).transpose();
+    if (!axes_.empty()) {
+      st = update_decoupled(in, out);
+    } else {
     problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
     problem_.linear_term(c_, q_);
     if (!problem_.has_constraints()) {
@@ -266,6 +370,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     } else {
       if (is_solved(st)) st = Status::kSolverError;
       fallback(in, false, false, out);
+    }
     }
   }
   if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <vector>
 
 namespace mpic {
 
@@ -43,6 +44,9 @@ struct MpicSettings {
   /// the last planned input held (≤ 8 sampled rows per bound). −1 = auto: 0 without a Δu box,
   /// otherwise enough stages to cover 40 ms. 0 = the paper's formulation.
   int lookahead_steps = -1;
+  /// Per-axis split: with diagonal M_v, D_v, K_v, R and per-axis bounds the QP separates into
+  /// m QPs of H variables, solved one after the other. −1 = auto, 0 = off, 1 = required.
+  int decouple = -1;
   /// Force plausibility: a force entry that jumps by more than this from the last accepted
   /// sample is rejected (last value kept, kFlagForceJump) for at most force_jump_hold samples.
   double max_force_jump = std::numeric_limits<double>::infinity();  // [N]
@@ -99,6 +103,8 @@ class MPIC {
 
   const CondensedProblem& problem() const { return problem_; }
   const MpicSettings& settings() const { return settings_; }
+  /// True when update() solves m independent per-axis QPs (see MpicSettings::decouple).
+  bool decoupled() const { return !axes_.empty(); }
   const Impedance& impedance() const { return imp_; }
   /// How often each Status was returned since construction (index = int(Status)).
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
@@ -106,6 +112,7 @@ class MPIC {
 
  private:
   bool input_valid(const MpicInput& in, unsigned& flags) const;
+  Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
 
   Impedance imp_;
@@ -122,6 +129,11 @@ class MPIC {
   // last valid data for the fallback
   Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
   std::array<std::uint64_t, kStatusCount> counts_{};
+  // decoupled path: one 1-D controller per axis with its own input/output
+  std::vector<std::unique_ptr<MPIC>> axes_;
+  std::vector<MpicInput> axis_in_;
+  std::vector<MpicOutput> axis_out_;
+  std::vector<std::vector<int>> slack_map_;
 };
 
 }  // namespace mpic

@@ -1,0 +1,49 @@
+"""The per-axis split gives the coupled solution (the QP separates exactly for diagonal data)."""
+import numpy as np
+
+import mpic
+from oracles import zoh
+
+
+def paper_limits(soft=True):
+    lim = mpic.Limits(6)
+    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
+    lim.position_min[0] = -0.006
+    lim.velocity_max[:2] = 0.02
+    lim.velocity_min[:2] = -0.02
+    lim.acceleration_min[1] = -0.4
+    lim.soft_position = lim.soft_velocity = soft
+    return lim
+
+
+def test_decoupled_equals_coupled_in_closed_loop():
+    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300, 300, 50, 500, 500, 500])
+    for H, soft in ((5, True), (20, False), (50, True)):
+        a = mpic.MPIC(imp, dt=0.002, horizon=H, limits=paper_limits(soft))
+        b = mpic.MPIC(imp, dt=0.002, horizon=H, limits=paper_limits(soft), decouple=0)
+        assert a.decoupled and not b.decoupled
+        A, B = zoh(6, 0.002)
+        x, u = np.zeros(18), np.zeros(6)
+        worst = 0.0
+        for k in range(600):
+            x[12:14] = [5.0, 5.0] if k > 50 else [0.0, 0.0]  # a 5 N push in x and y
+            oa = a.update(x, u, np.zeros(18), np.zeros(6))
+            ob = b.update(x, u, np.zeros(18), np.zeros(6))
+            assert oa.status == ob.status
+            worst = max(worst, np.abs(oa.u - ob.u).max(), np.abs(oa.du - ob.du).max(),
+                        np.abs(oa.x_pred - ob.x_pred).max(), np.abs(oa.slack_variables - ob.slack_variables).max(initial=0.0))
+            u = oa.u
+            x = A @ x + B @ u
+        assert worst <= 1e-9, (H, worst)
+
+
+def test_coupled_data_is_not_split():
+    rng = np.random.default_rng(0)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    K = q @ np.diag([100.0, 200.0, 300.0]) @ q.T
+    ctrl = mpic.MPIC(mpic.Impedance(np.eye(3), 20 * np.eye(3), K), limits=mpic.Limits(3))
+    assert not ctrl.decoupled
+    import pytest
+
+    with pytest.raises(ValueError, match="decouple: the problem does not split per axis"):
+        mpic.MPIC(mpic.Impedance(np.eye(3), 20 * np.eye(3), K), decouple=1)
