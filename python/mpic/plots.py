@@ -1,0 +1,141 @@
+"""Figures of the paper's section IV (Figs. 2-5) from simulation logs.
+
+Every function takes :class:`mpic.sim.log.SimLog` objects (IC and MPIC of one case),
+draws IC and MPIC overlaid with the reference (and the bound, when there is one) and
+returns a matplotlib Figure; :func:`save` writes it as PNG and SVG.  Units on the axes:
+mm, mm/s, m/s^2, N (the paper's figures use the same quantities).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["trajectory_figure", "time_figure", "save", "obstacle_outline",
+           "IC_STYLE", "MPIC_STYLE", "REF_STYLE", "BOUND_STYLE"]
+
+IC_STYLE = dict(color="tab:blue", lw=1.4, label="IC")
+MPIC_STYLE = dict(color="tab:orange", lw=1.4, ls="--", label="MPIC")
+REF_STYLE = dict(color="0.35", lw=1.0, ls=":", label="reference")
+BOUND_STYLE = dict(color="tab:red", lw=1.2, ls="-.", label="constraint")
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def obstacle_outline(center_xy, half_size, yaw, origin_xy=(0.0, 0.0)):
+    """(5, 2) closed outline [m] of a yawed box footprint, in the task frame
+    (center_xy in world coordinates, origin_xy = world xy of the task-frame origin)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    hx, hy = half_size[0], half_size[1]
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
+    return corners @ R.T + np.asarray(center_xy, float) - np.asarray(origin_xy, float)
+
+
+def trajectory_figure(ic, mpic, title: str, obstacle=None, x_bounds: Sequence[float] = (),
+                      y_bounds: Sequence[float] = (), extra_panel: str | None = None,
+                      probe_radius: float | None = None):
+    """(x, y) end-effector paths [mm] of IC and MPIC with the reference.
+
+    obstacle: (k, 2) outline [m] in the task frame; x_bounds / y_bounds: bound lines [m];
+    extra_panel: "p_x" or "p_y" adds the coordinate against time with the bounds.
+    """
+    plt = _plt()
+    ncol = 2 if extra_panel else 1
+    fig, axes = plt.subplots(1, ncol, figsize=(6.4 * ncol if ncol == 1 else 11.5, 5.0),
+                             squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(1e3 * ic["pr_x"], 1e3 * ic["pr_y"], **REF_STYLE)
+    ax.plot(1e3 * ic["p_x"], 1e3 * ic["p_y"], **IC_STYLE)
+    ax.plot(1e3 * mpic["p_x"], 1e3 * mpic["p_y"], **MPIC_STYLE)
+    if obstacle is not None:
+        ob = 1e3 * np.asarray(obstacle)
+        ax.fill(ob[:, 0], ob[:, 1], color="0.6", alpha=0.5, label="obstacle")
+        if probe_radius:
+            ax.annotate(f"(tool tip: ball of radius {probe_radius * 1e3:.0f} mm)",
+                        xy=(0.02, 0.02), xycoords="axes fraction", fontsize=8, color="0.3")
+    for i, b in enumerate(x_bounds):
+        ax.axvline(1e3 * b, **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
+    for i, b in enumerate(y_bounds):
+        ax.axhline(1e3 * b, **(BOUND_STYLE if i == 0 and not x_bounds else {**BOUND_STYLE, "label": None}))
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("end-effector path (table plane)")
+    if extra_panel:
+        ax2 = axes[0, 1]
+        c = extra_panel
+        t = ic.t
+        ax2.plot(t, 1e3 * ic["pr" + c[1:]], **REF_STYLE)
+        ax2.plot(t, 1e3 * ic[c], **IC_STYLE)
+        ax2.plot(mpic.t, 1e3 * mpic[c], **MPIC_STYLE)
+        for i, b in enumerate(x_bounds if c == "p_x" else y_bounds):
+            ax2.axhline(1e3 * b, **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
+        ax2.set_xlabel("t [s]")
+        ax2.set_ylabel(f"{c} [mm]")
+        ax2.grid(True, alpha=0.3)
+        ax2.legend(loc="best", fontsize=8)
+        ax2.set_title(f"{c} against time")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+_UNITS = {"p": ("position", "mm", 1e3), "v": ("velocity", "mm/s", 1e3),
+          "u": ("commanded acceleration u", "m/s$^2$", 1.0),
+          "a": ("measured acceleration", "m/s$^2$", 1.0), "f": ("force f", "N", 1.0)}
+_REF = {"p": "pr", "v": "vr", "u": "ar", "a": "ar", "f": None}
+
+
+def time_figure(ic, mpic, quantity: str, title: str, axes_: Sequence[str] = ("x", "y"),
+                bounds: dict | None = None, t_range=None, measured: bool = False):
+    """Time histories of ``quantity`` ("p", "v", "u", "a", "f") for the given axes,
+    IC and MPIC overlaid with the reference.  bounds: {axis: [values]} in SI units.
+    measured: with quantity "u", also draw the measured acceleration (thin lines)."""
+    plt = _plt()
+    name, unit, scale = _UNITS[quantity]
+    fig, axs = plt.subplots(len(axes_), 1, figsize=(8.0, 2.6 * len(axes_) + 0.6), sharex=True,
+                            squeeze=False)
+    for ax, a in zip(axs[:, 0], axes_):
+        r = _REF[quantity]
+        if r is not None:
+            ax.plot(ic.t, scale * ic[f"{r}_{a}"], **REF_STYLE)
+        if measured and quantity == "u":
+            ax.plot(ic.t, ic[f"a_{a}"], color="tab:blue", lw=0.6, alpha=0.35, label="IC measured a")
+            ax.plot(mpic.t, mpic[f"a_{a}"], color="tab:orange", lw=0.6, alpha=0.35,
+                    label="MPIC measured a")
+        ax.plot(ic.t, scale * ic[f"{quantity}_{a}"], **IC_STYLE)
+        ax.plot(mpic.t, scale * mpic[f"{quantity}_{a}"], **MPIC_STYLE)
+        for i, b in enumerate((bounds or {}).get(a, [])):
+            ax.axhline(scale * b, **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
+        ax.set_ylabel(f"{quantity}_{a} [{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8, ncol=2)
+        if t_range is not None:
+            ax.set_xlim(*t_range)
+    axs[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def save(fig, stem: str | Path, formats: Sequence[str] = ("png", "svg"), dpi: int = 130) -> list[Path]:
+    """Write ``stem.png`` / ``stem.svg`` and close the figure; returns the paths."""
+    plt = _plt()
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for fmt in formats:
+        p = stem.with_suffix("." + fmt)
+        fig.savefig(p, dpi=dpi)
+        out.append(p)
+    plt.close(fig)
+    return out

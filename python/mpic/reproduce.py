@@ -1,0 +1,524 @@
+"""``mpic reproduce``: the paper's four experiments (section IV) in simulation.
+
+    mpic reproduce [--out DIR] [--case NAME ...] [--quick]
+
+Setup as in section IV-B: the simulated KUKA iiwa 14 on the table (MuJoCo plant,
+encoder + filtered-velocity + F/T sensing), control at 500 Hz, impedance
+M_v = diag(5,5,5,2,2,2), K_v = diag(300,300,50,500,500,500),
+D_v = diag(77.5,77.5,31.6,63.2,63.2,63.2), MPIC horizon H = 5 with the input-rate box
+-0.1 <= du <= 0.1.  The reference is a smooth polynomial closed path on the table plane,
+2 cm below the table top (so the tool stays in contact), and a rigid bar lies across the
+path (unmodelled disturbance).  The same path, start and obstacle are used for IC and MPIC.
+
+Cases (each run under IC and MPIC):
+
+* ``unconstrained``: only the du box (paper Fig. 2); MPIC is also run once with no limits
+  at all, which must reproduce IC to numerical precision;
+* ``position``: p_x >= -0.006 m (Fig. 3);
+* ``velocity``: v_x <= 0.02 m/s and v_y <= 0.02 m/s (Fig. 4);
+* ``input``: commanded a_y >= -0.4 m/s^2 (Fig. 5).
+
+Outputs in DIR: ``<case>/ic.csv``, ``<case>/mpic.csv`` (columns of
+:mod:`mpic.sim.log`), ``unconstrained/mpic_nolimits.csv``, ``figures/*.png|svg``,
+``summary.json`` (per case: IC-vs-MPIC difference, constraint violations, identified
+impedance, peak force and speed, acceptance checks) and ``report.md``.
+
+``--quick`` runs the same experiments on a shortened path (the descent, the push into the
+obstacle, the x-extremum with the position bound) for tests; figures are PNG only.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+__all__ = ["CASES", "Case", "PATH", "OBSTACLE", "build_model", "make_reference", "make_limits",
+           "run_case", "reproduce", "reproduce_main", "PAPER"]
+
+# ---------------------------------------------------------------------------- setup
+DT = 0.002            # control period [s] (500 Hz)
+HORIZON = 5
+DELTA_U = 0.1         # |du| <= 0.1 (paper IV-B)
+DEPTH = 0.02          # reference below the table top [m]
+TASK_ORIGIN_XY = (0.55, 0.0)   # world xy of the task frame (scene default)
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """Closed path on the table plane: task-frame (x, y) waypoints [m], rest-to-rest
+    quintic (minimum-jerk) segments of the given durations [s] (PolynomialPathReference).
+    The path starts by going down from the initial pose to the first waypoint."""
+    waypoints: tuple
+    durations: tuple
+    descent: float = 1.5   # [s] from the start pose to the first waypoint
+    t0: float = 0.3        # [s] rest before the descent
+    settle: float = 1.0    # [s] rest at the end
+
+    @property
+    def duration(self) -> float:
+        return self.t0 + self.descent + float(sum(self.durations)) + self.settle
+
+
+#: the path of all four experiments: +x, +y into the bar, -x along the bar, down-left to
+#: the x-extremum (where the position bound is crossed slowly), back to the start
+PATH = PathSpec(
+    waypoints=((0.0, 0.0), (0.10, 0.0), (0.10, 0.15), (0.01, 0.15), (-0.015, 0.04), (0.0, 0.0)),
+    durations=(3.0, 3.5, 3.5, 3.0, 2.5),
+)
+#: --quick: the same geometry, shortcut from the bar straight to the x-extremum
+QUICK_PATH = PathSpec(
+    waypoints=((0.0, 0.0), (0.10, 0.0), (0.10, 0.15), (-0.015, 0.06), (0.0, 0.0)),
+    durations=(2.0, 3.0, 4.0, 1.5), settle=0.3,
+)
+
+
+def _obstacle():
+    from mpic.sim.scene import Box
+    # a rigid bar across the +y segment, rotated -35 deg so that the contact force has an
+    # x and a y component of similar size
+    return Box(center_xy=(TASK_ORIGIN_XY[0] + 0.06, 0.15), half_size=(0.10, 0.01, 0.03),
+               yaw=float(np.deg2rad(-35.0)))
+
+
+OBSTACLE = _obstacle()
+#: friction of the tool on the bar (the bar's contact parameters take priority).  The
+#: table keeps the scene friction (0.1); a frictionless bar avoids stick-slip of the tool
+#: sliding along it under 10-15 N (see report.md).
+OBSTACLE_FRICTION = 0.0
+
+
+def build_model(obstacle=OBSTACLE, obstacle_friction: float = OBSTACLE_FRICTION):
+    """Compiled MuJoCo scene: table, iiwa 14, the bar (its contacts use
+    ``obstacle_friction``; None keeps the scene's)."""
+    from mpic.sim.scene import build_scene_spec
+    spec = build_scene_spec(obstacle=obstacle)
+    if obstacle is not None and obstacle_friction is not None:
+        g = spec.geom("obstacle")
+        g.priority = 1
+        g.friction = [float(obstacle_friction), 0.005, 0.0001]
+        g.condim = 1 if obstacle_friction == 0 else 3
+    return spec.compile()
+
+
+def make_reference(p0, path: PathSpec = PATH, depth: float = DEPTH):
+    """PolynomialPathReference from the start pose p0 (6,) down to the table and round
+    the path (orientation reference 0 = keep the initial orientation)."""
+    from mpic.sim.loop import PolynomialPathReference
+    p0 = np.asarray(p0, float).reshape(-1)
+    z = -abs(depth)
+    W = [np.r_[p0[:3], 0, 0, 0]] + [np.r_[x, y, z, 0, 0, 0] for x, y in path.waypoints]
+    W = np.array(W)
+    W[0, 3:] = p0[3:]
+    return PolynomialPathReference(W, (path.descent,) + tuple(path.durations), t0=path.t0)
+
+
+# ---------------------------------------------------------------------------- cases
+@dataclass(frozen=True)
+class Bound:
+    """One bound of a case: signal column, "min" or "max", value (SI)."""
+    signal: str
+    kind: str
+    value: float
+
+    def violation(self, log) -> float:
+        """Largest violation over the log (> 0: violated) [SI units]."""
+        x = log[self.signal]
+        return float((self.value - x).max() if self.kind == "min" else (x - self.value).max())
+
+    def describe(self) -> str:
+        op = ">=" if self.kind == "min" else "<="
+        return f"{self.signal} {op} {self.value:g}"
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    title: str
+    figure: str
+    bounds: tuple = ()
+    tolerance: float = 0.0    # allowed MPIC violation (acceptance)
+    unit: str = ""
+
+    def apply(self, L) -> None:
+        """Set the case's bounds on a mpic.Limits (the du box is set by make_limits)."""
+        for b in self.bounds:
+            q, ax = b.signal.split("_")
+            i = "xyz".index(ax)
+            attr = {"p": "position", "v": "velocity", "u": "acceleration"}[q] + "_" + b.kind
+            arr = np.array(getattr(L, attr), float)
+            arr[i] = b.value
+            setattr(L, attr, arr)
+
+
+CASES = {
+    "unconstrained": Case("unconstrained", "Case 1: IC and MPIC without active constraints "
+                          "(only the du box on MPIC), obstacle on the path", "fig2"),
+    "position": Case("position", "Case 2: MPIC with the position constraint p_x >= -0.006 m",
+                     "fig3", (Bound("p_x", "min", -0.006),), 0.5e-3, "m"),
+    "velocity": Case("velocity", "Case 3: MPIC with the velocity constraints v_x <= 0.02 m/s, "
+                     "v_y <= 0.02 m/s", "fig4",
+                     (Bound("v_x", "max", 0.02), Bound("v_y", "max", 0.02)), 2e-3, "m/s"),
+    "input": Case("input", "Case 4: MPIC with the input constraint a_y >= -0.4 m/s^2",
+                  "fig5", (Bound("u_y", "min", -0.4),), 1e-9, "m/s^2"),
+}
+
+IMPOSED = {"M": 5.0, "D": 77.5, "K": 300.0}   # x and y components of the impedance
+
+#: the paper's numbers (section IV-C, Table I)
+PAPER = {
+    "ic_vs_mpic_mean_mm": {"x": 0.24, "y": 0.12},
+    "ic_vs_mpic_std_mm": {"x": 1.3, "y": 0.7},
+    "table1": {"x": {"M": 5.40, "K": 290.04, "D": 76.72}, "y": {"M": 5.39, "K": 280.27, "D": 72.80}},
+    "max_identification_error_pct": {"M": 8.0, "K": 6.6, "D": 6.1},
+}
+
+
+def make_limits(case: Case | None, delta_u: float | None = DELTA_U):
+    """mpic.Limits(6) with the du box (None: none) and the case's bounds."""
+    import mpic
+    L = mpic.Limits(6)
+    if delta_u is not None:
+        L.delta_u_min, L.delta_u_max = -delta_u, delta_u
+    if case is not None:
+        case.apply(L)
+    return L
+
+
+def make_mpic(limits):
+    import mpic
+    from mpic.sim.loop import PAPER_IMPEDANCE
+    imp = mpic.Impedance(PAPER_IMPEDANCE["mass"], PAPER_IMPEDANCE["damping"],
+                         PAPER_IMPEDANCE["stiffness"])
+    return mpic.MPIC(imp, dt=DT, horizon=HORIZON, limits=limits)
+
+
+# ---------------------------------------------------------------------------- runs
+def _run(controller, model, path: PathSpec, csv: Path | None, bar=None):
+    from mpic.sim.loop import Simulation
+    every = 50
+
+    def cb(sim, k):
+        if bar is not None and (k + 1) % every == 0:
+            bar.update(every)
+
+    sim = Simulation(controller, lambda s: make_reference(s.p0, path), model=model,
+                     duration=path.duration, control_rate=1.0 / DT, horizon=HORIZON,
+                     out=csv, callback=cb, seed=0)
+    w = time.perf_counter()
+    log = sim.run()
+    if bar is not None:
+        bar.update(log.n % every)
+    return log, time.perf_counter() - w
+
+
+def _diff_stats(a, b, cols=("p_x", "p_y")):
+    """IC - MPIC difference per axis [mm]."""
+    out = {}
+    for c in cols:
+        d = 1e3 * (a[c] - b[c])
+        out[c[-1]] = {"mean": float(d.mean()), "mean_abs": float(np.abs(d).mean()),
+                      "std": float(d.std()), "max_abs": float(np.abs(d).max())}
+    return out
+
+
+def _peaks(log):
+    F = np.c_[log["f_x"], log["f_y"]]
+    V = np.c_[log["v_x"], log["v_y"]]
+    return {"force_xy_N": float(np.linalg.norm(F, axis=1).max()),
+            "force_x_N": float(np.abs(log["f_x"]).max()), "force_y_N": float(np.abs(log["f_y"]).max()),
+            "speed_xy_mps": float(np.linalg.norm(V, axis=1).max()),
+            "v_x_max_mps": float(log["v_x"].max()), "v_y_max_mps": float(log["v_y"].max()),
+            "u_y_min_mps2": float(log["u_y"].min()), "a_y_min_measured_mps2": float(log["a_y"].min()),
+            "p_x_min_m": float(log["p_x"].min())}
+
+
+def _identify(log):
+    from mpic.identify import identify_log, percent_errors
+    res = {}
+    for method, kw in (("force_rate", dict(force_rate=("x", "y"), lowpass_hz=5.0)),
+                       ("plain_eq5", dict(force_rate=None, lowpass_hz=None))):
+        est = identify_log(log, ("x", "y"), **kw)
+        res[method] = {ax: {"M": e.M, "D": e.D, "K": e.K, "r2": e.r2, "n": e.n,
+                            "force_rate_s": e.extra,
+                            "err_pct": percent_errors(e, **IMPOSED)}
+                       for ax, e in est.items()}
+    return res
+
+
+def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True) -> dict:
+    """Run IC and MPIC (and, for ``unconstrained``, MPIC with no limits) of one case;
+    write the CSVs and return the case summary."""
+    from tqdm import tqdm
+    runs = [("ic", None), ("mpic", make_limits(case))]
+    if case.name == "unconstrained":
+        runs.append(("mpic_nolimits", make_limits(None, delta_u=None)))
+    n = int(round(path.duration / DT))
+    bar = tqdm(total=n * len(runs), desc=f"{case.name:13s}", unit="step", disable=not progress,
+               dynamic_ncols=True, leave=True)
+    logs, walls, ctrls = {}, {}, {}
+    try:
+        for name, lim in runs:
+            ctrl = "ic" if lim is None and name == "ic" else make_mpic(lim)
+            logs[name], walls[name] = _run(ctrl, model, path, out / case.name / f"{name}.csv", bar)
+            ctrls[name] = ctrl
+    finally:
+        bar.close()
+    ic, mp = logs["ic"], logs["mpic"]
+    s = {"title": case.title, "bounds": [b.describe() for b in case.bounds],
+         "duration_s": path.duration, "steps": ic.n,
+         "wall_s": walls, "ic_vs_mpic_mm": _diff_stats(ic, mp)}
+    if "mpic_nolimits" in logs:
+        nl = logs["mpic_nolimits"]
+        s["nolimits_vs_ic"] = {
+            "max_abs_position_m": float(np.abs(nl.pose() - ic.pose()).max()),
+            "max_abs_u": float(np.abs(nl.block("u") - ic.block("u")).max()),
+        }
+    viol = {}
+    for b in case.bounds:
+        viol[b.describe()] = {"ic": b.violation(ic), "mpic": b.violation(mp), "unit": case.unit}
+    s["violation"] = viol
+    s["identification"] = {"ic": _identify(ic), "mpic": _identify(mp)}
+    s["peaks"] = {"ic": _peaks(ic), "mpic": _peaks(mp)}
+    st = mp["status"].astype(int)
+    s["mpic_status_counts"] = {int(k): int(v) for k, v in zip(*np.unique(st, return_counts=True))}
+    T = mp["solve_time"] * 1e6
+    s["mpic_solve_time_us"] = {"median": float(np.median(T)), "p99": float(np.percentile(T, 99)),
+                               "max": float(T.max())}
+    s["acceptance"] = _acceptance(case, s)
+    return s, logs
+
+
+def _acceptance(case: Case, s: dict) -> dict:
+    acc = {}
+    if case.name == "unconstrained":
+        acc["nolimits_equals_ic_1e-6m"] = s["nolimits_vs_ic"]["max_abs_position_m"] <= 1e-6
+        d = s["ic_vs_mpic_mm"]
+        acc["mean_diff_below_paper"] = (abs(d["x"]["mean"]) < PAPER["ic_vs_mpic_mean_mm"]["x"]
+                                        and abs(d["y"]["mean"]) < PAPER["ic_vs_mpic_mean_mm"]["y"])
+        acc["mean_abs_diff_below_paper"] = (d["x"]["mean_abs"] < PAPER["ic_vs_mpic_mean_mm"]["x"]
+                                            and d["y"]["mean_abs"] < PAPER["ic_vs_mpic_mean_mm"]["y"])
+    for k, v in s["violation"].items():
+        acc[f"ic_violates[{k}]"] = v["ic"] > case.tolerance
+        acc[f"mpic_holds[{k}]"] = v["mpic"] <= case.tolerance
+    idn = s["identification"]["ic"]["force_rate"]
+    acc["identification_ic_within_2pct"] = all(abs(e) <= 2.0 for ax in idn.values()
+                                               for e in ax["err_pct"].values())
+    return acc
+
+
+# ---------------------------------------------------------------------------- figures
+def make_figures(name: str, logs: dict, figdir: Path, formats=("png", "svg"), dpi: int = 130):
+    from mpic import plots
+    from mpic.sim.scene import Box  # noqa: F401
+    ic, mp = logs["ic"], logs["mpic"]
+    ob = plots.obstacle_outline(OBSTACLE.center_xy, OBSTACLE.half_size, OBSTACLE.yaw, TASK_ORIGIN_XY)
+    case = CASES[name]
+    files = []
+    sv = lambda fig, stem: files.extend(plots.save(fig, figdir / stem, formats, dpi))  # noqa: E731
+    if name == "unconstrained":
+        sv(plots.trajectory_figure(ic, mp, "Fig. 2a - " + case.title, ob, probe_radius=0.01),
+           "fig2a_trajectories")
+        sv(plots.time_figure(ic, mp, "v", "Fig. 2b - end-effector velocities, " + case.title),
+           "fig2b_velocities")
+        sv(plots.time_figure(ic, mp, "u", "Fig. 2c - end-effector (commanded) accelerations, "
+                             + case.title), "fig2c_accelerations")
+    elif name == "position":
+        sv(plots.trajectory_figure(ic, mp, "Fig. 3 - " + case.title, ob, x_bounds=[-0.006],
+                                   extra_panel="p_x", probe_radius=0.01), "fig3_position")
+    elif name == "velocity":
+        sv(plots.trajectory_figure(ic, mp, "Fig. 4a - " + case.title, ob, probe_radius=0.01),
+           "fig4a_trajectories")
+        sv(plots.time_figure(ic, mp, "v", "Fig. 4b - velocities, " + case.title,
+                             bounds={"x": [0.02], "y": [0.02]}), "fig4b_velocities")
+    elif name == "input":
+        sv(plots.time_figure(ic, mp, "u", "Fig. 5a - commanded accelerations, " + case.title,
+                             bounds={"y": [-0.4]}), "fig5a_accelerations")
+        sv(plots.time_figure(ic, mp, "f", "Fig. 5b - force exerted by the end effector, "
+                             + case.title), "fig5b_force")
+    return files
+
+
+# ---------------------------------------------------------------------------- report
+def _f(x, n=2):
+    return f"{x:.{n}f}"
+
+
+def write_report(summary: dict, out: Path, figures: dict) -> Path:
+    L = ["# Model Predictive Impedance Control: the paper's experiments in simulation", ""]
+    st = summary["setup"]
+    L += [f"Generated by `mpic reproduce{' --quick' if st['quick'] else ''}` "
+          f"(wall time {st['wall_s']:.1f} s). Simulated KUKA iiwa 14 (MuJoCo), control at "
+          f"{1 / DT:.0f} Hz, H = {HORIZON}, M_v = diag(5,5,5,2,2,2), K_v = diag(300,300,50,500,500,500), "
+          "D_v = diag(77.5,77.5,31.6,63.2,63.2,63.2), MPIC with -0.1 <= du <= 0.1. "
+          f"Reference: quintic rest-to-rest segments through {st['path']['waypoints']} (task frame, m), "
+          f"durations {st['path']['durations']} s, {DEPTH * 100:.0f} cm below the table top; "
+          f"duration {st['path']['duration']:.1f} s. Obstacle: rigid bar, centre "
+          f"{st['obstacle']['center_task_xy']} m (task frame), half size {st['obstacle']['half_size']} m, "
+          f"yaw {st['obstacle']['yaw_deg']:.0f} deg, frictionless tool-bar contact; table friction 0.1. "
+          "The tool tip is a 1 cm ball, so the path stops 1 cm before the drawn bar. "
+          "f is the force the end effector exerts on the environment (eqs. 1, 5).", ""]
+    cs = summary["cases"]
+    # case 1
+    if "unconstrained" in cs:
+        c = cs["unconstrained"]
+        d = c["ic_vs_mpic_mm"]
+        L += ["## Case 1: IC vs MPIC without active constraints (Fig. 2)", ""]
+        L += ["| | sim x | sim y | paper x | paper y |", "|---|---|---|---|---|",
+              f"| mean IC-MPIC difference [mm] | {_f(d['x']['mean'], 3)} | {_f(d['y']['mean'], 3)} | 0.24 | 0.12 |",
+              f"| mean absolute difference [mm] | {_f(d['x']['mean_abs'], 3)} | {_f(d['y']['mean_abs'], 3)} | | |",
+              f"| standard deviation [mm] | {_f(d['x']['std'], 3)} | {_f(d['y']['std'], 3)} | 1.3 | 0.7 |",
+              f"| largest difference [mm] | {_f(d['x']['max_abs'], 3)} | {_f(d['y']['max_abs'], 3)} | | |", ""]
+        nl = c["nolimits_vs_ic"]
+        L += [f"MPIC with no limits at all vs IC: largest pose difference "
+              f"{nl['max_abs_position_m']:.2e} m, largest input difference {nl['max_abs_u']:.2e} m/s^2 "
+              "(numerically identical).", ""]
+        L += [f"![{k}](figures/{k}.png)" for k in figures.get("unconstrained", [])] + [""]
+    # Table I
+    L += ["## Table I: impedance identified from the data", "",
+          "Linear least squares on eq. 5, M (a_r - a) + D (v_r - v) + K (p_r - p) = f, per axis, over the "
+          "whole IC run of each case. a: second difference of the measured position; v: the filtered "
+          "velocity estimate the controller uses; f: the filtered F/T force. Method *force_rate*: all "
+          "signals through the same zero-phase 5 Hz low-pass and two extra regressors -df_x/dt, -df_y/dt "
+          "(they absorb the lag of the filtered F/T wrench in the loop, see `mpic.identify`). *plain eq5*: eq. 5 as is, "
+          "unfiltered.", ""]
+    L += ["| data | method | axis | M_v | D_v | K_v | err M % | err D % | err K % |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for ax in ("x", "y"):
+        p = PAPER["table1"][ax]
+        L.append(f"| paper (real robot) | | {ax} | {p['M']} | {p['D']} | {p['K']} | "
+                 f"{_f(100 * (p['M'] - 5) / 5, 1)} | {_f(100 * (p['D'] - 77.5) / 77.5, 1)} | "
+                 f"{_f(100 * (p['K'] - 300) / 300, 1)} |")
+    for name, c in cs.items():
+        for ctrl in ("ic", "mpic"):
+            for meth in ("force_rate", "plain_eq5"):
+                for ax in ("x", "y"):
+                    e = c["identification"][ctrl][meth][ax]
+                    er = e["err_pct"]
+                    L.append(f"| {name} / {ctrl} | {meth} | {ax} | {_f(e['M'])} | {_f(e['D'])} | "
+                             f"{_f(e['K'])} | {_f(er['M'], 1)} | {_f(er['D'], 1)} | {_f(er['K'], 1)} |")
+    L += ["", "Imposed: M_v = 5, D_v = 77.5, K_v = 300 (x and y). Paper: errors up to 8 % (M), "
+          "6.1 % (D), 6.6 % (K).", ""]
+    # constraint cases
+    for name, fig in (("position", "Fig. 3"), ("velocity", "Fig. 4"), ("input", "Fig. 5")):
+        if name not in cs:
+            continue
+        c = cs[name]
+        L += [f"## {c['title']} ({fig})", "", "| bound | IC largest violation | MPIC largest violation | tolerance |",
+              "|---|---|---|---|"]
+        for k, v in c["violation"].items():
+            L.append(f"| {k} | {v['ic']:.4g} {v['unit']} | {v['mpic']:.4g} {v['unit']} | "
+                     f"{CASES[name].tolerance:g} {v['unit']} |")
+        d = c["ic_vs_mpic_mm"]
+        L += ["", f"IC - MPIC position difference: mean {_f(d['x']['mean'], 3)} / {_f(d['y']['mean'], 3)} mm, "
+              f"std {_f(d['x']['std'], 3)} / {_f(d['y']['std'], 3)} mm, largest {_f(d['x']['max_abs'], 2)} / "
+              f"{_f(d['y']['max_abs'], 2)} mm (x / y).", ""]
+        L += [f"![{k}](figures/{k}.png)" for k in figures.get(name, [])] + [""]
+    # summary table
+    L += ["## Summary per case", "",
+          "| case | controller | peak force xy [N] | peak f_y [N] | peak speed xy [m/s] | max v_x | max v_y | "
+          "min p_x [mm] | min u_y [m/s^2] | min measured a_y [m/s^2] |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, c in cs.items():
+        for ctrl in ("ic", "mpic"):
+            p = c["peaks"][ctrl]
+            L.append(f"| {name} | {ctrl} | {_f(p['force_xy_N'])} | {_f(p['force_y_N'])} | "
+                     f"{_f(p['speed_xy_mps'], 4)} | {_f(p['v_x_max_mps'], 4)} | {_f(p['v_y_max_mps'], 4)} | "
+                     f"{_f(1e3 * p['p_x_min_m'])} | {_f(p['u_y_min_mps2'], 3)} | {_f(p['a_y_min_measured_mps2'], 2)} |")
+    L += ["", "| case | MPIC status counts (0 optimal, 1 soft bounds relaxed) | solve time median / p99 / max [us] |",
+          "|---|---|---|"]
+    for name, c in cs.items():
+        t = c["mpic_solve_time_us"]
+        L.append(f"| {name} | {c['mpic_status_counts']} | {_f(t['median'], 1)} / {_f(t['p99'], 1)} / {_f(t['max'], 1)} |")
+    L += ["", "## Acceptance checks", ""]
+    for name, c in cs.items():
+        for k, v in c["acceptance"].items():
+            L.append(f"- {name}: {k}: {'PASS' if v else 'FAIL'}")
+    L += ["", "## Notes", "",
+          "- The acceleration bound of case 4 is on the commanded acceleration u (the MPIC input); the "
+          "measured acceleration at the impact on the rigid bar is set by the contact, under IC and MPIC "
+          "alike (thin lines are not drawn; see the CSV column a_y).",
+          "- The velocity bound is checked on the filtered velocity estimate the controller sees (column v_*).",
+          "- Identification without the force-rate regressor (plain eq. 5) gives a strongly biased mass: in "
+          "rigid contact the measured (filtered) force lags the true one, so the plant does not realise eq. 5 "
+          "with the measured force during impacts and while pressed on the bar.", ""]
+    p = out / "report.md"
+    p.write_text("\n".join(L))
+    return p
+
+
+# ---------------------------------------------------------------------------- main
+def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = False,
+              progress: bool = True) -> dict:
+    """Run the experiments; write CSVs, figures, summary.json and report.md; return the summary."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = QUICK_PATH if quick else PATH
+    w0 = time.perf_counter()
+    model = build_model()
+    summary = {"setup": {
+        "quick": quick, "dt": DT, "horizon": HORIZON, "delta_u": DELTA_U, "depth_m": DEPTH,
+        "path": {"waypoints": [list(w) for w in path.waypoints], "durations": list(path.durations),
+                 "duration": path.duration},
+        "obstacle": {"center_task_xy": [OBSTACLE.center_xy[0] - TASK_ORIGIN_XY[0], OBSTACLE.center_xy[1]],
+                     "half_size": list(OBSTACLE.half_size), "yaw_deg": float(np.rad2deg(OBSTACLE.yaw)),
+                     "friction": OBSTACLE_FRICTION},
+        "impedance_xy": IMPOSED}, "paper": PAPER, "cases": {}}
+    figures = {}
+    formats = ("png",) if quick else ("png", "svg")
+    for name in cases:
+        case = CASES[name]
+        s, logs = run_case(case, out, path, model, progress)
+        summary["cases"][name] = s
+        files = make_figures(name, logs, out / "figures", formats, dpi=90 if quick else 130)
+        figures[name] = sorted({f.stem for f in files})
+        s["figures"] = [str(f.relative_to(out)) for f in files]
+    summary["setup"]["wall_s"] = time.perf_counter() - w0
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_report(summary, out, figures)
+    return summary
+
+
+def reproduce_main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="mpic reproduce",
+                                 description="The paper's four experiments (section IV) on the "
+                                             "simulated iiwa 14: CSV logs, figures, Table I, summary.")
+    ap.add_argument("--out", default="results", help="output directory (default: results/)")
+    ap.add_argument("--case", nargs="+", choices=list(CASES), default=None,
+                    help="cases to run (default: all)")
+    ap.add_argument("--quick", action="store_true", help="short path, PNG only (for tests)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    cases = a.case or list(CASES)
+    try:
+        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet)
+    except (RuntimeError, ValueError) as e:
+        print(f"mpic reproduce: error: {e}", file=sys.stderr)
+        return 2
+    for name, c in s["cases"].items():
+        d = c["ic_vs_mpic_mm"]
+        line = (f"{name:13s} IC-MPIC mean {d['x']['mean']:+.3f}/{d['y']['mean']:+.3f} mm "
+                f"std {d['x']['std']:.3f}/{d['y']['std']:.3f} mm")
+        for k, v in c["violation"].items():
+            line += f" | {k}: IC {v['ic']:+.4g} MPIC {v['mpic']:+.4g} {v['unit']}"
+        if "nolimits_vs_ic" in c:
+            line += f" | no-limits vs IC {c['nolimits_vs_ic']['max_abs_position_m']:.1e} m"
+        print(line)
+        idn = c["identification"]["ic"]["force_rate"]
+        print(" " * 14 + "identified (IC): " + "; ".join(
+            f"{ax}: M {e['M']:.3f} D {e['D']:.2f} K {e['K']:.2f} "
+            f"({e['err_pct']['M']:+.1f}/{e['err_pct']['D']:+.1f}/{e['err_pct']['K']:+.1f} %)"
+            for ax, e in idn.items()))
+    fails = [f"{n}: {k}" for n, c in s["cases"].items() for k, v in c["acceptance"].items() if not v]
+    print(f"wrote {a.out}/summary.json, {a.out}/report.md ({s['setup']['wall_s']:.1f} s)"
+          + (f"; acceptance checks not met: {fails}" if fails else "; all acceptance checks met"))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(reproduce_main())
