@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "SimLog", "read_csv"]
+__all__ = ["COLUMNS", "FAULT_COLUMNS", "SimLog", "read_csv"]
 
 _xyz = ("x", "y", "z")
 
@@ -30,6 +30,10 @@ COLUMNS = (
     + [f"q{i}" for i in range(1, 8)] + [f"dq{i}" for i in range(1, 8)]
     + [f"tau{i}" for i in range(1, 8)]
 )
+
+#: extra columns written when a simulation logs its fault flags (appended after COLUMNS):
+#: ``flags`` = mpic.sim.sensors.FaultFlag bits, ``ctrl_flags`` = the core's MpicOutput.flags
+FAULT_COLUMNS = ("flags", "ctrl_flags")
 
 
 class SimLog:
@@ -58,6 +62,7 @@ class SimLog:
     Q = slice(40, 47)
     DQ = slice(47, 54)
     TAU = slice(54, 61)
+    FLAGS, CTRL_FLAGS = 61, 62   # with FAULT_COLUMNS: FaultFlag bits; MpicOutput.flags
 
     def __init__(self, n_rows: int, path: str | os.PathLike | None = None,
                  flush_rows: int = 500, columns=COLUMNS):

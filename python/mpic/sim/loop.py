@@ -8,6 +8,17 @@ One control step (default 500 Hz, paper IV-B) does:
 4. hold the torques for control_period / timestep physics steps (``mj_step`` with nstep);
 5. log one row.
 
+Faults (``faults=[...]`` of :mod:`mpic.sim.sensors` injectors): the sensors hold the last
+accepted F/T reading on NaN/Inf or an implausible jump, and mark a packet that does not
+advance (sequence number / time stamp) as stale.  On a stale packet (after
+``stale_timeout``), a F/T sample older than ``ft_timeout``, or a non-finite command
+or torque, the loop brakes: it dead-reckons the joint state from the last fresh
+sample and commands the joint deceleration dq/brake_time_constant with gravity and
+tool-weight compensation (status STALE_INPUT in the log).  The torque sent to the
+motors is always finite and within the limits; the log's ``flags`` column has the
+:class:`mpic.sim.sensors.FaultFlag` bits of every step, ``ctrl_flags`` the core's
+``MpicOutput.flags``; :meth:`Simulation.status_history` summarizes both.
+
 Python API: :class:`Simulation`, :func:`run_closed_loop`; CLI: :func:`simulate_main`.
 """
 from __future__ import annotations
@@ -24,16 +35,20 @@ import numpy as np
 
 from mpic.models import IIWA14_XML
 from mpic.robot.model import RobotModel
-from mpic.sim.log import SimLog
+from mpic.sim.log import COLUMNS, FAULT_COLUMNS, SimLog
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
-from mpic.sim.sensors import RobotSensors, payload_inertia
+from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault, payload_inertia
 
 __all__ = [
     "PAPER_IMPEDANCE", "Reference", "ConstantReference", "StepReference", "SinusoidReference",
     "FunctionReference", "PolynomialPathReference", "default_task_reference",
     "NumpyImpedanceController", "make_controller", "core_module",
-    "Simulation", "run_closed_loop", "simulate_main",
+    "Simulation", "run_closed_loop", "simulate_main", "HandPush", "STATUS_BRAKE",
 ]
+
+#: status logged for a step where the loop applied its braking command (the value of
+#: mpic.Status.STALE_INPUT, the core's status for "stale input: braking command")
+STATUS_BRAKE = 6
 
 M_TASK = 6  # task dimension m (3 translation + 3 rotation)
 
@@ -268,6 +283,15 @@ class Simulation:
         compiled MjModel to use instead.
     sensors: keyword arguments for :class:`mpic.sim.sensors.RobotSensors`.
     out: CSV path (optional), flushed about once per simulated second.
+    faults: fault injectors (:class:`mpic.sim.sensors.FTDropout`, ``FTSpike``,
+        ``SensorFreeze``, ``EncoderDropout``) applied to the sensor packets.
+    brake_time_constant: [s] joint velocities decay as exp(-t / this) while braking.
+    stale_timeout: [s] brake once the newest packet is this old (0 = at the first
+        stale packet); ft_timeout: [s] brake when no F/T sample was accepted for this long.
+    log_flags: append the columns ``flags`` and ``ctrl_flags`` to the log (None = when
+        ``faults`` are given); the flags are always kept in ``sim.flags``.
+    controller_time: pass the packet time stamp to the core MPIC's update (its own
+        stale check, Status.STALE_INPUT); None = when ``faults`` are given.
     """
 
     def __init__(self, controller="ic", reference=None, *, duration: float = 10.0,
@@ -278,11 +302,29 @@ class Simulation:
                  scene: dict | None = None, model: mujoco.MjModel | None = None,
                  sensors: dict | None = None, robot: RobotModel | None = None,
                  out: str | os.PathLike | None = None, profile: bool = False,
-                 use_core: bool | None = None, seed: int = 0):
-        if not control_rate > 0:
-            raise ValueError(f"control_rate={control_rate!r}: must be > 0 [Hz]")
-        if not duration >= 0:
-            raise ValueError(f"duration={duration!r}: must be >= 0 [s]")
+                 use_core: bool | None = None, seed: int = 0,
+                 faults: Sequence[SensorFault] | None = None, brake_time_constant: float = 0.1,
+                 stale_timeout: float = 0.0, ft_timeout: float = 0.25,
+                 controller_time: bool | None = None, log_flags: bool | None = None):
+        _check_number("control_rate", control_rate, lo=0.0, lo_open=True, unit="Hz")
+        _check_number("duration", duration, lo=0.0, unit="s")
+        _check_number("timestep", timestep, lo=0.0, lo_open=True, unit="s")
+        _check_number("brake_time_constant", brake_time_constant, lo=0.0, lo_open=True, unit="s")
+        _check_number("stale_timeout", stale_timeout, lo=0.0, unit="s")
+        _check_number("ft_timeout", ft_timeout, lo=0.0, lo_open=True, unit="s", allow_inf=True)
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon={horizon!r}: must be an integer >= 1")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"seed={seed!r}: must be an integer")
+        faults = list(faults or [])
+        for i, f in enumerate(faults):
+            if not isinstance(f, SensorFault):
+                raise ValueError(f"faults[{i}]={f!r}: expected a mpic.sim.sensors.SensorFault "
+                                 "(FTDropout, FTSpike, SensorFreeze, EncoderDropout)")
+        self.faults = faults
+        self.log_flags = bool(faults) if log_flags is None else bool(log_flags)
+        self.brake_time_constant = float(brake_time_constant)
+        self.stale_timeout, self.ft_timeout = float(stale_timeout), float(ft_timeout)
         self.dt = 1.0 / float(control_rate)
         if model is None:
             sc = dict(scene or {})
@@ -317,6 +359,8 @@ class Simulation:
         self.robot.task_origin = task_frame(model)
         skw = dict(sensors or {})
         skw.setdefault("seed", seed)
+        if faults:
+            skw["faults"] = list(skw.get("faults", [])) + faults
         self.sensors = RobotSensors(model, self.robot, self.dt, **skw)
         self.sensors.reset(self.data)
         # velocity lag of the estimate (finite difference dt/2 + low-pass) plus half a
@@ -339,6 +383,11 @@ class Simulation:
         else:
             self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
         self.controller = controller
+        core = core_module()
+        is_core_mpic = core is not None and isinstance(controller, core.MPIC)
+        # pass the measurement time stamp to the core MPIC (its own stale check)
+        self.controller_time = (bool(faults) if controller_time is None else bool(controller_time)) \
+            and is_core_mpic
         self.mpc = hasattr(controller, "horizon") if self.kind != "ic" else False
         self.horizon = int(getattr(controller, "horizon", horizon)) if self.mpc else 1
         if reference is None:
@@ -358,14 +407,19 @@ class Simulation:
         self.log: SimLog | None = None
         self.times: StepTimes | None = None
         self.last = None  # last Measurement
+        self._brake_state = None  # dead-reckoned (q, dq) while braking
 
     # ------------------------------------------------------------------
     def run(self, duration: float | None = None, progress: bool = False) -> SimLog:
         """Run ``duration`` seconds (default: the constructor's) and return the log."""
         duration = self.duration if duration is None else float(duration)
         n = int(round(duration / self.dt))
-        log = SimLog(n, self.out, flush_rows=max(1, int(round(1.0 / self.dt))))
+        cols = COLUMNS + list(FAULT_COLUMNS) if self.log_flags else COLUMNS
+        log = SimLog(n, self.out, flush_rows=max(1, int(round(1.0 / self.dt))), columns=cols)
         self.log = log
+        self.flags = np.zeros(n, dtype=np.int64)       # FaultFlag bits per step
+        self.ctrl_flags = np.zeros(n, dtype=np.int64)  # MpicOutput.flags per step
+        log_flags = self.log_flags
         prof = self.profile
         if prof:
             self.times = StepTimes(*(np.zeros(n) for _ in range(5)))
@@ -386,6 +440,9 @@ class Simulation:
             bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True)
             bar_every = max(1, int(round(0.1 / dt)))
         status, slack, solve_time = 0.0, 0.0, 0.0
+        u = np.zeros(M_TASK)
+        ctime = self.controller_time
+        stale_timeout, ft_timeout = self.stale_timeout, self.ft_timeout
         try:
             for k in range(n):
                 t = self.t
@@ -396,28 +453,59 @@ class Simulation:
                 x0[0:6] = meas.v                                       # x = [p_dot, p, f]
                 x0[6:12] = meas.p
                 x0[12:18] = meas.f
+                flags = meas.flags
+                ctrl_flags = 0
+                if meas.ft_age > ft_timeout:
+                    flags |= FaultFlag.FT_TIMEOUT
+                brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & FaultFlag.FT_TIMEOUT)
                 if mpc:                                                # 2. controller
                     P, V, A = ref.horizon(t, dt, H)
-                    xr[:, 0:6] = V
-                    xr[:, 6:12] = P
-                    out = ctrl.update(x0, u_prev, xr, A)
-                    u = np.asarray(out.u, float)
-                    st = out.status
-                    status = float(getattr(st, "value", st))
-                    slack, solve_time = float(out.slack), float(out.solve_time)
                     pr, vr, ar = P[0], V[0], A[0]
+                    if not brake:
+                        xr[:, 0:6] = V
+                        xr[:, 6:12] = P
+                        if ctime:
+                            out = ctrl.update(x0, u_prev, xr, A, meas.stamp)
+                        else:
+                            out = ctrl.update(x0, u_prev, xr, A)
+                        u = np.asarray(out.u, float)
+                        st = out.status
+                        status = float(getattr(st, "value", st))
+                        slack, solve_time = float(out.slack), float(out.solve_time)
+                        ctrl_flags = int(getattr(out, "flags", 0))
                 else:
                     P, V, A = ref.sample(np.array((t,)))
                     pr, vr, ar = P[0], V[0], A[0]
-                    xr[0, 0:6] = vr
-                    xr[0, 6:12] = pr
-                    ts = pc()
-                    u = np.asarray(ctrl.update(x0, xr[0], ar), float)
-                    solve_time = pc() - ts
+                    if not brake:
+                        xr[0, 0:6] = vr
+                        xr[0, 6:12] = pr
+                        ts = pc()
+                        u = np.asarray(ctrl.update(x0, xr[0], ar), float)
+                        solve_time = pc() - ts
+                        status = 0.0
+                if not brake and not np.all(np.isfinite(u)):
+                    flags |= FaultFlag.CMD_NONFINITE
+                    brake = True
                 t2 = pc()
-                tau0 = robot.posture_torque(qp, kp, kd) if use_posture else None
-                f_ff = meas.f_ff if robot.payload_removed else meas.f
-                tau = robot.joint_torque(u, f_ff, tau0)                # 3. eqs. 1-4
+                if not brake:                                          # 3. eqs. 1-4
+                    self._brake_state = None
+                    tau0 = robot.posture_torque(qp, kp, kd) if use_posture else None
+                    f_ff = meas.f_ff if robot.payload_removed else meas.f
+                    tau = robot.joint_torque(u, f_ff, tau0)
+                    if not np.all(np.isfinite(tau)):
+                        flags |= FaultFlag.TAU_NONFINITE
+                        brake = True
+                if brake:
+                    flags |= FaultFlag.BRAKE
+                    if self._brake_state is None:
+                        self._brake_state = [meas.q.copy(), meas.dq.copy()]
+                    tau, u = self._brake_command()
+                    status, slack, solve_time = float(STATUS_BRAKE), 0.0, 0.0
+                if robot.saturated:
+                    flags |= FaultFlag.TAU_SATURATED
+                if not np.all(np.isfinite(tau)):                       # last line of defence
+                    flags |= FaultFlag.TAU_NONFINITE
+                    tau = np.zeros_like(tau)
                 t3 = pc()
                 d.ctrl[:7] = tau
                 if disturbance is not None:
@@ -446,6 +534,11 @@ class Simulation:
                 row[40:47] = meas.q
                 row[47:54] = meas.dq
                 row[54:61] = tau
+                self.flags[k] = flags
+                self.ctrl_flags[k] = ctrl_flags
+                if log_flags:
+                    row[61] = flags
+                    row[62] = ctrl_flags
                 self.k += 1
                 self.t = self.k * dt
                 if callback is not None:
@@ -464,6 +557,146 @@ class Simulation:
             if bar is not None:
                 bar.close()
         return log
+
+
+    # ------------------------------------------------------------------
+    def _brake_command(self):
+        """Braking torque and its task acceleration from the dead-reckoned joint state.
+
+        q, dq: last fresh measurement, then propagated with the commanded deceleration
+        (nothing newer is known).  Joint acceleration nu = -dq (1 - e^{-dt/T_b}) / dt
+        [rad/s^2] takes dq to dq e^{-dt/T_b} in one period; tau = M nu + C + G
+        (+ friction compensation) + J^T f_tool (the tool's weight when the controller
+        model has the payload removed), clipped to the torque limits.
+        """
+        robot, dt = self.robot, self.dt
+        q, dq = self._brake_state
+        robot.update(q, dq)
+        nu = -dq * (1.0 - np.exp(-dt / self.brake_time_constant)) / dt
+        tau = robot.M @ nu + robot.nle
+        if robot.friction_compensation:
+            tau = tau + robot.damping * dq
+        if robot.payload_removed:
+            tau = tau + robot.J.T @ self.sensors.tool_gravity_ff()
+        u = robot.J @ nu + robot.Jdot_qdot                 # task acceleration [m/s^2; rad/s^2]
+        q += dq * dt + 0.5 * nu * dt * dt                  # dead reckoning for the next period
+        dq += nu * dt
+        if not np.all(np.isfinite(tau)) or not np.all(np.isfinite(u)):
+            tau, u = robot.nle.copy(), np.zeros(M_TASK)    # gravity (+ C) only
+            if not np.all(np.isfinite(tau)):
+                tau = np.zeros(len(q))
+        out = np.minimum(np.maximum(tau, -robot.tau_max), robot.tau_max)
+        robot.saturated = bool(np.any(out != tau))
+        return out, u
+
+    def status_history(self) -> dict:
+        """What happened in the last run: ``controller`` = the core's status_counts()
+        (if the controller has it), ``loop`` = number of steps per logged status value
+        and per FaultFlag, ``events`` = list of (t [s], "set"/"cleared", flag name) at
+        every change of the flags."""
+        out = {"controller": None, "loop": {}, "events": []}
+        if hasattr(self.controller, "status_counts"):
+            out["controller"] = dict(self.controller.status_counts())
+        log = self.log
+        if log is None or log.n == 0:
+            return out
+        st = log["status"]
+        vals, cnt = np.unique(st[np.isfinite(st)].astype(int), return_counts=True)
+        out["loop"]["status"] = {int(v): int(c) for v, c in zip(vals, cnt)}
+        fl = self.flags[: log.n]
+        for f in FaultFlag:
+            if f.value:
+                n = int(np.count_nonzero(fl & f.value))
+                if n:
+                    out["loop"][f.name] = n
+        prev = 0
+        for t, b in zip(log.t, fl):
+            if b != prev:
+                for f in FaultFlag:
+                    if f.value and (b ^ prev) & f.value:
+                        out["events"].append((float(t), "set" if b & f.value else "cleared", f.name))
+                prev = b
+        return out
+
+
+class HandPush:
+    """A simulated hand pushing the tool: a spring-damper between the tool tip and an
+    anchor (the hand), applied with ``data.xfrc_applied`` on the tool body.
+
+    The hand wants to push with ``force`` [N] along ``direction`` from t0 for
+    ``duration`` [s] (smooth rise and fall over ``ramp`` [s]): its anchor moves towards
+    the point where the spring carries that force, with a first-order lag ``lag`` [s]
+    and a speed limit ``max_speed`` [m/s] (a hand, not an ideal force source).
+    stiffness [N/m], damping [Ns/m] of the hand.  ``history`` collects (t, force (3,)).
+    """
+
+    def __init__(self, t0: float, duration: float = 0.5, force: float = 40.0, direction=(1, 0, 0),
+                 stiffness: float = 2000.0, damping: float = 20.0, ramp: float = 0.05,
+                 lag: float = 0.03, max_speed: float = 1.0, body: str = "ft_sensor",
+                 site: str = "tip"):
+        for name, v, lo_open in (("t0", t0, False), ("duration", duration, True),
+                                 ("force", force, False), ("stiffness", stiffness, True),
+                                 ("damping", damping, False), ("ramp", ramp, False),
+                                 ("lag", lag, True), ("max_speed", max_speed, True)):
+            _check_number(name, v, lo=0.0, lo_open=lo_open)
+        d = np.asarray(direction, float).reshape(-1)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+            raise ValueError(f"direction={direction!r}: need a finite nonzero 3-vector")
+        self.t0, self.duration, self.force = float(t0), float(duration), float(force)
+        self.direction = d / np.linalg.norm(d)
+        self.k, self.c, self.ramp, self.lag, self.vmax = stiffness, damping, ramp, lag, max_speed
+        self.body, self.site = body, site
+        self.anchor = None
+        self.history = []
+        self._bid = self._sid = None
+
+    def target(self, t: float) -> float:
+        """Force the hand aims at [N] at time t."""
+        s = t - self.t0
+        if s < 0 or s > self.duration:
+            return 0.0
+        r = 1.0 if self.ramp <= 0 else min(1.0, s / self.ramp, (self.duration - s) / self.ramp)
+        return self.force * r * r * (3 - 2 * r)          # smoothstep
+
+    def __call__(self, sim, t: float) -> None:
+        m, d = sim.model, sim.data
+        if self._bid is None:
+            self._bid = m.body(self.body).id
+            self._sid = m.site(self.site).id
+        x = d.site_xpos[self._sid].copy()
+        if not (self.t0 <= t <= self.t0 + self.duration):
+            if self.anchor is not None:
+                d.xfrc_applied[self._bid] = 0.0
+                self.anchor = None
+            return
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._sid, vel, 0)
+        v = vel[3:]                                            # tip velocity, world [m/s]
+        if self.anchor is None:
+            self.anchor = x.copy()
+        goal = x + self.direction * self.target(t) / self.k    # where the spring gives F
+        step = (goal - self.anchor) * min(1.0, sim.dt / self.lag)
+        n = np.linalg.norm(step)
+        if n > self.vmax * sim.dt:
+            step *= self.vmax * sim.dt / n
+        self.anchor += step
+        F = self.k * (self.anchor - x) + self.c * (step / sim.dt - v)   # on the tool [N]
+        d.xfrc_applied[self._bid, :3] = F
+        d.xfrc_applied[self._bid, 3:] = np.cross(x - d.xipos[self._bid], F)  # at the tip
+        self.history.append((t, F.copy()))
+
+
+def _check_number(name, value, lo=None, lo_open=False, unit="", allow_inf=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r}: expected a number") from None
+    u = f" [{unit}]" if unit else ""
+    if np.isnan(v) or (np.isinf(v) and not allow_inf):
+        raise ValueError(f"{name}={value!r}: must be finite{u}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ValueError(f"{name}={value!r}: must be {'>' if lo_open else '>='} {lo:g}{u}")
+    return v
 
 
 def run_closed_loop(controller="ic", reference=None, duration: float = 10.0, **kwargs) -> SimLog:

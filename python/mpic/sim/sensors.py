@@ -12,6 +12,25 @@ The controller only sees what these classes return, never MuJoCo's internal stat
   end-effector point and expressed in the task axes in the paper's sign convention
   (f_ext = wrench the END EFFECTOR EXERTS ON THE ENVIRONMENT, eqs. 1 and 5).
 
+Faults.  Every control period the robot's interface delivers one :class:`Packet`
+(sequence number, time stamp, encoder positions, F/T reading).  Fault injectors
+(:class:`FTDropout`, :class:`FTSpike`, :class:`SensorFreeze`, :class:`EncoderDropout`)
+alter packets before the estimators see them, and :class:`RobotSensors` checks each
+packet the way the real loop has to:
+
+* stale stream: a sequence number or time stamp that does not advance -> the
+  estimators are NOT updated (a frozen encoder would otherwise read as zero velocity),
+  the measurement is flagged ``STALE`` and the loop brakes;
+* non-finite encoder values -> treated like a stale packet (``Q_INVALID``);
+* non-finite F/T values -> the last accepted reading is held (``FT_NONFINITE``);
+* F/T plausibility: a sample that jumps by more than ``ft_max_jump`` (N, Nm) from the
+  last accepted one is rejected and the last accepted value held (``FT_JUMP``), unless
+  the next sample confirms the jump (a real contact step is accepted one sample late);
+  at most ``ft_jump_hold`` samples in a row are rejected.  The check runs before the
+  force low-pass, so a 500 N single-sample spike never reaches the filter;
+* after a gap in the time stamps the velocity filter restarts from the finite
+  difference over the gap (``TIME_GAP``).
+
 MuJoCo's ``force``/``torque`` sensors on ``ft_site`` return the wrench exerted by the
 robot (link7) on the sensor-side body and its subtree (the tool), in the site frame,
 moment about the site.  With the tool static:  w_robot->tool + W_gravity(tool) +
@@ -20,7 +39,9 @@ tool's own inertial forces are not compensated, as on the real setup.)
 """
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import mujoco
 import numpy as np
@@ -28,7 +49,134 @@ import numpy as np
 from mpic.models import FT_BODY, FT_SITE, JOINT_NAMES
 from mpic.robot.model import RobotModel
 
-__all__ = ["LowPass", "JointSensor", "FTSensor", "Measurement", "RobotSensors"]
+__all__ = ["LowPass", "JointSensor", "FTSensor", "Measurement", "RobotSensors", "Packet",
+           "FaultFlag", "SensorFault", "FTDropout", "FTSpike", "SensorFreeze", "EncoderDropout"]
+
+
+class FaultFlag(enum.IntFlag):
+    """Bits of ``Measurement.flags`` and of the log column ``flags`` (several at once)."""
+    NONE = 0
+    FT_NONFINITE = 1 << 0     # F/T reading had NaN/Inf: last accepted value held
+    FT_JUMP = 1 << 1          # F/T sample failed the jump plausibility bound: held
+    STALE = 1 << 2            # packet did not advance (sequence / time stamp): not used
+    Q_INVALID = 1 << 3        # encoder values non-finite: packet not used
+    TIME_GAP = 1 << 4         # fresh packet after a gap: velocity filter restarted
+    FT_TIMEOUT = 1 << 5       # no valid F/T sample for longer than the loop's ft_timeout
+    BRAKE = 1 << 6            # the loop applied its braking command
+    CMD_NONFINITE = 1 << 7    # the controller returned a non-finite command (replaced)
+    TAU_NONFINITE = 1 << 8    # the torque law gave a non-finite torque (replaced)
+    TAU_SATURATED = 1 << 9    # at least one joint torque was clipped at its limit
+
+    @classmethod
+    def names(cls, bits: int) -> list:
+        return [f.name for f in cls if f.value and int(bits) & f.value]
+
+
+@dataclass
+class Packet:
+    """One sample of the robot's interface: seq (counter), stamp [s] (sensor time),
+    q (n,) raw encoder positions [rad], wrench (6,) F/T output in the sensor frame
+    [N, Nm] (bias, noise, tare included)."""
+    seq: int
+    stamp: float
+    q: np.ndarray
+    wrench: np.ndarray
+
+    def copy(self) -> "Packet":
+        return Packet(self.seq, self.stamp, self.q.copy(), self.wrench.copy())
+
+
+class SensorFault:
+    """Base class of the fault injectors: active on t0 <= t < t0 + duration [s]
+    (simulation time).  ``apply(packet, previous, t)`` returns the packet the
+    controller side receives (``previous`` = the packet delivered one period before)."""
+
+    def __init__(self, t0: float, duration: float):
+        t0, duration = float(t0), float(duration)
+        if not np.isfinite(t0) or t0 < 0:
+            raise ValueError(f"t0={t0!r}: must be a finite time >= 0 [s]")
+        if not np.isfinite(duration) or duration <= 0:
+            raise ValueError(f"duration={duration!r}: must be finite and > 0 [s]")
+        self.t0, self.duration = t0, duration
+
+    def active(self, t: float) -> bool:
+        # 1e-9 s slack: sensor time stamps accumulate the physics step in floating point
+        return self.t0 - 1e-9 <= t < self.t0 + self.duration - 1e-9
+
+    def apply(self, packet: Packet, previous: Packet | None, t: float) -> Packet:
+        raise NotImplementedError
+
+
+class FTDropout(SensorFault):
+    """The F/T sensor returns NaN on all six channels for ``duration`` [s]."""
+
+    def apply(self, packet, previous, t):
+        if self.active(t):
+            packet.wrench[:] = np.nan
+        return packet
+
+
+class EncoderDropout(SensorFault):
+    """The encoders return NaN for ``duration`` [s]."""
+
+    def apply(self, packet, previous, t):
+        if self.active(t):
+            packet.q[:] = np.nan
+        return packet
+
+
+class SensorFreeze(SensorFault):
+    """The whole stream freezes for ``duration`` [s]: the interface keeps delivering
+    the last packet before the freeze (same sequence number and time stamp)."""
+
+    def __init__(self, t0: float, duration: float = 0.2):
+        super().__init__(t0, duration)
+        self._held = None
+
+    def apply(self, packet, previous, t):
+        if not self.active(t):
+            self._held = None
+            return packet
+        if self._held is None:
+            self._held = (previous if previous is not None else packet).copy()
+        return self._held.copy()
+
+
+class FTSpike(SensorFault):
+    """Single-sample spikes on the F/T force: at each time in ``times`` [s] the next
+    sample gets ``+-magnitude`` [N] added (signs alternate, starting with +) along
+    ``axis`` (0, 1, 2 = sensor x, y, z; or a 3-vector direction)."""
+
+    def __init__(self, times: Sequence[float], magnitude: float = 500.0, axis=2):
+        times = np.atleast_1d(np.asarray(times, float))
+        if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)) or np.any(times < 0):
+            raise ValueError(f"times={times!r}: need one or more finite times >= 0 [s]")
+        magnitude = float(magnitude)
+        if not np.isfinite(magnitude):
+            raise ValueError(f"magnitude={magnitude!r}: must be finite [N]")
+        d = np.zeros(3)
+        if np.ndim(axis) == 0:
+            if axis not in (0, 1, 2):
+                raise ValueError(f"axis={axis!r}: must be 0, 1, 2 or a 3-vector")
+            d[int(axis)] = 1.0
+        else:
+            d = np.asarray(axis, float).reshape(3)
+            if not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise ValueError(f"axis={axis!r}: direction must be finite and nonzero")
+            d = d / np.linalg.norm(d)
+        super().__init__(float(times.min()), float(times.max() - times.min()) + 1.0)
+        self.times, self.magnitude, self.direction = np.sort(times), magnitude, d
+        self._next = 0
+        self.count = 0   # spikes injected
+
+    def apply(self, packet, previous, t):
+        if self._next < len(self.times) and t >= self.times[self._next] - 1e-9:
+            sign = 1.0 if self._next % 2 == 0 else -1.0
+            packet.wrench[:3] += sign * self.magnitude * self.direction
+            self._next += 1
+            self.count += 1
+        return packet
+
 
 
 class LowPass:
@@ -159,6 +307,12 @@ class Measurement:
     f: np.ndarray          # (6,) f_ext [N; Nm], ee on environment, about the ee point
     f_ff: np.ndarray = None  # (6,) raw sensor wrench (robot on tool) at the ee point, task axes
     wrench_raw: np.ndarray = field(default_factory=lambda: np.zeros(6))  # sensor output
+    stamp: float = 0.0     # time stamp of the packet [s]
+    seq: int = 0           # sequence number of the packet
+    stale: bool = False    # True: no new data this period (values are the last fresh ones)
+    age: float = 0.0       # time since the last fresh packet [s] (0 when fresh)
+    ft_age: float = 0.0    # time since the last accepted F/T sample [s]
+    flags: int = 0         # FaultFlag bits of this measurement
 
 
 class RobotSensors:
@@ -183,7 +337,21 @@ class RobotSensors:
                  cutoff_hz: float = 50.0, resolution: float | None = None,
                  accel_cutoff_hz: float = 50.0, force_cutoff_hz: float | None = 30.0,
                  ft_noise_std=(0.01, 2.5e-4), ft_bias=None, ft_tare_samples: int = 500,
-                 seed: int | None = 0):
+                 seed: int | None = 0, ft_max_jump=(200.0, 20.0), ft_jump_hold: int = 2,
+                 faults: Sequence[SensorFault] = ()):
+        fj = np.asarray(ft_max_jump, float).reshape(-1)
+        if fj.shape != (2,) or np.isnan(fj).any() or np.any(fj <= 0):
+            raise ValueError(f"ft_max_jump={ft_max_jump!r}: need (force [N], torque [Nm]), "
+                             "both > 0 (inf = no check)")
+        if isinstance(ft_jump_hold, bool) or not isinstance(ft_jump_hold, (int, np.integer)) \
+                or ft_jump_hold < 0:
+            raise ValueError(f"ft_jump_hold={ft_jump_hold!r}: must be an integer >= 0")
+        for i, f in enumerate(faults):
+            if not isinstance(f, SensorFault):
+                raise ValueError(f"faults[{i}]={f!r}: expected a mpic.sim.sensors.SensorFault")
+        self.ft_max_jump = np.repeat(fj, 3)          # per channel [N N N Nm Nm Nm]
+        self.ft_jump_hold = int(ft_jump_hold)
+        self.faults = list(faults)
         self.robot = robot
         self.dt = float(dt)
         jids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
@@ -216,12 +384,14 @@ class RobotSensors:
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
         self._R_es = robot.X_ee_sensor.rotation.copy()
+        self._reset_stream(0.0)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Start the estimators at the current (resting) state."""
         q = data.qpos[self.qadr]
         self.joints.reset(q)
         self.robot.update(self.joints.q, np.zeros(len(q)))
+        self._reset_stream(float(data.time))
         self.v_prev[:] = 0.0
         self.acc_filter.reset(0.0)
         if self.force_filter is not None:
@@ -234,27 +404,120 @@ class RobotSensors:
             w[:3], w[3:] = -g_s, -np.cross(self.ft.tool_com, g_s)
             self.ff_filter.reset(self.robot.sensor_to_ee_wrench(w[:3], w[3:]))
 
+    def _reset_stream(self, t: float) -> None:
+        self._seq = 0
+        self._prev_packet = None       # last packet delivered (after fault injection)
+        self._last_fresh = None        # last packet used (stamp, seq)
+        self._w_ok = None              # last accepted F/T reading (6,)
+        self._w_ok_stamp = t
+        self._w_rejected = None        # last rejected F/T reading (for confirmation)
+        self._n_rejected = 0
+        self._last_meas = None
+
     def read_joints(self, data: mujoco.MjData):
         q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
         return self.joints.measure(q_true)
 
+    def read_packet(self, data: mujoco.MjData) -> Packet:
+        """The packet the interface delivers now (before fault injection)."""
+        q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
+        self._seq += 1
+        return Packet(self._seq, float(data.time), np.array(q_true, float),
+                      self.ft.reading(data.sensordata[self.sadr]))
+
+    def _check_wrench(self, w: np.ndarray) -> tuple:
+        """F/T plausibility: (accepted reading (6,), flags)."""
+        flags = 0
+        if not np.all(np.isfinite(w)):
+            flags |= FaultFlag.FT_NONFINITE
+        elif self._w_ok is not None and np.any(np.abs(w - self._w_ok) > self.ft_max_jump):
+            confirmed = (self._w_rejected is not None
+                         and np.all(np.abs(w - self._w_rejected) <= self.ft_max_jump))
+            if confirmed or self._n_rejected >= self.ft_jump_hold:
+                self._n_rejected = 0          # a real step (or too many rejections): accept
+                self._w_rejected = None
+                return w, flags
+            self._n_rejected += 1
+            self._w_rejected = w.copy()
+            flags |= FaultFlag.FT_JUMP
+        else:
+            self._n_rejected = 0
+            self._w_rejected = None
+            return w, flags
+        if self._w_ok is None:   # nothing accepted yet: the reading at rest (tool weight)
+            g_s = (self.robot.R @ self._R_es).T @ (self.ft.tool_mass * self.ft.gravity)
+            return np.r_[-g_s, -np.cross(self.ft.tool_com, g_s)], flags
+        return self._w_ok, flags
+
     def measure(self, data: mujoco.MjData) -> Measurement:
-        """One control step of sensing: encoders, velocity filter, FK, F/T sensor."""
-        q, dq = self.read_joints(data)
+        """One control step of sensing: packet (+ faults), checks, encoders, velocity
+        filter, FK, F/T sensor.  Never returns NaN/Inf in p, v, a, f, f_ff."""
+        pk = self.read_packet(data)
+        for f in self.faults:                                 # fault injection
+            pk = f.apply(pk, self._prev_packet, pk.stamp)
+        self._prev_packet = pk
+        last = self._last_fresh
+        flags = 0
+        if last is not None and (pk.seq <= last[1] or not pk.stamp > last[0]):
+            flags |= FaultFlag.STALE
+        if not np.all(np.isfinite(pk.q)):
+            flags |= FaultFlag.Q_INVALID
+        if flags & FaultFlag.Q_INVALID and self._last_meas is None:
+            pk.q = self.joints.q.copy()       # nothing measured yet: the reset position
+        elif flags and self._last_meas is not None:
+            # no new information: the last fresh values, flagged
+            m = self._last_meas
+            return Measurement(q=m.q.copy(), dq=m.dq.copy(), p=m.p.copy(), v=m.v.copy(),
+                               a=m.a.copy(), f=m.f.copy(), f_ff=m.f_ff.copy(),
+                               wrench_raw=m.wrench_raw.copy(), stamp=m.stamp, seq=m.seq,
+                               stale=True, age=float(data.time) - m.stamp,
+                               ft_age=float(data.time) - self._w_ok_stamp, flags=int(flags))
+        gap = 0.0 if last is None else pk.stamp - last[0]
+        self._last_fresh = (pk.stamp, pk.seq)
+        j = self.joints
+        if gap > 1.5 * self.dt:
+            # fresh data after a gap: finite difference over the real elapsed time and
+            # restart the filter there (the robot moved meanwhile)
+            j.q[:] = j.quantize(pk.q)
+            dq = (j.q - j._q_prev) / gap
+            j.filter.reset(dq)
+            j._q_prev[:] = j.q
+            q, dq = j.q, j.filter.y
+            flags |= FaultFlag.TIME_GAP
+        else:
+            q, dq = j.measure(pk.q)
         robot = self.robot
         robot.update(q, dq)                                   # FK + dynamics of measured state
         p = robot.task_pose()
         v = robot.task_velocity()
+        if flags & FaultFlag.TIME_GAP:
+            self.acc_filter.reset(0.0)
+            self.v_prev[:] = v
         a = self.acc_filter((v - self.v_prev) / self.dt)      # estimated acceleration
         self.v_prev[:] = v
-        raw = self.ft.reading(data.sensordata[self.sadr])
+        raw, wflags = self._check_wrench(pk.wrench)
+        flags |= wflags
+        if not wflags:
+            self._w_ok = raw.copy()
+            self._w_ok_stamp = pk.stamp
         w_s = self.ft.compensate(raw, robot.R @ self._R_es)
         f = robot.sensor_to_ee_wrench(w_s[:3], w_s[3:])
         f_ff = robot.sensor_to_ee_wrench(raw[:3], raw[3:])
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
             f_ff = self.ff_filter(f_ff).copy()
-        return Measurement(q=q, dq=dq, p=p, v=v, a=a.copy(), f=f, f_ff=f_ff, wrench_raw=raw)
+        m = Measurement(q=q, dq=dq, p=p, v=v, a=a.copy(), f=f, f_ff=f_ff, wrench_raw=raw,
+                        stamp=pk.stamp, seq=pk.seq, stale=False, age=0.0,
+                        ft_age=pk.stamp - self._w_ok_stamp, flags=int(flags))
+        self._last_meas = m
+        return m
+
+    def tool_gravity_ff(self) -> np.ndarray:
+        """Raw F/T reading at rest in free space (the tool's weight) moved to the ee
+        point, task axes, at the robot model's current state (braking feedforward)."""
+        R_s = self.robot.R @ self._R_es
+        g_s = R_s.T @ (self.ft.tool_mass * self.ft.gravity)
+        return self.robot.sensor_to_ee_wrench(-g_s, -np.cross(self.ft.tool_com, g_s))
 
 
 def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY):
