@@ -157,7 +157,7 @@ def lowpass(x, cutoff_hz: float, dt: float, order: int = 2):
 
 def identify_log(log, axes=("x", "y"), *, acceleration: str = "position",
                  velocity: str = "logged", lowpass_hz: float | None = 5.0,
-                 force_rate=("x", "y"), smooth: int = 1, mask=None,
+                 force_rate=("x", "y", "z"), smooth: int = 1, mask=None,
                  t_min: float | None = None, t_max: float | None = None,
                  fit_bias: bool = False) -> dict:
     """Identify (M, D, K) per axis from a :class:`~mpic.sim.log.SimLog` or CSV path.
@@ -170,7 +170,7 @@ def identify_log(log, axes=("x", "y"), *, acceleration: str = "position",
     lowpass_hz: zero-phase low-pass applied to every regressor and to f (None = off).
     It removes contact chatter and difference noise without biasing the fit.
     force_rate: axes whose force rate -df_j/dt (backward difference) is added as a
-    regressor (default the in-plane axes x, y; True = the identified axis only; None or
+    regressor (default all three force axes; True = the identified axis only; None or
     () = plain eq. 5).  The coefficients [s] absorb the lag of the filtered F/T wrench in
     the loop: with the exact linearization the plant gives
     a = u + Lambda^-1 (f_ff - f_true), and a first-order sensor filter of time constant

@@ -84,9 +84,30 @@ def trajectory_figure(ic, mpic, title: str, obstacle=None, x_bounds: Sequence[fl
         ax2.grid(True, alpha=0.3)
         ax2.legend(loc="best", fontsize=8)
         ax2.set_title(f"{c} against time")
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(_wrap(title), fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _wrap(title: str, width: int = 95) -> str:
+    import textwrap
+    return "\n".join(textwrap.wrap(title, width))
+
+
+def _autoscale_y(ax, tr):
+    """Fit the y limits to the data inside the x window tr."""
+    lo, hi = np.inf, -np.inf
+    for ln in ax.get_lines():
+        x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        if ln.get_gid() == "bound":   # bound lines (axhline): keep them in view
+            y = y[np.isfinite(y)]
+        else:
+            y = y[(x >= tr[0]) & (x <= tr[1])]
+        if len(y):
+            lo, hi = min(lo, y.min()), max(hi, y.max())
+    if np.isfinite(lo) and hi > lo:
+        pad = 0.06 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
 
 
 _UNITS = {"p": ("position", "mm", 1e3), "v": ("velocity", "mm/s", 1e3),
@@ -96,15 +117,21 @@ _REF = {"p": "pr", "v": "vr", "u": "ar", "a": "ar", "f": None}
 
 
 def time_figure(ic, mpic, quantity: str, title: str, axes_: Sequence[str] = ("x", "y"),
-                bounds: dict | None = None, t_range=None, measured: bool = False):
+                bounds: dict | None = None, t_range=None, measured: bool = False,
+                zoom=None):
     """Time histories of ``quantity`` ("p", "v", "u", "a", "f") for the given axes,
     IC and MPIC overlaid with the reference.  bounds: {axis: [values]} in SI units.
-    measured: with quantity "u", also draw the measured acceleration (thin lines)."""
+    measured: with quantity "u", also draw the measured acceleration (thin lines).
+    zoom: (t0, t1) [s] adds a second column showing that time window."""
     plt = _plt()
     name, unit, scale = _UNITS[quantity]
-    fig, axs = plt.subplots(len(axes_), 1, figsize=(8.0, 2.6 * len(axes_) + 0.6), sharex=True,
-                            squeeze=False)
-    for ax, a in zip(axs[:, 0], axes_):
+    ncol = 2 if zoom is not None else 1
+    fig, axs = plt.subplots(len(axes_), ncol, figsize=(8.0 if ncol == 1 else 12.5, 2.6 * len(axes_) + 0.7),
+                            sharex="col", squeeze=False)
+    panels = [(axs[i, 0], a, t_range) for i, a in enumerate(axes_)]
+    if zoom is not None:
+        panels += [(axs[i, 1], a, zoom) for i, a in enumerate(axes_)]
+    for ax, a, tr in panels:
         r = _REF[quantity]
         if r is not None:
             ax.plot(ic.t, scale * ic[f"{r}_{a}"], **REF_STYLE)
@@ -115,14 +142,19 @@ def time_figure(ic, mpic, quantity: str, title: str, axes_: Sequence[str] = ("x"
         ax.plot(ic.t, scale * ic[f"{quantity}_{a}"], **IC_STYLE)
         ax.plot(mpic.t, scale * mpic[f"{quantity}_{a}"], **MPIC_STYLE)
         for i, b in enumerate((bounds or {}).get(a, [])):
-            ax.axhline(scale * b, **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
+            ax.axhline(scale * b, gid="bound",
+                       **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
         ax.set_ylabel(f"{quantity}_{a} [{unit}]")
         ax.grid(True, alpha=0.3)
+        if tr is not None:
+            ax.set_xlim(*tr)
+            if tr is zoom:
+                _autoscale_y(ax, tr)
+                ax.set_title(f"zoom {tr[0]:.2f} - {tr[1]:.2f} s", fontsize=9)
         ax.legend(loc="best", fontsize=8, ncol=2)
-        if t_range is not None:
-            ax.set_xlim(*t_range)
-    axs[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(title, fontsize=10)
+    for j in range(ncol):
+        axs[-1, j].set_xlabel("t [s]")
+    fig.suptitle(_wrap(title), fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -56,7 +56,7 @@ class PathSpec:
     The path starts by going down from the initial pose to the first waypoint."""
     waypoints: tuple
     durations: tuple
-    descent: float = 1.5   # [s] from the start pose to the first waypoint
+    descent: float = 2.5   # [s] from the start pose to the first waypoint
     t0: float = 0.3        # [s] rest before the descent
     settle: float = 1.0    # [s] rest at the end
 
@@ -71,10 +71,11 @@ PATH = PathSpec(
     waypoints=((0.0, 0.0), (0.10, 0.0), (0.10, 0.15), (0.01, 0.15), (-0.015, 0.04), (0.0, 0.0)),
     durations=(3.0, 3.5, 3.5, 3.0, 2.5),
 )
-#: --quick: the same geometry, shortcut from the bar straight to the x-extremum
+#: --quick: a shorter loop with the same features: diagonally into the bar, back to the
+#: x-extremum, home
 QUICK_PATH = PathSpec(
-    waypoints=((0.0, 0.0), (0.10, 0.0), (0.10, 0.15), (-0.015, 0.06), (0.0, 0.0)),
-    durations=(2.0, 3.0, 4.0, 1.5), settle=0.3,
+    waypoints=((0.0, 0.0), (0.06, 0.14), (-0.015, 0.05), (0.0, 0.0)),
+    durations=(2.0, 2.5, 1.0), descent=1.5, settle=0.3,
 )
 
 
@@ -157,8 +158,8 @@ class Case:
 
 
 CASES = {
-    "unconstrained": Case("unconstrained", "Case 1: IC and MPIC without active constraints "
-                          "(only the du box on MPIC), obstacle on the path", "fig2"),
+    "unconstrained": Case("unconstrained", "Case 1: no active constraint (MPIC: du box only), "
+                          "obstacle on the path", "fig2"),
     "position": Case("position", "Case 2: MPIC with the position constraint p_x >= -0.006 m",
                      "fig3", (Bound("p_x", "min", -0.006),), 0.5e-3, "m"),
     "velocity": Case("velocity", "Case 3: MPIC with the velocity constraints v_x <= 0.02 m/s, "
@@ -241,7 +242,7 @@ def _peaks(log):
 def _identify(log):
     from mpic.identify import identify_log, percent_errors
     res = {}
-    for method, kw in (("force_rate", dict(force_rate=("x", "y"), lowpass_hz=5.0)),
+    for method, kw in (("force_rate", dict(force_rate=("x", "y", "z"), lowpass_hz=5.0)),
                        ("plain_eq5", dict(force_rate=None, lowpass_hz=None))):
         est = identify_log(log, ("x", "y"), **kw)
         res[method] = {ax: {"M": e.M, "D": e.D, "K": e.K, "r2": e.r2, "n": e.n,
@@ -337,10 +338,12 @@ def make_figures(name: str, logs: dict, figdir: Path, formats=("png", "svg"), dp
         sv(plots.time_figure(ic, mp, "v", "Fig. 4b - velocities, " + case.title,
                              bounds={"x": [0.02], "y": [0.02]}), "fig4b_velocities")
     elif name == "input":
+        k = int(np.argmin(ic["u_y"]))            # the impact on the bar
+        zoom = (float(ic.t[k]) - 0.25, float(ic.t[k]) + 0.6)
         sv(plots.time_figure(ic, mp, "u", "Fig. 5a - commanded accelerations, " + case.title,
-                             bounds={"y": [-0.4]}), "fig5a_accelerations")
+                             bounds={"y": [-0.4]}, zoom=zoom), "fig5a_accelerations")
         sv(plots.time_figure(ic, mp, "f", "Fig. 5b - force exerted by the end effector, "
-                             + case.title), "fig5b_force")
+                             + case.title, zoom=zoom), "fig5b_force")
     return files
 
 
@@ -384,7 +387,7 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "Linear least squares on eq. 5, M (a_r - a) + D (v_r - v) + K (p_r - p) = f, per axis, over the "
           "whole IC run of each case. a: second difference of the measured position; v: the filtered "
           "velocity estimate the controller uses; f: the filtered F/T force. Method *force_rate*: all "
-          "signals through the same zero-phase 5 Hz low-pass and two extra regressors -df_x/dt, -df_y/dt "
+          "signals through the same zero-phase 5 Hz low-pass and three extra regressors -df_x/dt, -df_y/dt, -df_z/dt "
           "(they absorb the lag of the filtered F/T wrench in the loop, see `mpic.identify`). *plain eq5*: eq. 5 as is, "
           "unfiltered.", ""]
     L += ["| data | method | axis | M_v | D_v | K_v | err M % | err D % | err K % |",

@@ -1,0 +1,103 @@
+"""`mpic reproduce --quick` end to end: files, summary keys and the acceptance numbers a
+short run supports (paper section IV)."""
+import json
+
+import numpy as np
+import pytest
+
+from mpic.sim.log import COLUMNS, read_csv
+
+CASES = ("unconstrained", "position", "velocity", "input")
+FIGURES = ("fig2a_trajectories", "fig2b_velocities", "fig2c_accelerations", "fig3_position",
+           "fig4a_trajectories", "fig4b_velocities", "fig5a_accelerations", "fig5b_force")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    from mpic.cli import main
+    out = tmp_path_factory.mktemp("reproduce")
+    rc = main(["reproduce", "--quick", "--quiet", "--out", str(out)])
+    assert rc == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_files(quick_run):
+    out, _ = quick_run
+    for c in CASES:
+        for ctrl in ("ic", "mpic"):
+            log = read_csv(out / c / f"{ctrl}.csv")
+            assert log.columns == list(COLUMNS)
+            assert log.n > 1000 and np.all(np.isfinite(log.data))
+    assert (out / "unconstrained" / "mpic_nolimits.csv").is_file()
+    for f in FIGURES:
+        p = out / "figures" / f"{f}.png"
+        assert p.is_file() and p.stat().st_size > 10_000, p
+    rep = (out / "report.md").read_text()
+    assert "Table I" in rep and "290.04" in rep and "fig3_position.png" in rep
+
+
+def test_summary_keys(quick_run):
+    _, s = quick_run
+    assert set(s["cases"]) == set(CASES)
+    for c in CASES:
+        cs = s["cases"][c]
+        for k in ("ic_vs_mpic_mm", "violation", "identification", "peaks", "acceptance",
+                  "mpic_status_counts", "mpic_solve_time_us"):
+            assert k in cs, (c, k)
+        for ax in ("x", "y"):
+            assert set(cs["ic_vs_mpic_mm"][ax]) >= {"mean", "std", "max_abs"}
+            for ctrl in ("ic", "mpic"):
+                e = cs["identification"][ctrl]["force_rate"][ax]
+                assert set(e) >= {"M", "D", "K", "err_pct"}
+        for ctrl in ("ic", "mpic"):
+            assert cs["peaks"][ctrl]["force_xy_N"] > 0 and cs["peaks"][ctrl]["speed_xy_mps"] > 0
+    assert s["paper"]["table1"]["x"]["K"] == 290.04
+
+
+def test_no_limits_mpic_equals_ic(quick_run):
+    _, s = quick_run
+    assert s["cases"]["unconstrained"]["nolimits_vs_ic"]["max_abs_position_m"] <= 1e-6
+
+
+def test_unconstrained_mean_difference_below_paper(quick_run):
+    _, s = quick_run
+    d = s["cases"]["unconstrained"]["ic_vs_mpic_mm"]
+    print(d)
+    assert abs(d["x"]["mean"]) < 0.24 and abs(d["y"]["mean"]) < 0.12
+
+
+@pytest.mark.parametrize("case,tol", [("position", 0.5e-3), ("velocity", 2e-3), ("input", 1e-9)])
+def test_constraint_violated_by_ic_held_by_mpic(quick_run, case, tol):
+    _, s = quick_run
+    for bound, v in s["cases"][case]["violation"].items():
+        print(case, bound, v)
+        assert v["ic"] > tol, (bound, v)          # the path does exceed the limit under IC
+        assert v["mpic"] <= tol, (bound, v)       # MPIC holds it
+
+
+def test_path_features_under_ic(quick_run):
+    """The path is designed so that IC crosses every bound: p_x < -6 mm, speeds over
+    20 mm/s, and the bar gives a commanded a_y below -0.4 m/s^2."""
+    _, s = quick_run
+    p = s["cases"]["unconstrained"]["peaks"]["ic"]
+    assert p["p_x_min_m"] < -0.006
+    assert p["v_x_max_mps"] > 0.02 and p["v_y_max_mps"] > 0.02
+    assert p["u_y_min_mps2"] < -0.4
+    assert p["force_xy_N"] > 5.0                # the bar is hit
+
+
+def test_identification_on_quick_run(quick_run):
+    """The short run identifies M, D, K within the paper's 8 % (the full run: within 2 %)."""
+    _, s = quick_run
+    e = s["cases"]["unconstrained"]["identification"]["ic"]["force_rate"]
+    print({ax: v["err_pct"] for ax, v in e.items()})
+    for ax in ("x", "y"):
+        for k, v in e[ax]["err_pct"].items():
+            assert abs(v) < 8.0, (ax, k, v)
+        assert abs(e[ax]["err_pct"]["K"]) < 2.0
+
+
+def test_case_subset_and_bad_case(tmp_path, capsys):
+    from mpic.reproduce import reproduce_main
+    with pytest.raises(SystemExit):
+        reproduce_main(["--case", "bogus", "--out", str(tmp_path)])
