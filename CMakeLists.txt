@@ -14,7 +14,7 @@ endif()
 
 option(MPIC_BUILD_PYTHON "Build the nanobind extension mpic._core" ${SKBUILD})
 option(MPIC_BUILD_TESTS "Build the C++ tests (GoogleTest)" OFF)
-option(MPIC_BUILD_BENCHMARKS "Build the C++ benchmark driver" OFF)
+option(MPIC_BUILD_BENCHMARKS "Build the C++ benchmark driver" ${SKBUILD})
 option(MPIC_WITH_QPOASES "Build the qpOASES backend" ON)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")

@@ -210,6 +210,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     row_lo_[r] = pend[r].lo;
     row_hi_[r] = pend[r].hi;
   }
+  row_work_.setZero(nr);
   P_ = MatrixXd::Zero(nv, nv);
   P_.topLeftCorner(nu, nu) = Hc_;
   if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
@@ -263,10 +264,14 @@ double CondensedProblem::row_value(int r, const VectorXd& x0, const VectorXd& u_
 
 double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
                                        const VectorXd& z, bool soft_only) const {
+  // all rows at once: one GEMV (G is column-major), then the offsets row by row
+  row_work_.noalias() = Gc_.leftCols(n_du()) * z.head(n_du());
   double worst = 0.0;
   for (int r = 0; r < n_rows(); ++r) {
-    if (soft_only && rows_[r].slack < 0) continue;
-    const double v = row_value(r, x0, u_prev, x_ref, z);
+    const ConstraintRow& cr = rows_[r];
+    if (soft_only && cr.slack < 0) continue;
+    double v = row_work_[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
+    if (cr.ref_stage >= 0) v -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));
     worst = std::max(worst, std::max(row_lo_[r] - v, v - row_hi_[r]));
   }
   return worst;
@@ -274,12 +279,21 @@ double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_pre
 
 void CondensedProblem::predict(const VectorXd& x0, const VectorXd& u_prev, const VectorXd& du,
                                RowMatrixXd& x_pred) const {
-  const int n = 3 * m_;
-  for (int k = 1; k <= H_; ++k) {
-    auto row = x_pred.row(k - 1).transpose();
-    row.noalias() = Sx_.middleRows(k * n, n) * x0;
-    row.noalias() += Su_.middleRows(k * n, n) * u_prev;
-    row.noalias() += Sdu_.middleRows(k * n, n) * du.head(n_du());
+  // Rollout of eq. 13 with the exact ZOH of the double integrator (A = I + A_c dt,
+  // B = [dt; dt²/2; 0]): O(H m) instead of the dense O(H² m²) product with Sdu.
+  const int m = m_;
+  const double dt = model_.dt, h2 = 0.5 * dt * dt;
+  for (int i = 0; i < m; ++i) {
+    double v = x0[i], p = x0[m + i], u = u_prev[i];
+    const double f = x0[2 * m + i];
+    for (int k = 0; k < H_; ++k) {
+      u += du[k * m + i];
+      p += dt * v + h2 * u;
+      v += dt * u;
+      x_pred(k, i) = v;
+      x_pred(k, m + i) = p;
+      x_pred(k, 2 * m + i) = f;
+    }
   }
 }
 

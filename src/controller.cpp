@@ -362,8 +362,12 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
       problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
       if (ns > 0) {
         out.slack_variables = z_.tail(ns);
-        out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
-        if (out.slack_variables.maxCoeff() > 1e-9) st = Status::kSoftConstraintsRelaxed;
+        if (out.slack_variables.maxCoeff() > 1e-9) {
+          st = Status::kSoftConstraintsRelaxed;
+          out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
+        } else {
+          out.slack = 0.0;
+        }
       } else {
         out.slack = 0.0;
       }

@@ -52,6 +52,8 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   active_idx_.assign(n_, -1);
   active_side_.assign(n_, 0);
   is_active_.assign(n_ + nc_, 0);
+  n_warm_ = 0;
+  warm_solves_ = 0;
 }
 
 double DualActiveSetSolver::dot_normal(int c, const VectorXd& v) const {
@@ -122,17 +124,56 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
   // Unconstrained minimizer x = −P⁻¹ q.
   x = -q;
   llt_.solveInPlace(x);
-  J_ = J0_;
   int qa = 0;
   std::fill(is_active_.begin(), is_active_.end(), 0);
-  if (nc_ > 0) gz_.noalias() = G_ * x;
   const double tol = settings_.feasibility_tol;
   int iter = 0;
-
   auto bound_of = [&](int c, int side) -> double {
     if (c < n_) return side > 0 ? lb[c] : ub[c];
     return side > 0 ? lbA[c - n_] : ubA[c - n_];
   };
+  // Warm start. P and the constraint normals are fixed, so the factors J, R of the previous
+  // active set are still exact: only the point and the multipliers change with the new q and
+  // bounds. x = minimizer on that face, u = its multipliers; constraints whose multipliers
+  // turn negative are dropped until u ≥ 0, which is a dual-feasible start (G–I, sec. 4).
+  if (warm_start_ && n_warm_ > 0) {
+    qa = n_warm_;
+    for (int j = 0; j < qa; ++j) is_active_[active_idx_[j]] = active_side_[j];
+    for (int j = qa - 1; j >= 0; --j)
+      if (!std::isfinite(bound_of(active_idx_[j], active_side_[j]))) {
+        drop_constraint(j, qa);
+        --qa;
+      }
+    for (;;) {
+      if (qa == 0) break;
+      // w = R⁻ᵀ (b − Nᵀ x_unc), u = R⁻¹ w  (x_unc is still in x)
+      for (int j = 0; j < qa; ++j) {
+        const int c = active_idx_[j];
+        const double sg = active_side_[j];
+        const double val = c < n_ ? x[c] : G_.row(c - n_).dot(x);
+        tmp_[j] = sg * (bound_of(c, active_side_[j]) - val);
+      }
+      R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().transpose().solveInPlace(tmp_.head(qa));
+      r_.head(qa) = tmp_.head(qa);
+      R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(r_.head(qa));
+      int worst = -1;
+      double wv = -1e-12;
+      for (int j = 0; j < qa; ++j)
+        if (r_[j] < wv) { wv = r_[j]; worst = j; }
+      if (worst < 0) {
+        u_.head(qa) = r_.head(qa);
+        step_.noalias() = J_.leftCols(qa) * tmp_.head(qa);
+        x += step_;
+        break;
+      }
+      drop_constraint(worst, qa);
+      --qa;
+      ++iter;
+    }
+  } else {
+    J_ = J0_;
+  }
+  if (nc_ > 0) gz_.noalias() = G_ * x;
   auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
 
   for (;;) {
@@ -230,6 +271,9 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
   }
   res.iterations = iter;
 done:
+  // keep the factors for the next warm start; a periodic cold start bounds round-off drift in J
+  n_warm_ = (res.status == QpStatus::kOptimal && ++warm_solves_ < kColdEvery) ? qa : 0;
+  if (n_warm_ == 0) warm_solves_ = 0;
   if (y.size() == n_ + nc_) {
     y.setZero();
     for (int j = 0; j < qa; ++j) y[active_idx_[j]] = active_side_[j] * u_[j];

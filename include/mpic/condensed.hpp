@@ -110,6 +110,7 @@ class CondensedProblem {
   Eigen::MatrixXd row_x0_, row_u_, row_ref_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
+  mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
   double soft_linear_, soft_quadratic_;
 };
 

@@ -10,7 +10,9 @@ namespace mpic {
 /// Goldfarb–Idnani dual active-set method for strictly convex QPs with box and two-sided
 /// linear constraints. P = L Lᵀ is factorized once in setup(); every solve starts from the
 /// unconstrained minimizer −P⁻¹q and adds the most violated constraint (row-normalized)
-/// until the iterate is primal feasible, keeping dual feasibility throughout. The active
+/// until the iterate is primal feasible, keeping dual feasibility throughout. With warm start
+/// (default) it first re-imposes the previous active set and drops the constraints whose
+/// multipliers turn negative, which starts from the previous face when it is still right. The active
 /// set is represented by J (columns orthonormal in the P metric) and an upper-triangular R,
 /// updated by Givens rotations: O(n²) per iteration, no allocation after setup().
 class DualActiveSetSolver final : public QpSolver {
@@ -19,7 +21,9 @@ class DualActiveSetSolver final : public QpSolver {
   QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                  const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
                  Eigen::VectorXd& y) override;
-  void reset() override {}
+  void reset() override { n_warm_ = 0; }
+  /// Start each solve from the previous solution's active set (default on).
+  void set_warm_start(bool on) { warm_start_ = on; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
 
@@ -41,6 +45,10 @@ class DualActiveSetSolver final : public QpSolver {
   std::vector<int> active_idx_;   // constraint index of active k
   std::vector<signed char> active_side_;  // +1 lower, −1 upper
   std::vector<signed char> is_active_;    // per constraint: 0 / ±1
+  int n_warm_ = 0;          // size of the kept active set (0 = cold start)
+  int warm_solves_ = 0;     // solves since the last cold start
+  static constexpr int kColdEvery = 1000;
+  bool warm_start_ = true;
 };
 
 }  // namespace mpic

@@ -1,0 +1,213 @@
+// mpic_bench: per-step cost of MPIC::update() in a closed loop on the task-space model.
+//
+// Scenario (the performance issue's anchor): the paper's 6-D problem with the Δu box,
+// p_x ≥ −0.006, |v_x|, |v_y| ≤ 0.02 and a_y ≥ −0.4; 2,000 steps of the discrete model with a
+// 5 N push in x and y, so constraints are active in most steps. Every backend solves the same
+// sequence of problems (lockstep on the trajectory of the default backend) and its applied
+// command is compared with qpOASES's. Output: one JSON object per line.
+//
+//   mpic_bench [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--no-qpoases]
+#include <mpic/mpic.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+#ifdef __linux__
+#include <sched.h>
+#endif
+
+namespace {
+
+std::vector<double> parse_list(const char* s) {
+  std::vector<double> v;
+  std::string str(s);
+  size_t pos = 0;
+  while (pos < str.size()) {
+    size_t e = str.find(',', pos);
+    if (e == std::string::npos) e = str.size();
+    v.push_back(std::atof(str.substr(pos, e - pos).c_str()));
+    pos = e + 1;
+  }
+  return v;
+}
+
+struct Stats {
+  double median, p99, max;
+};
+
+Stats stats(std::vector<double> t) {
+  std::sort(t.begin(), t.end());
+  auto q = [&](double p) { return t[std::min(t.size() - 1, static_cast<size_t>(p * (t.size() - 1) + 0.5))]; };
+  return {q(0.5), q(0.99), t.back()};
+}
+
+mpic::Impedance impedance(bool coupled) {
+  Eigen::VectorXd M(6), D(6), K(6);
+  M << 5, 5, 5, 2, 2, 2;
+  D << 77.5, 77.5, 31.6, 63.2, 63.2, 63.2;
+  K << 300, 300, 50, 500, 500, 500;
+  if (!coupled) return mpic::Impedance::diagonal(M, D, K);
+  // the same eigenvalues in a rotated frame: a full, coupled SPD impedance
+  std::mt19937 rng(3);
+  std::normal_distribution<double> N(0, 1);
+  Eigen::MatrixXd A(6, 6);
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j) A(i, j) = N(rng);
+  Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(A).householderQ();
+  Eigen::MatrixXd Mf = Q * M.asDiagonal() * Q.transpose(), Df = Q * D.asDiagonal() * Q.transpose(),
+                  Kf = Q * K.asDiagonal() * Q.transpose();
+  return mpic::Impedance(Mf, Df, Kf);
+}
+
+mpic::Limits limits() {
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.position_min[0] = -0.006;
+  L.velocity_min[0] = L.velocity_min[1] = -0.02;
+  L.velocity_max[0] = L.velocity_max[1] = 0.02;
+  L.acceleration_min[1] = -0.4;
+  return L;
+}
+
+double noise_probe() {
+  // the same small workload 300 times: (p99 − median) / median of its wall time
+  Eigen::MatrixXd A = Eigen::MatrixXd::Random(40, 40);
+  Eigen::VectorXd x = Eigen::VectorXd::Random(40), y(40);
+  std::vector<double> t;
+  for (int r = 0; r < 300; ++r) {
+    auto t0 = std::chrono::steady_clock::now();
+    for (int k = 0; k < 200; ++k) {
+      y.noalias() = A * x;
+      x = y.normalized();
+    }
+    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  Stats s = stats(t);
+  return (s.p99 - s.median) / s.median;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<double> horizons = {5, 10, 20, 50, 100}, dts = {0.002, 0.001};
+  int steps = 2000;
+  bool with_qpoases = true;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
+    else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
+    else if (!std::strcmp(argv[i], "--steps") && i + 1 < argc) steps = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
+    else {
+      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--no-qpoases]\n");
+      return 2;
+    }
+  }
+  if (steps < 10) {
+    std::fprintf(stderr, "mpic_bench: --steps must be >= 10\n");
+    return 2;
+  }
+  int cpu = -1;
+#ifdef __linux__
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(1, &set);
+  if (sched_setaffinity(0, sizeof(set), &set) == 0) cpu = 1;
+#endif
+  std::printf("{\"machine\": {\"cpu_affinity\": %d, \"noise_p99_over_median\": %.3f}}\n", cpu, noise_probe());
+  std::fflush(stdout);
+
+  for (double dt : dts)
+    for (bool coupled : {false, true})
+      for (double Hd : horizons) {
+        const int H = static_cast<int>(Hd);
+        const mpic::Impedance imp = impedance(coupled);
+        struct Run {
+          std::string name;
+          mpic::MpicSettings s;
+        };
+        std::vector<Run> runs;
+        mpic::MpicSettings base;
+        base.dt = dt;
+        base.horizon = H;
+        runs.push_back({coupled ? "dual_active_set" : "dual_active_set_split", base});
+        if (!coupled) {
+          mpic::MpicSettings c = base;
+          c.decouple = 0;
+          runs.push_back({"dual_active_set", c});
+        }
+#ifdef MPIC_WITH_QPOASES
+        if (with_qpoases && (H <= 50 || coupled == false)) {
+          mpic::MpicSettings q = base;
+          q.backend = mpic::QpBackend::kQpOases;
+          q.decouple = 0;
+          q.max_iterations = 10000;
+          runs.push_back({"qpoases", q});
+        }
+#endif
+        std::vector<mpic::MPIC> ctrls;
+        ctrls.reserve(runs.size());
+        for (auto& r : runs) ctrls.emplace_back(imp, limits(), r.s);
+        std::vector<mpic::MpicInput> ins;
+        std::vector<mpic::MpicOutput> outs;
+        for (auto& c : ctrls) {
+          ins.push_back(c.make_input());
+          outs.push_back(c.make_output());
+        }
+        const auto& A = ctrls[0].problem().model().A;
+        const auto& B = ctrls[0].problem().model().B;
+        std::vector<std::vector<double>> times(ctrls.size());
+        std::vector<double> maxdiff(ctrls.size(), 0.0);
+        int active = 0;
+        Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
+        const int warmup = 100;
+        for (int k = -warmup; k < steps; ++k) {
+          const bool push = k > 20 || k < 0;
+          x[12] = push ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
+          x[13] = push ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
+          for (size_t c = 0; c < ctrls.size(); ++c) {
+            ins[c].x0 = x;
+            ins[c].u_prev = u;
+            ctrls[c].update(ins[c], outs[c]);
+            if (k >= 0) times[c].push_back(outs[c].solve_time * 1e6);
+          }
+          if (k >= 0) {
+            if (outs[0].iterations > 0) ++active;
+            for (size_t c = 0; c < ctrls.size(); ++c)
+              if (runs[c].name == "qpoases")
+                for (size_t d = 0; d < ctrls.size(); ++d)
+                  maxdiff[d] = std::max(maxdiff[d], (outs[d].u - outs[c].u).cwiseAbs().maxCoeff());
+          }
+          u = outs[0].u;
+          xn = A * x + B * u;
+          x = xn;
+          if (k == -1) {  // restart the measured run from rest after the warm-up
+            x.setZero();
+            u.setZero();
+            for (size_t c = 0; c < ctrls.size(); ++c) ctrls[c].reset(u);
+          }
+        }
+        int iq = -1;
+        for (size_t c = 0; c < ctrls.size(); ++c)
+          if (runs[c].name == "qpoases") iq = static_cast<int>(c);
+        const Stats sq = iq >= 0 ? stats(times[iq]) : Stats{NAN, NAN, NAN};
+        for (size_t c = 0; c < ctrls.size(); ++c) {
+          const Stats st = stats(times[c]);
+          std::printf(
+              "{\"dt\": %g, \"H\": %d, \"impedance\": \"%s\", \"backend\": \"%s\", \"median_us\": %.3f, "
+              "\"p99_us\": %.3f, \"max_us\": %.3f, \"median_ratio_to_qpoases\": %.4f, \"p99_ratio_to_qpoases\": %.4f, "
+              "\"max_abs_du_vs_qpoases\": %.3e, \"active_fraction\": %.3f, \"steps\": %d}\n",
+              dt, H, coupled ? "coupled" : "diagonal", runs[c].name.c_str(), st.median, st.p99, st.max,
+              iq >= 0 ? st.median / sq.median : -1.0, iq >= 0 ? st.p99 / sq.p99 : -1.0, iq >= 0 ? maxdiff[c] : -1.0,
+              static_cast<double>(active) / steps, steps);
+          std::fflush(stdout);
+        }
+      }
+  return 0;
+}
