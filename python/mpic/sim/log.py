@@ -3,7 +3,10 @@
 All values in SI units, task frame (see :mod:`mpic.robot.model` for the conventions;
 f is the wrench the end effector exerts on the environment).  The CSV is written
 incrementally and flushed about once per simulated second, so a killed process leaves
-a valid file up to the last flushed row.
+a valid file up to the last flushed row.  Each flush is one ``write`` system call of
+whole rows on an unbuffered file; should a kill still cut a block short (the kernel
+may stop a large write at a page boundary on a fatal signal), :func:`read_csv` drops
+the incomplete last line, so every row it returns is complete.
 """
 from __future__ import annotations
 
@@ -81,9 +84,8 @@ class SimLog:
         self._fmt = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "w", newline="")
-            self._fh.write(",".join(self.columns) + "\n")
-            self._fh.flush()
+            self._fh = open(self.path, "wb", buffering=0)     # one write() per block
+            self._write((",".join(self.columns) + "\n").encode())
             self._fmt = ",".join(["%.10g"] * len(self.columns)) + "\n"
 
     # ------------------------------------------------------------------ writing
@@ -104,9 +106,16 @@ class SimLog:
         upto = self.n if upto is None else upto
         if upto > self._written:
             fmt = self._fmt
-            self._fh.write("".join(fmt % tuple(r) for r in self.data[self._written:upto].tolist()))
+            block = "".join(fmt % tuple(r) for r in self.data[self._written:upto].tolist())
+            self._write(block.encode())
             self._written = upto
-        self._fh.flush()
+
+    def _write(self, b: bytes) -> None:
+        """Write all of b (a raw file may accept less than asked)."""
+        view = memoryview(b)
+        while len(view):
+            k = self._fh.write(view)
+            view = view[k:]
 
     def close(self) -> None:
         """Flush everything and close the CSV (the log stays readable in memory)."""
@@ -153,11 +162,22 @@ class SimLog:
 
 
 def read_csv(path: str | os.PathLike) -> SimLog:
-    """Load a CSV written by :class:`SimLog` (rows up to the last flush)."""
+    """Load a CSV written by :class:`SimLog` (rows up to the last flush; an incomplete
+    last line, left by a process killed in the middle of a write, is dropped)."""
     path = Path(path)
     with open(path) as fh:
-        header = fh.readline().strip().split(",")
-    arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        text = fh.read()
+    lines = text.split("\n")
+    if not lines or not lines[0]:
+        raise ValueError(f"path={str(path)!r}: no header line")
+    header = lines[0].strip().split(",")
+    body = lines[1:-1]            # the last element is "" or an incomplete line
+    for i, ln in enumerate(body):
+        if ln.count(",") != len(header) - 1:
+            raise ValueError(f"path={str(path)!r}: row {i}: {ln.count(',') + 1} values, "
+                             f"{len(header)} columns")
+    arr = (np.loadtxt(body, delimiter=",", ndmin=2) if body
+           else np.zeros((0, len(header))))
     if arr.size and arr.shape[1] != len(header):
         raise ValueError(f"path={str(path)!r}: {arr.shape[1]} values per row, {len(header)} columns")
     log = SimLog(len(arr), columns=header)
