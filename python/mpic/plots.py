@@ -40,15 +40,16 @@ def obstacle_outline(center_xy, half_size, yaw, origin_xy=(0.0, 0.0)):
 
 def trajectory_figure(ic, mpic, title: str, obstacle=None, x_bounds: Sequence[float] = (),
                       y_bounds: Sequence[float] = (), extra_panel: str | None = None,
-                      probe_radius: float | None = None):
+                      probe_radius: float | None = None, zoom=None):
     """(x, y) end-effector paths [mm] of IC and MPIC with the reference.
 
     obstacle: (k, 2) outline [m] in the task frame; x_bounds / y_bounds: bound lines [m];
-    extra_panel: "p_x" or "p_y" adds the coordinate against time with the bounds.
+    extra_panel: "p_x" or "p_y" adds the coordinate against time with the bounds;
+    zoom: (t0, t1) [s] adds that panel once more over the given time window.
     """
     plt = _plt()
-    ncol = 2 if extra_panel else 1
-    fig, axes = plt.subplots(1, ncol, figsize=(6.4 * ncol if ncol == 1 else 11.5, 5.0),
+    ncol = 1 + (1 if extra_panel else 0) + (1 if extra_panel and zoom is not None else 0)
+    fig, axes = plt.subplots(1, ncol, figsize={1: (6.4, 5.0), 2: (11.5, 5.0), 3: (16.5, 5.0)}[ncol],
                              squeeze=False)
     ax = axes[0, 0]
     ax.plot(1e3 * ic["pr_x"], 1e3 * ic["pr_y"], **REF_STYLE)
@@ -70,21 +71,25 @@ def trajectory_figure(ic, mpic, title: str, obstacle=None, x_bounds: Sequence[fl
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title("end-effector path (table plane)")
-    if extra_panel:
-        ax2 = axes[0, 1]
+    for j in range(1, ncol):
+        ax2 = axes[0, j]
         c = extra_panel
         t = ic.t
         ax2.plot(t, 1e3 * ic["pr" + c[1:]], **REF_STYLE)
         ax2.plot(t, 1e3 * ic[c], **IC_STYLE)
         ax2.plot(mpic.t, 1e3 * mpic[c], **MPIC_STYLE)
         for i, b in enumerate(x_bounds if c == "p_x" else y_bounds):
-            ax2.axhline(1e3 * b, **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
+            ax2.axhline(1e3 * b, gid="bound", **(BOUND_STYLE if i == 0 else {**BOUND_STYLE, "label": None}))
         ax2.set_xlabel("t [s]")
         ax2.set_ylabel(f"{c} [mm]")
         ax2.grid(True, alpha=0.3)
-        ax2.legend(loc="best", fontsize=8)
         ax2.set_title(f"{c} against time")
-    fig.suptitle(_wrap(title), fontsize=10)
+        if j == 2:
+            ax2.set_xlim(*zoom)
+            _autoscale_y(ax2, zoom)
+            ax2.set_title(f"zoom {zoom[0]:.2f} - {zoom[1]:.2f} s")
+        ax2.legend(loc="best", fontsize=8)
+    fig.suptitle(_wrap(title, 95 if ncol == 1 else 150), fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -154,7 +159,7 @@ def time_figure(ic, mpic, quantity: str, title: str, axes_: Sequence[str] = ("x"
         ax.legend(loc="best", fontsize=8, ncol=2)
     for j in range(ncol):
         axs[-1, j].set_xlabel("t [s]")
-    fig.suptitle(_wrap(title), fontsize=10)
+    fig.suptitle(_wrap(title, 95 if ncol == 1 else 150), fontsize=10)
     fig.tight_layout()
     return fig
 

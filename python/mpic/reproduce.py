@@ -330,8 +330,11 @@ def make_figures(name: str, logs: dict, figdir: Path, formats=("png", "svg"), dp
         sv(plots.time_figure(ic, mp, "u", "Fig. 2c - end-effector (commanded) accelerations, "
                              + case.title), "fig2c_accelerations")
     elif name == "position":
+        below = np.flatnonzero(ic["p_x"] < -0.006)       # where IC crosses the bound
+        zoom = ((float(ic.t[below[0]]) - 0.5, float(ic.t[below[-1]]) + 0.5) if len(below)
+                else None)
         sv(plots.trajectory_figure(ic, mp, "Fig. 3 - " + case.title, ob, x_bounds=[-0.006],
-                                   extra_panel="p_x", probe_radius=0.01), "fig3_position")
+                                   extra_panel="p_x", probe_radius=0.01, zoom=zoom), "fig3_position")
     elif name == "velocity":
         sv(plots.trajectory_figure(ic, mp, "Fig. 4a - " + case.title, ob, probe_radius=0.01),
            "fig4a_trajectories")
@@ -390,21 +393,34 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "signals through the same zero-phase 5 Hz low-pass and three extra regressors -df_x/dt, -df_y/dt, -df_z/dt "
           "(they absorb the lag of the filtered F/T wrench in the loop, see `mpic.identify`). *plain eq5*: eq. 5 as is, "
           "unfiltered.", ""]
-    L += ["| data | method | axis | M_v | D_v | K_v | err M % | err D % | err K % |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    hdr = ["| data | method | axis | M_v | D_v | K_v | err M % | err D % | err K % |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    L += hdr
     for ax in ("x", "y"):
         p = PAPER["table1"][ax]
-        L.append(f"| paper (real robot) | | {ax} | {p['M']} | {p['D']} | {p['K']} | "
+        L.append(f"| paper (real robot, IC) | | {ax} | {p['M']} | {p['D']} | {p['K']} | "
                  f"{_f(100 * (p['M'] - 5) / 5, 1)} | {_f(100 * (p['D'] - 77.5) / 77.5, 1)} | "
                  f"{_f(100 * (p['K'] - 300) / 300, 1)} |")
-    for name, c in cs.items():
-        for ctrl in ("ic", "mpic"):
-            for meth in ("force_rate", "plain_eq5"):
-                for ax in ("x", "y"):
-                    e = c["identification"][ctrl][meth][ax]
-                    er = e["err_pct"]
-                    L.append(f"| {name} / {ctrl} | {meth} | {ax} | {_f(e['M'])} | {_f(e['D'])} | "
-                             f"{_f(e['K'])} | {_f(er['M'], 1)} | {_f(er['D'], 1)} | {_f(er['K'], 1)} |")
+
+    def rows(name, ctrl, methods=("force_rate", "plain_eq5")):
+        c = cs[name]
+        for meth in methods:
+            for ax in ("x", "y"):
+                e = c["identification"][ctrl][meth][ax]
+                er = e["err_pct"]
+                L.append(f"| {name} / {ctrl} | {meth} | {ax} | {_f(e['M'])} | {_f(e['D'])} | "
+                         f"{_f(e['K'])} | {_f(er['M'], 1)} | {_f(er['D'], 1)} | {_f(er['K'], 1)} |")
+
+    first = "unconstrained" if "unconstrained" in cs else next(iter(cs))
+    rows(first, "ic")
+    if first == "unconstrained":
+        rows(first, "mpic")
+    L += ["", "The IC run is the same in every case (same path, start, obstacle, seed); its "
+          "identification is listed once. MPIC runs of the constrained cases, for reference only "
+          "(when a bound is active the closed loop is deliberately not the impedance):", ""] + hdr
+    for name in cs:
+        if name != "unconstrained":
+            rows(name, "mpic", ("force_rate",))
     L += ["", "Imposed: M_v = 5, D_v = 77.5, K_v = 300 (x and y). Paper: errors up to 8 % (M), "
           "6.1 % (D), 6.6 % (K).", ""]
     # constraint cases
@@ -433,7 +449,7 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
             L.append(f"| {name} | {ctrl} | {_f(p['force_xy_N'])} | {_f(p['force_y_N'])} | "
                      f"{_f(p['speed_xy_mps'], 4)} | {_f(p['v_x_max_mps'], 4)} | {_f(p['v_y_max_mps'], 4)} | "
                      f"{_f(1e3 * p['p_x_min_m'])} | {_f(p['u_y_min_mps2'], 3)} | {_f(p['a_y_min_measured_mps2'], 2)} |")
-    L += ["", "| case | MPIC status counts (0 optimal, 1 soft bounds relaxed) | solve time median / p99 / max [us] |",
+    L += ["", "| case | MPIC status counts (0 optimal, 1 soft bounds relaxed) | update() wall time median / p99 / max [us] (2-core machine shared with the simulation) |",
           "|---|---|---|"]
     for name, c in cs.items():
         t = c["mpic_solve_time_us"]
@@ -443,13 +459,29 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
         for k, v in c["acceptance"].items():
             L.append(f"- {name}: {k}: {'PASS' if v else 'FAIL'}")
     L += ["", "## Notes", "",
-          "- The acceleration bound of case 4 is on the commanded acceleration u (the MPIC input); the "
+          "- The acceleration bound of case 4 is on the commanded acceleration u (the MPIC input). The "
           "measured acceleration at the impact on the rigid bar is set by the contact, under IC and MPIC "
-          "alike (thin lines are not drawn; see the CSV column a_y).",
-          "- The velocity bound is checked on the filtered velocity estimate the controller sees (column v_*).",
-          "- Identification without the force-rate regressor (plain eq. 5) gives a strongly biased mass: in "
-          "rigid contact the measured (filtered) force lags the true one, so the plant does not realise eq. 5 "
-          "with the measured force during impacts and while pressed on the bar.", ""]
+          "alike (see the column min measured a_y above and the CSV column a_y). Holding u_y >= -0.4 "
+          "makes MPIC retreat less at the impact, so its impact force is higher (Fig. 5b zoom), as the "
+          "paper notes.",
+          "- The velocity bound is checked on the filtered velocity estimate the controller sees (column v_*). "
+          "Under the velocity bound MPIC reaches the bar later and barely touches it, so its path differs "
+          "from IC by centimetres (Fig. 4a).",
+          "- Identification without the force-rate regressors (plain eq. 5) gives a strongly biased mass: in "
+          "rigid contact the measured (30 Hz filtered) force lags the true one, so the plant does not realise "
+          "eq. 5 with the measured force during impacts and while pressed on the bar. With the true velocity "
+          "(difference of p) instead of the controller's filtered estimate the identified mass is about 4 % "
+          "low (D_v times the ~3 ms velocity-filter lag). On the short `--quick` path the same method gives "
+          "errors of a few percent (less excitation).",
+          "- Identification on the MPIC data of case 1 is less accurate than on IC (M_y off by more than "
+          "10 %): the du box is active for a large fraction of the steps, mostly on z, because the tool "
+          "chatters on the table under both controllers (f_z oscillates by about 1 N around its 1 N mean "
+          "under IC at ~50 Hz; the IC command changes by up to ~3 m/s^2 per step on z). The du box limits "
+          "that chatter's command and the friction couples it into x/y; this is the source of the spikes of "
+          "the MPIC command in Fig. 2c and of most of the remaining IC-MPIC difference. The table-contact "
+          "chatter itself is a property of the simulated contact and F/T loop, not of MPIC.",
+          "- The obstacle contact is frictionless (the table keeps friction 0.1): with friction, the tool "
+          "sliding along the bar under 10-15 N stick-slips and the identification degrades.", ""]
     p = out / "report.md"
     p.write_text("\n".join(L))
     return p
@@ -468,7 +500,8 @@ def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = Fals
         "quick": quick, "dt": DT, "horizon": HORIZON, "delta_u": DELTA_U, "depth_m": DEPTH,
         "path": {"waypoints": [list(w) for w in path.waypoints], "durations": list(path.durations),
                  "duration": path.duration},
-        "obstacle": {"center_task_xy": [OBSTACLE.center_xy[0] - TASK_ORIGIN_XY[0], OBSTACLE.center_xy[1]],
+        "obstacle": {"center_task_xy": [round(OBSTACLE.center_xy[0] - TASK_ORIGIN_XY[0], 6),
+                                        round(OBSTACLE.center_xy[1] - TASK_ORIGIN_XY[1], 6)],
                      "half_size": list(OBSTACLE.half_size), "yaw_deg": float(np.rad2deg(OBSTACLE.yaw)),
                      "friction": OBSTACLE_FRICTION},
         "impedance_xy": IMPOSED}, "paper": PAPER, "cases": {}}
