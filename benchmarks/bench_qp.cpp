@@ -178,7 +178,7 @@ int main(int argc, char** argv) {
             if (k >= 0) times[c].push_back(outs[c].solve_time * 1e6);
           }
           if (k >= 0) {
-            if (outs[0].iterations > 0) ++active;
+            if (outs[0].active_constraints > 0) ++active;
             for (size_t c = 0; c < ctrls.size(); ++c)
               if (runs[c].name == "qpoases")
                 for (size_t d = 0; d < ctrls.size(); ++d)

@@ -353,6 +353,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("status", [](const mpic::MpicOutput& o) { return o.status; })
       .def_ro("flags", &mpic::MpicOutput::flags, "bitwise OR of mpic.Flag values")
       .def_ro("iterations", &mpic::MpicOutput::iterations)
+      .def_ro("active_constraints", &mpic::MpicOutput::active_constraints, "active at the solution (-1 = unknown)")
       .def_ro("slack", &mpic::MpicOutput::slack, "largest predicted soft-bound violation (physical units)")
       .def_ro("solve_time", &mpic::MpicOutput::solve_time, "wall time of update() [s]")
       .def("__repr__", [](const mpic::MpicOutput& o) {

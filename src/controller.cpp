@@ -264,6 +264,7 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
   const int m = problem_.m(), H = problem_.horizon();
   Status st = Status::kOptimal;
   out.iterations = 0;
+  out.active_constraints = 0;
   out.slack = 0.0;
   for (int i = 0; i < m; ++i) {
     MpicInput& ai = axis_in_[i];
@@ -277,6 +278,8 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
     const Status si = axes_[i]->update(ai, ao);
     if (severity(si) > severity(st)) st = si;
     out.iterations += ao.iterations;
+    out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
+                                 ? -1 : out.active_constraints + ao.active_constraints;
     out.slack = std::max(out.slack, ao.slack);
     out.u[i] = ao.u[0];
     for (int k = 0; k < H; ++k) {
@@ -295,6 +298,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   Status st = Status::kOptimal;
   unsigned flags = 0;
   out.iterations = 0;
+  out.active_constraints = 0;
   xw_ = in.x0;
   // timestamps: stale (not after the previous one) or a gap in the stream
   bool stale = false;
@@ -349,6 +353,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
       problem_.bounds(xw_, in.u_prev, in.x_ref, lb_, ub_, lbA_, ubA_);
       const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
       out.iterations = r.iterations;
+      out.active_constraints = r.n_active;
       switch (r.status) {
         case QpStatus::kOptimal: st = Status::kOptimal; break;
         case QpStatus::kInfeasible: st = Status::kInfeasible; break;

@@ -271,6 +271,7 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
   }
   res.iterations = iter;
 done:
+  res.n_active = qa;
   // keep the factors for the next warm start; a periodic cold start bounds round-off drift in J
   n_warm_ = (res.status == QpStatus::kOptimal && ++warm_solves_ < kColdEvery) ? qa : 0;
   if (n_warm_ == 0) warm_solves_ = 0;

@@ -78,6 +78,7 @@ struct MpicOutput {
   Status status = Status::kOptimal;
   unsigned flags = 0;       ///< bitwise OR of mpic::Flag
   int iterations = 0;       ///< QP active-set iterations
+  int active_constraints = 0;  ///< constraints active at the solution (−1 if unknown)
   double slack = 0.0;       ///< largest predicted violation of a soft bound, physical units
   double solve_time = 0.0;  ///< wall time of update() [s]
 };

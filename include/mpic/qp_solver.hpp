@@ -34,6 +34,7 @@ struct QpSettings {
 struct QpResult {
   QpStatus status = QpStatus::kError;
   int iterations = 0;
+  int n_active = -1;  ///< size of the final active set (−1 if the backend does not tell)
 };
 
 class QpSolver {

@@ -4,6 +4,8 @@ Subcommands:
   mpic demo        closed loop on the task-space model: IC vs MPIC under the paper's limits
   mpic simulate    simulated KUKA iiwa 14 under torque control (IC or MPIC), writes a CSV log
   mpic reproduce   the paper's four experiments and Table I (see ``mpic reproduce --help``)
+  mpic bench       per-step cost against qpOASES, DAQP, ProxQP and OSQP (``--json`` for a document)
+  mpic fuzz        a seeded fuzz campaign of MPIC.update (non-finite outputs, exceptions, statuses)
 """
 from __future__ import annotations
 
@@ -87,7 +89,19 @@ def _reproduce(argv: Sequence[str]) -> int:
     return reproduce_main(argv)
 
 
-COMMANDS = {"demo": _demo, "simulate": _simulate, "reproduce": _reproduce}
+def _bench(argv: Sequence[str]) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(argv)
+
+
+def _fuzz(argv: Sequence[str]) -> int:
+    from .fuzz import main as fuzz_main
+
+    return fuzz_main(argv)
+
+
+COMMANDS = {"demo": _demo, "simulate": _simulate, "reproduce": _reproduce, "bench": _bench, "fuzz": _fuzz}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,249 @@
+"""``mpic bench``: per-step cost of MPIC, against qpOASES (C++) and DAQP, ProxQP, OSQP (Python).
+
+* C++ timings come from the ``mpic_bench`` executable installed with the package: the
+  closed-loop scenario of the performance issue (paper's 6-D problem, Δu box, p_x ≥ −0.006,
+  |v_x|, |v_y| ≤ 0.02, a_y ≥ −0.4, 2,000 steps with a 5 N push), every backend solving the
+  same sequence of problems, each compared with qpOASES hot-started in the same run.
+* Python peers solve the very same QPs (``MPIC.problem.qp``) and are timed Python-to-Python
+  against our binding's ``update`` call; the binding's own overhead per call is printed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+
+def _bench_exe() -> str:
+    from . import _core
+
+    return os.path.join(os.path.dirname(os.path.abspath(_core.__file__)), "bin", "mpic_bench")
+
+
+def _stats(t_us):
+    t = np.asarray(t_us, dtype=float)
+    return float(np.median(t)), float(np.percentile(t, 99)), float(t.max())
+
+
+def _paper_problem(H, dt):
+    import mpic
+
+    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300, 300, 50, 500, 500, 500])
+    lim = mpic.Limits(6)
+    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
+    lim.position_min[0] = -0.006
+    lim.velocity_min[:2], lim.velocity_max[:2] = -0.02, 0.02
+    lim.acceleration_min[1] = -0.4
+    return imp, lim
+
+
+def python_peers(H: int, dt: float, steps: int, peers: Sequence[str]):
+    """Our binding and the Python peers on the same closed-loop QP sequence."""
+    import mpic
+
+    imp, lim = _paper_problem(H, dt)
+    ctrl = mpic.MPIC(imp, dt=dt, horizon=H, limits=lim)
+    A, B = ctrl.problem.A, ctrl.problem.B
+    x, u = np.zeros(18), np.zeros(6)
+    zr18, zr6 = np.zeros(18), np.zeros(6)
+    ours, inner, seq = [], [], []
+    for _ in range(100):  # warm-up
+        ctrl.update(x, u, zr18, zr6)
+    ctrl.reset(u)
+    for k in range(steps):
+        x[12:14] = 5.0 if k > 20 else 0.0
+        t0 = time.perf_counter()
+        out = ctrl.update(x, u, zr18, zr6)
+        ours.append((time.perf_counter() - t0) * 1e6)
+        inner.append(out.solve_time * 1e6)
+        seq.append((x.copy(), u.copy(), out.u.copy()))
+        u = out.u
+        x = A @ x + B @ u
+    res = {"ours": {"times": ours, "maxdiff": 0.0}}
+    overhead = np.asarray(ours) - np.asarray(inner)
+    m = 6
+
+    def first_move(u_prev, z):
+        return u_prev + z[:m]
+
+    for peer in peers:
+        times, maxdiff, err = [], 0.0, None
+        try:
+            state = {}
+            for (x0, up, u_ours) in seq:
+                qp = ctrl.problem.qp(x0, up, zr18, zr6)
+                P, q, G, lb, ub, lbA, ubA = (qp[k] for k in ("P", "q", "G", "lb", "ub", "lbA", "ubA"))
+                if peer == "daqp":
+                    import daqp
+
+                    big = 1e30
+                    bu = np.minimum(np.r_[ub, ubA], big)
+                    bl = np.maximum(np.r_[lb, lbA], -big)
+                    sense = np.zeros(bu.size, dtype=np.int32)
+                    Gc = np.ascontiguousarray(G)
+                    t0 = time.perf_counter()
+                    z, _, flag, _ = daqp.solve(P, q, Gc, bu, bl, sense)
+                    times.append((time.perf_counter() - t0) * 1e6)
+                    z = np.asarray(z)
+                elif peer == "proxqp":
+                    import proxsuite
+
+                    big = 1e20
+                    l, uu = np.maximum(lbA, -big), np.minimum(ubA, big)
+                    lbx, ubx = np.maximum(lb, -big), np.minimum(ub, big)
+                    if "qp" not in state:
+                        s = proxsuite.proxqp.dense.QP(P.shape[0], 0, G.shape[0], True)
+                        s.settings.eps_abs = 1e-9
+                        s.settings.verbose = False
+                        t0 = time.perf_counter()
+                        s.init(P, q, None, None, G, l, uu, lbx, ubx)
+                        s.solve()
+                        times.append((time.perf_counter() - t0) * 1e6)
+                        state["qp"] = s
+                    else:
+                        s = state["qp"]
+                        t0 = time.perf_counter()
+                        s.update(g=q, l=l, u=uu, l_box=lbx, u_box=ubx)
+                        s.solve()
+                        times.append((time.perf_counter() - t0) * 1e6)
+                    z = np.array(s.results.x)
+                elif peer == "osqp":
+                    import osqp
+                    from scipy import sparse
+
+                    Aall = np.vstack([np.eye(P.shape[0]), G])
+                    l, uu = np.r_[lb, lbA], np.r_[ub, ubA]
+                    if "qp" not in state:
+                        s = osqp.OSQP()
+                        s.setup(P=sparse.triu(sparse.csc_matrix(P), format="csc"), q=q, A=sparse.csc_matrix(Aall), l=l,
+                                u=uu, eps_abs=1e-8, eps_rel=1e-8, verbose=False, polishing=True, warm_starting=True,
+                                max_iter=20000)
+                        state["qp"] = s
+                    s = state["qp"]
+                    t0 = time.perf_counter()
+                    s.update(q=q, l=l, u=uu)
+                    r = s.solve()
+                    times.append((time.perf_counter() - t0) * 1e6)
+                    z = np.asarray(r.x)
+                else:
+                    raise ValueError(f"unknown peer {peer!r}")
+                maxdiff = max(maxdiff, float(np.abs(first_move(up, z) - u_ours).max()))
+        except Exception as e:  # a peer that is not installed or fails is reported, not fatal
+            err = f"{type(e).__name__}: {e}"
+        res[peer] = {"times": times, "maxdiff": maxdiff, "error": err}
+    return res, float(np.median(overhead))
+
+
+def _fit_exponent(H, med):
+    H, med = np.asarray(H, float), np.asarray(med, float)
+    if H.size < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(H), np.log(med), 1)[0])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="mpic bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
+    ap.add_argument("--horizons", default="5,10,20,50,100", help="C++ horizons (comma separated)")
+    ap.add_argument("--dts", default="0.002,0.001", help="sampling periods [s] (comma separated)")
+    ap.add_argument("--steps", type=int, default=2000, help="closed-loop steps (default 2000)")
+    ap.add_argument("--peer-horizons", default="5,20,50", help="horizons for the Python peers")
+    ap.add_argument("--peer-steps", type=int, default=1000, help="closed-loop steps for the Python peers")
+    ap.add_argument("--peers", default="daqp,proxqp,osqp", help="Python peers (comma separated)")
+    ap.add_argument("--quick", action="store_true", help="a short run (H=5,20; 300 steps)")
+    a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+
+    def ints(s, name):
+        try:
+            v = [int(x) for x in s.split(",") if x]
+        except ValueError:
+            ap.error(f"{name}: expected comma-separated integers, got {s!r}")
+        for i, h in enumerate(v):
+            if h < 1:
+                ap.error(f"{name}[{i}]: must be >= 1, got {h}")
+        return v
+
+    horizons = ints(a.horizons, "--horizons")
+    peer_h = ints(a.peer_horizons, "--peer-horizons")
+    try:
+        dts = [float(x) for x in a.dts.split(",") if x]
+    except ValueError:
+        ap.error(f"--dts: expected comma-separated numbers, got {a.dts!r}")
+    for i, d in enumerate(dts):
+        if not d > 0:
+            ap.error(f"--dts[{i}]: must be > 0, got {d}")
+    if a.steps < 10:
+        ap.error(f"--steps: must be >= 10, got {a.steps}")
+    if a.peer_steps < 10:
+        ap.error(f"--peer-steps: must be >= 10, got {a.peer_steps}")
+    if a.quick:
+        horizons, peer_h, dts, a.steps, a.peer_steps = [5, 20], [5], [0.002], 300, 200
+    peers = [p for p in a.peers.split(",") if p]
+
+    exe = _bench_exe()
+    if not os.path.isfile(exe):
+        print(f"mpic bench: the C++ benchmark {exe} is missing (reinstall the package)", file=sys.stderr)
+        return 2
+    run = subprocess.run([exe, "--horizons", ",".join(map(str, horizons)), "--dts", ",".join(map(str, dts)),
+                          "--steps", str(a.steps)], capture_output=True, text=True, check=True)
+    lines = [json.loads(l) for l in run.stdout.splitlines() if l.strip()]
+    machine = lines[0]["machine"]
+    machine.update(platform=platform.platform(), processor=platform.processor() or platform.machine(),
+                   cpus=os.cpu_count())
+    cpp = lines[1:]
+    fits = {}
+    for key in sorted({(r["dt"], r["impedance"], r["backend"]) for r in cpp}):
+        rows = sorted((r for r in cpp if (r["dt"], r["impedance"], r["backend"]) == key), key=lambda r: r["H"])
+        fits["%g/%s/%s" % key] = _fit_exponent([r["H"] for r in rows], [r["median_us"] for r in rows])
+    py = []
+    for H in peer_h:
+        res, overhead = python_peers(H, 0.002, a.peer_steps, peers)
+        base = _stats(res["ours"]["times"])
+        for name, r in res.items():
+            if r.get("error") or not r["times"]:
+                py.append({"H": H, "solver": name, "error": r.get("error") or "no timings"})
+                continue
+            st = _stats(r["times"])
+            py.append({"H": H, "solver": name, "median_us": st[0], "p99_us": st[1], "max_us": st[2],
+                       "median_ratio_to_ours": st[0] / base[0], "max_abs_u_vs_ours": r["maxdiff"]})
+        py.append({"H": H, "solver": "binding_overhead", "median_us": overhead})
+    doc = {"machine": machine, "cpp": cpp, "growth_exponent": fits, "python": py}
+    if a.json:
+        print(json.dumps(doc, indent=1))
+        return 0
+    print(f"machine: {machine['processor']}, {machine['cpus']} cpus, {machine['platform']}; pinned to cpu "
+          f"{machine['cpu_affinity']}; noise (p99-median)/median of a fixed workload = {machine['noise_p99_over_median']:.2f}")
+    print("\nC++ update() per step [us], closed loop with a 5 N push; ratios and |du| against qpOASES in the same run")
+    print(f"{'dt':>6} {'impedance':>9} {'H':>4} {'backend':>22} {'median':>9} {'p99':>9} {'max':>9} "
+          f"{'med/qpO':>8} {'p99/qpO':>8} {'|du-qpO|':>9} {'active':>7}")
+    for r in cpp:
+        rat = lambda v: f"{v:8.3f}" if v >= 0 else f"{'-':>8}"  # noqa: E731
+        d = f"{r['max_abs_du_vs_qpoases']:9.1e}" if r["max_abs_du_vs_qpoases"] >= 0 else f"{'-':>9}"
+        print(f"{r['dt']:6g} {r['impedance']:>9} {r['H']:4d} {r['backend']:>22} {r['median_us']:9.1f} "
+              f"{r['p99_us']:9.1f} {r['max_us']:9.1f} {rat(r['median_ratio_to_qpoases'])} "
+              f"{rat(r['p99_ratio_to_qpoases'])} {d} {r['active_fraction']:7.2f}")
+    print("\ngrowth of the median with H (fitted exponent of median ~ H^k):")
+    for k, v in fits.items():
+        print(f"  {k:40s} k = {v:.2f}")
+    print("\nPython-to-Python, dt = 2 ms, the same QPs [us]; 'ours' is the whole MPIC.update call")
+    print(f"{'H':>4} {'solver':>17} {'median':>9} {'p99':>9} {'max':>9} {'med/ours':>9} {'|u-ours|':>9}")
+    for r in py:
+        if "error" in r:
+            print(f"{r['H']:4d} {r['solver']:>17}  error: {r['error']}")
+        elif r["solver"] == "binding_overhead":
+            print(f"{r['H']:4d} {r['solver']:>17} {r['median_us']:9.1f}   (Python call minus the C++ update time)")
+        else:
+            print(f"{r['H']:4d} {r['solver']:>17} {r['median_us']:9.1f} {r['p99_us']:9.1f} {r['max_us']:9.1f} "
+                  f"{r['median_ratio_to_ours']:9.2f} {r['max_abs_u_vs_ours']:9.1e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

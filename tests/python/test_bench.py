@@ -1,0 +1,26 @@
+"""`mpic bench` runs and its backends agree with qpOASES (accuracy only: timings are not asserted)."""
+import json
+import subprocess
+import sys
+
+
+def test_bench_quick_json():
+    run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--quick", "--json", "--peers", "daqp"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    doc = json.loads(run.stdout)
+    assert {"machine", "cpp", "growth_exponent", "python"} <= set(doc)
+    backends = {r["backend"] for r in doc["cpp"]}
+    assert {"dual_active_set_split", "dual_active_set", "qpoases"} <= backends
+    for r in doc["cpp"]:
+        assert r["active_fraction"] > 0.9  # the scenario keeps constraints active
+        if r["H"] <= 20:
+            assert 0 <= r["max_abs_du_vs_qpoases"] <= 1e-8, r
+    daqp = [r for r in doc["python"] if r["solver"] == "daqp"]
+    assert daqp and "error" not in daqp[0] and daqp[0]["max_abs_u_vs_ours"] <= 1e-8
+
+
+def test_bench_rejects_bad_flags():
+    run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--horizons", "5,0"], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode != 0 and "--horizons[1]: must be >= 1, got 0" in run.stderr
