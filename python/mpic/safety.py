@@ -371,7 +371,7 @@ class SpeedLimits:
                 vmin[i] = max(vmin[i], -self.box[i])
             limits.velocity_min, limits.velocity_max = vmin, vmax
             self.applied["velocity_box"] = float(self.box[self.axes[0]])
-        if force and has:
+        if force and has and np.isfinite(self.force_max).any():
             limits.force_max = self.force_max
             self.applied["force_max"] = True
         elif force:

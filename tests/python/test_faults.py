@@ -294,3 +294,38 @@ def test_flags_columns_in_csv(tmp_path):
 def test_validation_messages(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_cli_faults_and_speed_limit(capsys, tmp_path):
+    from mpic.sim.loop import simulate_main
+    out = tmp_path / "cli.csv"
+    assert simulate_main(["--duration", "3", "--quiet", "--out", str(out), "--fault", "freeze@1:0.2",
+                          "--fault", "spike@2", "--fault", "dropout@2.5",
+                          "--speed-limit", "reduced"]) == 0
+    text = capsys.readouterr().out
+    assert "speed limit: 0.250 m/s" in text and "'STALE': 100" in text and "'FT_JUMP': 1" in text
+    from mpic.sim.log import read_csv
+    log = read_csv(out)
+    assert log.columns[-2:] == ["flags", "ctrl_flags"] and log.n == 1500
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--duration", "nan"], "--duration=nan: must be finite [s]"),
+    (["--duration", "-1"], "--duration=-1.0: must be >= 0 [s]"),
+    (["--rate", "0"], "--rate=0.0: must be > 0 [Hz]"),
+    (["--timestep", "inf"], "--timestep=inf: must be finite [s]"),
+    (["--depth", "nan"], "--depth=nan: must be finite [m]"),
+    (["--horizon", "0"], "--horizon=0: must be >= 1"),
+    (["--fault", "melt@1"], "--fault[0]='melt@1': expected KIND@T0[:DURATION]"),
+    (["--fault", "freeze@1", "--fault", "freeze@x"], "--fault[1]='freeze@x': time 'x' is not a number"),
+    (["--fault", "freeze@-1"], "--fault[0]='freeze@-1': time -1.0 must be finite and >= 0"),
+    (["--fault", "dropout@1:0"], "--fault[0]='dropout@1:0': duration 0.0 must be finite and > 0"),
+    (["--fault", "spike@1:0.1"], "--fault[0]='spike@1:0.1': a spike is a single sample"),
+    (["--speed-limit", "elbowz"], "region='elbowz': unknown body region"),
+    (["--speed-limit", "face"], "region='face': ISO/TS 15066 gives no transient force"),
+    (["--controller", "ic", "--speed-limit", "hand"], "--speed-limit='hand': needs --controller mpic"),
+])
+def test_cli_validation(argv, message, capsys):
+    from mpic.sim.loop import simulate_main
+    assert simulate_main(argv + ["--quiet"]) == 2
+    assert message in capsys.readouterr().err

@@ -706,8 +706,41 @@ def run_closed_loop(controller="ic", reference=None, duration: float = 10.0, **k
 
 
 # ---------------------------------------------------------------------------- CLI
+def _parse_fault(i: int, spec: str) -> SensorFault:
+    """``KIND@T0[:DURATION]``, KIND in dropout, spike, freeze, encoder (times in s)."""
+    from mpic.sim.sensors import EncoderDropout, FTDropout, FTSpike, SensorFreeze
+    kinds = {"dropout": (FTDropout, 0.1), "freeze": (SensorFreeze, 0.2),
+             "encoder": (EncoderDropout, 0.02), "spike": (FTSpike, None)}
+    name = f"--fault[{i}]={spec!r}"
+    kind, sep, rest = spec.partition("@")
+    if not sep or kind not in kinds:
+        raise ValueError(f"{name}: expected KIND@T0[:DURATION] with KIND one of "
+                         f"{', '.join(kinds)}")
+    t_text, _, d_text = rest.partition(":")
+    vals = []
+    for label, text in (("time", t_text), ("duration", d_text)):
+        if label == "duration" and not text:
+            vals.append(None)
+            continue
+        try:
+            v = float(text)
+        except ValueError:
+            raise ValueError(f"{name}: {label} {text!r} is not a number [s]") from None
+        if not np.isfinite(v) or v < 0 or (label == "duration" and v == 0):
+            raise ValueError(f"{name}: {label} {v!r} must be finite and "
+                             f"{'> 0' if label == 'duration' else '>= 0'} [s]")
+        vals.append(v)
+    cls, default = kinds[kind]
+    if kind == "spike":
+        if vals[1] is not None:
+            raise ValueError(f"{name}: a spike is a single sample (no duration)")
+        return cls([vals[0]], 500.0)
+    return cls(vals[0], default if vals[1] is None else vals[1])
+
+
 def simulate_main(argv: Sequence[str] | None = None) -> int:
-    """``mpic simulate --controller {ic,mpic} --duration 10 [--out FILE.csv] [--rate 500]``."""
+    """``mpic simulate --controller {ic,mpic} --duration 10 [--out FILE.csv] [--rate 500]
+    [--fault KIND@T0[:DUR] ...] [--speed-limit reduced|REGION]``."""
     ap = argparse.ArgumentParser(prog="mpic simulate",
                                  description="Closed-loop simulation of the iiwa 14 table task "
                                              "(paper Fig. 1) under IC or MPIC.")
@@ -722,15 +755,42 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--meshes", default=None,
                     help="Menagerie root for visual meshes (default: $MENAGERIE_ROOT if set)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fault", action="append", default=[], metavar="KIND@T0[:DUR]",
+                    help="inject a sensor fault: dropout (F/T NaN, default 0.1 s), spike "
+                         "(one 500 N F/T sample), freeze (whole stream, default 0.2 s), "
+                         "encoder (NaN, default 0.02 s); repeatable, e.g. --fault freeze@2:0.2")
+    ap.add_argument("--speed-limit", default=None, metavar="reduced|REGION",
+                    help="MPIC only: bound the tool speed with the ISO 10218 reduced speed "
+                         "(0.25 m/s) or the ISO/TS 15066 transient limit of a body region "
+                         "(e.g. hand, chest), as a 12-face polytope")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
+        for flag, v, lo, lo_open, unit in (("--duration", args.duration, 0.0, False, "s"),
+                                           ("--rate", args.rate, 0.0, True, "Hz"),
+                                           ("--timestep", args.timestep, 0.0, True, "s"),
+                                           ("--depth", args.depth, None, False, "m")):
+            _check_number(flag, v, lo=lo, lo_open=lo_open, unit=unit)
+        if args.horizon < 1:
+            raise ValueError(f"--horizon={args.horizon}: must be >= 1")
+        faults = [_parse_fault(i, f) for i, f in enumerate(args.fault)]
+        limits = None
+        if args.speed_limit is not None:
+            if args.controller != "mpic":
+                raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
+            from mpic import safety
+            core = core_module()
+            sl = (safety.reduced_speed_limits() if args.speed_limit == "reduced"
+                  else safety.speed_limits_for(args.speed_limit))
+            limits = sl.apply(core.Limits(M_TASK))
+            print(f"speed limit: {sl.v_max:.3f} m/s ({sl.source}); set: {sl.applied}")
         scene = dict(timestep=args.timestep,
                      obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
                      meshes=args.meshes)
         sim = Simulation(args.controller, lambda s: default_task_reference(s.p0, args.depth),
                          duration=args.duration, control_rate=args.rate, horizon=args.horizon,
-                         scene=scene, out=args.out, seed=args.seed)
+                         scene=scene, out=args.out, seed=args.seed, faults=faults,
+                         limits=limits)
     except (ValueError, RuntimeError) as e:
         print(f"mpic simulate: error: {e}", file=sys.stderr)
         return 2
@@ -744,6 +804,9 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
           f"{np.abs(f).max() if log.n else 0:.2f} N; max |tau|/limit = "
           f"{(np.abs(tau) / sim.robot.tau_max).max() if log.n else 0:.2f}"
           + (f"; log: {args.out}" if args.out else ""))
+    if faults:
+        h = sim.status_history()
+        print(f"faults: {h['loop']}; controller: {h['controller']}")
     return 0
 
 
