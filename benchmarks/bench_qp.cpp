@@ -98,14 +98,15 @@ double noise_probe() {
 int main(int argc, char** argv) {
   std::vector<double> horizons = {5, 10, 20, 50, 100}, dts = {0.002, 0.001};
   int steps = 2000;
-  bool with_qpoases = true;
+  bool with_qpoases = true, split_only = false;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--steps") && i + 1 < argc) steps = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
+    else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
     else {
-      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--no-qpoases]\n");
+      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--no-qpoases] [--split-only]\n");
       return 2;
     }
   }
@@ -125,6 +126,7 @@ int main(int argc, char** argv) {
 
   for (double dt : dts)
     for (bool coupled : {false, true})
+      if (!(split_only && coupled))
       for (double Hd : horizons) {
         const int H = static_cast<int>(Hd);
         const mpic::Impedance imp = impedance(coupled);
@@ -137,7 +139,7 @@ int main(int argc, char** argv) {
         base.dt = dt;
         base.horizon = H;
         runs.push_back({coupled ? "dual_active_set" : "dual_active_set_split", base});
-        if (!coupled) {
+        if (!coupled && !split_only) {
           mpic::MpicSettings c = base;
           c.decouple = 0;
           runs.push_back({"dual_active_set", c});

@@ -275,7 +275,8 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
       for (int c = 0; c < 3; ++c) ai.x_ref(k, c) = in.x_ref(k, c * m + i);
       ai.u_ref(k, 0) = in.u_ref(k, i);
     }
-    const Status si = axes_[i]->update(ai, ao);
+    axes_[i]->xw_ = ai.x0;
+    const Status si = axes_[i]->solve_core(ai, ao);
     if (severity(si) > severity(st)) st = si;
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
@@ -288,6 +289,52 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
     }
     for (int j = 0; j < static_cast<int>(ao.slack_variables.size()); ++j)
       out.slack_variables[slack_map_[i][j]] = ao.slack_variables[j];
+  }
+  return st;
+}
+
+// The QP of a checked, valid input (xw_ holds x0): eq. 23 solved, or eq. 24 without
+// constraints; the clamped IC fallback when the solver does not deliver.
+Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
+  const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
+  Status st = Status::kOptimal;
+  out.iterations = 0;
+  out.active_constraints = 0;
+  problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
+  problem_.linear_term(c_, q_);
+  if (!problem_.has_constraints()) {
+    // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
+    z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
+  } else {
+    problem_.bounds(xw_, in.u_prev, in.x_ref, lb_, ub_, lbA_, ubA_);
+    const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
+    out.iterations = r.iterations;
+    out.active_constraints = r.n_active;
+    switch (r.status) {
+      case QpStatus::kOptimal: st = Status::kOptimal; break;
+      case QpStatus::kInfeasible: st = Status::kInfeasible; break;
+      case QpStatus::kIterationLimit: st = Status::kIterationLimit; break;
+      default: st = Status::kSolverError; break;
+    }
+  }
+  if (is_solved(st) && z_.allFinite()) {
+    out.du = z_.head(nu);
+    out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
+    problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
+    if (ns > 0) {
+      out.slack_variables = z_.tail(ns);
+      if (out.slack_variables.maxCoeff() > 1e-9) {
+        st = Status::kSoftConstraintsRelaxed;
+        out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
+      } else {
+        out.slack = 0.0;
+      }
+    } else {
+      out.slack = 0.0;
+    }
+  } else {
+    if (is_solved(st)) st = Status::kSolverError;
+    fallback(in, false, false, out);
   }
   return st;
 }
@@ -344,42 +391,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     if (!axes_.empty()) {
       st = update_decoupled(in, out);
     } else {
-    problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
-    problem_.linear_term(c_, q_);
-    if (!problem_.has_constraints()) {
-      // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
-      z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
-    } else {
-      problem_.bounds(xw_, in.u_prev, in.x_ref, lb_, ub_, lbA_, ubA_);
-      const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
-      out.iterations = r.iterations;
-      out.active_constraints = r.n_active;
-      switch (r.status) {
-        case QpStatus::kOptimal: st = Status::kOptimal; break;
-        case QpStatus::kInfeasible: st = Status::kInfeasible; break;
-        case QpStatus::kIterationLimit: st = Status::kIterationLimit; break;
-        default: st = Status::kSolverError; break;
-      }
-    }
-    if (is_solved(st) && z_.allFinite()) {
-      out.du = z_.head(nu);
-      out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
-      problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
-      if (ns > 0) {
-        out.slack_variables = z_.tail(ns);
-        if (out.slack_variables.maxCoeff() > 1e-9) {
-          st = Status::kSoftConstraintsRelaxed;
-          out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
-        } else {
-          out.slack = 0.0;
-        }
-      } else {
-        out.slack = 0.0;
-      }
-    } else {
-      if (is_solved(st)) st = Status::kSolverError;
-      fallback(in, false, false, out);
-    }
+      st = solve_core(in, out);
     }
   }
   if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence

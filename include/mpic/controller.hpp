@@ -114,6 +114,7 @@ class MPIC {
  private:
   bool input_valid(const MpicInput& in, unsigned& flags) const;
   Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
+  Status solve_core(const MpicInput& in, MpicOutput& out) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
 
   Impedance imp_;
