@@ -60,6 +60,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   Rbar_ = MatrixXd::Zero(nu, nu);
   for (int k = 0; k < H; ++k) Rbar_.block(k * m, k * m, m, m) = R_;
   W_ = Gamma_.transpose() * Rbar_;
+  w_upper_ = (MatrixXd(W_.triangularView<Eigen::StrictlyLower>())).cwiseAbs().maxCoeff() == 0.0;
   Hc_ = W_ * Gamma_;  // 𝓗 (eq. 22)
   Hc_ = 0.5 * (Hc_ + Hc_.transpose()).eval();
 
@@ -228,7 +229,12 @@ void CondensedProblem::residual_offset(const VectorXd& x0, const VectorXd& u_pre
 }
 
 void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
-  q.head(n_du()).noalias() = W_ * c;  // 𝓕θ = Γᵀ R̄ c(θ)   (eq. 22–23)
+  // 𝓕θ = Γᵀ R̄ c(θ)   (eq. 22–23); Γ is lower triangular with unit diagonal blocks, so with a
+  // diagonal R, Γᵀ R̄ is upper triangular and half of the product can be skipped
+  if (w_upper_)
+    q.head(n_du()).noalias() = W_.triangularView<Eigen::Upper>() * c;
+  else
+    q.head(n_du()).noalias() = W_ * c;
   if (ns_ > 0) q.tail(ns_).setConstant(soft_linear_);
 }
 

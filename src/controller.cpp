@@ -52,7 +52,9 @@ void MpicInput::set_constant_reference(const Eigen::Ref<const VectorXd>& x_ref_r
 
 static int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   if (s.lookahead_steps >= 0) return s.lookahead_steps;
-  if (!lim.has_delta_u() || !(lim.has_position() || lim.has_velocity())) return 0;
+  if (!lim.has_delta_u() ||
+      !(lim.has_position() || lim.has_velocity() || lim.has_velocity_directions() || lim.has_force()))
+    return 0;
   return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
 }
 
@@ -233,6 +235,7 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
     uic_.noalias() -= problem_.K() * x_s_;
   }
   const Limits& L = problem_.limits();
+  speed_clamp(x_s_, uic_);
   out.du.setZero();
   for (int i = 0; i < m; ++i) {
     double target = std::min(std::max(uic_[i], L.acceleration_min[i]), L.acceleration_max[i]);
@@ -244,6 +247,51 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
   problem_.predict(x_s_, u_s_, out.du, out.x_pred);
   out.slack = 0.0;
   out.slack_variables.setZero();
+}
+
+// Largest acceleration a applied now such that the speed margin `room` [m/s] is not used up when
+// the acceleration can afterwards only be lowered by `step` [m/s²] per period dt (the Δu box).
+// The speed gained is dt·Σₖ (a − k·step)⁺ ≤ dt·(a²/(2·step) + a/2 + step/8) = dt·(a + step/2)²/(2·step),
+// so a = √(2·step·room/dt) − step/2 keeps it. Without a Δu box (step = inf) this is the one-step
+// bound a ≤ room/dt; a negative room gives the one-step acceleration back to the bound.
+static double braking_accel(double room, double step, double dt) {
+  const double c = room / dt;
+  if (c <= 0.0 || !std::isfinite(step)) return c;
+  return std::sqrt(2.0 * step * c) - 0.5 * step;
+}
+
+void MPIC::speed_clamp(const VectorXd& x, VectorXd& u) const {
+  // The fallback keeps the speed limits as far as it can: per axis for the velocity box, and
+  // along each direction row (projection onto the half-space, in turn) for velocity_directions.
+  const int m = problem_.m();
+  const Limits& L = problem_.limits();
+  const double dt = settings_.dt;
+  for (int i = 0; i < m; ++i) {
+    const double v = x[i];
+    const double up = std::min(std::abs(L.delta_u_min[i]), std::abs(L.delta_u_max[i]));
+    if (std::isfinite(L.velocity_max[i])) u[i] = std::min(u[i], braking_accel(L.velocity_max[i] - v, up, dt));
+    if (std::isfinite(L.velocity_min[i])) u[i] = std::max(u[i], -braking_accel(v - L.velocity_min[i], up, dt));
+  }
+  const int nd = static_cast<int>(L.velocity_directions.rows());
+  for (int j = 0; j < nd; ++j) {
+    double dd = 0.0, dv = 0.0, du = 0.0, step = kInf;
+    for (int i = 0; i < m; ++i) {
+      const double d = L.velocity_directions(j, i);
+      dd += d * d;
+      dv += d * x[i];
+      du += d * u[i];
+      if (d != 0.0) step = std::min(step, std::min(std::abs(L.delta_u_min[i]), std::abs(L.delta_u_max[i])));
+    }
+    if (!(dd > 0.0)) continue;
+    const double nrm = std::sqrt(dd);
+    // along the unit direction: speed dv/|d|, bound max/|d|, acceleration du/|d|
+    const double amax = braking_accel((L.velocity_direction_max[j] - dv) / nrm, step, dt);
+    const double excess = du / nrm - amax;
+    if (excess > 0.0)
+      for (int i = 0; i < m; ++i) u[i] -= excess * L.velocity_directions(j, i) / nrm;
+  }
+  for (int i = 0; i < m; ++i)
+    if (!std::isfinite(u[i])) u[i] = 0.0;
 }
 
 // Severity order used to merge the per-axis statuses of the decoupled path.

@@ -112,6 +112,7 @@ class CondensedProblem {
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
   double soft_linear_, soft_quadratic_;
+  bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)
 };
 
 }  // namespace mpic

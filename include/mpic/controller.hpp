@@ -116,6 +116,7 @@ class MPIC {
   Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
   Status solve_core(const MpicInput& in, MpicOutput& out) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
+  void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
 
   Impedance imp_;
   MpicSettings settings_;

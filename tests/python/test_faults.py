@@ -229,10 +229,8 @@ def test_iteration_cap_1():
     assert counts["iteration_limit"] > 0
 
 
-@pytest.mark.xfail(strict=False, reason="with the QP capped at 1 iteration the fallback is "
-                   "the clamped IC law, which ignores the velocity bound: 0.199 m/s against "
-                   "0.1 m/s (reported to the core: fall back to the shifted previous plan)")
 def test_iteration_cap_1_keeps_speed_bound():
+    """The fallback (clamped IC) keeps the speed bound through its jerk-aware braking clamp."""
     sim, log, rec = _run_table(cap=1)
     assert_speed_bound(log)
 

@@ -160,16 +160,14 @@ def test_closed_loop_speed(poly, du):
     assert vmax >= ISO10218_REDUCED_SPEED * (0.79 if poly else 1 / math.sqrt(3)) * 0.99
 
 
-@pytest.mark.xfail(strict=False, reason="core: with a delta-u box the soft speed-polytope "
-                   "family (one shared slack) winds up: 1.04 m/s against 0.25 m/s "
-                   "(du=0.1); hard rows turn INFEASIBLE and the clamped-IC fallback runs "
-                   "away to 2 m/s.  Reported to the core.")
-def test_closed_loop_speed_polytope_with_du_box():
+@pytest.mark.parametrize("du", [0.1, 0.5])
+def test_closed_loop_speed_polytope_with_du_box(du):
+    """Look-ahead rows also on the direction rows keep the polytope under a jerk box."""
     if not safety.core_supports_polytope():
         pytest.skip("this core has no Limits.velocity_directions")
     lim = reduced_speed_limits().limits(use_polytope=True)
-    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
-    assert _speed_run(lim) <= ISO10218_REDUCED_SPEED * 1.05
+    lim.delta_u_min, lim.delta_u_max = -du, du
+    assert _speed_run(lim) <= ISO10218_REDUCED_SPEED * 1.01
 
 
 @pytest.mark.parametrize("call, message", [
