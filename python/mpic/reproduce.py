@@ -170,6 +170,8 @@ CASES = {
 }
 
 IMPOSED = {"M": 5.0, "D": 77.5, "K": 300.0}   # x and y components of the impedance
+#: further IC runs (sensor-noise seeds) of case 1 for the spread of the identification
+IDENT_EXTRA_SEEDS = (1, 2, 3)
 
 #: the paper's numbers (section IV-C, Table I)
 PAPER = {
@@ -200,7 +202,7 @@ def make_mpic(limits):
 
 
 # ---------------------------------------------------------------------------- runs
-def _run(controller, model, path: PathSpec, csv: Path | None, bar=None):
+def _run(controller, model, path: PathSpec, csv: Path | None, bar=None, seed: int = 0):
     from mpic.sim.loop import Simulation
     every = 50
 
@@ -210,7 +212,7 @@ def _run(controller, model, path: PathSpec, csv: Path | None, bar=None):
 
     sim = Simulation(controller, lambda s: make_reference(s.p0, path), model=model,
                      duration=path.duration, control_rate=1.0 / DT, horizon=HORIZON,
-                     out=csv, callback=cb, seed=0)
+                     out=csv, callback=cb, seed=seed)
     w = time.perf_counter()
     log = sim.run()
     if bar is not None:
@@ -252,22 +254,28 @@ def _identify(log):
     return res
 
 
-def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True) -> dict:
+def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True,
+             extra_seeds: Sequence[int] = ()) -> dict:
     """Run IC and MPIC (and, for ``unconstrained``, MPIC with no limits) of one case;
-    write the CSVs and return the case summary."""
+    write the CSVs and return the case summary.  extra_seeds: for ``unconstrained``,
+    further IC runs with other sensor-noise seeds (identification spread, no CSV)."""
     from tqdm import tqdm
     runs = [("ic", None), ("mpic", make_limits(case))]
+    seeds = tuple(extra_seeds) if case.name == "unconstrained" else ()
     if case.name == "unconstrained":
         runs.append(("mpic_nolimits", make_limits(None, delta_u=None)))
     n = int(round(path.duration / DT))
-    bar = tqdm(total=n * len(runs), desc=f"{case.name:13s}", unit="step", disable=not progress,
-               dynamic_ncols=True, leave=True)
-    logs, walls, ctrls = {}, {}, {}
+    bar = tqdm(total=n * (len(runs) + len(seeds)), desc=f"{case.name:13s}", unit="step",
+               disable=not progress, dynamic_ncols=True, leave=True)
+    logs, walls = {}, {}
+    seed_ident = {}
     try:
         for name, lim in runs:
             ctrl = "ic" if lim is None and name == "ic" else make_mpic(lim)
             logs[name], walls[name] = _run(ctrl, model, path, out / case.name / f"{name}.csv", bar)
-            ctrls[name] = ctrl
+        for sd in seeds:
+            lg, walls[f"ic_seed{sd}"] = _run("ic", model, path, None, bar, seed=sd)
+            seed_ident[sd] = _identify(lg)["force_rate"]
     finally:
         bar.close()
     ic, mp = logs["ic"], logs["mpic"]
@@ -284,7 +292,31 @@ def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True
     for b in case.bounds:
         viol[b.describe()] = {"ic": b.violation(ic), "mpic": b.violation(mp), "unit": case.unit}
     s["violation"] = viol
+    hold = {}
+    for b in case.bounds:
+        if b.signal.startswith("p_"):
+            # while the reference is well beyond the bound, how far MPIC stays from it
+            ref = mp["pr" + b.signal[1:]]
+            beyond = (ref < b.value - 2e-3) if b.kind == "min" else (ref > b.value + 2e-3)
+            if beyond.any():
+                gap = (mp[b.signal] - b.value) if b.kind == "min" else (b.value - mp[b.signal])
+                g = gap[beyond]
+                hold[b.describe()] = {"max_gap_mm": 1e3 * float(g.max()), "mean_gap_mm": 1e3 * float(g.mean()),
+                                      "window_s": float(beyond.sum() * DT)}
+    if hold:
+        s["mpic_hold"] = hold
     s["identification"] = {"ic": _identify(ic), "mpic": _identify(mp)}
+    if seed_ident:
+        seed_ident = {0: s["identification"]["ic"]["force_rate"], **seed_ident}
+        spread = {"seeds": list(seed_ident)}
+        for ax in ("x", "y"):
+            spread[ax] = {}
+            for k in ("M", "D", "K"):
+                e = np.array([seed_ident[sd][ax]["err_pct"][k] for sd in seed_ident])
+                spread[ax][k] = {"err_pct": e.tolist(), "mean_err_pct": float(e.mean()),
+                                 "std_err_pct": float(e.std(ddof=1)) if len(e) > 1 else 0.0,
+                                 "max_abs_err_pct": float(np.abs(e).max())}
+        s["identification_seeds"] = spread
     s["peaks"] = {"ic": _peaks(ic), "mpic": _peaks(mp)}
     st = mp["status"].astype(int)
     s["mpic_status_counts"] = {int(k): int(v) for k, v in zip(*np.unique(st, return_counts=True))}
@@ -307,9 +339,11 @@ def _acceptance(case: Case, s: dict) -> dict:
     for k, v in s["violation"].items():
         acc[f"ic_violates[{k}]"] = v["ic"] > case.tolerance
         acc[f"mpic_holds[{k}]"] = v["mpic"] <= case.tolerance
-    idn = s["identification"]["ic"]["force_rate"]
-    acc["identification_ic_within_2pct"] = all(abs(e) <= 2.0 for ax in idn.values()
-                                               for e in ax["err_pct"].values())
+    if case.name == "unconstrained":
+        idn = s["identification"]["ic"]["force_rate"]
+        errs = [abs(e) for ax in idn.values() for e in ax["err_pct"].values()]
+        acc["identification_ic_within_2pct"] = max(errs) <= 2.0
+        acc["identification_ic_within_paper_8pct"] = max(errs) <= 8.0
     return acc
 
 
@@ -413,6 +447,12 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
 
     first = "unconstrained" if "unconstrained" in cs else next(iter(cs))
     rows(first, "ic")
+    sp = cs[first].get("identification_seeds")
+    if sp:
+        for ax in ("x", "y"):
+            L.append(f"| IC, seeds {sp['seeds']}: mean +- std of the error | force_rate | {ax} | | | | "
+                     + " | ".join(f"{sp[ax][k]['mean_err_pct']:+.1f} +- {sp[ax][k]['std_err_pct']:.1f}"
+                                  for k in ("M", "D", "K")) + " |")
     if first == "unconstrained":
         rows(first, "mpic")
     L += ["", "The IC run is the same in every case (same path, start, obstacle, seed); its "
@@ -433,6 +473,12 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
         for k, v in c["violation"].items():
             L.append(f"| {k} | {v['ic']:.4g} {v['unit']} | {v['mpic']:.4g} {v['unit']} | "
                      f"{CASES[name].tolerance:g} {v['unit']} |")
+        for k, v in c.get("mpic_hold", {}).items():
+            L += ["", f"While the reference is more than 2 mm beyond the bound ({v['window_s']:.2f} s), MPIC "
+                  f"stays on average {v['mean_gap_mm']:.2f} mm and at most {v['max_gap_mm']:.2f} mm inside it: "
+                  "it holds the bound, but first rebounds from it a few times (zoom panel) before it slides "
+                  "along it. (With `lookahead_steps=0`, the paper's plain formulation, the rebounds are larger "
+                  "and the bound is overshot by about 0.8 mm in this run.)"]
         d = c["ic_vs_mpic_mm"]
         L += ["", f"IC - MPIC position difference: mean {_f(d['x']['mean'], 3)} / {_f(d['y']['mean'], 3)} mm, "
               f"std {_f(d['x']['std'], 3)} / {_f(d['y']['std'], 3)} mm, largest {_f(d['x']['max_abs'], 2)} / "
@@ -471,8 +517,11 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "rigid contact the measured (30 Hz filtered) force lags the true one, so the plant does not realise "
           "eq. 5 with the measured force during impacts and while pressed on the bar. With the true velocity "
           "(difference of p) instead of the controller's filtered estimate the identified mass is about 4 % "
-          "low (D_v times the ~3 ms velocity-filter lag). On the short `--quick` path the same method gives "
-          "errors of a few percent (less excitation).",
+          "low (D_v times the ~3 ms velocity-filter lag). D_v and K_v come out within about 1 %, y within 2 %; "
+          "the x mass is the least excited parameter and scatters with the sensor-noise seed (stick-slip "
+          "of the tool on the table diverges between runs): see the seed rows of Table I. It exceeds the "
+          "2 % target in some runs (stays below the paper's 8 %). On the short `--quick` path the errors "
+          "are a few percent (less excitation).",
           "- Identification on the MPIC data of case 1 is less accurate than on IC (M_y off by more than "
           "10 %): the du box is active for a large fraction of the steps, mostly on z, because the tool "
           "chatters on the table under both controllers (f_z oscillates by about 1 N around its 1 N mean "
@@ -509,7 +558,8 @@ def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = Fals
     formats = ("png",) if quick else ("png", "svg")
     for name in cases:
         case = CASES[name]
-        s, logs = run_case(case, out, path, model, progress)
+        s, logs = run_case(case, out, path, model, progress,
+                           extra_seeds=() if quick else IDENT_EXTRA_SEEDS)
         summary["cases"][name] = s
         files = make_figures(name, logs, out / "figures", formats, dpi=90 if quick else 130)
         figures[name] = sorted({f.stem for f in files})

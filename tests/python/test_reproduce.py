@@ -97,7 +97,18 @@ def test_identification_on_quick_run(quick_run):
         assert abs(e[ax]["err_pct"]["K"]) < 2.0
 
 
+def test_position_hold_reported(quick_run):
+    _, s = quick_run
+    h = s["cases"]["position"]["mpic_hold"]["p_x >= -0.006"]
+    assert h["window_s"] > 0.2 and 0 <= h["mean_gap_mm"] <= h["max_gap_mm"]
+
+
 def test_case_subset_and_bad_case(tmp_path, capsys):
     from mpic.reproduce import reproduce_main
     with pytest.raises(SystemExit):
         reproduce_main(["--case", "bogus", "--out", str(tmp_path)])
+    assert reproduce_main(["--case", "input", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert list(s["cases"]) == ["input"]
+    assert (tmp_path / "figures" / "fig5b_force.png").is_file()
+    assert "input" in capsys.readouterr().out
