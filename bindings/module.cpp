@@ -159,7 +159,8 @@ NB_MODULE(_core, mod) {
       .value("FORCE_JUMP", mpic::kFlagForceJump)
       .value("TIME_BACKWARDS", mpic::kFlagTimeBackwards)
       .value("TIME_GAP", mpic::kFlagTimeGap)
-      .value("FALLBACK", mpic::kFlagFallback);
+      .value("FALLBACK", mpic::kFlagFallback)
+      .value("FORCE_LIMIT", mpic::kFlagForceLimit);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")
@@ -215,9 +216,10 @@ NB_MODULE(_core, mod) {
   limits_vec<&mpic::Limits::acceleration_max>(lim, "acceleration_max", "[m/s^2] upper bound on u");
   limits_vec<&mpic::Limits::delta_u_min>(lim, "delta_u_min", "[m/s^2] lower bound on delta_u per step");
   limits_vec<&mpic::Limits::delta_u_max>(lim, "delta_u_max", "[m/s^2] upper bound on delta_u per step");
-  limits_vec<&mpic::Limits::force_max>(lim, "force_max", "[N] bound on |K_v (p_r - p_k)| per axis (+inf = none)");
-  lim.def_rw("soft_force", &mpic::Limits::soft_force)
-      .def("set_velocity_directions",
+  limits_vec<&mpic::Limits::force_max>(lim, "force_max",
+                                        "[N] bound on the spring force |K_v (p_r - p)| per axis (+inf = none); "
+                                        "shapes the reference, see README");
+  lim.def("set_velocity_directions",
            [](mpic::Limits& L, nb::handle dirs, nb::handle vmax) {
              nb::object k1, k2;
              Arr d = as_array(dirs, k1, "limits.velocity_directions");
@@ -273,7 +275,6 @@ NB_MODULE(_core, mod) {
           case mpic::RowKind::kPosition: return std::string("position");
           case mpic::RowKind::kAcceleration: return std::string("acceleration");
           case mpic::RowKind::kVelocityDirection: return std::string("velocity_direction");
-          case mpic::RowKind::kForce: return std::string("force");
         }
         return std::string("unknown");
       })

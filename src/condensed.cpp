@@ -168,23 +168,6 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
       }
     }
   }
-  // impedance force |[K_v (p^r_k − p_k)]_i| ≤ F_i on the predicted positions
-  const MatrixXd& Kv = imp.stiffness();
-  for (int i = 0; i < m; ++i) {
-    const double F = lim.force_max[i];
-    if (!std::isfinite(F)) continue;
-    const int slack = lim.soft_force ? ns_++ : -1;
-    const VectorXd kr = Kv.row(i).transpose();
-    VectorXd oref = VectorXd::Zero(n);
-    oref.segment(m, m) = kr;  // bounds move with K_v,i p^r
-    for (int k : state_steps) {
-      const auto rows = Eigen::seqN(k * n + m, m);
-      add(RowKind::kForce, i, k, slack, Sdu_e(rows, Eigen::all).transpose() * kr,
-          Sx_e(rows, Eigen::all).transpose() * kr, Su_e(rows, Eigen::all).transpose() * kr, -F, F, oref,
-          std::min(k, H - 1), 0.5 * dt * dt * kr.norm());
-    }
-  }
-
   const int nr = static_cast<int>(pend.size()), nv = nu + ns_;
   rows_.clear();
   Gc_ = MatrixXd::Zero(nr, nv);

@@ -92,10 +92,8 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       Li.acceleration_max[0] = limits.acceleration_max[i];
       Li.delta_u_min[0] = limits.delta_u_min[i];
       Li.delta_u_max[0] = limits.delta_u_max[i];
-      Li.force_max[0] = limits.force_max[i];
       Li.soft_position = limits.soft_position;
       Li.soft_velocity = limits.soft_velocity;
-      Li.soft_force = limits.soft_force;
       MpicSettings si = settings_;
       si.weight = problem_.R().block(i, i, 1, 1);
       si.decouple = 0;
@@ -149,6 +147,13 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   last_u_.setZero(m);
   last_xr_.setZero(n);
   last_ur_.setZero(m);
+  force_limit_ = limits.has_force();
+  fs_.setZero(m);
+  es_.setZero(m);
+  if (force_limit_) {
+    shaped_ = make_input();
+    Kv_inv_ = imp.stiffness().inverse();
+  }
 }
 
 MpicInput MPIC::make_input() const {
@@ -247,6 +252,48 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
   problem_.predict(x_s_, u_s_, out.du, out.x_pred);
   out.slack = 0.0;
   out.slack_variables.setZero();
+}
+
+// Force limit (Limits::force_max): the spring force of stage k's reference on the measured
+// position, f = K_v (p^r_k − p) (the K_v term of eq. 5), is clamped per axis to ±force_max, and
+// the reference moved to p + K_v⁻¹ f; on a clamped axis the reference velocity and acceleration
+// are zeroed, so that in steady contact the robot pushes with at most force_max (eq. 5 at rest:
+// f_ext = K_v (p^r − p)), and in free space it approaches a far reference at the speed
+// force_max / D_v. Returns true when some stage was changed (shaped_ then holds the input).
+bool MPIC::shape_reference(const MpicInput& in) {
+  const int m = problem_.m(), H = problem_.horizon();
+  const Limits& L = problem_.limits();
+  const MatrixXd& Kv = imp_.stiffness();
+  bool any = false;
+  for (int k = 0; k < H && !any; ++k) {
+    es_ = in.x_ref.row(k).segment(m, m).transpose() - xw_.segment(m, m);
+    fs_.noalias() = Kv * es_;
+    for (int i = 0; i < m; ++i)
+      if (std::abs(fs_[i]) > L.force_max[i]) any = true;
+  }
+  if (!any) return false;
+  shaped_.u_prev = in.u_prev;
+  shaped_.t = in.t;
+  shaped_.x_ref = in.x_ref;
+  shaped_.u_ref = in.u_ref;
+  for (int k = 0; k < H; ++k) {
+    es_ = in.x_ref.row(k).segment(m, m).transpose() - xw_.segment(m, m);
+    fs_.noalias() = Kv * es_;
+    bool clamped = false;
+    for (int i = 0; i < m; ++i) {
+      const double F = L.force_max[i];
+      if (std::abs(fs_[i]) > F) {
+        fs_[i] = fs_[i] > 0 ? F : -F;
+        clamped = true;
+        shaped_.x_ref(k, i) = 0.0;   // ṗ^r
+        shaped_.u_ref(k, i) = 0.0;   // p̈^r
+      }
+    }
+    if (!clamped) continue;
+    es_.noalias() = Kv_inv_ * fs_;
+    for (int i = 0; i < m; ++i) shaped_.x_ref(k, m + i) = xw_[m + i] + es_[i];
+  }
+  return true;
 }
 
 // Largest acceleration a applied now such that the speed margin `room` [m/s] is not used up when
@@ -432,14 +479,17 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     st = Status::kInvalidInput;
     fallback(in, true, false, out);
   } else {
+    const bool shaped = force_limit_ && shape_reference(in);
+    if (shaped) flags |= kFlagForceLimit;
+    const MpicInput& use = shaped ? shaped_ : in;
     last_x0_ = xw_;
     have_force_ = true;
-    last_xr_ = in.x_ref.row(0).transpose();
-    last_ur_ = in.u_ref.row(0).transpose();
+    last_xr_ = use.x_ref.row(0).transpose();
+    last_ur_ = use.u_ref.row(0).transpose();
     if (!axes_.empty()) {
-      st = update_decoupled(in, out);
+      st = update_decoupled(use, out);
     } else {
-      st = solve_core(in, out);
+      st = solve_core(use, out);
     }
   }
   if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence

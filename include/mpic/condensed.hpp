@@ -11,7 +11,7 @@
 namespace mpic {
 
 /// What a constraint row bounds.
-enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2, kVelocityDirection = 3, kForce = 4 };
+enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2, kVelocityDirection = 3 };
 
 /// One general constraint row of the QP (eq. 25), in physical units before normalization.
 struct ConstraintRow {
@@ -21,7 +21,7 @@ struct ConstraintRow {
   int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
   int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
   double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
-  int ref_stage;   ///< stage of x^r the bounds move with (kForce), −1 for fixed bounds
+  int ref_stage;   ///< stage of x^r the bounds move with (reference-dependent rows), −1 for fixed bounds
   double slack_unit;  ///< s₁: physical relaxation per unit of slack
 };
 

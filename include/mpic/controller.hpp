@@ -117,6 +117,7 @@ class MPIC {
   Status solve_core(const MpicInput& in, MpicOutput& out) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
   void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
+  bool shape_reference(const MpicInput& in);
 
   Impedance imp_;
   MpicSettings settings_;
@@ -127,6 +128,11 @@ class MPIC {
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, y_;
   Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_, xw_;
   Eigen::VectorXi force_rejects_;
+  // force limit (Limits::force_max): the shaped copy of the input and K_v⁻¹
+  bool force_limit_ = false;
+  MpicInput shaped_;
+  Eigen::MatrixXd Kv_inv_;
+  Eigen::VectorXd fs_, es_;
   double last_t_ = std::numeric_limits<double>::quiet_NaN();
   bool have_force_ = false;
   // last valid data for the fallback

@@ -26,10 +26,12 @@ struct Limits {
   /// velocities (r × m and r; empty by default). A polytope of such rows bounds the speed norm.
   Eigen::MatrixXd velocity_directions;     // [-] (rows need not be unit)
   Eigen::VectorXd velocity_direction_max;  // [m/s] along each row's direction (times its norm)
-  /// Interaction-force limit |[K_v (p_r − p_k)]_i| ≤ force_max[i] on the predicted positions:
-  /// how hard the impedance spring may push into an obstacle or a person (+inf = none).
+  /// Interaction-force limit |[K_v (p_r − p)]_i| ≤ force_max[i] (+inf = none): how hard the
+  /// impedance spring may push into an obstacle or a person. It shapes the reference before the
+  /// QP (see MPIC::update): where the spring force of a stage's reference would exceed the
+  /// bound, that reference is moved to the point at which the spring force equals the bound,
+  /// and its velocity and acceleration on that axis are set to zero.
   Eigen::VectorXd force_max;               // [N]
-  bool soft_force = true;                  ///< soft (default) or hard force limit
   void set_velocity_directions(const Eigen::MatrixXd& directions, const Eigen::VectorXd& max_speed);
 
   /// Jerk convenience: sets the Δu box to dt·[jerk_min, jerk_max] (jerk in [m/s³]).

@@ -29,6 +29,7 @@ enum Flag : unsigned {
   kFlagTimeBackwards = 1u << 3,  ///< timestamp not after the previous one (stale or reordered)
   kFlagTimeGap = 1u << 4,        ///< timestamp jumped by more than max_time_gap
   kFlagFallback = 1u << 5,       ///< the command is a fallback, not the optimizer's
+  kFlagForceLimit = 1u << 6,     ///< the reference was shaped by Limits::force_max
 };
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).

@@ -150,17 +150,19 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   mpic::MpicInput in = ctrl.make_input();
   mpic::MpicOutput out = ctrl.make_output();
   ctrl.update(in, out);
-  long allocs = 0;
+  long allocs = 0, shaped = 0;
   for (int k = 0; k < 500; ++k) {
     in.t = (k % 37 == 5) ? (k - 3) * 0.002 : k * 0.002;  // now and then a stale stamp
     in.x0[12] = (k % 13 == 0) ? 500.0 : 2.0;             // force spikes
-    in.x_ref(0, 6) = 0.01 * std::sin(0.01 * k);
+    in.x_ref(0, 6) = (k % 7 == 3) ? 0.5 : 0.01 * std::sin(0.01 * k);  // now and then beyond force_max
     Tracker t;
     ctrl.update(in, out);
     allocs += t.count();
+    if (out.flags & mpic::kFlagForceLimit) ++shaped;
     in.u_prev = out.u;
   }
   EXPECT_EQ(allocs, 0);
+  EXPECT_GT(shaped, 0);
   EXPECT_GT(ctrl.status_counts()[static_cast<int>(mpic::Status::kStaleInput)], 0u);
 }
 

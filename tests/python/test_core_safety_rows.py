@@ -84,31 +84,85 @@ def test_speed_norm_polytope_closed_loop():
     assert speed.max() > 0.9 * vmax * np.cos(np.pi / 8)
 
 
-def test_force_limit_closed_loop():
-    m, dt = 1, 0.002
+def _shape_oracle(x0, XR, UR, Kv, F):
+    """Independent statement of the force-limit shaping (README): per stage, the spring force
+    f = K_v (p_r - p) clamped to +-F, p_r moved to p + K_v^-1 f, and on a clamped axis the
+    reference velocity and acceleration set to zero."""
+    m = len(F)
+    XR, UR = XR.copy(), UR.copy()
+    p = x0[m:2 * m]
+    for k in range(XR.shape[0]):
+        f = Kv @ (XR[k, m:2 * m] - p)
+        cl = np.abs(f) > F
+        if cl.any():
+            f = np.clip(f, -F, F)
+            XR[k, m:2 * m] = p + np.linalg.solve(Kv, f)
+            XR[k, :m][cl] = 0.0
+            UR[k][cl] = 0.0
+    return XR, UR
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_force_limit_equals_mpic_on_the_shaped_reference(seed):
+    """MPIC with force_max equals MPIC without it on the shaped reference (oracle above),
+    for diagonal and full K_v, with and without other limits; flag FORCE_LIMIT set exactly
+    when the shaping changed something."""
+    rng = np.random.default_rng(seed)
+    m, H = int(rng.integers(1, 4)), int(rng.integers(1, 8))
+    full = seed % 2 == 1
+    if full:
+        def spd(lo, hi):
+            Q, _ = np.linalg.qr(rng.normal(size=(m, m)))
+            return Q @ np.diag(rng.uniform(lo, hi, m)) @ Q.T
+        Mv, Dv, Kv = spd(1, 5), spd(20, 80), spd(50, 400)
+    else:
+        Mv, Dv, Kv = (np.diag(rng.uniform(a, b, m)) for a, b in ((1, 5), (20, 80), (50, 400)))
+    imp = mpic.Impedance(Mv, Dv, Kv)
+    F = rng.uniform(1, 20, m)
+    lim_f, lim_0 = mpic.Limits(m), mpic.Limits(m)
+    lim_f.force_max = F
+    if seed % 4 >= 2:
+        for L in (lim_f, lim_0):
+            L.delta_u_min, L.delta_u_max = -0.3 * np.ones(m), 0.3 * np.ones(m)
+            L.velocity_max = 0.2 * np.ones(m)
+    a = mpic.MPIC(imp, dt=0.002, horizon=H, limits=lim_f)
+    b = mpic.MPIC(imp, dt=0.002, horizon=H, limits=lim_0)
+    for _ in range(30):
+        x0 = rng.normal(scale=0.05, size=3 * m)
+        u_prev = rng.normal(scale=0.1, size=m)
+        XR = rng.normal(scale=rng.choice([0.01, 0.2]), size=(H, 3 * m))
+        UR = rng.normal(scale=0.5, size=(H, m))
+        XRs, URs = _shape_oracle(x0, XR, UR, Kv, F)
+        oa = a.update(x0, u_prev, XR, UR)
+        ob = b.update(x0, u_prev, XRs, URs)
+        assert np.allclose(oa.u, ob.u, atol=1e-9, rtol=0)
+        changed = not (np.array_equal(XRs, XR) and np.array_equal(URs, UR))
+        assert bool(oa.flags & int(mpic.Flag.FORCE_LIMIT)) == changed
+        if changed:   # the applied spring force on each stage is within the bound
+            for k in range(H):
+                assert np.all(np.abs(Kv @ (XRs[k, m:2 * m] - x0[m:2 * m])) <= F * (1 + 1e-12))
+        a.reset(np.zeros(m))
+        b.reset(np.zeros(m))
+
+
+def test_force_limit_runaway_reference_approach_speed():
+    """A reference far away (a jump): the spring force is held at F, so the tool approaches
+    at about F / D_v instead of IC's K_v * distance / D_v."""
+    dt = 0.002
     imp = mpic.Impedance([5.0], [77.5], [300.0])
     lim = mpic.Limits(1)
-    lim.force_max = [3.0]       # |K_v (p_r − p)| ≤ 3 N
-    lim.soft_force = False
-    lim.acceleration_min, lim.acceleration_max = -5.0, 5.0
-    ctrl = mpic.MPIC(imp, dt=dt, horizon=10, limits=lim)
-
-    def ref(t):  # the reference runs away at 5 cm/s, given without its velocity: IC lags behind
-        return np.array([0.0, 0.05 * t, 0.0]), np.array([0.0])
-
-    X, XR, S = closed_loop(ctrl, 1500, dt, ref)
-    force = 300.0 * (XR[:, 1] - X[:, 1])
-    assert all(s == mpic.Status.OPTIMAL for s in S)
-    assert np.abs(force).max() <= 3.0 + 1e-6
-    # IC lags by D·v/K = 1.3 cm, a spring force of 3.9 N, under the same reference:
+    lim.force_max = [10.0]
+    ctrl = mpic.MPIC(imp, dt=dt, horizon=5, limits=lim)
+    X, XR, S = closed_loop(ctrl, 1500, dt, lambda t: (np.array([0.0, 1.0, 0.0]), np.array([0.0])))
+    assert np.abs(X[:, 0]).max() <= 10.0 / 77.5 * (1 + 1e-6)
+    assert X[-1, 1] > 0.3                                   # it does approach the reference
     ic = mpic.ImpedanceController(imp)
     A, B = zoh(1, dt)
-    x, fic = np.zeros(3), []
+    x, vic = np.zeros(3), 0.0
     for k in range(1500):
-        xr, ur = ref(k * dt)
-        x = A @ x + B @ ic.update(x, xr, ur)
-        fic.append(300.0 * (xr[1] - x[1]))
-    assert max(fic) > 3.5  # IC exceeds the limit that MPIC holds
+        x = A @ x + B @ ic.update(x, [0.0, 1.0, 0.0], [0.0])
+        vic = max(vic, x[0])
+    assert vic > 5 * 10.0 / 77.5
 
 
 def test_force_jump_is_rejected_then_accepted():

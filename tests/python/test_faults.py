@@ -327,3 +327,58 @@ def test_cli_validation(argv, message, capsys):
     from mpic.sim.loop import simulate_main
     assert simulate_main(argv + ["--quiet"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_iso15066_hand_speed_limit_under_a_push():
+    """ISO/TS 15066 A.3.2, hand region, quasi-static, the iiwa's moving mass: v_max =
+    F/sqrt(mu k) ~ 0.675 m/s.  A hand pushing the tool with 140 N (the region's own
+    quasi-static force) for 0.4 s drives IC beyond v_max; MPIC with the speed polytope
+    keeps the measured tool speed below it, within the torque limits."""
+    from mpic.safety import max_speed, speed_limits_for
+    v_max = max_speed("hand", transient=False)
+    assert v_max == pytest.approx(0.675, abs=0.01)
+
+    def run(ctrl):
+        hand = HandPush(0.3, 0.4, 140.0, (0, 1, 0), max_speed=3.0)
+        rec = TruthRecorder()
+        sim = Simulation(ctrl, None, duration=1.5, disturbance=hand, callback=rec)
+        log = sim.run()
+        assert_torques_safe(log, rec)
+        assert np.linalg.norm(np.array([f for _, f in hand.history]), axis=1).max() > 130.0
+        return np.linalg.norm(log.block("v"), axis=1).max()
+
+    assert run("ic") > 1.2 * v_max
+    lim = speed_limits_for("hand", transient=False).limits()
+    lim.delta_u_min, lim.delta_u_max = -0.5, 0.5
+    assert run(mpic.MPIC(_imp(), dt=0.002, horizon=5, limits=lim)) <= v_max
+
+
+def test_force_limit_in_the_obstacle_case():
+    """The reference runs at 5 cm/s into the rigid bar.  IC pushes with its spring force
+    K_v (p_r - p), which grows without bound (over 40 N after 6 s here; contact starts near t = 3.1 s); MPIC with force_max = 10 N
+    on y shapes the reference so that the spring force it applies stays <= 10 N, and the
+    measured contact force settles at 10 N (5 % tolerance).  The impact itself (momentum
+    and sensor lag) is not bounded by this limit: its peak is reported, not asserted."""
+    F = 10.0
+
+    def run(ctrl):
+        rec = TruthRecorder()
+        sim = Simulation(ctrl, lambda s: _collision_reference(s.p0, vy=0.05), duration=6.0, callback=rec,
+                         log_flags=True)
+        log = sim.run()
+        assert_torques_safe(log, rec)
+        return log
+
+    ic = run("ic")
+    spring_ic = 300.0 * (ic["pr_y"] - ic["p_y"])
+    assert spring_ic[-1] > 3 * F and ic["f_y"][-750:].min() > 2 * F   # IC exceeds it
+    lim = mpic.Limits(6)
+    lim.delta_u_min, lim.delta_u_max = -0.5, 0.5
+    lim.force_max[1] = F
+    mp = run(mpic.MPIC(_imp(), dt=0.002, horizon=5, limits=lim))
+    assert mp["p_y"].max() < 0.105                                    # held by the bar
+    flags = mp["ctrl_flags"].astype(int)
+    assert np.any(flags & int(mpic.Flag.FORCE_LIMIT))
+    # after the impact (last 2 s): the contact force stays within the limit
+    assert np.abs(mp["f_y"][-1000:]).max() <= 1.05 * F
+    assert mp["f_y"][-1] == pytest.approx(F, rel=0.05)
