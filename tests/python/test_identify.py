@@ -110,3 +110,30 @@ def test_second_difference_and_lowpass_are_zero_phase():
     assert np.allclose(a[5:-5], -(2 * np.pi * 0.5) ** 2 * x[5:-5], atol=1e-4)
     y = lowpass(x, 5.0, DT)
     assert np.abs(y - x)[200:-200].max() < 1e-3       # no delay at 0.5 Hz
+
+
+def test_cli_identify_on_a_csv_log(tmp_path, capsys):
+    """`mpic identify LOG` recovers known parameters from a CSV of synthetic eq. 5 data and
+    rejects bad arguments with a message naming the argument."""
+    import csv
+    import json
+
+    from mpic.cli import main
+    log = synthetic_log(2.0, 40.0, 500.0, noise=False)
+    path = tmp_path / "log.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(log.columns)
+        w.writerows(log.data[: log.n].tolist())
+    assert main(["identify", str(path), "--axes", "x", "--imposed", "2,40,500", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert all(abs(e) < 1.0 for e in res["x"]["err_pct"].values())
+    assert res["x"]["K"] == pytest.approx(500.0, rel=0.01)
+    for argv, msg in ((["--axes", "x,w"], "--axes[1]='w'"), (["--imposed", "1,2"], "--imposed='1,2'"),
+                      (["--imposed", "1,-2,3"], "--imposed D=-2.0"), (["--lowpass", "-1"], "--lowpass=-1.0")):
+        with pytest.raises(SystemExit):
+            main(["identify", str(path)] + argv)
+        assert msg in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["identify", str(tmp_path / "missing.csv")])
+    assert "no such file" in capsys.readouterr().err
