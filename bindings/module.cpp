@@ -331,7 +331,7 @@ NB_MODULE(_core, mod) {
              copy_rows(u_ref, ur, "u_ref");
              p.residual_offset(x, u, xr, ur, c);
              p.linear_term(c, q);
-             p.bounds(x, u, xr, lb, ub, lbA, ubA);
+             p.bounds(x, u, lb, ub, lbA, ubA);
              nb::dict d;
              d["P"] = MatrixXd(p.P());
              d["q"] = q;

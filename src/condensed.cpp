@@ -101,21 +101,21 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
 
   struct Pending {
     ConstraintRow row;
-    VectorXd a, ox, ou, oref;
+    VectorXd a, ox, ou;
     double lo, hi;
   };
   std::vector<Pending> pend;
   const VectorXd zero_n = VectorXd::Zero(n);
-  // One physical row y = a·Δu + ox·x0 + ou·u_{−1}, bounded by lo/hi + oref·x^r_{ref_stage};
+  // One physical row y = a·Δu + ox·x0 + ou·u_{−1}, bounded by lo/hi;
   // s1 = ∂y_1/∂Δu_0 of the family is the slack unit (see below).
   auto add = [&](RowKind kind, int axis, int step, int slack, const VectorXd& a, const VectorXd& ox,
-                 const VectorXd& ou, double lo, double hi, const VectorXd& oref, int ref_stage, double s1) {
+                 const VectorXd& ou, double lo, double hi, double s1) {
     const double nrm = a.norm();
     if (!(nrm > 0.0)) return;  // does not depend on Δu (cannot happen for the families below)
-    ConstraintRow cr{kind, axis, step, slack, 0, 1.0 / nrm, ref_stage, s1};
+    ConstraintRow cr{kind, axis, step, slack, 0, 1.0 / nrm, s1};
     auto push = [&](int side) {
       cr.side = side;
-      pend.push_back({cr, a, ox, ou, oref, lo, hi});
+      pend.push_back({cr, a, ox, ou, lo, hi});
     };
     if (slack < 0) {
       push(0);
@@ -143,7 +143,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
       for (int k : state_steps) {
         const int r = k * n + f.offset + i;
         add(f.kind, i, k, slack, Sdu_e.row(r).transpose(), Sx_e.row(r).transpose(), Su_e.row(r).transpose(), lo, hi,
-            zero_n, -1, f.s1);
+            f.s1);
       }
     }
   // box bounds on the input u_0..u_{H−1} (always hard)
@@ -151,8 +151,8 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     const double lo = lim.acceleration_min[i], hi = lim.acceleration_max[i];
     if (!std::isfinite(lo) && !std::isfinite(hi)) continue;
     for (int k = 0; k < H; ++k)
-      add(RowKind::kAcceleration, i, k, -1, T_.row(k * m + i).transpose(), zero_n, VectorXd::Unit(m, i), lo, hi, zero_n,
-          -1, 0.0);
+      add(RowKind::kAcceleration, i, k, -1, T_.row(k * m + i).transpose(), zero_n, VectorXd::Unit(m, i), lo, hi,
+          0.0);
   }
   // speed along directions: dᵀ ṗ_k ≤ v_max (a general row of eq. 25; one slack for the family)
   const int nd = static_cast<int>(lim.velocity_directions.rows());
@@ -164,7 +164,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
         const auto rows = Eigen::seqN(k * n, m);
         add(RowKind::kVelocityDirection, j, k, slack, Sdu_e(rows, Eigen::all).transpose() * d,
             Sx_e(rows, Eigen::all).transpose() * d, Su_e(rows, Eigen::all).transpose() * d, -kInf,
-            lim.velocity_direction_max[j], zero_n, -1, dt * d.norm());
+            lim.velocity_direction_max[j], dt * d.norm());
       }
     }
   }
@@ -173,7 +173,6 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   Gc_ = MatrixXd::Zero(nr, nv);
   row_x0_.resize(nr, n);
   row_u_.resize(nr, m);
-  row_ref_.resize(nr, n);
   row_lo_.resize(nr);
   row_hi_.resize(nr);
   for (int r = 0; r < nr; ++r) {
@@ -190,7 +189,6 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     }
     row_x0_.row(r) = pend[r].ox.transpose();
     row_u_.row(r) = pend[r].ou.transpose();
-    row_ref_.row(r) = pend[r].oref.transpose();
     row_lo_[r] = pend[r].lo;
     row_hi_[r] = pend[r].hi;
   }
@@ -221,9 +219,8 @@ void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
   if (ns_ > 0) q.tail(ns_).setConstant(soft_linear_);
 }
 
-void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref, VectorXd& lb,
+void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb,
                               VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
-  const int nu = n_du();
   for (int k = 0; k < H_; ++k) {
     lb.segment(k * m_, m_) = lim_.delta_u_min;
     ub.segment(k * m_, m_) = lim_.delta_u_max;
@@ -232,26 +229,16 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, const 
     lb.tail(ns_).setZero();
     ub.tail(ns_).setConstant(kInf);
   }
-  (void)nu;
   const int nr = n_rows();
   for (int r = 0; r < nr; ++r) {
     const ConstraintRow& cr = rows_[r];
     double off = row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);  // free response (eq. 25: Ω[x0; u_{−1}])
-    if (cr.ref_stage >= 0) off -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));  // reference-dependent bound
     lbA[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * (row_lo_[r] - off) : -kInf;
     ubA[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * (row_hi_[r] - off) : kInf;
   }
 }
 
-double CondensedProblem::row_value(int r, const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
-                                   const VectorXd& z) const {
-  const ConstraintRow& cr = rows_[r];
-  double v = Gc_.row(r).head(n_du()).dot(z.head(n_du())) / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
-  if (cr.ref_stage >= 0) v -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));
-  return v;
-}
-
-double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
+double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev,
                                        const VectorXd& z, bool soft_only) const {
   // all rows at once: one GEMV (G is column-major), then the offsets row by row
   row_work_.noalias() = Gc_.leftCols(n_du()) * z.head(n_du());
@@ -260,7 +247,6 @@ double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_pre
     const ConstraintRow& cr = rows_[r];
     if (soft_only && cr.slack < 0) continue;
     double v = row_work_[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
-    if (cr.ref_stage >= 0) v -= row_ref_.row(r).dot(x_ref.row(cr.ref_stage));
     worst = std::max(worst, std::max(row_lo_[r] - v, v - row_hi_[r]));
   }
   return worst;

@@ -259,19 +259,12 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
 // the reference moved to p + K_v⁻¹ f; on a clamped axis the reference velocity and acceleration
 // are zeroed, so that in steady contact the robot pushes with at most force_max (eq. 5 at rest:
 // f_ext = K_v (p^r − p)), and in free space it approaches a far reference at the speed
-// force_max / D_v. Returns true when some stage was changed (shaped_ then holds the input).
+// force_max / D_v. Returns true when some stage was changed (then shaped_ is the input to use).
 bool MPIC::shape_reference(const MpicInput& in) {
   const int m = problem_.m(), H = problem_.horizon();
   const Limits& L = problem_.limits();
   const MatrixXd& Kv = imp_.stiffness();
   bool any = false;
-  for (int k = 0; k < H && !any; ++k) {
-    es_ = in.x_ref.row(k).segment(m, m).transpose() - xw_.segment(m, m);
-    fs_.noalias() = Kv * es_;
-    for (int i = 0; i < m; ++i)
-      if (std::abs(fs_[i]) > L.force_max[i]) any = true;
-  }
-  if (!any) return false;
   shaped_.u_prev = in.u_prev;
   shaped_.t = in.t;
   shaped_.x_ref = in.x_ref;
@@ -290,10 +283,11 @@ bool MPIC::shape_reference(const MpicInput& in) {
       }
     }
     if (!clamped) continue;
+    any = true;
     es_.noalias() = Kv_inv_ * fs_;
     for (int i = 0; i < m; ++i) shaped_.x_ref(k, m + i) = xw_[m + i] + es_[i];
   }
-  return true;
+  return any;
 }
 
 // Largest acceleration a applied now such that the speed margin `room` [m/s] is not used up when
@@ -313,9 +307,11 @@ void MPIC::speed_clamp(const VectorXd& x, VectorXd& u) const {
   const int m = problem_.m();
   const Limits& L = problem_.limits();
   const double dt = settings_.dt;
+  // how far u_i can be lowered (or raised) per period: the narrower side of the Δu box
+  auto du_step = [&L](int i) { return std::min(std::abs(L.delta_u_min[i]), std::abs(L.delta_u_max[i])); };
   for (int i = 0; i < m; ++i) {
     const double v = x[i];
-    const double up = std::min(std::abs(L.delta_u_min[i]), std::abs(L.delta_u_max[i]));
+    const double up = du_step(i);
     if (std::isfinite(L.velocity_max[i])) u[i] = std::min(u[i], braking_accel(L.velocity_max[i] - v, up, dt));
     if (std::isfinite(L.velocity_min[i])) u[i] = std::max(u[i], -braking_accel(v - L.velocity_min[i], up, dt));
   }
@@ -327,7 +323,7 @@ void MPIC::speed_clamp(const VectorXd& x, VectorXd& u) const {
       dd += d * d;
       dv += d * x[i];
       du += d * u[i];
-      if (d != 0.0) step = std::min(step, std::min(std::abs(L.delta_u_min[i]), std::abs(L.delta_u_max[i])));
+      if (d != 0.0) step = std::min(step, du_step(i));
     }
     if (!(dd > 0.0)) continue;
     const double nrm = std::sqrt(dd);
@@ -401,7 +397,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
     z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
   } else {
-    problem_.bounds(xw_, in.u_prev, in.x_ref, lb_, ub_, lbA_, ubA_);
+    problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
     out.iterations = r.iterations;
     out.active_constraints = r.n_active;
@@ -420,7 +416,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
       out.slack_variables = z_.tail(ns);
       if (out.slack_variables.maxCoeff() > 1e-9) {
         st = Status::kSoftConstraintsRelaxed;
-        out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, in.x_ref, z_, true));
+        out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, z_, true));
       } else {
         out.slack = 0.0;
       }

@@ -21,7 +21,6 @@ struct ConstraintRow {
   int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
   int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
   double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
-  int ref_stage;   ///< stage of x^r the bounds move with (reference-dependent rows), −1 for fixed bounds
   double slack_unit;  ///< s₁: physical relaxation per unit of slack
 };
 
@@ -80,11 +79,11 @@ class CondensedProblem {
   /// q = [𝓕θ; w₁ 1] from c(θ), without allocation.
   void linear_term(const Eigen::VectorXd& c, Eigen::VectorXd& q) const;
   /// QP bounds for the current x0, u_{−1}, without allocation.
-  void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref, Eigen::VectorXd& lb,
+  void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
               Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
   /// Largest violation of the physical soft/hard state rows by a plan z, in physical units.
-  double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
-                       const Eigen::VectorXd& z, bool soft_only) const;
+  double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z,
+                       bool soft_only) const;
   /// Predicted x_1..x_H (H × 3m) for a Δu plan, without allocation.
   void predict(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& du,
                RowMatrixXd& x_pred) const;
@@ -95,8 +94,6 @@ class CondensedProblem {
   const Limits& limits() const { return lim_; }
 
  private:
-  double row_value(int r, const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
-                   const Eigen::VectorXd& z) const;
 
   int m_, H_, ns_ = 0;
   bool has_du_box_ = false;
@@ -107,7 +104,7 @@ class CondensedProblem {
   Eigen::MatrixXd Ex_, Eu_;    // c = Ex x0 + Eu u_{−1} − u^r − K x^r (per stage)
   Eigen::MatrixXd W_;          // Γᵀ R̄ (mH × mH)
   Eigen::MatrixXd P_, Gc_;
-  Eigen::MatrixXd row_x0_, row_u_, row_ref_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
+  Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)

@@ -311,7 +311,7 @@ def speed_polytope(v_max: float, n_faces: int = 12, dim: int = 3) -> SpeedPolyto
 # ---------------------------------------------------------------------------- presets
 def core_supports_polytope(limits=None) -> bool:
     """True if the compiled core's Limits has velocity_directions, velocity_direction_max
-    and force_max (the speed-polytope and force rows)."""
+    and force_max (the speed-polytope rows and the spring-force limit)."""
     if limits is None:
         import mpic
         limits = mpic.Limits

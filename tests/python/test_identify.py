@@ -83,14 +83,19 @@ def test_identify_axis_exact_without_noise():
     assert identify_axis(pr, vr, ar, p, v, a, f, mask=m, fit_bias=True).n == n // 2
 
 
-def test_identify_accepts_csv_and_rejects_bad_input(tmp_path):
-    log = synthetic_log(5.0, 77.5, 300.0, noise=False)
-    path = tmp_path / "log.csv"
+def write_csv(log, path):
+    """The rows of a SimLog as a CSV file with its header."""
     import csv
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(log.columns)
         w.writerows(log.data[: log.n].tolist())
+    return path
+
+
+def test_identify_accepts_csv_and_rejects_bad_input(tmp_path):
+    log = synthetic_log(5.0, 77.5, 300.0, noise=False)
+    path = write_csv(log, tmp_path / "log.csv")
     est = identify_log(path, axes=("x",))["x"]
     assert abs(percent_errors(est, 5.0, 77.5, 300.0)["M"]) < 1.0
     with pytest.raises(ValueError, match="axis"):
@@ -115,16 +120,10 @@ def test_second_difference_and_lowpass_are_zero_phase():
 def test_cli_identify_on_a_csv_log(tmp_path, capsys):
     """`mpic identify LOG` recovers known parameters from a CSV of synthetic eq. 5 data and
     rejects bad arguments with a message naming the argument."""
-    import csv
     import json
 
     from mpic.cli import main
-    log = synthetic_log(2.0, 40.0, 500.0, noise=False)
-    path = tmp_path / "log.csv"
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(log.columns)
-        w.writerows(log.data[: log.n].tolist())
+    path = write_csv(synthetic_log(2.0, 40.0, 500.0, noise=False), tmp_path / "log.csv")
     assert main(["identify", str(path), "--axes", "x", "--imposed", "2,40,500", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert all(abs(e) < 1.0 for e in res["x"]["err_pct"].values())
