@@ -35,12 +35,15 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
     const double nrm = G_.row(j).norm();
     row_inv_norm_[j] = nrm > 0 ? 1.0 / nrm : 0.0;
   }
-  llt_.compute(P);
-  if (llt_.info() != Eigen::Success) detail::fail("qp: P is not positive definite");
+  Eigen::LLT<MatrixXd> llt(P);
+  if (llt.info() != Eigen::Success) detail::fail("qp: P is not positive definite");
   // J0 = L⁻ᵀ so that J0ᵀ P J0 = I
-  MatrixXd Linv = llt_.matrixL().solve(MatrixXd::Identity(n_, n_));
+  MatrixXd Linv = llt.matrixL().solve(MatrixXd::Identity(n_, n_));
   J0_ = Linv.transpose();
   J_ = J0_;
+  j_rotated_ = false;
+  Pinv_ = llt.solve(MatrixXd::Identity(n_, n_));
+  Pinv_ = 0.5 * (Pinv_ + Pinv_.transpose()).eval();
   R_ = MatrixXd::Zero(n_, n_);
   d_.resize(n_);
   step_.resize(n_);
@@ -78,6 +81,7 @@ bool DualActiveSetSolver::add_constraint(int qa) {
     givens(a, b, c, s, h);
     d_[j - 1] = h;
     d_[j] = 0.0;
+    j_rotated_ = true;
     for (int i = 0; i < n_; ++i) {
       const double x1 = J_(i, j - 1), x2 = J_(i, j);
       J_(i, j - 1) = c * x1 + s * x2;
@@ -109,6 +113,7 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
       R_(col + 1, cc) = -s * r1 + c * r2;
     }
     R_(col + 1, col) = 0.0;
+    j_rotated_ = true;
     for (int i = 0; i < n_; ++i) {
       const double x1 = J_(i, col), x2 = J_(i, col + 1);
       J_(i, col) = c * x1 + s * x2;
@@ -122,8 +127,7 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
                                     const VectorXd& ubA, VectorXd& x, VectorXd& y) {
   QpResult res;
   // Unconstrained minimizer x = −P⁻¹ q.
-  x = -q;
-  llt_.solveInPlace(x);
+  x.noalias() = -Pinv_ * q;
   int qa = 0;
   std::fill(is_active_.begin(), is_active_.end(), 0);
   const double tol = settings_.feasibility_tol;
@@ -170,8 +174,11 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
       --qa;
       ++iter;
     }
-  } else {
+  } else if (j_rotated_) {
+    // cold start: back to J0 = L⁻ᵀ (any J with J Jᵀ = P⁻¹ would do for an empty active set,
+    // but the reset bounds the round-off drift of the rotations); skipped when J is untouched
     J_ = J0_;
+    j_rotated_ = false;
   }
   if (nc_ > 0) gz_.noalias() = G_ * x;
   auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };

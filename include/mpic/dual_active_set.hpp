@@ -38,7 +38,7 @@ class DualActiveSetSolver final : public QpSolver {
   QpSettings settings_;
   Eigen::MatrixXd G_;          // nc × n (rows are normalized in ‖·‖ = 1 units via row_scale_)
   Eigen::VectorXd row_inv_norm_;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
   Eigen::MatrixXd J_, R_;
   Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_;
@@ -47,6 +47,7 @@ class DualActiveSetSolver final : public QpSolver {
   std::vector<signed char> is_active_;    // per constraint: 0 / ±1
   int n_warm_ = 0;          // size of the kept active set (0 = cold start)
   int warm_solves_ = 0;     // solves since the last cold start
+  bool j_rotated_ = false;  // J_ differs from J0_ (rotations since the last reset to J0_)
   static constexpr int kColdEvery = 1000;
   bool warm_start_ = true;
 };
