@@ -7,6 +7,7 @@ Subcommands:
   mpic bench       per-step cost against qpOASES, DAQP, ProxQP and OSQP (``--json`` for a document)
   mpic fuzz        a seeded fuzz campaign of MPIC.update (non-finite outputs, exceptions, statuses)
   mpic identify    Table I's least-squares identification of M_v, D_v, K_v on a CSV log
+  mpic plot        the standard figures (path, p, v, u, f against time) of a CSV or MCAP log
 """
 from __future__ import annotations
 
@@ -105,8 +106,8 @@ def _identify(argv: Sequence[str]) -> int:
 
     ap = argparse.ArgumentParser(prog="mpic identify",
                                  description="least-squares identification of the realised impedance "
-                                             "(eq. 5, paper Table I) from a CSV log of mpic simulate / reproduce")
-    ap.add_argument("log", help="CSV log (columns t, p_*, v_*, f_*, pr_*, vr_*, ar_*)")
+                                             "(eq. 5, paper Table I) from a CSV or MCAP log of mpic simulate / reproduce")
+    ap.add_argument("log", help="CSV or MCAP log (columns t, p_*, v_*, f_*, pr_*, vr_*, ar_*)")
     ap.add_argument("--axes", default="x,y", help="task axes, comma separated (default x,y)")
     ap.add_argument("--imposed", default=None, metavar="M,D,K",
                     help="imposed values to compare with (percent errors), e.g. 5,77.5,300")
@@ -135,10 +136,10 @@ def _identify(argv: Sequence[str]) -> int:
     if not os.path.isfile(a.log):
         ap.error(f"log {a.log!r}: no such file")
     from .identify import identify_log, percent_errors
-    from .sim.log import read_csv
+    from .sim.log import read_log
 
     try:
-        log = read_csv(a.log)
+        log = read_log(a.log)
         est = identify_log(log, axes=tuple(axes), lowpass_hz=a.lowpass or None,
                            force_rate=() if a.plain else ("x", "y", "z"))
     except (ValueError, KeyError) as e:
@@ -164,8 +165,49 @@ def _identify(argv: Sequence[str]) -> int:
     return 0
 
 
+def _plot(argv: Sequence[str]) -> int:
+    import os
+
+    from .logplot import FORMATS
+
+    ap = argparse.ArgumentParser(prog="mpic plot",
+                                 description="standard figures of a CSV or MCAP log: path in the table "
+                                             "plane, p, v, u (with measured a) and f against time with the "
+                                             "reference, controller update time and status")
+    ap.add_argument("log", help="log file (.csv or .mcap, as written by mpic simulate --out)")
+    ap.add_argument("--out", default=None, help="output directory (default: the log's directory)")
+    ap.add_argument("--format", default="png", help=f"comma-separated formats among {','.join(FORMATS)} "
+                                                    "(default png)")
+    a = ap.parse_args(argv)
+    formats = [f.strip().lower() for f in a.format.split(",") if f.strip()]
+    if not formats:
+        ap.error(f"--format={a.format!r}: expected some of {','.join(FORMATS)}")
+    for i, f in enumerate(formats):
+        if f not in FORMATS:
+            ap.error(f"--format[{i}]={f!r}: expected one of {', '.join(FORMATS)}")
+    from .sim.log import log_format, read_log
+
+    try:
+        log_format(a.log)
+    except ValueError as e:
+        ap.error(str(e))
+    if not os.path.isfile(a.log):
+        ap.error(f"log {a.log!r}: no such file")
+    from .logplot import plot_log
+
+    out = a.out if a.out is not None else (os.path.dirname(a.log) or ".")
+    try:
+        log = read_log(a.log)
+        paths = plot_log(log, out, stem=os.path.splitext(os.path.basename(a.log))[0], formats=formats)
+    except (ValueError, KeyError) as e:
+        print(f"mpic plot: {a.log}: {e}", file=sys.stderr)
+        return 2
+    print(f"{len(paths)} files in {out}: " + ", ".join(os.path.basename(str(p)) for p in paths))
+    return 0
+
+
 COMMANDS = {"demo": _demo, "simulate": _simulate, "reproduce": _reproduce, "bench": _bench, "fuzz": _fuzz,
-            "identify": _identify}
+            "identify": _identify, "plot": _plot}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
