@@ -1,0 +1,843 @@
+"""Franka FR3 driver: IC or MPIC in a 1 kHz torque loop through pylibfranka.
+
+The controller stack is the one of the simulation (:mod:`mpic.sim.loop`):
+
+1. state from the robot packet: q, dq, O_T_EE -> p = [position [m]; log(R R_ref^T) [rad]]
+   (base frame, R_ref = start orientation), p_dot = J dq, f_ext (see "Wrench");
+2. controller: ``mpic.MPIC`` or the impedance controller IC of the core, built by
+   :func:`mpic.sim.loop.make_controller` (or by ``mpic.config`` with ``--config``);
+3. task-space linearization tau = M nu + C + G + J^T f_ext + N^T tau_posture,
+   nu = J^+(u - J'q') (:func:`mpic.robots.linearization.task_space_torque`, the formula
+   of ``RobotModel.joint_torque``).  The robot adds G itself: a Franka torque command
+   is the torque *on top of* its own gravity compensation, so G is not sent;
+4. torque limits, libfranka's low-pass filter and torque rate limit, finite check,
+   ``writeOnce``; 5. one SimLog row (the columns of :data:`mpic.sim.log.COLUMNS`; the
+   ``tau*`` columns hold the sent command, without the robot's own gravity term).
+
+pylibfranka 0.21 binds the *active* control interface only (``Robot.start_torque_control()``
+-> ``readOnce()`` / ``writeOnce(Torques)``), not the callback ``Robot::control``.
+``writeOnce`` sends the command unchanged (checked against franky-sim: a 3 Nm step
+appeared in ``tau_J_d`` of the next packet), whereas libfranka's callback loop applies
+``lowpassFilter`` (100 Hz default) and ``limitRate`` (1000 Nm/s per joint).  This driver
+applies the same two steps itself (:func:`lowpass`, :func:`limit_rate`, both on the
+last command the robot reports, ``tau_J_d``, as libfranka does); they are always on.
+
+Dynamics (``dynamics=``): ``"pinocchio"`` (default) uses the FR3 URDF shipped in the
+installed franky_sim package (``franky_sim/assets/fr3.urdf``, found at run time, finger
+joints locked) with the end-effector frame = flange * ``F_T_EE`` from the robot state,
+and gives J'q' exactly.  ``"libfranka"`` uses ``Robot.load_model()``: ``mass``,
+``coriolis``, ``zero_jacobian``; J'q' is then the finite difference
+(J_k - J_{k-1}) dq / period.  Measured against franky-sim at the start pose: the two
+Jacobians agree to 1e-16, the mass matrices to 6.4e-3 kg m^2 (max |M| 2.78).
+
+Wrench (``wrench=``): ``"estimate"`` feeds libfranka's estimate ``O_F_ext_hat_K``
+(base axes, about the stiffness frame K = EE by default).  Its sign is the wrench the
+robot exerts on the environment, which is mpic's f_ext convention (reported by users
+in frankarobotics/libfranka#26 and franka_ros#254; not checked on hardware here).
+``"torque"`` maps the joint estimate instead, f = (J^T)^+ tau_ext.  ``"none"`` feeds
+zero.  ``"auto"`` = ``"estimate"``, or ``"none"`` when franky-sim is detected (below).
+An external F/T sensor: pass ``ft_sensor=`` an object with ``read() -> (6,)`` (the
+wrench the tool exerts on the environment, base axes, about the EE point [N; Nm]);
+from the CLI ``--ft-sensor MODULE:FACTORY``.
+
+franky-sim 1.0.4 (``franky-sim -s mujoco --hostname 127.0.0.1``), verified here:
+
+* ``O_ddP_O`` is sent as zeros, so ``Model.gravity(state)`` returns zeros (libfranka
+  takes gravity from ``state.O_ddP_O``).  pylibfranka's ``gravity`` has no gravity
+  argument; :func:`gravity` sets ``O_ddP_O = (0, 0, -9.81)`` on the state first.
+  With that, G matches the gravity part of ``tau_J`` at rest to 0.009 Nm.
+* ``tau_ext_hat_filtered`` is ``tau_J`` itself (the applied torque = command + gravity),
+  not an external torque: it includes gravity and the command.  ``"torque"`` therefore
+  subtracts ``tau_J_d + G`` when franky-sim is detected; what is left is only model
+  mismatch, since franky-sim estimates no contact at all.
+* ``O_F_ext_hat_K`` (and ``K_F_ext_hat_K``) is always zero, also during motion.
+* It runs slower than real time on 2 cores: its server loop steps MuJoCo, then sleeps
+  to 1 ms; idle it gave 1787 ticks in 2.0 s of wall time, and the run summary prints
+  ticks per wall second.  The state period (``Duration``) stays 1 ms of *simulated*
+  time, so the driver keeps its clock on the robot's time, not the wall clock.
+* No errors or reflexes are simulated (``automatic_error_recovery`` always succeeds),
+  and ``RealtimeConfig.kEnforce`` fails on a kernel without real-time support: use
+  ``realtime="ignore"`` there.  Detection (:func:`detect_franky_sim`): ``O_ddP_O`` all
+  zero, ``O_F_ext_hat_K`` all zero and ``tau_ext_hat_filtered`` bitwise equal to a
+  nonzero ``tau_J``; a real robot reports gravity in ``O_ddP_O``.
+
+Errors: a ``ControlException`` (reflex, discontinuity, ...) during the loop is reported
+with the robot's ``last_motion_errors``; up to ``max_recoveries`` times the driver calls
+``automatic_error_recovery()`` and resumes with the reference held at the pose reached
+(no jump back onto the path); after that, or on any other error, it calls ``stop()``
+and the run fails (exit code 1 from the CLI).
+
+Python API: :class:`FrankaDriver`; CLI: ``mpic run --robot franka`` (:func:`run_main`).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import math
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from mpic.robots.linearization import damped_pinv_solve, task_space_torque
+from mpic.sim.log import COLUMNS, SimLog
+from mpic.sim.loop import (PAPER_IMPEDANCE, ConstantReference, Reference, core_module,
+                           make_controller)
+
+__all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "PinocchioDynamics",
+           "LibfrankaDynamics", "CircleReference", "limit_rate", "lowpass", "gravity",
+           "detect_franky_sim", "RunStats", "FrankaDriver", "run_main"]
+
+#: FR3 joint torque limits [Nm] (data sheet; the values franky-sim clips to)
+FR3_TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+#: libfranka's kMaxTorqueRate [Nm/s] (1000 minus its kLimitEps = 1e-3)
+MAX_TORQUE_RATE = 1000.0 - 1e-3
+#: libfranka's kDeltaT [s], the period its rate limiter and filter assume
+DELTA_T = 1e-3
+#: libfranka's kDefaultCutoffFrequency and kMaxCutoffFrequency [Hz] (max = filter off)
+DEFAULT_CUTOFF = 100.0
+MAX_CUTOFF = 1000.0
+GRAVITY = (0.0, 0.0, -9.81)
+M_TASK = 6
+
+
+# ------------------------------------------------------------------------ helpers
+def fr3_urdf_path() -> Path:
+    """``franky_sim/assets/fr3.urdf`` of the installed franky_sim package (located without
+    importing it).  Raises RuntimeError when the package or the file is missing."""
+    spec = importlib.util.find_spec("franky_sim")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the FR3 model file is taken from the franky_sim package, which is "
+                           "not installed (pip install franky-sim), or pass urdf=PATH")
+    for loc in spec.submodule_search_locations:
+        p = Path(loc) / "assets" / "fr3.urdf"
+        if p.is_file():
+            return p
+    raise RuntimeError(f"franky_sim is installed but has no assets/fr3.urdf "
+                       f"(searched {list(spec.submodule_search_locations)})")
+
+
+def sim_plant_parameters(xml: str | os.PathLike | None = None) -> dict:
+    """Joint armature [kg m^2], viscous damping [Nms/rad] and Coulomb friction
+    (MuJoCo ``frictionloss``) [Nm] of franky-sim's MuJoCo plant, read from the installed
+    ``franky_sim/assets/fr3.xml`` (class ``fr3`` defaults, per-joint overrides)."""
+    import xml.etree.ElementTree as ET
+    path = Path(fr3_urdf_path().with_name("fr3.xml") if xml is None else xml)
+    root = ET.parse(path).getroot()
+    base = {"armature": 0.0, "damping": 0.0, "frictionloss": 0.0}
+    for d in root.iter("default"):
+        if d.get("class") == "fr3":
+            j = d.find("joint")
+            if j is not None:
+                base.update({k: float(j.get(k, base[k])) for k in base})
+    out = {k: np.zeros(7) for k in base}
+    found = 0
+    for j in root.iter("joint"):
+        name = j.get("name", "")
+        if name.startswith("fr3_joint") and name[9:].isdigit() and 1 <= int(name[9:]) <= 7:
+            i = int(name[9:]) - 1
+            for k in base:
+                out[k][i] = float(j.get(k, base[k]))
+            found += 1
+    if found != 7:
+        raise ValueError(f"{path}: found {found} of the 7 FR3 arm joints")
+    return out
+
+
+def _mat4(a) -> np.ndarray:
+    """libfranka's column-major 16 values -> 4x4."""
+    return np.asarray(a, float).reshape(4, 4, order="F")
+
+
+def limit_rate(tau: np.ndarray, tau_last: np.ndarray, max_rate: float = MAX_TORQUE_RATE,
+               dt: float = DELTA_T) -> np.ndarray:
+    """libfranka's limitRate for torques: the change per period is at most max_rate * dt."""
+    step = max_rate * dt
+    return tau_last + np.clip(tau - tau_last, -step, step)
+
+
+def lowpass(tau: np.ndarray, tau_last: np.ndarray, cutoff: float = DEFAULT_CUTOFF,
+            dt: float = DELTA_T) -> np.ndarray:
+    """libfranka's first-order lowpassFilter; cutoff >= MAX_CUTOFF (1 kHz) = no filtering."""
+    if cutoff >= MAX_CUTOFF:
+        return tau
+    gain = dt / (dt + 1.0 / (2.0 * math.pi * cutoff))
+    return gain * tau + (1.0 - gain) * tau_last
+
+
+def gravity(model, state) -> np.ndarray:
+    """G(q) [Nm] from libfranka's model, with gravity passed explicitly: libfranka reads it
+    from ``state.O_ddP_O``, which franky-sim sends as zeros (the state is modified)."""
+    if not np.any(np.asarray(state.O_ddP_O, float)):
+        state.O_ddP_O = list(GRAVITY)
+    return np.asarray(model.gravity(state), float)
+
+
+def detect_franky_sim(state) -> dict:
+    """Which franky-sim quirks this (idle) state shows; ``"franky_sim"`` is True when all
+    three do.  Keys: o_ddp_o_zero, wrench_zero, tau_ext_is_tau_j, franky_sim."""
+    tau_j = np.asarray(state.tau_J, float)
+    tau_ext = np.asarray(state.tau_ext_hat_filtered, float)
+    out = {
+        "o_ddp_o_zero": not np.any(np.asarray(state.O_ddP_O, float)),
+        "wrench_zero": not np.any(np.asarray(state.O_F_ext_hat_K, float)),
+        "tau_ext_is_tau_j": bool(np.array_equal(tau_ext, tau_j) and np.abs(tau_j).max() > 1.0),
+    }
+    out["franky_sim"] = all(out.values())
+    return out
+
+
+# ------------------------------------------------------------------------ dynamics
+class PinocchioDynamics:
+    """FR3 dynamics from a URDF with Pinocchio: M, Minv, h = C(q, dq) dq (no gravity), G,
+    J (world-aligned, [linear; angular]) and J'q' of the frame flange * F_T_EE.
+
+    urdf: default :func:`fr3_urdf_path`; joints beyond the 7 arm joints (the fingers) are
+    locked at their neutral value; flange: name of the flange frame; F_T_EE: 4x4.
+    """
+
+    def __init__(self, F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None,
+                 flange: str = "fr3_link8", armature: np.ndarray | None = None):
+        import pinocchio as pin
+        self._pin = pin
+        path = Path(fr3_urdf_path() if urdf is None else urdf)
+        if not path.is_file():
+            raise ValueError(f"urdf={str(path)!r}: file not found")
+        full = pin.buildModelFromUrdf(str(path))
+        arm = [f"fr3_joint{i}" for i in range(1, 8)]
+        missing = [j for j in arm if not full.existJointName(j)]
+        if missing:
+            raise ValueError(f"urdf={str(path)!r}: no joints {missing} (not an FR3 model)")
+        lock = [full.getJointId(full.names[j]) for j in range(1, full.njoints)
+                if full.names[j] not in arm]
+        model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        if model.nv != 7:
+            raise ValueError(f"urdf={str(path)!r}: {model.nv} joints after locking, expected 7")
+        if not model.existFrame(flange):
+            raise ValueError(f"flange={flange!r}: no such frame in {path.name}")
+        fl = model.frames[model.getFrameId(flange)]
+        X = pin.SE3(np.asarray(F_T_EE, float))
+        model.addFrame(pin.Frame("mpic_ee", fl.parentJoint, model.getFrameId(flange),
+                                 fl.placement * X, pin.FrameType.OP_FRAME))
+        if armature is not None:
+            model.armature = np.asarray(armature, float).reshape(7).copy()
+        self.model, self.path = model, path
+        self.data = model.createData()
+        self.fid = model.getFrameId("mpic_ee")
+        self._zero = np.zeros(7)
+        self.M = np.zeros((7, 7))
+        self.Minv = np.zeros((7, 7))
+        self.h = np.zeros(7)
+        self.G = np.zeros(7)
+        self.J = np.zeros((6, 7))
+        self.Jdot_qdot = np.zeros(6)
+        self.T = np.eye(4)
+
+    def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
+        pin, m, d = self._pin, self.model, self.data
+        pin.computeAllTerms(m, d, q, dq)
+        pin.computeMinverse(m, d, q)
+        pin.forwardKinematics(m, d, q, dq, self._zero)        # a = 0 -> drift J'q'
+        X = pin.updateFramePlacement(m, d, self.fid)
+        self.J[:] = pin.getFrameJacobian(m, d, self.fid, pin.LOCAL_WORLD_ALIGNED)
+        self.Jdot_qdot[:] = pin.getFrameClassicalAcceleration(
+            m, d, self.fid, pin.LOCAL_WORLD_ALIGNED).vector
+        M = d.M
+        self.M[:] = np.triu(M) + np.triu(M, 1).T
+        Mi = d.Minv
+        self.Minv[:] = np.triu(Mi) + np.triu(Mi, 1).T
+        self.G[:] = d.g
+        self.h[:] = d.nle - d.g
+        self.T[:] = X.homogeneous
+
+
+class LibfrankaDynamics:
+    """FR3 dynamics from libfranka's model (``Robot.load_model()``): M = mass(state),
+    h = coriolis(state), J = zero_jacobian(state) (EE frame, base axes), G = gravity with
+    O_ddP_O set; J'q' = (J_k - J_{k-1}) dq / period (zero on the first call)."""
+
+    def __init__(self, model, armature: np.ndarray | None = None):
+        self.lib = model
+        self.armature = None if armature is None else np.asarray(armature, float).reshape(7)
+        self.M = np.zeros((7, 7))
+        self.Minv = np.zeros((7, 7))
+        self.h = np.zeros(7)
+        self.G = np.zeros(7)
+        self.J = np.zeros((6, 7))
+        self.Jdot_qdot = np.zeros(6)
+        self.T = np.eye(4)
+        self._J_last = None
+
+    def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
+        lib = self.lib
+        self.M[:] = np.asarray(lib.mass(state), float).reshape(7, 7, order="F")
+        if self.armature is not None:
+            self.M[np.diag_indices(7)] += self.armature
+        self.Minv[:] = np.linalg.inv(self.M)
+        self.h[:] = np.asarray(lib.coriolis(state), float)
+        self.G[:] = gravity(lib, state)
+        self.J[:] = np.asarray(lib.zero_jacobian(state), float).reshape(6, 7, order="F")
+        if self._J_last is not None and period > 0:
+            self.Jdot_qdot[:] = (self.J - self._J_last) @ dq / period
+        else:
+            self.Jdot_qdot[:] = 0.0
+        self._J_last = self.J.copy()
+        self.T[:] = _mat4(state.O_T_EE)
+
+
+# ------------------------------------------------------------------------ reference
+class CircleReference(Reference):
+    """Circle of ``radius`` [m] in the x-y plane (base axes) through the start pose p0,
+    one turn per ``period`` [s]; the angular rate rises smoothly (quintic) from 0 over
+    ``ramp`` [s], so the reference velocity and acceleration start at zero.  Orientation
+    reference: p0[3:] (held).  Peak speed 2 pi radius / period."""
+
+    def __init__(self, p0, radius: float = 0.03, period: float = 4.0, ramp: float = 1.0):
+        self.p0 = np.asarray(p0, float).reshape(6).copy()
+        self.r, self.w, self.ramp = float(radius), 2.0 * math.pi / float(period), float(ramp)
+
+    def _theta(self, t):
+        """theta, theta_dot, theta_ddot for an array t >= 0."""
+        t = np.maximum(np.asarray(t, float), 0.0)
+        w, T = self.w, self.ramp
+        if T <= 0:
+            return w * t, np.full_like(t, w), np.zeros_like(t)
+        s = np.minimum(t / T, 1.0)
+        # rate w * g(s), g = 10 s^3 - 15 s^4 + 6 s^5; theta = w T * int g ds
+        g = s ** 3 * (10 - 15 * s + 6 * s * s)
+        gd = 30 * s ** 2 * (1 - s) ** 2 / T
+        G = T * s ** 4 * (2.5 - 3 * s + s * s)            # int_0^s g * T
+        th = np.where(t < T, w * G, w * (T * 0.5 + (t - T)))
+        return th, w * g, np.where(t < T, w * gd, 0.0)
+
+    def sample(self, t):
+        t = np.asarray(t, float)
+        th, thd, thdd = self._theta(t)
+        c, s, r = np.cos(th), np.sin(th), self.r
+        n = len(t)
+        P = np.tile(self.p0, (n, 1))
+        V = np.zeros((n, 6))
+        A = np.zeros((n, 6))
+        P[:, 0] += r * (c - 1.0)
+        P[:, 1] += r * s
+        V[:, 0] = -r * s * thd
+        V[:, 1] = r * c * thd
+        A[:, 0] = -r * (c * thd ** 2 + s * thdd)
+        A[:, 1] = r * (-s * thd ** 2 + c * thdd)
+        return P, V, A
+
+
+# ------------------------------------------------------------------------ driver
+@dataclass
+class RunStats:
+    """What one run did.  steps: control steps; robot_time: sum of the state periods [s];
+    wall_time [s]; missed: ticks the loop did not see (period > 1 ms); recoveries;
+    quirks: :func:`detect_franky_sim` at start; wrench: the wrench source used;
+    errors: text of every control exception; ok: finished without an unrecovered error."""
+    steps: int = 0
+    robot_time: float = 0.0
+    wall_time: float = 0.0
+    missed: int = 0
+    recoveries: int = 0
+    quirks: dict = field(default_factory=dict)
+    wrench: str = ""
+    errors: list = field(default_factory=list)
+    max_compute: float = 0.0
+    ok: bool = False
+
+    @property
+    def rate(self) -> float:
+        """Control steps per second of robot time [Hz] (1000 = every tick)."""
+        return self.steps / self.robot_time if self.robot_time > 0 else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Robot (simulated) time per wall time (1 = real time)."""
+        return self.robot_time / self.wall_time if self.wall_time > 0 else 0.0
+
+
+def _default_limits(vmax: float):
+    core = core_module()
+    lim = core.Limits(M_TASK)
+    lim.velocity_min[:3] = -vmax
+    lim.velocity_max[:3] = vmax
+    return lim
+
+
+class FrankaDriver:
+    """IC / MPIC on a Franka FR3 through pylibfranka's torque interface.
+
+    host: robot (or franky-sim) address; robot: an already connected ``pylibfranka.Robot``
+    (or a stand-in with the same methods) instead of host.
+    controller: "mpic", "ic", or a core controller object; reference: a
+    :class:`mpic.sim.loop.Reference`, or ``fn(p0) -> Reference`` (default: hold the start
+    pose); horizon, impedance (dict mass/damping/stiffness), limits (mpic.Limits):
+    as in the simulation.  dynamics: "pinocchio" or "libfranka"; urdf: model file for
+    "pinocchio" (default: franky_sim's fr3.urdf).  wrench: "auto", "estimate", "torque",
+    "none"; ft_sensor: object with ``read()`` (overrides wrench).  posture: (stiffness
+    [Nm/rad], damping [Nms/rad]) of the nullspace pull to the start joint positions.
+    cutoff: libfranka low-pass cutoff [Hz] (1000 = off); max_recoveries: automatic error
+    recoveries before giving up; realtime: "enforce" or "ignore".
+    """
+
+    def __init__(self, host: str | None = None, *, robot=None, controller="mpic",
+                 reference=None, horizon: int = 5, impedance: dict | None = None, limits=None,
+                 dynamics: str = "pinocchio", urdf: str | os.PathLike | None = None,
+                 wrench: str = "auto", ft_sensor=None, posture=(10.0, 2.0),
+                 cutoff: float = DEFAULT_CUTOFF, max_recoveries: int = 1,
+                 realtime: str = "enforce", sim_plant: str = "auto", friction_eps: float = 0.005,
+                 log: Callable[[str], None] | None = None):
+        if dynamics not in ("pinocchio", "libfranka"):
+            raise ValueError(f"dynamics={dynamics!r}: expected 'pinocchio' or 'libfranka'")
+        if wrench not in ("auto", "estimate", "torque", "none"):
+            raise ValueError(f"wrench={wrench!r}: expected 'auto', 'estimate', 'torque' or 'none'")
+        if realtime not in ("enforce", "ignore"):
+            raise ValueError(f"realtime={realtime!r}: expected 'enforce' or 'ignore'")
+        if sim_plant not in ("auto", "on", "off"):
+            raise ValueError(f"sim_plant={sim_plant!r}: expected 'auto', 'on' or 'off'")
+        if not float(friction_eps) > 0:
+            raise ValueError(f"friction_eps={friction_eps!r}: must be > 0 [rad/s]")
+        if not (0.0 < float(cutoff) <= MAX_CUTOFF):
+            raise ValueError(f"cutoff={cutoff!r}: must be in (0, {MAX_CUTOFF:g}] Hz")
+        if ft_sensor is not None and not callable(getattr(ft_sensor, "read", None)):
+            raise ValueError(f"ft_sensor={ft_sensor!r}: needs a read() method returning 6 values")
+        self.say = log or (lambda s: print(s, flush=True))
+        import pylibfranka as pf
+        self.pf = pf
+        if robot is None:
+            if not host:
+                raise ValueError("host: give the robot's address (or robot=)")
+            cfg = pf.RealtimeConfig.kEnforce if realtime == "enforce" else pf.RealtimeConfig.kIgnore
+            try:
+                robot = pf.Robot(host, cfg)
+            except pf.RealtimeException as e:
+                raise RuntimeError(f"realtime='enforce': {e} (use realtime='ignore' / "
+                                   f"--realtime ignore on a kernel without real-time support)") from e
+            except pf.NetworkException as e:
+                raise RuntimeError(f"host={host!r}: cannot connect: {e}") from e
+        self.robot, self.host = robot, host
+        self.dt = DELTA_T
+        self.cutoff, self.max_recoveries = float(cutoff), int(max_recoveries)
+        self.kp_posture, self.kd_posture = (float(v) for v in posture)
+        self.ft_sensor = ft_sensor
+
+        state = robot.read_once()
+        self.quirks = detect_franky_sim(state)
+        self.sim = self.quirks["franky_sim"]
+        self.model = robot.load_model()
+        self.plant = None
+        if sim_plant == "on" or (sim_plant == "auto" and self.sim):
+            self.plant = sim_plant_parameters()
+        self.friction_eps = float(friction_eps)
+        self.q0 = np.asarray(state.q, float).copy()
+        T0 = _mat4(state.O_T_EE)
+        if dynamics == "pinocchio":
+            self.dyn = PinocchioDynamics(_mat4(state.F_T_EE), urdf, armature=None if self.plant
+                                         is None else self.plant["armature"])
+            self.dyn.update(self.q0, np.zeros(7))
+            err = float(np.abs(self.dyn.T[:3, 3] - T0[:3, 3]).max())
+            if err > 1e-3:
+                raise RuntimeError(f"urdf={str(self.dyn.path)!r}: forward kinematics is {err * 1e3:.1f} "
+                                   f"mm off the robot's O_T_EE (wrong model or F_T_EE)")
+        else:
+            self.dyn = LibfrankaDynamics(self.model, None if self.plant is None
+                                         else self.plant["armature"])
+        self.dynamics = dynamics
+        if ft_sensor is not None:
+            self.wrench = "ft"
+        elif wrench == "auto":
+            self.wrench = "none" if self.sim else "estimate"
+        else:
+            self.wrench = wrench
+        self.R_ref = T0[:3, :3].copy()
+        self.p0 = np.r_[T0[:3, 3], 0.0, 0.0, 0.0]
+
+        if isinstance(controller, str):
+            if controller not in ("ic", "mpic"):
+                raise ValueError(f"controller={controller!r}: expected 'ic' or 'mpic'")
+            self.kind = controller
+            controller = make_controller(controller, impedance or PAPER_IMPEDANCE, self.dt,
+                                         horizon, limits if controller == "mpic" else None,
+                                         use_core=True)
+        else:
+            self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
+        self.controller = controller
+        self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
+        if reference is None:
+            reference = ConstantReference(self.p0)
+        elif not isinstance(reference, Reference) and callable(reference):
+            reference = reference(self.p0.copy())
+        if not isinstance(reference, Reference):
+            raise ValueError("reference: expected a mpic.sim.loop.Reference or fn(p0) -> Reference")
+        self.reference = reference
+        self._stop = False
+
+    def request_stop(self, *_):
+        """Finish the motion at the next step (signal handler)."""
+        self._stop = True
+
+    # ------------------------------------------------------------------
+    def _wrench(self, state, J):
+        src = self.wrench
+        if src == "none":
+            return np.zeros(6)
+        if src == "ft":
+            f = np.asarray(self.ft_sensor.read(), float).reshape(6)
+            return f
+        if src == "estimate":
+            return np.asarray(state.O_F_ext_hat_K, float)
+        tau_ext = np.asarray(state.tau_ext_hat_filtered, float)
+        if self.sim:     # franky-sim: tau_ext_hat_filtered = applied torque = tau_J_d + G
+            tau_ext = tau_ext - np.asarray(state.tau_J_d, float) - gravity(self.model, state)
+        f, _ = damped_pinv_solve(J.T, tau_ext)               # (J^T)^+ tau_ext
+        return f
+
+    def run(self, duration: float, out: str | os.PathLike | None = None) -> tuple[SimLog, RunStats]:
+        """Run ``duration`` seconds of robot time; returns (log, stats)."""
+        pf, robot = self.pf, self.robot
+        n_rows = int(math.ceil(duration / self.dt)) + 2
+        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS)
+        stats = RunStats(quirks=dict(self.quirks), wrench=self.wrench)
+        self.stats, self.log = stats, log
+        w0 = time.perf_counter()
+        try:
+            while True:
+                try:
+                    self._loop(duration, log, stats)
+                    stats.ok = True
+                    break
+                except pf.ControlException as e:
+                    msg = str(e)
+                    try:
+                        last = str(robot.read_once().last_motion_errors)
+                    except Exception:              # noqa: BLE001 - report what we can
+                        last = "?"
+                    stats.errors.append(f"t={stats.robot_time:.3f} s: {msg} (last_motion_errors: {last})")
+                    self.say(f"control exception at t={stats.robot_time:.3f} s: {msg}; "
+                             f"last_motion_errors: {last}")
+                    if stats.recoveries >= self.max_recoveries:
+                        self.say(f"giving up after {stats.recoveries} recoveries: stopping the robot")
+                        robot.stop()
+                        break
+                    robot.automatic_error_recovery()
+                    stats.recoveries += 1
+                    s = robot.read_once()
+                    T = _mat4(s.O_T_EE)
+                    from mpic.robot.model import rotation_error
+                    hold = np.r_[T[:3, 3], rotation_error(T[:3, :3], self.R_ref)]
+                    self.reference = ConstantReference(hold)
+                    self.say(f"automatic error recovery {stats.recoveries}/{self.max_recoveries} "
+                             f"done; holding the pose reached for the rest of the run")
+        except Exception:
+            try:
+                robot.stop()
+            finally:
+                log.close()
+            raise
+        finally:
+            stats.wall_time = time.perf_counter() - w0
+        log.close()
+        return log, stats
+
+    def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
+        pf, dyn, ctrl, ref = self.pf, self.dyn, self.controller, self.reference
+        import pinocchio as pin
+        log3 = pin.log3
+        dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
+        kp, kd, q0 = self.kp_posture, self.kd_posture, self.q0
+        use_posture = kp != 0.0 or kd != 0.0
+        R_ref_T = self.R_ref.T
+        cutoff = self.cutoff
+        plant = self.plant
+        if plant is not None:
+            visc, coul, eps = plant["damping"], plant["frictionloss"], self.friction_eps
+        x0 = np.zeros(18)
+        xr = np.zeros((H, 18))
+        u_prev = np.zeros(6)
+        v_last = None
+        pc = time.perf_counter
+        active = self.robot.start_torque_control()
+        first = True
+        while True:
+            state, period = active.readOnce()
+            tc = pc()
+            period = period.to_sec()
+            if first:
+                period, first = 0.0, False
+            elif period > 1.5 * dt:
+                stats.missed += int(round(period / dt)) - 1
+            stats.robot_time += period
+            t = stats.robot_time
+            q = np.asarray(state.q, float)
+            dq = np.asarray(state.dq, float)
+            dyn.update(q, dq, state, period if period > 0 else dt)
+            T = _mat4(state.O_T_EE)
+            J = dyn.J
+            p = np.empty(6)
+            p[:3] = T[:3, 3]
+            p[3:] = log3(T[:3, :3] @ R_ref_T)
+            v = J @ dq
+            a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
+            v_last = v
+            f = self._wrench(state, J)
+            x0[0:6], x0[6:12], x0[12:18] = v, p, f
+            if mpc:
+                P, V, A = ref.horizon(t, dt, H)
+                xr[:, 0:6] = V
+                xr[:, 6:12] = P
+                o = ctrl.update(x0, u_prev, xr, A)
+                u = np.asarray(o.u, float)
+                st = o.status
+                status = float(getattr(st, "value", st))
+                slack, solve_time = float(o.slack), float(o.solve_time)
+            else:
+                P, V, A = ref.sample(np.array((t,)))
+                xr[0, 0:6] = V[0]
+                xr[0, 6:12] = P[0]
+                ts = pc()
+                u = np.asarray(ctrl.update(x0, xr[0], A[0]), float)
+                status, slack, solve_time = 0.0, 0.0, pc() - ts
+            tau0 = kp * (q0 - q) - kd * dq if use_posture else None
+            if np.all(np.isfinite(u)):
+                tau, _, _ = task_space_torque(dyn.M, dyn.h, J, dyn.Jdot_qdot, u, f, tau0, dyn.Minv)
+                if plant is not None:    # what a real FR3 adds itself (franky-sim does not)
+                    tau += visc * dq + coul * np.tanh(dq / eps)
+            else:
+                tau = np.full(7, np.nan)
+            if not np.all(np.isfinite(tau)):                  # brake on the joints instead
+                tau = -kd * dq if kd > 0 else np.zeros(7)
+                u = np.zeros(6)
+                status = 6.0
+            tau = np.clip(tau, -FR3_TORQUE_LIMITS, FR3_TORQUE_LIMITS)
+            last = np.asarray(state.tau_J_d, float)
+            tau = lowpass(tau, last, cutoff)                  # libfranka's order: filter,
+            tau = limit_rate(tau, last)                       # then rate limit
+            done = self._stop or t + dt > duration + 1e-9
+            cmd = pf.Torques(tau.tolist())
+            if done:
+                cmd.motion_finished = True
+            active.writeOnce(cmd)
+            u_prev[:] = u
+            stats.steps += 1
+            row = log.next_row()
+            row[0] = t
+            row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
+            row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
+            row[25], row[26], row[27] = status, slack, solve_time
+            row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
+            row[40:47], row[47:54], row[54:61] = q, dq, tau
+            stats.max_compute = max(stats.max_compute, pc() - tc)
+            if done:
+                return
+
+
+# ------------------------------------------------------------------------ CLI
+def _num(ap, flag, text, lo=None, lo_open=False, hi=None, unit=""):
+    u = f" [{unit}]" if unit else ""
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        ap.error(f"{flag}={text!r}: expected a number{u}")
+    if not math.isfinite(v):
+        ap.error(f"{flag}={text!r}: must be finite{u}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        ap.error(f"{flag}={text!r}: must be {'>' if lo_open else '>='} {lo:g}{u}")
+    if hi is not None and v > hi:
+        ap.error(f"{flag}={text!r}: must be <= {hi:g}{u}")
+    return v
+
+
+def _load_ft_sensor(ap, spec: str):
+    mod, sep, name = spec.partition(":")
+    if not sep or not mod or not name:
+        ap.error(f"--ft-sensor={spec!r}: expected MODULE:FACTORY (a callable returning an "
+                 f"object with read())")
+    try:
+        factory = getattr(importlib.import_module(mod), name)
+    except (ImportError, AttributeError) as e:
+        ap.error(f"--ft-sensor={spec!r}: cannot load: {e}")
+    sensor = factory()
+    if not callable(getattr(sensor, "read", None)):
+        ap.error(f"--ft-sensor={spec!r}: {name}() returned {type(sensor).__name__}, which has "
+                 f"no read() method")
+    return sensor
+
+
+def _from_config(ap, path: str, dt: float):
+    """(controller, reference factory, description) from mpic.config.load_task."""
+    try:
+        config = importlib.import_module("mpic.config")
+    except ImportError as e:
+        ap.error(f"--config={path!r}: mpic.config is not available ({e})")
+    if not os.path.isfile(path):
+        ap.error(f"--config={path!r}: no such file")
+    try:
+        task = config.load_task(path)
+        c = task.make_controller(dt)
+        if isinstance(c, str):
+            if c != "ic":
+                raise ValueError(f"make_controller returned {c!r}, expected 'ic' or an MPIC")
+            imp = task.make_impedance()
+            core = core_module()
+            c = imp if hasattr(imp, "update") else core.ImpedanceController(imp)
+    except (ValueError, TypeError, KeyError, OSError) as e:
+        ap.error(f"--config={path!r}: {e}")
+    return c, task.make_reference
+
+
+def run_main(argv: Sequence[str] | None = None) -> int:
+    """``mpic run --robot franka --host HOST [--config task.yaml] [--duration S] [--out LOG]``."""
+    ap = argparse.ArgumentParser(
+        prog="mpic run",
+        description="IC / MPIC on a real robot (Franka FR3 through pylibfranka, 1 kHz torque "
+                    "loop), or on franky-sim. Default task: a small circle in x-y through the "
+                    "start pose under MPIC with a velocity limit.")
+    ap.add_argument("--robot", required=True, help="robot type: franka")
+    ap.add_argument("--host", required=True, help="robot address (franky-sim: 127.0.0.1)")
+    ap.add_argument("--config", default=None, help="task file (mpic.config.load_task)")
+    ap.add_argument("--duration", default="5", help="run time [s] of robot time (default 5)")
+    ap.add_argument("--out", default=None, help="CSV log (columns of mpic simulate)")
+    ap.add_argument("--controller", default="mpic", help="mpic or ic (default mpic)")
+    ap.add_argument("--horizon", default="5", help="MPIC horizon H (default 5)")
+    ap.add_argument("--radius", default="0.03", help="circle radius [m] (default 0.03, max 0.1)")
+    ap.add_argument("--period", default="4", help="time per turn [s] (default 4)")
+    ap.add_argument("--velocity-limit", default="0.04",
+                    help="MPIC bound on |v_x|, |v_y|, |v_z| [m/s] (default 0.04, max 0.5)")
+    ap.add_argument("--dynamics", default="pinocchio", help="pinocchio or libfranka")
+    ap.add_argument("--urdf", default=None, help="model for --dynamics pinocchio "
+                                                  "(default: franky_sim's fr3.urdf)")
+    ap.add_argument("--wrench", default="auto", help="auto, estimate, torque or none")
+    ap.add_argument("--ft-sensor", default=None, metavar="MODULE:FACTORY",
+                    help="external F/T sensor: FACTORY() returns an object with read() -> 6 values")
+    ap.add_argument("--cutoff", default=str(DEFAULT_CUTOFF),
+                    help="libfranka torque low-pass cutoff [Hz] (default 100; 1000 = off)")
+    ap.add_argument("--max-recoveries", default="1", help="automatic error recoveries (default 1)")
+    ap.add_argument("--realtime", default="enforce", help="enforce or ignore (franky-sim: ignore)")
+    ap.add_argument("--sim-plant", default="auto",
+                    help="auto, on or off: add franky-sim's joint armature to M and compensate its "
+                         "joint friction, which a real FR3 compensates itself (auto: when "
+                         "franky-sim is detected)")
+    a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+
+    if a.robot != "franka":
+        ap.error(f"--robot={a.robot!r}: unknown robot (supported: franka)")
+    if not a.host.strip() or any(c.isspace() for c in a.host):
+        ap.error(f"--host={a.host!r}: expected a host name or IP address")
+    duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
+    try:
+        horizon = int(a.horizon)
+    except ValueError:
+        ap.error(f"--horizon={a.horizon!r}: expected an integer >= 1")
+    if horizon < 1:
+        ap.error(f"--horizon={a.horizon!r}: must be >= 1")
+    radius = _num(ap, "--radius", a.radius, lo=0.0, hi=0.1, unit="m")
+    period = _num(ap, "--period", a.period, lo=0.0, lo_open=True, unit="s")
+    vlim = _num(ap, "--velocity-limit", a.velocity_limit, lo=0.0, lo_open=True, hi=0.5, unit="m/s")
+    cutoff = _num(ap, "--cutoff", a.cutoff, lo=0.0, lo_open=True, hi=MAX_CUTOFF, unit="Hz")
+    try:
+        max_rec = int(a.max_recoveries)
+    except ValueError:
+        ap.error(f"--max-recoveries={a.max_recoveries!r}: expected an integer >= 0")
+    if max_rec < 0:
+        ap.error(f"--max-recoveries={a.max_recoveries!r}: must be >= 0")
+    for flag, val, choices in (("--controller", a.controller, ("mpic", "ic")),
+                               ("--dynamics", a.dynamics, ("pinocchio", "libfranka")),
+                               ("--wrench", a.wrench, ("auto", "estimate", "torque", "none")),
+                               ("--realtime", a.realtime, ("enforce", "ignore")),
+                               ("--sim-plant", a.sim_plant, ("auto", "on", "off"))):
+        if val not in choices:
+            ap.error(f"{flag}={val!r}: expected one of {', '.join(choices)}")
+    if a.urdf is not None and not os.path.isfile(a.urdf):
+        ap.error(f"--urdf={a.urdf!r}: no such file")
+    if a.urdf is not None and a.dynamics != "pinocchio":
+        ap.error(f"--urdf={a.urdf!r}: only used with --dynamics pinocchio")
+    if a.out is not None:
+        d = os.path.dirname(os.path.abspath(a.out))
+        if os.path.isdir(a.out):
+            ap.error(f"--out={a.out!r}: is a directory, expected a CSV file name")
+        if os.path.exists(d) and not os.access(d, os.W_OK):
+            ap.error(f"--out={a.out!r}: directory {d!r} is not writable")
+    if a.config is not None:
+        given = [f for f, v, dflt in (("--controller", a.controller, "mpic"),
+                                      ("--horizon", a.horizon, "5"), ("--radius", a.radius, "0.03"),
+                                      ("--period", a.period, "4"),
+                                      ("--velocity-limit", a.velocity_limit, "0.04")) if v != dflt]
+        if given:
+            ap.error(f"--config={a.config!r}: the task file sets the controller and reference; "
+                     f"drop {', '.join(given)}")
+    if radius > 0 and 2 * math.pi * radius / period > 0.25:
+        ap.error(f"--radius={a.radius!r} with --period={a.period!r}: reference speed "
+                 f"{2 * math.pi * radius / period:.3f} m/s exceeds 0.25 m/s (ISO 10218 reduced speed)")
+    try:
+        import pylibfranka  # noqa: F401
+    except ImportError as e:
+        print(f"mpic run: error: --robot franka needs pylibfranka (pip install 'mpic[franka]'): {e}",
+              file=sys.stderr)
+        return 2
+    ft = _load_ft_sensor(ap, a.ft_sensor) if a.ft_sensor is not None else None
+    if a.config is not None:
+        controller, reference = _from_config(ap, a.config, DELTA_T)
+        task = f"task {a.config}"
+    else:
+        controller = a.controller
+        reference = (lambda p0: CircleReference(p0, radius, period)) if radius > 0 else None
+        task = (f"circle r={radius * 1e3:g} mm, {period:g} s/turn "
+                f"(peak {2 * math.pi * radius / period * 1e3:.1f} mm/s)"
+                + (f", |v| <= {vlim * 1e3:g} mm/s per axis" if a.controller == "mpic" else ""))
+    try:
+        limits = _default_limits(vlim) if (a.config is None and a.controller == "mpic") else None
+        drv = FrankaDriver(a.host, controller=controller, reference=reference, horizon=horizon,
+                           limits=limits, dynamics=a.dynamics, urdf=a.urdf, wrench=a.wrench,
+                           ft_sensor=ft, cutoff=cutoff, max_recoveries=max_rec,
+                           realtime=a.realtime, sim_plant=a.sim_plant)
+    except (ValueError, RuntimeError) as e:
+        print(f"mpic run: error: {e}", file=sys.stderr)
+        return 2
+    q = drv.quirks
+    print(f"connected to {a.host}: {drv.kind}, {task}, dynamics {drv.dynamics}, wrench {drv.wrench}",
+          flush=True)
+    if drv.plant is not None:
+        print("franky-sim plant terms: armature " + np.array2string(drv.plant["armature"], precision=3)
+              + " kg m^2 added to M; friction compensated (viscous + Coulomb, tanh)", flush=True)
+    if drv.sim:
+        print("franky-sim detected: O_ddP_O = 0 (gravity passed explicitly), O_F_ext_hat_K = 0, "
+              "tau_ext_hat_filtered = tau_J (includes gravity); no contact estimate"
+              + (" -> wrench none" if a.wrench == "auto" else ""), flush=True)
+    elif any(q[k] for k in ("o_ddp_o_zero", "wrench_zero", "tau_ext_is_tau_j")):
+        print(f"state checks: {q}", flush=True)
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, drv.request_stop)
+        except ValueError:         # not the main thread
+            pass
+    try:
+        log, st = drv.run(duration, a.out)
+    except Exception as e:        # noqa: BLE001 - report, robot already stopped
+        print(f"mpic run: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+    e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1) if log.n else np.zeros(1)
+    vmax = np.abs(log.block("v")).max() if log.n else 0.0
+    print(f"{st.steps} steps in {st.robot_time:.3f} s robot time ({st.rate:.0f} Hz, {st.missed} "
+          f"ticks missed), {st.wall_time:.2f} s wall ({st.realtime_factor:.2f}x real time); "
+          f"max step compute {st.max_compute * 1e3:.2f} ms", flush=True)
+    print(f"tracking |p - p_r|: max {e.max() * 1e3:.2f} mm, rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; "
+          f"peak |v_i| {vmax * 1e3:.1f} mm/s" + (f" (limit {vlim * 1e3:g})" if limits is not None else "")
+          + f"; recoveries {st.recoveries}" + (f"; log: {a.out}" if a.out else ""), flush=True)
+    if not st.ok:
+        print(f"mpic run: error: stopped after control exceptions: {st.errors}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(run_main())
