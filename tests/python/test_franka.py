@@ -1,0 +1,305 @@
+"""Franka FR3 driver (mpic.robots.franka, ``mpic run --robot franka``).
+
+The acceptance test starts franky-sim (MuJoCo) on a loopback address as a subprocess,
+runs ``mpic run`` with MPIC for 3.5 s on a small circle with a velocity limit, checks
+the logged tracking error, velocity limit, loop rate and exit code, and stops the
+simulator by PID.  The other tests need no server.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+HAVE_FRANKA = all(importlib.util.find_spec(m) is not None for m in ("pylibfranka", "franky_sim"))
+needs_franka = pytest.mark.skipif(not HAVE_FRANKA, reason="pylibfranka or franky_sim not installed "
+                                                          "(pip install 'mpic[franka]' franky-sim)")
+
+
+# ------------------------------------------------------------------ pure functions
+def test_linearization_equals_robot_model():
+    """task_space_torque is RobotModel.joint_torque's law (friction off, no clipping)."""
+    from mpic.robot.model import RobotModel
+    from mpic.robots.linearization import task_space_torque
+
+    rng = np.random.default_rng(0)
+    robot = RobotModel.from_mjcf(friction_compensation=False)
+    for _ in range(20):
+        q = rng.uniform(-1.5, 1.5, 7)
+        dq = rng.normal(0, 0.5, 7)
+        u, f, t0 = rng.normal(0, 1, 6), rng.normal(0, 5, 6), rng.normal(0, 2, 7)
+        robot.update(q, dq)
+        ref = robot.joint_torque(u, f, t0, clip=False)
+        tau, nu, w = task_space_torque(robot.M, robot.nle, robot.J, robot.Jdot_qdot, u, f, t0,
+                                       robot.Minv)
+        assert np.allclose(tau, ref, atol=1e-9, rtol=1e-9)
+        assert w == pytest.approx(robot.manipulability)
+
+
+def test_rate_limit_and_lowpass():
+    from mpic.robots.franka import MAX_TORQUE_RATE, limit_rate, lowpass
+
+    last = np.zeros(7)
+    out = limit_rate(np.r_[3.0, -3.0, 0.5, 0, 0, 0, 0], last)
+    assert np.allclose(out[:3], [MAX_TORQUE_RATE * 1e-3, -MAX_TORQUE_RATE * 1e-3, 0.5])
+    assert np.array_equal(lowpass(np.ones(7), last, cutoff=1000.0), np.ones(7))   # off
+    g = 1e-3 / (1e-3 + 1 / (2 * np.pi * 100.0))
+    assert np.allclose(lowpass(np.ones(7), last), g)
+
+
+def test_circle_reference_smooth_start():
+    from mpic.robots.franka import CircleReference
+
+    p0 = np.r_[0.5, 0.0, 0.5, 0, 0, 0]
+    ref = CircleReference(p0, radius=0.03, period=4.0, ramp=1.0)
+    t = np.linspace(0, 6, 6001)
+    P, V, A = ref.sample(t)
+    assert np.allclose(P[0], p0) and np.allclose(V[0], 0) and np.allclose(A[0], 0)
+    assert np.allclose(np.linalg.norm(P[:, :2] - (p0[:2] - [0.03, 0]), axis=1), 0.03)
+    assert np.abs(np.gradient(P[:, :2], t, axis=0) - V[:, :2]).max() < 1e-4      # consistent
+    assert np.abs(np.gradient(V[:, :2], t, axis=0) - A[:, :2]).max() < 1e-3
+    assert np.linalg.norm(V[-1, :2]) == pytest.approx(2 * np.pi * 0.03 / 4.0)
+
+
+# ------------------------------------------------------------------ CLI messages
+BAD_FLAGS = [
+    (["--robot", "ur5"], "--robot='ur5': unknown robot"),
+    (["--host", " "], "--host=' ': expected a host name"),
+    (["--duration", "-1"], "--duration='-1': must be > 0 [s]"),
+    (["--duration", "nan"], "--duration='nan': must be finite [s]"),
+    (["--duration", "x"], "--duration='x': expected a number [s]"),
+    (["--horizon", "0"], "--horizon='0': must be >= 1"),
+    (["--horizon", "2.5"], "--horizon='2.5': expected an integer"),
+    (["--radius", "0.5"], "--radius='0.5': must be <= 0.1 [m]"),
+    (["--period", "0"], "--period='0': must be > 0 [s]"),
+    (["--velocity-limit", "0"], "--velocity-limit='0': must be > 0 [m/s]"),
+    (["--velocity-limit", "2"], "--velocity-limit='2': must be <= 0.5 [m/s]"),
+    (["--cutoff", "2000"], "--cutoff='2000': must be <= 1000 [Hz]"),
+    (["--max-recoveries", "-1"], "--max-recoveries='-1': must be >= 0"),
+    (["--controller", "pid"], "--controller='pid': expected one of mpic, ic"),
+    (["--dynamics", "mujoco"], "--dynamics='mujoco': expected one of pinocchio, libfranka"),
+    (["--wrench", "ft"], "--wrench='ft': expected one of auto, estimate, torque, none"),
+    (["--realtime", "yes"], "--realtime='yes': expected one of enforce, ignore"),
+    (["--sim-plant", "maybe"], "--sim-plant='maybe': expected one of auto, on, off"),
+    (["--urdf", "/nonexistent/fr3.urdf"], "--urdf='/nonexistent/fr3.urdf': no such file"),
+    (["--radius", "0.1", "--period", "1"], "reference speed 0.628 m/s exceeds 0.25 m/s"),
+    (["--config", "task.yaml", "--radius", "0.02"], "drop --radius"),
+    (["--ft-sensor", "nocolon"], "--ft-sensor='nocolon': expected MODULE:FACTORY"),
+]
+
+
+@pytest.mark.parametrize("extra,message", BAD_FLAGS, ids=[" ".join(e) for e, _ in BAD_FLAGS])
+def test_run_flag_messages(extra, message, capsys, tmp_path):
+    from mpic.cli import main
+
+    argv = ["run", "--robot", "franka", "--host", "127.0.0.1"] + extra
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_run_out_directory_message(capsys, tmp_path):
+    from mpic.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "--robot", "franka", "--host", "127.0.0.1", "--out", str(tmp_path)])
+    assert f"--out={str(tmp_path)!r}: is a directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ error recovery (no server)
+class _Duration:
+    def __init__(self, s):
+        self.s = s
+
+    def to_sec(self):
+        return self.s
+
+
+class _FakeRobot:
+    """Stand-in for pylibfranka.Robot at rest at franky-sim's start pose; the active
+    control raises ControlException at step ``fail_at`` of its first session."""
+
+    def __init__(self, pf, fail_at=200):
+        from mpic.robots.franka import PinocchioDynamics
+
+        F_T_EE = np.eye(4)
+        F_T_EE[2, 3] = 0.1034
+        c, s = np.cos(-np.pi / 4), np.sin(-np.pi / 4)
+        F_T_EE[:2, :2] = [[c, -s], [s, c]]
+        q = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
+        dyn = PinocchioDynamics(F_T_EE)
+        dyn.update(q, np.zeros(7))
+        self.state = SimpleNamespace(
+            q=q.tolist(), dq=[0.0] * 7, O_T_EE=dyn.T.flatten(order="F").tolist(),
+            F_T_EE=F_T_EE.flatten(order="F").tolist(), tau_J=[1.0, -30.0, 0, 22.0, 0.8, 2.1, 0],
+            tau_J_d=[0.0] * 7, O_F_ext_hat_K=[0.0] * 6, O_ddP_O=[0.0, 0.0, -9.81],
+            last_motion_errors="joint_reflex")
+        self.state.tau_ext_hat_filtered = [0.0] * 7
+        self.pf, self.fail_at = pf, fail_at
+        self.sessions = self.recovered = self.stopped = 0
+        self.sent = []
+
+    def read_once(self):
+        return self.state
+
+    def load_model(self):
+        return None
+
+    def start_torque_control(self):
+        self.sessions += 1
+        robot, k = self, [0]
+
+        class Active:
+            def readOnce(self):
+                k[0] += 1
+                if robot.sessions == 1 and k[0] == robot.fail_at:
+                    raise robot.pf.ControlException("libfranka: Move command aborted: joint_reflex")
+                return robot.state, _Duration(1e-3)
+
+            def writeOnce(self, cmd):
+                robot.sent.append(np.array(cmd.tau_J))
+                robot.state.tau_J_d = list(cmd.tau_J)         # the robot echoes its command
+
+        return Active()
+
+    def automatic_error_recovery(self):
+        self.recovered += 1
+
+    def stop(self):
+        self.stopped += 1
+
+
+@needs_franka
+@pytest.mark.parametrize("max_recoveries", [1, 0])
+def test_control_exception_recovered_or_stopped(max_recoveries):
+    import pylibfranka as pf
+
+    from mpic.robots.franka import CircleReference, FrankaDriver
+    from mpic.sim.loop import ConstantReference
+
+    fake = _FakeRobot(pf)
+    said = []
+    drv = FrankaDriver(robot=fake, controller="mpic", reference=lambda p0: CircleReference(p0),
+                       max_recoveries=max_recoveries, log=said.append)
+    log, st = drv.run(0.5)
+    assert st.errors and "joint_reflex" in st.errors[0]
+    assert any("control exception" in s for s in said)
+    if max_recoveries:
+        assert st.ok and st.recoveries == 1 and fake.recovered == 1 and fake.stopped == 0
+        assert fake.sessions == 2 and isinstance(drv.reference, ConstantReference)
+        assert log.t[-1] == pytest.approx(0.5, abs=1.5e-3)
+    else:
+        assert not st.ok and fake.recovered == 0 and fake.stopped == 1
+    assert all(np.all(np.isfinite(t)) for t in fake.sent)
+    steps = np.diff(np.array(fake.sent), axis=0)
+    assert np.abs(steps).max() <= 1.0 + 1e-9        # rate limit: 1 Nm per 1 ms tick
+
+
+# ------------------------------------------------------------------ acceptance (franky-sim)
+def _port_free(host, port=1337):
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+            return True
+        except OSError:
+            return False
+
+
+def _stop(proc, timeout=10.0):
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout)
+
+
+@pytest.fixture(scope="module")
+def franky_sim_host(tmp_path_factory):
+    if not HAVE_FRANKA:
+        pytest.skip("pylibfranka or franky_sim not installed")
+    exe = shutil.which("franky-sim") or os.path.join(os.path.dirname(sys.executable), "franky-sim")
+    if not os.path.exists(exe):
+        pytest.skip("franky-sim executable not found")
+    # 127.0.0.1 unless a server already holds its port 1337 (then another loopback address)
+    host = next((h for h in ["127.0.0.1"] + [f"127.0.0.{i}" for i in range(2, 40)]
+                 if _port_free(h)), None)
+    if host is None:
+        pytest.skip("no loopback address with a free port 1337 for franky-sim")
+    out = tmp_path_factory.mktemp("franky") / "sim.log"
+    fh = open(out, "w")
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen([exe, "-s", "mujoco", "--hostname", host], stdout=fh,
+                            stderr=subprocess.STDOUT, env=env)
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 60:
+            if proc.poll() is not None:
+                pytest.skip(f"franky-sim exited with {proc.returncode}: {out.read_text()[-500:]}")
+            with socket.socket() as s:
+                s.settimeout(0.5)
+                if s.connect_ex((host, 1337)) == 0:
+                    break
+            time.sleep(0.3)
+        else:
+            pytest.skip(f"franky-sim did not listen on {host}:1337 within 60 s")
+        time.sleep(0.5)
+        yield host
+    finally:
+        _stop(proc)
+        fh.close()
+        assert proc.poll() is not None, "franky-sim still running"
+
+
+def _mpic_run(host, *args, timeout=150):
+    cmd = [sys.executable, "-m", "mpic.cli", "run", "--robot", "franka", "--host", host,
+           "--realtime", "ignore", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_franky_sim_mpic_circle(franky_sim_host, tmp_path):
+    """MPIC on a 3 cm circle at 47 mm/s peak with |v_i| <= 40 mm/s for 3.5 s."""
+    from mpic.sim.log import read_csv
+
+    out = tmp_path / "fr3.csv"
+    r = _mpic_run(franky_sim_host, "--duration", "3.5", "--out", str(out), "--wrench", "estimate")
+    print(r.stdout, r.stderr)
+    assert r.returncode == 0, r.stderr
+    assert "franky-sim detected" in r.stdout
+    log = read_csv(out)
+    assert log.t[-1] >= 3.0
+    rate = log.n / log.t[-1]
+    assert rate > 900, f"loop rate {rate:.0f} Hz"
+    v = log.block("v")
+    assert np.abs(v).max() <= 0.04 * 1.05                          # soft bound, 5 % margin
+    e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
+    assert e.max() < 0.015, f"max tracking error {e.max() * 1e3:.1f} mm"
+    o = log.block("o")
+    assert np.abs(o).max() < 0.05                                  # orientation held [rad]
+    # franky-sim quirk, during motion: O_F_ext_hat_K (logged as f with --wrench estimate) = 0
+    assert np.all(np.c_[log.block("f"), log.block("m")] == 0.0)
+    tau = log.block("tau")
+    assert np.all(np.abs(np.diff(tau, axis=0)) <= 1.0 + 1e-6)     # libfranka rate limit
+
+
+def test_franky_sim_ic_exceeds_the_limit(franky_sim_host, tmp_path):
+    """Same circle under IC (no limits): the speed goes past 40 mm/s, so the bound held
+    above is MPIC's doing."""
+    from mpic.sim.log import read_csv
+
+    out = tmp_path / "ic.csv"
+    r = _mpic_run(franky_sim_host, "--duration", "3.0", "--controller", "ic", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    v = read_csv(out).block("v")
+    assert np.abs(v).max() > 0.043
