@@ -764,6 +764,10 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                          "(0.25 m/s) or the ISO/TS 15066 transient limit of a body region "
                          "(e.g. hand, chest), as a 12-face polytope")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--video", nargs="?", const="", default=None, metavar="PATH",
+                    help="render an MP4 (H.264, 30 fps of simulated time, 640x480) offscreen "
+                         "with the reference path and the bounds (PATH default: --out with "
+                         ".mp4, else simulate.mp4)")
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         for flag, v, lo, lo_open, unit in (("--duration", args.duration, 0.0, False, "s"),
@@ -791,12 +795,29 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                          duration=args.duration, control_rate=args.rate, horizon=args.horizon,
                          scene=scene, out=args.out, seed=args.seed, faults=faults,
                          limits=limits)
+        rec = None
+        if args.video is not None:                    # offscreen MP4 (mpic.sim.video)
+            from mpic.sim.video import VideoRecorder, check_video_path
+            vpath = args.video or (os.path.splitext(args.out)[0] + ".mp4" if args.out
+                                   else "simulate.mp4")
+            check_video_path(vpath, "--video")
+            rec = VideoRecorder(vpath, title=f"mpic simulate: {args.controller.upper()}",
+                                bounds=[("speed", "max", sl.v_max)] if limits is not None else ())
+            rec.open(sim)
+            sim.callback = rec
     except (ValueError, RuntimeError) as e:
         print(f"mpic simulate: error: {e}", file=sys.stderr)
         return 2
     w0 = time.perf_counter()
-    log = sim.run(progress=not args.quiet)
+    try:
+        log = sim.run(progress=not args.quiet)
+    finally:
+        if rec is not None:
+            rec.close()
     wall = time.perf_counter() - w0
+    if rec is not None:
+        print(f"video: {rec.path} ({rec.frames} frames at {rec.fps:g} fps; rendering and "
+              f"encoding {rec.render_time:.1f} s of the {wall:.1f} s)")
     f = log.block("f")
     tau = log.block("tau")
     print(f"{args.controller}: {log.n} steps, {args.duration:g} s simulated in {wall:.2f} s "
