@@ -1,6 +1,6 @@
 """``mpic reproduce``: the paper's four experiments (section IV) in simulation.
 
-    mpic reproduce [--out DIR] [--case NAME ...] [--quick]
+    mpic reproduce [--out DIR] [--case NAME ...] [--quick] [--video]
 
 Setup as in section IV-B: the simulated KUKA iiwa 14 on the table (MuJoCo plant,
 encoder + filtered-velocity + F/T sensing), control at 500 Hz, impedance
@@ -202,7 +202,10 @@ def make_mpic(limits):
 
 
 # ---------------------------------------------------------------------------- runs
-def _run(controller, model, path: PathSpec, csv: Path | None, bar=None, seed: int = 0):
+def _run(controller, model, path: PathSpec, csv: Path | None, bar=None, seed: int = 0,
+         video=None):
+    """One closed-loop run; video: a mpic.sim.video.VideoRecorder (wraps the progress
+    callback, closed after the run)."""
     from mpic.sim.loop import Simulation
     every = 50
 
@@ -210,11 +213,20 @@ def _run(controller, model, path: PathSpec, csv: Path | None, bar=None, seed: in
         if bar is not None and (k + 1) % every == 0:
             bar.update(every)
 
+    if video is not None:
+        video.callback = cb
     sim = Simulation(controller, lambda s: make_reference(s.p0, path), model=model,
                      duration=path.duration, control_rate=1.0 / DT, horizon=HORIZON,
-                     out=csv, callback=cb, seed=seed)
+                     out=csv, callback=cb if video is None else video, seed=seed)
     w = time.perf_counter()
-    log = sim.run()
+    if video is None:
+        log = sim.run()
+    else:
+        try:
+            video.open(sim)
+            log = sim.run()
+        finally:
+            video.close()
     if bar is not None:
         bar.update(log.n % every)
     return log, time.perf_counter() - w
@@ -255,10 +267,11 @@ def _identify(log):
 
 
 def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True,
-             extra_seeds: Sequence[int] = ()) -> dict:
+             extra_seeds: Sequence[int] = (), video_dir: Path | None = None) -> dict:
     """Run IC and MPIC (and, for ``unconstrained``, MPIC with no limits) of one case;
     write the CSVs and return the case summary.  extra_seeds: for ``unconstrained``,
-    further IC runs with other sensor-noise seeds (identification spread, no CSV)."""
+    further IC runs with other sensor-noise seeds (identification spread, no CSV).
+    video_dir: render the MPIC run to ``video_dir/<case>.mp4`` (mpic.sim.video)."""
     from tqdm import tqdm
     runs = [("ic", None), ("mpic", make_limits(case))]
     seeds = tuple(extra_seeds) if case.name == "unconstrained" else ()
@@ -272,7 +285,13 @@ def run_case(case: Case, out: Path, path: PathSpec, model, progress: bool = True
     try:
         for name, lim in runs:
             ctrl = "ic" if lim is None and name == "ic" else make_mpic(lim)
-            logs[name], walls[name] = _run(ctrl, model, path, out / case.name / f"{name}.csv", bar)
+            rec = None
+            if video_dir is not None and name == "mpic":
+                from mpic.sim.video import VideoRecorder
+                rec = VideoRecorder(Path(video_dir) / f"{case.name}.mp4", bounds=case.bounds,
+                                    title=f"{case.title.split(':')[0]} ({case.name}): MPIC")
+            logs[name], walls[name] = _run(ctrl, model, path, out / case.name / f"{name}.csv", bar,
+                                           video=rec)
         for sd in seeds:
             lg, walls[f"ic_seed{sd}"] = _run("ic", model, path, None, bar, seed=sd)
             seed_ident[sd] = _identify(lg)["force_rate"]
@@ -538,10 +557,15 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
 
 # ---------------------------------------------------------------------------- main
 def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = False,
-              progress: bool = True) -> dict:
-    """Run the experiments; write CSVs, figures, summary.json and report.md; return the summary."""
+              progress: bool = True, video: bool = False) -> dict:
+    """Run the experiments; write CSVs, figures, summary.json and report.md; return the summary.
+    video: also render the MPIC run of each case to ``out/videos/<case>.mp4``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    video_dir = None
+    if video:
+        video_dir = out / "videos"
+        video_dir.mkdir(exist_ok=True)
     path = QUICK_PATH if quick else PATH
     w0 = time.perf_counter()
     model = build_model()
@@ -559,7 +583,9 @@ def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = Fals
     for name in cases:
         case = CASES[name]
         s, logs = run_case(case, out, path, model, progress,
-                           extra_seeds=() if quick else IDENT_EXTRA_SEEDS)
+                           extra_seeds=() if quick else IDENT_EXTRA_SEEDS, video_dir=video_dir)
+        if video_dir is not None:
+            s["video"] = str((video_dir / f"{name}.mp4").relative_to(out))
         summary["cases"][name] = s
         files = make_figures(name, logs, out / "figures", formats, dpi=90 if quick else 130)
         figures[name] = sorted({f.stem for f in files})
@@ -579,10 +605,13 @@ def reproduce_main(argv: Sequence[str] | None = None) -> int:
                     help="cases to run (default: all)")
     ap.add_argument("--quick", action="store_true", help="short path, PNG only (for tests)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    ap.add_argument("--video", action="store_true",
+                    help="also render the MPIC run of each case to DIR/videos/<case>.mp4 "
+                         "(H.264, 30 fps, 640x480, offscreen)")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     cases = a.case or list(CASES)
     try:
-        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet)
+        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video)
     except (RuntimeError, ValueError) as e:
         print(f"mpic reproduce: error: {e}", file=sys.stderr)
         return 2

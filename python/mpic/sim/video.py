@@ -46,14 +46,16 @@ import numpy as np
 __all__ = ["VideoRecorder", "check_video_path", "offscreen_gl_context", "DEFAULT_CAMERA",
            "read_video_info"]
 
-#: free camera: in front of the table, to the right of the robot, looking down at the
+#: free camera: in front of the table, to the right of the robot, looking steeply down at the
 #: work area (lookat world [m], distance [m], azimuth / elevation [deg])
-DEFAULT_CAMERA = dict(lookat=(0.47, 0.06, 0.24), distance=1.45, azimuth=-140.0, elevation=-32.0)
+DEFAULT_CAMERA = dict(lookat=(0.5, 0.06, 0.22), distance=1.4, azimuth=-150.0, elevation=-52.0)
 
 _REF_RGBA = (0.1, 0.85, 0.2, 1.0)
 _TOOL_RGBA = (1.0, 0.55, 0.0, 1.0)
 _VIOL_RGBA = (0.95, 0.1, 0.1, 1.0)
 _WALL_RGBA = (0.95, 0.15, 0.15, 0.28)
+#: a bound counts as violated (red) beyond these margins (display resolution), SI units
+_VIOL_TOL = {"p": 1e-4, "v": 2e-4, "speed": 2e-4, "u": 1e-3, "a": 1e-3, "f": 0.05}
 _SIGNALS = {"p": "position [m]", "v": "velocity [m/s]", "u": "command [m/s^2]",
             "a": "acceleration [m/s^2]", "f": "force [N]"}
 
@@ -222,7 +224,7 @@ class VideoRecorder:
         if self._closed:
             return
         if self._writer is None:
-            self._open(sim)
+            self.open(sim)
         viol = self._violated(sim)
         self._trace_add(sim, viol)
         tol = 0.5 * sim.dt
@@ -236,7 +238,11 @@ class VideoRecorder:
             self.render_time += time.perf_counter() - w
 
     # -- setup -----------------------------------------------------------------------
-    def _open(self, sim) -> None:
+    def open(self, sim) -> None:
+        """Create the GL context, the scene and the encoder for ``sim`` (done at the first
+        callback otherwise; call it first to get setup errors before the run)."""
+        if self._writer is not None or self._closed:
+            return
         import imageio_ffmpeg
         from mpic.sim.scene import task_frame
         m = sim.model
@@ -317,8 +323,8 @@ class VideoRecorder:
     def _violated(self, sim):
         out = []
         for q, ax, kind, val in self.bounds:
-            x = self._value(sim, q, ax)
-            out.append(x < val if kind == "min" else x > val)
+            x, tol = self._value(sim, q, ax), _VIOL_TOL[q]
+            out.append(x < val - tol if kind == "min" else x > val + tol)
         return out
 
     def _trace_add(self, sim, viol):
