@@ -69,6 +69,11 @@ class RobotModel:
     R_ref: 3x3 reference orientation of the end-effector frame (default identity).
     pinv_damping: maximum damping lambda_max of the damped pseudo-inverse [-];
     pinv_threshold: manipulability below which the damping starts [m^3 rad^3 units].
+    model: an already built ``pinocchio.Model`` to use instead of reading ``path``
+        (:meth:`mpic.robot.arm.Arm.robot_model` locks gripper joints and adds frames).
+
+    Any arm: :class:`mpic.robot.arm.Arm` prepares an MJCF/URDF file for the simulation
+    and builds this model from it (``Arm.robot_model()``).
     """
 
     def __init__(self, path: str | os.PathLike | None = None, ee_frame: str = "tip", *,
@@ -80,12 +85,15 @@ class RobotModel:
                  task_origin: Sequence[float] = (0.0, 0.0, 0.0),
                  R_ref: np.ndarray | None = None,
                  pinv_damping: float = 0.05,
-                 pinv_threshold: float = 1e-3):
+                 pinv_threshold: float = 1e-3,
+                 model: "pin.Model | None" = None):
         path = Path(IIWA14_XML if path is None else path)
         if not path.is_file():
             raise ValueError(f"path={str(path)!r}: file not found")
         suffix = path.suffix.lower()
-        if suffix == ".urdf":
+        if model is not None:
+            self.model = model                  # built by the caller (mpic.robot.arm)
+        elif suffix == ".urdf":
             self.model = pin.buildModelFromUrdf(str(path))
         elif suffix in (".xml", ".mjcf"):
             self.model = pin.buildModelFromMJCF(str(path))

@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from mpic.models import IIWA14_XML
+from mpic.robot.arm import Arm
 from mpic.robot.model import RobotModel
 from mpic.sim.log import COLUMNS, FAULT_COLUMNS, SimLog
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
@@ -41,6 +42,7 @@ from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault, payload_inert
 
 __all__ = [
     "PAPER_IMPEDANCE", "Reference", "ConstantReference", "StepReference", "SinusoidReference",
+    "CircleReference",
     "FunctionReference", "PolynomialPathReference", "default_task_reference",
     "NumpyImpedanceController", "make_controller", "core_module",
     "Simulation", "run_closed_loop", "simulate_main", "HandPush", "STATUS_BRAKE",
@@ -174,6 +176,105 @@ class PolynomialPathReference(Reference):
         return self.W[i] + h[:, None] * D, hd[:, None] * D, hdd[:, None] * D
 
 
+_PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2), "zx": (2, 0), "yx": (1, 0), "zy": (2, 1)}
+
+
+class CircleReference(Reference):
+    """Circle in a task-frame plane, started and stopped smoothly.
+
+    p0: start pose (3 or 6); radius [m]; period [s] of one turn at full speed;
+    plane: two task axes, e.g. ``"xy"`` (the circle runs from the first axis towards the
+    second); center: circle centre relative to p0 (default: p0 lies on the circle, at
+    angle 0, i.e. centre = p0 - radius * e1); t0: start time [s]; ramp: time [s] over
+    which the angular speed rises from 0 to 2 pi / period (smoothstep, so velocity and
+    acceleration references are continuous), and falls again before ``t0 + duration``
+    (None = circle for ever); approach: when ``center`` puts p0 off the circle, a
+    minimum-jerk move of this length [s] to the start point precedes the circle.
+
+    Angle: theta_dot = w sigma(t / ramp) with sigma = 3 s^2 - 2 s^3, so during the ramp
+    theta = w ramp (s^3 - s^4 / 2); afterwards theta grows at w.  Position
+    c + r (cos theta e1 + sin theta e2), velocity r theta_dot (-sin, cos), acceleration
+    r theta_ddot (-sin, cos) - r theta_dot^2 (cos, sin).
+    """
+
+    def __init__(self, p0, radius: float, period: float, plane: str = "xy", center=None,
+                 t0: float = 0.0, ramp: float = 1.0, duration: float | None = None,
+                 approach: float = 1.0):
+        self.p0 = _pose6(p0, "p0")
+        for name, v, lo_open in (("radius", radius, True), ("period", period, True),
+                                 ("t0", t0, False), ("ramp", ramp, False),
+                                 ("approach", approach, True)):
+            _check_number(name, v, lo=0.0, lo_open=lo_open)
+        if plane not in _PLANES:
+            raise ValueError(f"plane={plane!r}: expected one of {', '.join(_PLANES)}")
+        self.r, self.w = float(radius), 2 * np.pi / float(period)
+        self.i, self.j = _PLANES[plane]
+        self.ramp = float(ramp)
+        self.t0 = float(t0)
+        e1 = np.zeros(6)
+        e1[self.i] = 1.0
+        if center is None:
+            self.c = self.p0 - self.r * e1
+            self.pre = None
+        else:
+            c = np.asarray(center, float).reshape(-1)
+            if c.shape != (3,) or not np.all(np.isfinite(c)):
+                raise ValueError(f"center={center!r}: need 3 finite numbers [m] (relative to p0)")
+            self.c = self.p0 + np.r_[c, 0, 0, 0]
+            start = self.c + self.r * e1
+            self.pre = PolynomialPathReference(np.vstack([self.p0, start]), [float(approach)],
+                                               t0=self.t0)
+            self.t0 += float(approach)
+        self.t_stop = None
+        if duration is not None:
+            _check_number("duration", duration, lo=2 * self.ramp, unit="s")
+            self.t_stop = self.t0 + float(duration)
+
+    def _theta(self, t):
+        """theta, theta_dot, theta_ddot at times t (array) since the start of the circle."""
+        T, w = self.ramp, self.w
+
+        def up(tau):
+            if T <= 0:
+                return w * tau, np.full_like(tau, w), np.zeros_like(tau)
+            s = np.clip(tau / T, 0.0, 1.0)
+            th = np.where(tau < T, w * T * (s ** 3 - 0.5 * s ** 4), w * (0.5 * T + (tau - T)))
+            return th, w * s * s * (3 - 2 * s), w * 6 * s * (1 - s) / T * (tau < T)
+
+        tau = np.maximum(t - self.t0, 0.0)
+        th, thd, thdd = up(tau)
+        if self.t_stop is not None:
+            # the ramp down mirrors the ramp up: theta_dot(t) = w - (w - up'(t - t_down))
+            td = self.t_stop - T - self.t0
+            late = tau > td
+            th_d, thd_d, thdd_d = up(np.minimum(tau - td, T) * late)
+            th_end = w * (0.5 * T + (td - T)) if T > 0 else w * td
+            th = np.where(late, th_end + w * np.minimum(tau - td, T) - th_d, th)
+            thd = np.where(late, w - thd_d, thd)
+            thdd = np.where(late, -thdd_d, thdd)
+        return th, thd, thdd
+
+    def sample(self, t):
+        t = np.asarray(t, float)
+        n = len(t)
+        th, thd, thdd = self._theta(t)
+        c, s = np.cos(th), np.sin(th)
+        P = np.tile(self.c, (n, 1))
+        V, A = np.zeros((n, 6)), np.zeros((n, 6))
+        r, i, j = self.r, self.i, self.j
+        P[:, i] += r * c
+        P[:, j] += r * s
+        V[:, i], V[:, j] = -r * s * thd, r * c * thd
+        A[:, i] = -r * s * thdd - r * c * thd ** 2
+        A[:, j] = r * c * thdd - r * s * thd ** 2
+        if self.pre is not None:
+            before = t < self.t0
+            if np.any(before):
+                Pp, Vp, Ap = self.pre.sample(t[before])
+                P[before], V[before], A[before] = Pp, Vp, Ap
+        return P, V, A
+
+
 def default_task_reference(p0, depth: float = 0.02) -> PolynomialPathReference:
     """The CLI's table task (Fig. 1 style): from the start pose p0 go down to ``depth``
     below the table top, trace a 0.15 x 0.2 m rectangle on the table that crosses the
@@ -281,6 +382,10 @@ class Simulation:
     callback: ``fn(sim, k)`` called after every control step k (truth logging in tests).
     scene: keyword arguments for :func:`mpic.sim.scene.build_scene`, or ``model`` a
         compiled MjModel to use instead.
+    arm: a :class:`mpic.robot.arm.Arm` (any MJCF/URDF arm, e.g. ``Arm("fr3")``): the
+        scene is built around it, the controller model comes from
+        ``arm.robot_model()`` and the sensors read its joints and F/T site (default:
+        the bundled iiwa 14).  ``q0`` and the posture then have ``arm.n`` entries.
     sensors: keyword arguments for :class:`mpic.sim.sensors.RobotSensors`.
     out: CSV path (optional), flushed about once per simulated second.
     faults: fault injectors (:class:`mpic.sim.sensors.FTDropout`, ``FTSpike``,
@@ -305,7 +410,8 @@ class Simulation:
                  use_core: bool | None = None, seed: int = 0,
                  faults: Sequence[SensorFault] | None = None, brake_time_constant: float = 0.1,
                  stale_timeout: float = 0.0, ft_timeout: float = 0.25,
-                 controller_time: bool | None = None, log_flags: bool | None = None):
+                 controller_time: bool | None = None, log_flags: bool | None = None,
+                 arm: Arm | None = None):
         _check_number("control_rate", control_rate, lo=0.0, lo_open=True, unit="Hz")
         _check_number("duration", duration, lo=0.0, unit="s")
         _check_number("timestep", timestep, lo=0.0, lo_open=True, unit="s")
@@ -326,9 +432,18 @@ class Simulation:
         self.brake_time_constant = float(brake_time_constant)
         self.stale_timeout, self.ft_timeout = float(stale_timeout), float(ft_timeout)
         self.dt = 1.0 / float(control_rate)
+        if arm is not None and not isinstance(arm, Arm):
+            raise ValueError(f"arm={arm!r}: expected a mpic.robot.arm.Arm")
+        self.arm = arm
+        n = 7 if arm is None else arm.n      # joints of the arm
+        self.n = n
+        self.ft_body = "ft_sensor" if arm is None else arm.ft_body
+        self.ee_site = "tip" if arm is None else arm.ee_site
         if model is None:
             sc = dict(scene or {})
             sc.setdefault("timestep", timestep)
+            if arm is not None:
+                sc.setdefault("robot", arm)
             model = build_scene(**sc)
         self.model = model
         self.timestep = float(model.opt.timestep)
@@ -344,21 +459,30 @@ class Simulation:
                 mujoco.mj_resetDataKeyframe(model, self.data, kid)
         else:
             q0 = np.asarray(q0, float)
-            if q0.shape != (7,):
-                raise ValueError(f"q0: expected 7 joint positions [rad], got shape {q0.shape}")
-            self.data.qpos[:7] = q0
+            if q0.shape != (n,):
+                raise ValueError(f"q0: expected {n} joint positions [rad], got shape {q0.shape}")
+            self.data.qpos[:n] = q0
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(model, self.data)
 
+        if robot is None and arm is not None:
+            robot = arm.robot_model(task_origin=task_frame(model))
         if robot is None:
             # the tool after the F/T sensor is taken out of the controller's model and the
             # raw sensor wrench is fed forward instead (exact linearization of the arm)
             robot = RobotModel.from_mjcf(IIWA14_XML, task_origin=task_frame(model))
             robot.remove_payload(payload_inertia(model))
+        if robot.n != n:
+            raise ValueError(f"robot: the controller model has {robot.n} joints, the arm {n}")
         self.robot = robot
         self.robot.task_origin = task_frame(model)
         skw = dict(sensors or {})
         skw.setdefault("seed", seed)
+        if arm is not None:
+            skw.setdefault("joint_names", arm.joint_names)
+            skw.setdefault("ft_site", arm.ft_site)
+            skw.setdefault("ft_body", arm.ft_body)
+            skw.setdefault("ft_sensors", (arm.ft_force, arm.ft_torque))
         if faults:
             skw["faults"] = list(skw.get("faults", [])) + faults
         self.sensors = RobotSensors(model, self.robot, self.dt, **skw)
@@ -373,7 +497,7 @@ class Simulation:
         self.p0 = self.robot.task_pose()
 
         q_t, kp, kd = posture
-        self.q_posture = self.q0.copy() if q_t is None else np.asarray(q_t, float).reshape(7)
+        self.q_posture = self.q0.copy() if q_t is None else np.asarray(q_t, float).reshape(n)
         self.kp_posture, self.kd_posture = kp, kd
 
         if isinstance(controller, str):
@@ -443,6 +567,8 @@ class Simulation:
         u = np.zeros(M_TASK)
         ctime = self.controller_time
         stale_timeout, ft_timeout = self.stale_timeout, self.ft_timeout
+        nj = self.n
+        nl = min(nj, 7)
         try:
             for k in range(n):
                 t = self.t
@@ -507,7 +633,7 @@ class Simulation:
                     flags |= FaultFlag.TAU_NONFINITE
                     tau = np.zeros_like(tau)
                 t3 = pc()
-                d.ctrl[:7] = tau
+                d.ctrl[:nj] = tau
                 if disturbance is not None:
                     disturbance(self, t)
                 mujoco.mj_step(m, d, nsub)                             # 4. physics
@@ -531,9 +657,9 @@ class Simulation:
                 row[31:34] = v[3:]
                 row[34:37] = u[3:]
                 row[37:40] = f[3:]
-                row[40:47] = meas.q
-                row[47:54] = meas.dq
-                row[54:61] = tau
+                row[40:40 + nl] = meas.q[:nl]              # the log has 7 joint columns
+                row[47:47 + nl] = meas.dq[:nl]
+                row[54:54 + nl] = tau[:nl]
                 self.flags[k] = flags
                 self.ctrl_flags[k] = ctrl_flags
                 if log_flags:
@@ -632,8 +758,8 @@ class HandPush:
 
     def __init__(self, t0: float, duration: float = 0.5, force: float = 40.0, direction=(1, 0, 0),
                  stiffness: float = 2000.0, damping: float = 20.0, ramp: float = 0.05,
-                 lag: float = 0.03, max_speed: float = 1.0, body: str = "ft_sensor",
-                 site: str = "tip"):
+                 lag: float = 0.03, max_speed: float = 1.0, body: str | None = None,
+                 site: str | None = None):
         for name, v, lo_open in (("t0", t0, False), ("duration", duration, True),
                                  ("force", force, False), ("stiffness", stiffness, True),
                                  ("damping", damping, False), ("ramp", ramp, False),
@@ -660,9 +786,9 @@ class HandPush:
 
     def __call__(self, sim, t: float) -> None:
         m, d = sim.model, sim.data
-        if self._bid is None:
-            self._bid = m.body(self.body).id
-            self._sid = m.site(self.site).id
+        if self._bid is None:       # default: the simulated arm's tool body and ee site
+            self._bid = m.body(self.body or getattr(sim, "ft_body", "ft_sensor")).id
+            self._sid = m.site(self.site or getattr(sim, "ee_site", "tip")).id
         x = d.site_xpos[self._sid].copy()
         if not (self.t0 <= t <= self.t0 + self.duration):
             if self.anchor is not None:

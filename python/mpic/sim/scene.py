@@ -4,8 +4,12 @@ World frame: origin at the robot base, z up.  The table top is the plane
 ``z = table_height``; the task frame (site ``task_frame``) has its origin on the table
 top and axes aligned with the world, so the task (x, y) plane is the table top.
 
-The robot is ``mpic/models/iiwa14.xml``; the table and the obstacle are added with
-``mujoco.MjSpec``.  Optional visual meshes come from a MuJoCo Menagerie checkout
+The robot is ``mpic/models/iiwa14.xml`` or any arm prepared by
+:class:`mpic.robot.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
+are added with ``mujoco.MjSpec``.  For another arm than the bundled iiwa 14 the default
+task frame is placed under the end effector's home position and the table top
+``hover`` (5 cm) below it, which is where the iiwa's home keyframe puts its tip, so one
+task file fits every arm; the table's near edge keeps 0.15 m from the base axis.  Optional visual meshes come from a MuJoCo Menagerie checkout
 (``kuka_iiwa_14/assets``), loaded at run time and never copied; they are visual only
 (no collision, no mass), so the dynamics are identical with and without them.
 """
@@ -84,19 +88,36 @@ def _check_vec(name, value, n):
 
 
 def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
-                     table_height: float = 0.0,
+                     table_height: float | None = None,
                      timestep: float = 0.001,
                      meshes: str | os.PathLike | None = None,
                      *,
                      table: bool = True,
-                     task_origin_xy: Sequence[float] = (0.55, 0.0),
-                     table_center_xy: Sequence[float] = (0.60, 0.0),
-                     table_half_size_xy: Sequence[float] = (0.45, 0.60),
+                     task_origin_xy: Sequence[float] | None = None,
+                     table_center_xy: Sequence[float] | None = None,
+                     table_half_size_xy: Sequence[float] | None = None,
                      friction: float = 0.1,
                      solref: Sequence[float] = CONTACT_SOLREF,
                      solimp: Sequence[float] = CONTACT_SOLIMP,
-                     robot_xml: str | os.PathLike = IIWA14_XML) -> mujoco.MjSpec:
+                     robot_xml: str | os.PathLike = IIWA14_XML,
+                     robot=None, hover: float = 0.05) -> mujoco.MjSpec:
     """The scene as an editable ``mujoco.MjSpec`` (see :func:`build_scene`)."""
+    if robot is not None and (robot.builtin != "iiwa14" or robot.ee_site != "tip"):
+        # task frame under the home ee point, table top `hover` below it (module docstring)
+        if table_height is None:
+            table_height = float(robot.ee_home[2]) - float(hover)
+        if task_origin_xy is None:
+            task_origin_xy = tuple(float(v) for v in robot.ee_home[:2])
+        ox = float(task_origin_xy[0])
+        near = ox - min(0.40, max(ox - 0.15, 0.05))
+        if table_center_xy is None:
+            table_center_xy = (0.5 * (near + ox + 0.5), float(task_origin_xy[1]))
+        if table_half_size_xy is None:
+            table_half_size_xy = (0.5 * (ox + 0.5 - near), 0.60)
+    table_height = 0.0 if table_height is None else table_height
+    task_origin_xy = (0.55, 0.0) if task_origin_xy is None else task_origin_xy
+    table_center_xy = (0.60, 0.0) if table_center_xy is None else table_center_xy
+    table_half_size_xy = (0.45, 0.60) if table_half_size_xy is None else table_half_size_xy
     timestep = float(timestep)
     if not (0.0 < timestep <= 0.001):
         raise ValueError(f"timestep={timestep!r}: must be in (0, 0.001] s")
@@ -120,17 +141,29 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     # MuJoCo's pyramidal cone degenerates with zero friction: use frictionless contacts
     condim = 3 if friction > 0 else 1
 
-    spec = mujoco.MjSpec.from_file(str(robot_xml))
-    spec.modelname = "mpic_iiwa14_table"
+    if robot is None:
+        spec = mujoco.MjSpec.from_file(str(robot_xml))
+        spec.modelname = "mpic_iiwa14_table"
+    else:
+        spec = robot.spec()
+        spec.modelname = f"mpic_{robot.name}_table"
     spec.option.timestep = timestep
     wb = spec.worldbody
 
-    # probe ball gets the same contact parameters as the environment
+    # the tool's contact geoms (the iiwa's probe ball, else every colliding geom of the
+    # tool subtree) get the same contact parameters as the environment
     ball = spec.geom("probe_ball")
-    ball.solref = solref
-    ball.solimp = solimp
-    ball.friction = [friction, 0.005, 0.0001]
-    ball.condim = condim
+    if ball is not None:
+        tool_geoms = [ball]
+    else:
+        top = spec.body(robot.ft_body) if robot is not None else None
+        tool_geoms = [] if top is None else [g for g in _subtree_geoms(top)
+                                             if g.contype or g.conaffinity]
+    for g in tool_geoms:
+        g.solref = solref
+        g.solimp = solimp
+        g.friction = [friction, 0.005, 0.0001]
+        g.condim = condim
 
     wb.add_light(name="top", pos=[0.5, 0.0, table_height + 2.0], dir=[0, 0, -1])
     wb.add_camera(name="overview", pos=[1.9, -1.4, table_height + 1.2],
@@ -156,11 +189,21 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
                 size=[0.01, 0.01, 0.01], rgba=[0, 1, 0, 0.5], group=4)
 
     if meshes is not None:
+        if robot is not None and robot.builtin != "iiwa14":
+            raise ValueError("meshes: Menagerie visuals exist for the iiwa 14 only "
+                             "(other arms: Arm(..., visuals=True) keeps the file's own meshes)")
         mdir = menagerie_iiwa_dir(meshes)
         if mdir is None:
             raise ValueError(f"meshes={str(meshes)!r}: no kuka_iiwa_14/assets directory there")
         _add_menagerie_visuals(spec, mdir / "assets")
     return spec
+
+
+def _subtree_geoms(body):
+    out = list(body.geoms)
+    for c in body.bodies:
+        out += _subtree_geoms(c)
+    return out
 
 
 def _add_menagerie_visuals(spec: mujoco.MjSpec, assets: Path) -> None:
@@ -183,20 +226,23 @@ def _add_menagerie_visuals(spec: mujoco.MjSpec, assets: Path) -> None:
 
 
 def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
-                table_height: float = 0.0,
+                table_height: float | None = None,
                 timestep: float = 0.001,
                 meshes: str | os.PathLike | None = None,
                 **kwargs) -> mujoco.MjModel:
     """Compile the table scene.
 
     obstacle: a :class:`Box` (or dict of its fields) fixed on the table, or None.
-    table_height: z of the table top in the world (robot base) frame [m].
+    table_height: z of the table top in the world (robot base) frame [m] (default 0 for
+        the iiwa 14, ``hover`` below the home ee point for another ``robot``).
     timestep: physics step [s], 0 < timestep <= 1e-3.
     meshes: None for primitive geometry only, or a Menagerie root (directory holding
         ``kuka_iiwa_14/``) / the ``kuka_iiwa_14`` directory itself for visual meshes.
     Keyword-only extras: ``table`` (bool, default True), ``task_origin_xy`` (world
     (x, y) of the task-frame origin on the table top, default (0.55, 0)),
-    ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``.
+    ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``,
+    ``robot`` (a :class:`mpic.robot.arm.Arm`; default: the bundled iiwa 14 file),
+    ``hover`` [m].
     """
     return build_scene_spec(obstacle, table_height, timestep, meshes, **kwargs).compile()
 

@@ -328,6 +328,8 @@ class RobotSensors:
     Lambda the task-space inertia of the arm (about 10-16 kg along z for the iiwa,
     more than 2 M_v = 10 kg), which alternates and chatters unless
     alpha Lambda / M_v < 2 (alpha = filter gain, 0.31 at 30 Hz / 500 Hz).
+    joint_names, ft_site, ft_body, ft_sensors: names in the scene (default: the bundled
+    iiwa 14's; :class:`mpic.robot.arm.Arm` gives them for any arm).
     Extra keywords go to :class:`JointSensor`
     (``cutoff_hz``, ``resolution``) and :class:`FTSensor` (``ft_noise_std``,
     ``ft_bias``, ``ft_tare_samples``, ``seed``).
@@ -338,7 +340,9 @@ class RobotSensors:
                  accel_cutoff_hz: float = 50.0, force_cutoff_hz: float | None = 30.0,
                  ft_noise_std=(0.01, 2.5e-4), ft_bias=None, ft_tare_samples: int = 500,
                  seed: int | None = 0, ft_max_jump=(200.0, 20.0), ft_jump_hold: int = 2,
-                 faults: Sequence[SensorFault] = ()):
+                 faults: Sequence[SensorFault] = (), joint_names: Sequence[str] = JOINT_NAMES,
+                 ft_site: str = FT_SITE, ft_body: str = FT_BODY,
+                 ft_sensors: Sequence[str] = ("ft_force", "ft_torque")):
         fj = np.asarray(ft_max_jump, float).reshape(-1)
         if fj.shape != (2,) or np.isnan(fj).any() or np.any(fj <= 0):
             raise ValueError(f"ft_max_jump={ft_max_jump!r}: need (force [N], torque [Nm]), "
@@ -354,25 +358,27 @@ class RobotSensors:
         self.faults = list(faults)
         self.robot = robot
         self.dt = float(dt)
-        jids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
+        joint_names = tuple(joint_names)
+        jids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names]
         if min(jids) < 0:
-            raise ValueError(f"mj_model: joints {JOINT_NAMES} not all present")
+            raise ValueError(f"mj_model: joints {joint_names} not all present")
         self.qadr = np.array([mj_model.jnt_qposadr[j] for j in jids])
         self._contiguous = bool(np.all(np.diff(self.qadr) == 1))
-        sf = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")
-        st = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")
+        fname, tname = ft_sensors
+        sf = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, fname)
+        st = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, tname)
         if sf < 0 or st < 0:
-            raise ValueError("mj_model: sensors 'ft_force' and 'ft_torque' are required")
+            raise ValueError(f"mj_model: sensors {fname!r} and {tname!r} are required")
         a0, a1 = mj_model.sensor_adr[sf], mj_model.sensor_adr[st]
         if a1 != a0 + 3:
-            raise ValueError("mj_model: 'ft_torque' must follow 'ft_force' in sensordata")
+            raise ValueError(f"mj_model: {tname!r} must follow {fname!r} in sensordata")
         self.sadr = slice(a0, a0 + 6)
         # tool (everything after the sensor) mass and com in the sensor frame: the
         # calibration data of the real tool, taken from the model file
-        b = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, FT_BODY)
-        s = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, FT_SITE)
+        b = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, ft_body)
+        s = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, ft_site)
         if b < 0 or s < 0 or mj_model.site_bodyid[s] != b:
-            raise ValueError(f"mj_model: site {FT_SITE!r} must be on body {FT_BODY!r}")
+            raise ValueError(f"mj_model: site {ft_site!r} must be on body {ft_body!r}")
         mass, com_s = _subtree_mass_com_in_site(mj_model, b, s)
         self.joints = JointSensor(len(jids), dt, cutoff_hz, resolution)
         self.ft = FTSensor(mass, com_s, noise_std=ft_noise_std, bias=ft_bias,
@@ -520,23 +526,48 @@ class RobotSensors:
         return self.robot.sensor_to_ee_wrench(-g_s, -np.cross(self.ft.tool_com, g_s))
 
 
-def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY):
-    """Spatial inertia (pinocchio.Inertia) of a body (no children allowed) expressed in
-    its parent body's frame, from the compiled MuJoCo model."""
+def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY, frame_body: str | None = None):
+    """Spatial inertia (pinocchio.Inertia) of a body and its rigid subtree (no joints in
+    it; e.g. a hand with welded fingers), expressed in the frame of ``frame_body``
+    (default: the body's parent), from the compiled MuJoCo model at qpos0.
+
+    Sum over the subtree's bodies i of X_{f,i} I_i, with I_i the body inertia about its
+    centre of mass (principal axes body_iquat) and X_{f,i} its pose in the frame f."""
     import pinocchio as pin
     b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
     if b < 0:
         raise ValueError(f"body_name={body_name!r}: no such body")
-    if np.any(m.body_parentid[1:] == b):
-        raise ValueError(f"body_name={body_name!r}: has child bodies (not supported)")
+    sub = [i for i in range(m.nbody) if _in_subtree(m, i, b)]
+    if any(m.body_jntnum[i] for i in sub):
+        raise ValueError(f"body_name={body_name!r}: its subtree has joints (not rigid)")
+    f = m.body_parentid[b] if frame_body is None else mujoco.mj_name2id(
+        m, mujoco.mjtObj.mjOBJ_BODY, frame_body)
+    if f < 0:
+        raise ValueError(f"frame_body={frame_body!r}: no such body")
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+
     def rot(quat):
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, quat)
         return R.reshape(3, 3)
-    Ri = rot(m.body_iquat[b])
-    I_body = pin.Inertia(float(m.body_mass[b]), m.body_ipos[b].copy(),
-                         Ri @ np.diag(m.body_inertia[b]) @ Ri.T)
-    return pin.SE3(rot(m.body_quat[b]), m.body_pos[b].copy()).act(I_body)
+    Rf, pf = d.xmat[f].reshape(3, 3), d.xpos[f]
+    total = pin.Inertia.Zero()
+    for i in sub:
+        Ri = rot(m.body_iquat[i])
+        I_body = pin.Inertia(float(m.body_mass[i]), m.body_ipos[i].copy(),
+                             Ri @ np.diag(m.body_inertia[i]) @ Ri.T)
+        Rb, pb = d.xmat[i].reshape(3, 3), d.xpos[i]
+        total += pin.SE3(Rf.T @ Rb, Rf.T @ (pb - pf)).act(I_body)
+    return total
+
+
+def _in_subtree(m: mujoco.MjModel, i: int, root: int) -> bool:
+    while i > 0:
+        if i == root:
+            return True
+        i = m.body_parentid[i]
+    return root == 0
 
 
 def _subtree_mass_com_in_site(m: mujoco.MjModel, body: int, site: int):
