@@ -55,6 +55,15 @@ franky-sim 1.0.4 (``franky-sim -s mujoco --hostname 127.0.0.1``), verified here:
   to 1 ms; idle it gave 1787 ticks in 2.0 s of wall time, and the run summary prints
   ticks per wall second.  The state period (``Duration``) stays 1 ms of *simulated*
   time, so the driver keeps its clock on the robot's time, not the wall clock.
+* Its MuJoCo plant (``franky_sim/assets/fr3.xml``) has joint armature (0.195 kg m^2 on
+  joints 1-4, 0.074 on 5-7), viscous damping 0.21 Nms/rad and Coulomb friction
+  (``frictionloss`` 1.137 Nm on joints 1-4, 0.763 / 0.44 / 0.248 on 5-7) that neither
+  the URDF nor libfranka's model contain, and franky-sim adds only gravity to a torque
+  command, while a real FR3 also compensates its joint friction itself.  Without these
+  terms the default circle tracked to 56.6 mm max (rms 34.9); ``sim_plant="auto"``
+  (when franky-sim is detected) reads them from fr3.xml, adds the armature to M and the
+  friction dq * damping + frictionloss * tanh(dq / 5 mrad/s) to the command: 9.9 mm.
+  Off on a real robot (``"off"``, or ``"auto"`` without franky-sim).
 * No errors or reflexes are simulated (``automatic_error_recovery`` always succeeds),
   and ``RealtimeConfig.kEnforce`` fails on a kernel without real-time support: use
   ``realtime="ignore"`` there.  Detection (:func:`detect_franky_sim`): ``O_ddP_O`` all
