@@ -93,6 +93,12 @@ BAD_FLAGS = [
     (["--radius", "0.1", "--period", "1"], "reference speed 0.628 m/s exceeds 0.25 m/s"),
     (["--config", "task.yaml", "--radius", "0.02"], "drop --radius"),
     (["--ft-sensor", "nocolon"], "--ft-sensor='nocolon': expected MODULE:FACTORY"),
+    (["--ft-sensor", "no_such_module_xyz:make"], "--ft-sensor='no_such_module_xyz:make': cannot load"),
+    (["--ft-sensor", "math:pi"], "--ft-sensor='math:pi': pi is a float, not a callable"),
+    (["--ft-sensor", "types:SimpleNamespace"],
+     "--ft-sensor='types:SimpleNamespace': SimpleNamespace() returned SimpleNamespace, which has no read()"),
+    # without mpic.config in the checkout, or with it and a missing file
+    (["--config", "/nonexistent/task.yaml"], "--config='/nonexistent/task.yaml': "),
 ]
 
 

@@ -671,7 +671,12 @@ def _load_ft_sensor(ap, spec: str):
         factory = getattr(importlib.import_module(mod), name)
     except (ImportError, AttributeError) as e:
         ap.error(f"--ft-sensor={spec!r}: cannot load: {e}")
-    sensor = factory()
+    if not callable(factory):
+        ap.error(f"--ft-sensor={spec!r}: {name} is a {type(factory).__name__}, not a callable")
+    try:
+        sensor = factory()
+    except Exception as e:          # noqa: BLE001 - any failure of the user's factory
+        ap.error(f"--ft-sensor={spec!r}: {name}() failed: {type(e).__name__}: {e}")
     if not callable(getattr(sensor, "read", None)):
         ap.error(f"--ft-sensor={spec!r}: {name}() returned {type(sensor).__name__}, which has "
                  f"no read() method")
@@ -783,17 +788,17 @@ def run_main(argv: Sequence[str] | None = None) -> int:
     if radius > 0 and 2 * math.pi * radius / period > 0.25:
         ap.error(f"--radius={a.radius!r} with --period={a.period!r}: reference speed "
                  f"{2 * math.pi * radius / period:.3f} m/s exceeds 0.25 m/s (ISO 10218 reduced speed)")
+    ft = _load_ft_sensor(ap, a.ft_sensor) if a.ft_sensor is not None else None
+    if a.config is not None:
+        controller, reference = _from_config(ap, a.config, DELTA_T)
+        task = f"task {a.config}"
     try:
         import pylibfranka  # noqa: F401
     except ImportError as e:
         print(f"mpic run: error: --robot franka needs pylibfranka (pip install 'mpic[franka]'): {e}",
               file=sys.stderr)
         return 2
-    ft = _load_ft_sensor(ap, a.ft_sensor) if a.ft_sensor is not None else None
-    if a.config is not None:
-        controller, reference = _from_config(ap, a.config, DELTA_T)
-        task = f"task {a.config}"
-    else:
+    if a.config is None:
         controller = a.controller
         reference = (lambda p0: CircleReference(p0, radius, period)) if radius > 0 else None
         task = (f"circle r={radius * 1e3:g} mm, {period:g} s/turn "
