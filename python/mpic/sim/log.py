@@ -202,18 +202,24 @@ class _Channel:
         self._ints = ints
 
     def encode(self, block: np.ndarray) -> list:
+        """JSON text of every row of block (bytes); NaN / inf -> null; a non-integral value
+        in an integer field is written as it is (a number), not truncated."""
         sub = block[:, self.idx]
         fast = self._fast
-        finite = np.isfinite(sub).all(axis=1)
-        if finite.all():
+        ok = np.isfinite(sub).all(axis=1)
+        if any(self._ints):
+            si = sub[:, self._ints]
+            ok &= (si == np.round(si)).all(axis=1)
+        if ok.all():
             return [(fast % tuple(r)).encode() for r in sub.tolist()]
         out = []
         ints = self._ints
-        for ok, r in zip(finite.tolist(), sub.tolist()):
-            if ok:
+        for good, r in zip(ok.tolist(), sub.tolist()):
+            if good:
                 out.append((fast % tuple(r)).encode())
             else:
-                vals = tuple("null" if not math.isfinite(v) else (str(int(v)) if i else repr(v))
+                vals = tuple("null" if not math.isfinite(v) else
+                             (str(int(v)) if i and v.is_integer() else repr(v))
                              for v, i in zip(r, ints))
                 out.append((self._slow % vals).encode())
         return out
@@ -458,11 +464,24 @@ def read_mcap(path: str | os.PathLike) -> SimLog:
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import StreamReader
 
+    class _Exact:
+        """A file whose read(n) raises EndOfFile unless it gets n bytes: a record cut
+        short by a kill ends the reading before it is parsed."""
+
+        def __init__(self, fh):
+            self.read_ = fh.read
+
+        def read(self, n):
+            b = self.read_(n)
+            if len(b) < n:
+                raise EndOfFile()
+            return b
+
     path = Path(path)
     meta, chans, msgs, times = None, {}, {}, {}
     with open(path, "rb") as fh:
         try:
-            for rec in StreamReader(fh).records:
+            for rec in StreamReader(_Exact(fh)).records:
                 if isinstance(rec, Message):
                     if rec.channel_id in msgs:
                         msgs[rec.channel_id].append(rec.data)
