@@ -155,7 +155,8 @@ class Arm:
     Attributes: ``path``, ``name``, ``n``, ``joint_names``, ``ee_site``, ``ft_site``,
     ``ft_body`` (top body of the tool subtree), ``ft_force``/``ft_torque`` (sensor
     names), ``tau_max``, ``q_home``, ``q_lower``/``q_upper``, ``armature``,
-    ``ee_home`` (world position of the ee at home [m]).
+    ``ee_home`` (world position of the ee at home [m]), ``lowest_home_z`` (lowest point
+    of the ee and the tool's colliding geometry at home, world z [m]).
     """
 
     def __init__(self, model: str | os.PathLike = "iiwa14", ee_frame: str | None = None, *,
@@ -192,6 +193,19 @@ class Arm:
         mujoco.mj_resetDataKeyframe(m, d, 0)
         mujoco.mj_forward(m, d)
         self.ee_home = d.site_xpos[m.site(self.ee_site).id].copy()
+        # lowest point of the robot's colliding geometry at home (world z [m]), from the
+        # geoms' bounding boxes: the scene puts the table below it
+        low = self.ee_home[2]
+        top = m.body(self.ft_body).id
+        for g in range(m.ngeom):
+            b = m.geom_bodyid[g]
+            while b > 0 and b != top:
+                b = m.body_parentid[b]
+            if b == top and (m.geom_contype[g] or m.geom_conaffinity[g]):   # tool geoms
+                R = d.geom_xmat[g].reshape(3, 3)
+                c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+                low = min(low, d.geom_xpos[g, 2] + R[2] @ c - np.abs(R[2]) @ h)
+        self.lowest_home_z = float(low)
         self.q_lower = np.array([m.jnt_range[m.joint(j).id][0] if m.jnt_limited[m.joint(j).id]
                                  else -np.inf for j in self.joint_names])
         self.q_upper = np.array([m.jnt_range[m.joint(j).id][1] if m.jnt_limited[m.joint(j).id]

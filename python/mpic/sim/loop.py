@@ -865,22 +865,34 @@ def _parse_fault(i: int, spec: str) -> SensorFault:
 
 
 def simulate_main(argv: Sequence[str] | None = None) -> int:
-    """``mpic simulate --controller {ic,mpic} --duration 10 [--out FILE.csv] [--rate 500]
-    [--fault KIND@T0[:DUR] ...] [--speed-limit reduced|REGION]``."""
+    """``mpic simulate [TASK.yaml] [--robot NAME|FILE [--ee-frame F]] --controller {ic,mpic}
+    --duration 10 [--out FILE.csv] [--rate 500] [--fault KIND@T0[:DUR] ...]
+    [--speed-limit reduced|REGION]``.  Without a task file: the iiwa 14 table task; with
+    one (:mod:`mpic.config`), the flags given override the file's values."""
     ap = argparse.ArgumentParser(prog="mpic simulate",
-                                 description="Closed-loop simulation of the iiwa 14 table task "
-                                             "(paper Fig. 1) under IC or MPIC.")
-    ap.add_argument("--controller", choices=("ic", "mpic"), default="mpic")
-    ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+                                 description="Closed-loop simulation under IC or MPIC: a task "
+                                             "file (mpic.config, any arm) or the iiwa 14 table "
+                                             "task (paper Fig. 1).")
+    ap.add_argument("task", nargs="?", default=None,
+                    help="YAML task file (robot, impedance, controller, limits, reference, "
+                         "scene); flags given override it")
+    ap.add_argument("--robot", default=None, metavar="NAME|FILE",
+                    help="task file only: arm (iiwa14, fr3, or an MJCF/URDF file)")
+    ap.add_argument("--ee-frame", default=None,
+                    help="task file only: end-effector site/body/link of --robot")
+    ap.add_argument("--controller", choices=("ic", "mpic"), default=None, help="default mpic")
+    ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default 10)")
     ap.add_argument("--out", default=None, help="CSV log file")
-    ap.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    ap.add_argument("--timestep", type=float, default=0.001, help="physics step [s] (<= 0.001)")
-    ap.add_argument("--horizon", type=int, default=5, help="MPIC horizon H")
-    ap.add_argument("--depth", type=float, default=0.02, help="reference depth below the table [m]")
+    ap.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default 500)")
+    ap.add_argument("--timestep", type=float, default=None,
+                    help="physics step [s] (<= 0.001, default 0.001)")
+    ap.add_argument("--horizon", type=int, default=None, help="MPIC horizon H (default 5)")
+    ap.add_argument("--depth", type=float, default=None,
+                    help="reference depth below the table [m] (built-in task; default 0.02)")
     ap.add_argument("--no-obstacle", action="store_true", help="remove the box obstacle")
     ap.add_argument("--meshes", default=None,
                     help="Menagerie root for visual meshes (default: $MENAGERIE_ROOT if set)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--fault", action="append", default=[], metavar="KIND@T0[:DUR]",
                     help="inject a sensor fault: dropout (F/T NaN, default 0.1 s), spike "
                          "(one 500 N F/T sample), freeze (whole stream, default 0.2 s), "
@@ -895,7 +907,24 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                          "with the reference path and the bounds (PATH default: --out with "
                          ".mp4, else simulate.mp4)")
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    task = limits = sl = None
+    if args.task is not None:
+        try:
+            task, sim, limits, sl = _task_simulation(args)
+        except (ValueError, RuntimeError) as e:
+            print(f"mpic simulate: error: {e}", file=sys.stderr)
+            return 2
+    for k, v in (("controller", "mpic"), ("duration", 10.0), ("rate", 500.0),
+                 ("timestep", 0.001), ("horizon", 5), ("depth", 0.02), ("seed", 0)):
+        if getattr(args, k) is None:
+            setattr(args, k, v if task is None else {
+                "controller": task.controller.type, "duration": task.duration,
+                "rate": task.controller.rate, "timestep": task.scene.timestep,
+                "horizon": task.controller.horizon, "seed": task.seed}.get(k, v))
     try:
+        if task is None and (args.robot is not None or args.ee_frame is not None):
+            raise ValueError("--robot/--ee-frame: need a task file (mpic simulate TASK.yaml "
+                             "--robot fr3)")
         for flag, v, lo, lo_open, unit in (("--duration", args.duration, 0.0, False, "s"),
                                            ("--rate", args.rate, 0.0, True, "Hz"),
                                            ("--timestep", args.timestep, 0.0, True, "s"),
@@ -904,8 +933,12 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
         if args.horizon < 1:
             raise ValueError(f"--horizon={args.horizon}: must be >= 1")
         faults = [_parse_fault(i, f) for i, f in enumerate(args.fault)]
-        limits = None
-        if args.speed_limit is not None:
+        if task is not None:
+            sim.faults = faults
+            if faults:
+                sim.sensors.faults += faults
+                sim.log_flags = True
+        elif args.speed_limit is not None:
             if args.controller != "mpic":
                 raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
             from mpic import safety
@@ -913,14 +946,18 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
             sl = (safety.reduced_speed_limits() if args.speed_limit == "reduced"
                   else safety.speed_limits_for(args.speed_limit))
             limits = sl.apply(core.Limits(M_TASK))
+        else:
+            limits = None
+        if sl is not None and limits is not None:
             print(f"speed limit: {sl.v_max:.3f} m/s ({sl.source}); set: {sl.applied}")
-        scene = dict(timestep=args.timestep,
-                     obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
-                     meshes=args.meshes)
-        sim = Simulation(args.controller, lambda s: default_task_reference(s.p0, args.depth),
-                         duration=args.duration, control_rate=args.rate, horizon=args.horizon,
-                         scene=scene, out=args.out, seed=args.seed, faults=faults,
-                         limits=limits)
+        if task is None:
+            scene = dict(timestep=args.timestep,
+                         obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
+                         meshes=args.meshes)
+            sim = Simulation(args.controller, lambda s: default_task_reference(s.p0, args.depth),
+                             duration=args.duration, control_rate=args.rate,
+                             horizon=args.horizon, scene=scene, out=args.out, seed=args.seed,
+                             faults=faults, limits=limits)
         rec = None
         if args.video is not None:                    # offscreen MP4 (mpic.sim.video)
             from mpic.sim.video import VideoRecorder, check_video_path
@@ -951,10 +988,58 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
           f"{np.abs(f).max() if log.n else 0:.2f} N; max |tau|/limit = "
           f"{(np.abs(tau) / sim.robot.tau_max).max() if log.n else 0:.2f}"
           + (f"; log: {args.out}" if args.out else ""))
+    if task is not None and log.n:
+        e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
+        v = np.abs(log.block("v")).max(axis=0)
+        vb = np.maximum(np.abs(np.asarray(limits.velocity_min[:3])),
+                        np.asarray(limits.velocity_max[:3])) if limits is not None else None
+        if vb is not None and not np.any(np.isfinite(vb)):
+            vb = None
+        print(f"task {args.task} on {sim.arm.name}: tracking error max {e.max() * 1e3:.2f} mm, "
+              f"rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; max |v| x y z = "
+              f"{' '.join(f'{x * 1e3:.1f}' for x in v)} mm/s"
+              + (f" (bounds {' '.join(f'{x * 1e3:.1f}' for x in vb)} mm/s)" if vb is not None else ""))
     if faults:
         h = sim.status_history()
         print(f"faults: {h['loop']}; controller: {h['controller']}")
     return 0
+
+
+def _task_simulation(args):
+    """(task, Simulation, limits or None, speed limits or None) of ``mpic simulate TASK``,
+    the flags given overriding the file (:func:`mpic.config.load_task` overrides)."""
+    from mpic.config import load_task
+    if args.depth is not None:
+        raise ValueError("--depth: only for the built-in table task (the task file sets the "
+                         "reference)")
+    if args.meshes is not None:
+        raise ValueError("--meshes: only for the built-in table task")
+    ov = {}
+    for flag, key in (("controller", "controller.type"), ("duration", "duration"),
+                      ("rate", "controller.rate"), ("timestep", "scene.timestep"),
+                      ("horizon", "controller.horizon"), ("seed", "seed"),
+                      ("robot", "robot.model"), ("ee_frame", "robot.ee_frame")):
+        if getattr(args, flag) is not None:
+            ov[key] = getattr(args, flag)
+    if args.robot is not None and os.path.isfile(args.robot):
+        ov["robot.model"] = os.path.abspath(args.robot)   # a file on the command line: from cwd
+    if args.no_obstacle:
+        ov["scene.obstacle"] = None
+    if args.speed_limit is not None:
+        ov["limits.speed_limit"] = {"preset": args.speed_limit}
+    if args.robot is not None:
+        # the file's arm-specific settings do not carry over to another arm
+        for k in ("ee_offset", "home", "torque_limits", "controller_model",
+                  "controller_ee_frame", "controller_ee_offset"):
+            ov[f"robot.{k}"] = None
+        ov.setdefault("robot.ee_frame", None)
+    task = load_task(args.task, ov)
+    if args.speed_limit is not None and task.controller.type != "mpic":
+        raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
+    sim = task.make_simulation(out=args.out)
+    limits = task.make_limits(sim.dt) if task.controller.type == "mpic" else None
+    sl = task._speed_limits() if task.limits.speed_limit is not None else None
+    return task, sim, limits, sl
 
 
 if __name__ == "__main__":  # pragma: no cover

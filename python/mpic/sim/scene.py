@@ -8,8 +8,9 @@ The robot is ``mpic/models/iiwa14.xml`` or any arm prepared by
 :class:`mpic.robot.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
 are added with ``mujoco.MjSpec``.  For another arm than the bundled iiwa 14 the default
 task frame is placed under the end effector's home position and the table top
-``hover`` (5 cm) below it, which is where the iiwa's home keyframe puts its tip, so one
-task file fits every arm; the table's near edge keeps 0.15 m from the base axis.  Optional visual meshes come from a MuJoCo Menagerie checkout
+``hover`` (5 cm) below the lowest point of the tool at home (the ee point, or the tool's
+geometry where it reaches lower), which is where the iiwa's home keyframe puts its tip,
+so one task file fits every arm; the table's near edge keeps 0.15 m from the base axis.  Optional visual meshes come from a MuJoCo Menagerie checkout
 (``kuka_iiwa_14/assets``), loaded at run time and never copied; they are visual only
 (no collision, no mass), so the dynamics are identical with and without them.
 """
@@ -105,7 +106,7 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     if robot is not None and (robot.builtin != "iiwa14" or robot.ee_site != "tip"):
         # task frame under the home ee point, table top `hover` below it (module docstring)
         if table_height is None:
-            table_height = float(robot.ee_home[2]) - float(hover)
+            table_height = min(float(robot.ee_home[2]), robot.lowest_home_z) - float(hover)
         if task_origin_xy is None:
             task_origin_xy = tuple(float(v) for v in robot.ee_home[:2])
         ox = float(task_origin_xy[0])
