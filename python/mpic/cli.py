@@ -2,7 +2,7 @@
 
 Subcommands:
   mpic demo        closed loop on the task-space model: IC vs MPIC under the paper's limits
-  mpic simulate    simulated KUKA iiwa 14 under torque control (IC or MPIC), writes a CSV log
+  mpic simulate    simulated arm under torque control (IC or MPIC): a YAML task file (any arm) or the iiwa 14 table task
   mpic reproduce   the paper's four experiments and Table I (see ``mpic reproduce --help``)
   mpic bench       per-step cost against qpOASES, DAQP, ProxQP and OSQP (``--json`` for a document)
   mpic fuzz        a seeded fuzz campaign of MPIC.update (non-finite outputs, exceptions, statuses)
