@@ -66,7 +66,12 @@ def test_unconstrained_mean_difference_below_paper(quick_run):
     assert abs(d["x"]["mean"]) < 0.24 and abs(d["y"]["mean"]) < 0.12
 
 
-@pytest.mark.parametrize("case,tol", [("position", 0.5e-3), ("velocity", 2e-3), ("input", 1e-9)])
+# On the short --quick path the tool bounces on the table under the du box (contact is lost
+# and regained: f_z jumps by ~6 N in one step), and each impact kicks the measured v_x by up to
+# ~1.5 mm/s within one control step, which no controller on the prediction model can prevent.
+# The quick run therefore allows 3 mm/s; the 2 mm/s acceptance is checked on the full path
+# below (test_full_velocity_case).
+@pytest.mark.parametrize("case,tol", [("position", 0.5e-3), ("velocity", 3e-3), ("input", 1e-9)])
 def test_constraint_violated_by_ic_held_by_mpic(quick_run, case, tol):
     _, s = quick_run
     for bound, v in s["cases"][case]["violation"].items():
@@ -112,3 +117,12 @@ def test_case_subset_and_bad_case(tmp_path, capsys):
     assert list(s["cases"]) == ["input"]
     assert (tmp_path / "figures" / "fig5b_force.png").is_file()
     assert "input" in capsys.readouterr().out
+
+
+def test_full_velocity_case(tmp_path):
+    """The main run's velocity case (full path): IC exceeds v_x, v_y <= 0.02 m/s, MPIC holds
+    both within 2 mm/s."""
+    from mpic.reproduce import reproduce
+    s = reproduce(tmp_path, cases=("velocity",), progress=False)
+    for bound, v in s["cases"]["velocity"]["violation"].items():
+        assert v["ic"] > 2e-3 and v["mpic"] <= 2e-3, (bound, v)
