@@ -270,3 +270,10 @@ def test_sigkill_leaves_a_readable_mcap(tmp_path):
     assert log.n > 0 and log.n % 500 == 0 and log.columns == list(COLUMNS)   # whole seconds
     assert np.allclose(log.t, 0.002 * np.arange(log.n))            # nothing lost in between
     assert np.all(np.isfinite(log.data[: log.n]))
+
+
+def test_simulate_rejects_an_unknown_log_extension_at_setup(tmp_path, capsys):
+    from mpic.cli import main
+    assert main(["simulate", "--out", str(tmp_path / "run.txt"), "--duration", "0.1", "--quiet"]) == 2
+    assert "unknown log extension '.txt'" in capsys.readouterr().err
+    assert not (tmp_path / "run.txt").exists()

@@ -523,7 +523,7 @@ class Simulation:
         self.reference = reference
         self.disturbance, self.callback = disturbance, callback
         self.duration = float(duration)
-        self.out = out
+        self.out = SimLog.check_path(out)   # .csv or .mcap (ValueError naming the path otherwise)
         self.profile = profile
         self.u_prev = np.zeros(M_TASK)
         self.k = 0
@@ -882,7 +882,7 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                     help="task file only: end-effector site/body/link of --robot")
     ap.add_argument("--controller", choices=("ic", "mpic"), default=None, help="default mpic")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default 10)")
-    ap.add_argument("--out", default=None, help="CSV log file")
+    ap.add_argument("--out", default=None, help="log file: .csv or .mcap")
     ap.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default 500)")
     ap.add_argument("--timestep", type=float, default=None,
                     help="physics step [s] (<= 0.001, default 0.001)")
