@@ -309,3 +309,21 @@ def test_franky_sim_ic_exceeds_the_limit(franky_sim_host, tmp_path):
     assert r.returncode == 0, r.stderr
     v = read_csv(out).block("v")
     assert np.abs(v).max() > 0.043
+
+
+def test_franky_sim_task_file(franky_sim_host, tmp_path):
+    """The task file that `mpic simulate` runs (examples/fr3_circle.yaml: 4 cm circle,
+    |v_i| <= 50 mm/s, MPIC at 1 kHz) drives the FR3 through `mpic run --config`."""
+    from mpic.sim.log import read_csv
+
+    task = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "fr3_circle.yaml")
+    out = tmp_path / "task.csv"
+    r = _mpic_run(franky_sim_host, "--config", task, "--duration", "3.5", "--out", str(out))
+    print(r.stdout, r.stderr)
+    assert r.returncode == 0, r.stderr
+    log = read_csv(out)
+    assert log.t[-1] >= 3.0
+    v = log.block("v")
+    assert 0.03 < np.abs(v).max() <= 0.05 * 1.05                  # moving, soft bound held
+    e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
+    assert e.max() < 0.02, f"max tracking error {e.max() * 1e3:.1f} mm"
