@@ -59,7 +59,9 @@ def test_python_blocks_run(path, tmp_path, monkeypatch):
     blocks = _blocks(path, "python")
     if not blocks:
         pytest.skip("no python blocks")
-    monkeypatch.chdir(tmp_path)  # snippets that write files write them here
+    monkeypatch.chdir(tmp_path)  # snippets that write files write them here ...
+    if (ROOT / "examples").is_dir():  # ... and find the example task files as from the repository root
+        (tmp_path / "examples").symlink_to(ROOT / "examples", target_is_directory=True)
     ns: dict = {"__name__": f"docs_{path.stem}"}
     for line, code, skipped in blocks:
         if skipped:
