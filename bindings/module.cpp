@@ -282,7 +282,8 @@ NB_MODULE(_core, mod) {
       .def_ro("step", &mpic::ConstraintRow::step)
       .def_ro("slack", &mpic::ConstraintRow::slack)
       .def_ro("side", &mpic::ConstraintRow::side)
-      .def_ro("scale", &mpic::ConstraintRow::scale);
+      .def_ro("scale", &mpic::ConstraintRow::scale)
+      .def_ro("slack_unit", &mpic::ConstraintRow::slack_unit);
 
   nb::class_<mpic::CondensedProblem>(mod, "CondensedProblem", "The condensed QP of eq. 19-25, built at setup.")
       .def_prop_ro("m", &mpic::CondensedProblem::m)

@@ -53,7 +53,7 @@ void MpicInput::set_constant_reference(const Eigen::Ref<const VectorXd>& x_ref_r
 static int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   if (s.lookahead_steps >= 0) return s.lookahead_steps;
   if (!lim.has_delta_u() ||
-      !(lim.has_position() || lim.has_velocity() || lim.has_velocity_directions() || lim.has_force()))
+      !(lim.has_position() || lim.has_velocity() || lim.has_velocity_directions()))
     return 0;
   return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
 }

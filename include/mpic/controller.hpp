@@ -36,13 +36,14 @@ struct MpicSettings {
   int horizon = 5;                     ///< H (eq. 15)
   Eigen::MatrixXd weight;              ///< R (m×m SPD), empty = identity
   QpBackend backend = QpBackend::kDualActiveSet;
-  int max_iterations = 0;              ///< QP iteration cap per update; 0 = auto, 3·(variables + rows), ≥ 100
+  int max_iterations = 0;              ///< QP iteration cap per QP (per axis on the split path); 0 = auto, 3·(variables + rows), ≥ 100
   double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)
   double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
-  /// L: position/velocity bounds are also imposed on L look-ahead stages after the horizon with
-  /// the last planned input held (≤ 8 sampled rows per bound). −1 = auto: 0 without a Δu box,
-  /// otherwise enough stages to cover 40 ms. 0 = the paper's formulation.
+  /// L: position, velocity and direction-speed bounds are also imposed on L look-ahead stages
+  /// after the horizon with the last planned input held (≤ 8 sampled rows per bound). −1 = auto:
+  /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms. 0 = the
+  /// paper's formulation.
   int lookahead_steps = -1;
   /// Per-axis split: with diagonal M_v, D_v, K_v, R and per-axis bounds the QP separates into
   /// m QPs of H variables, solved one after the other. −1 = auto, 0 = off, 1 = required.
@@ -77,7 +78,7 @@ struct MpicOutput {
   Eigen::VectorXd slack_variables;  ///< QP slack variables (normalized units)
   Status status = Status::kOptimal;
   unsigned flags = 0;       ///< bitwise OR of mpic::Flag
-  int iterations = 0;       ///< QP active-set iterations
+  int iterations = 0;       ///< QP active-set iterations (summed over the axes on the split path)
   int active_constraints = 0;  ///< constraints active at the solution (−1 if unknown)
   double slack = 0.0;       ///< largest predicted violation of a soft bound, physical units
   double solve_time = 0.0;  ///< wall time of update() [s]
