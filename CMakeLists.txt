@@ -41,6 +41,7 @@ set(MPIC_SOURCES
   src/limits.cpp
   src/prediction.cpp
   src/condensed.cpp
+  src/row_structure.cpp
   src/dual_active_set.cpp
   src/qp_solver.cpp
   src/controller.cpp)

@@ -193,6 +193,20 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     row_hi_[r] = pend[r].hi;
   }
   row_work_.setZero(nr);
+  // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
+  std::vector<RowStructure::Row> srows;
+  for (int r = 0; r < nr; ++r) {
+    const ConstraintRow& cr = rows_[r];
+    RowStructure::Kind k = RowStructure::Kind::kVelocity;
+    switch (cr.kind) {
+      case RowKind::kVelocity: k = RowStructure::Kind::kVelocity; break;
+      case RowKind::kPosition: k = RowStructure::Kind::kPosition; break;
+      case RowKind::kAcceleration: k = RowStructure::Kind::kAcceleration; break;
+      case RowKind::kVelocityDirection: k = RowStructure::Kind::kVelocityDirection; break;
+    }
+    srows.push_back({k, cr.axis, cr.step, cr.slack, cr.scale, cr.slack >= 0 ? Gc_(r, nu + cr.slack) : 0.0});
+  }
+  structure_ = RowStructure(m, H, L, dt, nu, std::move(srows), lim.velocity_directions);
   P_ = MatrixXd::Zero(nv, nv);
   P_.topLeftCorner(nu, nu) = Hc_;
   if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
@@ -240,8 +254,8 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
 
 double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev,
                                        const VectorXd& z, bool soft_only) const {
-  // all rows at once: one GEMV (G is column-major), then the offsets row by row
-  row_work_.noalias() = Gc_.leftCols(n_du()) * z.head(n_du());
+  // all rows at once (the Δu part of G z by the trajectory recursion), then the offsets
+  structure_.apply(z, row_work_, false);
   double worst = 0.0;
   for (int r = 0; r < n_rows(); ++r) {
     const ConstraintRow& cr = rows_[r];

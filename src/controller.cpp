@@ -124,6 +124,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     QpSettings qs;
     qs.max_iterations = settings_.max_iterations;
     solver_->setup(problem_.P(), problem_.G(), qs);
+    solver_->set_row_structure(problem_.row_structure());
     Eigen::LLT<MatrixXd> llt(problem_.Hess());
     Hinv_ = llt.solve(MatrixXd::Identity(nu, nu));
   }

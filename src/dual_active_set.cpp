@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "validate.hpp"
 
@@ -57,6 +58,20 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   is_active_.assign(n_ + nc_, 0);
   n_warm_ = 0;
   warm_solves_ = 0;
+  has_rows_ = false;
+}
+
+void DualActiveSetSolver::set_row_structure(const RowStructure& s) {
+  if (s.rows() != nc_) detail::fail("qp: row structure has " + std::to_string(s.rows()) + " rows, G has " + std::to_string(nc_));
+  rows_ = s;
+  has_rows_ = true;
+}
+
+void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) const {
+  if (has_rows_)
+    rows_.apply(v, out);
+  else
+    out.noalias() = G_ * v;
 }
 
 double DualActiveSetSolver::dot_normal(int c, const VectorXd& v) const {
@@ -180,7 +195,7 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
     J_ = J0_;
     j_rotated_ = false;
   }
-  if (nc_ > 0) gz_.noalias() = G_ * x;
+  if (nc_ > 0) g_times(x, gz_);
   auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
 
   for (;;) {
@@ -247,7 +262,7 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
       } else {
         x.noalias() += t * step_;
         if (nc_ > 0) {
-          gstep_.noalias() = G_ * step_;
+          g_times(step_, gstep_);
           gz_.noalias() += t * gstep_;
         }
         for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];

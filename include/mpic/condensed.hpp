@@ -71,6 +71,8 @@ class CondensedProblem {
   // QP data (fixed).
   const Eigen::MatrixXd& P() const { return P_; }
   const Eigen::MatrixXd& G() const { return Gc_; }
+  /// The rows of G as a trajectory recursion: row_structure().apply(z) = G z in O(rows).
+  const RowStructure& row_structure() const { return structure_; }
   const std::vector<ConstraintRow>& rows() const { return rows_; }
 
   /// c(θ) of the residual, without allocation. x_ref is H × 3m, u_ref H × m (row k = stage k).
@@ -108,6 +110,7 @@ class CondensedProblem {
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
+  RowStructure structure_;            // G z by recursion (row_structure.hpp)
   double soft_linear_, soft_quadratic_;
   bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)
 };

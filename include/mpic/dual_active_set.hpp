@@ -26,6 +26,7 @@ class DualActiveSetSolver final : public QpSolver {
   void set_warm_start(bool on) { warm_start_ = on; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
+  void set_row_structure(const RowStructure& s) override;
 
  private:
   // constraint normal of constraint c (bounds first, then rows), times side sign
@@ -37,6 +38,9 @@ class DualActiveSetSolver final : public QpSolver {
   int n_ = 0, nc_ = 0;
   QpSettings settings_;
   Eigen::MatrixXd G_;          // nc × n (rows are normalized in ‖·‖ = 1 units via row_scale_)
+  RowStructure rows_;          // G z in O(rows) when set (has_rows_)
+  bool has_rows_ = false;
+  void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out) const;
   Eigen::VectorXd row_inv_norm_;
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ

@@ -15,6 +15,8 @@
 #include <memory>
 #include <string>
 
+#include "mpic/row_structure.hpp"
+
 namespace mpic {
 
 using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -53,6 +55,9 @@ class QpSolver {
   virtual const char* name() const = 0;
   /// Changes the iteration cap without reallocating.
   virtual void set_max_iterations(int n) = 0;
+  /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
+  /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
+  virtual void set_row_structure(const RowStructure& s) { (void)s; }
 };
 
 /// Creates a backend. Throws std::invalid_argument if it was not compiled in.

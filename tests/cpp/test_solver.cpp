@@ -106,3 +106,54 @@ TEST(DualActiveSet, AgreesWithQpOases) {
   }
 }
 #endif
+
+namespace {
+
+TEST(RowStructure, EqualsDenseG) {
+  // The trajectory recursion of row_structure.hpp against the dense G it stands for, on random
+  // problems: every row family, soft and hard, look-ahead stages, direction rows, m = 1..6.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+  for (int trial = 0; trial < 60; ++trial) {
+    const int m = 1 + trial % 6, H = 1 + static_cast<int>(U(rng) * 12);
+    const double dt = U(rng) < 0.5 ? 0.001 : 0.002;
+    Eigen::VectorXd M(m), D(m), K(m);
+    for (int i = 0; i < m; ++i) {
+      M[i] = 1 + 4 * U(rng);
+      D[i] = 20 + 60 * U(rng);
+      K[i] = 50 + 300 * U(rng);
+    }
+    mpic::Limits L(m);
+    for (int i = 0; i < m; ++i) {
+      if (U(rng) < 0.6) L.position_min[i] = -0.01 * U(rng);
+      if (U(rng) < 0.6) L.velocity_max[i] = 0.05 * U(rng) + 0.01;
+      if (U(rng) < 0.4) L.velocity_min[i] = -0.05 * U(rng) - 0.01;
+      if (U(rng) < 0.5) L.acceleration_min[i] = -U(rng) - 0.1;
+      L.delta_u_min[i] = -0.1;
+      L.delta_u_max[i] = 0.1;
+    }
+    L.soft_position = U(rng) < 0.5;
+    L.soft_velocity = U(rng) < 0.5;
+    if (trial % 3 == 0) {
+      Eigen::MatrixXd dirs(4, m);
+      for (int j = 0; j < 4; ++j)
+        for (int i = 0; i < m; ++i) dirs(j, i) = N(rng);
+      L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(4, 0.1));
+    }
+    const int lookahead = static_cast<int>(U(rng) * 30);
+    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, dt, H, Eigen::MatrixXd(), 1e3, 1.0, lookahead);
+    Eigen::VectorXd z(p.n_var());
+    for (int i = 0; i < z.size(); ++i) z[i] = N(rng);
+    Eigen::VectorXd dense = p.G() * z, fast(p.n_rows());
+    p.row_structure().apply(z, fast);
+    ASSERT_EQ(p.row_structure().rows(), p.n_rows());
+    const double tol = 1e-12 * (1.0 + dense.cwiseAbs().maxCoeff());
+    EXPECT_LE((dense - fast).cwiseAbs().maxCoeff(), tol) << "trial " << trial << " m=" << m << " H=" << H;
+    Eigen::VectorXd du_only = p.G().leftCols(p.n_du()) * z.head(p.n_du());
+    p.row_structure().apply(z, fast, false);
+    EXPECT_LE((du_only - fast).cwiseAbs().maxCoeff(), tol) << "trial " << trial;
+  }
+}
+
+}  // namespace

@@ -1,0 +1,44 @@
+// mpic: structured product of the constraint rows of eq. 25 with a plan z = [Δu; σ].
+//
+// Every state row is a linear function of the predicted trajectory of the double integrator
+// (eq. 13, exact ZOH): with w_k = Σ_{j≤min(k,H−1)} Δu_j the input increment of stage k (held
+// after the horizon on look-ahead stages), v_{k+1} = v_k + dt w_k and
+// p_{k+1} = p_k + dt v_k + ½dt² w_k (Δu parts only; x0 and u_{−1} enter the bounds). So G z costs
+// O((H + L) m + rows) instead of the dense O(rows · H m). The dense G of CondensedProblem
+// stays the definition: a test checks that apply() equals G z.
+#pragma once
+
+#include <Eigen/Dense>
+#include <vector>
+
+namespace mpic {
+
+class RowStructure {
+ public:
+  enum class Kind : int { kVelocity, kPosition, kAcceleration, kVelocityDirection };
+  struct Row {
+    Kind kind;
+    int axis;      // task axis, or direction index for kVelocityDirection
+    int step;      // stage of the state (1..H+L) or of the input (0..H−1)
+    int slack;     // slack index (−1: none)
+    double scale;  // QP row = scale × physical row
+    double slack_coef;  // coefficient of σ in the QP row
+  };
+
+  RowStructure() = default;
+  RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<Row> rows,
+               Eigen::MatrixXd directions);
+  int rows() const { return static_cast<int>(rows_.size()); }
+  /// gz = G z, without allocation (workspace inside: not thread-safe); with_slack = false
+  /// leaves out the slack terms (the rows' Δu part only).
+  void apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack = true) const;
+
+ private:
+  int m_ = 0, H_ = 0, Hc_ = 0, nu_ = 0;
+  double dt_ = 0.0;
+  std::vector<Row> rows_;
+  Eigen::MatrixXd D_;
+  mutable Eigen::MatrixXd w_, v_, p_;  // (Hc) × m, (Hc + 1) × m, (Hc + 1) × m
+};
+
+}  // namespace mpic

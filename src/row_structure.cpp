@@ -1,0 +1,47 @@
+#include "mpic/row_structure.hpp"
+
+#include <utility>
+
+namespace mpic {
+
+RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<Row> rows,
+                           Eigen::MatrixXd directions)
+    : m_(m), H_(horizon), Hc_(horizon + lookahead), nu_(n_du), dt_(dt), rows_(std::move(rows)),
+      D_(std::move(directions)) {
+  w_.setZero(Hc_, m_);
+  v_.setZero(Hc_ + 1, m_);
+  p_.setZero(Hc_ + 1, m_);
+}
+
+void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack) const {
+  const int m = m_;
+  const double h2 = 0.5 * dt_ * dt_;
+  // w_k = u_k − u_{−1} = Σ_{j≤k} Δu_j (eq. 20's 𝓣), held after the horizon
+  for (int i = 0; i < m; ++i) {
+    double acc = 0.0;
+    for (int k = 0; k < Hc_; ++k) {
+      if (k < H_) acc += z[k * m + i];
+      w_(k, i) = acc;
+    }
+  }
+  // eq. 13 with the exact ZOH of the double integrator, from v_0 = p_0 = 0 (free response apart)
+  for (int k = 0; k < Hc_; ++k)
+    for (int i = 0; i < m; ++i) {
+      v_(k + 1, i) = v_(k, i) + dt_ * w_(k, i);
+      p_(k + 1, i) = p_(k, i) + dt_ * v_(k, i) + h2 * w_(k, i);
+    }
+  const int nr = rows();
+  for (int r = 0; r < nr; ++r) {
+    const Row& R = rows_[r];
+    double val = 0.0;
+    switch (R.kind) {
+      case Kind::kVelocity: val = v_(R.step, R.axis); break;
+      case Kind::kPosition: val = p_(R.step, R.axis); break;
+      case Kind::kAcceleration: val = w_(R.step, R.axis); break;
+      case Kind::kVelocityDirection: val = D_.row(R.axis).dot(v_.row(R.step)); break;
+    }
+    gz[r] = R.scale * val + (with_slack && R.slack >= 0 ? R.slack_coef * z[nu_ + R.slack] : 0.0);
+  }
+}
+
+}  // namespace mpic
