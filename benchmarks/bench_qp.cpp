@@ -99,11 +99,13 @@ int main(int argc, char** argv) {
   std::vector<double> horizons = {5, 10, 20, 50, 100}, dts = {0.002, 0.001};
   int steps = 2000;
   bool with_qpoases = true, split_only = false;
+  double trace_us = -1;  // --trace T: print the steps slower than T µs (first backend)
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--steps") && i + 1 < argc) steps = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
+    else if (!std::strcmp(argv[i], "--trace") && i + 1 < argc) trace_us = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
     else {
       std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--no-qpoases] [--split-only]\n");
@@ -180,6 +182,9 @@ int main(int argc, char** argv) {
             if (k >= 0) times[c].push_back(outs[c].solve_time * 1e6);
           }
           if (k >= 0) {
+            if (trace_us >= 0 && outs[0].solve_time * 1e6 > trace_us)
+              std::printf("{\"trace\": {\"H\": %d, \"step\": %d, \"us\": %.1f, \"iterations\": %d, \"active\": %d}}\n", H, k,
+                          outs[0].solve_time * 1e6, outs[0].iterations, outs[0].active_constraints);
             if (outs[0].active_constraints > 0) ++active;
             for (size_t c = 0; c < ctrls.size(); ++c)
               if (runs[c].name == "qpoases")

@@ -193,6 +193,18 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     row_hi_[r] = pend[r].hi;
   }
   row_work_.setZero(nr);
+  roll_x_.setZero(n);
+  roll_u_.setZero(m);
+  off_ptr_.assign(1, 0);
+  off_idx_.clear();
+  off_val_.clear();
+  for (int r = 0; r < nr; ++r) {
+    for (int j = 0; j < n; ++j)
+      if (row_x0_(r, j) != 0.0) off_idx_.push_back(j), off_val_.push_back(row_x0_(r, j));
+    for (int j = 0; j < m; ++j)
+      if (row_u_(r, j) != 0.0) off_idx_.push_back(n + j), off_val_.push_back(row_u_(r, j));
+    off_ptr_.push_back(static_cast<int>(off_idx_.size()));
+  }
   // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
   std::vector<RowStructure::Row> srows;
   for (int r = 0; r < nr; ++r) {
@@ -223,6 +235,30 @@ void CondensedProblem::residual_offset(const VectorXd& x0, const VectorXd& u_pre
   }
 }
 
+void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
+                                           const RowMatrixXd& u_ref, VectorXd& z) const {
+  // Δu = −Γ⁻¹c(θ): stage by stage, u_k = u^r_k + K(x^r_k − x_k) (eq. 14) with x_k predicted by the
+  // ZOH double integrator of eq. 13 (as in predict()), and Δu_k = u_k − u_{k−1} (eq. 16).
+  const int m = m_, n = 3 * m;
+  const double dt = model_.dt, h2 = 0.5 * dt * dt;
+  for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];
+  for (int i = 0; i < m; ++i) roll_u_[i] = u_prev[i];
+  for (int k = 0; k < H_; ++k) {
+    for (int i = 0; i < m; ++i) {
+      double u = u_ref(k, i);
+      for (int j = 0; j < n; ++j) u += K_(i, j) * (x_ref(k, j) - roll_x_[j]);
+      z[k * m + i] = u - roll_u_[i];
+      roll_u_[i] = u;
+    }
+    for (int i = 0; i < m; ++i) {
+      roll_x_[m + i] += dt * roll_x_[i] + h2 * roll_u_[i];
+      roll_x_[i] += dt * roll_u_[i];
+    }
+  }
+  // slacks: the minimizer of ½ w₂ σ² + w₁ σ without its bound σ ≥ 0
+  for (int j = 0; j < ns_; ++j) z[n_du() + j] = -soft_linear_ / soft_quadratic_;
+}
+
 void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
   // 𝓕θ = Γᵀ R̄ c(θ)   (eq. 22–23); Γ is lower triangular with unit diagonal blocks, so with a
   // diagonal R, Γᵀ R̄ is upper triangular and half of the product can be skipped
@@ -235,18 +271,25 @@ void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
 
 void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb,
                               VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
-  for (int k = 0; k < H_; ++k) {
-    lb.segment(k * m_, m_) = lim_.delta_u_min;
-    ub.segment(k * m_, m_) = lim_.delta_u_max;
-  }
-  if (ns_ > 0) {
-    lb.tail(ns_).setZero();
-    ub.tail(ns_).setConstant(kInf);
+  const int nu = n_du(), n = 3 * m_;
+  for (int k = 0; k < H_; ++k)
+    for (int i = 0; i < m_; ++i) {
+      lb[k * m_ + i] = lim_.delta_u_min[i];
+      ub[k * m_ + i] = lim_.delta_u_max[i];
+    }
+  for (int j = 0; j < ns_; ++j) {
+    lb[nu + j] = 0.0;
+    ub[nu + j] = kInf;
   }
   const int nr = n_rows();
   for (int r = 0; r < nr; ++r) {
     const ConstraintRow& cr = rows_[r];
-    double off = row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);  // free response (eq. 25: Ω[x0; u_{−1}])
+    // free response (eq. 25: Ω[x0; u_{−1}]), the nonzeros of row_x0_ and row_u_ only
+    double off = 0.0;
+    for (int e = off_ptr_[r]; e < off_ptr_[r + 1]; ++e) {
+      const int j = off_idx_[e];
+      off += off_val_[e] * (j < n ? x0[j] : u_prev[j - n]);
+    }
     lbA[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * (row_lo_[r] - off) : -kInf;
     ubA[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * (row_hi_[r] - off) : kInf;
   }

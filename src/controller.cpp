@@ -125,8 +125,6 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     qs.max_iterations = settings_.max_iterations;
     solver_->setup(problem_.P(), problem_.G(), qs);
     solver_->set_row_structure(problem_.row_structure());
-    Eigen::LLT<MatrixXd> llt(problem_.Hess());
-    Hinv_ = llt.solve(MatrixXd::Identity(nu, nu));
   }
   c_.setZero(nu);
   q_.setZero(nv);
@@ -135,6 +133,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   lbA_.setZero(nr);
   ubA_.setZero(nr);
   z_.setZero(nv);
+  zu_.setZero(nv);
   y_.setZero(nv + nr);
   x_s_.setZero(n);
   u_s_.setZero(m);
@@ -392,14 +391,21 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
   Status st = Status::kOptimal;
   out.iterations = 0;
   out.active_constraints = 0;
-  problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
-  problem_.linear_term(c_, q_);
   if (!problem_.has_constraints()) {
-    // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ
-    z_.head(nu).noalias() = -Hinv_ * q_.head(nu);
+    // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
+    problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, z_);
   } else {
     problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
-    const QpResult r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
+    QpResult r;
+    if (solver_->accepts_unconstrained_point()) {
+      // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
+      problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
+      r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
+    } else {
+      problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
+      problem_.linear_term(c_, q_);
+      r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
+    }
     out.iterations = r.iterations;
     out.active_constraints = r.n_active;
     switch (r.status) {
@@ -433,7 +439,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
 
 Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
-  const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
+  const int m = problem_.m();
   Status st = Status::kOptimal;
   unsigned flags = 0;
   out.iterations = 0;

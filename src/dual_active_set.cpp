@@ -140,9 +140,21 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
 
 QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
                                     const VectorXd& ubA, VectorXd& x, VectorXd& y) {
-  QpResult res;
-  // Unconstrained minimizer x = −P⁻¹ q.
+  // Unconstrained minimizer x = −P⁻¹ q, then the active-set iterations.
   x.noalias() = -Pinv_ * q;
+  return iterate(lb, ub, lbA, ubA, x, y);
+}
+
+QpResult DualActiveSetSolver::solve_from_unconstrained(const VectorXd& z_unc, const VectorXd& lb, const VectorXd& ub,
+                                                       const VectorXd& lbA, const VectorXd& ubA, VectorXd& x,
+                                                       VectorXd& y) {
+  if (&x != &z_unc) x = z_unc;
+  return iterate(lb, ub, lbA, ubA, x, y);
+}
+
+QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA,
+                                      VectorXd& x, VectorXd& y) {
+  QpResult res;
   int qa = 0;
   std::fill(is_active_.begin(), is_active_.end(), 0);
   const double tol = settings_.feasibility_tol;

@@ -78,6 +78,11 @@ class CondensedProblem {
   /// c(θ) of the residual, without allocation. x_ref is H × 3m, u_ref H × m (row k = stage k).
   void residual_offset(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
                        const RowMatrixXd& u_ref, Eigen::VectorXd& c) const;
+  /// The unconstrained minimizer of the QP, z = [−𝓗⁻¹𝓕θ; −w₁/w₂ 1] (eq. 24), in O(H m²) without
+  /// allocation: since 𝓗 = ΓᵀR̄Γ, 𝓕θ = ΓᵀR̄c and Γ is invertible, −𝓗⁻¹𝓕θ = −Γ⁻¹c, the plan whose
+  /// stage residuals (eq. 15) all vanish, i.e. the impedance law (eq. 14) rolled out on eq. 13.
+  void unconstrained_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
+                           const RowMatrixXd& u_ref, Eigen::VectorXd& z) const;
   /// q = [𝓕θ; w₁ 1] from c(θ), without allocation.
   void linear_term(const Eigen::VectorXd& c, Eigen::VectorXd& q) const;
   /// QP bounds for the current x0, u_{−1}, without allocation.
@@ -110,6 +115,10 @@ class CondensedProblem {
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
+  mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point
+  // the free-response offsets of the rows (row_x0_, row_u_) as sparse rows over [x0; u_{−1}]
+  std::vector<int> off_ptr_, off_idx_;
+  std::vector<double> off_val_;
   RowStructure structure_;            // G z by recursion (row_structure.hpp)
   double soft_linear_, soft_quadratic_;
   bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)

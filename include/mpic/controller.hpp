@@ -124,9 +124,8 @@ class MPIC {
   MpicSettings settings_;
   CondensedProblem problem_;
   std::unique_ptr<QpSolver> solver_;
-  Eigen::MatrixXd Hinv_;  // 𝓗⁻¹ for the unconstrained solution (eq. 24)
   // workspace
-  Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, y_;
+  Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
   Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_, xw_;
   Eigen::VectorXi force_rejects_;
   // force limit (Limits::force_max): the shaped copy of the input and K_v⁻¹

@@ -21,6 +21,10 @@ class DualActiveSetSolver final : public QpSolver {
   QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                  const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
                  Eigen::VectorXd& y) override;
+  QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
+                                    const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                                    const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
+  bool accepts_unconstrained_point() const override { return true; }
   void reset() override { n_warm_ = 0; }
   /// Start each solve from the previous solution's active set (default on).
   void set_warm_start(bool on) { warm_start_ = on; }
@@ -33,6 +37,9 @@ class DualActiveSetSolver final : public QpSolver {
   double dot_normal(int c, const Eigen::VectorXd& v) const;
   void jt_times_normal(int c, double sign, Eigen::VectorXd& d) const;
   bool add_constraint(int qa);
+  // the active-set iterations from the unconstrained minimizer held in x
+  QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                   const Eigen::VectorXd& ubA, Eigen::VectorXd& x, Eigen::VectorXd& y);
   void drop_constraint(int k, int qa);
 
   int n_ = 0, nc_ = 0;

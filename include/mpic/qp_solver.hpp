@@ -50,6 +50,17 @@ class QpSolver {
   virtual QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                          const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
                          Eigen::VectorXd& y) = 0;
+  /// Optional: the same solve when the caller already has the unconstrained minimizer
+  /// z_unc = −P⁻¹ q (for MPIC it is the impedance-law rollout, eq. 24, O(H m²) instead of the
+  /// O((mH)²) products 𝓕θ and P⁻¹q). Backends that need q return QpStatus::kError.
+  virtual QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
+                                            const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                                            const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) {
+    (void)z_unc, (void)lb, (void)ub, (void)lbA, (void)ubA, (void)z, (void)y;
+    return QpResult{};
+  }
+  /// True when solve_from_unconstrained() is implemented.
+  virtual bool accepts_unconstrained_point() const { return false; }
   /// Forgets warm-start information.
   virtual void reset() = 0;
   virtual const char* name() const = 0;

@@ -157,3 +157,57 @@ TEST(RowStructure, EqualsDenseG) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(CondensedProblem, UnconstrainedPointEqualsDenseSolve) {
+  // The rollout −Γ⁻¹c of unconstrained_point() against −P⁻¹q from the dense P, 𝓕 and θ of
+  // eq. 22 (Cholesky solve here), for diagonal and full impedances, random weights R, slacks.
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int m = 1 + trial % 6, H = 1 + static_cast<int>(U(rng) * 30);
+    const double dt = U(rng) < 0.5 ? 0.001 : 0.002;
+    Eigen::MatrixXd Mv = mpic_test::random_spd(m, rng, 1.0, 5.0), Dv = mpic_test::random_spd(m, rng, 20.0, 80.0),
+                    Kv = mpic_test::random_spd(m, rng, 50.0, 400.0);
+    const mpic::Impedance imp = trial % 2 == 0 ? mpic::Impedance::diagonal(Mv.diagonal(), Dv.diagonal(), Kv.diagonal())
+                                               : mpic::Impedance(Mv, Dv, Kv);
+    mpic::Limits L(m);
+    L.velocity_max.setConstant(0.05);  // gives slack variables (soft by default)
+    L.position_min.setConstant(-0.01);
+    const Eigen::MatrixXd R = trial % 3 == 0 ? Eigen::MatrixXd() : mpic_test::random_spd(m, rng, 0.5, 2.0);
+    const double w1 = 1e3 * (0.5 + U(rng)), w2 = 0.5 + U(rng);
+    mpic::CondensedProblem p(imp, L, dt, H, R, w1, w2);
+    Eigen::VectorXd x0(3 * m), u_prev(m);
+    for (int i = 0; i < 3 * m; ++i) x0[i] = N(rng);
+    for (int i = 0; i < m; ++i) u_prev[i] = N(rng);
+    mpic::RowMatrixXd x_ref(H, 3 * m), u_ref(H, m);
+    for (int k = 0; k < H; ++k) {
+      for (int j = 0; j < 3 * m; ++j) x_ref(k, j) = N(rng);
+      for (int j = 0; j < m; ++j) u_ref(k, j) = N(rng);
+    }
+    Eigen::VectorXd q(p.n_var());
+    q.head(p.n_du()) = p.F() * p.theta(x0, u_prev, x_ref, u_ref);
+    q.tail(p.n_slack()).setConstant(w1);
+    const Eigen::VectorXd dense = -p.P().llt().solve(q);
+    Eigen::VectorXd fast(p.n_var());
+    p.unconstrained_point(x0, u_prev, x_ref, u_ref, fast);
+    const double tol = 1e-8 * (1.0 + dense.cwiseAbs().maxCoeff());
+    EXPECT_LE((dense - fast).cwiseAbs().maxCoeff(), tol) << "trial " << trial << " m=" << m << " H=" << H;
+    // and the solver started from it gives the solve() result
+    mpic::DualActiveSetSolver a, b;
+    mpic::QpSettings qs;
+    a.setup(p.P(), p.G(), qs);
+    b.setup(p.P(), p.G(), qs);
+    Eigen::VectorXd lb(p.n_var()), ub(p.n_var()), lbA(p.n_rows()), ubA(p.n_rows()), za(p.n_var()), zb(p.n_var()),
+        ya(p.n_var() + p.n_rows()), yb(p.n_var() + p.n_rows());
+    p.bounds(x0, u_prev, lb, ub, lbA, ubA);
+    const mpic::QpResult ra = a.solve(q, lb, ub, lbA, ubA, za, ya);
+    const mpic::QpResult rb = b.solve_from_unconstrained(fast, lb, ub, lbA, ubA, zb, yb);
+    ASSERT_EQ(ra.status, rb.status) << "trial " << trial;
+    EXPECT_LE((za - zb).cwiseAbs().maxCoeff(), 1e-7 * (1.0 + za.cwiseAbs().maxCoeff())) << "trial " << trial;
+  }
+}
+
+}  // namespace
