@@ -1,5 +1,7 @@
 #include "mpic/controller.hpp"
 
+#include "mpic/dual_active_set.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -118,6 +120,10 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       slack_map_.push_back(map);
     }
     if (!user_cap) settings_.max_iterations = axes_[0]->settings().max_iterations;
+    // spread the axes' periodic cold starts over different steps
+    for (int i = 0; i < m; ++i)
+      if (auto* das = dynamic_cast<DualActiveSetSolver*>(axes_[i]->solver_.get()))
+        das->set_cold_start_phase(i * DualActiveSetSolver::cold_start_period() / m);
   } else {
     if (!user_cap) settings_.max_iterations = std::max(100, 3 * (nv + nr));
     solver_ = make_qp_solver(settings_.backend);

@@ -18,7 +18,8 @@ namespace {
 constexpr double kInfD = std::numeric_limits<double>::infinity();
 
 inline void givens(double a, double b, double& c, double& s, double& h) {
-  h = std::hypot(a, b);
+  h = std::sqrt(a * a + b * b);  // the entries are O(1) here; hypot only when that over/underflows
+  if (!(h > 1e-150 && h < 1e150)) h = std::hypot(a, b);
   c = a / h;
   s = b / h;
 }
@@ -45,19 +46,34 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   j_rotated_ = false;
   Pinv_ = llt.solve(MatrixXd::Identity(n_, n_));
   Pinv_ = 0.5 * (Pinv_ + Pinv_.transpose()).eval();
+  // Selection scale of each constraint: 1/‖n‖_{P⁻¹}. A violation v of constraint n then measures
+  // the dual step, and the cost increase (½v²/‖n‖²_{P⁻¹}), that adding it alone would take.
+  // Picking the largest of these instead of the largest Euclidean violation roughly halves
+  // the active-set changes of a solve from a poor start (e.g. a push onset) in MPIC problems.
+  sel_bound_.resize(n_);
+  for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
+  sel_row_.resize(nc_);
+  if (nc_ > 0) {
+    const MatrixXd GJ = G_ * J0_;  // row j: (L⁻¹ g_j)ᵀ, ‖·‖² = g_jᵀ P⁻¹ g_j
+    for (int j = 0; j < nc_; ++j) {
+      const double nn = GJ.row(j).norm();
+      sel_row_[j] = nn > 0 ? 1.0 / nn : 0.0;
+    }
+  }
   R_ = MatrixXd::Zero(n_, n_);
   d_.resize(n_);
   step_.resize(n_);
   r_.resize(n_);
   u_.resize(n_);
   tmp_.resize(n_);
+  hv_.resize(n_);
+  hw_.resize(n_);
   gz_.resize(nc_);
   gstep_.resize(nc_);
   active_idx_.assign(n_, -1);
   active_side_.assign(n_, 0);
   is_active_.assign(n_ + nc_, 0);
   n_warm_ = 0;
-  warm_solves_ = 0;
   has_rows_ = false;
 }
 
@@ -88,20 +104,30 @@ void DualActiveSetSolver::jt_times_normal(int c, double sign, VectorXd& d) const
 }
 
 bool DualActiveSetSolver::add_constraint(int qa) {
-  // Rotate d (= Jᵀ n⁺) so that d[qa+1:] = 0, applying the same rotations to the columns of J.
-  for (int j = n_ - 1; j > qa; --j) {
-    const double a = d_[j - 1], b = d_[j];
-    if (b == 0.0) continue;
-    double c, s, h;
-    givens(a, b, c, s, h);
-    d_[j - 1] = h;
-    d_[j] = 0.0;
+  // An orthogonal Q with Qᵀ d₂ = ‖d₂‖ e₁ (d = Jᵀ n⁺, d₂ = d[qa:]), applied to the columns of
+  // J₂ = J[:, qa:]: J₂ ← J₂ Q keeps J Jᵀ = P⁻¹ and makes d[qa+1:] = 0 (G–I, sec. 3). Q is one
+  // Householder reflection, I − τ v vᵀ: a product and a rank-one update, 4n(n−qa) flops.
+  const int m2 = n_ - qa;
+  if (m2 <= 0) return false;
+  const double alpha = d_[qa];
+  const double sigma = m2 > 1 ? d_.tail(m2 - 1).squaredNorm() : 0.0;
+  if (sigma > 0.0) {
+    const double nrm = std::sqrt(alpha * alpha + sigma);
+    const double beta = alpha >= 0.0 ? -nrm : nrm;  // v₀ = α − β has no cancellation
+    hv_.head(m2) = d_.tail(m2);
+    hv_[0] = alpha - beta;
+    const double tau = 2.0 / (hv_[0] * hv_[0] + sigma);
+    hw_.noalias() = J_.rightCols(m2) * hv_.head(m2);
+    hw_ *= tau;
+    J_.rightCols(m2).noalias() -= hw_ * hv_.head(m2).transpose();
+    d_.tail(m2).setZero();
+    d_[qa] = beta;
     j_rotated_ = true;
-    for (int i = 0; i < n_; ++i) {
-      const double x1 = J_(i, j - 1), x2 = J_(i, j);
-      J_(i, j - 1) = c * x1 + s * x2;
-      J_(i, j) = -s * x1 + c * x2;
-    }
+  }
+  if (d_[qa] < 0.0) {  // R's diagonal stays positive
+    d_[qa] = -d_[qa];
+    J_.col(qa) *= -1.0;
+    j_rotated_ = true;
   }
   if (std::abs(d_[qa]) <= 1e-14) return false;  // linearly dependent (cannot happen after a full step)
   R_.col(qa).head(qa + 1) = d_.head(qa + 1);
@@ -129,11 +155,8 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
     }
     R_(col + 1, col) = 0.0;
     j_rotated_ = true;
-    for (int i = 0; i < n_; ++i) {
-      const double x1 = J_(i, col), x2 = J_(i, col + 1);
-      J_(i, col) = c * x1 + s * x2;
-      J_(i, col + 1) = -s * x1 + c * x2;
-    }
+    // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
+    J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
   }
   R_.col(qa - 1).setZero();
 }
@@ -211,20 +234,21 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
 
   for (;;) {
-    // Step 1: the most violated inactive constraint (row-normalized).
+    // Step 1: among the constraints violated by more than tol (bounds as they are, rows
+    // normalized), the one with the largest violation in the P⁻¹ metric (sel_*).
     int p = -1, pside = 0;
-    double worst = tol;
+    double worst = 0.0;
     for (int i = 0; i < n_; ++i) {
       if (is_active_[i]) continue;
       const double lo = lb[i] - x[i], hi = x[i] - ub[i];
-      if (lo > worst) { worst = lo; p = i; pside = +1; }
-      if (hi > worst) { worst = hi; p = i; pside = -1; }
+      if (lo > tol && lo * sel_bound_[i] > worst) { worst = lo * sel_bound_[i]; p = i; pside = +1; }
+      if (hi > tol && hi * sel_bound_[i] > worst) { worst = hi * sel_bound_[i]; p = i; pside = -1; }
     }
     for (int j = 0; j < nc_; ++j) {
       if (is_active_[n_ + j]) continue;
-      const double lo = (lbA[j] - gz_[j]) * row_inv_norm_[j], hi = (gz_[j] - ubA[j]) * row_inv_norm_[j];
-      if (lo > worst) { worst = lo; p = n_ + j; pside = +1; }
-      if (hi > worst) { worst = hi; p = n_ + j; pside = -1; }
+      const double lo = lbA[j] - gz_[j], hi = gz_[j] - ubA[j];
+      if (lo * row_inv_norm_[j] > tol && lo * sel_row_[j] > worst) { worst = lo * sel_row_[j]; p = n_ + j; pside = +1; }
+      if (hi * row_inv_norm_[j] > tol && hi * sel_row_[j] > worst) { worst = hi * sel_row_[j]; p = n_ + j; pside = -1; }
     }
     if (p < 0) {
       res.status = QpStatus::kOptimal;

@@ -14,7 +14,8 @@ namespace mpic {
 /// (default) it first re-imposes the previous active set and drops the constraints whose
 /// multipliers turn negative, which starts from the previous face when it is still right. The active
 /// set is represented by J (columns orthonormal in the P metric) and an upper-triangular R,
-/// updated by Givens rotations: O(n²) per iteration, no allocation after setup().
+/// updated by a Householder reflection (add) and Givens rotations (drop): O(n²) per
+/// iteration, no allocation after setup().
 class DualActiveSetSolver final : public QpSolver {
  public:
   void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
@@ -28,6 +29,10 @@ class DualActiveSetSolver final : public QpSolver {
   void reset() override { n_warm_ = 0; }
   /// Start each solve from the previous solution's active set (default on).
   void set_warm_start(bool on) { warm_start_ = on; }
+  /// Solves to skip before the first periodic cold start (which bounds round-off drift every
+  /// 1,000 warm solves); solvers that run side by side get different phases so that their
+  /// cold starts fall on different control steps.
+  void set_cold_start_phase(int solves) { warm_solves_ = solves % kColdEvery; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
@@ -49,10 +54,11 @@ class DualActiveSetSolver final : public QpSolver {
   bool has_rows_ = false;
   void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out) const;
   Eigen::VectorXd row_inv_norm_;
+  Eigen::VectorXd sel_bound_, sel_row_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
   Eigen::MatrixXd J_, R_;
-  Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_;
+  Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_, hv_, hw_;
   std::vector<int> active_idx_;   // constraint index of active k
   std::vector<signed char> active_side_;  // +1 lower, −1 upper
   std::vector<signed char> is_active_;    // per constraint: 0 / ±1
@@ -60,6 +66,9 @@ class DualActiveSetSolver final : public QpSolver {
   int warm_solves_ = 0;     // solves since the last cold start
   bool j_rotated_ = false;  // J_ differs from J0_ (rotations since the last reset to J0_)
   static constexpr int kColdEvery = 1000;
+
+ public:
+  static constexpr int cold_start_period() { return kColdEvery; }
   bool warm_start_ = true;
 };
 
