@@ -6,7 +6,14 @@
 // sequence of problems (lockstep on the trajectory of the default backend) and its applied
 // command is compared with qpOASES's. Output: one JSON object per line.
 //
-//   mpic_bench [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--no-qpoases]
+// The closed loop is replayed --repeat times from the same state (the runs are checked to be
+// identical); median / p99 / max are taken over the steps of the per-step fastest repetition, so
+// that the machine's interruptions, which hit a step in one repetition and not in the others,
+// do not count as the cost of the step. "single_pass" gives the same statistics over all
+// repetitions' samples, interruptions included.
+//
+//   mpic_bench [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--repeat 3]
+//              [--no-qpoases] [--split-only] [--trace US]
 #include <mpic/mpic.hpp>
 
 #include <algorithm>
@@ -97,20 +104,25 @@ double noise_probe() {
 
 int main(int argc, char** argv) {
   std::vector<double> horizons = {5, 10, 20, 50, 100}, dts = {0.002, 0.001};
-  int steps = 2000;
+  int steps = 2000, repeat = 3;
   bool with_qpoases = true, split_only = false;
   double trace_us = -1;  // --trace T: print the steps slower than T µs (first backend)
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--steps") && i + 1 < argc) steps = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
     else if (!std::strcmp(argv[i], "--trace") && i + 1 < argc) trace_us = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
     else {
-      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--no-qpoases] [--split-only]\n");
+      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US]\n");
       return 2;
     }
+  }
+  if (repeat < 1) {
+    std::fprintf(stderr, "mpic_bench: --repeat must be >= 1\n");
+    return 2;
   }
   if (steps < 10) {
     std::fprintf(stderr, "mpic_bench: --steps must be >= 10\n");
@@ -166,53 +178,77 @@ int main(int argc, char** argv) {
         }
         const auto& A = ctrls[0].problem().model().A;
         const auto& B = ctrls[0].problem().model().B;
-        std::vector<std::vector<double>> times(ctrls.size());
+        // times[c][rep][k]; every repetition replays the same closed loop from the same state
+        std::vector<std::vector<std::vector<double>>> times(ctrls.size(), std::vector<std::vector<double>>(repeat));
         std::vector<double> maxdiff(ctrls.size(), 0.0);
+        std::vector<Eigen::VectorXd> u_first;  // applied command of repetition 0, per step
+        bool repeatable = true;
         int active = 0;
         Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
         const int warmup = 100;
-        for (int k = -warmup; k < steps; ++k) {
-          const bool push = k > 20 || k < 0;
-          x[12] = push ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
-          x[13] = push ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
-          for (size_t c = 0; c < ctrls.size(); ++c) {
-            ins[c].x0 = x;
-            ins[c].u_prev = u;
-            ctrls[c].update(ins[c], outs[c]);
-            if (k >= 0) times[c].push_back(outs[c].solve_time * 1e6);
-          }
-          if (k >= 0) {
-            if (trace_us >= 0 && outs[0].solve_time * 1e6 > trace_us)
-              std::printf("{\"trace\": {\"H\": %d, \"step\": %d, \"us\": %.1f, \"iterations\": %d, \"active\": %d}}\n", H, k,
-                          outs[0].solve_time * 1e6, outs[0].iterations, outs[0].active_constraints);
-            if (outs[0].active_constraints > 0) ++active;
-            for (size_t c = 0; c < ctrls.size(); ++c)
-              if (runs[c].name == "qpoases")
-                for (size_t d = 0; d < ctrls.size(); ++d)
-                  maxdiff[d] = std::max(maxdiff[d], (outs[d].u - outs[c].u).cwiseAbs().maxCoeff());
-          }
-          u = outs[0].u;
-          xn = A * x + B * u;
-          x = xn;
-          if (k == -1) {  // restart the measured run from rest after the warm-up
-            x.setZero();
-            u.setZero();
-            for (size_t c = 0; c < ctrls.size(); ++c) ctrls[c].reset(u);
+        for (int rep = 0; rep < repeat; ++rep) {
+          for (int k = rep == 0 ? -warmup : 0; k < steps; ++k) {
+            const bool push = k > 20 || k < 0;
+            x[12] = push ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
+            x[13] = push ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
+            for (size_t c = 0; c < ctrls.size(); ++c) {
+              ins[c].x0 = x;
+              ins[c].u_prev = u;
+              ctrls[c].update(ins[c], outs[c]);
+              if (k >= 0) times[c][rep].push_back(outs[c].solve_time * 1e6);
+            }
+            if (k >= 0 && rep == 0) {
+              if (trace_us >= 0 && outs[0].solve_time * 1e6 > trace_us)
+                std::printf("{\"trace\": {\"H\": %d, \"step\": %d, \"us\": %.1f, \"iterations\": %d, \"active\": %d}}\n", H,
+                            k, outs[0].solve_time * 1e6, outs[0].iterations, outs[0].active_constraints);
+              if (outs[0].active_constraints > 0) ++active;
+              for (size_t c = 0; c < ctrls.size(); ++c)
+                if (runs[c].name == "qpoases")
+                  for (size_t d = 0; d < ctrls.size(); ++d)
+                    maxdiff[d] = std::max(maxdiff[d], (outs[d].u - outs[c].u).cwiseAbs().maxCoeff());
+              u_first.push_back(outs[0].u);
+            } else if (k >= 0 && !(outs[0].u.array() == u_first[k].array()).all()) {
+              repeatable = false;
+            }
+            u = outs[0].u;
+            xn = A * x + B * u;
+            x = xn;
+            if (k == -1 || k == steps - 1) {  // (re)start the measured run from rest
+              x.setZero();
+              u.setZero();
+              for (size_t c = 0; c < ctrls.size(); ++c) ctrls[c].reset(u);
+            }
           }
         }
+        // per step, the fastest of the repetitions: the cost of the computation itself, with
+        // the interruptions of the machine (which hit a step in one repetition, not in all) removed
+        std::vector<std::vector<double>> best(ctrls.size(), std::vector<double>(steps)), pooled(ctrls.size());
+        for (size_t c = 0; c < ctrls.size(); ++c)
+          for (int k = 0; k < steps; ++k) {
+            double b = times[c][0][k];
+            for (int rep = 0; rep < repeat; ++rep) {
+              b = std::min(b, times[c][rep][k]);
+              pooled[c].push_back(times[c][rep][k]);
+            }
+            best[c][k] = b;
+          }
         int iq = -1;
         for (size_t c = 0; c < ctrls.size(); ++c)
           if (runs[c].name == "qpoases") iq = static_cast<int>(c);
-        const Stats sq = iq >= 0 ? stats(times[iq]) : Stats{NAN, NAN, NAN};
+        const Stats sq = iq >= 0 ? stats(best[iq]) : Stats{NAN, NAN, NAN};
+        const Stats sq1 = iq >= 0 ? stats(pooled[iq]) : Stats{NAN, NAN, NAN};
         for (size_t c = 0; c < ctrls.size(); ++c) {
-          const Stats st = stats(times[c]);
+          const Stats st = stats(best[c]), s1 = stats(pooled[c]);
           std::printf(
               "{\"dt\": %g, \"H\": %d, \"impedance\": \"%s\", \"backend\": \"%s\", \"median_us\": %.3f, "
               "\"p99_us\": %.3f, \"max_us\": %.3f, \"median_ratio_to_qpoases\": %.4f, \"p99_ratio_to_qpoases\": %.4f, "
-              "\"max_abs_du_vs_qpoases\": %.3e, \"active_fraction\": %.3f, \"steps\": %d}\n",
+              "\"single_pass\": {\"median_us\": %.3f, \"p99_us\": %.3f, \"max_us\": %.3f, \"median_ratio_to_qpoases\": %.4f, "
+              "\"p99_ratio_to_qpoases\": %.4f}, "
+              "\"max_abs_du_vs_qpoases\": %.3e, \"active_fraction\": %.3f, \"steps\": %d, \"repeat\": %d, \"repeatable\": %s}\n",
               dt, H, coupled ? "coupled" : "diagonal", runs[c].name.c_str(), st.median, st.p99, st.max,
-              iq >= 0 ? st.median / sq.median : -1.0, iq >= 0 ? st.p99 / sq.p99 : -1.0, iq >= 0 ? maxdiff[c] : -1.0,
-              static_cast<double>(active) / steps, steps);
+              iq >= 0 ? st.median / sq.median : -1.0, iq >= 0 ? st.p99 / sq.p99 : -1.0, s1.median, s1.p99, s1.max,
+              iq >= 0 ? s1.median / sq1.median : -1.0, iq >= 0 ? s1.p99 / sq1.p99 : -1.0, iq >= 0 ? maxdiff[c] : -1.0,
+              static_cast<double>(active) / steps, steps, repeat, repeatable ? "true" : "false");
           std::fflush(stdout);
         }
       }

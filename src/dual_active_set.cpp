@@ -74,6 +74,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   active_side_.assign(n_, 0);
   is_active_.assign(n_ + nc_, 0);
   n_warm_ = 0;
+  warm_solves_ = cold_phase_;
   has_rows_ = false;
 }
 

@@ -26,13 +26,16 @@ class DualActiveSetSolver final : public QpSolver {
                                     const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                                     const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
   bool accepts_unconstrained_point() const override { return true; }
-  void reset() override { n_warm_ = 0; }
+  void reset() override {
+    n_warm_ = 0;
+    warm_solves_ = cold_phase_;
+  }
   /// Start each solve from the previous solution's active set (default on).
   void set_warm_start(bool on) { warm_start_ = on; }
   /// Solves to skip before the first periodic cold start (which bounds round-off drift every
   /// 1,000 warm solves); solvers that run side by side get different phases so that their
   /// cold starts fall on different control steps.
-  void set_cold_start_phase(int solves) { warm_solves_ = solves % kColdEvery; }
+  void set_cold_start_phase(int solves) { warm_solves_ = cold_phase_ = solves % kColdEvery; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
@@ -64,6 +67,7 @@ class DualActiveSetSolver final : public QpSolver {
   std::vector<signed char> is_active_;    // per constraint: 0 / ±1
   int n_warm_ = 0;          // size of the kept active set (0 = cold start)
   int warm_solves_ = 0;     // solves since the last cold start
+  int cold_phase_ = 0;      // warm_solves_ after setup() and reset()
   bool j_rotated_ = false;  // J_ differs from J0_ (rotations since the last reset to J0_)
   static constexpr int kColdEvery = 1000;
 

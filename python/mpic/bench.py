@@ -3,7 +3,10 @@
 * C++ timings come from the ``mpic_bench`` executable installed with the package: the
   closed-loop scenario of the performance issue (paper's 6-D problem, Δu box, p_x ≥ −0.006,
   |v_x|, |v_y| ≤ 0.02, a_y ≥ −0.4, 2,000 steps with a 5 N push), every backend solving the
-  same sequence of problems, each compared with qpOASES hot-started in the same run.
+  same sequence of problems, each compared with qpOASES hot-started in the same run. The loop
+  is replayed ``--repeat`` times (checked identical); median / p99 / max are over the per-step
+  fastest repetition, so that the machine's interruptions are not counted as the cost of a
+  step, and the same statistics over all samples ("single pass") are given next to them.
 * Python peers solve the very same QPs (``MPIC.problem.qp``) and are timed Python-to-Python
   against our binding's ``update`` call; the binding's own overhead per call is printed.
 """
@@ -154,6 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--horizons", default="5,10,20,50,100", help="C++ horizons (comma separated)")
     ap.add_argument("--dts", default="0.002,0.001", help="sampling periods [s] (comma separated)")
     ap.add_argument("--steps", type=int, default=2000, help="closed-loop steps (default 2000)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="replays of the C++ closed loop; statistics over the per-step fastest (default 3)")
     ap.add_argument("--peer-horizons", default="5,20,50", help="horizons for the Python peers")
     ap.add_argument("--peer-steps", type=int, default=1000, help="closed-loop steps for the Python peers")
     ap.add_argument("--peers", default="daqp,proxqp,osqp", help="Python peers (comma separated)")
@@ -181,6 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ap.error(f"--dts[{i}]: must be > 0, got {d}")
     if a.steps < 10:
         ap.error(f"--steps: must be >= 10, got {a.steps}")
+    if a.repeat < 1:
+        ap.error(f"--repeat: must be >= 1, got {a.repeat}")
     if a.peer_steps < 10:
         ap.error(f"--peer-steps: must be >= 10, got {a.peer_steps}")
     if a.quick:
@@ -192,7 +199,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mpic bench: the C++ benchmark {exe} is missing (reinstall the package)", file=sys.stderr)
         return 2
     run = subprocess.run([exe, "--horizons", ",".join(map(str, horizons)), "--dts", ",".join(map(str, dts)),
-                          "--steps", str(a.steps)], capture_output=True, text=True, check=True)
+                          "--steps", str(a.steps), "--repeat", str(a.repeat)], capture_output=True, text=True,
+                         check=True)
     lines = [json.loads(l) for l in run.stdout.splitlines() if l.strip()]
     machine = lines[0]["machine"]
     machine.update(platform=platform.platform(), processor=platform.processor() or platform.machine(),
@@ -220,15 +228,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     print(f"machine: {machine['processor']}, {machine['cpus']} cpus, {machine['platform']}; pinned to cpu "
           f"{machine['cpu_affinity']}; noise (p99-median)/median of a fixed workload = {machine['noise_p99_over_median']:.2f}")
-    print("\nC++ update() per step [us], closed loop with a 5 N push; ratios and |du| against qpOASES in the same run")
-    print(f"{'dt':>6} {'impedance':>9} {'H':>4} {'backend':>22} {'median':>9} {'p99':>9} {'max':>9} "
-          f"{'med/qpO':>8} {'p99/qpO':>8} {'|du-qpO|':>9} {'active':>7}")
+    print("\nC++ update() per step [us], closed loop with a 5 N push; ratios and |du| against qpOASES in the same run.")
+    print(f"Per step the fastest of {a.repeat} identical replays (machine interruptions removed); 'single pass':"
+          " all samples, interruptions included.")
+    print(f"{'dt':>6} {'impedance':>9} {'H':>4} {'backend':>22} {'median':>8} {'p99':>8} {'max':>8} "
+          f"{'med/qpO':>8} {'p99/qpO':>8} | {'single pass: p99':>16} {'max':>8} {'p99/qpO':>8} | {'|du-qpO|':>9}"
+          f" {'active':>6}")
     for r in cpp:
         rat = lambda v: f"{v:8.3f}" if v >= 0 else f"{'-':>8}"  # noqa: E731
         d = f"{r['max_abs_du_vs_qpoases']:9.1e}" if r["max_abs_du_vs_qpoases"] >= 0 else f"{'-':>9}"
-        print(f"{r['dt']:6g} {r['impedance']:>9} {r['H']:4d} {r['backend']:>22} {r['median_us']:9.1f} "
-              f"{r['p99_us']:9.1f} {r['max_us']:9.1f} {rat(r['median_ratio_to_qpoases'])} "
-              f"{rat(r['p99_ratio_to_qpoases'])} {d} {r['active_fraction']:7.2f}")
+        sp = r.get("single_pass", r)
+        print(f"{r['dt']:6g} {r['impedance']:>9} {r['H']:4d} {r['backend']:>22} {r['median_us']:8.1f} "
+              f"{r['p99_us']:8.1f} {r['max_us']:8.1f} {rat(r['median_ratio_to_qpoases'])} "
+              f"{rat(r['p99_ratio_to_qpoases'])} | {sp['p99_us']:16.1f} {sp['max_us']:8.1f} "
+              f"{rat(sp['p99_ratio_to_qpoases'])} | {d} {r['active_fraction']:6.2f}")
+    if not all(r.get("repeatable", True) for r in cpp):
+        print("warning: the replays of the closed loop were not identical", file=sys.stderr)
     print("\ngrowth of the median with H (fitted exponent of median ~ H^k):")
     for k, v in fits.items():
         print(f"  {k:40s} k = {v:.2f}")

@@ -14,6 +14,10 @@ def test_bench_quick_json():
     assert {"dual_active_set_split", "dual_active_set", "qpoases"} <= backends
     for r in doc["cpp"]:
         assert r["active_fraction"] > 0.9  # the scenario keeps constraints active
+        assert r["repeatable"] and r["repeat"] == 3  # the replays solved the same problems
+        # the per-step fastest replay cannot be slower than all samples
+        assert r["median_us"] <= r["single_pass"]["median_us"] + 1e-9
+        assert r["max_us"] <= r["single_pass"]["max_us"] + 1e-9
         if r["H"] <= 20:
             assert 0 <= r["max_abs_du_vs_qpoases"] <= 1e-8, r
     daqp = [r for r in doc["python"] if r["solver"] == "daqp"]
