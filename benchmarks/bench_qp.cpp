@@ -2,12 +2,13 @@
 //
 // Scenario (the performance issue's anchor): the paper's 6-D problem with the Δu box,
 // p_x ≥ −0.006, |v_x|, |v_y| ≤ 0.02 and a_y ≥ −0.4; 2,000 steps of the discrete model with a
-// 5 N push in x and y, so constraints are active in most steps. Every backend solves the same
-// sequence of problems (lockstep on the trajectory of the default backend) and its applied
-// command is compared with qpOASES's. Output: one JSON object per line.
+// 5 N push in x and y, so constraints are active in most steps. The closed loop is run once
+// with the default backend; every backend then solves that same sequence of problems alone
+// (from a reset, warm-starting along the sequence), and its applied command is compared with
+// qpOASES's. Output: one JSON object per line.
 //
-// The closed loop is replayed --repeat times from the same state (the runs are checked to be
-// identical); median / p99 / max are taken over the steps of the per-step fastest repetition, so
+// Each backend replays the sequence --repeat times (the replays are checked to be identical);
+// median / p99 / max are taken over the steps of the per-step fastest repetition, so
 // that the machine's interruptions, which hit a step in one repetition and not in the others,
 // do not count as the cost of the step. "single_pass" gives the same statistics over all
 // repetitions' samples, interruptions included.
@@ -178,48 +179,65 @@ int main(int argc, char** argv) {
         }
         const auto& A = ctrls[0].problem().model().A;
         const auto& B = ctrls[0].problem().model().B;
-        // times[c][rep][k]; every repetition replays the same closed loop from the same state
-        std::vector<std::vector<std::vector<double>>> times(ctrls.size(), std::vector<std::vector<double>>(repeat));
-        std::vector<double> maxdiff(ctrls.size(), 0.0);
-        std::vector<Eigen::VectorXd> u_first;  // applied command of repetition 0, per step
-        bool repeatable = true;
+        // 1. The closed loop, driven by the first backend (the default): the sequence of problems
+        //    (x0, u_{−1}) that every backend then solves.
+        std::vector<Eigen::VectorXd> X, U;
         int active = 0;
-        Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
-        const int warmup = 100;
-        for (int rep = 0; rep < repeat; ++rep) {
-          for (int k = rep == 0 ? -warmup : 0; k < steps; ++k) {
+        {
+          Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
+          const int warmup = 100;
+          for (int k = -warmup; k < steps; ++k) {
             const bool push = k > 20 || k < 0;
             x[12] = push ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
             x[13] = push ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
-            for (size_t c = 0; c < ctrls.size(); ++c) {
-              ins[c].x0 = x;
-              ins[c].u_prev = u;
-              ctrls[c].update(ins[c], outs[c]);
-              if (k >= 0) times[c][rep].push_back(outs[c].solve_time * 1e6);
-            }
-            if (k >= 0 && rep == 0) {
+            ins[0].x0 = x;
+            ins[0].u_prev = u;
+            ctrls[0].update(ins[0], outs[0]);
+            if (k >= 0) {
+              X.push_back(x);
+              U.push_back(u);
+              if (outs[0].active_constraints > 0) ++active;
               if (trace_us >= 0 && outs[0].solve_time * 1e6 > trace_us)
                 std::printf("{\"trace\": {\"H\": %d, \"step\": %d, \"us\": %.1f, \"iterations\": %d, \"active\": %d}}\n", H,
                             k, outs[0].solve_time * 1e6, outs[0].iterations, outs[0].active_constraints);
-              if (outs[0].active_constraints > 0) ++active;
-              for (size_t c = 0; c < ctrls.size(); ++c)
-                if (runs[c].name == "qpoases")
-                  for (size_t d = 0; d < ctrls.size(); ++d)
-                    maxdiff[d] = std::max(maxdiff[d], (outs[d].u - outs[c].u).cwiseAbs().maxCoeff());
-              u_first.push_back(outs[0].u);
-            } else if (k >= 0 && !(outs[0].u.array() == u_first[k].array()).all()) {
-              repeatable = false;
             }
             u = outs[0].u;
             xn = A * x + B * u;
             x = xn;
-            if (k == -1 || k == steps - 1) {  // (re)start the measured run from rest
+            if (k == -1) {  // the recorded run starts from rest after the warm-up
               x.setZero();
               u.setZero();
-              for (size_t c = 0; c < ctrls.size(); ++c) ctrls[c].reset(u);
+              ctrls[0].reset(u);
             }
           }
         }
+        // 2. Each backend alone replays the sequence --repeat times from a reset (its warm start
+        //    chain is that of the closed loop); times[c][rep][k], commands of repetition 0 kept.
+        std::vector<std::vector<std::vector<double>>> times(ctrls.size(), std::vector<std::vector<double>>(repeat));
+        std::vector<std::vector<Eigen::VectorXd>> cmd(ctrls.size());
+        bool repeatable = true;
+        for (int rep = 0; rep < repeat; ++rep)
+          for (size_t c = 0; c < ctrls.size(); ++c) {
+            ctrls[c].reset(Eigen::VectorXd::Zero(6));
+            for (int k = 0; k < steps; ++k) {
+              ins[c].x0 = X[k];
+              ins[c].u_prev = U[k];
+              ctrls[c].update(ins[c], outs[c]);
+              times[c][rep].push_back(outs[c].solve_time * 1e6);
+              if (rep == 0)
+                cmd[c].push_back(outs[c].u);
+              else if (!(outs[c].u.array() == cmd[c][k].array()).all())
+                repeatable = false;
+            }
+          }
+        std::vector<double> maxdiff(ctrls.size(), -1.0);
+        for (size_t c = 0; c < ctrls.size(); ++c)
+          if (runs[c].name == "qpoases")
+            for (size_t d = 0; d < ctrls.size(); ++d) {
+              maxdiff[d] = 0.0;
+              for (int k = 0; k < steps; ++k)
+                maxdiff[d] = std::max(maxdiff[d], (cmd[d][k] - cmd[c][k]).cwiseAbs().maxCoeff());
+            }
         // per step, the fastest of the repetitions: the cost of the computation itself, with
         // the interruptions of the machine (which hit a step in one repetition, not in all) removed
         std::vector<std::vector<double>> best(ctrls.size(), std::vector<double>(steps)), pooled(ctrls.size());
@@ -247,7 +265,7 @@ int main(int argc, char** argv) {
               "\"max_abs_du_vs_qpoases\": %.3e, \"active_fraction\": %.3f, \"steps\": %d, \"repeat\": %d, \"repeatable\": %s}\n",
               dt, H, coupled ? "coupled" : "diagonal", runs[c].name.c_str(), st.median, st.p99, st.max,
               iq >= 0 ? st.median / sq.median : -1.0, iq >= 0 ? st.p99 / sq.p99 : -1.0, s1.median, s1.p99, s1.max,
-              iq >= 0 ? s1.median / sq1.median : -1.0, iq >= 0 ? s1.p99 / sq1.p99 : -1.0, iq >= 0 ? maxdiff[c] : -1.0,
+              iq >= 0 ? s1.median / sq1.median : -1.0, iq >= 0 ? s1.p99 / sq1.p99 : -1.0, maxdiff[c],
               static_cast<double>(active) / steps, steps, repeat, repeatable ? "true" : "false");
           std::fflush(stdout);
         }

@@ -193,8 +193,14 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     row_hi_[r] = pend[r].hi;
   }
   row_work_.setZero(nr);
-  roll_x_.setZero(n);
+  roll_x_.setZero(n + m);
   roll_u_.setZero(m);
+  row_has_lo_.assign(nr, 0);
+  row_has_hi_.assign(nr, 0);
+  for (int r = 0; r < nr; ++r) {
+    row_has_lo_[r] = rows_[r].side >= 0 && std::isfinite(row_lo_[r]);
+    row_has_hi_[r] = rows_[r].side <= 0 && std::isfinite(row_hi_[r]);
+  }
   off_ptr_.assign(1, 0);
   off_idx_.clear();
   off_val_.clear();
@@ -241,6 +247,28 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
   // ZOH double integrator of eq. 13 (as in predict()), and Δu_k = u_k − u_{k−1} (eq. 16).
   const int m = m_, n = 3 * m;
   const double dt = model_.dt, h2 = 0.5 * dt * dt;
+  if (m == 1) {
+    // One axis (the split path): with c_k = u^r_k + K x^r_k − k_f f, u_k = c_k − k_v v_k − k_p p_k and
+    // the closed loop (v, p)_{k+1} = A_cl (v, p)_k + b c_k; only this 2-state recursion is
+    // sequential (short dependency chain), the rest are independent passes.
+    const double kv = K_(0, 0), kp = K_(0, 1), kf = K_(0, 2), f = x0[2];
+    const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
+    double* du = z.data();
+    for (int k = 0; k < H_; ++k)  // c_k, kept in du for now
+      du[k] = u_ref(k, 0) + kv * x_ref(k, 0) + kp * x_ref(k, 1) + kf * (x_ref(k, 2) - f);
+    double v = x0[0], p = x0[1], u_last = u_prev[0];
+    for (int k = 0; k < H_; ++k) {
+      const double c = du[k];
+      const double u = c - kv * v - kp * p;
+      du[k] = u - u_last;  // Δu_k = u_k − u_{k−1}
+      u_last = u;
+      const double vn = a11 * v + a12 * p + dt * c;
+      p = a21 * v + a22 * p + h2 * c;
+      v = vn;
+    }
+    for (int j = 0; j < ns_; ++j) z[H_ + j] = -soft_linear_ / soft_quadratic_;
+    return;
+  }
   for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];
   for (int i = 0; i < m; ++i) roll_u_[i] = u_prev[i];
   for (int k = 0; k < H_; ++k) {
@@ -282,16 +310,16 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
     ub[nu + j] = kInf;
   }
   const int nr = n_rows();
+  double* xu = roll_x_.data();  // [x0; u_{−1}] contiguous (roll_x_ has 4m entries)
+  for (int j = 0; j < n; ++j) xu[j] = x0[j];
+  for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
   for (int r = 0; r < nr; ++r) {
-    const ConstraintRow& cr = rows_[r];
     // free response (eq. 25: Ω[x0; u_{−1}]), the nonzeros of row_x0_ and row_u_ only
     double off = 0.0;
-    for (int e = off_ptr_[r]; e < off_ptr_[r + 1]; ++e) {
-      const int j = off_idx_[e];
-      off += off_val_[e] * (j < n ? x0[j] : u_prev[j - n]);
-    }
-    lbA[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * (row_lo_[r] - off) : -kInf;
-    ubA[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * (row_hi_[r] - off) : kInf;
+    for (int e = off_ptr_[r]; e < off_ptr_[r + 1]; ++e) off += off_val_[e] * xu[off_idx_[e]];
+    const double sc = rows_[r].scale;
+    lbA[r] = row_has_lo_[r] ? sc * (row_lo_[r] - off) : -kInf;
+    ubA[r] = row_has_hi_[r] ? sc * (row_hi_[r] - off) : kInf;
   }
 }
 

@@ -32,6 +32,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   nc_ = static_cast<int>(G.rows());
   settings_ = settings;
   G_ = G;
+  Gr_ = G;
   row_inv_norm_.resize(nc_);
   for (int j = 0; j < nc_; ++j) {
     const double nrm = G_.row(j).norm();
@@ -91,16 +92,78 @@ void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) const {
     out.noalias() = G_ * v;
 }
 
+// Small problems (n ≤ kSmall, e.g. H = 5 per axis) use plain loops for the products of the
+// iterations: there the call overhead of the library kernels is comparable to the arithmetic;
+// larger ones use Eigen's vectorized kernels (dot products do not vectorize as plain loops).
+namespace {
+constexpr int kSmall = 16;
+}
+
 double DualActiveSetSolver::dot_normal(int c, const VectorXd& v) const {
-  return c < n_ ? v[c] : G_.row(c - n_).dot(v);
+  if (c < n_) return v[c];
+  if (n_ > kSmall) return Gr_.row(c - n_).dot(v);
+  const double* g = Gr_.data() + static_cast<std::ptrdiff_t>(c - n_) * n_;
+  double s = 0.0;
+  for (int i = 0; i < n_; ++i) s += g[i] * v[i];
+  return s;
 }
 
 void DualActiveSetSolver::jt_times_normal(int c, double sign, VectorXd& d) const {
   if (c < n_) {
-    d.noalias() = sign * J_.row(c).transpose();
-  } else {
-    d.noalias() = J_.transpose() * G_.row(c - n_).transpose();
+    for (int j = 0; j < n_; ++j) d[j] = sign * J_(c, j);
+  } else if (n_ > kSmall) {
+    d.noalias() = J_.transpose() * Gr_.row(c - n_).transpose();
     d *= sign;
+  } else {
+    const double* g = Gr_.data() + static_cast<std::ptrdiff_t>(c - n_) * n_;
+    for (int j = 0; j < n_; ++j) {
+      const double* col = J_.data() + static_cast<std::ptrdiff_t>(j) * n_;
+      double s = 0.0;
+      for (int i = 0; i < n_; ++i) s += col[i] * g[i];
+      d[j] = sign * s;
+    }
+  }
+}
+
+void DualActiveSetSolver::j_times(int first, int count, const VectorXd& w, int w0, VectorXd& out) const {
+  // out = J[:, first:first+count] w[w0:w0+count]
+  if (n_ > kSmall) {
+    out.noalias() = J_.middleCols(first, count) * w.segment(w0, count);
+    return;
+  }
+  for (int i = 0; i < n_; ++i) out[i] = 0.0;
+  for (int j = 0; j < count; ++j) {
+    const double a = w[w0 + j];
+    if (a == 0.0) continue;
+    const double* col = J_.data() + static_cast<std::ptrdiff_t>(first + j) * n_;
+    for (int i = 0; i < n_; ++i) out[i] += a * col[i];
+  }
+}
+
+void DualActiveSetSolver::r_solve(int qa, VectorXd& v) const {
+  // v ← R⁻¹ v (R upper triangular, qa × qa)
+  if (qa > kSmall) {
+    R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(v.head(qa));
+    return;
+  }
+  for (int i = qa - 1; i >= 0; --i) {
+    double s = v[i];
+    for (int j = i + 1; j < qa; ++j) s -= R_(i, j) * v[j];
+    v[i] = s / R_(i, i);
+  }
+}
+
+void DualActiveSetSolver::rt_solve(int qa, VectorXd& v) const {
+  // v ← R⁻ᵀ v (column j of R is contiguous: the dot products run down the columns)
+  if (qa > kSmall) {
+    R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().transpose().solveInPlace(v.head(qa));
+    return;
+  }
+  for (int i = 0; i < qa; ++i) {
+    const double* col = R_.data() + static_cast<std::ptrdiff_t>(i) * n_;
+    double s = v[i];
+    for (int j = 0; j < i; ++j) s -= col[j] * v[j];
+    v[i] = s / col[i];
   }
 }
 
@@ -118,9 +181,17 @@ bool DualActiveSetSolver::add_constraint(int qa) {
     hv_.head(m2) = d_.tail(m2);
     hv_[0] = alpha - beta;
     const double tau = 2.0 / (hv_[0] * hv_[0] + sigma);
-    hw_.noalias() = J_.rightCols(m2) * hv_.head(m2);
-    hw_ *= tau;
-    J_.rightCols(m2).noalias() -= hw_ * hv_.head(m2).transpose();
+    j_times(qa, m2, hv_, 0, hw_);
+    for (int i = 0; i < n_; ++i) hw_[i] *= tau;
+    if (n_ > kSmall)
+      J_.rightCols(m2).noalias() -= hw_ * hv_.head(m2).transpose();
+    else
+    for (int j = 0; j < m2; ++j) {
+      const double a = hv_[j];
+      if (a == 0.0) continue;
+      double* col = J_.data() + static_cast<std::ptrdiff_t>(qa + j) * n_;
+      for (int i = 0; i < n_; ++i) col[i] -= a * hw_[i];
+    }
     d_.tail(m2).setZero();
     d_[qa] = beta;
     j_rotated_ = true;
@@ -199,26 +270,32 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
         drop_constraint(j, qa);
         --qa;
       }
+    // the active rows at x_unc: all rows by the O(rows) structure when there are many active,
+    // else one dot product per active row
+    int active_rows = 0;
+    for (int j = 0; j < qa; ++j) active_rows += active_idx_[j] >= n_;
+    const bool all_rows = nc_ > 0 && has_rows_ && active_rows * n_ > 4 * (nc_ + n_);
+    if (all_rows) g_times(x, gz_);
     for (;;) {
       if (qa == 0) break;
       // w = R⁻ᵀ (b − Nᵀ x_unc), u = R⁻¹ w  (x_unc is still in x)
       for (int j = 0; j < qa; ++j) {
         const int c = active_idx_[j];
         const double sg = active_side_[j];
-        const double val = c < n_ ? x[c] : G_.row(c - n_).dot(x);
+        const double val = c < n_ ? x[c] : (all_rows ? gz_[c - n_] : dot_normal(c, x));
         tmp_[j] = sg * (bound_of(c, active_side_[j]) - val);
       }
-      R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().transpose().solveInPlace(tmp_.head(qa));
-      r_.head(qa) = tmp_.head(qa);
-      R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(r_.head(qa));
+      rt_solve(qa, tmp_);
+      for (int j = 0; j < qa; ++j) r_[j] = tmp_[j];
+      r_solve(qa, r_);
       int worst = -1;
       double wv = -1e-12;
       for (int j = 0; j < qa; ++j)
         if (r_[j] < wv) { wv = r_[j]; worst = j; }
       if (worst < 0) {
-        u_.head(qa) = r_.head(qa);
-        step_.noalias() = J_.leftCols(qa) * tmp_.head(qa);
-        x += step_;
+        for (int j = 0; j < qa; ++j) u_[j] = r_[j];
+        j_times(0, qa, tmp_, 0, step_);
+        for (int i = 0; i < n_; ++i) x[i] += step_[i];
         break;
       }
       drop_constraint(worst, qa);
@@ -266,10 +343,10 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
     while (!added) {
       // Step 2a: primal direction step = J₂ J₂ᵀ n⁺, dual direction r = R⁻¹ J₁ᵀ n⁺.
       jt_times_normal(p, sgn, d_);
-      step_.noalias() = J_.rightCols(n_ - qa) * d_.tail(n_ - qa);
+      j_times(qa, n_ - qa, d_, qa, step_);
       if (qa > 0) {
-        r_.head(qa) = d_.head(qa);
-        R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(r_.head(qa));
+        for (int j = 0; j < qa; ++j) r_[j] = d_[j];
+        r_solve(qa, r_);
       }
       // Step 2b: partial (dual) step t1, full (primal) step t2.
       double t1 = kInfD;

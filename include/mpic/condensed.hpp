@@ -115,7 +115,8 @@ class CondensedProblem {
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
-  mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point
+  mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
+  std::vector<char> row_has_lo_, row_has_hi_;  // the row has a finite lower / upper QP bound
   // the free-response offsets of the rows (row_x0_, row_u_) as sparse rows over [x0; u_{−1}]
   std::vector<int> off_ptr_, off_idx_;
   std::vector<double> off_val_;

@@ -33,8 +33,8 @@ class DualActiveSetSolver final : public QpSolver {
   /// Start each solve from the previous solution's active set (default on).
   void set_warm_start(bool on) { warm_start_ = on; }
   /// Solves to skip before the first periodic cold start (which bounds round-off drift every
-  /// 1,000 warm solves); solvers that run side by side get different phases so that their
-  /// cold starts fall on different control steps.
+  /// 100,000 warm solves, 100 s at 1 kHz); solvers that run side by side get different phases
+  /// so that their cold starts fall on different control steps.
   void set_cold_start_phase(int solves) { warm_solves_ = cold_phase_ = solves % kColdEvery; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
@@ -44,6 +44,9 @@ class DualActiveSetSolver final : public QpSolver {
   // constraint normal of constraint c (bounds first, then rows), times side sign
   double dot_normal(int c, const Eigen::VectorXd& v) const;
   void jt_times_normal(int c, double sign, Eigen::VectorXd& d) const;
+  void j_times(int first, int count, const Eigen::VectorXd& w, int w0, Eigen::VectorXd& out) const;
+  void r_solve(int qa, Eigen::VectorXd& v) const;
+  void rt_solve(int qa, Eigen::VectorXd& v) const;
   bool add_constraint(int qa);
   // the active-set iterations from the unconstrained minimizer held in x
   QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
@@ -52,6 +55,7 @@ class DualActiveSetSolver final : public QpSolver {
 
   int n_ = 0, nc_ = 0;
   QpSettings settings_;
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Gr_;  // G_, row-major
   Eigen::MatrixXd G_;          // nc × n (rows are normalized in ‖·‖ = 1 units via row_scale_)
   RowStructure rows_;          // G z in O(rows) when set (has_rows_)
   bool has_rows_ = false;
@@ -69,7 +73,9 @@ class DualActiveSetSolver final : public QpSolver {
   int warm_solves_ = 0;     // solves since the last cold start
   int cold_phase_ = 0;      // warm_solves_ after setup() and reset()
   bool j_rotated_ = false;  // J_ differs from J0_ (rotations since the last reset to J0_)
-  static constexpr int kColdEvery = 1000;
+  // The drift is small: 200,000 closed-loop warm solves (51,000 active-set changes) at H = 20
+  // differ from cold solves by 4e-12 (tests/cpp/test_solver.cpp checks 30,000 to 1e-9).
+  static constexpr int kColdEvery = 100000;
 
  public:
   static constexpr int cold_start_period() { return kColdEvery; }

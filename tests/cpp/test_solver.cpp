@@ -211,3 +211,56 @@ TEST(CondensedProblem, UnconstrainedPointEqualsDenseSolve) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(DualActiveSet, WarmStartDoesNotDrift) {
+  // 30,000 closed-loop steps with random pushes (thousands of active-set changes) on one
+  // controller that never cold-starts (the period is 100,000), against a second controller
+  // reset before each compared solve, i.e. solved cold from the unconstrained point.
+  Eigen::VectorXd M(6), D(6), K(6);
+  M << 5, 5, 5, 2, 2, 2;
+  D << 77.5, 77.5, 31.6, 63.2, 63.2, 63.2;
+  K << 300, 300, 50, 500, 500, 500;
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.position_min[0] = -0.006;
+  L.velocity_min[0] = L.velocity_min[1] = -0.02;
+  L.velocity_max[0] = L.velocity_max[1] = 0.02;
+  L.acceleration_min[1] = -0.4;
+  mpic::MpicSettings s;
+  s.horizon = 20;
+  const mpic::Impedance imp = mpic::Impedance::diagonal(M, D, K);
+  mpic::MPIC warm(imp, L, s), cold(imp, L, s);
+  mpic::MpicInput iw = warm.make_input(), ic = cold.make_input();
+  mpic::MpicOutput ow = warm.make_output(), oc = cold.make_output();
+  const auto& A = warm.problem().model().A;
+  const auto& B = warm.problem().model().B;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> F(-8.0, 8.0);
+  double worst = 0.0;
+  long changes = 0;
+  for (int k = 0; k < 30000; ++k) {
+    if (k % 400 == 0)
+      for (int i = 12; i < 15; ++i) x[i] = F(rng);
+    iw.x0 = x;
+    iw.u_prev = u;
+    ASSERT_TRUE(mpic::is_solved(warm.update(iw, ow))) << "step " << k;
+    changes += ow.iterations;
+    if (k % 50 == 0) {
+      cold.reset(u);
+      ic.x0 = x;
+      ic.u_prev = u;
+      ASSERT_TRUE(mpic::is_solved(cold.update(ic, oc)));
+      worst = std::max(worst, (ow.du - oc.du).cwiseAbs().maxCoeff());
+    }
+    u = ow.u;
+    x = A * x + B * u;
+  }
+  EXPECT_GT(changes, 3000);  // the loop did exercise the active set
+  EXPECT_LT(worst, 1e-9);
+}
+
+}  // namespace
