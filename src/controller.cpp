@@ -205,6 +205,9 @@ bool MPIC::input_valid(const MpicInput& in, unsigned& flags) const {
   const double big = settings_.max_abs_input;
   bool valid = true;
   auto check = [&](const double* a, Eigen::Index size) {
+    bool ok = true;  // one comparison per entry (false for NaN too); classify only when needed
+    for (Eigen::Index i = 0; i < size; ++i) ok &= std::abs(a[i]) <= big;
+    if (ok) return;
     for (Eigen::Index i = 0; i < size; ++i) {
       const double v = a[i];
       if (!std::isfinite(v)) {

@@ -54,6 +54,8 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   sel_bound_.resize(n_);
   for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
   sel_row_.resize(nc_);
+  row_tol_.resize(nc_);  // tol on the normalized row, in the row's own units
+  for (int j = 0; j < nc_; ++j) row_tol_[j] = row_inv_norm_[j] > 0 ? settings_.feasibility_tol / row_inv_norm_[j] : kInfD;
   if (nc_ > 0) {
     const MatrixXd GJ = G_ * J0_;  // row j: (L⁻¹ g_j)ᵀ, ‖·‖² = g_jᵀ P⁻¹ g_j
     for (int j = 0; j < nc_; ++j) {
@@ -79,6 +81,13 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   has_rows_ = false;
 }
 
+// Small problems (n ≤ kSmall, e.g. H = 5 per axis) use plain loops for the products of the
+// iterations: there the call overhead of the library kernels is comparable to the arithmetic;
+// larger ones use Eigen's vectorized kernels (dot products do not vectorize as plain loops).
+namespace {
+constexpr int kSmall = 16;
+}
+
 void DualActiveSetSolver::set_row_structure(const RowStructure& s) {
   if (s.rows() != nc_) detail::fail("qp: row structure has " + std::to_string(s.rows()) + " rows, G has " + std::to_string(nc_));
   rows_ = s;
@@ -86,17 +95,18 @@ void DualActiveSetSolver::set_row_structure(const RowStructure& s) {
 }
 
 void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) const {
-  if (has_rows_)
-    rows_.apply(v, out);
-  else
+  if (has_rows_ && n_ > kSmall) {
+    rows_.apply(v, out);  // O(rows): the recursion's fixed cost only pays off for larger n
+  } else if (n_ <= kSmall) {
+    for (int r = 0; r < nc_; ++r) {
+      const double* g = Gr_.data() + static_cast<std::ptrdiff_t>(r) * n_;
+      double s = 0.0;
+      for (int i = 0; i < n_; ++i) s += g[i] * v[i];
+      out[r] = s;
+    }
+  } else {
     out.noalias() = G_ * v;
-}
-
-// Small problems (n ≤ kSmall, e.g. H = 5 per axis) use plain loops for the products of the
-// iterations: there the call overhead of the library kernels is comparable to the arithmetic;
-// larger ones use Eigen's vectorized kernels (dot products do not vectorize as plain loops).
-namespace {
-constexpr int kSmall = 16;
+  }
 }
 
 double DualActiveSetSolver::dot_normal(int c, const VectorXd& v) const {
@@ -314,19 +324,26 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   for (;;) {
     // Step 1: among the constraints violated by more than tol (bounds as they are, rows
     // normalized), the one with the largest violation in the P⁻¹ metric (sel_*).
+    // lb ≤ ub, so at most one side of a constraint is violated: v = max(lo, hi) is its violation.
     int p = -1, pside = 0;
     double worst = 0.0;
     for (int i = 0; i < n_; ++i) {
-      if (is_active_[i]) continue;
       const double lo = lb[i] - x[i], hi = x[i] - ub[i];
-      if (lo > tol && lo * sel_bound_[i] > worst) { worst = lo * sel_bound_[i]; p = i; pside = +1; }
-      if (hi > tol && hi * sel_bound_[i] > worst) { worst = hi * sel_bound_[i]; p = i; pside = -1; }
+      const double v = lo > hi ? lo : hi;
+      if (v > tol && !is_active_[i] && v * sel_bound_[i] > worst) {
+        worst = v * sel_bound_[i];
+        p = i;
+        pside = lo > hi ? +1 : -1;
+      }
     }
     for (int j = 0; j < nc_; ++j) {
-      if (is_active_[n_ + j]) continue;
       const double lo = lbA[j] - gz_[j], hi = gz_[j] - ubA[j];
-      if (lo * row_inv_norm_[j] > tol && lo * sel_row_[j] > worst) { worst = lo * sel_row_[j]; p = n_ + j; pside = +1; }
-      if (hi * row_inv_norm_[j] > tol && hi * sel_row_[j] > worst) { worst = hi * sel_row_[j]; p = n_ + j; pside = -1; }
+      const double v = lo > hi ? lo : hi;
+      if (v > row_tol_[j] && !is_active_[n_ + j] && v * sel_row_[j] > worst) {
+        worst = v * sel_row_[j];
+        p = n_ + j;
+        pside = lo > hi ? +1 : -1;
+      }
     }
     if (p < 0) {
       res.status = QpStatus::kOptimal;

@@ -61,7 +61,7 @@ class DualActiveSetSolver final : public QpSolver {
   bool has_rows_ = false;
   void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out) const;
   Eigen::VectorXd row_inv_norm_;
-  Eigen::VectorXd sel_bound_, sel_row_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
+  Eigen::VectorXd sel_bound_, sel_row_, row_tol_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
   Eigen::MatrixXd J_, R_;
