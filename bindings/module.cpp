@@ -321,6 +321,20 @@ NB_MODULE(_core, mod) {
              return p.theta(x, u, xr, ur);
            },
            "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a, "theta = [x0; u_prev; rho] of eq. 18")
+      .def("unconstrained_point",
+           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
+             const int m = p.m(), H = p.horizon();
+             VectorXd x(3 * m), u(m), z(p.n_var());
+             RowMatrixXd xr(H, 3 * m), ur(H, m);
+             copy_vector(x0, x, "x0");
+             copy_vector(u_prev, u, "u_prev");
+             copy_rows(x_ref, xr, "x_ref");
+             copy_rows(u_ref, ur, "u_ref");
+             p.unconstrained_point(x, u, xr, ur, z);
+             return z;
+           },
+           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
+           "The QP's unconstrained minimizer -P^-1 q, computed as the impedance-law rollout -Gamma^-1 c (eq. 24).")
       .def("qp",
            [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
              const int m = p.m(), H = p.horizon(), nv = p.n_var(), nr = p.n_rows();

@@ -70,9 +70,11 @@ def test_unconstrained_mpic_equals_ic_1000_cases():
         A, B = zoh(m, dt)
         du_ic = ic_rollout(A, B, ic_gain(M, D, K), x0, u_prev, x_ref, u_ref)
         worst_seq = max(worst_seq, np.linalg.norm(out.du - du_ic.reshape(-1)) / max(1.0, np.linalg.norm(du_ic)))
-        # and eq. 24's precomputed first-move gain
+        # and eq. 24 itself, solved densely here: update() computes it as a rollout
         th = ctrl.problem.theta(x0, u_prev, x_ref, u_ref)
         assert np.allclose(ctrl.problem.unconstrained_gain @ th, out.du[:m], rtol=1e-8, atol=1e-8)
+        du24 = -np.linalg.solve(ctrl.problem.Hess, ctrl.problem.F @ th)
+        assert np.allclose(du24, out.du, rtol=1e-8, atol=1e-8 * max(1.0, np.abs(du24).max()))
     assert worst_first <= 1e-8, worst_first
     assert worst_seq <= 1e-8, worst_seq
 
@@ -148,3 +150,21 @@ def test_weight_does_not_change_unconstrained_solution():
     a = mpic.MPIC(imp, dt=0.001, horizon=10).update(x0, np.zeros(3), xr, np.zeros(3))
     b = mpic.MPIC(imp, dt=0.001, horizon=10, weight=random_spd(rng, 3, 0.1, 10)).update(x0, np.zeros(3), xr, np.zeros(3))
     assert np.allclose(a.du, b.du, rtol=1e-8, atol=1e-10)
+
+
+def test_unconstrained_point_is_minus_pinv_q():
+    """problem.unconstrained_point (the rollout the built-in solver starts from) against the
+    dense -P^-1 q of the QP it belongs to, with soft rows (slacks), weights and full impedances."""
+    rng = np.random.default_rng(77)
+    for _ in range(200):
+        m, H, dt, M, D, K, x0, x_ref, u_ref, u_prev = random_case(rng)
+        lim = mpic.Limits(m)
+        lim.velocity_max[:] = 0.05
+        lim.position_min[:] = -0.01
+        w = np.diag(rng.uniform(0.5, 2.0, size=m)) if rng.uniform() < 0.5 else random_spd(rng, m, 0.5, 2.0)
+        ctrl = mpic.MPIC(mpic.Impedance(M, D, K), dt=dt, horizon=H, limits=lim, weight=w, decouple=0)
+        qp = ctrl.problem.qp(x0, u_prev, x_ref, u_ref)
+        dense = -np.linalg.solve(qp["P"], qp["q"])
+        z = ctrl.problem.unconstrained_point(x0, u_prev, x_ref, u_ref)
+        assert z.shape == dense.shape and ctrl.problem.n_slack > 0
+        assert np.allclose(z, dense, rtol=1e-8, atol=1e-8 * max(1.0, np.abs(dense).max()))
