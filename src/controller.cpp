@@ -140,7 +140,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   ubA_.setZero(nr);
   z_.setZero(nv);
   zu_.setZero(nv);
-  y_.setZero(nv + nr);
+  y_.resize(0);  // multipliers are not used by the controller: the backends skip them
   x_s_.setZero(n);
   u_s_.setZero(m);
   xr_s_.setZero(n);
