@@ -197,9 +197,15 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   roll_u_.setZero(m);
   row_has_lo_.assign(nr, 0);
   row_has_hi_.assign(nr, 0);
+  row_lo_s_.assign(nr, -kInf);
+  row_hi_s_.assign(nr, kInf);
+  row_sc_.assign(nr, 0.0);
   for (int r = 0; r < nr; ++r) {
     row_has_lo_[r] = rows_[r].side >= 0 && std::isfinite(row_lo_[r]);
     row_has_hi_[r] = rows_[r].side <= 0 && std::isfinite(row_hi_[r]);
+    row_sc_[r] = rows_[r].scale;
+    if (row_has_lo_[r]) row_lo_s_[r] = rows_[r].scale * row_lo_[r];
+    if (row_has_hi_[r]) row_hi_s_[r] = rows_[r].scale * row_hi_[r];
   }
   off_ptr_.assign(1, 0);
   off_idx_.clear();
@@ -211,6 +217,16 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
       if (row_u_(r, j) != 0.0) off_idx_.push_back(n + j), off_val_.push_back(row_u_(r, j));
     off_ptr_.push_back(static_cast<int>(off_idx_.size()));
   }
+  off3_ = true;
+  for (int r = 0; r < nr; ++r) off3_ = off3_ && off_ptr_[r + 1] - off_ptr_[r] <= 3;
+  off3_idx_.assign(3 * nr, 0);
+  off3_val_.assign(3 * nr, 0.0);
+  if (off3_)
+    for (int r = 0; r < nr; ++r)
+      for (int e = off_ptr_[r], j = 0; e < off_ptr_[r + 1]; ++e, ++j) {
+        off3_idx_[3 * r + j] = off_idx_[e];
+        off3_val_[3 * r + j] = off_val_[e];
+      }
   // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
   std::vector<RowStructure::Row> srows;
   for (int r = 0; r < nr; ++r) {
@@ -313,6 +329,18 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
   double* xu = roll_x_.data();  // [x0; u_{−1}] contiguous (roll_x_ has 4m entries)
   for (int j = 0; j < n; ++j) xu[j] = x0[j];
   for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
+  if (off3_) {
+    // every row has ≤ 3 nonzeros (no direction rows): fixed-width, branch-free
+    // (lo_s = −inf / hi_s = +inf where a side is absent, and −inf − finite stays −inf)
+    for (int r = 0; r < nr; ++r) {
+      const int* ix = &off3_idx_[3 * r];
+      const double* v = &off3_val_[3 * r];
+      const double off = v[0] * xu[ix[0]] + v[1] * xu[ix[1]] + v[2] * xu[ix[2]];
+      lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
+      ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
+    }
+    return;
+  }
   for (int r = 0; r < nr; ++r) {
     // free response (eq. 25: Ω[x0; u_{−1}]), the nonzeros of row_x0_ and row_u_ only
     double off = 0.0;

@@ -98,11 +98,13 @@ void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) const {
   if (has_rows_ && n_ > kSmall) {
     rows_.apply(v, out);  // O(rows): the recursion's fixed cost only pays off for larger n
   } else if (n_ <= kSmall) {
-    for (int r = 0; r < nc_; ++r) {
-      const double* g = Gr_.data() + static_cast<std::ptrdiff_t>(r) * n_;
-      double s = 0.0;
-      for (int i = 0; i < n_; ++i) s += g[i] * v[i];
-      out[r] = s;
+    // column by column (G_ is column-major): n vectorizable axpys of length nc
+    for (int r = 0; r < nc_; ++r) out[r] = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double a = v[i];
+      if (a == 0.0) continue;
+      const double* g = G_.data() + static_cast<std::ptrdiff_t>(i) * nc_;
+      for (int r = 0; r < nc_; ++r) out[r] += a * g[r];
     }
   } else {
     out.noalias() = G_ * v;
