@@ -83,6 +83,20 @@ void copy_rows(nb::handle h, RowMatrixXd& dst, const char* name) {
   }
 }
 
+/// The inputs of one problem (x0, u_prev, x_ref, u_ref), checked and sized for p.
+struct ProblemInputs {
+  VectorXd x0, u_prev;
+  RowMatrixXd x_ref, u_ref;
+  ProblemInputs(const mpic::CondensedProblem& p, nb::handle x0_, nb::handle u_prev_, nb::handle x_ref_,
+                nb::handle u_ref_)
+      : x0(3 * p.m()), u_prev(p.m()), x_ref(p.horizon(), 3 * p.m()), u_ref(p.horizon(), p.m()) {
+    copy_vector(x0_, x0, "x0");
+    copy_vector(u_prev_, u_prev, "u_prev");
+    copy_rows(x_ref_, x_ref, "x_ref");
+    copy_rows(u_ref_, u_ref, "u_ref");
+  }
+};
+
 mpic::QpBackend parse_backend(nb::handle h) {
   mpic::QpBackend b;
   if (nb::try_cast(h, b, false)) return b;
@@ -311,42 +325,27 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("rows", [](const mpic::CondensedProblem& p) { return p.rows(); })
       .def("theta",
            [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const int m = p.m(), H = p.horizon();
-             VectorXd x(3 * m), u(m);
-             RowMatrixXd xr(H, 3 * m), ur(H, m);
-             copy_vector(x0, x, "x0");
-             copy_vector(u_prev, u, "u_prev");
-             copy_rows(x_ref, xr, "x_ref");
-             copy_rows(u_ref, ur, "u_ref");
-             return p.theta(x, u, xr, ur);
+             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
+             return p.theta(in.x0, in.u_prev, in.x_ref, in.u_ref);
            },
            "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a, "theta = [x0; u_prev; rho] of eq. 18")
       .def("unconstrained_point",
            [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const int m = p.m(), H = p.horizon();
-             VectorXd x(3 * m), u(m), z(p.n_var());
-             RowMatrixXd xr(H, 3 * m), ur(H, m);
-             copy_vector(x0, x, "x0");
-             copy_vector(u_prev, u, "u_prev");
-             copy_rows(x_ref, xr, "x_ref");
-             copy_rows(u_ref, ur, "u_ref");
-             p.unconstrained_point(x, u, xr, ur, z);
+             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
+             VectorXd z(p.n_var());
+             p.unconstrained_point(in.x0, in.u_prev, in.x_ref, in.u_ref, z);
              return z;
            },
            "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
            "The QP's unconstrained minimizer -P^-1 q, computed as the impedance-law rollout -Gamma^-1 c (eq. 24).")
       .def("qp",
            [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const int m = p.m(), H = p.horizon(), nv = p.n_var(), nr = p.n_rows();
-             VectorXd x(3 * m), u(m), c(p.n_du()), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr);
-             RowMatrixXd xr(H, 3 * m), ur(H, m);
-             copy_vector(x0, x, "x0");
-             copy_vector(u_prev, u, "u_prev");
-             copy_rows(x_ref, xr, "x_ref");
-             copy_rows(u_ref, ur, "u_ref");
-             p.residual_offset(x, u, xr, ur, c);
+             const int nv = p.n_var(), nr = p.n_rows();
+             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
+             VectorXd c(p.n_du()), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr);
+             p.residual_offset(in.x0, in.u_prev, in.x_ref, in.u_ref, c);
              p.linear_term(c, q);
-             p.bounds(x, u, lb, ub, lbA, ubA);
+             p.bounds(in.x0, in.u_prev, lb, ub, lbA, ubA);
              nb::dict d;
              d["P"] = MatrixXd(p.P());
              d["q"] = q;

@@ -195,17 +195,14 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   row_work_.setZero(nr);
   roll_x_.setZero(n + m);
   roll_u_.setZero(m);
-  row_has_lo_.assign(nr, 0);
-  row_has_hi_.assign(nr, 0);
+  // scaled QP bounds of the rows, −inf / +inf where a side is absent (soft rows carry one side)
   row_lo_s_.assign(nr, -kInf);
   row_hi_s_.assign(nr, kInf);
   row_sc_.assign(nr, 0.0);
   for (int r = 0; r < nr; ++r) {
-    row_has_lo_[r] = rows_[r].side >= 0 && std::isfinite(row_lo_[r]);
-    row_has_hi_[r] = rows_[r].side <= 0 && std::isfinite(row_hi_[r]);
     row_sc_[r] = rows_[r].scale;
-    if (row_has_lo_[r]) row_lo_s_[r] = rows_[r].scale * row_lo_[r];
-    if (row_has_hi_[r]) row_hi_s_[r] = rows_[r].scale * row_hi_[r];
+    if (rows_[r].side >= 0 && std::isfinite(row_lo_[r])) row_lo_s_[r] = rows_[r].scale * row_lo_[r];
+    if (rows_[r].side <= 0 && std::isfinite(row_hi_[r])) row_hi_s_[r] = rows_[r].scale * row_hi_[r];
   }
   off_ptr_.assign(1, 0);
   off_idx_.clear();
@@ -329,9 +326,10 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
   double* xu = roll_x_.data();  // [x0; u_{−1}] contiguous (roll_x_ has 4m entries)
   for (int j = 0; j < n; ++j) xu[j] = x0[j];
   for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
+  // free response off = Ω[x0; u_{−1}] of each row (eq. 25) from its nonzeros, then
+  // lbA = scale·(lo − off) in the branch-free form scale·lo − scale·off (−inf − finite = −inf)
   if (off3_) {
-    // every row has ≤ 3 nonzeros (no direction rows): fixed-width, branch-free
-    // (lo_s = −inf / hi_s = +inf where a side is absent, and −inf − finite stays −inf)
+    // every row has ≤ 3 nonzeros (no direction rows): fixed width
     for (int r = 0; r < nr; ++r) {
       const int* ix = &off3_idx_[3 * r];
       const double* v = &off3_val_[3 * r];
@@ -342,12 +340,10 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
     return;
   }
   for (int r = 0; r < nr; ++r) {
-    // free response (eq. 25: Ω[x0; u_{−1}]), the nonzeros of row_x0_ and row_u_ only
     double off = 0.0;
     for (int e = off_ptr_[r]; e < off_ptr_[r + 1]; ++e) off += off_val_[e] * xu[off_idx_[e]];
-    const double sc = rows_[r].scale;
-    lbA[r] = row_has_lo_[r] ? sc * (row_lo_[r] - off) : -kInf;
-    ubA[r] = row_has_hi_[r] ? sc * (row_hi_[r] - off) : kInf;
+    lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
+    ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
   }
 }
 

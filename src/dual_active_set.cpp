@@ -33,11 +33,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   settings_ = settings;
   G_ = G;
   Gr_ = G;
-  row_inv_norm_.resize(nc_);
-  for (int j = 0; j < nc_; ++j) {
-    const double nrm = G_.row(j).norm();
-    row_inv_norm_[j] = nrm > 0 ? 1.0 / nrm : 0.0;
-  }
+
   Eigen::LLT<MatrixXd> llt(P);
   if (llt.info() != Eigen::Success) detail::fail("qp: P is not positive definite");
   // J0 = L⁻ᵀ so that J0ᵀ P J0 = I
@@ -54,8 +50,11 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   sel_bound_.resize(n_);
   for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
   sel_row_.resize(nc_);
-  row_tol_.resize(nc_);  // tol on the normalized row, in the row's own units
-  for (int j = 0; j < nc_; ++j) row_tol_[j] = row_inv_norm_[j] > 0 ? settings_.feasibility_tol / row_inv_norm_[j] : kInfD;
+  row_tol_.resize(nc_);  // tol on the normalized row, in the row's own units: tol·‖g_j‖
+  for (int j = 0; j < nc_; ++j) {
+    const double nrm = G_.row(j).norm();
+    row_tol_[j] = nrm > 0 ? settings_.feasibility_tol * nrm : kInfD;
+  }
   if (nc_ > 0) {
     const MatrixXd GJ = G_ * J0_;  // row j: (L⁻¹ g_j)ᵀ, ‖·‖² = g_jᵀ P⁻¹ g_j
     for (int j = 0; j < nc_; ++j) {
@@ -86,6 +85,11 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
 // larger ones use Eigen's vectorized kernels (dot products do not vectorize as plain loops).
 namespace {
 constexpr int kSmall = 16;
+}
+
+void DualActiveSetSolver::set_cold_start_phase(int solves) {
+  if (solves < 0) detail::fail("qp: cold start phase must be >= 0, got " + std::to_string(solves));
+  warm_solves_ = cold_phase_ = solves % kColdEvery;
 }
 
 void DualActiveSetSolver::set_row_structure(const RowStructure& s) {
@@ -245,9 +249,15 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
   R_.col(qa - 1).setZero();
 }
 
+bool DualActiveSetSolver::sizes_ok(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
+                                   const VectorXd& ubA) const {
+  return lb.size() == n_ && ub.size() == n_ && lbA.size() == nc_ && ubA.size() == nc_;
+}
+
 QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
                                     const VectorXd& ubA, VectorXd& x, VectorXd& y) {
   // Unconstrained minimizer x = −P⁻¹ q, then the active-set iterations.
+  if (q.size() != n_ || x.size() != n_ || !sizes_ok(lb, ub, lbA, ubA)) return QpResult{};  // kError, nothing touched
   x.noalias() = -Pinv_ * q;
   return iterate(lb, ub, lbA, ubA, x, y);
 }
@@ -255,6 +265,7 @@ QpResult DualActiveSetSolver::solve(const VectorXd& q, const VectorXd& lb, const
 QpResult DualActiveSetSolver::solve_from_unconstrained(const VectorXd& z_unc, const VectorXd& lb, const VectorXd& ub,
                                                        const VectorXd& lbA, const VectorXd& ubA, VectorXd& x,
                                                        VectorXd& y) {
+  if (z_unc.size() != n_ || x.size() != n_ || !sizes_ok(lb, ub, lbA, ubA)) return QpResult{};  // kError
   if (&x != &z_unc) x = z_unc;
   return iterate(lb, ub, lbA, ubA, x, y);
 }

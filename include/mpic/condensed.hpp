@@ -116,7 +116,6 @@ class CondensedProblem {
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
   mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
   mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
-  std::vector<char> row_has_lo_, row_has_hi_;  // the row has a finite lower / upper QP bound
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
   bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
   std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)

@@ -35,7 +35,8 @@ class DualActiveSetSolver final : public QpSolver {
   /// Solves to skip before the first periodic cold start (which bounds round-off drift every
   /// 100,000 warm solves, 100 s at 1 kHz); solvers that run side by side get different phases
   /// so that their cold starts fall on different control steps.
-  void set_cold_start_phase(int solves) { warm_solves_ = cold_phase_ = solves % kColdEvery; }
+  void set_cold_start_phase(int solves);
+  static constexpr int cold_start_period() { return kColdEvery; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
@@ -48,6 +49,8 @@ class DualActiveSetSolver final : public QpSolver {
   void r_solve(int qa, Eigen::VectorXd& v) const;
   void rt_solve(int qa, Eigen::VectorXd& v) const;
   bool add_constraint(int qa);
+  bool sizes_ok(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                const Eigen::VectorXd& ubA) const;
   // the active-set iterations from the unconstrained minimizer held in x
   QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                    const Eigen::VectorXd& ubA, Eigen::VectorXd& x, Eigen::VectorXd& y);
@@ -60,7 +63,6 @@ class DualActiveSetSolver final : public QpSolver {
   RowStructure rows_;          // G z in O(rows) when set (has_rows_)
   bool has_rows_ = false;
   void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out) const;
-  Eigen::VectorXd row_inv_norm_;
   Eigen::VectorXd sel_bound_, sel_row_, row_tol_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
@@ -76,9 +78,6 @@ class DualActiveSetSolver final : public QpSolver {
   // The drift is small: 200,000 closed-loop warm solves (51,000 active-set changes) at H = 20
   // differ from cold solves by 4e-12 (tests/cpp/test_solver.cpp checks 30,000 to 1e-9).
   static constexpr int kColdEvery = 100000;
-
- public:
-  static constexpr int cold_start_period() { return kColdEvery; }
   bool warm_start_ = true;
 };
 

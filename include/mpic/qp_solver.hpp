@@ -45,6 +45,7 @@ class QpSolver {
   /// Allocates and factorizes. Throws std::invalid_argument if P is not SPD or sizes mismatch.
   virtual void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) = 0;
   /// Solves with new linear term and bounds; z holds the solution (or the last iterate).
+  /// Wrongly sized arguments give QpStatus::kError (built-in solver), never an exception.
   /// y (size nV + nC, may be empty) receives multipliers with P z + q = y_b + Gᵀ y_c,
   /// y ≥ 0 on active lower bounds and y ≤ 0 on active upper bounds.
   virtual QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,

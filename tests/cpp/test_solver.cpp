@@ -218,20 +218,11 @@ TEST(DualActiveSet, WarmStartDoesNotDrift) {
   // 30,000 closed-loop steps with random pushes (thousands of active-set changes) on one
   // controller that never cold-starts (the period is 100,000), against a second controller
   // reset before each compared solve, i.e. solved cold from the unconstrained point.
-  Eigen::VectorXd M(6), D(6), K(6);
-  M << 5, 5, 5, 2, 2, 2;
-  D << 77.5, 77.5, 31.6, 63.2, 63.2, 63.2;
-  K << 300, 300, 50, 500, 500, 500;
-  mpic::Limits L(6);
-  L.delta_u_min.setConstant(-0.1);
-  L.delta_u_max.setConstant(0.1);
-  L.position_min[0] = -0.006;
+  mpic::Limits L = mpic_test::paper_limits(true);
   L.velocity_min[0] = L.velocity_min[1] = -0.02;
-  L.velocity_max[0] = L.velocity_max[1] = 0.02;
-  L.acceleration_min[1] = -0.4;
   mpic::MpicSettings s;
   s.horizon = 20;
-  const mpic::Impedance imp = mpic::Impedance::diagonal(M, D, K);
+  const mpic::Impedance imp = mpic_test::paper_impedance();
   mpic::MPIC warm(imp, L, s), cold(imp, L, s);
   mpic::MpicInput iw = warm.make_input(), ic = cold.make_input();
   mpic::MpicOutput ow = warm.make_output(), oc = cold.make_output();
@@ -261,6 +252,27 @@ TEST(DualActiveSet, WarmStartDoesNotDrift) {
   }
   EXPECT_GT(changes, 3000);  // the loop did exercise the active set
   EXPECT_LT(worst, 1e-9);
+}
+
+}  // namespace
+
+namespace {
+
+TEST(DualActiveSet, WrongSizesGiveErrorStatus) {
+  // the real-time entry points report a status for mis-sized arguments instead of reading past them
+  std::mt19937 rng(3);
+  mpic::DualActiveSetSolver s;
+  const Eigen::MatrixXd P = mpic_test::random_spd(4, rng, 1.0, 2.0), G = Eigen::MatrixXd::Ones(2, 4);
+  s.setup(P, G, mpic::QpSettings{});
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(4), lb = Eigen::VectorXd::Constant(4, -1.0), ub = -lb,
+                  lbA = Eigen::VectorXd::Constant(2, -1.0), ubA = -lbA, z(4), y;
+  EXPECT_EQ(s.solve(q, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kOptimal);
+  Eigen::VectorXd q3 = Eigen::VectorXd::Zero(3), lbA3 = Eigen::VectorXd::Zero(3);
+  EXPECT_EQ(s.solve(q3, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kError);
+  EXPECT_EQ(s.solve(q, lb, ub, lbA3, ubA, z, y).status, mpic::QpStatus::kError);
+  EXPECT_EQ(s.solve_from_unconstrained(q3, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kError);
+  EXPECT_EQ(s.solve_from_unconstrained(q, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kOptimal);
+  EXPECT_THROW(s.set_cold_start_phase(-1), std::invalid_argument);
 }
 
 }  // namespace
