@@ -203,6 +203,19 @@ def detect_franky_sim(state) -> dict:
 
 
 # ------------------------------------------------------------------------ dynamics
+
+def _init_dynamics_buffers(dyn) -> None:
+    """The quantities every FR3 dynamics source fills in update(): M, M⁻¹, h (Coriolis and
+    centrifugal), G (gravity), J (6×7, base axes), J'q' and the end-effector pose T."""
+    dyn.M = np.zeros((7, 7))
+    dyn.Minv = np.zeros((7, 7))
+    dyn.h = np.zeros(7)
+    dyn.G = np.zeros(7)
+    dyn.J = np.zeros((6, 7))
+    dyn.Jdot_qdot = np.zeros(6)
+    dyn.T = np.eye(4)
+
+
 class PinocchioDynamics:
     """FR3 dynamics from a URDF with Pinocchio: M, Minv, h = C(q, dq) dq (no gravity), G,
     J (world-aligned, [linear; angular]) and J'q' of the frame flange * F_T_EE.
@@ -240,13 +253,7 @@ class PinocchioDynamics:
         self.data = model.createData()
         self.fid = model.getFrameId("mpic_ee")
         self._zero = np.zeros(7)
-        self.M = np.zeros((7, 7))
-        self.Minv = np.zeros((7, 7))
-        self.h = np.zeros(7)
-        self.G = np.zeros(7)
-        self.J = np.zeros((6, 7))
-        self.Jdot_qdot = np.zeros(6)
-        self.T = np.eye(4)
+        _init_dynamics_buffers(self)
 
     def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
         pin, m, d = self._pin, self.model, self.data
@@ -274,13 +281,7 @@ class LibfrankaDynamics:
     def __init__(self, model, armature: np.ndarray | None = None):
         self.lib = model
         self.armature = None if armature is None else np.asarray(armature, float).reshape(7)
-        self.M = np.zeros((7, 7))
-        self.Minv = np.zeros((7, 7))
-        self.h = np.zeros(7)
-        self.G = np.zeros(7)
-        self.J = np.zeros((6, 7))
-        self.Jdot_qdot = np.zeros(6)
-        self.T = np.eye(4)
+        _init_dynamics_buffers(self)
         self._J_last = None
 
     def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
