@@ -224,6 +224,15 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
         off3_idx_[3 * r + j] = off_idx_[e];
         off3_val_[3 * r + j] = off_val_[e];
       }
+  // one axis (the split path): the scaled offsets as a dense nr × 4 matrix over [v; p; f; u_{−1}],
+  // so that bounds() is four vectorized passes over the rows instead of gathers
+  if (m == 1) {
+    off_one_.resize(nr, 4);
+    for (int r = 0; r < nr; ++r) {
+      for (int j = 0; j < 3; ++j) off_one_(r, j) = row_sc_[r] * row_x0_(r, j);
+      off_one_(r, 3) = row_sc_[r] * row_u_(r, 0);
+    }
+  }
   // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
   std::vector<RowStructure::Row> srows;
   for (int r = 0; r < nr; ++r) {
@@ -328,6 +337,20 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
   for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
   // free response off = Ω[x0; u_{−1}] of each row (eq. 25) from its nonzeros, then
   // lbA = scale·(lo − off) in the branch-free form scale·lo − scale·off (−inf − finite = −inf)
+  if (m_ == 1) {
+    const double* o = off_one_.data();
+    const double a0 = xu[0], a1 = xu[1], a2 = xu[2], a3 = xu[3];
+    const double* lo = row_lo_s_.data();
+    const double* hi = row_hi_s_.data();
+    double* l = lbA.data();
+    double* h = ubA.data();
+    for (int r = 0; r < nr; ++r) {
+      const double off = o[r] * a0 + o[nr + r] * a1 + o[2 * nr + r] * a2 + o[3 * nr + r] * a3;
+      l[r] = lo[r] - off;
+      h[r] = hi[r] - off;
+    }
+    return;
+  }
   if (off3_) {
     // every row has ≤ 3 nonzeros (no direction rows): fixed width
     for (int r = 0; r < nr; ++r) {

@@ -103,6 +103,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       si.max_force_jump = std::numeric_limits<double>::infinity();
       si.max_iterations = user_cap ? settings_.max_iterations : 0;
       axes_.push_back(std::make_unique<MPIC>(Impedance::diagonal(Mi, Di, Ki), Li, si));
+      axes_.back()->predict_in_core_ = false;
       axis_in_.push_back(axes_.back()->make_input());
       axis_out_.push_back(axes_.back()->make_output());
       // map the axis' slacks onto the slack order of the full problem (same family and axis)
@@ -201,13 +202,21 @@ void MPIC::set_max_iterations(int n) {
   for (auto& a : axes_) a->set_max_iterations(n);
 }
 
+// Vectorized checks of the control loop (Eigen's packet reductions; plain loops of comparisons
+// do not vectorize): every |a_i| ≤ big (false for NaN), and every a_i finite (a·0 sums to 0).
+static bool all_within(const double* a, Eigen::Index size, double big) {
+  return size == 0 ||
+         Eigen::Map<const Eigen::ArrayXd>(a, size).abs().maxCoeff<Eigen::PropagateNaN>() <= big;
+}
+static bool all_finite(const double* a, Eigen::Index size) {
+  return (Eigen::Map<const Eigen::ArrayXd>(a, size) * 0.0).sum() == 0.0;
+}
+
 bool MPIC::input_valid(const MpicInput& in, unsigned& flags) const {
   const double big = settings_.max_abs_input;
   bool valid = true;
   auto check = [&](const double* a, Eigen::Index size) {
-    bool ok = true;  // one comparison per entry (false for NaN too); classify only when needed
-    for (Eigen::Index i = 0; i < size; ++i) ok &= std::abs(a[i]) <= big;
-    if (ok) return;
+    if (all_within(a, size, big)) return;  // classify the entries only when needed
     for (Eigen::Index i = 0; i < size; ++i) {
       const double v = a[i];
       if (!std::isfinite(v)) {
@@ -383,13 +392,13 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
                                  ? -1 : out.active_constraints + ao.active_constraints;
     out.slack = std::max(out.slack, ao.slack);
     out.u[i] = ao.u[0];
-    for (int k = 0; k < H; ++k) {
-      out.du[k * m + i] = ao.du[k];
-      for (int c = 0; c < 3; ++c) out.x_pred(k, c * m + i) = ao.x_pred(k, c);
-    }
+    for (int k = 0; k < H; ++k) out.du[k * m + i] = ao.du[k];
     for (int j = 0; j < static_cast<int>(ao.slack_variables.size()); ++j)
       out.slack_variables[slack_map_[i][j]] = ao.slack_variables[j];
   }
+  // x_pred once for all axes (the axes skip theirs): the per-axis rollouts of predict() are
+  // independent, so this is the axes' own prediction, also where an axis fell back
+  problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
   return st;
 }
 
@@ -424,10 +433,10 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
       default: st = Status::kSolverError; break;
     }
   }
-  if (is_solved(st) && z_.allFinite()) {
+  if (is_solved(st) && all_finite(z_.data(), z_.size())) {
     out.du = z_.head(nu);
     out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
-    problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
+    if (predict_in_core_) problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
     if (ns > 0) {
       out.slack_variables = z_.tail(ns);
       if (out.slack_variables.maxCoeff() > 1e-9) {
@@ -504,7 +513,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
       st = solve_core(use, out);
     }
   }
-  if (!out.u.allFinite() || !out.x_pred.allFinite()) {  // last line of defence
+  if (!all_finite(out.u.data(), out.u.size()) || !all_finite(out.x_pred.data(), out.x_pred.size())) {  // last line of defence
     st = Status::kInvalidInput;
     out.du.setZero();
     for (int i = 0; i < m; ++i) out.u[i] = std::isfinite(last_u_[i]) ? last_u_[i] : 0.0;

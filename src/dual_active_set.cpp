@@ -63,6 +63,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
     }
   }
   R_ = MatrixXd::Zero(n_, n_);
+  rinv_.setZero(n_);
   d_.resize(n_);
   step_.resize(n_);
   r_.resize(n_);
@@ -165,7 +166,7 @@ void DualActiveSetSolver::r_solve(int qa, VectorXd& v) const {
   for (int i = qa - 1; i >= 0; --i) {
     double s = v[i];
     for (int j = i + 1; j < qa; ++j) s -= R_(i, j) * v[j];
-    v[i] = s / R_(i, i);
+    v[i] = s * rinv_[i];
   }
 }
 
@@ -179,7 +180,7 @@ void DualActiveSetSolver::rt_solve(int qa, VectorXd& v) const {
     const double* col = R_.data() + static_cast<std::ptrdiff_t>(i) * n_;
     double s = v[i];
     for (int j = 0; j < i; ++j) s -= col[j] * v[j];
-    v[i] = s / col[i];
+    v[i] = s * rinv_[i];
   }
 }
 
@@ -219,6 +220,7 @@ bool DualActiveSetSolver::add_constraint(int qa) {
   }
   if (std::abs(d_[qa]) <= 1e-14) return false;  // linearly dependent (cannot happen after a full step)
   R_.col(qa).head(qa + 1) = d_.head(qa + 1);
+  rinv_[qa] = 1.0 / d_[qa];
   return true;
 }
 
@@ -247,6 +249,7 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
     J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
   }
   R_.col(qa - 1).setZero();
+  for (int col = k; col < qa - 1; ++col) rinv_[col] = 1.0 / R_(col, col);
 }
 
 bool DualActiveSetSolver::sizes_ok(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,

@@ -118,6 +118,7 @@ class CondensedProblem {
   mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
   bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
+  Eigen::MatrixXd off_one_;           // m = 1: scale × [row_x0_ row_u_] (nr × 4)
   std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)
   std::vector<double> off3_val_;
   // the free-response offsets of the rows (row_x0_, row_u_) as sparse rows over [x0; u_{−1}]

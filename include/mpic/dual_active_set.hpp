@@ -67,6 +67,7 @@ class DualActiveSetSolver final : public QpSolver {
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
   Eigen::MatrixXd J_, R_;
+  Eigen::VectorXd rinv_;       // 1 / diag(R) (the small triangular solves multiply)
   Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_, hv_, hw_;
   std::vector<int> active_idx_;   // constraint index of active k
   std::vector<signed char> active_side_;  // +1 lower, −1 upper
