@@ -132,6 +132,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     qs.max_iterations = settings_.max_iterations;
     solver_->setup(problem_.P(), problem_.G(), qs);
     solver_->set_row_structure(problem_.row_structure());
+    solver_from_unconstrained_ = solver_->accepts_unconstrained_point();
   }
   c_.setZero(nu);
   q_.setZero(nv);
@@ -375,26 +376,40 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
   out.iterations = 0;
   out.active_constraints = 0;
   out.slack = 0.0;
+  const int n = 3 * m;
+  const double* xr = in.x_ref.data();  // row-major H × 3m
+  const double* ur = in.u_ref.data();  // row-major H × m
   for (int i = 0; i < m; ++i) {
+    MPIC& a = *axes_[i];
     MpicInput& ai = axis_in_[i];
     MpicOutput& ao = axis_out_[i];
-    for (int c = 0; c < 3; ++c) ai.x0[c] = xw_[c * m + i];
+    // the axis' data: x0 straight into its checked-state buffer (solve_core reads xw_)
+    double* x0 = a.xw_.data();
+    x0[0] = xw_[i];
+    x0[1] = xw_[m + i];
+    x0[2] = xw_[2 * m + i];
     ai.u_prev[0] = in.u_prev[i];
+    double* axr = ai.x_ref.data();
+    double* aur = ai.u_ref.data();
     for (int k = 0; k < H; ++k) {
-      for (int c = 0; c < 3; ++c) ai.x_ref(k, c) = in.x_ref(k, c * m + i);
-      ai.u_ref(k, 0) = in.u_ref(k, i);
+      const double* row = xr + static_cast<std::ptrdiff_t>(k) * n;
+      axr[3 * k] = row[i];
+      axr[3 * k + 1] = row[m + i];
+      axr[3 * k + 2] = row[2 * m + i];
+      aur[k] = ur[static_cast<std::ptrdiff_t>(k) * m + i];
     }
-    axes_[i]->xw_ = ai.x0;
-    const Status si = axes_[i]->solve_core(ai, ao);
+    const Status si = a.solve_core(ai, ao);
     if (severity(si) > severity(st)) st = si;
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
                                  ? -1 : out.active_constraints + ao.active_constraints;
-    out.slack = std::max(out.slack, ao.slack);
+    if (ao.slack > out.slack) out.slack = ao.slack;
     out.u[i] = ao.u[0];
-    for (int k = 0; k < H; ++k) out.du[k * m + i] = ao.du[k];
-    for (int j = 0; j < static_cast<int>(ao.slack_variables.size()); ++j)
-      out.slack_variables[slack_map_[i][j]] = ao.slack_variables[j];
+    const double* adu = ao.du.data();
+    double* du = out.du.data();
+    for (int k = 0; k < H; ++k) du[k * m + i] = adu[k];
+    const std::vector<int>& map = slack_map_[i];
+    for (size_t j = 0; j < map.size(); ++j) out.slack_variables[map[j]] = ao.slack_variables[j];
   }
   // x_pred once for all axes (the axes skip theirs): the per-axis rollouts of predict() are
   // independent, so this is the axes' own prediction, also where an axis fell back
@@ -415,7 +430,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
   } else {
     problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
-    if (solver_->accepts_unconstrained_point()) {
+    if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
       r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);

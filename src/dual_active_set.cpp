@@ -163,9 +163,11 @@ void DualActiveSetSolver::r_solve(int qa, VectorXd& v) const {
     R_.topLeftCorner(qa, qa).triangularView<Eigen::Upper>().solveInPlace(v.head(qa));
     return;
   }
+  // the newest unknown, v[i+1], enters the sum last: the older terms are summed while it is
+  // computed, so the critical path is one multiply-add and one multiply per row
   for (int i = qa - 1; i >= 0; --i) {
     double s = v[i];
-    for (int j = i + 1; j < qa; ++j) s -= R_(i, j) * v[j];
+    for (int j = qa - 1; j > i; --j) s -= R_(i, j) * v[j];
     v[i] = s * rinv_[i];
   }
 }
@@ -227,7 +229,10 @@ bool DualActiveSetSolver::add_constraint(int qa) {
 void DualActiveSetSolver::drop_constraint(int k, int qa) {
   is_active_[active_idx_[k]] = 0;
   for (int col = k; col < qa - 1; ++col) {
-    R_.col(col).head(qa) = R_.col(col + 1).head(qa);
+    // column col+1 of the triangle has entries in rows 0..col+1 only
+    double* dst = R_.data() + static_cast<std::ptrdiff_t>(col) * n_;
+    const double* src = dst + n_;
+    for (int i = 0; i <= col + 1; ++i) dst[i] = src[i];
     u_[col] = u_[col + 1];
     active_idx_[col] = active_idx_[col + 1];
     active_side_[col] = active_side_[col + 1];
