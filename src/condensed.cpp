@@ -28,6 +28,27 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     R_ = 0.5 * (weight + weight.transpose());
   }
   K_ = imp.gain();
+  {
+    // a diagonal gain K = [diag(k_v) diag(k_p) diag(k_f)] (diagonal M_v, D_v, K_v)
+    const int mm = K_.rows();
+    k_diag_ = mm > 1;
+    kdiag_.setZero(3 * mm);
+    for (int i = 0; i < mm; ++i)
+      for (int j = 0; j < 3 * mm; ++j) {
+        if (j % mm == i) kdiag_[(j / mm) * mm + i] = K_(i, j);
+        else if (K_(i, j) != 0.0) k_diag_ = false;
+      }
+  }
+  if (K_.rows() == 1) {
+    const double kv = K_(0, 0), kp = K_(0, 1), h2 = 0.5 * dt * dt;
+    const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
+    b11_ = a11 * a11 + a12 * a21;  // A_cl²
+    b12_ = a11 * a12 + a12 * a22;
+    b21_ = a21 * a11 + a22 * a21;
+    b22_ = a21 * a12 + a22 * a22;
+    e1_ = a11 * dt + a12 * h2;     // A_cl b
+    e2_ = a21 * dt + a22 * h2;
+  }
   const MatrixXd& A = model_.A;
   const MatrixXd& B = model_.B;
   const MatrixXd I = MatrixXd::Identity(m, m);
@@ -272,23 +293,64 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
   if (m == 1) {
     // One axis (the split path): with c_k = u^r_k + K x^r_k − k_f f, u_k = c_k − k_v v_k − k_p p_k and
     // the closed loop (v, p)_{k+1} = A_cl (v, p)_k + b c_k; only this 2-state recursion is
-    // sequential (short dependency chain), the rest are independent passes.
+    // sequential, and it advances two stages per step, (v, p)_{k+2} = A_cl² (v, p)_k +
+    // A_cl b c_k + b c_{k+1} (A_cl², A_cl b from setup), which halves its dependency chain.
     const double kv = K_(0, 0), kp = K_(0, 1), kf = K_(0, 2), f = x0[2];
     const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
     double* du = z.data();
     for (int k = 0; k < H_; ++k)  // c_k, kept in du for now
       du[k] = u_ref(k, 0) + kv * x_ref(k, 0) + kp * x_ref(k, 1) + kf * (x_ref(k, 2) - f);
     double v = x0[0], p = x0[1], u_last = u_prev[0];
-    for (int k = 0; k < H_; ++k) {
-      const double c = du[k];
-      const double u = c - kv * v - kp * p;
-      du[k] = u - u_last;  // Δu_k = u_k − u_{k−1}
-      u_last = u;
-      const double vn = a11 * v + a12 * p + dt * c;
-      p = a21 * v + a22 * p + h2 * c;
-      v = vn;
+    int k = 0;
+    for (; k + 1 < H_; k += 2) {
+      const double c0 = du[k], c1 = du[k + 1];
+      const double u0 = c0 - kv * v - kp * p;
+      // stage k+1 from stage k (one step) for u_{k+1}; stage k+2 from stage k (two steps)
+      const double v1 = (a11 * v + a12 * p) + dt * c0, p1 = (a21 * v + a22 * p) + h2 * c0;
+      const double u1 = c1 - kv * v1 - kp * p1;
+      const double v2 = (b11_ * v + b12_ * p) + (e1_ * c0 + dt * c1);  // the input terms off the chain
+      const double p2 = (b21_ * v + b22_ * p) + (e2_ * c0 + h2 * c1);
+      du[k] = u0 - u_last;
+      du[k + 1] = u1 - u0;
+      u_last = u1;
+      v = v2;
+      p = p2;
+    }
+    if (k < H_) {
+      const double u0 = du[k] - kv * v - kp * p;
+      du[k] = u0 - u_last;
     }
     for (int j = 0; j < ns_; ++j) z[H_ + j] = -soft_linear_ / soft_quadratic_;
+    return;
+  }
+  if (k_diag_) {
+    // diagonal gain (per-axis impedance): the axes' recursions side by side, so that the
+    // independent chains overlap (and the inner loop runs over contiguous per-axis arrays)
+    double* v = roll_x_.data();
+    double* p = v + m;
+    double* ul = roll_u_.data();
+    const double* kv = kdiag_.data();
+    const double* kp = kv + m;
+    const double* kf = kv + 2 * m;
+    const double* f = x0.data() + 2 * m;
+    for (int i = 0; i < m; ++i) {
+      v[i] = x0[i];
+      p[i] = x0[m + i];
+      ul[i] = u_prev[i];
+    }
+    for (int k = 0; k < H_; ++k) {
+      const double* xr = x_ref.data() + static_cast<std::ptrdiff_t>(k) * n;
+      const double* ur = u_ref.data() + static_cast<std::ptrdiff_t>(k) * m;
+      double* zk = z.data() + static_cast<std::ptrdiff_t>(k) * m;
+      for (int i = 0; i < m; ++i) {
+        const double u = ur[i] + kv[i] * (xr[i] - v[i]) + kp[i] * (xr[m + i] - p[i]) + kf[i] * (xr[2 * m + i] - f[i]);
+        zk[i] = u - ul[i];
+        ul[i] = u;
+        p[i] += dt * v[i] + h2 * u;
+        v[i] += dt * u;
+      }
+    }
+    for (int j = 0; j < ns_; ++j) z[n_du() + j] = -soft_linear_ / soft_quadratic_;
     return;
   }
   for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];

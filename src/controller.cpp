@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include "validate.hpp"
 
@@ -125,6 +126,14 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     for (int i = 0; i < m; ++i)
       if (auto* das = dynamic_cast<DualActiveSetSolver*>(axes_[i]->solver_.get()))
         das->set_cold_start_phase(i * DualActiveSetSolver::cold_start_period() / m);
+    // the parent computes every axis' unconstrained point when all of them take one
+    axes_take_zu_ = true;
+    for (auto& a : axes_) axes_take_zu_ = axes_take_zu_ && (a->solver_from_unconstrained_ || !a->problem_.has_constraints());
+    for (auto& a : axes_) {
+      const int H = a->problem_.horizon();
+      for (int j = 0; j < a->problem_.n_slack(); ++j)
+        a->zu_[H + j] = -settings_.soft_penalty_linear / settings_.soft_penalty_quadratic;  // as unconstrained_point
+    }
   } else {
     if (!user_cap) settings_.max_iterations = std::max(100, 3 * (nv + nr));
     solver_ = make_qp_solver(settings_.backend);
@@ -210,6 +219,11 @@ static bool all_within(const double* a, Eigen::Index size, double big) {
          Eigen::Map<const Eigen::ArrayXd>(a, size).abs().maxCoeff<Eigen::PropagateNaN>() <= big;
 }
 static bool all_finite(const double* a, Eigen::Index size) {
+  if (size <= 16) {  // short vectors (an axis' plan): a plain loop beats the packet setup
+    bool ok = true;
+    for (Eigen::Index i = 0; i < size; ++i) ok &= std::abs(a[i]) <= std::numeric_limits<double>::max();
+    return ok;
+  }
   return (Eigen::Map<const Eigen::ArrayXd>(a, size) * 0.0).sum() == 0.0;
 }
 
@@ -379,6 +393,10 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
   const int n = 3 * m;
   const double* xr = in.x_ref.data();  // row-major H × 3m
   const double* ur = in.u_ref.data();  // row-major H × m
+  // The unconstrained points of all axes in one pass (their recursions side by side); the
+  // axes then need only stage 0 of the reference (for their fallback).
+  if (axes_take_zu_) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
+  const int Hr = axes_take_zu_ ? 1 : H;
   for (int i = 0; i < m; ++i) {
     MPIC& a = *axes_[i];
     MpicInput& ai = axis_in_[i];
@@ -391,14 +409,18 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
     ai.u_prev[0] = in.u_prev[i];
     double* axr = ai.x_ref.data();
     double* aur = ai.u_ref.data();
-    for (int k = 0; k < H; ++k) {
+    for (int k = 0; k < Hr; ++k) {
       const double* row = xr + static_cast<std::ptrdiff_t>(k) * n;
       axr[3 * k] = row[i];
       axr[3 * k + 1] = row[m + i];
       axr[3 * k + 2] = row[2 * m + i];
       aur[k] = ur[static_cast<std::ptrdiff_t>(k) * m + i];
     }
-    const Status si = a.solve_core(ai, ao);
+    if (axes_take_zu_) {
+      double* azu = a.zu_.data();  // its slack entries are set at setup
+      for (int k = 0; k < H; ++k) azu[k] = zu_[k * m + i];
+    }
+    const Status si = a.solve_core(ai, ao, axes_take_zu_);
     if (severity(si) > severity(st)) st = si;
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
@@ -419,20 +441,23 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
 
 // The QP of a checked, valid input (xw_ holds x0): eq. 23 solved, or eq. 24 without
 // constraints; the clamped IC fallback when the solver does not deliver.
-Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
+Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noexcept {
   const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
   Status st = Status::kOptimal;
   out.iterations = 0;
   out.active_constraints = 0;
   if (!problem_.has_constraints()) {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
-    problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, z_);
+    if (zu_ready)
+      z_ = zu_;
+    else
+      problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, z_);
   } else {
     problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
     if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
-      problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
+      if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
       r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
     } else {
       problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
@@ -454,7 +479,9 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out) noexcept {
     if (predict_in_core_) problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
     if (ns > 0) {
       out.slack_variables = z_.tail(ns);
-      if (out.slack_variables.maxCoeff() > 1e-9) {
+      bool relaxed = false;
+      for (int j = 0; j < ns; ++j) relaxed |= out.slack_variables[j] > 1e-9;
+      if (relaxed) {
         st = Status::kSoftConstraintsRelaxed;
         out.slack = std::max(0.0, problem_.max_violation(xw_, in.u_prev, z_, true));
       } else {

@@ -226,7 +226,7 @@ bool DualActiveSetSolver::add_constraint(int qa) {
   return true;
 }
 
-void DualActiveSetSolver::drop_constraint(int k, int qa) {
+void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
   is_active_[active_idx_[k]] = 0;
   for (int col = k; col < qa - 1; ++col) {
     // column col+1 of the triangle has entries in rows 0..col+1 only
@@ -252,6 +252,11 @@ void DualActiveSetSolver::drop_constraint(int k, int qa) {
     j_rotated_ = true;
     // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
     J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
+    if (rotate_d) {  // d = Jᵀ n⁺ follows J: the same rotation of its entries (col, col+1)
+      const double d1 = d_[col], d2 = d_[col + 1];
+      d_[col] = c * d1 + s * d2;
+      d_[col + 1] = -s * d1 + c * d2;
+    }
   }
   R_.col(qa - 1).setZero();
   for (int col = k; col < qa - 1; ++col) rinv_[col] = 1.0 / R_(col, col);
@@ -378,9 +383,11 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
     const double bnd = bound_of(p, pside);
     double uplus = 0.0;
     bool added = false;
+    bool d_ready = false;  // d = Jᵀ n⁺ is current (drops rotate it along with J)
     while (!added) {
       // Step 2a: primal direction step = J₂ J₂ᵀ n⁺, dual direction r = R⁻¹ J₁ᵀ n⁺.
-      jt_times_normal(p, sgn, d_);
+      if (!d_ready) jt_times_normal(p, sgn, d_);
+      d_ready = true;
       j_times(qa, n_ - qa, d_, qa, step_);
       if (qa > 0) {
         for (int j = 0; j < qa; ++j) r_[j] = d_[j];
@@ -409,7 +416,7 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
         // dual step only, then drop the blocking constraint
         for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];
         uplus += t;
-        drop_constraint(k, qa);
+        drop_constraint(k, qa, true);
         --qa;
       } else {
         x.noalias() += t * step_;
@@ -432,7 +439,7 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
           ++qa;
           added = true;
         } else {
-          drop_constraint(k, qa);
+          drop_constraint(k, qa, true);
           --qa;
         }
       }

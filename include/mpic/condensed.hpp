@@ -118,6 +118,9 @@ class CondensedProblem {
   mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
   bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
+  bool k_diag_ = false;               // m > 1 and K has diagonal blocks: kdiag_ = [k_v; k_p; k_f]
+  Eigen::VectorXd kdiag_;
+  double b11_ = 0, b12_ = 0, b21_ = 0, b22_ = 0, e1_ = 0, e2_ = 0;  // m = 1: A_cl², A_cl b
   Eigen::MatrixXd off_one_;           // m = 1: scale × [row_x0_ row_u_] (nr × 4)
   std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)
   std::vector<double> off3_val_;

@@ -115,7 +115,8 @@ class MPIC {
  private:
   bool input_valid(const MpicInput& in, unsigned& flags) const;
   Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
-  Status solve_core(const MpicInput& in, MpicOutput& out) noexcept;
+  // zu_ready: zu_ already holds the unconstrained point (set by the parent of a split path)
+  Status solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready = false) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
   void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
   bool shape_reference(const MpicInput& in);
@@ -131,7 +132,8 @@ class MPIC {
   // force limit (Limits::force_max): the shaped copy of the input and K_v⁻¹
   bool force_limit_ = false;
   bool predict_in_core_ = true;
-  bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached  // false for the per-axis controllers (the parent predicts)
+  bool solver_from_unconstrained_ = false;
+  bool axes_take_zu_ = false;  // split path: every axis starts from the point the parent computes  // solver_->accepts_unconstrained_point(), cached  // false for the per-axis controllers (the parent predicts)
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;

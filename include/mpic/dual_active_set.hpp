@@ -54,7 +54,7 @@ class DualActiveSetSolver final : public QpSolver {
   // the active-set iterations from the unconstrained minimizer held in x
   QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                    const Eigen::VectorXd& ubA, Eigen::VectorXd& x, Eigen::VectorXd& y);
-  void drop_constraint(int k, int qa);
+  void drop_constraint(int k, int qa, bool rotate_d = false);
 
   int n_ = 0, nc_ = 0;
   QpSettings settings_;
