@@ -455,7 +455,20 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
   } else {
     problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
-    if (solver_from_unconstrained_) {
+    bool inside = false;
+    if (zu_ready && problem_.n_rows() == 0) {
+      // bounds only (an axis with just the Δu box): an unconstrained point inside them is the
+      // solution, with no active set
+      inside = true;
+      for (int j = 0; j < zu_.size(); ++j) inside &= zu_[j] >= lb_[j] && zu_[j] <= ub_[j];
+    }
+    if (inside) {
+      z_ = zu_;
+      r.status = QpStatus::kOptimal;
+      r.n_active = 0;
+      if (solver_active_) solver_->reset();  // its warm start would be this (empty) active set
+      solver_active_ = false;
+    } else if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
       r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
@@ -466,6 +479,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     }
     out.iterations = r.iterations;
     out.active_constraints = r.n_active;
+    if (!inside) solver_active_ = r.n_active != 0;
     switch (r.status) {
       case QpStatus::kOptimal: st = Status::kOptimal; break;
       case QpStatus::kInfeasible: st = Status::kInfeasible; break;

@@ -133,7 +133,8 @@ class MPIC {
   bool force_limit_ = false;
   bool predict_in_core_ = true;
   bool solver_from_unconstrained_ = false;
-  bool axes_take_zu_ = false;  // split path: every axis starts from the point the parent computes  // solver_->accepts_unconstrained_point(), cached  // false for the per-axis controllers (the parent predicts)
+  bool axes_take_zu_ = false;
+  bool solver_active_ = false;  // the backend's last solution had active constraints  // split path: every axis starts from the point the parent computes  // solver_->accepts_unconstrained_point(), cached  // false for the per-axis controllers (the parent predicts)
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;

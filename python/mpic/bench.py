@@ -47,6 +47,10 @@ def _paper_problem(H, dt):
     return imp, lim
 
 
+#: the Python peers `mpic bench` knows
+PEERS = ("daqp", "proxqp", "osqp")
+
+
 def python_peers(H: int, dt: float, steps: int, peers: Sequence[str]):
     """Our binding and the Python peers on the same closed-loop QP sequence."""
     import mpic
@@ -161,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="replays of the C++ closed loop; statistics over the per-step fastest (default 3)")
     ap.add_argument("--peer-horizons", default="5,20,50", help="horizons for the Python peers")
     ap.add_argument("--peer-steps", type=int, default=1000, help="closed-loop steps for the Python peers")
-    ap.add_argument("--peers", default="daqp,proxqp,osqp", help="Python peers (comma separated)")
+    ap.add_argument("--peers", default=",".join(PEERS), help="Python peers (comma separated, or none)")
     ap.add_argument("--quick", action="store_true", help="a short run (H=5,20; 300 steps)")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
 
@@ -192,7 +196,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--peer-steps: must be >= 10, got {a.peer_steps}")
     if a.quick:
         horizons, peer_h, dts, a.steps, a.peer_steps = [5, 20], [5], [0.002], 300, 200
-    peers = [p for p in a.peers.split(",") if p]
+    peers = [p for p in a.peers.split(",") if p and p != "none"]
+    for i, p in enumerate(peers):
+        if p not in PEERS:
+            ap.error(f"--peers[{i}]: unknown peer {p!r} (known: {', '.join(PEERS)}, or none)")
 
     exe = _bench_exe()
     if not os.path.isfile(exe):
@@ -238,15 +245,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         rat = lambda v: f"{v:8.3f}" if v >= 0 else f"{'-':>8}"  # noqa: E731
         d = f"{r['max_abs_du_vs_qpoases']:9.1e}" if r["max_abs_du_vs_qpoases"] >= 0 else f"{'-':>9}"
         sp = r.get("single_pass", r)
-        print(f"{r['dt']:6g} {r['impedance']:>9} {r['H']:4d} {r['backend']:>22} {r['median_us']:8.1f} "
-              f"{r['p99_us']:8.1f} {r['max_us']:8.1f} {rat(r['median_ratio_to_qpoases'])} "
-              f"{rat(r['p99_ratio_to_qpoases'])} | {sp['p99_us']:16.1f} {sp['max_us']:8.1f} "
+        us = lambda v, w=8: f"{v:{w}.2f}" if v < 10 else f"{v:{w}.1f}"  # noqa: E731  [us]
+        print(f"{r['dt']:6g} {r['impedance']:>9} {r['H']:4d} {r['backend']:>22} {us(r['median_us'])} "
+              f"{us(r['p99_us'])} {us(r['max_us'])} {rat(r['median_ratio_to_qpoases'])} "
+              f"{rat(r['p99_ratio_to_qpoases'])} | {us(sp['p99_us'], 16)} {us(sp['max_us'])} "
               f"{rat(sp['p99_ratio_to_qpoases'])} | {d} {r['active_fraction']:6.2f}")
     if not all(r.get("repeatable", True) for r in cpp):
         print("warning: the replays of the closed loop were not identical", file=sys.stderr)
     print("\ngrowth of the median with H (fitted exponent of median ~ H^k):")
     for k, v in fits.items():
-        print(f"  {k:40s} k = {v:.2f}")
+        print(f"  {k:40s} k = {v:.2f}" if np.isfinite(v) else f"  {k:40s} (needs two or more horizons)")
     print("\nPython-to-Python, dt = 2 ms, the same QPs [us]; 'ours' is the whole MPIC.update call")
     print(f"{'H':>4} {'solver':>17} {'median':>9} {'p99':>9} {'max':>9} {'med/ours':>9} {'|u-ours|':>9}")
     for r in py:

@@ -28,3 +28,6 @@ def test_bench_rejects_bad_flags():
     run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--horizons", "5,0"], capture_output=True,
                          text=True, timeout=60)
     assert run.returncode != 0 and "--horizons[1]: must be >= 1, got 0" in run.stderr
+    run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--peers", "daqp,qpswift"], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode != 0 and "--peers[1]: unknown peer 'qpswift'" in run.stderr

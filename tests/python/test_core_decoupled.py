@@ -47,3 +47,43 @@ def test_coupled_data_is_not_split():
 
     with pytest.raises(ValueError, match="decouple: the problem does not split per axis"):
         mpic.MPIC(mpic.Impedance(np.eye(3), 20 * np.eye(3), K), decouple=1)
+
+
+def test_decoupled_equals_coupled_random_references():
+    """Seeded random closed loops with reference steps on every axis: the axes with only the
+    du box (no rows) hit the box and leave it again, the others meet their rows; the split path
+    follows the coupled solution throughout."""
+    rng = np.random.default_rng(11)
+    for trial in range(6):
+        H = int(rng.choice([3, 5, 8]))
+        M = rng.uniform(1.0, 6.0, 6)
+        K = rng.uniform(50.0, 600.0, 6)
+        D = 2.0 * rng.uniform(0.5, 1.2, 6) * np.sqrt(M * K)
+        imp = mpic.Impedance(M, D, K)
+        lim = mpic.Limits(6)
+        lim.delta_u_min, lim.delta_u_max = -0.05, 0.05
+        lim.velocity_max[0], lim.velocity_min[0] = 0.03, -0.03
+        lim.position_min[1] = -0.01
+        lim.acceleration_min[2] = -0.3
+        a = mpic.MPIC(imp, dt=0.002, horizon=H, limits=lim)
+        b = mpic.MPIC(imp, dt=0.002, horizon=H, limits=lim, decouple=0)
+        assert a.decoupled and not b.decoupled
+        A, B = zoh(6, 0.002)
+        x, u = np.zeros(18), np.zeros(6)
+        xr = np.zeros(18)
+        worst, at_box, inside = 0.0, 0, 0
+        for k in range(400):
+            if k % 60 == 0:
+                xr[6:12] = rng.uniform(-0.01, 0.01, 6)   # reference position steps on every axis
+            oa = a.update(x, u, xr, np.zeros(6))
+            ob = b.update(x, u, xr, np.zeros(6))
+            assert oa.status == ob.status
+            worst = max(worst, np.abs(oa.u - ob.u).max(), np.abs(oa.du - ob.du).max(),
+                        np.abs(oa.x_pred - ob.x_pred).max())
+            du0 = np.abs(oa.du[3:6])                   # box-only axes (no rows): 3, 4, 5
+            at_box += int((du0 > 0.05 - 1e-12).sum())
+            inside += int((du0 < 0.05 - 1e-6).sum())
+            u = oa.u
+            x = A @ x + B @ u
+        assert worst <= 1e-8, (trial, worst)
+        assert at_box > 20 and inside > 20, (trial, at_box, inside)   # both cases, (axis, step) pairs
