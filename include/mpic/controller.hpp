@@ -131,10 +131,10 @@ class MPIC {
   Eigen::VectorXi force_rejects_;
   // force limit (Limits::force_max): the shaped copy of the input and K_v⁻¹
   bool force_limit_ = false;
-  bool predict_in_core_ = true;
-  bool solver_from_unconstrained_ = false;
-  bool axes_take_zu_ = false;
-  bool solver_active_ = false;  // the backend's last solution had active constraints  // split path: every axis starts from the point the parent computes  // solver_->accepts_unconstrained_point(), cached  // false for the per-axis controllers (the parent predicts)
+  bool predict_in_core_ = true;            // false for the per-axis controllers (the parent predicts)
+  bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
+  bool axes_take_zu_ = false;   // split path: every axis starts from the point the parent computes
+  bool solver_active_ = false;  // the backend's last solution had active constraints
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;
