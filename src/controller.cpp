@@ -142,6 +142,38 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     solver_->setup(problem_.P(), problem_.G(), qs);
     solver_->set_row_structure(problem_.row_structure());
     solver_from_unconstrained_ = solver_->accepts_unconstrained_point();
+    if (problem_.n_slack() > 0 && settings_.backend == QpBackend::kDualActiveSet) {
+      // The same rows with the soft families held hard (no slack variables, a two-sided soft
+      // family is one two-sided row): solved first in solve_core.
+      Limits hl = limits;
+      hl.soft_position = hl.soft_velocity = false;
+      hard_ = std::make_unique<CondensedProblem>(imp, hl, settings.dt, settings.horizon, settings.weight,
+                                                 settings.soft_penalty_linear, settings.soft_penalty_quadratic,
+                                                 resolve_lookahead(settings, limits));
+      hard_solver_ = std::make_unique<DualActiveSetSolver>();
+      hard_solver_->setup(hard_->P(), hard_->G(), qs);
+      hard_solver_->set_row_structure(hard_->row_structure());
+      const int hn = hard_->n_var(), hr = hard_->n_rows();
+      hlb_.setZero(hn);
+      hub_.setZero(hn);
+      hlbA_.setZero(hr);
+      hubA_.setZero(hr);
+      hz_.setZero(hn);
+      hzu_.setZero(hn);
+      hy_.setZero(hn + hr);  // the hard solver's multipliers are used
+      hacc_.setZero(problem_.n_slack());
+      hard_slack_.assign(hr, -1);
+      hard_coef_.assign(hr, 0.0);
+      const auto& srows = problem_.rows();
+      const auto& hrows = hard_->rows();
+      for (int r = 0; r < hr; ++r)
+        for (int q = 0; q < nr; ++q)
+          if (srows[q].slack >= 0 && srows[q].kind == hrows[r].kind && srows[q].axis == hrows[r].axis &&
+              srows[q].step == hrows[r].step) {
+            hard_slack_[r] = srows[q].slack;
+            hard_coef_[r] = std::abs(problem_.G()(q, nu + srows[q].slack));
+          }
+    }
   }
   c_.setZero(nu);
   q_.setZero(nv);
@@ -197,6 +229,7 @@ void MPIC::reset(const VectorXd& u_prev) {
   detail::check_size("u_prev", u_prev.size(), problem_.m());
   detail::check_finite("u_prev", u_prev);
   if (solver_) solver_->reset();
+  if (hard_solver_) hard_solver_->reset();
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     Eigen::VectorXd ui(1);
     ui << u_prev[static_cast<Eigen::Index>(i)];
@@ -209,6 +242,7 @@ void MPIC::set_max_iterations(int n) {
   if (n < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(n));
   settings_.max_iterations = n;
   if (solver_) solver_->set_max_iterations(n);
+  if (hard_solver_) hard_solver_->set_max_iterations(n);
   for (auto& a : axes_) a->set_max_iterations(n);
 }
 
@@ -453,7 +487,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     else
       problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, z_);
   } else {
-    problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+    if (!hard_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
     bool inside = false;
     if (zu_ready && problem_.n_rows() == 0) {
@@ -471,7 +505,41 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     } else if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
-      r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
+      bool hard_ok = false;
+      if (hard_) {
+        // Soft rows held hard first: a smaller QP (no slacks; a two-sided soft family is one
+        // row). Its solution Δu with σ = 0 solves the soft QP exactly when it satisfies the
+        // soft QP's KKT conditions, i.e. when each slack's multiplier
+        //   λ_j = w₁ − Σ_{rows r of family j} |y_r| s_r   (stationarity in σ_j at σ_j = 0)
+        // is ≥ 0 (y_r: the hard row multipliers, s_r: σ_j's coefficient in row r); the soft
+        // QP is strictly convex, so that is its unique solution. Otherwise (or when the hard
+        // QP is infeasible) the soft QP is solved.
+        hard_->bounds(xw_, in.u_prev, hlb_, hub_, hlbA_, hubA_);
+        hzu_ = zu_.head(nu);
+        const QpResult rh = hard_solver_->solve_from_unconstrained(hzu_, hlb_, hub_, hlbA_, hubA_, hz_, hy_);
+        if (rh.status == QpStatus::kOptimal) {
+          const int hn = static_cast<int>(hz_.size());
+          hacc_.setZero();
+          for (int q = 0; q < static_cast<int>(hard_slack_.size()); ++q)
+            if (hard_slack_[q] >= 0) hacc_[hard_slack_[q]] += std::abs(hy_[hn + q]) * hard_coef_[q];
+          hard_ok = true;
+          for (int j = 0; j < ns; ++j) hard_ok = hard_ok && hacc_[j] <= settings_.soft_penalty_linear;
+        }
+        if (hard_ok) {
+          z_.head(nu) = hz_;
+          z_.tail(ns).setZero();
+          r = rh;
+          r.n_active += ns;  // the slack bounds σ ≥ 0
+        } else {
+          problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+          r.iterations = rh.iterations;
+        }
+      }
+      if (!hard_ok) {
+        const int it0 = r.iterations;
+        r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
+        r.iterations += it0;
+      }
     } else {
       problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
       problem_.linear_term(c_, q_);

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "mpic/condensed.hpp"
+#include "mpic/dual_active_set.hpp"
 #include "mpic/impedance.hpp"
 #include "mpic/limits.hpp"
 #include "mpic/qp_solver.hpp"
@@ -135,6 +136,14 @@ class MPIC {
   bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
   bool axes_take_zu_ = false;   // split path: every axis starts from the point the parent computes
   bool solver_active_ = false;  // the backend's last solution had active constraints
+  // Soft rows held hard first (see solve_core): the problem without slacks, its solver and
+  // workspace, and per hard row the slack of its soft family (−1: none) and that slack's
+  // coefficient in the soft row (scale · s₁).
+  std::unique_ptr<CondensedProblem> hard_;
+  std::unique_ptr<DualActiveSetSolver> hard_solver_;
+  Eigen::VectorXd hlb_, hub_, hlbA_, hubA_, hz_, hzu_, hy_, hacc_;
+  std::vector<int> hard_slack_;
+  std::vector<double> hard_coef_;
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;

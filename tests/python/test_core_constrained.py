@@ -325,3 +325,99 @@ def test_soft_equals_hard_when_hard_is_feasible():
         assert hard.status == mpic.Status.OPTIMAL and soft.status == mpic.Status.OPTIMAL
         worst = max(worst, np.abs(hard.du - soft.du).max())
     assert worst <= 1e-8, worst
+
+
+def oracle_soft_qp(A, B, H, m, dt, lim, P, q, Sx_du, Su_du, x_free, u_free, w1, w2):
+    """The soft QP of the library's formulation, built from the rollout maps: z = [Δu; σ], one
+    slack per soft family (velocity, then position) and axis with a finite bound, the exact
+    penalty ½ w₂ σ² + w₁ σ, and rows y + s₁σ ≥ lo, y − s₁σ ≤ hi with s₁ = dt (velocity),
+    dt²/2 (position). Returns (P, q, G, h, number of slacks)."""
+    n, nu = 3 * m, m * H
+    fams = []  # (offset in x, lo, hi, s1)
+    for off, lo, hi, s1 in ((0, lim.velocity_min, lim.velocity_max, dt), (m, lim.position_min, lim.position_max, 0.5 * dt * dt)):
+        for i in range(m):
+            if np.isfinite(lo[i]) or np.isfinite(hi[i]):
+                fams.append((off + i, lo[i], hi[i], s1))
+    ns = len(fams)
+    rows, h = [], []
+    def add(a, b):  # a·z ≤ b
+        rows.append(a)
+        h.append(b)
+    for k in range(H):
+        for i in range(m):
+            e = np.zeros(nu + ns)
+            e[k * m + i] = 1.0
+            if np.isfinite(lim.delta_u_max[i]):
+                add(e, lim.delta_u_max[i])
+            if np.isfinite(lim.delta_u_min[i]):
+                add(-e, -lim.delta_u_min[i])
+            a = np.r_[Su_du[k * m + i], np.zeros(ns)]
+            if np.isfinite(lim.acceleration_max[i]):
+                add(a, lim.acceleration_max[i] - u_free[k * m + i])
+            if np.isfinite(lim.acceleration_min[i]):
+                add(-a, u_free[k * m + i] - lim.acceleration_min[i])
+        for j, (r, lo, hi, s1) in enumerate(fams):
+            a = np.r_[Sx_du[k * n + r], np.zeros(ns)]
+            off = x_free[k * n + r]
+            if np.isfinite(hi):
+                b = a.copy()
+                b[nu + j] = -s1
+                add(b, hi - off)
+            if np.isfinite(lo):
+                b = -a
+                b[nu + j] = -s1
+                add(b, off - lo)
+    for j in range(ns):  # σ ≥ 0
+        e = np.zeros(nu + ns)
+        e[nu + j] = -1.0
+        add(e, 0.0)
+    Ps = np.zeros((nu + ns, nu + ns))
+    Ps[:nu, :nu] = P
+    Ps[nu:, nu:] = w2 * np.eye(ns)
+    return Ps, np.r_[q, w1 * np.ones(ns)], np.array(rows), np.array(h), ns
+
+
+@pytest.mark.parametrize("decouple", [0, 1])
+def test_soft_qp_matches_clarabel(decouple):
+    """Soft bounds tightened past the feasible plan (so that some problems must relax them) and
+    penalties from exact to weak (so that relaxing can also be the cheaper choice): the plan and
+    the slacks against the soft QP built independently and solved by an interior-point method.
+    Covers both outcomes of the controller's hard-first solve (σ = 0 accepted, soft QP solved)."""
+    rng = np.random.default_rng(777)
+    worst, relaxed, held = 0.0, 0, 0
+    for trial in range(300):
+        m, H, dt, M, D, K, A, B, x0, x_ref, u_ref, u_prev, lim = random_feasible_problem(rng)
+        if decouple:
+            M, D, K = (np.diag(np.diag(a)) for a in (M, D, K))
+        lim.soft_position = lim.soft_velocity = True
+        shrink = rng.uniform(0.0, 0.03)
+        vmin, vmax = np.array(lim.velocity_min) + shrink, np.array(lim.velocity_max) - shrink
+        both = np.isfinite(vmin) & np.isfinite(vmax)
+        mid = np.where(both, 0.5 * (np.where(both, vmin, 0.0) + np.where(both, vmax, 0.0)), 0.0)
+        crossed = both & (vmin > vmax)
+        vmin[crossed] = vmax[crossed] = mid[crossed]
+        lim.velocity_min, lim.velocity_max = vmin, vmax
+        w1 = float(rng.choice([1e3, 1.0, 0.05]))
+        ctrl = mpic.MPIC(mpic.Impedance(M, D, K), dt=dt, horizon=H, limits=lim, lookahead_steps=0,
+                         soft_penalty_linear=w1, decouple=decouple if m > 1 else -1, max_iterations=1000)
+        out = ctrl.update(x0, u_prev, x_ref, u_ref)
+        if out.status not in (mpic.Status.OPTIMAL, mpic.Status.SOFT_CONSTRAINTS_RELAXED):
+            continue  # hard rows (Δu box, acceleration) may be infeasible after the shrink
+        P, q, c, Sx_du, Su_du, x_free, u_free = mpic_qp(A, B, ic_gain(M, D, K), np.eye(m), H, x0, u_prev, x_ref, u_ref)
+        Ps, qs, G, h, ns = oracle_soft_qp(A, B, H, m, dt, lim, P, q, Sx_du, Su_du, x_free, u_free, w1, 1.0)
+        z, status = clarabel_qp(Ps, qs, G, h)
+        assert status == "Solved", (trial, status)
+        assert out.slack_variables.size == ns
+        nu = m * H
+        zl = np.r_[out.du, out.slack_variables]
+        f = lambda v: 0.5 * v @ Ps @ v + qs @ v  # noqa: E731
+        # the plan is feasible for the oracle's rows and no worse than the interior-point optimum
+        # (the QP is strictly convex, so this pins it down); the interior point itself is only
+        # accurate to ~1e-5 when slacks are active, which bounds the distance check
+        assert np.all(G @ zl - h <= 1e-9 * np.maximum(1.0, np.abs(h))), trial
+        assert f(zl) <= f(z) + 1e-8 * max(1.0, abs(f(z))), (trial, f(zl) - f(z))  # IPM feasibility × w₁
+        worst = max(worst, np.abs(zl - z).max() / max(1.0, np.abs(z).max()))
+        relaxed += int(np.any(zl[nu:] > 1e-6))
+        held += int(ns > 0 and np.all(zl[nu:] < 1e-12) and np.any(G[:, :nu] @ out.du - h[:] > -1e-9))
+    assert worst <= 1e-4, worst
+    assert relaxed > 30 and held > 30, (relaxed, held)
