@@ -276,3 +276,67 @@ TEST(DualActiveSet, WrongSizesGiveErrorStatus) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(MPIC, HardFirstEqualsTheSoftQp) {
+  // The controller solves the soft problem hard first and keeps that plan (σ = 0) when the
+  // slacks' multipliers allow it. Against the soft QP of the same problem solved directly
+  // (P, G, q = [𝓕θ; w₁ 1] and the bounds, one cold DualActiveSetSolver): closed loops with
+  // pushes and velocity kicks (some the soft bounds cannot absorb), an exact and a weak
+  // penalty, coupled and split paths.
+  mpic::Limits L = mpic_test::paper_limits(true);
+  L.velocity_min[0] = L.velocity_min[1] = -0.02;
+  const mpic::Impedance imp = mpic_test::paper_impedance();
+  for (double w1 : {1e3, 0.02})
+    for (int decouple : {0, -1}) {
+      mpic::MpicSettings s;
+      s.horizon = 5;
+      s.soft_penalty_linear = w1;
+      s.decouple = decouple;
+      mpic::MPIC c(imp, L, s);
+      ASSERT_EQ(c.decoupled(), decouple != 0);
+      const mpic::CondensedProblem& P = c.problem();
+      mpic::DualActiveSetSolver direct;
+      mpic::QpSettings qs;
+      qs.max_iterations = 10000;
+      direct.setup(P.P(), P.G(), qs);
+      direct.set_warm_start(false);
+      const int nv = P.n_var(), nr = P.n_rows(), nu = P.n_du();
+      Eigen::VectorXd cvec(nu), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr), z(nv), y(0);
+      mpic::MpicInput in = c.make_input();
+      mpic::MpicOutput out = c.make_output();
+      const auto& A = P.model().A;
+      const auto& B = P.model().B;
+      Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6);
+      std::mt19937 rng(9);
+      std::uniform_real_distribution<double> F(-12.0, 12.0), V(-0.06, 0.06);
+      double worst = 0.0;
+      int relaxed = 0, held = 0;
+      for (int k = 0; k < 3000; ++k) {
+        if (k % 300 == 0)
+          for (int i = 12; i < 14; ++i) x[i] = F(rng);
+        if (k % 300 == 150)  // an impact: a velocity kick the Δu box cannot brake in time
+          for (int i = 0; i < 2; ++i) x[i] += V(rng);
+        in.x0 = x;
+        in.u_prev = u;
+        const mpic::Status st = c.update(in, out);
+        ASSERT_TRUE(mpic::is_solved(st)) << "step " << k;
+        P.residual_offset(x, u, in.x_ref, in.u_ref, cvec);
+        P.linear_term(cvec, q);
+        P.bounds(x, u, lb, ub, lbA, ubA);
+        ASSERT_EQ(direct.solve(q, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kOptimal);
+        worst = std::max(worst, (out.du - z.head(nu)).cwiseAbs().maxCoeff());
+        worst = std::max(worst, (out.slack_variables - z.tail(nv - nu)).cwiseAbs().maxCoeff());
+        if (st == mpic::Status::kSoftConstraintsRelaxed) ++relaxed;
+        else if (out.active_constraints > 0) ++held;
+        u = out.u;
+        x = A * x + B * u;
+      }
+      EXPECT_LT(worst, 1e-9) << "w1 " << w1 << " decouple " << decouple;
+      EXPECT_GT(relaxed, 50) << "w1 " << w1 << " decouple " << decouple;
+      EXPECT_GT(held, 50) << "w1 " << w1 << " decouple " << decouple;
+    }
+}
+
+}  // namespace
