@@ -230,6 +230,7 @@ void MPIC::reset(const VectorXd& u_prev) {
   detail::check_finite("u_prev", u_prev);
   if (solver_) solver_->reset();
   if (hard_solver_) hard_solver_->reset();
+  soft_last_ = false;
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     Eigen::VectorXd ui(1);
     ui << u_prev[static_cast<Eigen::Index>(i)];
@@ -506,7 +507,8 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
       bool hard_ok = false;
-      if (hard_) {
+      if (hard_ && soft_last_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+      if (hard_ && !soft_last_) {
         // Soft rows held hard first: a smaller QP (no slacks; a two-sided soft family is one
         // row). Its solution Δu with σ = 0 solves the soft QP exactly when it satisfies the
         // soft QP's KKT conditions, i.e. when each slack's multiplier
@@ -539,6 +541,15 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
         const int it0 = r.iterations;
         r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
         r.iterations += it0;
+        // While the bounds stay relaxed, solve the soft QP directly (no hard attempt first);
+        // back to hard first after a soft solution with σ = 0.
+        if (hard_) {
+          bool any = false;
+          for (int j = 0; j < ns; ++j) any |= z_[nu + j] > 0.0;
+          soft_last_ = r.status == QpStatus::kOptimal && any;
+        }
+      } else {
+        soft_last_ = false;
       }
     } else {
       problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);

@@ -144,6 +144,7 @@ class MPIC {
   Eigen::VectorXd hlb_, hub_, hlbA_, hubA_, hz_, hzu_, hy_, hacc_;
   std::vector<int> hard_slack_;
   std::vector<double> hard_coef_;
+  bool soft_last_ = false;  // the last soft solution relaxed a bound: solve the soft QP directly
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;
