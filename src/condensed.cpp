@@ -42,6 +42,10 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   if (K_.rows() == 1) {
     const double kv = K_(0, 0), kp = K_(0, 1), h2 = 0.5 * dt * dt;
     const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
+    acl_[0] = a11;  // A_cl: (v, p) under u = c − k_v v − k_p p on eq. 13
+    acl_[1] = a12;
+    acl_[2] = a21;
+    acl_[3] = a22;
     b11_ = a11 * a11 + a12 * a21;  // A_cl²
     b12_ = a11 * a12 + a12 * a22;
     b21_ = a21 * a11 + a22 * a21;
@@ -296,7 +300,7 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
     // sequential, and it advances two stages per step, (v, p)_{k+2} = A_cl² (v, p)_k +
     // A_cl b c_k + b c_{k+1} (A_cl², A_cl b from setup), which halves its dependency chain.
     const double kv = K_(0, 0), kp = K_(0, 1), kf = K_(0, 2), f = x0[2];
-    const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
+    const double a11 = acl_[0], a12 = acl_[1], a21 = acl_[2], a22 = acl_[3];
     double* du = z.data();
     for (int k = 0; k < H_; ++k)  // c_k, kept in du for now
       du[k] = u_ref(k, 0) + kv * x_ref(k, 0) + kp * x_ref(k, 1) + kf * (x_ref(k, 2) - f);
@@ -320,10 +324,7 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
       const double u0 = du[k] - kv * v - kp * p;
       du[k] = u0 - u_last;
     }
-    for (int j = 0; j < ns_; ++j) z[H_ + j] = -soft_linear_ / soft_quadratic_;
-    return;
-  }
-  if (k_diag_) {
+  } else if (k_diag_) {
     // diagonal gain (per-axis impedance): the axes' recursions side by side, so that the
     // independent chains overlap (and the inner loop runs over contiguous per-axis arrays)
     double* v = roll_x_.data();
@@ -350,25 +351,23 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
         v[i] += dt * u;
       }
     }
-    for (int j = 0; j < ns_; ++j) z[n_du() + j] = -soft_linear_ / soft_quadratic_;
-    return;
-  }
-  for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];
-  for (int i = 0; i < m; ++i) roll_u_[i] = u_prev[i];
-  for (int k = 0; k < H_; ++k) {
-    for (int i = 0; i < m; ++i) {
-      double u = u_ref(k, i);
-      for (int j = 0; j < n; ++j) u += K_(i, j) * (x_ref(k, j) - roll_x_[j]);
-      z[k * m + i] = u - roll_u_[i];
-      roll_u_[i] = u;
+  } else {
+    for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];
+    for (int i = 0; i < m; ++i) roll_u_[i] = u_prev[i];
+    for (int k = 0; k < H_; ++k) {
+      for (int i = 0; i < m; ++i) {
+        double u = u_ref(k, i);
+        for (int j = 0; j < n; ++j) u += K_(i, j) * (x_ref(k, j) - roll_x_[j]);
+        z[k * m + i] = u - roll_u_[i];
+        roll_u_[i] = u;
+      }
+      for (int i = 0; i < m; ++i) {
+        roll_x_[m + i] += dt * roll_x_[i] + h2 * roll_u_[i];
+        roll_x_[i] += dt * roll_u_[i];
+      }
     }
-    for (int i = 0; i < m; ++i) {
-      roll_x_[m + i] += dt * roll_x_[i] + h2 * roll_u_[i];
-      roll_x_[i] += dt * roll_u_[i];
-    }
   }
-  // slacks: the minimizer of ½ w₂ σ² + w₁ σ without its bound σ ≥ 0
-  for (int j = 0; j < ns_; ++j) z[n_du() + j] = -soft_linear_ / soft_quadratic_;
+  for (int j = 0; j < ns_; ++j) z[n_du() + j] = unconstrained_slack();
 }
 
 void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {

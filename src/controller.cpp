@@ -129,11 +129,8 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     // the parent computes every axis' unconstrained point when all of them take one
     axes_take_zu_ = true;
     for (auto& a : axes_) axes_take_zu_ = axes_take_zu_ && (a->solver_from_unconstrained_ || !a->problem_.has_constraints());
-    for (auto& a : axes_) {
-      const int H = a->problem_.horizon();
-      for (int j = 0; j < a->problem_.n_slack(); ++j)
-        a->zu_[H + j] = -settings_.soft_penalty_linear / settings_.soft_penalty_quadratic;  // as unconstrained_point
-    }
+    for (auto& a : axes_)  // the slack entries of the point do not change from step to step
+      a->zu_.tail(a->problem_.n_slack()).setConstant(a->problem_.unconstrained_slack());
   } else {
     if (!user_cap) settings_.max_iterations = std::max(100, 3 * (nv + nr));
     solver_ = make_qp_solver(settings_.backend);
@@ -507,7 +504,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
       bool hard_ok = false;
-      if (hard_ && soft_last_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+      int hard_iterations = 0;
       if (hard_ && !soft_last_) {
         // Soft rows held hard first: a smaller QP (no slacks; a two-sided soft family is one
         // row). Its solution Δu with σ = 0 solves the soft QP exactly when it satisfies the
@@ -532,15 +529,13 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
           z_.tail(ns).setZero();
           r = rh;
           r.n_active += ns;  // the slack bounds σ ≥ 0
-        } else {
-          problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
-          r.iterations = rh.iterations;
         }
+        hard_iterations = rh.iterations;
       }
       if (!hard_ok) {
-        const int it0 = r.iterations;
+        if (hard_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);  // not needed until here
         r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
-        r.iterations += it0;
+        r.iterations += hard_iterations;
         // While the bounds stay relaxed, solve the soft QP directly (no hard attempt first);
         // back to hard first after a soft solution with σ = 0.
         if (hard_) {

@@ -83,6 +83,9 @@ class CondensedProblem {
   /// stage residuals (eq. 15) all vanish, i.e. the impedance law (eq. 14) rolled out on eq. 13.
   void unconstrained_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
                            const RowMatrixXd& u_ref, Eigen::VectorXd& z) const;
+  /// The slack entries of unconstrained_point(): −w₁/w₂, the minimizer of ½ w₂ σ² + w₁ σ
+  /// without its bound σ ≥ 0 (the same for every slack and every step).
+  double unconstrained_slack() const { return -soft_linear_ / soft_quadratic_; }
   /// q = [𝓕θ; w₁ 1] from c(θ), without allocation.
   void linear_term(const Eigen::VectorXd& c, Eigen::VectorXd& q) const;
   /// QP bounds for the current x0, u_{−1}, without allocation.
@@ -120,6 +123,7 @@ class CondensedProblem {
   bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
   bool k_diag_ = false;               // m > 1 and K has diagonal blocks: kdiag_ = [k_v; k_p; k_f]
   Eigen::VectorXd kdiag_;
+  double acl_[4] = {0, 0, 0, 0};     // m = 1: A_cl (row-major)
   double b11_ = 0, b12_ = 0, b21_ = 0, b22_ = 0, e1_ = 0, e2_ = 0;  // m = 1: A_cl², A_cl b
   Eigen::MatrixXd off_one_;           // m = 1: scale × [row_x0_ row_u_] (nr × 4)
   std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)
