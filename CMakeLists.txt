@@ -16,6 +16,7 @@ option(MPIC_BUILD_PYTHON "Build the nanobind extension mpic._core" ${SKBUILD})
 option(MPIC_BUILD_TESTS "Build the C++ tests (GoogleTest)" OFF)
 option(MPIC_BUILD_BENCHMARKS "Build the C++ benchmark driver" ${SKBUILD})
 option(MPIC_WITH_QPOASES "Build the qpOASES backend" ON)
+option(MPIC_WITH_ARM "Build the arm controller mpic::arm (needs Pinocchio)" ON)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 
@@ -34,6 +35,11 @@ endif()
 find_package(Eigen3 3.3 REQUIRED CONFIG)
 if(MPIC_WITH_QPOASES)
   include(mpicQpOASES)   # defines the imported target mpic::qpOASES
+endif()
+if(MPIC_WITH_ARM)
+  # Pinocchio C++ from the `pin` wheel (its config also wants cmeel-urdfdom-headers)
+  find_package(pinocchio CONFIG REQUIRED)
+  get_filename_component(MPIC_PINOCCHIO_LIBDIR "${pinocchio_DIR}/../.." ABSOLUTE)
 endif()
 
 set(MPIC_SOURCES
@@ -69,6 +75,28 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 # ---------------------------------------------------------------------------
+# The arm controller (mpic::arm): eqs. 1-4, task state and safety paths on top of the QP core,
+# with Pinocchio. Its public headers need Eigen only (Pinocchio stays in src/arm/).
+# ---------------------------------------------------------------------------
+set(MPIC_ARM_SOURCES
+  src/arm/torque_law.cpp
+  src/arm/arm_model.cpp
+  src/arm/arm_model_archive.cpp
+  src/arm/arm_controller.cpp)
+if(MPIC_WITH_ARM)
+  add_library(mpic_arm STATIC ${MPIC_ARM_SOURCES})
+  add_library(mpic::arm ALIAS mpic_arm)
+  set_target_properties(mpic_arm PROPERTIES EXPORT_NAME arm)
+  target_include_directories(mpic_arm PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${MPIC_INSTALL_PREFIX}/include>)
+  target_link_libraries(mpic_arm PUBLIC mpic PRIVATE pinocchio::pinocchio)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(mpic_arm PRIVATE -Wall -Wextra)
+  endif()
+endif()
+
+# ---------------------------------------------------------------------------
 # Install: headers, static library and an exported mpic::mpic target.
 # In a wheel everything goes below <site-packages>/mpic/ so that
 # `python -c "import mpic; print(mpic.cmake_prefix())"` is a CMAKE_PREFIX_PATH.
@@ -76,7 +104,11 @@ endif()
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 set(MPIC_CMAKE_DIR "${MPIC_INSTALL_PREFIX}/lib/cmake/mpic")
-install(TARGETS mpic EXPORT mpicTargets
+set(MPIC_INSTALL_TARGETS mpic)
+if(MPIC_WITH_ARM)
+  list(APPEND MPIC_INSTALL_TARGETS mpic_arm)
+endif()
+install(TARGETS ${MPIC_INSTALL_TARGETS} EXPORT mpicTargets
   ARCHIVE DESTINATION ${MPIC_INSTALL_PREFIX}/lib
   LIBRARY DESTINATION ${MPIC_INSTALL_PREFIX}/lib
   INCLUDES DESTINATION ${MPIC_INSTALL_PREFIX}/include)
@@ -98,12 +130,18 @@ if(MPIC_BUILD_PYTHON)
   execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                   OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_core NB_STATIC bindings/module.cpp)
-  target_link_libraries(_core PRIVATE mpic)
-  if(MPIC_WITH_QPOASES)
-    # the qpOASES shared library lives in <site-packages>/cmeel.prefix/lib
-    set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${qpOASES_LIBRARY_DIR}")
+  set(MPIC_BINDING_SOURCES bindings/module.cpp)
+  if(MPIC_WITH_ARM)
+    list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
   endif()
+  nanobind_add_module(_core NB_STATIC ${MPIC_BINDING_SOURCES})
+  target_link_libraries(_core PRIVATE mpic)
+  if(MPIC_WITH_ARM)
+    target_link_libraries(_core PRIVATE mpic_arm)
+    target_compile_definitions(_core PRIVATE MPIC_WITH_ARM=1)
+  endif()
+  # the qpOASES and Pinocchio shared libraries live in <site-packages>/cmeel.prefix/lib
+  set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${qpOASES_LIBRARY_DIR};${MPIC_PINOCCHIO_LIBDIR}")
   install(TARGETS _core LIBRARY DESTINATION mpic)
 endif()
 
@@ -118,6 +156,17 @@ if(MPIC_BUILD_BENCHMARKS)
     install(TARGETS mpic_bench RUNTIME DESTINATION mpic/bin)
   else()
     install(TARGETS mpic_bench RUNTIME DESTINATION bin)
+  endif()
+endif()
+
+if(MPIC_BUILD_BENCHMARKS AND MPIC_WITH_ARM)
+  add_executable(mpic_bench_arm benchmarks/bench_arm.cpp)
+  target_link_libraries(mpic_bench_arm PRIVATE mpic_arm pinocchio::pinocchio)
+  set_target_properties(mpic_bench_arm PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib;${MPIC_PINOCCHIO_LIBDIR}")
+  if(SKBUILD)
+    install(TARGETS mpic_bench_arm RUNTIME DESTINATION mpic/bin)
+  else()
+    install(TARGETS mpic_bench_arm RUNTIME DESTINATION bin)
   endif()
 endif()
 

@@ -14,89 +14,11 @@
 #include <stdexcept>
 #include <string>
 
-namespace nb = nanobind;
-using namespace nb::literals;
-using Eigen::MatrixXd;
-using Eigen::VectorXd;
-using mpic::RowMatrixXd;
+#include "common.hpp"
+
+using namespace mpic_py;
 
 namespace {
-
-using Arr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-
-/// Any array-like (ndarray, list, tuple, scalar) as a C-contiguous float64 array.
-Arr as_array(nb::handle h, nb::object& keep, const char* name) {
-  Arr a;
-  if (nb::try_cast(h, a, true)) return a;
-  nb::module_ np = nb::module_::import_("numpy");
-  try {
-    keep = np.attr("ascontiguousarray")(h, "dtype"_a = "float64");
-  } catch (nb::python_error&) {
-    throw nb::value_error((std::string(name) + ": must be a numeric array").c_str());
-  }
-  return nb::cast<Arr>(keep);
-}
-
-MatrixXd as_matrix_or_diag(nb::handle h, const char* name) {
-  nb::object keep;
-  Arr a = as_array(h, keep, name);
-  if (a.ndim() == 1) {
-    VectorXd v(a.shape(0));
-    std::memcpy(v.data(), a.data(), sizeof(double) * v.size());
-    for (Eigen::Index i = 0; i < v.size(); ++i)
-      if (!(v[i] > 0.0) || !std::isfinite(v[i]))
-        throw nb::value_error((std::string(name) + "[" + std::to_string(i) +
-                               "]: must be finite and > 0 (positive definite), got " + std::to_string(v[i]))
-                                  .c_str());
-    return MatrixXd(v.asDiagonal());
-  }
-  if (a.ndim() == 2) {
-    MatrixXd M(a.shape(0), a.shape(1));
-    for (size_t i = 0; i < a.shape(0); ++i)
-      for (size_t j = 0; j < a.shape(1); ++j) M(i, j) = a.data()[i * a.shape(1) + j];
-    return M;
-  }
-  throw nb::value_error((std::string(name) + ": must be a length-m vector or an m x m matrix, got ndim=" +
-                         std::to_string(a.ndim())).c_str());
-}
-
-void copy_vector(nb::handle h, VectorXd& dst, const char* name) {
-  nb::object keep;
-  Arr a = as_array(h, keep, name);
-  if (a.ndim() != 1 || static_cast<Eigen::Index>(a.shape(0)) != dst.size())
-    throw nb::value_error((std::string(name) + ": expected shape (" + std::to_string(dst.size()) + ",)").c_str());
-  std::memcpy(dst.data(), a.data(), sizeof(double) * dst.size());
-}
-
-/// (cols,) broadcast to every row, or (rows, cols).
-void copy_rows(nb::handle h, RowMatrixXd& dst, const char* name) {
-  nb::object keep;
-  Arr a = as_array(h, keep, name);
-  const size_t rows = dst.rows(), cols = dst.cols();
-  if (a.ndim() == 1 && a.shape(0) == cols) {
-    for (size_t k = 0; k < rows; ++k) std::memcpy(dst.row(k).data(), a.data(), sizeof(double) * cols);
-  } else if (a.ndim() == 2 && a.shape(0) == rows && a.shape(1) == cols) {
-    std::memcpy(dst.data(), a.data(), sizeof(double) * rows * cols);
-  } else {
-    throw nb::value_error((std::string(name) + ": expected shape (" + std::to_string(cols) + ",) or (" +
-                           std::to_string(rows) + ", " + std::to_string(cols) + ")").c_str());
-  }
-}
-
-/// The inputs of one problem (x0, u_prev, x_ref, u_ref), checked and sized for p.
-struct ProblemInputs {
-  VectorXd x0, u_prev;
-  RowMatrixXd x_ref, u_ref;
-  ProblemInputs(const mpic::CondensedProblem& p, nb::handle x0_, nb::handle u_prev_, nb::handle x_ref_,
-                nb::handle u_ref_)
-      : x0(3 * p.m()), u_prev(p.m()), x_ref(p.horizon(), 3 * p.m()), u_ref(p.horizon(), p.m()) {
-    copy_vector(x0_, x0, "x0");
-    copy_vector(u_prev_, u_prev, "u_prev");
-    copy_rows(x_ref_, x_ref, "x_ref");
-    copy_rows(u_ref_, u_ref, "u_ref");
-  }
-};
-
 mpic::QpBackend parse_backend(nb::handle h) {
   mpic::QpBackend b;
   if (nb::try_cast(h, b, false)) return b;
@@ -109,14 +31,6 @@ mpic::QpBackend parse_backend(nb::handle h) {
   throw nb::value_error("backend: must be a QpBackend or a string");
 }
 
-/// Python-side MPIC: owns the controller and its preallocated input/output.
-struct PyMPIC {
-  mpic::MPIC ctrl;
-  mpic::MpicInput in;
-  mpic::MpicOutput out;
-  PyMPIC(const mpic::Impedance& imp, const mpic::Limits& lim, const mpic::MpicSettings& s)
-      : ctrl(imp, lim, s), in(ctrl.make_input()), out(ctrl.make_output()) {}
-};
 
 // A Limits vector attribute as a writable numpy view, with a size-checked setter.
 template <VectorXd mpic::Limits::*Member>
@@ -429,6 +343,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("backend", [](const PyMPIC& s) { return s.ctrl.settings().backend; })
       .def_prop_ro("max_iterations", [](const PyMPIC& s) { return s.ctrl.settings().max_iterations; })
       .def_prop_ro("decoupled", [](const PyMPIC& s) { return s.ctrl.decoupled(); })
+      .def_prop_ro("impedance", [](const PyMPIC& s) { return s.ctrl.impedance(); }, "the target impedance (a copy)")
       .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
@@ -461,4 +376,7 @@ NB_MODULE(_core, mod) {
       "max_iterations"_a = 1000,
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
       "P z + q = y[:n] + G' y[n:].");
+#ifdef MPIC_WITH_ARM
+  bind_arm(mod);  // bindings/arm.cpp
+#endif
 }

@@ -2,7 +2,9 @@
 
 The C++ core (``mpic._core``) provides the impedance model (paper eq. 5, 11), the exact
 zero-order-hold prediction model (eq. 7, 13), the impedance controller (eq. 6, 14) and the
-model predictive impedance controller with its condensed QP (eq. 15-25).
+model predictive impedance controller with its condensed QP (eq. 15-25), and the arm
+controller (``ArmModel``, ``ArmController``): one control tick from joint measurements to joint
+torques (eq. 1-4) around IC or MPIC, with Pinocchio.
 
 Sign convention: ``f_ext`` is the wrench the end effector exerts *on the environment*
 (paper eq. 1 and 5); the environment pushes back on the robot with ``-f_ext``.
@@ -12,6 +14,11 @@ from __future__ import annotations
 import os as _os
 
 from ._core import (  # noqa: F401
+    ArmController,
+    ArmFlag,
+    ArmModel,
+    ArmOutput,
+    ArmSettings,
     CondensedProblem,
     ConstraintRow,
     DiscreteModel,
@@ -31,7 +38,8 @@ from ._core import (  # noqa: F401
 
 
 def cmake_prefix() -> str:
-    """Prefix to put on CMAKE_PREFIX_PATH for ``find_package(mpic)`` (target ``mpic::mpic``)."""
+    """Prefix to put on CMAKE_PREFIX_PATH for ``find_package(mpic)`` (targets ``mpic::mpic`` and
+    ``mpic::arm``; add ``python -m cmeel cmake`` for Eigen, qpOASES and Pinocchio)."""
     from . import _core
 
     # next to the compiled extension (also right for editable installs)
@@ -39,6 +47,11 @@ def cmake_prefix() -> str:
 
 
 __all__ = [
+    "ArmController",
+    "ArmFlag",
+    "ArmModel",
+    "ArmOutput",
+    "ArmSettings",
     "CondensedProblem",
     "ConstraintRow",
     "DiscreteModel",

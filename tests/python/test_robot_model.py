@@ -1,4 +1,5 @@
-"""Controller-side model (Pinocchio) against MuJoCo, and the task-space linearization."""
+"""Controller-side model (Pinocchio) against MuJoCo, and the task-space linearization of the
+C++ arm controller on it."""
 from pathlib import Path
 
 import mujoco
@@ -81,55 +82,65 @@ def test_jdot_qdot_matches_finite_difference(robot):
         assert np.allclose(robot.jdot_qdot(q, v), Jdv, atol=1e-6)
 
 
+def _arm(robot, **kw):
+    """The C++ arm controller on this model (IC; the tests pass u themselves)."""
+    import mpic
+    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2],
+                         [300, 300, 50, 500, 500, 500])
+    return mpic.ArmController(robot.arm_model(), imp, 0.002, **kw)
+
+
+def _torque(ctl, q, v, u, f=np.zeros(6)):
+    z = np.zeros(6)
+    return ctl.step(float("nan"), q, v, f, z, z, z, u=u)
+
+
 def test_linearization_is_exact_on_the_model(robot):
-    """eqs. 2-4 on the model itself: forward dynamics of the computed torque gives
+    """eqs. 2-4 on the model itself: forward dynamics of the arm controller's torque gives
     J q'' + J' q' = u, also with a posture torque (dynamically consistent nullspace) and
     an external wrench compensated by J^T f_ext."""
     rng = np.random.default_rng(3)
     mdl = robot.model
     data = mdl.createData()
-    fc = robot.friction_compensation
-    robot.friction_compensation = False          # pinocchio's ABA has no joint damping
     checked = 0
-    try:
-        for _ in range(10):
-            q = rng.uniform(robot.q_lower, robot.q_upper) * 0.8
-            v = rng.normal(0, 0.5, 7)
-            u = rng.normal(0, 1.0, 6)
-            f = rng.normal(0, 5.0, 6)
-            tau0 = rng.normal(0, 5.0, 7)
-            robot.update(q, v)
-            tau = robot.joint_torque(u, f, tau0, clip=False)
-            if robot.manipulability < robot.pinv_threshold:
-                continue                         # damped pseudo-inverse: not exact there
-            # plant: M q'' + C + G = tau - J^T f_ext  (eq. 1)
-            qdd = pin.aba(mdl, data, q, v, tau - robot.J.T @ f)
-            a = robot.J @ qdd + robot.Jdot_qdot
-            assert np.allclose(a, u, atol=1e-8), (a, u)
-            # the posture torque changes the joint motion but not the task acceleration
-            qdd0 = pin.aba(mdl, data, q, v, robot.joint_torque(u, f, None, clip=False) - robot.J.T @ f)
-            assert np.linalg.norm(qdd - qdd0) > 1e-3
-            checked += 1
-    finally:
-        robot.friction_compensation = fc
+    for _ in range(10):
+        q = rng.uniform(robot.q_lower, robot.q_upper) * 0.8
+        v = rng.normal(0, 0.5, 7)
+        u = rng.normal(0, 1.0, 6)
+        f = rng.normal(0, 5.0, 6)
+        ctl, free = _arm(robot), _arm(robot)      # friction compensation off: ABA has no damping
+        ctl.posture = (q + rng.normal(0, 0.5, 7), 5.0, 1.0)
+        out = _torque(ctl, q, v, u, f)
+        if out.manipulability < robot.pinv_threshold:
+            continue                         # damped pseudo-inverse: not exact there
+        robot.update(q, v)
+        # plant: M q'' + C + G = tau - J^T f_ext  (eq. 1)
+        qdd = pin.aba(mdl, data, q, v, out.tau - robot.J.T @ f)
+        a = robot.J @ qdd + robot.Jdot_qdot
+        assert np.allclose(a, u, atol=1e-8), (a, u)
+        # the posture torque changes the joint motion but not the task acceleration
+        qdd0 = pin.aba(mdl, data, q, v, _torque(free, q, v, u, f).tau - robot.J.T @ f)
+        assert np.linalg.norm(qdd - qdd0) > 1e-3
+        checked += 1
     assert checked >= 5
 
 
 def test_torque_clipping(robot):
+    import mpic
     q = np.array([0, 0.86, 0, -1.66, 0, 0.62, 0])
-    robot.update(q, np.zeros(7))
-    tau = robot.joint_torque(np.array([0, 0, 0, 0, 0, 5000.0]))
-    assert robot.saturated
-    assert np.all(np.abs(tau) <= robot.tau_max + 1e-12)
-    assert np.abs(robot.tau_unclipped).max() > robot.tau_max[6]
+    out = _torque(_arm(robot), q, np.zeros(7), np.array([0, 0, 0, 0, 0, 5000.0]))
+    assert out.flags & int(mpic.ArmFlag.SATURATED)
+    assert np.all(np.abs(out.tau) <= robot.tau_max + 1e-12)
+    assert np.isclose(np.abs(out.tau[6]), robot.tau_max[6])
 
 
 def test_damped_pseudo_inverse_near_singularity(robot):
+    import mpic
     q = np.zeros(7)                    # stretched out: singular
-    robot.update(q, np.zeros(7))
-    tau = robot.joint_torque(np.array([0.1, 0, 0, 0, 0, 0]), clip=False)
-    assert robot.manipulability < robot.pinv_threshold
-    assert np.all(np.isfinite(tau)) and np.abs(tau).max() < 1e4
+    out = _torque(_arm(robot), q, np.zeros(7), np.array([0.1, 0, 0, 0, 0, 0]))
+    assert out.manipulability < robot.pinv_threshold
+    assert out.flags & int(mpic.ArmFlag.SINGULAR)
+    assert np.all(np.isfinite(out.tau)) and np.abs(out.tau).max() < 1e4
 
 
 def test_rotation_error_convention():
@@ -181,5 +192,6 @@ def test_bad_inputs(robot):
         RobotModel.from_mjcf(armature=[0.1, 0.2])
     with pytest.raises(ValueError, match="q"):
         robot.update(np.zeros(6), np.zeros(7))
-    with pytest.raises(ValueError, match="u"):
-        robot.joint_torque(np.zeros(3))
+    import mpic
+    out = _torque(_arm(robot), np.zeros(7), np.zeros(7), np.zeros(3))   # u of the wrong size
+    assert out.flags & int(mpic.ArmFlag.MALFORMED) and np.all(np.isfinite(out.tau))

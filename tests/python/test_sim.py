@@ -318,8 +318,8 @@ def test_nullspace_posture_moves_elbow_not_ee():
     traj = []
 
     def change(s, t):
-        if t >= 0.5:
-            s.q_posture[:] = q_target + np.r_[0.6, 0, -0.6, 0, 0, 0, 0]
+        if t >= 0.5:      # a new posture target, online (the arm controller's setter)
+            s.arm_controller.posture = (q_target + np.r_[0.6, 0, -0.6, 0, 0, 0, 0], 10.0, 4.0)
     sim.disturbance = change
     sim.callback = lambda s, k: traj.append(np.r_[s.data.xpos[elbow], s.data.site_xpos[tip]])
     log = sim.run()

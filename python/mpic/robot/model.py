@@ -1,4 +1,6 @@
-"""Controller-side robot model (Pinocchio) and the task-space linearization.
+"""Controller-side robot model (Pinocchio): model preparation, kinematics and stand-alone
+dynamics queries.  The control step itself (eqs. 1-4 below) runs in C++,
+:class:`mpic.ArmController`; :meth:`RobotModel.arm_model` hands this model to it.
 
 Paper (Bednarczyk, Omran, Bayle, "Model Predictive Impedance Control"), section II-A:
 
@@ -35,7 +37,6 @@ from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from mpic.models import IIWA14_XML, TORQUE_LIMITS
 
@@ -60,9 +61,9 @@ class RobotModel:
         joint as ``ee_frame``), used to move measured wrenches to the end effector.
     armature: rotor inertia added to diag(M) [kg m^2] (length n); default: from the file
         (MJCF ``armature``; zero for URDF).
-    damping: viscous joint friction [Nms/rad] (length n), compensated by
-        :meth:`joint_torque` when ``friction_compensation`` is True; default: from the
-        file (MJCF/URDF ``damping``).
+    damping: viscous joint friction [Nms/rad] (length n), compensated by the arm
+        controller when ``friction_compensation`` is True; default: from the file
+        (MJCF/URDF ``damping``).
     torque_limits: |tau| bounds [Nm] (length n); default: the iiwa 14 data sheet values
         (or the URDF ``effort`` limits when finite).
     task_origin: world position of the task-frame origin [m] (task axes = world axes).
@@ -161,7 +162,6 @@ class RobotModel:
         self.q_lower = np.asarray(model.lowerPositionLimit, float).copy()
         self.q_upper = np.asarray(model.upperPositionLimit, float).copy()
         self._zero = np.zeros(n)
-        self._eye6 = np.eye(6)
         # quantities filled by update()
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
@@ -173,14 +173,11 @@ class RobotModel:
         self.x = np.zeros(3)       # ee position, world [m]
         self.R = np.eye(3)         # ee orientation, world
         self.twist = np.zeros(6)   # [v; omega], world axes [m/s, rad/s]
-        self.saturated = False     # last joint_torque() clipped at least one joint
-        self.tau_unclipped = np.zeros(n)
-        self.manipulability = 0.0
         self.payload_removed = False
+        self.tool = (0.0, np.zeros(3))  # (mass [kg], com in the ee frame [m]) left out of the model
         #: friction compensation uses dq + velocity_lead * nu_prev [s]: the measured
         #: velocity lags (filter + finite difference) and the torque is held for a period
         self.velocity_lead = 0.0
-        self._nu_prev = np.zeros(n)
 
     @staticmethod
     def _check_rot(name, R):
@@ -207,7 +204,7 @@ class RobotModel:
         ``inertia``: the payload's spatial inertia expressed in the frame of ``joint``
         (default: the joint carrying the end-effector frame).  With the payload
         removed, feed the RAW sensor wrench (robot on payload, moved to the ee point)
-        to :meth:`joint_torque` as f_ext: eq. (1) then holds exactly for the arm up to
+        to the torque law (``mpic.ArmController.step(..., wrench_ff=)``): eq. (1) then holds exactly for the arm up to
         the sensor, whatever the payload's weight, inertia or contacts.
         """
         j = self.model.frames[self.fid].parentJoint if joint is None else int(joint)
@@ -218,6 +215,10 @@ class RobotModel:
                              f"{self.model.inertias[j].mass}")
         self.model.inertias[j] = self.model.inertias[j] - inertia
         self.payload_removed = True
+        # the tool as the arm controller declares it: mass and centre of mass in the ee frame
+        ee = self.model.frames[self.fid]
+        com_ee = ee.placement.actInv(inertia.lever) if ee.parentJoint == j else np.zeros(3)
+        self.tool = (float(inertia.mass), np.asarray(com_ee, float).copy())
 
     # ------------------------------------------------------------------ per step
     def _check_q(self, q, name="q"):
@@ -250,6 +251,27 @@ class RobotModel:
         self.R[:] = X.rotation
         self.twist[:] = self.J @ dq
 
+    def kinematics(self, q: np.ndarray) -> None:
+        """Forward kinematics only: fills x and R (the ee pose) for the measured q [rad]
+        (what a sensor model needs to express a wrench in the world axes)."""
+        pin.forwardKinematics(self.model, self.data, q)
+        X = pin.updateFramePlacement(self.model, self.data, self.fid)
+        self.x[:] = X.translation
+        self.R[:] = X.rotation
+
+    def arm_model(self):
+        """This model as the C++ arm controller's :class:`mpic.ArmModel` (same kinematic tree,
+        inertias, armature, damping, torque limits, ee frame; the removed tool declared)."""
+        from mpic import _core
+        m = self.model.copy()
+        m.effortLimit = np.asarray(self.tau_max, float).copy()
+        m.damping = np.asarray(self.damping, float).copy()
+        arm = _core.ArmModel.from_serialized(m.saveToString(), self.ee_frame)
+        arm.torque_limits = self.tau_max
+        if self.payload_removed:
+            arm.set_tool(*self.tool)
+        return arm
+
     # task-space state from the last update()
     def task_pose(self, R_ref: np.ndarray | None = None) -> np.ndarray:
         """p (6,) = [ee position in the task frame [m]; log(R R_ref^T) [rad]]."""
@@ -278,60 +300,6 @@ class RobotModel:
         w[:3] = R @ wl[:3]
         w[3:] = R @ wl[3:]
         return w
-
-    def joint_torque(self, u: np.ndarray, f_ext: np.ndarray | None = None,
-                     tau_posture: np.ndarray | None = None, clip: bool = True) -> np.ndarray:
-        """Joint torques [Nm] realising the task acceleration u (eqs. 2-4).
-
-        tau = M nu + C + G + J^T f_ext + N^T tau_posture (+ friction compensation),
-        nu = J^+ (u - J'q')  with a damped pseudo-inverse near singularities,
-        N = I - J^+_M J, J^+_M = M^-1 J^T (J M^-1 J^T)^-1 (dynamically consistent), so
-        the posture torque produces no task acceleration.
-
-        u: (6,) task acceleration [m/s^2; rad/s^2]; f_ext: (6,) wrench the ee exerts on
-        the environment [N; Nm] (None = 0); tau_posture: (n,) joint torque [Nm] for the
-        redundancy (None = 0); clip: saturate at the torque limits.
-        """
-        u = np.asarray(u, float)
-        if u.shape != (6,):
-            raise ValueError(f"u: expected shape (6,), got {u.shape}")
-        J = self.J
-        # damped pseudo-inverse J^+ = J^T (J J^T + lambda^2 I)^-1  (eq. 4)
-        A = J @ J.T
-        c, info = lapack.dpotrf(A)
-        w = np.prod(np.diag(c)) if info == 0 else 0.0     # manipulability sqrt(det(J J^T))
-        self.manipulability = w
-        if w < self.pinv_threshold:
-            lam2 = (self.pinv_damping * (1.0 - w / self.pinv_threshold)) ** 2
-            c, info = lapack.dpotrf(A + lam2 * self._eye6)
-        y, info = lapack.dpotrs(c, u - self.Jdot_qdot)
-        nu = J.T @ y                                          # nu = J^+ (u - J'q')
-        tau = self.M @ nu + self.nle                          # eq. (2)
-        if f_ext is not None:
-            tau += J.T @ f_ext                                # + J^T f_ext  (eq. 1)
-        if self.friction_compensation:
-            tau += self.damping * (self.dq + self.velocity_lead * self._nu_prev)
-        self._nu_prev = nu
-        if tau_posture is not None:
-            # N^T tau0 = tau0 - J^T (J M^-1 J^T)^-1 J M^-1 tau0
-            JMinv = J @ self.Minv
-            L, info = lapack.dpotrf(JMinv @ J.T)
-            if info == 0:
-                z, info = lapack.dpotrs(L, JMinv @ tau_posture)
-                tau += tau_posture - J.T @ z
-        self.tau_unclipped = tau
-        if clip:
-            out = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
-            self.saturated = bool(np.any(out != tau))
-            return out
-        self.saturated = False
-        return tau
-
-    def posture_torque(self, q0: np.ndarray, stiffness: float | np.ndarray = 20.0,
-                       damping: float | np.ndarray = 5.0) -> np.ndarray:
-        """Joint-space posture torque tau0 = K (q0 - q) - D dq [Nm] (project it with
-        :meth:`joint_torque`)."""
-        return stiffness * (q0 - self.q) - damping * self.dq
 
     # -------------------------------------------------------- stand-alone queries
     def mass_matrix(self, q) -> np.ndarray:

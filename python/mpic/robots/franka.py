@@ -2,31 +2,35 @@
 
 The controller stack is the one of the simulation (:mod:`mpic.sim.loop`):
 
-1. state from the robot packet: q, dq, O_T_EE -> p = [position [m]; log(R R_ref^T) [rad]]
-   (base frame, R_ref = start orientation), p_dot = J dq, f_ext (see "Wrench");
+1. state from the robot packet: q, dq, f_ext (see "Wrench"); the step computes
+   p = [position [m]; log(R R_ref^T) [rad]] (base frame, R_ref = start orientation) and
+   p_dot = J dq;
 2. controller: ``mpic.MPIC`` or the impedance controller IC of the core, built by
    :func:`mpic.sim.loop.make_controller` (or by ``mpic.config`` with ``--config``);
-3. task-space linearization tau = M nu + C + G + J^T f_ext + N^T tau_posture,
-   nu = J^+(u - J'q') (:func:`mpic.robots.linearization.task_space_torque`, the formula
-   of ``RobotModel.joint_torque``).  The robot adds G itself: a Franka torque command
-   is the torque *on top of* its own gravity compensation, so G is not sent;
-4. torque limits, libfranka's low-pass filter and torque rate limit, finite check,
-   ``writeOnce``; 5. one SimLog row (the columns of :data:`mpic.sim.log.COLUMNS`; the
-   ``tau*`` columns hold the sent command, without the robot's own gravity term).
+3. one :class:`mpic.ArmController` step (C++, the simulation's): the impedance law, the
+   task-space linearization tau = M nu + C + J^T f_ext + N^T tau_posture, nu = J^+(u - J'q')
+   (eqs. 1-4).  The robot adds G itself: a Franka torque command is the torque *on top of*
+   its own gravity compensation, so G is not sent (``robot_adds_gravity``);
+4. in the same step: torque limits, libfranka's low-pass filter and torque rate limit on the
+   last command the robot reports (``tau_J_d``), finite check; then ``writeOnce``;
+5. one SimLog row (the columns of :data:`mpic.sim.log.COLUMNS` and ``compute_time``, the
+   driver's compute time per tick [s]; the ``tau*`` columns hold the sent command, without
+   the robot's own gravity term).
 
 pylibfranka 0.21 binds the *active* control interface only (``Robot.start_torque_control()``
 -> ``readOnce()`` / ``writeOnce(Torques)``), not the callback ``Robot::control``.
 ``writeOnce`` sends the command unchanged (checked against franky-sim: a 3 Nm step
 appeared in ``tau_J_d`` of the next packet), whereas libfranka's callback loop applies
 ``lowpassFilter`` (100 Hz default) and ``limitRate`` (1000 Nm/s per joint).  This driver
-applies the same two steps itself (:func:`lowpass`, :func:`limit_rate`, both on the
-last command the robot reports, ``tau_J_d``, as libfranka does); they are always on.
+applies the same two steps in the arm controller's output stage (``torque_cutoff``,
+``max_torque_rate``), both on the last command the robot reports, ``tau_J_d``, as libfranka does; always on.
 
-Dynamics (``dynamics=``): ``"pinocchio"`` (default) uses the FR3 URDF shipped in the
-installed franky_sim package (``franky_sim/assets/fr3.urdf``, found at run time, finger
-joints locked) with the end-effector frame = flange * ``F_T_EE`` from the robot state,
-and gives J'q' exactly.  ``"libfranka"`` uses ``Robot.load_model()``: ``mass``,
-``coriolis``, ``zero_jacobian``; J'q' is then the finite difference
+Dynamics (``dynamics=``): ``"pinocchio"`` (default) gives the arm controller the FR3 URDF
+shipped in the installed franky_sim package (``franky_sim/assets/fr3.urdf``, found at run
+time, finger joints locked) with the end-effector frame = flange * ``F_T_EE`` from the robot
+state (:func:`fr3_arm_model`); J'q' is exact.  ``"libfranka"`` passes the terms of
+``Robot.load_model()`` to each step (``mass``, ``coriolis``, ``zero_jacobian``, pose from
+``O_T_EE``; :class:`LibfrankaDynamics`); J'q' is then the finite difference
 (J_k - J_{k-1}) dq / period.  Measured against franky-sim at the start pose: the two
 Jacobians agree to 1e-16, the mass matrices to 6.4e-3 kg m^2 (max |M| 2.78).
 
@@ -94,13 +98,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from mpic.robots.linearization import damped_pinv_solve, task_space_torque
 from mpic.sim.log import COLUMNS, SimLog
 from mpic.sim.loop import (PAPER_IMPEDANCE, ConstantReference, Reference, core_module,
                            make_controller)
 
-__all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "PinocchioDynamics",
-           "LibfrankaDynamics", "CircleReference", "limit_rate", "lowpass", "gravity",
+__all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "fr3_arm_model",
+           "LibfrankaDynamics", "CircleReference", "gravity",
            "detect_franky_sim", "RunStats", "FrankaDriver", "run_main"]
 
 #: FR3 joint torque limits [Nm] (data sheet; the values franky-sim clips to)
@@ -164,22 +167,6 @@ def _mat4(a) -> np.ndarray:
     return np.asarray(a, float).reshape(4, 4, order="F")
 
 
-def limit_rate(tau: np.ndarray, tau_last: np.ndarray, max_rate: float = MAX_TORQUE_RATE,
-               dt: float = DELTA_T) -> np.ndarray:
-    """libfranka's limitRate for torques: the change per period is at most max_rate * dt."""
-    step = max_rate * dt
-    return tau_last + np.clip(tau - tau_last, -step, step)
-
-
-def lowpass(tau: np.ndarray, tau_last: np.ndarray, cutoff: float = DEFAULT_CUTOFF,
-            dt: float = DELTA_T) -> np.ndarray:
-    """libfranka's first-order lowpassFilter; cutoff >= MAX_CUTOFF (1 kHz) = no filtering."""
-    if cutoff >= MAX_CUTOFF:
-        return tau
-    gain = dt / (dt + 1.0 / (2.0 * math.pi * cutoff))
-    return gain * tau + (1.0 - gain) * tau_last
-
-
 def gravity(model, state) -> np.ndarray:
     """G(q) [Nm] from libfranka's model, with gravity passed explicitly: libfranka reads it
     from ``state.O_ddP_O``, which franky-sim sends as zeros (the state is modified)."""
@@ -203,102 +190,67 @@ def detect_franky_sim(state) -> dict:
 
 
 # ------------------------------------------------------------------------ dynamics
-
-def _init_dynamics_buffers(dyn) -> None:
-    """The quantities every FR3 dynamics source fills in update(): M, M⁻¹, h (Coriolis and
-    centrifugal), G (gravity), J (6×7, base axes), J'q' and the end-effector pose T."""
-    dyn.M = np.zeros((7, 7))
-    dyn.Minv = np.zeros((7, 7))
-    dyn.h = np.zeros(7)
-    dyn.G = np.zeros(7)
-    dyn.J = np.zeros((6, 7))
-    dyn.Jdot_qdot = np.zeros(6)
-    dyn.T = np.eye(4)
+FR3_ARM_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
 
 
-class PinocchioDynamics:
-    """FR3 dynamics from a URDF with Pinocchio: M, Minv, h = C(q, dq) dq (no gravity), G,
-    J (world-aligned, [linear; angular]) and J'q' of the frame flange * F_T_EE.
-
-    urdf: default :func:`fr3_urdf_path`; joints beyond the 7 arm joints (the fingers) are
-    locked at their neutral value; flange: name of the flange frame; F_T_EE: 4x4.
-    """
-
-    def __init__(self, F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None,
-                 flange: str = "fr3_link8", armature: np.ndarray | None = None):
-        import pinocchio as pin
-        self._pin = pin
-        path = Path(fr3_urdf_path() if urdf is None else urdf)
-        if not path.is_file():
-            raise ValueError(f"urdf={str(path)!r}: file not found")
-        full = pin.buildModelFromUrdf(str(path))
-        arm = [f"fr3_joint{i}" for i in range(1, 8)]
-        missing = [j for j in arm if not full.existJointName(j)]
-        if missing:
-            raise ValueError(f"urdf={str(path)!r}: no joints {missing} (not an FR3 model)")
-        lock = [full.getJointId(full.names[j]) for j in range(1, full.njoints)
-                if full.names[j] not in arm]
-        model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
-        if model.nv != 7:
-            raise ValueError(f"urdf={str(path)!r}: {model.nv} joints after locking, expected 7")
-        if not model.existFrame(flange):
-            raise ValueError(f"flange={flange!r}: no such frame in {path.name}")
-        fl = model.frames[model.getFrameId(flange)]
-        X = pin.SE3(np.asarray(F_T_EE, float))
-        model.addFrame(pin.Frame("mpic_ee", fl.parentJoint, model.getFrameId(flange),
-                                 fl.placement * X, pin.FrameType.OP_FRAME))
-        if armature is not None:
-            model.armature = np.asarray(armature, float).reshape(7).copy()
-        self.model, self.path = model, path
-        self.data = model.createData()
-        self.fid = model.getFrameId("mpic_ee")
-        self._zero = np.zeros(7)
-        _init_dynamics_buffers(self)
-
-    def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
-        pin, m, d = self._pin, self.model, self.data
-        pin.computeAllTerms(m, d, q, dq)
-        pin.computeMinverse(m, d, q)
-        pin.forwardKinematics(m, d, q, dq, self._zero)        # a = 0 -> drift J'q'
-        X = pin.updateFramePlacement(m, d, self.fid)
-        self.J[:] = pin.getFrameJacobian(m, d, self.fid, pin.LOCAL_WORLD_ALIGNED)
-        self.Jdot_qdot[:] = pin.getFrameClassicalAcceleration(
-            m, d, self.fid, pin.LOCAL_WORLD_ALIGNED).vector
-        M = d.M
-        self.M[:] = np.triu(M) + np.triu(M, 1).T
-        Mi = d.Minv
-        self.Minv[:] = np.triu(Mi) + np.triu(Mi, 1).T
-        self.G[:] = d.g
-        self.h[:] = d.nle - d.g
-        self.T[:] = X.homogeneous
+def fr3_arm_model(F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None, flange: str = "fr3_link8",
+                  armature: np.ndarray | None = None):
+    """The FR3 as the arm controller's :class:`mpic.ArmModel` (Pinocchio C++): the URDF
+    (default :func:`fr3_urdf_path`) with every joint beyond the 7 arm joints (the fingers)
+    locked, the end-effector frame ``mpic_ee`` = flange * F_T_EE (4x4), the FR3 torque
+    limits and, optionally, joint armature [kg m^2]."""
+    from mpic import _core
+    path = Path(fr3_urdf_path() if urdf is None else urdf)
+    if not path.is_file():
+        raise ValueError(f"urdf={str(path)!r}: file not found")
+    probe = _core.ArmModel(str(path), "universe")   # the file's joint names
+    missing = [j for j in FR3_ARM_JOINTS if j not in probe.joint_names]
+    if missing:
+        raise ValueError(f"urdf={str(path)!r}: no joints {missing} (not an FR3 model)")
+    lock = [j for j in probe.joint_names if j not in FR3_ARM_JOINTS]
+    if flange not in probe.frame_names:
+        raise ValueError(f"flange={flange!r}: no such frame in {path.name}")
+    arm = _core.ArmModel(str(path), flange, lock)
+    if arm.dof != 7:
+        raise ValueError(f"urdf={str(path)!r}: {arm.dof} joints after locking, expected 7")
+    T = np.asarray(F_T_EE, float).reshape(4, 4)
+    arm.add_frame("mpic_ee", flange, T[:3, :3], T[:3, 3])
+    arm.set_ee_frame("mpic_ee")
+    arm.torque_limits = FR3_TORQUE_LIMITS
+    if armature is not None:
+        arm.armature = np.asarray(armature, float).reshape(7)
+    arm.path = path
+    return arm
 
 
 class LibfrankaDynamics:
-    """FR3 dynamics from libfranka's model (``Robot.load_model()``): M = mass(state),
-    h = coriolis(state), J = zero_jacobian(state) (EE frame, base axes), G = gravity with
-    O_ddP_O set; J'q' = (J_k - J_{k-1}) dq / period (zero on the first call)."""
+    """FR3 dynamics from libfranka's model (``Robot.load_model()``), as the terms the arm
+    controller takes (``ArmController.step(..., dynamics=)``): M = mass(state) (+ armature),
+    nle = coriolis(state) + G, G = gravity with O_ddP_O set, J = zero_jacobian(state) (EE
+    frame, base axes), J'q' = (J_k - J_{k-1}) dq / period (zero on the first call), and the
+    pose from O_T_EE."""
 
     def __init__(self, model, armature: np.ndarray | None = None):
         self.lib = model
         self.armature = None if armature is None else np.asarray(armature, float).reshape(7)
-        _init_dynamics_buffers(self)
         self._J_last = None
 
-    def update(self, q: np.ndarray, dq: np.ndarray, state=None, period: float = DELTA_T) -> None:
+    def terms(self, dq: np.ndarray, state, period: float = DELTA_T) -> dict:
         lib = self.lib
-        self.M[:] = np.asarray(lib.mass(state), float).reshape(7, 7, order="F")
+        M = np.asarray(lib.mass(state), float).reshape(7, 7, order="F").copy()
         if self.armature is not None:
-            self.M[np.diag_indices(7)] += self.armature
-        self.Minv[:] = np.linalg.inv(self.M)
-        self.h[:] = np.asarray(lib.coriolis(state), float)
-        self.G[:] = gravity(lib, state)
-        self.J[:] = np.asarray(lib.zero_jacobian(state), float).reshape(6, 7, order="F")
+            M[np.diag_indices(7)] += self.armature
+        G = gravity(lib, state)
+        J = np.asarray(lib.zero_jacobian(state), float).reshape(6, 7, order="F").copy()
         if self._J_last is not None and period > 0:
-            self.Jdot_qdot[:] = (self.J - self._J_last) @ dq / period
+            Jdq = (J - self._J_last) @ dq / period
         else:
-            self.Jdot_qdot[:] = 0.0
-        self._J_last = self.J.copy()
-        self.T[:] = _mat4(state.O_T_EE)
+            Jdq = np.zeros(6)
+        self._J_last = J
+        T = _mat4(state.O_T_EE)
+        return dict(M=M, Minv=np.linalg.inv(M), nle=np.asarray(lib.coriolis(state), float) + G,
+                    gravity=G, J=J, Jdot_qdot=Jdq, position=T[:3, 3].copy(),
+                    rotation=np.ascontiguousarray(T[:3, :3]))
 
 
 # ------------------------------------------------------------------------ reference
@@ -359,6 +311,7 @@ class RunStats:
     wrench: str = ""
     errors: list = field(default_factory=list)
     max_compute: float = 0.0
+    compute: list = field(default_factory=list)   # per-tick compute time [s]
     ok: bool = False
 
     @property
@@ -447,17 +400,23 @@ class FrankaDriver:
         self.friction_eps = float(friction_eps)
         self.q0 = np.asarray(state.q, float).copy()
         T0 = _mat4(state.O_T_EE)
+        armature = None if self.plant is None else self.plant["armature"]
         if dynamics == "pinocchio":
-            self.dyn = PinocchioDynamics(_mat4(state.F_T_EE), urdf, armature=None if self.plant
-                                         is None else self.plant["armature"])
-            self.dyn.update(self.q0, np.zeros(7))
-            err = float(np.abs(self.dyn.T[:3, 3] - T0[:3, 3]).max())
+            self.arm = fr3_arm_model(_mat4(state.F_T_EE), urdf, armature=armature)
+            R0, x0 = self.arm.frame_placement(self.q0)
+            err = float(np.abs(x0 - T0[:3, 3]).max())
             if err > 1e-3:
-                raise RuntimeError(f"urdf={str(self.dyn.path)!r}: forward kinematics is {err * 1e3:.1f} "
+                raise RuntimeError(f"urdf={str(self.arm.path)!r}: forward kinematics is {err * 1e3:.1f} "
                                    f"mm off the robot's O_T_EE (wrong model or F_T_EE)")
+            self.libfranka = None
         else:
-            self.dyn = LibfrankaDynamics(self.model, None if self.plant is None
-                                         else self.plant["armature"])
+            from mpic import _core
+            self.arm = _core.ArmModel.external(7)
+            self.arm.torque_limits = FR3_TORQUE_LIMITS
+            self.libfranka = LibfrankaDynamics(self.model, armature)
+        if self.plant is not None:     # what a real FR3 compensates itself (franky-sim does not)
+            self.arm.damping = self.plant["damping"]
+            self.arm.coulomb_friction = self.plant["frictionloss"]
         self.dynamics = dynamics
         if ft_sensor is not None:
             self.wrench = "ft"
@@ -467,6 +426,7 @@ class FrankaDriver:
             self.wrench = wrench
         self.R_ref = T0[:3, :3].copy()
         self.p0 = np.r_[T0[:3, 3], 0.0, 0.0, 0.0]
+        self.last_p = self.p0.copy()
 
         if isinstance(controller, str):
             if controller not in ("ic", "mpic"):
@@ -479,6 +439,7 @@ class FrankaDriver:
             self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
         self.controller = controller
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
+        self.arm_controller = self._arm_controller(impedance)
         if reference is None:
             reference = ConstantReference(self.p0)
         elif not isinstance(reference, Reference) and callable(reference):
@@ -487,6 +448,29 @@ class FrankaDriver:
             raise ValueError("reference: expected a mpic.sim.loop.Reference or fn(p0) -> Reference")
         self.reference = reference
         self._stop = False
+
+    def _arm_controller(self, impedance):
+        """The C++ control step: IC / MPIC, eqs. 1-4 without G (the robot adds it), libfranka's
+        low-pass and torque rate limit, posture pull to the start joint positions."""
+        from mpic import _core
+        ctrl = self.controller
+        if isinstance(ctrl, _core.MPIC):
+            imp, inner = ctrl.impedance, ctrl
+        elif isinstance(ctrl, _core.ImpedanceController) or ctrl is None:
+            d = impedance or PAPER_IMPEDANCE
+            imp, inner = _core.Impedance(d["mass"], d["damping"], d["stiffness"]), None
+        else:
+            raise ValueError(f"controller={ctrl!r}: expected 'mpic', 'ic' or a mpic.MPIC")
+        plant = self.plant is not None
+        arm = _core.ArmController(
+            self.arm, imp, dt=self.dt, controller=inner, robot_adds_gravity=True,
+            torque_cutoff=self.cutoff if self.cutoff < MAX_CUTOFF else 0.0,
+            max_torque_rate=MAX_TORQUE_RATE, compensate_damping=plant, compensate_coulomb=plant,
+            friction_velocity=self.friction_eps, max_time_gap=float("inf"))
+        arm.R_ref = self.R_ref
+        if self.kp_posture != 0.0 or self.kd_posture != 0.0:
+            arm.posture = (self.q0, self.kp_posture, self.kd_posture)
+        return arm
 
     def request_stop(self, *_):
         """Finish the motion at the next step (signal handler)."""
@@ -505,14 +489,13 @@ class FrankaDriver:
         tau_ext = np.asarray(state.tau_ext_hat_filtered, float)
         if self.sim:     # franky-sim: tau_ext_hat_filtered = applied torque = tau_J_d + G
             tau_ext = tau_ext - np.asarray(state.tau_J_d, float) - gravity(self.model, state)
-        f, _ = damped_pinv_solve(J.T, tau_ext)               # (J^T)^+ tau_ext
-        return f
+        return np.linalg.lstsq(J.T, tau_ext, rcond=1e-6)[0]   # (J^T)^+ tau_ext
 
     def run(self, duration: float, out: str | os.PathLike | None = None) -> tuple[SimLog, RunStats]:
         """Run ``duration`` seconds of robot time; returns (log, stats)."""
         pf, robot = self.pf, self.robot
         n_rows = int(math.ceil(duration / self.dt)) + 2
-        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS)
+        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS + ["compute_time"])
         stats = RunStats(quirks=dict(self.quirks), wrench=self.wrench)
         self.stats, self.log = stats, log
         w0 = time.perf_counter()
@@ -538,9 +521,11 @@ class FrankaDriver:
                     robot.automatic_error_recovery()
                     stats.recoveries += 1
                     s = robot.read_once()
-                    T = _mat4(s.O_T_EE)
-                    from mpic.robot.model import rotation_error
-                    hold = np.r_[T[:3, 3], rotation_error(T[:3, :3], self.R_ref)]
+                    q, dq = np.asarray(s.q, float), np.zeros(7)
+                    if self.libfranka is None:        # the pose reached, as the controller sees it
+                        hold, _ = self.arm_controller.task_state(q, dq)
+                    else:
+                        hold = self.last_p.copy()
                     self.reference = ConstantReference(hold)
                     self.say(f"automatic error recovery {stats.recoveries}/{self.max_recoveries} "
                              f"done; holding the pose reached for the rest of the run")
@@ -556,21 +541,12 @@ class FrankaDriver:
         return log, stats
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
-        pf, dyn, ctrl, ref = self.pf, self.dyn, self.controller, self.reference
-        import pinocchio as pin
-        log3 = pin.log3
+        pf, ref, arm = self.pf, self.reference, self.arm_controller
         dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
-        kp, kd, q0 = self.kp_posture, self.kd_posture, self.q0
-        use_posture = kp != 0.0 or kd != 0.0
-        R_ref_T = self.R_ref.T
-        cutoff = self.cutoff
-        plant = self.plant
-        if plant is not None:
-            visc, coul, eps = plant["damping"], plant["frictionloss"], self.friction_eps
-        x0 = np.zeros(18)
-        xr = np.zeros((H, 18))
-        u_prev = np.zeros(6)
+        libfranka = self.libfranka
+        need_J = self.wrench == "torque"
         v_last = None
+        nan = float("nan")
         pc = time.perf_counter
         active = self.robot.start_torque_control()
         first = True
@@ -586,65 +562,50 @@ class FrankaDriver:
             t = stats.robot_time
             q = np.asarray(state.q, float)
             dq = np.asarray(state.dq, float)
-            dyn.update(q, dq, state, period if period > 0 else dt)
-            T = _mat4(state.O_T_EE)
-            J = dyn.J
-            p = np.empty(6)
-            p[:3] = T[:3, 3]
-            p[3:] = log3(T[:3, :3] @ R_ref_T)
-            v = J @ dq
-            a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
-            v_last = v
+            terms = None if libfranka is None else libfranka.terms(dq, state, period if period > 0 else dt)
+            if need_J:      # (J^T)^+ tau_ext needs J at this q before the step
+                J = terms["J"] if terms is not None else self._jacobian(q, dq)
+            else:
+                J = None
             f = self._wrench(state, J)
-            x0[0:6], x0[6:12], x0[12:18] = v, p, f
             if mpc:
                 P, V, A = ref.horizon(t, dt, H)
-                xr[:, 0:6] = V
-                xr[:, 6:12] = P
-                o = ctrl.update(x0, u_prev, xr, A)
-                u = np.asarray(o.u, float)
-                st = o.status
-                status = float(getattr(st, "value", st))
-                slack, solve_time = float(o.slack), float(o.solve_time)
             else:
                 P, V, A = ref.sample(np.array((t,)))
-                xr[0, 0:6] = V[0]
-                xr[0, 6:12] = P[0]
-                ts = pc()
-                u = np.asarray(ctrl.update(x0, xr[0], A[0]), float)
-                status, slack, solve_time = 0.0, 0.0, pc() - ts
-            tau0 = kp * (q0 - q) - kd * dq if use_posture else None
-            if np.all(np.isfinite(u)):
-                tau, _, _ = task_space_torque(dyn.M, dyn.h, J, dyn.Jdot_qdot, u, f, tau0, dyn.Minv)
-                if plant is not None:    # what a real FR3 adds itself (franky-sim does not)
-                    tau += visc * dq + coul * np.tanh(dq / eps)
-            else:
-                tau = np.full(7, np.nan)
-            if not np.all(np.isfinite(tau)):                  # brake on the joints instead
-                tau = -kd * dq if kd > 0 else np.zeros(7)
-                u = np.zeros(6)
-                status = 6.0
-            tau = np.clip(tau, -FR3_TORQUE_LIMITS, FR3_TORQUE_LIMITS)
-            last = np.asarray(state.tau_J_d, float)
-            tau = lowpass(tau, last, cutoff)                  # libfranka's order: filter,
-            tau = limit_rate(tau, last)                       # then rate limit
+            # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
+            # libfranka's low-pass and rate limit on the robot's last command tau_J_d
+            out = arm.step(nan, q, dq, f, P, V, A, tau_last=np.asarray(state.tau_J_d, float),
+                           dynamics=terms)
+            tau = out.tau
             done = self._stop or t + dt > duration + 1e-9
             cmd = pf.Torques(tau.tolist())
             if done:
                 cmd.motion_finished = True
             active.writeOnce(cmd)
-            u_prev[:] = u
             stats.steps += 1
+            compute = pc() - tc
+            p, v, u = out.p, out.v, out.u
+            self.last_p = p
+            a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
+            v_last = v
+            status = float(out.status.value)
             row = log.next_row()
             row[0] = t
             row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
             row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
-            row[25], row[26], row[27] = status, slack, solve_time
+            row[25], row[26], row[27] = status, out.slack, out.solve_time
             row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
             row[40:47], row[47:54], row[54:61] = q, dq, tau
-            stats.max_compute = max(stats.max_compute, pc() - tc)
+            row[61] = compute
+            stats.max_compute = max(stats.max_compute, compute)
+            stats.compute.append(compute)
             if done:
                 return
+
+    def _jacobian(self, q, dq) -> np.ndarray:
+        """J (6x7, base axes) at q from the arm controller's model."""
+        self.arm_controller.task_state(q, dq)
+        return self.arm_controller.last_dynamics()["J"]
 
 
 # ------------------------------------------------------------------------ CLI

@@ -3,8 +3,9 @@
 One control step (default 500 Hz, paper IV-B) does:
 
 1. sense (encoders, filtered velocity, FK, F/T sensor) -> p, p_dot, f_ext (task frame);
-2. controller: IC (eq. 6) or MPIC (eq. 23, QP over the horizon) -> task acceleration u;
-3. task-space linearization (eqs. 1-4) + nullspace posture -> joint torques, clipped;
+2.-3. one :class:`mpic.ArmController` step (C++): dynamics of the measured state, task state
+   p, p_dot, IC (eq. 6) or MPIC (eq. 23, QP over the horizon) -> task acceleration u, the
+   task-space linearization (eqs. 1-4) + nullspace posture -> joint torques, clipped;
 4. hold the torques for control_period / timestep physics steps (``mj_step`` with nstep);
 5. log one row.
 
@@ -12,8 +13,8 @@ Faults (``faults=[...]`` of :mod:`mpic.sim.sensors` injectors): the sensors hold
 accepted F/T reading on NaN/Inf or an implausible jump, and mark a packet that does not
 advance (sequence number / time stamp) as stale.  On a stale packet (after
 ``stale_timeout``), a F/T sample older than ``ft_timeout``, or a non-finite command
-or torque, the loop brakes: it dead-reckons the joint state from the last fresh
-sample and commands the joint deceleration dq/brake_time_constant with gravity and
+or torque, the arm controller brakes: it dead-reckons the joint state from the last
+fresh sample and commands the joint deceleration dq/brake_time_constant with gravity and
 tool-weight compensation (status STALE_INPUT in the log).  The torque sent to the
 motors is always finite and within the limits; the log's ``flags`` column has the
 :class:`mpic.sim.sensors.FaultFlag` bits of every step, ``ctrl_flags`` the core's
@@ -39,6 +40,7 @@ from mpic.robot.model import RobotModel
 from mpic.sim.log import COLUMNS, FAULT_COLUMNS, SimLog
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
 from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault, payload_inertia
+from mpic._core import ArmFlag
 
 __all__ = [
     "PAPER_IMPEDANCE", "Reference", "ConstantReference", "StepReference", "SinusoidReference",
@@ -356,9 +358,9 @@ def make_controller(kind: str = "ic", impedance: dict | None = None, dt: float =
 class StepTimes:
     """Per-control-step wall times [s] when profiling is on."""
     physics: np.ndarray
-    sensing: np.ndarray      # encoders, filters, FK + dynamics terms (Pinocchio), F/T
-    controller: np.ndarray   # reference sampling + IC / MPIC update
-    torque: np.ndarray       # linearization eqs. 2-4 + nullspace + clipping
+    sensing: np.ndarray      # encoders, filters, FK of the measured q, F/T
+    controller: np.ndarray   # reference sampling + the C++ arm step (dynamics, IC / MPIC, eqs. 1-4)
+    torque: np.ndarray       # flags and the acceleration estimate for the log
     logging: np.ndarray
 
 
@@ -500,7 +502,8 @@ class Simulation:
         self.q_posture = self.q0.copy() if q_t is None else np.asarray(q_t, float).reshape(n)
         self.kp_posture, self.kd_posture = kp, kd
 
-        if isinstance(controller, str):
+        from_string = isinstance(controller, str)
+        if from_string:
             self.kind = controller
             controller = make_controller(controller, impedance, self.dt, horizon, limits, weight,
                                          use_core=use_core)
@@ -508,12 +511,31 @@ class Simulation:
             self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
         self.controller = controller
         core = core_module()
-        is_core_mpic = core is not None and isinstance(controller, core.MPIC)
+        is_core_mpic = isinstance(controller, core.MPIC)
         # pass the measurement time stamp to the core MPIC (its own stale check)
         self.controller_time = (bool(faults) if controller_time is None else bool(controller_time)) \
             and is_core_mpic
         self.mpc = hasattr(controller, "horizon") if self.kind != "ic" else False
         self.horizon = int(getattr(controller, "horizon", horizon)) if self.mpc else 1
+        # The control step (eqs. 1-4, IC or MPIC, safety paths) runs in C++: mpic.ArmController.
+        # The core IC and MPIC run inside it; any other controller object computes u in Python
+        # and the step takes it as its command (``step(..., u=)``).
+        imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
+        if is_core_mpic:
+            imp_core, inner, self.custom_law = controller.impedance, controller, False
+        else:
+            imp_core, inner = core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]), None
+            self.custom_law = not (from_string and isinstance(controller, core.ImpedanceController))
+        self.arm_controller = core.ArmController(
+            self.robot.arm_model(), imp_core, dt=self.dt, controller=inner,
+            compensate_damping=self.robot.friction_compensation,
+            velocity_lead=self.robot.velocity_lead, brake_time_constant=self.brake_time_constant,
+            pinv_damping=self.robot.pinv_damping, pinv_threshold=self.robot.pinv_threshold,
+            max_time_gap=float("inf"))     # the sensors restart the velocity filter after gaps
+        self.arm_controller.task_origin = self.robot.task_origin
+        self.arm_controller.R_ref = self.robot.R_ref
+        if np.any(np.asarray(kp) != 0) or np.any(np.asarray(kd) != 0):
+            self.arm_controller.posture = (self.q_posture, kp, kd)
         if reference is None:
             reference = ConstantReference(self.p0)
         elif not isinstance(reference, Reference) and callable(reference):
@@ -531,7 +553,6 @@ class Simulation:
         self.log: SimLog | None = None
         self.times: StepTimes | None = None
         self.last = None  # last Measurement
-        self._brake_state = None  # dead-reckoned (q, dq) while braking
 
     # ------------------------------------------------------------------
     def run(self, duration: float | None = None, progress: bool = False) -> SimLog:
@@ -549,10 +570,11 @@ class Simulation:
             self.times = StepTimes(*(np.zeros(n) for _ in range(5)))
             T = self.times
         m, d = self.model, self.data
-        robot, sensors, ctrl, ref = self.robot, self.sensors, self.controller, self.reference
+        sensors, ctrl, ref = self.sensors, self.controller, self.reference
+        arm = self.arm_controller
         nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
-        qp, kp, kd = self.q_posture, self.kp_posture, self.kd_posture
-        use_posture = bool(np.any(np.asarray(kp) != 0) or np.any(np.asarray(kd) != 0))
+        custom, custom_mpc = self.custom_law, self.custom_law and mpc
+        feed_raw = self.robot.payload_removed     # eq. 1 gets the raw sensor wrench (tool removed)
         disturbance, callback = self.disturbance, self.callback
         x0 = np.zeros(3 * M_TASK)
         xr = np.zeros((H, 3 * M_TASK))
@@ -563,75 +585,73 @@ class Simulation:
             from tqdm import tqdm
             bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True)
             bar_every = max(1, int(round(0.1 / dt)))
-        status, slack, solve_time = 0.0, 0.0, 0.0
-        u = np.zeros(M_TASK)
         ctime = self.controller_time
         stale_timeout, ft_timeout = self.stale_timeout, self.ft_timeout
+        acc, v_prev = sensors.acc_filter, np.zeros(M_TASK)
+        nan = float("nan")
+        F_BRAKE, F_CMD, F_TAU = int(FaultFlag.BRAKE), int(FaultFlag.CMD_NONFINITE), int(FaultFlag.TAU_NONFINITE)
+        F_SAT, F_GAP, F_TIMEOUT = int(FaultFlag.TAU_SATURATED), int(FaultFlag.TIME_GAP), int(FaultFlag.FT_TIMEOUT)
+        A_BRAKE, A_CMD = int(ArmFlag.BRAKE), int(ArmFlag.COMMAND_NONFINITE)
+        A_TAU, A_SAT = int(ArmFlag.TORQUE_NONFINITE), int(ArmFlag.SATURATED)
         nj = self.n
         nl = min(nj, 7)
+        # The reference is a function of time only: it is sampled for a block of steps at once
+        # (one vectorized call; the same times t + j dt as Reference.horizon).
+        block = max(1, int(round(1.0 / dt)))
+        offsets = dt * np.arange(H)
+        blk_ref, blk_end, blk_start = None, 0, 0
         try:
             for k in range(n):
                 t = self.t
                 t0 = pc()
+                if self.reference is not blk_ref or self.k >= blk_end:
+                    ref = blk_ref = self.reference
+                    blk_start, blk_end = self.k, self.k + block
+                    ts = np.arange(blk_start, blk_end) * dt
+                    times = (ts[:, None] + offsets).ravel() if mpc else ts
+                    PB, VB, AB = (np.ascontiguousarray(X).reshape(block, H, M_TASK)
+                                  for X in ref.sample(times))
                 meas = sensors.measure(d)                              # 1. sensing
                 self.last = meas
                 t1 = pc()
-                x0[0:6] = meas.v                                       # x = [p_dot, p, f]
-                x0[6:12] = meas.p
-                x0[12:18] = meas.f
                 flags = meas.flags
-                ctrl_flags = 0
                 if meas.ft_age > ft_timeout:
-                    flags |= FaultFlag.FT_TIMEOUT
-                brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & FaultFlag.FT_TIMEOUT)
-                if mpc:                                                # 2. controller
-                    P, V, A = ref.horizon(t, dt, H)
-                    pr, vr, ar = P[0], V[0], A[0]
-                    if not brake:
-                        xr[:, 0:6] = V
-                        xr[:, 6:12] = P
-                        if ctime:
-                            out = ctrl.update(x0, u_prev, xr, A, meas.stamp)
-                        else:
-                            out = ctrl.update(x0, u_prev, xr, A)
-                        u = np.asarray(out.u, float)
-                        st = out.status
-                        status = float(getattr(st, "value", st))
-                        slack, solve_time = float(out.slack), float(out.solve_time)
-                        ctrl_flags = int(getattr(out, "flags", 0))
-                else:
-                    P, V, A = ref.sample(np.array((t,)))
-                    pr, vr, ar = P[0], V[0], A[0]
-                    if not brake:
-                        xr[0, 0:6] = vr
-                        xr[0, 6:12] = pr
-                        ts = pc()
-                        u = np.asarray(ctrl.update(x0, xr[0], ar), float)
-                        solve_time = pc() - ts
-                        status = 0.0
-                if not brake and not np.all(np.isfinite(u)):
-                    flags |= FaultFlag.CMD_NONFINITE
-                    brake = True
-                t2 = pc()
-                if not brake:                                          # 3. eqs. 1-4
-                    self._brake_state = None
-                    tau0 = robot.posture_torque(qp, kp, kd) if use_posture else None
-                    f_ff = meas.f_ff if robot.payload_removed else meas.f
-                    tau = robot.joint_torque(u, f_ff, tau0)
-                    if not np.all(np.isfinite(tau)):
-                        flags |= FaultFlag.TAU_NONFINITE
-                        brake = True
-                if brake:
-                    flags |= FaultFlag.BRAKE
-                    if self._brake_state is None:
-                        self._brake_state = [meas.q.copy(), meas.dq.copy()]
-                    tau, u = self._brake_command()
-                    status, slack, solve_time = float(STATUS_BRAKE), 0.0, 0.0
-                if robot.saturated:
-                    flags |= FaultFlag.TAU_SATURATED
-                if not np.all(np.isfinite(tau)):                       # last line of defence
-                    flags |= FaultFlag.TAU_NONFINITE
-                    tau = np.zeros_like(tau)
+                    flags |= F_TIMEOUT
+                brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & F_TIMEOUT)
+                i = self.k - blk_start                                 # references over the horizon
+                P, V, A = PB[i], VB[i], AB[i]
+                u_cmd = None
+                if custom and not brake:                               # the caller's own law
+                    p_c, v_c = arm.task_state(meas.q, meas.dq)
+                    x0[0:6], x0[6:12], x0[12:18] = v_c, p_c, meas.f    # x = [p_dot, p, f]
+                    xr[:, 0:6], xr[:, 6:12] = V, P
+                    if custom_mpc:
+                        u_cmd = np.asarray(ctrl.update(x0, u_prev, xr, A).u, float)
+                    else:
+                        u_cmd = np.asarray(ctrl.update(x0, xr[0], A[0]), float)
+                out = arm.step(meas.stamp if ctime else nan, meas.q, meas.dq, meas.f, P, V, A,
+                               wrench_ff=meas.f_ff if feed_raw else None, brake=brake, u=u_cmd)
+                t2 = pc()                                              # 2.-3. C++ step: IC / MPIC, eqs. 1-4
+                af = out.flags
+                if af & A_BRAKE:
+                    flags |= F_BRAKE
+                if af & A_CMD:
+                    flags |= F_CMD
+                if af & A_TAU:
+                    flags |= F_TAU
+                if af & A_SAT:
+                    flags |= F_SAT
+                tau, u = out.tau, out.u
+                status = float(STATUS_BRAKE) if af & A_BRAKE else float(out.status.value)
+                slack, solve_time = out.slack, out.solve_time
+                ctrl_flags = out.mpic_flags
+                p, v = out.p, out.v
+                if flags & F_GAP:
+                    acc.reset(0.0)
+                    v_prev[:] = v
+                a = acc((v - v_prev) / dt).copy()                      # estimated acceleration (log)
+                v_prev[:] = v
+                meas.p, meas.v, meas.a = p, v, a
                 t3 = pc()
                 d.ctrl[:nj] = tau
                 if disturbance is not None:
@@ -641,7 +661,8 @@ class Simulation:
                 u_prev[:] = u
                 row = log.next_row()                                   # 5. log
                 row[0] = t
-                p, v, a, f = meas.p, meas.v, meas.a, meas.f
+                f = meas.f
+                pr, vr, ar = P[0], V[0], A[0]
                 row[1:4] = p[:3]
                 row[4:7] = v[:3]
                 row[7:10] = a[:3]
@@ -686,35 +707,6 @@ class Simulation:
 
 
     # ------------------------------------------------------------------
-    def _brake_command(self):
-        """Braking torque and its task acceleration from the dead-reckoned joint state.
-
-        q, dq: last fresh measurement, then propagated with the commanded deceleration
-        (nothing newer is known).  Joint acceleration nu = -dq (1 - e^{-dt/T_b}) / dt
-        [rad/s^2] takes dq to dq e^{-dt/T_b} in one period; tau = M nu + C + G
-        (+ friction compensation) + J^T f_tool (the tool's weight when the controller
-        model has the payload removed), clipped to the torque limits.
-        """
-        robot, dt = self.robot, self.dt
-        q, dq = self._brake_state
-        robot.update(q, dq)
-        nu = -dq * (1.0 - np.exp(-dt / self.brake_time_constant)) / dt
-        tau = robot.M @ nu + robot.nle
-        if robot.friction_compensation:
-            tau = tau + robot.damping * dq
-        if robot.payload_removed:
-            tau = tau + robot.J.T @ self.sensors.tool_gravity_ff()
-        u = robot.J @ nu + robot.Jdot_qdot                 # task acceleration [m/s^2; rad/s^2]
-        q += dq * dt + 0.5 * nu * dt * dt                  # dead reckoning for the next period
-        dq += nu * dt
-        if not np.all(np.isfinite(tau)) or not np.all(np.isfinite(u)):
-            tau, u = robot.nle.copy(), np.zeros(M_TASK)    # gravity (+ C) only
-            if not np.all(np.isfinite(tau)):
-                tau = np.zeros(len(q))
-        out = np.minimum(np.maximum(tau, -robot.tau_max), robot.tau_max)
-        robot.saturated = bool(np.any(out != tau))
-        return out, u
-
     def status_history(self) -> dict:
         """What happened in the last run: ``controller`` = the core's status_counts()
         (if the controller has it), ``loop`` = number of steps per logged status value

@@ -5,8 +5,9 @@ The controller only sees what these classes return, never MuJoCo's internal stat
 * joint positions from the encoders (optionally quantized);
 * joint velocities from a filtered finite-difference derivative of the measured
   positions, evaluated at the control rate (first-order low-pass, 50 Hz cut-off);
-* end-effector pose and velocity from the forward kinematics of the measured q, q_dot
-  (Pinocchio, :class:`mpic.robot.model.RobotModel`);
+* the end-effector orientation from the forward kinematics of the measured q (Pinocchio,
+  :class:`mpic.robot.model.RobotModel`), to express the wrench in the task axes (the task
+  pose and velocity are the arm controller's, :class:`mpic.ArmController`);
 * the end-effector wrench from the 6-axis F/T sensor between flange and tool, with a
   constant bias and Gaussian noise, the tool's gravity compensated, moved to the
   end-effector point and expressed in the task axes in the paper's sign convention
@@ -301,9 +302,6 @@ class Measurement:
     """What the controller sees at one control step (task frame, SI units)."""
     q: np.ndarray          # (n,) joint positions [rad]
     dq: np.ndarray         # (n,) filtered joint velocities [rad/s]
-    p: np.ndarray          # (6,) pose [m; rad] (position in task frame; log(R R_ref^T))
-    v: np.ndarray          # (6,) velocity [m/s; rad/s]
-    a: np.ndarray          # (6,) filtered difference of v [m/s^2; rad/s^2] (logging only)
     f: np.ndarray          # (6,) f_ext [N; Nm], ee on environment, about the ee point
     f_ff: np.ndarray = None  # (6,) raw sensor wrench (robot on tool) at the ee point, task axes
     wrench_raw: np.ndarray = field(default_factory=lambda: np.zeros(6))  # sensor output
@@ -313,6 +311,10 @@ class Measurement:
     age: float = 0.0       # time since the last fresh packet [s] (0 when fresh)
     ft_age: float = 0.0    # time since the last accepted F/T sample [s]
     flags: int = 0         # FaultFlag bits of this measurement
+    # filled by the simulation loop from the arm controller's step:
+    p: np.ndarray = None   # (6,) pose [m; rad] (position in task frame; log(R R_ref^T))
+    v: np.ndarray = None   # (6,) velocity [m/s; rad/s]
+    a: np.ndarray = None   # (6,) filtered difference of v [m/s^2; rad/s^2] (logging only)
 
 
 class RobotSensors:
@@ -383,9 +385,9 @@ class RobotSensors:
         self.joints = JointSensor(len(jids), dt, cutoff_hz, resolution)
         self.ft = FTSensor(mass, com_s, noise_std=ft_noise_std, bias=ft_bias,
                            tare_samples=ft_tare_samples, seed=seed)
-        self.v_prev = np.zeros(6)
         self.force_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
         self.ff_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
+        #: the loop's estimate of the task acceleration (logging only): filtered difference of v
         self.acc_filter = LowPass(accel_cutoff_hz, dt, np.zeros(6))
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
@@ -398,7 +400,6 @@ class RobotSensors:
         self.joints.reset(q)
         self.robot.update(self.joints.q, np.zeros(len(q)))
         self._reset_stream(float(data.time))
-        self.v_prev[:] = 0.0
         self.acc_filter.reset(0.0)
         if self.force_filter is not None:
             self.force_filter.reset(0.0)
@@ -457,7 +458,7 @@ class RobotSensors:
 
     def measure(self, data: mujoco.MjData) -> Measurement:
         """One control step of sensing: packet (+ faults), checks, encoders, velocity
-        filter, FK, F/T sensor.  Never returns NaN/Inf in p, v, a, f, f_ff."""
+        filter, FK, F/T sensor.  Never returns NaN/Inf in q, dq, f, f_ff."""
         pk = self.read_packet(data)
         for f in self.faults:                                 # fault injection
             pk = f.apply(pk, self._prev_packet, pk.stamp)
@@ -473,8 +474,7 @@ class RobotSensors:
         elif flags and self._last_meas is not None:
             # no new information: the last fresh values, flagged
             m = self._last_meas
-            return Measurement(q=m.q.copy(), dq=m.dq.copy(), p=m.p.copy(), v=m.v.copy(),
-                               a=m.a.copy(), f=m.f.copy(), f_ff=m.f_ff.copy(),
+            return Measurement(q=m.q.copy(), dq=m.dq.copy(), f=m.f.copy(), f_ff=m.f_ff.copy(),
                                wrench_raw=m.wrench_raw.copy(), stamp=m.stamp, seq=m.seq,
                                stale=True, age=float(data.time) - m.stamp,
                                ft_age=float(data.time) - self._w_ok_stamp, flags=int(flags))
@@ -493,14 +493,7 @@ class RobotSensors:
         else:
             q, dq = j.measure(pk.q)
         robot = self.robot
-        robot.update(q, dq)                                   # FK + dynamics of measured state
-        p = robot.task_pose()
-        v = robot.task_velocity()
-        if flags & FaultFlag.TIME_GAP:
-            self.acc_filter.reset(0.0)
-            self.v_prev[:] = v
-        a = self.acc_filter((v - self.v_prev) / self.dt)      # estimated acceleration
-        self.v_prev[:] = v
+        robot.kinematics(q)                                   # FK of the measured q: R
         raw, wflags = self._check_wrench(pk.wrench)
         flags |= wflags
         if not wflags:
@@ -512,7 +505,7 @@ class RobotSensors:
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
             f_ff = self.ff_filter(f_ff).copy()
-        m = Measurement(q=q, dq=dq, p=p, v=v, a=a.copy(), f=f, f_ff=f_ff, wrench_raw=raw,
+        m = Measurement(q=q, dq=dq, f=f, f_ff=f_ff, wrench_raw=raw,
                         stamp=pk.stamp, seq=pk.seq, stale=False, age=0.0,
                         ft_age=pk.stamp - self._w_ok_stamp, flags=int(flags))
         self._last_meas = m

@@ -1,0 +1,268 @@
+// mpic::ArmModel: loading (URDF, MJCF, Pinocchio archive), joint locking, frames, joint
+// parameters and the tool. Setup time only.
+#include "arm_model_impl.hpp"
+
+#include "../validate.hpp"
+
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/model.hpp>
+#include <pinocchio/parsers/mjcf.hpp>
+#include <pinocchio/parsers/urdf.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+
+namespace mpic {
+
+using detail::fail;
+
+namespace {
+
+std::string lower_suffix(const std::string& path) {
+  const auto dot = path.find_last_of('.');
+  std::string s = dot == std::string::npos ? "" : path.substr(dot);
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string joined(const std::vector<std::string>& v) {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
+  return s;
+}
+
+std::vector<std::string> all_frames(const pinocchio::Model& m) {
+  std::vector<std::string> v;
+  for (const auto& f : m.frames) v.push_back(f.name);
+  return v;
+}
+
+void check_vector(const std::string& name, const Eigen::VectorXd& v, int n, bool positive) {
+  detail::check_size(name, v.size(), n);
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(v[i]) || (positive ? !(v[i] > 0.0) : !(v[i] >= 0.0)))
+      fail(name + "[" + std::to_string(i) + "]: must be " + (positive ? "> 0" : ">= 0") + ", got " +
+           detail::num(v[i]));
+    if (!positive && !std::isfinite(v[i])) fail(name + "[" + std::to_string(i) + "]: must be finite");
+  }
+}
+
+}  // namespace
+
+void ArmModel::Impl::init_from_model(const std::string& ee, const std::string& what) {
+  kinematic = true;
+  n = model.nv;
+  if (n < 1) fail(what + ": the model has no joints");
+  joint_names.clear();
+  idx_q.clear();
+  idx_v.clear();
+  continuous.clear();
+  for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
+    const int nq = model.nqs[j], nv = model.nvs[j];
+    if (nv == 0) continue;  // e.g. a mimic joint: follows another one
+    if (!(nv == 1 && (nq == 1 || nq == 2)))
+      fail(what + ": joint '" + model.names[j] + "' has nq=" + std::to_string(nq) + ", nv=" + std::to_string(nv) +
+           " (only revolute, continuous and prismatic joints are supported; lock it with locked_joints)");
+    joint_names.push_back(model.names[j]);
+    idx_q.push_back(model.idx_qs[j]);
+    idx_v.push_back(model.idx_vs[j]);
+    continuous.push_back(nq == 2 ? 1 : 0);
+  }
+  armature = model.armature;
+  damping = model.damping;
+  coulomb = model.friction;
+  tau_max = model.effortLimit;
+  for (int i = 0; i < n; ++i)
+    if (!(tau_max[i] > 0.0)) tau_max[i] = std::numeric_limits<double>::infinity();
+  model.effortLimit = tau_max;
+  select_ee(ee);
+}
+
+void ArmModel::Impl::select_ee(const std::string& name) {
+  if (!model.existFrame(name))
+    fail("ee_frame='" + name + "': no such frame (frames: " + joined(all_frames(model)) + ")");
+  ee_frame = name;
+  ee_id = model.getFrameId(name);
+}
+
+ArmModel::ArmModel() : impl_(std::make_unique<Impl>()) {}
+ArmModel::ArmModel(const ArmModel& o) : impl_(std::make_unique<Impl>(*o.impl_)) {}
+ArmModel& ArmModel::operator=(const ArmModel& o) {
+  if (this != &o) impl_ = std::make_unique<Impl>(*o.impl_);
+  return *this;
+}
+ArmModel::ArmModel(ArmModel&&) noexcept = default;
+ArmModel& ArmModel::operator=(ArmModel&&) noexcept = default;
+ArmModel::~ArmModel() = default;
+
+ArmModel::ArmModel(const std::string& path, const std::string& ee_frame, const std::vector<std::string>& locked_joints)
+    : impl_(std::make_unique<Impl>()) {
+  if (!std::ifstream(path).good()) fail("path='" + path + "': file not found");
+  const std::string suffix = lower_suffix(path);
+  pinocchio::Model full;
+  try {
+    if (suffix == ".urdf")
+      pinocchio::urdf::buildModel(path, full);
+    else if (suffix == ".xml" || suffix == ".mjcf")
+      pinocchio::mjcf::buildModel(path, full);
+    else
+      fail("path='" + path + "': expected a .urdf or .xml/.mjcf file");
+  } catch (const std::invalid_argument&) {
+    throw;
+  } catch (const std::exception& e) {
+    fail("path='" + path + "': cannot be read: " + e.what());
+  }
+  std::vector<pinocchio::JointIndex> lock;
+  for (std::size_t i = 0; i < locked_joints.size(); ++i) {
+    const std::string& name = locked_joints[i];
+    if (!full.existJointName(name)) {
+      std::vector<std::string> names(full.names.begin() + 1, full.names.end());
+      fail("locked_joints[" + std::to_string(i) + "]='" + name + "': no such joint (joints: " + joined(names) + ")");
+    }
+    lock.push_back(full.getJointId(name));
+  }
+  if (lock.empty()) {
+    impl_->model = full;
+  } else {
+    const Eigen::VectorXd q0 = pinocchio::neutral(full);
+    pinocchio::buildReducedModel(full, lock, q0, impl_->model);
+  }
+  impl_->init_from_model(ee_frame, "path='" + path + "'");
+}
+
+ArmModel ArmModel::external(int dof) {
+  if (dof < 1) fail("dof: must be >= 1, got " + std::to_string(dof));
+  ArmModel a;
+  Impl& m = *a.impl_;
+  m.kinematic = false;
+  m.n = dof;
+  for (int i = 0; i < dof; ++i) m.joint_names.push_back("joint" + std::to_string(i + 1));
+  m.armature = m.damping = m.coulomb = Eigen::VectorXd::Zero(dof);
+  m.tau_max = Eigen::VectorXd::Constant(dof, std::numeric_limits<double>::infinity());
+  return a;
+}
+
+int ArmModel::dof() const { return impl_->n; }
+int ArmModel::nq() const { return impl_->kinematic ? impl_->model.nq : impl_->n; }
+bool ArmModel::has_kinematics() const { return impl_->kinematic; }
+const std::vector<std::string>& ArmModel::joint_names() const { return impl_->joint_names; }
+std::vector<std::string> ArmModel::frame_names() const { return all_frames(impl_->model); }
+const std::string& ArmModel::ee_frame() const { return impl_->ee_frame; }
+
+void ArmModel::add_frame(const std::string& name, const std::string& parent_frame, const Eigen::Matrix3d& R,
+                         const Eigen::Vector3d& p) {
+  auto& m = impl_->model;
+  if (!impl_->kinematic) fail("add_frame: the model has no kinematics (ArmModel::external)");
+  if (name.empty() || m.existFrame(name)) fail("name='" + name + "': empty or already a frame");
+  if (!m.existFrame(parent_frame))
+    fail("parent_frame='" + parent_frame + "': no such frame (frames: " + joined(all_frames(m)) + ")");
+  detail::check_finite("p", p);
+  detail::check_finite("R", R);
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-9 || R.determinant() < 0)
+    fail("R: must be a rotation matrix (orthonormal, det +1)");
+  const auto pid = m.getFrameId(parent_frame);
+  const auto& parent = m.frames[pid];
+  m.addFrame(pinocchio::Frame(name, parent.parentJoint, pid, parent.placement * pinocchio::SE3(R, p),
+                              pinocchio::OP_FRAME));
+}
+
+void ArmModel::set_ee_frame(const std::string& name) {
+  if (!impl_->kinematic) fail("set_ee_frame: the model has no kinematics (ArmModel::external)");
+  impl_->select_ee(name);
+}
+
+Eigen::VectorXd ArmModel::armature() const { return impl_->armature; }
+Eigen::VectorXd ArmModel::damping() const { return impl_->damping; }
+Eigen::VectorXd ArmModel::coulomb_friction() const { return impl_->coulomb; }
+Eigen::VectorXd ArmModel::torque_limits() const { return impl_->tau_max; }
+
+Eigen::VectorXd ArmModel::position_lower() const {
+  Eigen::VectorXd v = Eigen::VectorXd::Constant(impl_->n, -std::numeric_limits<double>::infinity());
+  if (impl_->kinematic)
+    for (std::size_t j = 0; j < impl_->idx_q.size(); ++j)
+      if (!impl_->continuous[j]) v[impl_->idx_v[j]] = impl_->model.lowerPositionLimit[impl_->idx_q[j]];
+  return v;
+}
+Eigen::VectorXd ArmModel::position_upper() const {
+  Eigen::VectorXd v = Eigen::VectorXd::Constant(impl_->n, std::numeric_limits<double>::infinity());
+  if (impl_->kinematic)
+    for (std::size_t j = 0; j < impl_->idx_q.size(); ++j)
+      if (!impl_->continuous[j]) v[impl_->idx_v[j]] = impl_->model.upperPositionLimit[impl_->idx_q[j]];
+  return v;
+}
+
+void ArmModel::set_armature(const Eigen::VectorXd& v) {
+  check_vector("armature", v, impl_->n, false);
+  impl_->armature = v;
+  if (impl_->kinematic) impl_->model.armature = v;
+}
+void ArmModel::set_damping(const Eigen::VectorXd& v) {
+  check_vector("damping", v, impl_->n, false);
+  impl_->damping = v;
+  if (impl_->kinematic) impl_->model.damping = v;
+}
+void ArmModel::set_coulomb_friction(const Eigen::VectorXd& v) {
+  check_vector("coulomb_friction", v, impl_->n, false);
+  impl_->coulomb = v;
+  if (impl_->kinematic) impl_->model.friction = v;
+}
+void ArmModel::set_torque_limits(const Eigen::VectorXd& v) {
+  check_vector("torque_limits", v, impl_->n, true);
+  impl_->tau_max = v;
+  if (impl_->kinematic) impl_->model.effortLimit = v;
+}
+
+void ArmModel::remove_payload(double mass, const Eigen::Vector3d& com, const Eigen::Matrix3d& inertia,
+                              const std::string& frame) {
+  auto& m = impl_->model;
+  if (!impl_->kinematic) fail("remove_payload: the model has no kinematics (ArmModel::external)");
+  const std::string fname = frame.empty() ? impl_->ee_frame : frame;
+  if (!m.existFrame(fname)) fail("frame='" + fname + "': no such frame");
+  if (!(mass > 0.0) || !std::isfinite(mass)) fail("mass: must be finite and > 0 [kg], got " + detail::num(mass));
+  detail::check_finite("com", com);
+  detail::check_spd("inertia", inertia);
+  const auto& f = m.frames[m.getFrameId(fname)];
+  const auto& e = m.frames[impl_->ee_id];
+  if (f.parentJoint != e.parentJoint)
+    fail("frame='" + fname + "': must be rigidly attached to the joint of the ee frame '" + impl_->ee_frame + "'");
+  const pinocchio::JointIndex j = f.parentJoint;
+  if (j == 0) fail("frame='" + fname + "': is attached to the world, not to a joint");
+  const pinocchio::Inertia I_joint = f.placement.act(pinocchio::Inertia(mass, com, pinocchio::Symmetric3(inertia)));
+  if (!(I_joint.mass() < m.inertias[j].mass()))
+    fail("mass: payload mass " + detail::num(mass) + " >= mass of body '" + m.names[j] + "' " +
+         detail::num(m.inertias[j].mass()));
+  m.inertias[j] = m.inertias[j] - I_joint;
+  set_tool(mass, e.placement.actInv(I_joint.lever()));
+}
+
+void ArmModel::set_tool(double mass, const Eigen::Vector3d& com_in_ee) {
+  if (!(mass >= 0.0) || !std::isfinite(mass)) fail("mass: must be finite and >= 0 [kg], got " + detail::num(mass));
+  detail::check_finite("com_in_ee", com_in_ee);
+  impl_->tool_mass = mass;
+  impl_->tool_com = com_in_ee;
+}
+double ArmModel::tool_mass() const { return impl_->tool_mass; }
+Eigen::Vector3d ArmModel::tool_com() const { return impl_->tool_com; }
+bool ArmModel::payload_removed() const { return impl_->tool_mass > 0.0; }
+
+std::pair<Eigen::Matrix3d, Eigen::Vector3d> ArmModel::frame_placement(const Eigen::VectorXd& q,
+                                                                      const std::string& frame) const {
+  const auto& m = impl_->model;
+  if (!impl_->kinematic) fail("frame_placement: the model has no kinematics (ArmModel::external)");
+  detail::check_size("q", q.size(), impl_->n);
+  detail::check_finite("q", q);
+  const std::string fname = frame.empty() ? impl_->ee_frame : frame;
+  if (!m.existFrame(fname)) fail("frame='" + fname + "': no such frame");
+  pinocchio::Data d(m);
+  Eigen::VectorXd qp(m.nq);
+  impl_->configuration(q, qp);
+  pinocchio::framesForwardKinematics(m, d, qp);
+  const auto& X = d.oMf[m.getFrameId(fname)];
+  return {X.rotation(), X.translation()};
+}
+
+}  // namespace mpic
