@@ -314,12 +314,16 @@ void bind_arm(nb::module_& mod) {
           "(q0 [rad], stiffness [N m/rad], damping [N m s/rad]) of the nullspace posture; q0 None = first q")
       .def(
           "step",
-          [](PyArmController& c, double t, nb::handle q, nb::handle dq, nb::handle wrench, nb::handle p_ref,
-             nb::handle v_ref, nb::handle a_ref, nb::handle wrench_ff, bool brake, nb::handle tau_last,
+          [](PyArmController& c, nb::handle t, nb::handle q, nb::handle dq, nb::handle wrench, nb::handle p_ref,
+             nb::handle v_ref, nb::handle a_ref, nb::handle wrench_ff, nb::handle brake, nb::handle tau_last,
              nb::handle dynamics, nb::handle u) {
             mpic::ArmInput& in = c.in;
-            in.t = t;
-            bool ok = fill_vector(q, in.q) && fill_vector(dq, in.dq) && fill_vector(wrench, in.wrench) &&
+            double tt = std::numeric_limits<double>::quiet_NaN();
+            bool ok = t.is_none() || nb::try_cast(t, tt, true);
+            in.t = tt;
+            bool brake_flag = false;
+            ok = (brake.is_none() || nb::try_cast(brake, brake_flag, true)) && ok;
+            ok = ok && fill_vector(q, in.q) && fill_vector(dq, in.dq) && fill_vector(wrench, in.wrench) &&
                       fill_rows(p_ref, in.p_ref) && fill_rows(v_ref, in.v_ref) && fill_rows(a_ref, in.a_ref);
             in.use_wrench_ff = !wrench_ff.is_none();
             if (in.use_wrench_ff) ok = ok && fill_vector(wrench_ff, in.wrench_ff);
@@ -335,13 +339,13 @@ void bind_arm(nb::module_& mod) {
             }
             in.use_u_command = !u.is_none();
             if (in.use_u_command) ok = ok && fill(u, in.u_command.data(), 6, 1, Shape::kVector);
-            in.brake = brake;
+            in.brake = brake_flag;
             in.malformed = !ok;
             c.ctrl.step(in, c.out);
             return c.out;  // a copy
           },
-          "t"_a, "q"_a, "dq"_a, "wrench"_a, "p_ref"_a, "v_ref"_a, "a_ref"_a, "wrench_ff"_a.none() = nb::none(),
-          "brake"_a = false, "tau_last"_a.none() = nb::none(), "dynamics"_a.none() = nb::none(),
+          "t"_a.none(), "q"_a.none(), "dq"_a.none(), "wrench"_a.none(), "p_ref"_a.none(), "v_ref"_a.none(),
+          "a_ref"_a.none(), "wrench_ff"_a.none() = nb::none(), "brake"_a.none() = false, "tau_last"_a.none() = nb::none(), "dynamics"_a.none() = nb::none(),
           "u"_a.none() = nb::none(),
           "One control tick; never raises. t [s] (NaN = unchecked); q, dq (n,); wrench (6,) f_ext, the wrench the "
           "ee exerts on the environment (world axes, about the ee point); p_ref, v_ref, a_ref (H, 6) or (6,); "

@@ -181,6 +181,7 @@ NB_MODULE(_core, mod) {
   // ------------------------------------------------------------------ IC (eq. 6, 14)
   nb::class_<mpic::ImpedanceController>(mod, "ImpedanceController", "Impedance control u = u_r + K(x_r - x) (eq. 6).")
       .def(nb::init<const mpic::Impedance&>(), "impedance"_a)
+      .def_prop_ro("impedance", &mpic::ImpedanceController::impedance, "the target impedance (a copy)")
       .def_prop_ro("dim", &mpic::ImpedanceController::dim)
       .def_prop_ro("gain", [](const mpic::ImpedanceController& c) { return MatrixXd(c.gain()); })
       .def("update",

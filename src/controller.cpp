@@ -15,7 +15,7 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
 // ---------------------------------------------------------------- IC (eq. 6, 8, 14)
-ImpedanceController::ImpedanceController(const Impedance& imp) : m_(imp.dim()), K_(imp.gain()) {}
+ImpedanceController::ImpedanceController(const Impedance& imp) : imp_(imp), m_(imp.dim()), K_(imp.gain()) {}
 
 void ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const VectorXd>& x_ref,
                                  const Eigen::Ref<const VectorXd>& u_ref, Eigen::Ref<VectorXd> u) const {

@@ -26,8 +26,10 @@ class ImpedanceController {
   void update(const Eigen::Ref<const Eigen::VectorXd>& x0, const Eigen::Ref<const Eigen::VectorXd>& x_ref,
               const Eigen::Ref<const Eigen::VectorXd>& u_ref, Eigen::Ref<Eigen::VectorXd> u) const;
   const Eigen::MatrixXd& gain() const { return K_; }
+  const Impedance& impedance() const { return imp_; }
 
  private:
+  Impedance imp_;
   int m_;
   Eigen::MatrixXd K_;
 };

@@ -1,6 +1,7 @@
-"""Fuzzing campaign of the real-time entry point ``mpic.MPIC.update`` (the binding).
+"""Fuzzing campaigns of the real-time entry points ``mpic.MPIC.update`` and
+``mpic.ArmController.step`` (the binding; the arm campaign is :mod:`mpic.fuzz_arm`).
 
-``python -m mpic.fuzz [-n 1000000] [--seed 0] [--configs a,b] [--quiet]`` feeds a
+``python -m mpic.fuzz [-n 1000000] [--seed 0] [--configs a,b] [--arm-inputs N] [--quiet]`` feeds a
 seeded sequence of inputs, random and adversarial, to several controller
 configurations, and checks the real-time contract of the README:
 
@@ -16,7 +17,9 @@ Input kinds (per update, seeded): realistic random values; special values (NaN, 
 reference jumps (+-10 m); u_prev far away (1e3 m/s^2); random but valid array forms
 ((3m,) or (H, 3m) references, lists, float32, Fortran order, strided views); and, for
 the configurations that pass a time stamp, repeated / backwards / NaN / far-jumping
-time stamps.  Exit code 0 when every count that must be 0 is 0, else 1.
+time stamps.  Then the arm campaign sends ``--arm-inputs`` steps (default: the same number
+as ``--inputs``; 0 skips it) to ``ArmController.step``.  Exit code 0 when every count that
+must be 0 is 0 in both campaigns, else 1.
 """
 from __future__ import annotations
 
@@ -377,6 +380,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="comma-separated configurations (default: all): " + ", ".join(CONFIGS))
     ap.add_argument("--invalid-share", type=str, default="0.001",
                     help="share of inputs with an invalid shape (default 0.001)")
+    ap.add_argument("--arm-inputs", type=str, default=None,
+                    help="steps of the arm controller campaign (default: --inputs; 0 = skip)")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
@@ -388,6 +393,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--invalid-share={a.invalid_share!r}: expected a number") from None
         if not 0.0 <= share <= 0.5:
             raise ValueError(f"--invalid-share={a.invalid_share!r}: must be in [0, 0.5]")
+        arm_n = n if a.arm_inputs is None else _parse_int(
+            "--arm-inputs", a.arm_inputs.replace("_", "").replace(",", ""), 0)
         cfgs = None
         if a.configs is not None:
             cfgs = [c.strip() for c in a.configs.split(",") if c.strip()]
@@ -411,7 +418,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     res = run_campaign(n, seed, cfgs, share, progress=prog)
     print(f"mpic fuzz --inputs {n} --seed {seed}")
     print(res.summary())
-    return 0 if res.ok else 1
+    ok = res.ok
+    if arm_n:
+        from mpic.fuzz_arm import run_arm_campaign
+        arm = run_arm_campaign(arm_n, seed, progress=prog)
+        print(arm.summary())
+        ok = ok and arm.ok
+    return 0 if ok else 1
 
 
 def _parse_int(name: str, text: str, lo: int) -> int:

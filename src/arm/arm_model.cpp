@@ -162,11 +162,13 @@ void ArmModel::add_frame(const std::string& name, const std::string& parent_fram
     fail("parent_frame='" + parent_frame + "': no such frame (frames: " + joined(all_frames(m)) + ")");
   detail::check_finite("p", p);
   detail::check_finite("R", R);
-  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-9 || R.determinant() < 0)
-    fail("R: must be a rotation matrix (orthonormal, det +1)");
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0)
+    fail("R: must be a rotation matrix (orthonormal to 1e-6, det +1)");
+  // the nearest exact rotation (robots report poses in single precision)
+  const Eigen::Matrix3d Rn = Eigen::Quaterniond(R).normalized().toRotationMatrix();
   const auto pid = m.getFrameId(parent_frame);
   const auto& parent = m.frames[pid];
-  m.addFrame(pinocchio::Frame(name, parent.parentJoint, pid, parent.placement * pinocchio::SE3(R, p),
+  m.addFrame(pinocchio::Frame(name, parent.parentJoint, pid, parent.placement * pinocchio::SE3(Rn, p),
                               pinocchio::OP_FRAME));
 }
 

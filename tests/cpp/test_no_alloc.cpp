@@ -11,52 +11,9 @@
 
 #include "common.hpp"
 
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-}
-
-static std::atomic<long> g_allocs{0};
-static std::atomic<bool> g_tracking{false};
-
-extern "C" void* malloc(size_t n) {
-  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-  return __libc_malloc(n);
-}
-extern "C" void* calloc(size_t a, size_t b) {
-  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-  return __libc_calloc(a, b);
-}
-extern "C" void* realloc(void* p, size_t n) {
-  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-  return __libc_realloc(p, n);
-}
-extern "C" int posix_memalign(void** p, size_t a, size_t n) {
-  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-  *p = __libc_memalign(a, n);
-  return *p ? 0 : 12;
-}
-extern "C" void* aligned_alloc(size_t a, size_t n) {
-  if (g_tracking.load(std::memory_order_relaxed)) g_allocs.fetch_add(1);
-  return __libc_memalign(a, n);
-}
+#include "alloc_tracker.hpp"
 
 namespace {
-
-struct Tracker {
-  Tracker() {
-    g_allocs = 0;
-    Eigen::internal::set_is_malloc_allowed(false);
-    g_tracking = true;
-  }
-  ~Tracker() {
-    g_tracking = false;
-    Eigen::internal::set_is_malloc_allowed(true);
-  }
-  long count() const { return g_allocs.load(); }
-};
 
 /// Runs `steps` closed-loop updates on the discrete model with a push, odd inputs mixed in,
 /// and returns the number of allocations seen inside update().

@@ -25,27 +25,58 @@ needs_franka = pytest.mark.skipif(not HAVE_FRANKA, reason="pylibfranka or franky
 
 
 # ------------------------------------------------------------------ pure functions
-def test_linearization_equals_robot_model():
-    """task_space_torque is RobotModel.joint_torque's law (friction off, no clipping)."""
-    from mpic.robot.model import RobotModel
-    from mpic.robots.linearization import task_space_torque
+FR3_F_T_EE = np.eye(4)
+FR3_F_T_EE[2, 3] = 0.1034
+FR3_F_T_EE[:2, :2] = [[np.cos(-np.pi / 4), -np.sin(-np.pi / 4)], [np.sin(-np.pi / 4), np.cos(-np.pi / 4)]]
 
+
+@needs_franka
+def test_driver_step_equals_the_linearization_oracle():
+    """The driver's C++ step (fr3_arm_model, robot_adds_gravity) gives the former Python law
+    tau = M nu + C q' + J^T f + N^T tau0 (no G: the robot adds it) on Pinocchio's Python model of
+    the same URDF (fingers locked, ee = flange * F_T_EE), to 1e-9."""
+    import pinocchio as pin
+
+    import mpic
+    from mpic.robots.franka import fr3_arm_model, fr3_urdf_path
+    from arm_oracle import task_space_torque
+
+    full = pin.buildModelFromUrdf(str(fr3_urdf_path()))
+    lock = [full.getJointId(n) for n in full.names[1:] if not n.startswith("fr3_joint")]
+    pm = pin.buildReducedModel(full, lock, pin.neutral(full))
+    fl = pm.frames[pm.getFrameId("fr3_link8")]
+    pm.addFrame(pin.Frame("ee", fl.parentJoint, pm.getFrameId("fr3_link8"),
+                          fl.placement * pin.SE3(FR3_F_T_EE), pin.FrameType.OP_FRAME))
+    fid, d = pm.getFrameId("ee"), pm.createData()
+    arm = fr3_arm_model(FR3_F_T_EE)
+    arm.torque_limits = 1e9
+    imp = mpic.Impedance([5] * 6, [50] * 6, [300] * 6)
     rng = np.random.default_rng(0)
-    robot = RobotModel.from_mjcf(friction_compensation=False)
     for _ in range(20):
         q = rng.uniform(-1.5, 1.5, 7)
         dq = rng.normal(0, 0.5, 7)
-        u, f, t0 = rng.normal(0, 1, 6), rng.normal(0, 5, 6), rng.normal(0, 2, 7)
-        robot.update(q, dq)
-        ref = robot.joint_torque(u, f, t0, clip=False)
-        tau, nu, w = task_space_torque(robot.M, robot.nle, robot.J, robot.Jdot_qdot, u, f, t0,
-                                       robot.Minv)
-        assert np.allclose(tau, ref, atol=1e-9, rtol=1e-9)
-        assert w == pytest.approx(robot.manipulability)
+        u, f, q0 = rng.normal(0, 1, 6), rng.normal(0, 5, 6), q + rng.normal(0, 0.3, 7)
+        ctl = mpic.ArmController(arm, imp, 1e-3, robot_adds_gravity=True)
+        ctl.posture = (q0, 10.0, 2.0)
+        z = np.zeros(6)
+        out = ctl.step(float("nan"), q, dq, f, z, z, z, u=u)
+        pin.computeAllTerms(pm, d, q, dq)
+        pin.computeMinverse(pm, d, q)
+        pin.forwardKinematics(pm, d, q, dq, np.zeros(7))
+        J = pin.getFrameJacobian(pm, d, fid, pin.LOCAL_WORLD_ALIGNED)
+        Jdq = pin.getFrameClassicalAcceleration(pm, d, fid, pin.LOCAL_WORLD_ALIGNED).vector
+        Minv = np.triu(d.Minv) + np.triu(d.Minv, 1).T
+        h = d.nle - pin.computeGeneralizedGravity(pm, pm.createData(), q)
+        tau, nu, w = task_space_torque(d.M, h, J, Jdq, u, f, 10.0 * (q0 - q) - 2.0 * dq, Minv)
+        assert np.allclose(out.tau, tau, atol=1e-9, rtol=1e-9)
+        assert out.manipulability == pytest.approx(w)
 
 
 def test_rate_limit_and_lowpass():
-    from mpic.robots.franka import MAX_TORQUE_RATE, limit_rate, lowpass
+    """The oracle statements of libfranka's limitRate and lowpassFilter (arm_oracle)."""
+    from arm_oracle import limit_rate, lowpass
+
+    from mpic.robots.franka import MAX_TORQUE_RATE
 
     last = np.zeros(7)
     out = limit_rate(np.r_[3.0, -3.0, 0.5, 0, 0, 0, 0], last)
@@ -135,18 +166,14 @@ class _FakeRobot:
     control raises ControlException at step ``fail_at`` of its first session."""
 
     def __init__(self, pf, fail_at=200):
-        from mpic.robots.franka import PinocchioDynamics
+        from mpic.robots.franka import fr3_arm_model
 
-        F_T_EE = np.eye(4)
-        F_T_EE[2, 3] = 0.1034
-        c, s = np.cos(-np.pi / 4), np.sin(-np.pi / 4)
-        F_T_EE[:2, :2] = [[c, -s], [s, c]]
         q = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
-        dyn = PinocchioDynamics(F_T_EE)
-        dyn.update(q, np.zeros(7))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = fr3_arm_model(FR3_F_T_EE).frame_placement(q)
         self.state = SimpleNamespace(
-            q=q.tolist(), dq=[0.0] * 7, O_T_EE=dyn.T.flatten(order="F").tolist(),
-            F_T_EE=F_T_EE.flatten(order="F").tolist(), tau_J=[1.0, -30.0, 0, 22.0, 0.8, 2.1, 0],
+            q=q.tolist(), dq=[0.0] * 7, O_T_EE=T.flatten(order="F").tolist(),
+            F_T_EE=FR3_F_T_EE.flatten(order="F").tolist(), tau_J=[1.0, -30.0, 0, 22.0, 0.8, 2.1, 0],
             tau_J_d=[0.0] * 7, O_F_ext_hat_K=[0.0] * 6, O_ddP_O=[0.0, 0.0, -9.81],
             last_motion_errors="joint_reflex")
         self.state.tau_ext_hat_filtered = [0.0] * 7
@@ -297,6 +324,10 @@ def test_franky_sim_mpic_circle(franky_sim_host, tmp_path):
     assert np.all(np.c_[log.block("f"), log.block("m")] == 0.0)
     tau = log.block("tau")
     assert np.all(np.abs(np.diff(tau, axis=0)) <= 1.0 + 1e-6)     # libfranka rate limit
+    c = log["compute_time"] * 1e6                                  # per-tick compute [us] (reported)
+    print(f"driver compute per tick: median {np.median(c):.1f} us, p99 {np.percentile(c, 99):.1f} us, "
+          f"max {c.max():.1f} us")
+    assert np.all(np.isfinite(c)) and np.all(c > 0)
 
 
 def test_franky_sim_ic_exceeds_the_limit(franky_sim_host, tmp_path):

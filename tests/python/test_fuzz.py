@@ -39,6 +39,23 @@ def test_main_prints_summary(capsys):
     assert fuzz.main(["-n", "500", "--seed", "3", "--configs", "unconstrained_H5", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "mpic fuzz --inputs 500 --seed 3" in out and "result: PASS" in out
+    assert "mpic fuzz (arm controller): 500 steps" in out and out.count("result: PASS") == 2
+
+
+def test_arm_campaign_keeps_the_contract():
+    """ArmController.step: never raises, finite torques within the limits, a valid status, on
+    seeded random and adversarial inputs (wrong shapes and types included)."""
+    from mpic.fuzz_arm import ARM_CONFIGS, KINDS, run_arm_campaign
+    r = run_arm_campaign(12_000, seed=2)
+    assert r.ok, r.summary()
+    assert r.exceptions == r.nonfinite == r.torque_limit_violations == r.bad_status == 0
+    assert r.inputs == 12_000 and set(r.per_config) == set(ARM_CONFIGS)
+    assert all(r.kinds[k] > 0 for k in KINDS)
+    for f in ("MALFORMED", "JOINT_INVALID", "WRENCH_INVALID", "REFERENCE_INVALID", "STALE", "BRAKE",
+              "SATURATED", "RATE_LIMITED"):
+        assert r.flags.get(f, 0) > 0, f
+    for st in ("OPTIMAL", "INVALID_INPUT", "STALE_INPUT"):
+        assert r.statuses.get(st, 0) > 0, st
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -50,6 +67,7 @@ def test_main_prints_summary(capsys):
     (["--configs", ","], "--configs=',': no configuration given"),
     (["--invalid-share", "0.9"], "--invalid-share='0.9': must be in [0, 0.5]"),
     (["--invalid-share", "x"], "--invalid-share='x': expected a number"),
+    (["--arm-inputs", "-3"], "--arm-inputs=-3: must be >= 0"),
 ])
 def test_cli_validation(argv, message, capsys):
     assert fuzz.main(argv + ["--quiet"]) == 2

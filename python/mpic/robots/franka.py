@@ -99,8 +99,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from mpic.sim.log import COLUMNS, SimLog
-from mpic.sim.loop import (PAPER_IMPEDANCE, ConstantReference, Reference, core_module,
-                           make_controller)
+from mpic.sim.loop import (PAPER_IMPEDANCE, ConstantReference, Reference, ReferenceTable,
+                           core_module, make_controller)
 
 __all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "fr3_arm_model",
            "LibfrankaDynamics", "CircleReference", "gravity",
@@ -219,7 +219,6 @@ def fr3_arm_model(F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None, fla
     arm.torque_limits = FR3_TORQUE_LIMITS
     if armature is not None:
         arm.armature = np.asarray(armature, float).reshape(7)
-    arm.path = path
     return arm
 
 
@@ -406,7 +405,7 @@ class FrankaDriver:
             R0, x0 = self.arm.frame_placement(self.q0)
             err = float(np.abs(x0 - T0[:3, 3]).max())
             if err > 1e-3:
-                raise RuntimeError(f"urdf={str(self.arm.path)!r}: forward kinematics is {err * 1e3:.1f} "
+                raise RuntimeError(f"urdf={str(urdf or fr3_urdf_path())!r}: forward kinematics is {err * 1e3:.1f} "
                                    f"mm off the robot's O_T_EE (wrong model or F_T_EE)")
             self.libfranka = None
         else:
@@ -439,7 +438,7 @@ class FrankaDriver:
             self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
         self.controller = controller
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
-        self.arm_controller = self._arm_controller(impedance)
+        self.arm_controller = self._arm_controller()
         if reference is None:
             reference = ConstantReference(self.p0)
         elif not isinstance(reference, Reference) and callable(reference):
@@ -449,16 +448,15 @@ class FrankaDriver:
         self.reference = reference
         self._stop = False
 
-    def _arm_controller(self, impedance):
+    def _arm_controller(self):
         """The C++ control step: IC / MPIC, eqs. 1-4 without G (the robot adds it), libfranka's
         low-pass and torque rate limit, posture pull to the start joint positions."""
         from mpic import _core
         ctrl = self.controller
         if isinstance(ctrl, _core.MPIC):
             imp, inner = ctrl.impedance, ctrl
-        elif isinstance(ctrl, _core.ImpedanceController) or ctrl is None:
-            d = impedance or PAPER_IMPEDANCE
-            imp, inner = _core.Impedance(d["mass"], d["damping"], d["stiffness"]), None
+        elif isinstance(ctrl, _core.ImpedanceController):
+            imp, inner = ctrl.impedance, None
         else:
             raise ValueError(f"controller={ctrl!r}: expected 'mpic', 'ic' or a mpic.MPIC")
         plant = self.plant is not None
@@ -541,8 +539,9 @@ class FrankaDriver:
         return log, stats
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
-        pf, ref, arm = self.pf, self.reference, self.arm_controller
+        pf, arm = self.pf, self.arm_controller
         dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
+        table = ReferenceTable(self.reference, dt, H if mpc else 1)
         libfranka = self.libfranka
         need_J = self.wrench == "torque"
         v_last = None
@@ -568,10 +567,8 @@ class FrankaDriver:
             else:
                 J = None
             f = self._wrench(state, J)
-            if mpc:
-                P, V, A = ref.horizon(t, dt, H)
-            else:
-                P, V, A = ref.sample(np.array((t,)))
+            table.reference = self.reference
+            P, V, A = table.at(int(round(t / dt)))     # robot time is a whole number of ticks
             # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
             # libfranka's low-pass and rate limit on the robot's last command tau_J_d
             out = arm.step(nan, q, dq, f, P, V, A, tau_last=np.asarray(state.tau_J_d, float),
@@ -581,19 +578,18 @@ class FrankaDriver:
             cmd = pf.Torques(tau.tolist())
             if done:
                 cmd.motion_finished = True
+            compute = pc() - tc                          # measurement in -> command out
             active.writeOnce(cmd)
             stats.steps += 1
-            compute = pc() - tc
             p, v, u = out.p, out.v, out.u
             self.last_p = p
             a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
             v_last = v
-            status = float(out.status.value)
             row = log.next_row()
             row[0] = t
             row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
             row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
-            row[25], row[26], row[27] = status, out.slack, out.solve_time
+            row[25], row[26], row[27] = float(out.status.value), out.slack, out.solve_time
             row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
             row[40:47], row[47:54], row[54:61] = q, dq, tau
             row[61] = compute
@@ -805,7 +801,9 @@ def run_main(argv: Sequence[str] | None = None) -> int:
     vmax = np.abs(log.block("v")).max() if log.n else 0.0
     print(f"{st.steps} steps in {st.robot_time:.3f} s robot time ({st.rate:.0f} Hz, {st.missed} "
           f"ticks missed), {st.wall_time:.2f} s wall ({st.realtime_factor:.2f}x real time); "
-          f"max step compute {st.max_compute * 1e3:.2f} ms", flush=True)
+          f"compute per tick median {np.median(st.compute or [0]) * 1e6:.1f} us, p99 "
+          f"{np.percentile(st.compute or [0], 99) * 1e6:.1f} us, max {st.max_compute * 1e6:.1f} us",
+          flush=True)
     print(f"tracking |p - p_r|: max {e.max() * 1e3:.2f} mm, rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; "
           f"peak |v_i| {vmax * 1e3:.1f} mm/s" + (f" (limit {vlim * 1e3:g})" if limits is not None else "")
           + f"; recoveries {st.recoveries}" + (f"; log: {a.out}" if a.out else ""), flush=True)

@@ -47,7 +47,7 @@ __all__ = [
     "CircleReference",
     "FunctionReference", "PolynomialPathReference", "default_task_reference",
     "NumpyImpedanceController", "make_controller", "core_module",
-    "Simulation", "run_closed_loop", "simulate_main", "HandPush", "STATUS_BRAKE",
+    "Simulation", "run_closed_loop", "simulate_main", "HandPush", "STATUS_BRAKE", "ReferenceTable",
 ]
 
 #: status logged for a step where the loop applied its braking command (the value of
@@ -83,6 +83,29 @@ class Reference:
 
     def horizon(self, t: float, dt: float, H: int):
         return self.sample(t + dt * np.arange(H))
+
+
+class ReferenceTable:
+    """The rows a control loop needs of a :class:`Reference`, sampled in blocks: the reference at
+    step k is ``sample(k dt + j dt)``, j = 0..H-1 (the times of :meth:`Reference.horizon`), and a
+    block of ``block`` steps is one vectorized ``sample`` call.  ``at(k)`` returns (P, V, A), each
+    (H, 6) C-contiguous views; a new block is sampled when k leaves the current one or when
+    ``reference`` is replaced."""
+
+    def __init__(self, reference: Reference, dt: float, H: int, block: int = 1000):
+        self.reference, self.dt, self.H, self.block = reference, float(dt), int(H), max(1, int(block))
+        self._ref, self._k0, self._k1 = None, 0, 0
+        self._offsets = self.dt * np.arange(self.H)
+
+    def at(self, k: int):
+        if self.reference is not self._ref or not self._k0 <= k < self._k1:
+            self._ref, self._k0, self._k1 = self.reference, k, k + self.block
+            ts = np.arange(self._k0, self._k1) * self.dt
+            times = (ts[:, None] + self._offsets).ravel() if self.H > 1 else ts
+            self._P, self._V, self._A = (np.ascontiguousarray(X).reshape(self.block, self.H, M_TASK)
+                                         for X in self.reference.sample(times))
+        i = k - self._k0
+        return self._P[i], self._V[i], self._A[i]
 
 
 def _pose6(p, name="p"):
@@ -502,8 +525,7 @@ class Simulation:
         self.q_posture = self.q0.copy() if q_t is None else np.asarray(q_t, float).reshape(n)
         self.kp_posture, self.kd_posture = kp, kd
 
-        from_string = isinstance(controller, str)
-        if from_string:
+        if isinstance(controller, str):
             self.kind = controller
             controller = make_controller(controller, impedance, self.dt, horizon, limits, weight,
                                          use_core=use_core)
@@ -520,12 +542,15 @@ class Simulation:
         # The control step (eqs. 1-4, IC or MPIC, safety paths) runs in C++: mpic.ArmController.
         # The core IC and MPIC run inside it; any other controller object computes u in Python
         # and the step takes it as its command (``step(..., u=)``).
-        imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
+        self.custom_law = False
         if is_core_mpic:
-            imp_core, inner, self.custom_law = controller.impedance, controller, False
+            imp_core, inner = controller.impedance, controller
+        elif isinstance(controller, core.ImpedanceController):
+            imp_core, inner = controller.impedance, None
         else:
+            imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
             imp_core, inner = core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]), None
-            self.custom_law = not (from_string and isinstance(controller, core.ImpedanceController))
+            self.custom_law = True
         self.arm_controller = core.ArmController(
             self.robot.arm_model(), imp_core, dt=self.dt, controller=inner,
             compensate_damping=self.robot.friction_compensation,
@@ -595,22 +620,13 @@ class Simulation:
         A_TAU, A_SAT = int(ArmFlag.TORQUE_NONFINITE), int(ArmFlag.SATURATED)
         nj = self.n
         nl = min(nj, 7)
-        # The reference is a function of time only: it is sampled for a block of steps at once
-        # (one vectorized call; the same times t + j dt as Reference.horizon).
-        block = max(1, int(round(1.0 / dt)))
-        offsets = dt * np.arange(H)
-        blk_ref, blk_end, blk_start = None, 0, 0
+        # the reference is a function of time only: sampled for a block of steps at once
+        table = ReferenceTable(self.reference, dt, H if mpc else 1, block=max(1, int(round(1.0 / dt))))
         try:
             for k in range(n):
                 t = self.t
                 t0 = pc()
-                if self.reference is not blk_ref or self.k >= blk_end:
-                    ref = blk_ref = self.reference
-                    blk_start, blk_end = self.k, self.k + block
-                    ts = np.arange(blk_start, blk_end) * dt
-                    times = (ts[:, None] + offsets).ravel() if mpc else ts
-                    PB, VB, AB = (np.ascontiguousarray(X).reshape(block, H, M_TASK)
-                                  for X in ref.sample(times))
+                table.reference = self.reference
                 meas = sensors.measure(d)                              # 1. sensing
                 self.last = meas
                 t1 = pc()
@@ -618,8 +634,7 @@ class Simulation:
                 if meas.ft_age > ft_timeout:
                     flags |= F_TIMEOUT
                 brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & F_TIMEOUT)
-                i = self.k - blk_start                                 # references over the horizon
-                P, V, A = PB[i], VB[i], AB[i]
+                P, V, A = table.at(self.k)                             # references over the horizon
                 u_cmd = None
                 if custom and not brake:                               # the caller's own law
                     p_c, v_c = arm.task_state(meas.q, meas.dq)

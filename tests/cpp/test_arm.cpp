@@ -1,0 +1,177 @@
+// The arm controller's step(): no allocation, finite torques within the limits, on a closed loop
+// (a rigid-body plant integrated with Pinocchio's ABA) with adversarial inputs mixed in.
+#include <gtest/gtest.h>
+
+#include <mpic/arm_controller.hpp>
+
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/parsers/mjcf.hpp>
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "alloc_tracker.hpp"
+#include "common.hpp"
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct Loop {
+  long allocs = 0;
+  int steps = 0, braked = 0, finite = 0, within = 0;
+};
+
+/// `steps` ticks of the iiwa 14 under the controller; every `adversarial`-th tick gets a bad input.
+Loop run_loop(mpic::ArmController& ctl, int steps, unsigned seed, bool adversarial, bool external = false) {
+  pinocchio::Model pm;
+  pinocchio::mjcf::buildModel(MPIC_TEST_IIWA_XML, pm);
+  pinocchio::Data pd(pm);
+  const int n = ctl.dof();
+  const double dt = ctl.settings().dt;
+  Eigen::VectorXd q(n), dq = Eigen::VectorXd::Zero(n);
+  q << 0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0;
+  mpic::ArmInput in = ctl.make_input();
+  mpic::ArmOutput out = ctl.make_output();
+  mpic::ArmController* twin = nullptr;  // for external dynamics: the terms come from a second controller
+  std::unique_ptr<mpic::ArmController> owner;
+  if (external) {
+    owner = std::make_unique<mpic::ArmController>(mpic::ArmModel(MPIC_TEST_IIWA_XML, "tip"), ctl.impedance());
+    twin = owner.get();
+  }
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> pick(0, 11);
+  const double bad[] = {kNaN, kInf, -kInf, 1e300};
+  Loop r;
+  for (int k = 0; k < steps; ++k) {
+    in.t = k * dt;
+    in.q = q;
+    in.dq = dq;
+    in.wrench.setZero();
+    in.wrench[2] = (k > steps / 3 && k < steps / 2) ? -8.0 : 0.0;
+    in.use_wrench_ff = (k % 2 == 0);
+    in.wrench_ff = in.wrench;
+    for (int j = 0; j < ctl.horizon(); ++j) {
+      const double t = (k + j) * dt;
+      in.p_ref.row(j).setZero();
+      in.v_ref.row(j).setZero();
+      in.a_ref.row(j).setZero();
+      in.p_ref(j, 0) = 0.03 * std::sin(2.0 * t);
+      in.v_ref(j, 0) = 0.06 * std::cos(2.0 * t);
+      in.a_ref(j, 0) = -0.12 * std::sin(2.0 * t);
+    }
+    in.brake = false;
+    in.malformed = false;
+    in.use_tau_last = (k % 3 == 0);
+    in.tau_last.setZero();
+    if (external) {
+      Eigen::Matrix<double, 6, 1> p, v;
+      twin->task_state(q, dq, p, v);
+      in.dynamics = twin->dynamics();
+      in.use_dynamics = true;
+    }
+    if (adversarial && k % 5 == 2) {
+      switch (pick(rng)) {
+        case 0: in.q[k % n] = bad[k % 4]; break;
+        case 1: in.dq[k % n] = bad[k % 4]; break;
+        case 2: in.wrench[k % 6] = bad[k % 4]; break;
+        case 3: in.p_ref(0, k % 6) = bad[k % 4]; break;
+        case 4: in.t = (k - 3) * dt; break;  // stale
+        case 5: in.brake = true; break;
+        case 6: in.malformed = true; break;
+        case 7: in.a_ref(ctl.horizon() - 1, 1) = bad[k % 4]; break;
+        case 8: in.tau_last[k % n] = bad[k % 4]; break;
+        case 9: in.wrench_ff[k % 6] = bad[k % 4]; in.use_wrench_ff = true; break;
+        case 10: in.t = kNaN; break;
+        default: in.wrench[0] = 1e5; break;  // huge but finite
+      }
+    }
+    {
+      Tracker t;
+      ctl.step(in, out);
+      r.allocs += t.count();
+    }
+    ++r.steps;
+    if (out.flags & mpic::kArmFlagBrake) ++r.braked;
+    if (out.tau.allFinite() && out.u.allFinite() && out.p.allFinite() && out.v.allFinite()) ++r.finite;
+    if ((out.tau.cwiseAbs().array() <= ctl.torque_limits().array() + 1e-9).all()) ++r.within;
+    // plant: M q̈ + C + G = τ − Jᵀ f (eq. 1), semi-implicit Euler in 4 substeps
+    for (int s = 0; s < 4; ++s) {
+      pinocchio::aba(pm, pd, q, dq, out.tau);
+      dq += 0.25 * dt * pd.ddq;
+      q += 0.25 * dt * dq;
+    }
+  }
+  return r;
+}
+
+mpic::ArmModel iiwa() {
+  mpic::ArmModel arm(MPIC_TEST_IIWA_XML, "tip");
+  Eigen::VectorXd lim(7);
+  lim << 320, 320, 176, 176, 110, 40, 40;  // [N m], iiwa 14 data sheet
+  arm.set_torque_limits(lim);
+  return arm;
+}
+
+}  // namespace
+
+TEST(ArmNoAlloc, IcClosedLoopWithBadInputs) {
+  mpic::ArmSettings s;
+  s.compensate_damping = true;
+  s.velocity_lead = 0.004;
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s);
+  Eigen::VectorXd kq = Eigen::VectorXd::Constant(7, 10.0), dq = Eigen::VectorXd::Constant(7, 4.0);
+  ctl.set_posture(Eigen::VectorXd(), kq, dq);
+  const Loop r = run_loop(ctl, 2000, 1, true);
+  EXPECT_EQ(r.allocs, 0);
+  EXPECT_EQ(r.finite, r.steps);
+  EXPECT_EQ(r.within, r.steps);
+  EXPECT_GT(r.braked, 20);
+}
+
+TEST(ArmNoAlloc, MpicPaperConstraintsFrankaOutputStage) {
+  mpic::MpicSettings ms;
+  ms.dt = 0.001;
+  mpic::MPIC mp(mpic_test::paper_impedance(), mpic_test::paper_limits(true), ms);
+  mpic::ArmSettings s;
+  s.dt = 0.001;
+  s.robot_adds_gravity = false;
+  s.torque_cutoff = 100.0;
+  s.max_torque_rate = 1000.0;
+  s.velocity_cutoff = 50.0;
+  s.compensate_coulomb = true;
+  mpic::ArmModel arm = iiwa();
+  arm.set_coulomb_friction(Eigen::VectorXd::Constant(7, 0.3));
+  mpic::ArmController ctl(arm, mpic_test::paper_impedance(), s, &mp);
+  const Loop r = run_loop(ctl, 2000, 2, true);
+  EXPECT_EQ(r.allocs, 0);
+  EXPECT_EQ(r.finite, r.steps);
+  EXPECT_EQ(r.within, r.steps);
+}
+
+TEST(ArmNoAlloc, ExternalDynamics) {
+  mpic::ArmModel ext = mpic::ArmModel::external(7);
+  ext.set_torque_limits(iiwa().torque_limits());
+  mpic::ArmSettings s;
+  s.robot_adds_gravity = true;
+  mpic::ArmController ctl(ext, mpic_test::paper_impedance(), s);
+  const Loop r = run_loop(ctl, 500, 3, true, true);
+  EXPECT_EQ(r.allocs, 0);
+  EXPECT_EQ(r.finite, r.steps);
+}
+
+TEST(ArmNoAlloc, CleanLoopNeverBrakesAndTracks) {
+  mpic::MPIC mp(mpic_test::paper_impedance(), mpic::Limits(6));
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), {}, &mp);
+  Eigen::VectorXd q0(7);
+  q0 << 0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0;
+  const auto placement = ctl.model().frame_placement(q0);
+  ctl.set_task_origin(placement.second);
+  ctl.set_R_ref(placement.first);
+  const Loop r = run_loop(ctl, 1500, 4, false);
+  EXPECT_EQ(r.allocs, 0);
+  EXPECT_EQ(r.braked, 0);
+  EXPECT_EQ(ctl.status_counts()[static_cast<int>(mpic::Status::kOptimal)], 1500u);
+}
