@@ -175,3 +175,15 @@ TEST(ArmNoAlloc, CleanLoopNeverBrakesAndTracks) {
   EXPECT_EQ(r.braked, 0);
   EXPECT_EQ(ctl.status_counts()[static_cast<int>(mpic::Status::kOptimal)], 1500u);
 }
+
+TEST(ArmNoAlloc, TrackerSeesAllocationsInThisExecutable) {
+  // make_input() allocates (it sizes every buffer): the tracker must count it.
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance());
+  long n = 0;
+  {
+    Tracker t;
+    mpic::ArmInput in = ctl.make_input();
+    n = t.count();
+  }
+  EXPECT_GT(n, 0);
+}

@@ -285,6 +285,19 @@ class RobotModel:
         """p_dot (6,) = J q_dot = [linear [m/s]; angular [rad/s]] in task axes."""
         return self.twist.copy()
 
+    def sensor_to_ee_wrenches(self, W: np.ndarray):
+        """:meth:`sensor_to_ee_wrench` of the columns of W (6, k) [force; torque] at once; returns
+        the k moved wrenches (each (6,))."""
+        X = self._X_wrench
+        if X is None:
+            raise ValueError("sensor_to_ee_wrenches: model built without sensor_frame")
+        Wl = X @ W                                        # ee frame, about the ee point
+        R = self.R
+        out = np.empty_like(Wl)
+        out[:3] = R @ Wl[:3]
+        out[3:] = R @ Wl[3:]
+        return tuple(out.T.copy())
+
     def sensor_to_ee_wrench(self, force_s: np.ndarray, torque_s: np.ndarray) -> np.ndarray:
         """Move a wrench given in the sensor frame (about the sensor origin) to the end
         effector: returns [force; moment about the ee point] in task (world) axes.

@@ -73,6 +73,11 @@ class FaultFlag(enum.IntFlag):
         return [f.name for f in cls if f.value and int(bits) & f.value]
 
 
+# the bits as plain ints for the per-step code (IntFlag arithmetic costs microseconds)
+_FT_NONFINITE, _FT_JUMP, _STALE = int(FaultFlag.FT_NONFINITE), int(FaultFlag.FT_JUMP), int(FaultFlag.STALE)
+_Q_INVALID, _TIME_GAP = int(FaultFlag.Q_INVALID), int(FaultFlag.TIME_GAP)
+
+
 @dataclass
 class Packet:
     """One sample of the robot's interface: seq (counter), stamp [s] (sensor time),
@@ -435,18 +440,18 @@ class RobotSensors:
     def _check_wrench(self, w: np.ndarray) -> tuple:
         """F/T plausibility: (accepted reading (6,), flags)."""
         flags = 0
-        if not np.all(np.isfinite(w)):
-            flags |= FaultFlag.FT_NONFINITE
-        elif self._w_ok is not None and np.any(np.abs(w - self._w_ok) > self.ft_max_jump):
+        if not np.isfinite(w).all():
+            flags |= _FT_NONFINITE
+        elif self._w_ok is not None and (np.abs(w - self._w_ok) > self.ft_max_jump).any():
             confirmed = (self._w_rejected is not None
-                         and np.all(np.abs(w - self._w_rejected) <= self.ft_max_jump))
+                         and (np.abs(w - self._w_rejected) <= self.ft_max_jump).all())
             if confirmed or self._n_rejected >= self.ft_jump_hold:
                 self._n_rejected = 0          # a real step (or too many rejections): accept
                 self._w_rejected = None
                 return w, flags
             self._n_rejected += 1
             self._w_rejected = w.copy()
-            flags |= FaultFlag.FT_JUMP
+            flags |= _FT_JUMP
         else:
             self._n_rejected = 0
             self._w_rejected = None
@@ -466,10 +471,10 @@ class RobotSensors:
         last = self._last_fresh
         flags = 0
         if last is not None and (pk.seq <= last[1] or not pk.stamp > last[0]):
-            flags |= FaultFlag.STALE
-        if not np.all(np.isfinite(pk.q)):
-            flags |= FaultFlag.Q_INVALID
-        if flags & FaultFlag.Q_INVALID and self._last_meas is None:
+            flags |= _STALE
+        if not np.isfinite(pk.q).all():
+            flags |= _Q_INVALID
+        if flags & _Q_INVALID and self._last_meas is None:
             pk.q = self.joints.q.copy()       # nothing measured yet: the reset position
         elif flags and self._last_meas is not None:
             # no new information: the last fresh values, flagged
@@ -489,7 +494,7 @@ class RobotSensors:
             j.filter.reset(dq)
             j._q_prev[:] = j.q
             q, dq = j.q, j.filter.y
-            flags |= FaultFlag.TIME_GAP
+            flags |= _TIME_GAP
         else:
             q, dq = j.measure(pk.q)
         robot = self.robot
@@ -500,8 +505,7 @@ class RobotSensors:
             self._w_ok = raw.copy()
             self._w_ok_stamp = pk.stamp
         w_s = self.ft.compensate(raw, robot.R @ self._R_es)
-        f = robot.sensor_to_ee_wrench(w_s[:3], w_s[3:])
-        f_ff = robot.sensor_to_ee_wrench(raw[:3], raw[3:])
+        f, f_ff = robot.sensor_to_ee_wrenches(np.column_stack((w_s, raw)))
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
             f_ff = self.ff_filter(f_ff).copy()
