@@ -16,7 +16,7 @@ if(NOT _mujoco_lib OR NOT EXISTS "${MUJOCO_DIR}/include/mujoco/mujoco.h")
 endif()
 list(GET _mujoco_lib 0 _mujoco_lib)
 add_library(mujoco::mujoco SHARED IMPORTED)
-set_target_properties(mujoco::mujoco PROPERTIES IMPORTED_LOCATION "${_mujoco_lib}" IMPORTED_NO_SONAME TRUE
+set_target_properties(mujoco::mujoco PROPERTIES IMPORTED_LOCATION "${_mujoco_lib}"
                       INTERFACE_INCLUDE_DIRECTORIES "${MUJOCO_DIR}/include")
 add_executable(mpic_arm_mujoco main.cpp)
 target_link_libraries(mpic_arm_mujoco PRIVATE mpic::arm mujoco::mujoco)
