@@ -6,11 +6,13 @@
   the iiwa 14 in a closed loop on a rigid-body plant (Pinocchio ABA), MPIC with the paper's
   impedance and constraints (Δu box, p_x ≥ −6 mm, |v_x|, |v_y| ≤ 20 mm/s, a_y ≥ −0.4) on a 5 cm
   circle at 157 mm/s, so that the bounds are active; ``ArmOutput::step_time``.
-* Binding: the same loop in Python, ``ArmController.step`` timed around the call (conversion of
-  the inputs, the C++ step, the copy of the output).
+* Binding: the same loop in Python (plant: Pinocchio's Python ABA), recorded; then the recorded
+  inputs are replayed through a fresh ``ArmController.step`` alone, timed around the call
+  (conversion of the inputs, the C++ step, the copy of the output). The closed loop's own call
+  times are printed too: there the Python plant between the calls leaves the caches cold.
 * Python stack: the control step as it ran in Python before the arm controller (RobotModel
   with Pinocchio's Python API, the core MPIC through the binding, the numpy torque law:
-  tests/python/arm_oracle.py), on the same inputs in the same run.
+  tests/python/arm_oracle.py), replaying the same inputs in the same run.
 
 Prints median, p99 and max in microseconds. Timings, not assertions: the machine's noise shows
 in p99 and max.
@@ -74,14 +76,13 @@ def _python_loop(steps, H, ic):
     ctl = mpic.ArmController(robot.arm_model(), imp, 0.002, controller=None if ic else inner)
     ctl.task_origin, ctl.R_ref = x0, R0
     ctl.posture = (q.copy(), 10.0, 4.0)
-    oracle = PythonStep(robot, law(), (q.copy(), 10.0, 4.0))
     plant = pin.buildModelFromMJCF(str(IIWA14_XML))
     pd = plant.createData()
     Hr = 1 if ic else H
     r, w, dt = 0.05, np.pi, 0.002
-    t_bind, t_cpp, t_py, dtau = [], [], [], 0.0
+    rec, t_loop, taus = [], [], []
     f = np.zeros(6)
-    for k in range(steps):
+    for k in range(steps):                       # 1. the closed loop, recorded
         t = (k + np.arange(Hr)) * dt
         s = np.minimum(1.0, t)[:, None]
         P, V, A = np.zeros((Hr, 6)), np.zeros((Hr, 6)), np.zeros((Hr, 6))
@@ -91,17 +92,29 @@ def _python_loop(steps, H, ic):
         P, V, A = s * P, s * V, s * A
         c0 = time.perf_counter()
         out = ctl.step(k * dt, q, dq, f, P, V, A)
-        c1 = time.perf_counter()
-        tau_py, *_ = oracle.step(q, dq, f, P, V, A)
-        c2 = time.perf_counter()
-        t_bind.append(c1 - c0)
-        t_cpp.append(out.step_time)
-        t_py.append(c2 - c1)
-        dtau = max(dtau, float(np.abs(out.tau - tau_py).max()))
+        t_loop.append(time.perf_counter() - c0)
+        rec.append((k * dt, q.copy(), dq.copy(), P, V, A))
+        taus.append(out.tau.copy())
         for _ in range(4):                       # plant: q'' = ABA(q, q', tau)
             dq = dq + 0.25 * dt * pin.aba(plant, pd, q, dq, out.tau)
             q = q + 0.25 * dt * dq
-    return _stats(t_bind), _stats(t_cpp), _stats(t_py), dtau
+    fresh = mpic.ArmController(robot.arm_model(), imp, 0.002, controller=None if ic else law())
+    fresh.task_origin, fresh.R_ref = x0, R0
+    fresh.posture = (rec[0][1].copy(), 10.0, 4.0)
+    t_bind, t_cpp = [], []
+    for (tk, qk, dqk, P, V, A) in rec:           # 2. the binding alone, same inputs
+        c0 = time.perf_counter()
+        out = fresh.step(tk, qk, dqk, f, P, V, A)
+        t_bind.append(time.perf_counter() - c0)
+        t_cpp.append(out.step_time)
+    oracle = PythonStep(robot, law(), (rec[0][1].copy(), 10.0, 4.0))
+    t_py, dtau = [], 0.0
+    for (tk, qk, dqk, P, V, A), tau in zip(rec, taus):   # 3. the former Python stack, same inputs
+        c0 = time.perf_counter()
+        tau_py, *_ = oracle.step(qk, dqk, f, P, V, A)
+        t_py.append(time.perf_counter() - c0)
+        dtau = max(dtau, float(np.abs(tau - tau_py).max()))
+    return _stats(t_bind), _stats(t_cpp), _stats(t_py), _stats(t_loop), dtau
 
 
 def main(argv=None):
@@ -117,10 +130,11 @@ def main(argv=None):
     for ic in (False, True):
         name = "IC" if ic else f"MPIC H={a.horizon}, paper's constraints"
         cpp, _ = _cpp(a.steps, a.horizon, ic)
-        bind, inside, py, dtau = _python_loop(a.steps, a.horizon, ic)
+        bind, inside, py, loop, dtau = _python_loop(a.steps, a.horizon, ic)
         print(f"{name}")
         for label, s in (("  C++ step (mpic_bench_arm)", cpp), ("  through the binding (ArmController.step)", bind),
-                         ("  C++ step_time inside those calls", inside), ("  former Python stack", py)):
+                         ("  C++ step_time inside those calls", inside), ("  former Python stack", py),
+                         ("  binding, inside the Python closed loop", loop)):
             print(f"{label:44s}{s[0]:9.1f}{s[1]:9.1f}{s[2]:9.1f}")
         print(f"  max |tau_binding - tau_Python| = {dtau:.1e} N m")
 

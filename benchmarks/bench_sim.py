@@ -2,10 +2,10 @@
 
     python benchmarks/bench_sim.py [--controller mpic|ic] [--duration 10] [--horizon 5]
 
-Prints median / p99 per control step of: physics (mj_step x nsub), sensing + dynamics
-model (encoders, filters, Pinocchio FK/M/C/G/J/J'q', F/T), controller (reference + IC /
-MPIC), torque (linearization eqs. 2-4 + nullspace + clip), logging; and the wall time of
-the whole run (target: 10 s simulated with MPIC H=5 in <= 1 s).
+Prints median / p99 per control step of: physics (mj_step x nsub), sensing (encoders,
+filters, forward kinematics of the measured q, F/T wrench), step (reference rows + the C++
+``ArmController.step``: dynamics, IC / MPIC, eqs. 1-4, output stage), post-step (flags and the
+acceleration estimate for the log), logging; and the wall time of the whole run.
 """
 import argparse
 import time
@@ -44,7 +44,7 @@ def main(argv=None):
     for name in ("physics", "sensing", "controller", "torque", "logging"):
         a = getattr(T, name) * 1e6
         total += a.mean()
-        label = {"sensing": "sensing+dyn. model", "torque": "torque (dyn. model)"}.get(name, name)
+        label = {"controller": "step (C++ arm ctrl)", "torque": "post-step"}.get(name, name)
         print(f"{label:<22}{np.median(a):12.1f}{np.percentile(a, 99):12.1f}{a.mean():12.1f}")
     print(f"{'sum of stages':<22}{'':12}{'':12}{total:12.1f}")
     print(f"wall time for {args.duration:g} s simulated: {wall:.3f} s (best of {args.repeat}) "

@@ -285,36 +285,25 @@ class RobotModel:
         """p_dot (6,) = J q_dot = [linear [m/s]; angular [rad/s]] in task axes."""
         return self.twist.copy()
 
-    def sensor_to_ee_wrenches(self, W: np.ndarray):
-        """:meth:`sensor_to_ee_wrench` of the columns of W (6, k) [force; torque] at once; returns
-        the k moved wrenches (each (6,))."""
+    def ee_wrench_transform(self, out: np.ndarray | None = None) -> np.ndarray:
+        """T (6, 6) at the current ee orientation R: a wrench [force; torque] in the sensor frame
+        about the sensor origin -> [force; moment about the ee point] in task (world) axes.
+        T = blockdiag(R, R) X with, in ee coordinates, F_e = R_es F_s, M_e = R_es M_s + r_es x F_e."""
         X = self._X_wrench
         if X is None:
-            raise ValueError("sensor_to_ee_wrenches: model built without sensor_frame")
-        Wl = X @ W                                        # ee frame, about the ee point
+            raise ValueError("ee_wrench_transform: model built without sensor_frame")
+        T = np.empty((6, 6)) if out is None else out
         R = self.R
-        out = np.empty_like(Wl)
-        out[:3] = R @ Wl[:3]
-        out[3:] = R @ Wl[3:]
-        return tuple(out.T.copy())
+        T[:3] = R @ X[:3]
+        T[3:] = R @ X[3:]
+        return T
 
     def sensor_to_ee_wrench(self, force_s: np.ndarray, torque_s: np.ndarray) -> np.ndarray:
         """Move a wrench given in the sensor frame (about the sensor origin) to the end
-        effector: returns [force; moment about the ee point] in task (world) axes.
-        In ee coordinates: F_e = R_es F_s, M_e = R_es M_s + r_es x (R_es F_s)."""
-        X = self._X_wrench
-        if X is None:
-            raise ValueError("sensor_to_ee_wrench: model built without sensor_frame")
-        w = np.empty(6)
-        w[:3] = force_s
-        w[3:] = torque_s
-        wl = X @ w                                        # ee frame, about the ee point
-        R = self.R
-        w[:3] = R @ wl[:3]
-        w[3:] = R @ wl[3:]
-        return w
+        effector: returns [force; moment about the ee point] in task (world) axes
+        (:meth:`ee_wrench_transform`)."""
+        return self.ee_wrench_transform() @ np.r_[force_s, torque_s]
 
-    # -------------------------------------------------------- stand-alone queries
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) (n, n) including armature [kg m^2]."""
         M = pin.crba(self.model, self.data, self._check_q(q)).copy()

@@ -675,9 +675,9 @@ class Simulation:
                 t4 = pc()
                 u_prev[:] = u
                 row = log.next_row()                                   # 5. log
-                row[0] = t
                 f = meas.f
                 pr, vr, ar = P[0], V[0], A[0]
+                row[0] = t
                 row[1:4] = p[:3]
                 row[4:7] = v[:3]
                 row[7:10] = a[:3]

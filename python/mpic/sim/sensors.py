@@ -291,15 +291,18 @@ class FTSensor:
         """Sensor output (6,) in the sensor frame: raw + bias + noise - tare offset."""
         return raw + self.bias + self._noise() - self.offset
 
+    def gravity_wrench(self, R_sensor: np.ndarray) -> np.ndarray:
+        """The tool's gravity wrench in the sensor frame, about the sensor origin:
+        [g_s; c x g_s], g_s = R_sensor^T m g.  R_sensor: sensor orientation in the world (from
+        forward kinematics of the measured q).  The reading at rest in free space is its
+        negative."""
+        g_s = R_sensor.T @ (self.tool_mass * self.gravity)   # tool weight, sensor axes [N]
+        return np.r_[g_s, self._com_skew @ g_s]              # c x g_s
+
     def compensate(self, reading: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
         """f_ext in the sensor frame (about the sensor origin), paper sign: reading +
-        gravity wrench of the tool.  R_sensor: sensor orientation in the world
-        (from forward kinematics of the measured q)."""
-        g_s = R_sensor.T @ (self.tool_mass * self.gravity)   # tool weight, sensor axes [N]
-        w = reading.copy()
-        w[:3] += g_s
-        w[3:] += self._com_skew @ g_s                        # c x g_s
-        return w
+        gravity wrench of the tool."""
+        return reading + self.gravity_wrench(R_sensor)
 
 
 @dataclass
@@ -397,6 +400,7 @@ class RobotSensors:
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
         self._R_es = robot.X_ee_sensor.rotation.copy()
+        self._T = np.zeros((6, 6))              # RobotModel.ee_wrench_transform, per step
         self._reset_stream(0.0)
 
     def reset(self, data: mujoco.MjData) -> None:
@@ -409,11 +413,7 @@ class RobotSensors:
         if self.force_filter is not None:
             self.force_filter.reset(0.0)
             # raw reading at rest = tool weight, moved to the ee point
-            w = np.zeros(6)
-            self.ff_filter.reset(0.0)
-            R_s = self.robot.R @ self._R_es
-            g_s = R_s.T @ (self.ft.tool_mass * self.ft.gravity)
-            w[:3], w[3:] = -g_s, -np.cross(self.ft.tool_com, g_s)
+            w = -self.ft.gravity_wrench(self.robot.R @ self._R_es)
             self.ff_filter.reset(self.robot.sensor_to_ee_wrench(w[:3], w[3:]))
 
     def _reset_stream(self, t: float) -> None:
@@ -457,8 +457,7 @@ class RobotSensors:
             self._w_rejected = None
             return w, flags
         if self._w_ok is None:   # nothing accepted yet: the reading at rest (tool weight)
-            g_s = (self.robot.R @ self._R_es).T @ (self.ft.tool_mass * self.ft.gravity)
-            return np.r_[-g_s, -np.cross(self.ft.tool_com, g_s)], flags
+            return -self.ft.gravity_wrench(self.robot.R @ self._R_es), flags
         return self._w_ok, flags
 
     def measure(self, data: mujoco.MjData) -> Measurement:
@@ -504,8 +503,11 @@ class RobotSensors:
         if not wflags:
             self._w_ok = raw.copy()
             self._w_ok_stamp = pk.stamp
-        w_s = self.ft.compensate(raw, robot.R @ self._R_es)
-        f, f_ff = robot.sensor_to_ee_wrenches(np.column_stack((w_s, raw)))
+        # f_ff = T raw (robot on tool, at the ee point, task axes); f = T (raw + tool weight):
+        # FTSensor.compensate, then RobotModel.sensor_to_ee_wrench
+        T = robot.ee_wrench_transform(self._T)
+        f_ff = T @ raw
+        f = f_ff + T @ self.ft.gravity_wrench(robot.R @ self._R_es)
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
             f_ff = self.ff_filter(f_ff).copy()
@@ -518,9 +520,8 @@ class RobotSensors:
     def tool_gravity_ff(self) -> np.ndarray:
         """Raw F/T reading at rest in free space (the tool's weight) moved to the ee
         point, task axes, at the robot model's current state (braking feedforward)."""
-        R_s = self.robot.R @ self._R_es
-        g_s = R_s.T @ (self.ft.tool_mass * self.ft.gravity)
-        return self.robot.sensor_to_ee_wrench(-g_s, -np.cross(self.ft.tool_com, g_s))
+        w = -self.ft.gravity_wrench(self.robot.R @ self._R_es)
+        return self.robot.sensor_to_ee_wrench(w[:3], w[3:])
 
 
 def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY, frame_body: str | None = None):
