@@ -221,7 +221,7 @@ def test_control_exception_recovered_or_stopped(max_recoveries):
 
     fake = _FakeRobot(pf)
     said = []
-    drv = FrankaDriver(robot=fake, controller="mpic", reference=lambda p0: CircleReference(p0),
+    drv = FrankaDriver(robot=fake, controller="mpic", reference=lambda p0: CircleReference(p0, 0.03, 4.0),
                        max_recoveries=max_recoveries, log=said.append)
     log, st = drv.run(0.5)
     assert st.errors and "joint_reflex" in st.errors[0]

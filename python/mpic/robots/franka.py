@@ -99,8 +99,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from mpic.sim.log import COLUMNS, SimLog
-from mpic.sim.loop import (PAPER_IMPEDANCE, ConstantReference, Reference, ReferenceTable,
-                           core_module, make_controller)
+from mpic.sim.loop import (PAPER_IMPEDANCE, STATUS_BRAKE, CircleReference, ConstantReference,  # noqa: F401
+                           Reference, ReferenceTable, core_module, make_controller)
+from mpic._core import ArmFlag
 
 __all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "fr3_arm_model",
            "LibfrankaDynamics", "CircleReference", "gravity",
@@ -250,48 +251,6 @@ class LibfrankaDynamics:
         return dict(M=M, Minv=np.linalg.inv(M), nle=np.asarray(lib.coriolis(state), float) + G,
                     gravity=G, J=J, Jdot_qdot=Jdq, position=T[:3, 3].copy(),
                     rotation=np.ascontiguousarray(T[:3, :3]))
-
-
-# ------------------------------------------------------------------------ reference
-class CircleReference(Reference):
-    """Circle of ``radius`` [m] in the x-y plane (base axes) through the start pose p0,
-    one turn per ``period`` [s]; the angular rate rises smoothly (quintic) from 0 over
-    ``ramp`` [s], so the reference velocity and acceleration start at zero.  Orientation
-    reference: p0[3:] (held).  Peak speed 2 pi radius / period."""
-
-    def __init__(self, p0, radius: float = 0.03, period: float = 4.0, ramp: float = 1.0):
-        self.p0 = np.asarray(p0, float).reshape(6).copy()
-        self.r, self.w, self.ramp = float(radius), 2.0 * math.pi / float(period), float(ramp)
-
-    def _theta(self, t):
-        """theta, theta_dot, theta_ddot for an array t >= 0."""
-        t = np.maximum(np.asarray(t, float), 0.0)
-        w, T = self.w, self.ramp
-        if T <= 0:
-            return w * t, np.full_like(t, w), np.zeros_like(t)
-        s = np.minimum(t / T, 1.0)
-        # rate w * g(s), g = 10 s^3 - 15 s^4 + 6 s^5; theta = w T * int g ds
-        g = s ** 3 * (10 - 15 * s + 6 * s * s)
-        gd = 30 * s ** 2 * (1 - s) ** 2 / T
-        G = T * s ** 4 * (2.5 - 3 * s + s * s)            # int_0^s g * T
-        th = np.where(t < T, w * G, w * (T * 0.5 + (t - T)))
-        return th, w * g, np.where(t < T, w * gd, 0.0)
-
-    def sample(self, t):
-        t = np.asarray(t, float)
-        th, thd, thdd = self._theta(t)
-        c, s, r = np.cos(th), np.sin(th), self.r
-        n = len(t)
-        P = np.tile(self.p0, (n, 1))
-        V = np.zeros((n, 6))
-        A = np.zeros((n, 6))
-        P[:, 0] += r * (c - 1.0)
-        P[:, 1] += r * s
-        V[:, 0] = -r * s * thd
-        V[:, 1] = r * c * thd
-        A[:, 0] = -r * (c * thd ** 2 + s * thdd)
-        A[:, 1] = r * (-s * thd ** 2 + c * thdd)
-        return P, V, A
 
 
 # ------------------------------------------------------------------------ driver
@@ -544,6 +503,7 @@ class FrankaDriver:
         table = ReferenceTable(self.reference, dt, H if mpc else 1)
         libfranka = self.libfranka
         need_J = self.wrench == "torque"
+        A_BRAKE = int(ArmFlag.BRAKE)
         v_last = None
         nan = float("nan")
         pc = time.perf_counter
@@ -589,7 +549,8 @@ class FrankaDriver:
             row[0] = t
             row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
             row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
-            row[25], row[26], row[27] = float(out.status.value), out.slack, out.solve_time
+            status = float(STATUS_BRAKE) if out.flags & A_BRAKE else float(out.status.value)
+            row[25], row[26], row[27] = status, out.slack, out.solve_time
             row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
             row[40:47], row[47:54], row[54:61] = q, dq, tau
             row[61] = compute
