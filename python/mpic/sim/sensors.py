@@ -41,6 +41,7 @@ tool's own inertial forces are not compensated, as on the real setup.)
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -270,6 +271,7 @@ class FTSensor:
         self.gravity = np.asarray(gravity, float).reshape(3)
         c = self.tool_com
         self._com_skew = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+        self._weight = self.tool_mass * self.gravity
         if tare_samples < 0:
             raise ValueError(f"tare_samples={tare_samples!r}: must be >= 0")
         self.offset = np.zeros(6)
@@ -296,8 +298,10 @@ class FTSensor:
         [g_s; c x g_s], g_s = R_sensor^T m g.  R_sensor: sensor orientation in the world (from
         forward kinematics of the measured q).  The reading at rest in free space is its
         negative."""
-        g_s = R_sensor.T @ (self.tool_mass * self.gravity)   # tool weight, sensor axes [N]
-        return np.r_[g_s, self._com_skew @ g_s]              # c x g_s
+        w = np.empty(6)
+        w[:3] = R_sensor.T @ self._weight                    # tool weight g_s, sensor axes [N]
+        w[3:] = self._com_skew @ w[:3]                       # c x g_s
+        return w
 
     def compensate(self, reading: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
         """f_ext in the sensor frame (about the sensor origin), paper sign: reading +
@@ -440,7 +444,7 @@ class RobotSensors:
     def _check_wrench(self, w: np.ndarray) -> tuple:
         """F/T plausibility: (accepted reading (6,), flags)."""
         flags = 0
-        if not np.isfinite(w).all():
+        if not math.isfinite(w.sum()):            # a NaN or Inf entry (cheaper than isfinite().all())
             flags |= _FT_NONFINITE
         elif self._w_ok is not None and (np.abs(w - self._w_ok) > self.ft_max_jump).any():
             confirmed = (self._w_rejected is not None
@@ -471,7 +475,7 @@ class RobotSensors:
         flags = 0
         if last is not None and (pk.seq <= last[1] or not pk.stamp > last[0]):
             flags |= _STALE
-        if not np.isfinite(pk.q).all():
+        if not math.isfinite(pk.q.sum()):
             flags |= _Q_INVALID
         if flags & _Q_INVALID and self._last_meas is None:
             pk.q = self.joints.q.copy()       # nothing measured yet: the reset position
