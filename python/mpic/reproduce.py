@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -556,19 +557,41 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
 
 
 # ---------------------------------------------------------------------------- main
+def _case(name: str, out: Path, quick: bool, progress: bool, video_dir: Path | None, model=None):
+    """Run one case and draw its figures: (case summary, figure stems). Runs in a worker process
+    when the cases run in parallel (then it builds its own MuJoCo model)."""
+    path = QUICK_PATH if quick else PATH
+    model = build_model() if model is None else model
+    s, logs = run_case(CASES[name], out, path, model, progress,
+                       extra_seeds=() if quick else IDENT_EXTRA_SEEDS, video_dir=video_dir)
+    if video_dir is not None:
+        s["video"] = str((video_dir / f"{name}.mp4").relative_to(out))
+    formats = ("png",) if quick else ("png", "svg")
+    files = make_figures(name, logs, out / "figures", formats, dpi=90 if quick else 130)
+    s["figures"] = [str(f.relative_to(out)) for f in files]
+    return s, sorted({f.stem for f in files})
+
+
 def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = False,
-              progress: bool = True, video: bool = False) -> dict:
+              progress: bool = True, video: bool = False, jobs: int | None = None) -> dict:
     """Run the experiments; write CSVs, figures, summary.json and report.md; return the summary.
-    video: also render the MPIC run of each case to ``out/videos/<case>.mp4``."""
+    video: also render the MPIC run of each case to ``out/videos/<case>.mp4``.  jobs: cases run in
+    parallel worker processes (default: one per core, at most one per case; 1 = in this process;
+    with ``video`` always 1).  Every run is seeded, so the logs do not depend on ``jobs``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     video_dir = None
     if video:
         video_dir = out / "videos"
         video_dir.mkdir(exist_ok=True)
+    if jobs is None:
+        jobs = min(len(cases), os.cpu_count() or 1)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs={jobs!r}: must be an integer >= 1")
+    if video:
+        jobs = 1
     path = QUICK_PATH if quick else PATH
     w0 = time.perf_counter()
-    model = build_model()
     summary = {"setup": {
         "quick": quick, "dt": DT, "horizon": HORIZON, "delta_u": DELTA_U, "depth_m": DEPTH,
         "path": {"waypoints": [list(w) for w in path.waypoints], "durations": list(path.durations),
@@ -578,19 +601,24 @@ def reproduce(out: Path, cases: Sequence[str] = tuple(CASES), quick: bool = Fals
                      "half_size": list(OBSTACLE.half_size), "yaw_deg": float(np.rad2deg(OBSTACLE.yaw)),
                      "friction": OBSTACLE_FRICTION},
         "impedance_xy": IMPOSED}, "paper": PAPER, "cases": {}}
-    figures = {}
-    formats = ("png",) if quick else ("png", "svg")
+    figures, results = {}, {}
+    if jobs == 1:
+        model = build_model()
+        for name in cases:
+            results[name] = _case(name, out, quick, progress, video_dir, model)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as ex:
+            futures = {name: ex.submit(_case, name, out, quick, False, None) for name in cases}
+            for name in cases:
+                results[name] = futures[name].result()
+                if progress:
+                    print(f"{name}: done ({time.perf_counter() - w0:.1f} s)", flush=True)
     for name in cases:
-        case = CASES[name]
-        s, logs = run_case(case, out, path, model, progress,
-                           extra_seeds=() if quick else IDENT_EXTRA_SEEDS, video_dir=video_dir)
-        if video_dir is not None:
-            s["video"] = str((video_dir / f"{name}.mp4").relative_to(out))
-        summary["cases"][name] = s
-        files = make_figures(name, logs, out / "figures", formats, dpi=90 if quick else 130)
-        figures[name] = sorted({f.stem for f in files})
-        s["figures"] = [str(f.relative_to(out)) for f in files]
+        summary["cases"][name], figures[name] = results[name]
     summary["setup"]["wall_s"] = time.perf_counter() - w0
+    summary["setup"]["jobs"] = jobs
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     write_report(summary, out, figures)
     return summary
@@ -605,13 +633,15 @@ def reproduce_main(argv: Sequence[str] | None = None) -> int:
                     help="cases to run (default: all)")
     ap.add_argument("--quick", action="store_true", help="short path, PNG only (for tests)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="cases in parallel processes (default: one per core; 1 = serial)")
     ap.add_argument("--video", action="store_true",
                     help="also render the MPIC run of each case to DIR/videos/<case>.mp4 "
                          "(H.264, 30 fps, 640x480, offscreen)")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     cases = a.case or list(CASES)
     try:
-        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video)
+        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video, jobs=a.jobs)
     except (RuntimeError, ValueError) as e:
         print(f"mpic reproduce: error: {e}", file=sys.stderr)
         return 2
