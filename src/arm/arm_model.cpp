@@ -182,20 +182,21 @@ Eigen::VectorXd ArmModel::damping() const { return impl_->damping; }
 Eigen::VectorXd ArmModel::coulomb_friction() const { return impl_->coulomb; }
 Eigen::VectorXd ArmModel::torque_limits() const { return impl_->tau_max; }
 
-Eigen::VectorXd ArmModel::position_lower() const {
-  Eigen::VectorXd v = Eigen::VectorXd::Constant(impl_->n, -std::numeric_limits<double>::infinity());
-  if (impl_->kinematic)
-    for (std::size_t j = 0; j < impl_->idx_q.size(); ++j)
-      if (!impl_->continuous[j]) v[impl_->idx_v[j]] = impl_->model.lowerPositionLimit[impl_->idx_q[j]];
+namespace {
+// joint range per joint (±inf for continuous joints and external models)
+Eigen::VectorXd joint_range(const ArmModel::Impl& m, bool upper) {
+  const double inf = std::numeric_limits<double>::infinity();
+  Eigen::VectorXd v = Eigen::VectorXd::Constant(m.n, upper ? inf : -inf);
+  if (m.kinematic)
+    for (std::size_t j = 0; j < m.idx_q.size(); ++j)
+      if (!m.continuous[j])
+        v[m.idx_v[j]] = (upper ? m.model.upperPositionLimit : m.model.lowerPositionLimit)[m.idx_q[j]];
   return v;
 }
-Eigen::VectorXd ArmModel::position_upper() const {
-  Eigen::VectorXd v = Eigen::VectorXd::Constant(impl_->n, std::numeric_limits<double>::infinity());
-  if (impl_->kinematic)
-    for (std::size_t j = 0; j < impl_->idx_q.size(); ++j)
-      if (!impl_->continuous[j]) v[impl_->idx_v[j]] = impl_->model.upperPositionLimit[impl_->idx_q[j]];
-  return v;
-}
+}  // namespace
+
+Eigen::VectorXd ArmModel::position_lower() const { return joint_range(*impl_, false); }
+Eigen::VectorXd ArmModel::position_upper() const { return joint_range(*impl_, true); }
 
 void ArmModel::set_armature(const Eigen::VectorXd& v) {
   check_vector("armature", v, impl_->n, false);
