@@ -724,10 +724,12 @@ class Simulation:
     # ------------------------------------------------------------------
     def status_history(self) -> dict:
         """What happened in the last run: ``controller`` = the core's status_counts()
-        (if the controller has it), ``loop`` = number of steps per logged status value
+        (if the controller has it), ``arm`` = the arm controller's status_counts() (every step,
+        the braking ones included), ``loop`` = number of steps per logged status value
         and per FaultFlag, ``events`` = list of (t [s], "set"/"cleared", flag name) at
         every change of the flags."""
-        out = {"controller": None, "loop": {}, "events": []}
+        out = {"controller": None, "arm": dict(self.arm_controller.status_counts()), "loop": {},
+               "events": []}
         if hasattr(self.controller, "status_counts"):
             out["controller"] = dict(self.controller.status_counts())
         log = self.log
