@@ -595,7 +595,7 @@ class Simulation:
             self.times = StepTimes(*(np.zeros(n) for _ in range(5)))
             T = self.times
         m, d = self.model, self.data
-        sensors, ctrl, ref = self.sensors, self.controller, self.reference
+        sensors, ctrl = self.sensors, self.controller
         arm = self.arm_controller
         nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
         custom, custom_mpc = self.custom_law, self.custom_law and mpc
