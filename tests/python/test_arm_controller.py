@@ -79,6 +79,7 @@ def test_same_torques_as_python_stack(robot, kind, posture):
                          duration=2.0, arm=arm, **kw)
     sim.run()
     assert not sim.custom_law
+    assert sum(sim.status_history()["arm"].values()) == len(rec.rows)   # every torque from the C++ step
     oracle = arm_oracle.PythonStep(sim.robot, make_law(kind),
                                    (sim.q_posture, 10.0, 4.0) if posture else None)
     worst, n = 0.0, 0
