@@ -110,7 +110,8 @@ struct ArmOutput {
 class ArmController {
  public:
   /// mpic: nullptr = IC (eq. 6) with `impedance`; otherwise that MPIC (not owned, must outlive
-  /// this controller; its impedance must equal `impedance`, and its dimension must be 6).
+  /// this controller and serve no other caller meanwhile: its warm start follows this
+  /// controller's steps; its impedance must equal `impedance`, its dimension must be 6).
   ArmController(const ArmModel& model, const Impedance& impedance, const ArmSettings& settings = {},
                 MPIC* mpic = nullptr);
   ~ArmController();
