@@ -81,9 +81,11 @@ struct PyArmController {
   mpic::ArmController ctrl;
   mpic::ArmInput in;
   mpic::ArmOutput out;
+  Eigen::VectorXd qbuf;  // sensor_wrench's joint angles
   PyArmController(const mpic::ArmModel& arm, const mpic::Impedance& imp, const mpic::ArmSettings& s, nb::object mp,
                   mpic::MPIC* m)
-      : mpic_obj(std::move(mp)), ctrl(arm, imp, s, m), in(ctrl.make_input()), out(ctrl.make_output()) {}
+      : mpic_obj(std::move(mp)), ctrl(arm, imp, s, m), in(ctrl.make_input()), out(ctrl.make_output()),
+        qbuf(Eigen::VectorXd::Zero(arm.dof())) {}
 };
 
 void fill_dynamics(nb::handle d, mpic::TaskDynamics& dyn, int n, bool& ok) {
@@ -353,6 +355,28 @@ void bind_arm(nb::module_& mod) {
           "the robot's last command for the low-pass / rate limit; dynamics: dict with M, nle, gravity, J, "
           "Jdot_qdot, position, rotation (, Minv) instead of the model's; u (6,): a task acceleration from the caller's "
           "own impedance law instead of IC / MPIC.")
+      .def(
+          "set_ft_sensor",
+          [](PyArmController& c, const std::string& frame, double tool_mass, nb::handle com) {
+            c.ctrl.set_ft_sensor(frame, tool_mass, vector(com, 3, "tool_com_in_sensor"));
+          },
+          "frame"_a, "tool_mass"_a, "tool_com_in_sensor"_a,
+          "The F/T sensor frame (rigid on the ee joint) and the tool it carries: mass [kg], centre of mass in "
+          "the sensor frame [m].")
+      .def(
+          "sensor_wrench",
+          [](PyArmController& c, nb::handle q, nb::handle w) {
+            mpic::Vector6d ws, f, ff;
+            if (!fill_vector(q, c.qbuf) || !fill(w, ws.data(), 6, 1, Shape::kVector))
+              throw nb::value_error("sensor_wrench: q must have shape (n,) and w_s shape (6,)");
+            if (!c.ctrl.sensor_wrench(c.qbuf, ws, f, ff))
+              throw nb::value_error("sensor_wrench: needs set_ft_sensor() and finite q");
+            return nb::make_tuple(Eigen::VectorXd(f), Eigen::VectorXd(ff));
+          },
+          "q"_a, "w_s"_a,
+          "(f_ext, f_ff): a wrench as the F/T sensor reports it (robot on tool, sensor frame, about its origin) "
+          "at joint angles q, at the ee point in world axes: f_ff the same wrench, f_ext with the tool's weight "
+          "added (the paper's f_ext).")
       .def(
           "task_state",
           [](PyArmController& c, nb::handle q, nb::handle dq) {

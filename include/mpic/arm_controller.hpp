@@ -30,6 +30,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <string>
 
 namespace mpic {
 
@@ -126,6 +127,19 @@ class ArmController {
 
   /// One control tick. Never throws; see the header comment for the safety paths.
   Status step(const ArmInput& in, ArmOutput& out) noexcept;
+  /// The F/T sensor: a frame rigidly attached to the ee joint, and the tool beyond it (mass [kg],
+  /// centre of mass in the sensor frame [m]) whose weight the sensor reads. Setup, throws.
+  void set_ft_sensor(const std::string& frame, double tool_mass, const Eigen::Vector3d& tool_com_in_sensor);
+  /// A wrench as the F/T sensor reports it (w_s: [force; torque] the robot exerts on the tool, in
+  /// the sensor frame, about its origin) at joint angles q, expressed for eq. 1 and 5:
+  ///   f_ff  = the same wrench at the ee point, world axes (the Jᵀf term when the model leaves
+  ///           the tool out, ArmInput::wrench_ff);
+  ///   f_ext = f_ff + the tool's weight moved likewise, i.e. what the tool exerts on the
+  ///           environment (the paper's f_ext, ArmInput::wrench).
+  /// F_w = R_s F_s, M_w = R_s M_s + (p_s − p_ee) × F_w; the weight in sensor axes is
+  /// [R_sᵀ m g; c × R_sᵀ m g]. False (outputs untouched) without set_ft_sensor or for a
+  /// non-finite q. No allocation.
+  bool sensor_wrench(const Eigen::VectorXd& q, const Vector6d& w_s, Vector6d& f_ext, Vector6d& f_ff) noexcept;
   /// Task state p, ṗ at joint state (q, q̇) (step 3 alone, e.g. for a caller's own impedance law
   /// that then passes ArmInput::u_command). False, p and v untouched, for invalid input or an
   /// external model. No allocation.
@@ -182,6 +196,10 @@ class ArmController {
   bool posture_on_ = false, posture_q_from_first_ = true;
   double tool_mass_ = 0.0;
   Eigen::Vector3d tool_com_ = Eigen::Vector3d::Zero();
+  // F/T sensor (set_ft_sensor): frame index (-1 = none), the tool's weight it reads
+  long ft_frame_ = -1;
+  double ft_tool_mass_ = 0.0;
+  Eigen::Vector3d ft_tool_com_ = Eigen::Vector3d::Zero();
   // per-step workspace
   Eigen::VectorXd q_, dq_, h_, tau0_, nu_prev_, tau_last_;
   Eigen::VectorXd x0_, xr_, ur_, uic_;

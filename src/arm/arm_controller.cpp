@@ -421,6 +421,43 @@ void ArmController::output_stage(const ArmInput& in, ArmOutput& out) noexcept {
   have_tau_last_ = true;
 }
 
+void ArmController::set_ft_sensor(const std::string& frame, double tool_mass, const Eigen::Vector3d& com) {
+  if (!kin_) fail("set_ft_sensor: the model has no kinematics (ArmModel::external)");
+  const auto& m = kin_->arm.model;
+  if (!m.existFrame(frame)) fail("frame='" + frame + "': no such frame");
+  const auto fid = m.getFrameId(frame);
+  if (m.frames[fid].parentJoint != m.frames[kin_->arm.ee_id].parentJoint)
+    fail("frame='" + frame + "': must be rigidly attached to the joint of the ee frame");
+  if (!(tool_mass >= 0.0) || !std::isfinite(tool_mass))
+    fail("tool_mass: must be finite and >= 0 [kg], got " + detail::num(tool_mass));
+  detail::check_finite("tool_com_in_sensor", com);
+  ft_frame_ = static_cast<long>(fid);
+  ft_tool_mass_ = tool_mass;
+  ft_tool_com_ = com;
+}
+
+bool ArmController::sensor_wrench(const Eigen::VectorXd& q, const Vector6d& w_s, Vector6d& f_ext,
+                                  Vector6d& f_ff) noexcept {
+  if (ft_frame_ < 0 || q.size() != n_ || !all_finite(q, settings_.max_abs_input)) return false;
+  const auto& m = kin_->arm.model;
+  auto& data = kin_->data;
+  kin_->arm.configuration(q, kin_->qpin);
+  pinocchio::forwardKinematics(m, data, kin_->qpin);
+  const auto fs = static_cast<pinocchio::FrameIndex>(ft_frame_);
+  const auto& Xs = pinocchio::updateFramePlacement(m, data, fs);
+  const auto& Xe = pinocchio::updateFramePlacement(m, data, kin_->arm.ee_id);
+  const Eigen::Matrix3d& R = Xs.rotation();
+  const Eigen::Vector3d r = Xs.translation() - Xe.translation();  // sensor origin from the ee point
+  f_ff.head<3>().noalias() = R * w_s.head<3>();                      // F_w = R_s F_s
+  f_ff.tail<3>().noalias() = R * w_s.tail<3>();
+  f_ff.tail<3>() += r.cross(f_ff.head<3>());                         // M_w = R_s M_s + r × F_w
+  const Eigen::Vector3d g_s = R.transpose() * (ft_tool_mass_ * Eigen::Vector3d(kGravity[0], kGravity[1], kGravity[2]));
+  const Eigen::Vector3d Fg = R * g_s, Mg = R * ft_tool_com_.cross(g_s);  // the tool's weight, world axes
+  f_ext.head<3>() = f_ff.head<3>() + Fg;
+  f_ext.tail<3>() = f_ff.tail<3>() + Mg + r.cross(Fg);
+  return true;
+}
+
 bool ArmController::task_state(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, Vector6d& p, Vector6d& v) noexcept {
   if (!kin_ || q.size() != n_ || dq.size() != n_ || !all_finite(q, settings_.max_abs_input) ||
       !all_finite(dq, settings_.max_abs_input))

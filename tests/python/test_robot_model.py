@@ -154,15 +154,27 @@ def test_rotation_error_convention():
 
 
 def test_wrench_transfer_to_tip(robot):
-    """A force F at the sensor origin is F plus moment (s - t) x F about the tip."""
+    """ArmController.sensor_wrench: a force F at the sensor origin is F plus the moment
+    (s - t) x F about the tip, in world axes; f_ext adds the tool's weight at its centre of mass."""
     q = np.array([0.2, 0.7, -0.1, -1.5, 0.3, 0.9, 0.4])
-    robot.update(q, np.zeros(7))
+    ctl = _arm(robot)
+    m, c = 0.7, np.array([0.01, -0.02, 0.05])                 # tool mass [kg], com in the sensor frame
+    ctl.set_ft_sensor("ft_site", m, c)
     s, R_s = robot.frame_pose(q, "ft_site")
+    t, _ = robot.frame_pose(q)
     F_s = np.array([1.0, -2.0, 3.0])
     T_s = np.array([0.1, 0.2, -0.3])
-    w = robot.sensor_to_ee_wrench(F_s, T_s)
-    assert np.allclose(w[:3], R_s @ F_s)
-    assert np.allclose(w[3:], R_s @ T_s + np.cross(s - robot.x, R_s @ F_s))
+    f_ext, f_ff = ctl.sensor_wrench(q, np.r_[F_s, T_s])
+    assert np.allclose(f_ff[:3], R_s @ F_s, atol=1e-12)
+    assert np.allclose(f_ff[3:], R_s @ T_s + np.cross(s - t, R_s @ F_s), atol=1e-12)
+    W = m * np.array([0, 0, -9.81])                          # the weight, at the tool's com (world)
+    com_w = s + R_s @ c
+    assert np.allclose(f_ext[:3], f_ff[:3] + W, atol=1e-12)
+    assert np.allclose(f_ext[3:], f_ff[3:] + np.cross(com_w - t, W), atol=1e-12)
+    with pytest.raises(ValueError, match="frame='base': must be rigidly attached"):
+        ctl.set_ft_sensor("base", m, c)
+    with pytest.raises(ValueError, match="needs set_ft_sensor"):
+        _arm(robot).sensor_wrench(q, np.zeros(6))
 
 
 @pytest.mark.skipif(not DRAKE_URDF.is_file(), reason="Drake iiwa14 URDF not available")

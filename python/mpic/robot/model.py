@@ -149,14 +149,6 @@ class RobotModel:
                 raise ValueError(f"sensor_frame={sensor_frame!r}: must be rigidly attached to "
                                  f"the joint of ee_frame={ee_frame!r}")
             self.X_ee_sensor = ef.placement.inverse() * sf.placement
-        self._X_wrench = None
-        if self.X_ee_sensor is not None:
-            Res, r = self.X_ee_sensor.rotation, self.X_ee_sensor.translation
-            X = np.zeros((6, 6))
-            X[:3, :3] = Res
-            X[3:, 3:] = Res
-            X[3:, :3] = pin.skew(r) @ Res
-            self._X_wrench = X
 
         self.data = model.createData()
         self.q_lower = np.asarray(model.lowerPositionLimit, float).copy()
@@ -284,25 +276,6 @@ class RobotModel:
     def task_velocity(self) -> np.ndarray:
         """p_dot (6,) = J q_dot = [linear [m/s]; angular [rad/s]] in task axes."""
         return self.twist.copy()
-
-    def ee_wrench_transform(self, out: np.ndarray | None = None) -> np.ndarray:
-        """T (6, 6) at the current ee orientation R: a wrench [force; torque] in the sensor frame
-        about the sensor origin -> [force; moment about the ee point] in task (world) axes.
-        T = blockdiag(R, R) X with, in ee coordinates, F_e = R_es F_s, M_e = R_es M_s + r_es x F_e."""
-        X = self._X_wrench
-        if X is None:
-            raise ValueError("ee_wrench_transform: model built without sensor_frame")
-        T = np.empty((6, 6)) if out is None else out
-        R = self.R
-        T[:3] = R @ X[:3]
-        T[3:] = R @ X[3:]
-        return T
-
-    def sensor_to_ee_wrench(self, force_s: np.ndarray, torque_s: np.ndarray) -> np.ndarray:
-        """Move a wrench given in the sensor frame (about the sensor origin) to the end
-        effector: returns [force; moment about the ee point] in task (world) axes
-        (:meth:`ee_wrench_transform`)."""
-        return self.ee_wrench_transform() @ np.r_[force_s, torque_s]
 
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) (n, n) including armature [kg m^2]."""

@@ -559,6 +559,7 @@ class Simulation:
             max_time_gap=float("inf"))     # the sensors restart the velocity filter after gaps
         self.arm_controller.task_origin = self.robot.task_origin
         self.arm_controller.R_ref = self.robot.R_ref
+        self.sensors.attach(self.arm_controller)       # the wrench at the ee, by the C++ kinematics
         if np.any(np.asarray(kp) != 0) or np.any(np.asarray(kd) != 0):
             self.arm_controller.posture = (self.q_posture, kp, kd)
         if reference is None:

@@ -5,9 +5,9 @@ The controller only sees what these classes return, never MuJoCo's internal stat
 * joint positions from the encoders (optionally quantized);
 * joint velocities from a filtered finite-difference derivative of the measured
   positions, evaluated at the control rate (first-order low-pass, 50 Hz cut-off);
-* the end-effector orientation from the forward kinematics of the measured q (Pinocchio,
-  :class:`mpic.robot.model.RobotModel`), to express the wrench in the task axes (the task
-  pose and velocity are the arm controller's, :class:`mpic.ArmController`);
+* the task pose, velocity and the wrench at the end effector in task axes are the arm
+  controller's (:class:`mpic.ArmController`: ``sensor_wrench`` with its own forward
+  kinematics of the measured q, see :meth:`RobotSensors.attach`);
 * the end-effector wrench from the 6-axis F/T sensor between flange and tool, with a
   constant bias and Gaussian noise, the tool's gravity compensated, moved to the
   end-effector point and expressed in the task axes in the paper's sign convention
@@ -303,10 +303,6 @@ class FTSensor:
         w[3:] = self._com_skew @ w[:3]                       # c x g_s
         return w
 
-    def compensate(self, reading: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
-        """f_ext in the sensor frame (about the sensor origin), paper sign: reading +
-        gravity wrench of the tool."""
-        return reading + self.gravity_wrench(R_sensor)
 
 
 @dataclass
@@ -404,8 +400,26 @@ class RobotSensors:
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
         self._R_es = robot.X_ee_sensor.rotation.copy()
-        self._T = np.zeros((6, 6))              # RobotModel.ee_wrench_transform, per step
+        self._to_ee = None                      # ArmController.sensor_wrench, set by attach()
         self._reset_stream(0.0)
+
+    def attach(self, arm_controller) -> None:
+        """Express the wrench as the controller needs it, with the controller's own kinematics:
+        the sensor frame and the tool it carries are declared to ``arm_controller``
+        (``mpic.ArmController.set_ft_sensor``), whose ``sensor_wrench`` then turns each reading
+        into f_ext and f_ff at the ee point, world axes.  Needed before :meth:`measure`."""
+        ft = self.ft
+        arm_controller.set_ft_sensor(self.robot.sensor_frame, ft.tool_mass, ft.tool_com)
+        self._to_ee = arm_controller.sensor_wrench
+        self._init_force_filters()
+
+    def _init_force_filters(self) -> None:
+        if self.force_filter is None or self._to_ee is None:
+            return
+        self.force_filter.reset(0.0)
+        # the raw reading at rest is minus the tool weight: f_ff = -(T g_w) = -f_ext(0)
+        f_weight, _ = self._to_ee(self.joints.q, np.zeros(6))
+        self.ff_filter.reset(-f_weight)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Start the estimators at the current (resting) state."""
@@ -414,11 +428,7 @@ class RobotSensors:
         self.robot.update(self.joints.q, np.zeros(len(q)))
         self._reset_stream(float(data.time))
         self.acc_filter.reset(0.0)
-        if self.force_filter is not None:
-            self.force_filter.reset(0.0)
-            # raw reading at rest = tool weight, moved to the ee point
-            w = -self.ft.gravity_wrench(self.robot.R @ self._R_es)
-            self.ff_filter.reset(self.robot.sensor_to_ee_wrench(w[:3], w[3:]))
+        self._init_force_filters()
 
     def _reset_stream(self, t: float) -> None:
         self._seq = 0
@@ -461,6 +471,7 @@ class RobotSensors:
             self._w_rejected = None
             return w, flags
         if self._w_ok is None:   # nothing accepted yet: the reading at rest (tool weight)
+            self.robot.kinematics(self.joints.q)
             return -self.ft.gravity_wrench(self.robot.R @ self._R_es), flags
         return self._w_ok, flags
 
@@ -500,18 +511,16 @@ class RobotSensors:
             flags |= _TIME_GAP
         else:
             q, dq = j.measure(pk.q)
-        robot = self.robot
-        robot.kinematics(q)                                   # FK of the measured q: R
+        if self._to_ee is None:
+            raise RuntimeError("RobotSensors.measure: call attach(arm_controller) first")
         raw, wflags = self._check_wrench(pk.wrench)
         flags |= wflags
         if not wflags:
             self._w_ok = raw.copy()
             self._w_ok_stamp = pk.stamp
-        # f_ff = T raw (robot on tool, at the ee point, task axes); f = T (raw + tool weight):
-        # FTSensor.compensate, then RobotModel.sensor_to_ee_wrench
-        T = robot.ee_wrench_transform(self._T)
-        f_ff = T @ raw
-        f = f_ff + T @ self.ft.gravity_wrench(robot.R @ self._R_es)
+        # f_ff: the reading at the ee point, task axes; f: plus the tool weight (C++, the
+        # controller's kinematics of the measured q)
+        f, f_ff = self._to_ee(q, raw)
         if self.force_filter is not None:
             f = self.force_filter(f).copy()
             f_ff = self.ff_filter(f_ff).copy()
@@ -520,12 +529,6 @@ class RobotSensors:
                         ft_age=pk.stamp - self._w_ok_stamp, flags=int(flags))
         self._last_meas = m
         return m
-
-    def tool_gravity_ff(self) -> np.ndarray:
-        """Raw F/T reading at rest in free space (the tool's weight) moved to the ee
-        point, task axes, at the robot model's current state (braking feedforward)."""
-        w = -self.ft.gravity_wrench(self.robot.R @ self._R_es)
-        return self.robot.sensor_to_ee_wrench(w[:3], w[3:])
 
 
 def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY, frame_body: str | None = None):
