@@ -187,3 +187,26 @@ TEST(ArmNoAlloc, TrackerSeesAllocationsInThisExecutable) {
   }
   EXPECT_GT(n, 0);
 }
+
+TEST(ArmNoAlloc, SensorWrench) {
+  // the F/T reading at the ee point (C++ kinematics): no allocation, the tool's weight added
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance());
+  ctl.set_ft_sensor("ft_site", 0.5, Eigen::Vector3d(0.0, 0.0, 0.03));
+  Eigen::VectorXd q(7);
+  q << 0.1, 0.8, -0.2, -1.5, 0.3, 0.7, 0.2;
+  mpic::Vector6d w = mpic::Vector6d::Zero(), f, ff;
+  w[2] = 3.0;
+  long n = 0;
+  bool ok = false;
+  {
+    Tracker t;
+    for (int k = 0; k < 100; ++k) ok = ctl.sensor_wrench(q, w, f, ff);
+    n = t.count();
+  }
+  EXPECT_TRUE(ok);
+  EXPECT_EQ(n, 0);
+  EXPECT_NEAR((f - ff).head<3>()[2], -0.5 * 9.81, 1e-12);  // the weight, world z
+  EXPECT_NEAR(ff.head<3>().norm(), 3.0, 1e-12);             // a rotation keeps the force's size
+  q[0] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(ctl.sensor_wrench(q, w, f, ff));
+}
