@@ -243,7 +243,8 @@ class JointSensor:
 
 class FTSensor:
     """6-axis F/T sensor model: raw wrench + constant bias + white Gaussian noise,
-    minus the tare offset, plus the tool's gravity wrench.
+    minus the tare offset (the tool's weight is compensated by the arm controller,
+    ``ArmController.sensor_wrench``; :meth:`gravity_wrench` is what the tool adds to the reading).
 
     tool_mass [kg], tool_com [m] (tool centre of mass in the sensor frame),
     noise_std = (force [N], torque [Nm]) standard deviations (ATI Mini40 class:
@@ -329,7 +330,7 @@ class RobotSensors:
     """Reads a MuJoCo simulation the way the real robot's interfaces would.
 
     mj_model: the compiled scene (with the ``ft_force``/``ft_torque`` sensors);
-    robot: the controller-side :class:`RobotModel` (FK of the measured state);
+    robot: the controller-side :class:`RobotModel` (the sensor frame; FK for the reading at rest);
     dt: control period [s].
     force_cutoff_hz: first-order low-pass on the wrench [Hz] (None = raw, like the
     sensor's own configurable filter).  It is needed for stiff contact: with the
