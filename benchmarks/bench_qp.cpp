@@ -13,8 +13,15 @@
 // do not count as the cost of the step. "single_pass" gives the same statistics over all
 // repetitions' samples, interruptions included.
 //
-//   mpic_bench [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--repeat 3]
-//              [--no-qpoases] [--split-only] [--trace US]
+// Scenario "safety" (--scenario safety --polytope FILE): every safety limit on. The Δu box ±0.1,
+// the speed polytope of FILE (one row per face: m direction entries, then the bound [m/s];
+// `mpic bench --scenario safety` writes mpic.safety.reduced_speed_limits()), force_max
+// (default 140 N on x, y, z), a reference p_r,i = 0.15 sin(ω t + φ_i) on x, y, z with
+// ω = 0.94 / 0.15 rad/s (0.94 m/s peak per axis) and a 40 N push on x from t = 1 s to 1.5 s.
+//
+//   mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N]
+//              [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--repeat 3]
+//              [--no-qpoases] [--split-only] [--trace US] [--budget US]
 #include <mpic/mpic.hpp>
 
 #include <algorithm>
@@ -73,15 +80,76 @@ mpic::Impedance impedance(bool coupled) {
   return mpic::Impedance(Mf, Df, Kf);
 }
 
-mpic::Limits limits() {
+// The scenario: limits, reference and push of the closed loop.
+struct Scenario {
+  bool safety = false;
+  Eigen::MatrixXd directions;  // speed polytope rows (r × 6)
+  Eigen::VectorXd speed_max;   // [m/s] per row
+  double force_max = 140.0;    // [N] on x, y, z
+};
+
+mpic::Limits limits(const Scenario& sc) {
   mpic::Limits L(6);
   L.delta_u_min.setConstant(-0.1);
   L.delta_u_max.setConstant(0.1);
+  if (sc.safety) {
+    L.set_velocity_directions(sc.directions, sc.speed_max);
+    for (int i = 0; i < 3; ++i) L.force_max[i] = sc.force_max;
+    return L;
+  }
   L.position_min[0] = -0.006;
   L.velocity_min[0] = L.velocity_min[1] = -0.02;
   L.velocity_max[0] = L.velocity_max[1] = 0.02;
   L.acceleration_min[1] = -0.4;
   return L;
+}
+
+// Reference of stage j at time t: box scenario, rest at the origin; safety scenario,
+// p_r,i = a sin(ω t + φ_i) on x, y, z (a = 0.15 m, a ω = 0.94 m/s).
+void reference(const Scenario& sc, double t, double dt, mpic::MpicInput& in) {
+  in.x_ref.setZero();
+  in.u_ref.setZero();
+  if (!sc.safety) return;
+  const double a = 0.15, w = 0.94 / a;
+  for (int j = 0; j < in.x_ref.rows(); ++j) {
+    const double tj = t + j * dt;
+    for (int i = 0; i < 3; ++i) {
+      const double ph = w * tj + 2.0 * i;
+      in.x_ref(j, i) = a * w * std::cos(ph);        // ṗ_r [m/s]
+      in.x_ref(j, 6 + i) = a * std::sin(ph);        // p_r [m]
+      in.u_ref(j, i) = -a * w * w * std::sin(ph);   // p̈_r [m/s²]
+    }
+  }
+}
+
+// f_ext at step k (k < 0: warm-up).
+void push(const Scenario& sc, int k, double dt, Eigen::VectorXd& x) {
+  if (!sc.safety) {
+    const bool on = k > 20 || k < 0;
+    x[12] = on ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
+    x[13] = on ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
+    return;
+  }
+  const double t = k * dt;
+  x[12] = (t >= 1.0 && t < 1.5) ? 40.0 : 0.0;
+}
+
+bool read_polytope(const char* path, Scenario& sc) {
+  std::FILE* f = std::fopen(path, "r");
+  if (!f) return false;
+  std::vector<double> v;
+  double d;
+  while (std::fscanf(f, "%lf", &d) == 1) v.push_back(d);
+  std::fclose(f);
+  if (v.empty() || v.size() % 7 != 0) return false;
+  const int r = static_cast<int>(v.size() / 7);
+  sc.directions.resize(r, 6);
+  sc.speed_max.resize(r);
+  for (int j = 0; j < r; ++j) {
+    for (int i = 0; i < 6; ++i) sc.directions(j, i) = v[7 * j + i];
+    sc.speed_max[j] = v[7 * j + 6];
+  }
+  return true;
 }
 
 double noise_probe() {
@@ -108,6 +176,10 @@ int main(int argc, char** argv) {
   int steps = 2000, repeat = 3;
   bool with_qpoases = true, split_only = false;
   double trace_us = -1;  // --trace T: print the steps slower than T µs (first backend)
+  double budget_us = -1; // --budget B: MpicSettings::max_solve_time of our solver [µs]
+  Scenario sc;
+  const char* polytope = nullptr;
+  std::string scenario = "box";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
@@ -115,11 +187,26 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
     else if (!std::strcmp(argv[i], "--trace") && i + 1 < argc) trace_us = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--budget") && i + 1 < argc) budget_us = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) scenario = argv[++i];
+    else if (!std::strcmp(argv[i], "--polytope") && i + 1 < argc) polytope = argv[++i];
+    else if (!std::strcmp(argv[i], "--force-max") && i + 1 < argc) sc.force_max = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
     else {
-      std::fprintf(stderr, "usage: mpic_bench [--horizons 5,10,...] [--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US]\n");
+      std::fprintf(stderr, "usage: mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N] [--horizons 5,10,...] "
+                           "[--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US] [--budget US]\n");
       return 2;
     }
+  }
+  if (scenario == "safety") {
+    sc.safety = true;
+    if (!polytope || !read_polytope(polytope, sc)) {
+      std::fprintf(stderr, "mpic_bench: --scenario safety needs --polytope FILE (rows of 6 directions and a bound)\n");
+      return 2;
+    }
+  } else if (scenario != "box") {
+    std::fprintf(stderr, "mpic_bench: --scenario must be box or safety, got %s\n", scenario.c_str());
+    return 2;
   }
   if (repeat < 1) {
     std::fprintf(stderr, "mpic_bench: --repeat must be >= 1\n");
@@ -153,14 +240,17 @@ int main(int argc, char** argv) {
         mpic::MpicSettings base;
         base.dt = dt;
         base.horizon = H;
-        runs.push_back({coupled ? "dual_active_set" : "dual_active_set_split", base});
-        if (!coupled && !split_only) {
+        mpic::MpicSettings ours = base;
+        if (budget_us > 0) ours.max_solve_time = budget_us * 1e-6;
+        // the polytope rows couple the axes: no per-axis split in the safety scenario
+        runs.push_back({coupled || sc.safety ? "dual_active_set" : "dual_active_set_split", ours});
+        if (!coupled && !split_only && !sc.safety) {
           mpic::MpicSettings c = base;
           c.decouple = 0;
           runs.push_back({"dual_active_set", c});
         }
 #ifdef MPIC_WITH_QPOASES
-        if (with_qpoases && (H <= 50 || coupled == false)) {
+        if (with_qpoases && (H <= 50 || (coupled == false && !sc.safety))) {
           mpic::MpicSettings q = base;
           q.backend = mpic::QpBackend::kQpOases;
           q.decouple = 0;
@@ -170,7 +260,7 @@ int main(int argc, char** argv) {
 #endif
         std::vector<mpic::MPIC> ctrls;
         ctrls.reserve(runs.size());
-        for (auto& r : runs) ctrls.emplace_back(imp, limits(), r.s);
+        for (auto& r : runs) ctrls.emplace_back(imp, limits(sc), r.s);
         std::vector<mpic::MpicInput> ins;
         std::vector<mpic::MpicOutput> outs;
         for (auto& c : ctrls) {
@@ -182,20 +272,22 @@ int main(int argc, char** argv) {
         // 1. The closed loop, driven by the first backend (the default): the sequence of problems
         //    (x0, u_{−1}) that every backend then solves.
         std::vector<Eigen::VectorXd> X, U;
+        std::vector<mpic::RowMatrixXd> XR, UR;
         int active = 0;
         {
           Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
           const int warmup = 100;
           for (int k = -warmup; k < steps; ++k) {
-            const bool push = k > 20 || k < 0;
-            x[12] = push ? 5.0 : 0.0;  // f_x: the robot is pushed in −x (towards the position bound)
-            x[13] = push ? 5.0 : 0.0;  // f_y: pushed in −y (the a_y bound)
+            push(sc, k, dt, x);
+            reference(sc, std::max(k, 0) * dt, dt, ins[0]);
             ins[0].x0 = x;
             ins[0].u_prev = u;
             ctrls[0].update(ins[0], outs[0]);
             if (k >= 0) {
               X.push_back(x);
               U.push_back(u);
+              XR.push_back(ins[0].x_ref);
+              UR.push_back(ins[0].u_ref);
               if (outs[0].active_constraints > 0) ++active;
               if (trace_us >= 0 && outs[0].solve_time * 1e6 > trace_us)
                 std::printf("{\"trace\": {\"H\": %d, \"step\": %d, \"us\": %.1f, \"iterations\": %d, \"active\": %d}}\n", H,
@@ -216,17 +308,23 @@ int main(int argc, char** argv) {
         std::vector<std::vector<std::vector<double>>> times(ctrls.size(), std::vector<std::vector<double>>(repeat));
         std::vector<std::vector<Eigen::VectorXd>> cmd(ctrls.size());
         bool repeatable = true;
+        std::vector<int> cut(ctrls.size(), 0), shifted(ctrls.size(), 0), max_it(ctrls.size(), 0);
         for (int rep = 0; rep < repeat; ++rep)
           for (size_t c = 0; c < ctrls.size(); ++c) {
             ctrls[c].reset(Eigen::VectorXd::Zero(6));
             for (int k = 0; k < steps; ++k) {
               ins[c].x0 = X[k];
               ins[c].u_prev = U[k];
+              ins[c].x_ref = XR[k];
+              ins[c].u_ref = UR[k];
               ctrls[c].update(ins[c], outs[c]);
               times[c][rep].push_back(outs[c].solve_time * 1e6);
-              if (rep == 0)
+              if (rep == 0) {
                 cmd[c].push_back(outs[c].u);
-              else if (!(outs[c].u.array() == cmd[c][k].array()).all())
+                cut[c] += outs[c].status == mpic::Status::kTimeLimit;
+                shifted[c] += (outs[c].flags & mpic::kFlagShiftedPlan) != 0;
+                max_it[c] = std::max(max_it[c], outs[c].iterations);
+              } else if (!(outs[c].u.array() == cmd[c][k].array()).all())
                 repeatable = false;
             }
           }
@@ -258,11 +356,13 @@ int main(int argc, char** argv) {
         for (size_t c = 0; c < ctrls.size(); ++c) {
           const Stats st = stats(best[c]), s1 = stats(pooled[c]);
           std::printf(
-              "{\"dt\": %g, \"H\": %d, \"impedance\": \"%s\", \"backend\": \"%s\", \"median_us\": %.3f, "
+              "{\"scenario\": \"%s\", \"rows\": %d, \"variables\": %d, \"time_limit_steps\": %d, \"shifted_steps\": %d, "
+              "\"max_iterations\": %d, \"dt\": %g, \"H\": %d, \"impedance\": \"%s\", \"backend\": \"%s\", \"median_us\": %.3f, "
               "\"p99_us\": %.3f, \"max_us\": %.3f, \"median_ratio_to_qpoases\": %.4f, \"p99_ratio_to_qpoases\": %.4f, "
               "\"single_pass\": {\"median_us\": %.3f, \"p99_us\": %.3f, \"max_us\": %.3f, \"median_ratio_to_qpoases\": %.4f, "
               "\"p99_ratio_to_qpoases\": %.4f}, "
               "\"max_abs_du_vs_qpoases\": %.3e, \"active_fraction\": %.3f, \"steps\": %d, \"repeat\": %d, \"repeatable\": %s}\n",
+              scenario.c_str(), ctrls[c].problem().n_rows(), ctrls[c].problem().n_var(), cut[c], shifted[c], max_it[c],
               dt, H, coupled ? "coupled" : "diagonal", runs[c].name.c_str(), st.median, st.p99, st.max,
               iq >= 0 ? st.median / sq.median : -1.0, iq >= 0 ? st.p99 / sq.p99 : -1.0, s1.median, s1.p99, s1.max,
               iq >= 0 ? s1.median / sq1.median : -1.0, iq >= 0 ? s1.p99 / sq1.p99 : -1.0, maxdiff[c],

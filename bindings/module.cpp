@@ -79,7 +79,8 @@ NB_MODULE(_core, mod) {
       .value("ITERATION_LIMIT", mpic::Status::kIterationLimit)
       .value("INVALID_INPUT", mpic::Status::kInvalidInput)
       .value("SOLVER_ERROR", mpic::Status::kSolverError)
-      .value("STALE_INPUT", mpic::Status::kStaleInput);
+      .value("STALE_INPUT", mpic::Status::kStaleInput)
+      .value("TIME_LIMIT", mpic::Status::kTimeLimit);
   nb::enum_<mpic::Flag>(mod, "Flag", nb::is_arithmetic(), "Bits of MpicOutput.flags.")
       .value("NONE", mpic::kFlagNone)
       .value("NON_FINITE", mpic::kFlagNonFinite)
@@ -88,7 +89,8 @@ NB_MODULE(_core, mod) {
       .value("TIME_BACKWARDS", mpic::kFlagTimeBackwards)
       .value("TIME_GAP", mpic::kFlagTimeGap)
       .value("FALLBACK", mpic::kFlagFallback)
-      .value("FORCE_LIMIT", mpic::kFlagForceLimit);
+      .value("FORCE_LIMIT", mpic::kFlagForceLimit)
+      .value("SHIFTED_PLAN", mpic::kFlagShiftedPlan);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")
@@ -98,7 +100,18 @@ NB_MODULE(_core, mod) {
       .value("OPTIMAL", mpic::QpStatus::kOptimal)
       .value("INFEASIBLE", mpic::QpStatus::kInfeasible)
       .value("ITERATION_LIMIT", mpic::QpStatus::kIterationLimit)
-      .value("ERROR", mpic::QpStatus::kError);
+      .value("ERROR", mpic::QpStatus::kError)
+      .value("TIME_LIMIT", mpic::QpStatus::kTimeLimit);
+
+  // ------------------------------------------------------------------ clocks of the time budget
+  nb::class_<mpic::Clock>(mod, "Clock", "Time source of MpicSettings.max_solve_time (C++ mpic::Clock).");
+  nb::class_<mpic::StepClock, mpic::Clock>(
+      mod, "StepClock",
+      "A deterministic clock for tests: every read returns the current value, then adds `increment` [s].")
+      .def(nb::init<double, double>(), "increment"_a = 1e-6, "start"_a = 0.0)
+      .def_prop_ro("reads", &mpic::StepClock::reads, "how often the clock was read")
+      .def_prop_rw("value", &mpic::StepClock::value, &mpic::StepClock::set, "the next reading [s]")
+      .def("set_increment", &mpic::StepClock::set_increment, "increment"_a);
 
   // ------------------------------------------------------------------ Impedance (eq. 5, 11)
   nb::class_<mpic::Impedance>(mod, "Impedance",
@@ -296,7 +309,8 @@ NB_MODULE(_core, mod) {
            [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
               nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
               double soft_penalty_quadratic, double max_abs_input, int lookahead_steps, double max_force_jump,
-              int force_jump_hold, double max_time_gap, int decouple) {
+              int force_jump_hold, double max_time_gap, int decouple, nb::handle max_solve_time,
+              int time_check_interval) {
              mpic::MpicSettings s;
              s.dt = dt;
              s.horizon = horizon;
@@ -311,13 +325,15 @@ NB_MODULE(_core, mod) {
              s.force_jump_hold = force_jump_hold;
              s.max_time_gap = max_time_gap;
              s.decouple = decouple;
+             if (!max_solve_time.is_none()) s.max_solve_time = nb::cast<double>(max_solve_time);
+             s.time_check_interval = time_check_interval;
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
            },
            "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
            "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
            "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1,
            "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0,
-           "decouple"_a = -1)
+           "decouple"_a = -1, "max_solve_time"_a.none() = nb::none(), "time_check_interval"_a = 4)
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref, double t) {
@@ -348,6 +364,12 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
+      .def_prop_ro("max_solve_time", [](const PyMPIC& s) { return s.ctrl.settings().max_solve_time; },
+                   "time budget of update() [s] (inf = none)")
+      .def_prop_ro("time_check_interval", [](const PyMPIC& s) { return s.ctrl.settings().time_check_interval; })
+      .def(
+          "set_clock", [](PyMPIC& s, mpic::Clock* c) { s.ctrl.set_clock(c); }, "clock"_a.none(), nb::keep_alive<1, 2>(),
+          "The clock of max_solve_time and solve_time (None = the steady clock); kept alive by the controller.")
       .def("status_counts", [](const PyMPIC& s) {
         nb::dict d;
         const auto& c = s.ctrl.status_counts();

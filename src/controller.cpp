@@ -41,6 +41,10 @@ void MpicSettings::validate() const {
   if (force_jump_hold < 0) detail::fail("force_jump_hold: must be >= 0, got " + std::to_string(force_jump_hold));
   if (!(max_time_gap >= 0.0)) detail::fail("max_time_gap: must be >= 0 (0 = auto), got " + detail::num(max_time_gap));
   if (!(max_abs_input > 0.0)) detail::fail("max_abs_input: must be > 0, got " + detail::num(max_abs_input));
+  if (!(max_solve_time > 0.0))
+    detail::fail("max_solve_time: must be > 0 [s] (inf = no budget), got " + detail::num(max_solve_time));
+  if (time_check_interval < 1)
+    detail::fail("time_check_interval: must be >= 1 iteration, got " + std::to_string(time_check_interval));
 }
 
 void MpicInput::set_constant_reference(const Eigen::Ref<const VectorXd>& x_ref_row,
@@ -188,6 +192,9 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   uic_.setZero(m);
   xw_.setZero(n);
   force_rejects_.setZero(m);
+  clock_ = &SteadyClock::instance();
+  plan_.setZero(nu);
+  gz_.setZero(nr);
   if (settings_.max_time_gap == 0.0) settings_.max_time_gap = 5.0 * settings_.dt;
   last_x0_.setZero(n);
   last_u_.setZero(m);
@@ -228,12 +235,24 @@ void MPIC::reset(const VectorXd& u_prev) {
   if (solver_) solver_->reset();
   if (hard_solver_) hard_solver_->reset();
   soft_last_ = false;
+  plan_ok_ = false;
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     Eigen::VectorXd ui(1);
     ui << u_prev[static_cast<Eigen::Index>(i)];
     axes_[i]->reset(ui);
   }
   last_u_ = u_prev;
+}
+
+void MPIC::set_clock(Clock* clock) {
+  clock_ = clock ? clock : &SteadyClock::instance();
+  for (auto& a : axes_) a->set_clock(clock);
+}
+
+void MPIC::set_deadline(const Deadline& d) {
+  if (solver_) solver_->set_deadline(d);
+  if (hard_solver_) hard_solver_->set_deadline(d);
+  for (auto& a : axes_) a->set_deadline(d);
 }
 
 void MPIC::set_max_iterations(int n) {
@@ -317,6 +336,42 @@ void MPIC::fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& 
   problem_.predict(x_s_, u_s_, out.du, out.x_pred);
   out.slack = 0.0;
   out.slack_variables.setZero();
+  plan_ok_ = false;  // the fallback moves one step only: no plan to shift after it
+  for (auto& a : axes_) a->plan_ok_ = false;
+}
+
+// The command of a step cut by the time budget: the last plan (Δu_0..Δu_{H−1}) shifted by one
+// stage, Δu'_k = Δu_{k+1}, Δu'_{H−1} = 0, so that from u_{−1} = u_0 it applies the same inputs
+// u_1..u_{H−1} and then holds the last one. It is used only if it keeps, at the current state
+// and u_{−1}, the Δu box and every hard row (acceleration, hard position/velocity/direction
+// rows) to 1e-9 in the rows' normalized units; soft rows may be violated (reported in
+// out.slack), as the QP would allow with slack.
+bool MPIC::shifted_plan(const MpicInput& in, MpicOutput& out) {
+  if (!plan_ok_) return false;
+  const int m = problem_.m(), nu = problem_.n_du(), ns = problem_.n_slack();
+  problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+  z_.head(nu - m) = plan_.tail(nu - m);
+  z_.segment(nu - m, m).setZero();
+  z_.tail(ns).setZero();
+  constexpr double tol = 1e-9;
+  for (int j = 0; j < nu; ++j)
+    if (!(z_[j] >= lb_[j] - tol && z_[j] <= ub_[j] + tol)) return false;
+  const int nr = problem_.n_rows();
+  if (nr > 0) {
+    problem_.row_structure().apply(z_, gz_, false);
+    const auto& rows = problem_.rows();
+    for (int r = 0; r < nr; ++r)
+      if (rows[r].slack < 0 && !(gz_[r] >= lbA_[r] - tol * (1.0 + std::abs(lbA_[r])) &&
+                                 gz_[r] <= ubA_[r] + tol * (1.0 + std::abs(ubA_[r]))))
+        return false;
+  }
+  out.du = z_.head(nu);
+  out.u = in.u_prev + out.du.head(m);
+  if (predict_in_core_) problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
+  out.slack_variables.setZero();
+  out.slack = ns > 0 ? std::max(0.0, problem_.max_violation(xw_, in.u_prev, z_, true)) : 0.0;
+  plan_ = out.du;
+  return true;
 }
 
 // Force limit (Limits::force_max): the spring force of stage k's reference on the measured
@@ -409,6 +464,7 @@ static int severity(Status s) {
     case Status::kSoftConstraintsRelaxed: return 1;
     case Status::kInfeasible: return 2;
     case Status::kIterationLimit: return 3;
+    case Status::kTimeLimit: return 3;
     case Status::kSolverError: return 4;
     default: return 5;
   }
@@ -453,7 +509,9 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
       for (int k = 0; k < H; ++k) azu[k] = zu_[k * m + i];
     }
     const Status si = a.solve_core(ai, ao, axes_take_zu_);
-    if (severity(si) > severity(st)) st = si;
+    if (severity(si) > severity(st) || (si == Status::kTimeLimit && st == Status::kIterationLimit)) st = si;
+    shifted_ = shifted_ || a.shifted_;
+    fell_back_ = fell_back_ || (!is_solved(si) && !a.shifted_);
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
                                  ? -1 : out.active_constraints + ao.active_constraints;
@@ -478,6 +536,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
   Status st = Status::kOptimal;
   out.iterations = 0;
   out.active_constraints = 0;
+  shifted_ = false;
   if (!problem_.has_constraints()) {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
     if (zu_ready)
@@ -558,6 +617,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
       case QpStatus::kOptimal: st = Status::kOptimal; break;
       case QpStatus::kInfeasible: st = Status::kInfeasible; break;
       case QpStatus::kIterationLimit: st = Status::kIterationLimit; break;
+      case QpStatus::kTimeLimit: st = Status::kTimeLimit; break;
       default: st = Status::kSolverError; break;
     }
   }
@@ -578,20 +638,34 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     } else {
       out.slack = 0.0;
     }
+    plan_ = out.du;
+    plan_ok_ = true;
   } else {
     if (is_solved(st)) st = Status::kSolverError;
-    fallback(in, false, false, out);
+    if (st == Status::kTimeLimit && shifted_plan(in, out)) {
+      shifted_ = true;
+    } else {
+      fallback(in, false, false, out);
+    }
   }
   return st;
 }
 
 Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
-  const auto t0 = std::chrono::steady_clock::now();
+  const double t0 = clock_->now();
   const int m = problem_.m();
   Status st = Status::kOptimal;
   unsigned flags = 0;
   out.iterations = 0;
   out.active_constraints = 0;
+  shifted_ = fell_back_ = false;
+  if (std::isfinite(settings_.max_solve_time) && predict_in_core_) {  // the parent sets the axes'
+    Deadline d;
+    d.clock = clock_;
+    d.at = t0 + settings_.max_solve_time;
+    d.check_every = settings_.time_check_interval;
+    set_deadline(d);
+  }
   xw_ = in.x0;
   // timestamps: stale (not after the previous one) or a gap in the stream
   bool stale = false;
@@ -648,13 +722,16 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     out.du.setZero();
     for (int i = 0; i < m; ++i) out.u[i] = std::isfinite(last_u_[i]) ? last_u_[i] : 0.0;
     out.x_pred.setZero();
+    shifted_ = false;
+    plan_ok_ = false;
   }
   last_u_ = out.u;
-  if (!is_solved(st)) flags |= kFlagFallback;
+  if (shifted_) flags |= kFlagShiftedPlan;
+  if (!is_solved(st) && (!shifted_ || fell_back_)) flags |= kFlagFallback;
   out.flags = flags;
   out.status = st;
   counts_[static_cast<int>(st)]++;
-  out.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  out.solve_time = clock_->now() - t0;
   return st;
 }
 

@@ -290,6 +290,21 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   std::fill(is_active_.begin(), is_active_.end(), 0);
   const double tol = settings_.feasibility_tol;
   int iter = 0;
+  // Time budget: the clock is read before the first iteration and then every check_every
+  // iterations; no iteration starts after a read at or past the deadline.
+  const bool timed = deadline_.active();
+  const int every = deadline_.check_every > 0 ? deadline_.check_every : 1;
+  int next_check = 0;  // iteration count at which the clock is read next
+  bool expired = false;
+  auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
+  auto time_up = [&]() -> bool {
+    if (!timed) return false;
+    if (expired) return true;
+    if (iter < next_check) return false;
+    next_check = iter + every;
+    expired = deadline_.clock->now() >= deadline_.at;
+    return expired;
+  };
   auto bound_of = [&](int c, int side) -> double {
     if (c < n_) return side > 0 ? lb[c] : ub[c];
     return side > 0 ? lbA[c - n_] : ubA[c - n_];
@@ -334,6 +349,11 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
         for (int i = 0; i < n_; ++i) x[i] += step_[i];
         break;
       }
+      if (time_up()) {
+        res.status = QpStatus::kTimeLimit;
+        res.iterations = iter;
+        goto done;
+      }
       drop_constraint(worst, qa);
       --qa;
       ++iter;
@@ -345,7 +365,6 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
     j_rotated_ = false;
   }
   if (nc_ > 0) g_times(x, gz_);
-  auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
 
   for (;;) {
     // Step 1: among the constraints violated by more than tol (bounds as they are, rows
@@ -377,6 +396,10 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
     }
     if (iter >= settings_.max_iterations) {
       res.status = QpStatus::kIterationLimit;
+      break;
+    }
+    if (time_up()) {
+      res.status = QpStatus::kTimeLimit;
       break;
     }
     const double sgn = static_cast<double>(pside);
@@ -448,13 +471,21 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
         res.iterations = iter;
         goto done;
       }
+      if (!added && time_up()) {
+        res.status = QpStatus::kTimeLimit;
+        res.iterations = iter;
+        goto done;
+      }
     }
   }
   res.iterations = iter;
 done:
   res.n_active = qa;
   // keep the factors for the next warm start; a periodic cold start bounds round-off drift in J
-  n_warm_ = (res.status == QpStatus::kOptimal && ++warm_solves_ < kColdEvery) ? qa : 0;
+  // (a solve cut by the deadline keeps its active set too: it is dual feasible, and the next
+  // solve, which starts from it, would otherwise redo the iterations that this one managed)
+  n_warm_ = ((res.status == QpStatus::kOptimal || res.status == QpStatus::kTimeLimit) &&
+             ++warm_solves_ < kColdEvery) ? qa : 0;
   if (n_warm_ == 0) warm_solves_ = 0;
   if (y.size() == n_ + nc_) {
     y.setZero();

@@ -1,5 +1,9 @@
 #include "mpic/qp_solver.hpp"
 
+#include <chrono>
+
+#include "mpic/clock.hpp"
+
 #include "mpic/dual_active_set.hpp"
 #include "mpic/status.hpp"
 #include "validate.hpp"
@@ -23,6 +27,15 @@ std::unique_ptr<QpSolver> make_qp_solver(QpBackend backend) {
   detail::fail("backend: unknown value " + std::to_string(static_cast<int>(backend)));
 }
 
+double SteadyClock::now() noexcept {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+SteadyClock& SteadyClock::instance() noexcept {
+  static SteadyClock c;
+  return c;
+}
+
 const char* to_string(QpBackend b) noexcept {
   switch (b) {
     case QpBackend::kDualActiveSet: return "dual_active_set";
@@ -40,6 +53,7 @@ const char* to_string(Status s) noexcept {
     case Status::kInvalidInput: return "invalid_input";
     case Status::kSolverError: return "solver_error";
     case Status::kStaleInput: return "stale_input";
+    case Status::kTimeLimit: return "time_limit";
   }
   return "unknown";
 }

@@ -1,6 +1,7 @@
 // mpic: the impedance controller (eq. 6, 14) and the model predictive impedance controller (eq. 15–25).
 #pragma once
 
+#include "mpic/clock.hpp"
 #include "mpic/condensed.hpp"
 #include "mpic/dual_active_set.hpp"
 #include "mpic/impedance.hpp"
@@ -58,6 +59,15 @@ struct MpicSettings {
   /// With finite timestamps MpicInput::t: a timestamp not after the previous one, or more than
   /// max_time_gap after it, gives Status::kStaleInput and a braking command. 0 = auto (5·dt).
   double max_time_gap = 0.0;  // [s]
+  /// Time budget of one update() [s] (inf = none). The solver reads the clock (MPIC::set_clock)
+  /// before its first iteration and every time_check_interval iterations, and starts no
+  /// iteration after a read past t_start + max_solve_time; the cut step returns
+  /// Status::kTimeLimit with the previous plan shifted by one stage when that plan still keeps
+  /// the hard rows (Δu box, acceleration, hard position/velocity) at the new state, else the
+  /// clamped IC fallback. update() then returns within the budget plus a margin of at most
+  /// time_check_interval solver iterations and the O(rows + H m²) check and prediction.
+  double max_solve_time = std::numeric_limits<double>::infinity();  // [s]
+  int time_check_interval = 4;  ///< solver iterations between clock reads (with max_solve_time)
   void validate() const;               ///< throws std::invalid_argument
 };
 
@@ -114,6 +124,9 @@ class MPIC {
   /// How often each Status was returned since construction (index = int(Status)).
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
   void set_max_iterations(int n);
+  /// The clock of max_solve_time and of MpicOutput::solve_time (nullptr = SteadyClock). Not
+  /// owned: it must outlive the controller. For tests (StepClock) and for robot clocks.
+  void set_clock(Clock* clock);
 
  private:
   bool input_valid(const MpicInput& in, unsigned& flags) const;
@@ -121,6 +134,9 @@ class MPIC {
   // zu_ready: zu_ already holds the unconstrained point (set by the parent of a split path)
   Status solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready = false) noexcept;
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
+  // the previous plan shifted by one stage, if it keeps the hard rows at the current state
+  bool shifted_plan(const MpicInput& in, MpicOutput& out);
+  void set_deadline(const Deadline& d);
   void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
   bool shape_reference(const MpicInput& in);
 
@@ -155,6 +171,12 @@ class MPIC {
   // last valid data for the fallback
   Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
   std::array<std::uint64_t, kStatusCount> counts_{};
+  // time budget: the clock, the last solved (or shifted) plan, and whether the last step used it
+  Clock* clock_ = nullptr;
+  Eigen::VectorXd plan_, gz_;
+  bool plan_ok_ = false;
+  bool shifted_ = false;    // part of the last command is a shifted plan (kFlagShiftedPlan)
+  bool fell_back_ = false;  // split path: some axis used its fallback
   // decoupled path: one 1-D controller per axis with its own input/output
   std::vector<std::unique_ptr<MPIC>> axes_;
   std::vector<MpicInput> axis_in_;

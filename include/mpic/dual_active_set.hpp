@@ -15,7 +15,10 @@ namespace mpic {
 /// multipliers turn negative, which starts from the previous face when it is still right. The active
 /// set is represented by J (columns orthonormal in the P metric) and an upper-triangular R,
 /// updated by a Householder reflection (add) and Givens rotations (drop): O(n²) per
-/// iteration, no allocation after setup().
+/// iteration, no allocation after setup(). With a Deadline (set_deadline) it reads the clock
+/// before its first iteration and then every Deadline::check_every iterations, and starts no
+/// iteration after a read at or past the deadline (QpStatus::kTimeLimit; the active set reached
+/// so far is kept as the next warm start, since it is dual feasible).
 class DualActiveSetSolver final : public QpSolver {
  public:
   void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
@@ -40,6 +43,7 @@ class DualActiveSetSolver final : public QpSolver {
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
+  void set_deadline(const Deadline& d) override { deadline_ = d; }
 
  private:
   // constraint normal of constraint c (bounds first, then rows), times side sign
@@ -80,6 +84,7 @@ class DualActiveSetSolver final : public QpSolver {
   // differ from cold solves by 4e-12 (tests/cpp/test_solver.cpp checks 30,000 to 1e-9).
   static constexpr int kColdEvery = 100000;
   bool warm_start_ = true;
+  Deadline deadline_;
 };
 
 }  // namespace mpic

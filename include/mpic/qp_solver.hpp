@@ -15,6 +15,7 @@
 #include <memory>
 #include <string>
 
+#include "mpic/clock.hpp"
 #include "mpic/row_structure.hpp"
 
 namespace mpic {
@@ -26,7 +27,7 @@ enum class QpBackend : int {
   kQpOases = 1,        ///< qpOASES 3.2 QProblem with hot start (the paper's solver)
 };
 
-enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError };
+enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError, kTimeLimit };
 
 struct QpSettings {
   int max_iterations = 200;        ///< active-set changes per solve (cap)
@@ -67,6 +68,9 @@ class QpSolver {
   virtual const char* name() const = 0;
   /// Changes the iteration cap without reallocating.
   virtual void set_max_iterations(int n) = 0;
+  /// Optional: stop at `d` (see Deadline) from the next solve on, with QpStatus::kTimeLimit.
+  /// Backends that cannot keep a deadline ignore it (the built-in solver keeps it).
+  virtual void set_deadline(const Deadline& d) { (void)d; }
   /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
   /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
   virtual void set_row_structure(const RowStructure& s) { (void)s; }

@@ -15,10 +15,13 @@ enum class Status : int {
   kInvalidInput,            ///< non-finite or out-of-range input: clamped IC on the last valid data.
   kSolverError,             ///< the backend reported an error: clamped IC command applied.
   kStaleInput,              ///< timestamp went backwards, repeated or jumped: braking command applied.
+  kTimeLimit,               ///< MpicSettings::max_solve_time cut the solver short: the previous plan
+                            ///< shifted by one stage (kFlagShiftedPlan) if it keeps the hard rows, else
+                            ///< the clamped IC command (kFlagFallback).
 };
 
 /// Number of distinct statuses (for counters).
-inline constexpr int kStatusCount = 7;
+inline constexpr int kStatusCount = 8;
 
 /// Bits of MpicOutput::flags: what the input checks found (several may be set at once).
 enum Flag : unsigned {
@@ -30,6 +33,7 @@ enum Flag : unsigned {
   kFlagTimeGap = 1u << 4,        ///< timestamp jumped by more than max_time_gap
   kFlagFallback = 1u << 5,       ///< the command is a fallback, not the optimizer's
   kFlagForceLimit = 1u << 6,     ///< the reference was shaped by Limits::force_max
+  kFlagShiftedPlan = 1u << 7,    ///< the command is the previous plan shifted by one stage (kTimeLimit)
 };
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).

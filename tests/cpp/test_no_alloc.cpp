@@ -154,3 +154,29 @@ TEST(NoAlloc, QpOasesBackendReport) {
   SUCCEED();
 }
 #endif
+
+TEST(NoAlloc, TimeBudgetCutAndShiftedPlan) {
+  // The cut path (kTimeLimit: shifted plan or fallback) allocates nothing either; a StepClock
+  // makes every solve run out of time after a few clock reads.
+  mpic::Limits L = mpic_test::paper_limits(false);
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
+  for (int j = 0; j < 8; ++j) {
+    dirs(j, 0) = std::cos(j * M_PI / 4);
+    dirs(j, 1) = std::sin(j * M_PI / 4);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  for (int decouple : {0, -1}) {
+    mpic::MpicSettings s;
+    s.horizon = 20;
+    s.max_solve_time = 3e-6;
+    s.time_check_interval = 1;
+    s.decouple = decouple;
+    mpic::Limits Ld = L;
+    if (decouple == -1) Ld = mpic_test::paper_limits(false);  // the split path
+    mpic::MPIC ctrl(mpic_test::paper_impedance(), Ld, s);
+    mpic::StepClock clock(1e-6);
+    ctrl.set_clock(&clock);
+    EXPECT_EQ(allocations_in_loop(ctrl, 500, 7, true), 0);
+    EXPECT_GT(ctrl.status_counts()[static_cast<int>(mpic::Status::kTimeLimit)], 0u) << "decouple " << decouple;
+  }
+}

@@ -340,3 +340,112 @@ TEST(MPIC, HardFirstEqualsTheSoftQp) {
 }
 
 }  // namespace
+
+namespace {
+// A closed loop of the safety scenario (coupled SPD impedance, speed polytope, hard acceleration
+// rows) with its recorded QPs: (x0, u_prev) per step.
+struct Recorded {
+  std::vector<Eigen::VectorXd> x, u;
+};
+Recorded record_loop(mpic::MPIC& ctrl, int steps, unsigned seed) {
+  const int m = ctrl.dim();
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output();
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * m), u = Eigen::VectorXd::Zero(m), xr(3 * m), ur(m);
+  Recorded r;
+  for (int k = 0; k < steps; ++k) {
+    xr.setZero();
+    ur.setZero();
+    for (int i = 0; i < 3; ++i) {
+      const double ph = 6.0 * k * ctrl.settings().dt + 2.0 * i;
+      xr[i] = 0.9 * std::cos(ph);
+      xr[m + i] = 0.15 * std::sin(ph);
+    }
+    if (k % 50 == 0) x[2 * m] = (k / 50) % 2 ? 40.0 : 0.0;  // pushes on and off
+    x[2 * m + 1] = 5.0 * N(rng);
+    in.x0 = x;
+    in.u_prev = u;
+    in.set_constant_reference(xr, ur);
+    ctrl.update(in, out);
+    r.x.push_back(x);
+    r.u.push_back(u);
+    u = out.u;
+    x = ctrl.problem().model().A * x + ctrl.problem().model().B * u;
+  }
+  return r;
+}
+}  // namespace
+
+TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
+  // With a deadline the solver reads the clock before iteration 0, check_every, 2·check_every, …
+  // and starts no iteration after a read at or past the deadline. A StepClock whose j-th read
+  // returns j makes that exact: with the deadline at D, a solve that needs more than
+  // (D − 1)·check_every iterations stops after exactly that many, having read the clock D times;
+  // one that needs fewer returns the very same solution as without a deadline.
+  std::mt19937 rng(11);
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.acceleration_min.setConstant(-2.0);
+  L.acceleration_max.setConstant(2.0);
+  L.soft_velocity = false;
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(12, 6);
+  for (int j = 0; j < 12; ++j) {
+    const double a = j * M_PI / 6, b = (j % 3 - 1) * 0.6;
+    dirs(j, 0) = std::cos(a) * std::cos(b);
+    dirs(j, 1) = std::sin(a) * std::cos(b);
+    dirs(j, 2) = std::sin(b);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(12, 0.2));
+  mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                      mpic_test::random_spd(6, rng, 50, 500));
+  mpic::MpicSettings s;
+  s.horizon = 10;
+  mpic::MPIC ctrl(imp, L, s);
+  const Recorded rec = record_loop(ctrl, 300, 3);
+  const auto& pb = ctrl.problem();
+  mpic::QpSettings qs;
+  qs.max_iterations = 100000;
+  int cut = 0, whole = 0;
+  for (int every : {1, 3, 4}) {
+    for (int D = 1; D <= 6; ++D) {
+      for (size_t k = 0; k < rec.x.size(); k += 7) {
+        mpic::MpicInput in = ctrl.make_input();
+        mpic::DualActiveSetSolver ref, timed;
+        ref.setup(pb.P(), pb.G(), qs);
+        timed.setup(pb.P(), pb.G(), qs);
+        Eigen::VectorXd lb, ub, lbA, ubA, c, q, z0(pb.n_var()), z1(pb.n_var()), y;
+        lb.resize(pb.n_var()); ub.resize(pb.n_var()); lbA.resize(pb.n_rows()); ubA.resize(pb.n_rows());
+        c.resize(pb.n_du()); q.resize(pb.n_var());
+        pb.bounds(rec.x[k], rec.u[k], lb, ub, lbA, ubA);
+        pb.residual_offset(rec.x[k], rec.u[k], in.x_ref, in.u_ref, c);
+        pb.linear_term(c, q);
+        const mpic::QpResult r0 = ref.solve(q, lb, ub, lbA, ubA, z0, y);
+        ASSERT_EQ(r0.status, mpic::QpStatus::kOptimal);
+        mpic::StepClock clock(1.0, 1.0);  // reads 1, 2, 3, …
+        mpic::Deadline d;
+        d.clock = &clock;
+        d.at = D;
+        d.check_every = every;
+        timed.set_deadline(d);
+        const mpic::QpResult r1 = timed.solve(q, lb, ub, lbA, ubA, z1, y);
+        const int allowed = (D - 1) * every;
+        if (r0.iterations > allowed) {
+          ++cut;
+          EXPECT_EQ(r1.status, mpic::QpStatus::kTimeLimit);
+          EXPECT_EQ(r1.iterations, allowed) << "every " << every << " D " << D;
+          EXPECT_EQ(clock.reads(), static_cast<std::uint64_t>(D));
+        } else {
+          ++whole;
+          EXPECT_EQ(r1.status, mpic::QpStatus::kOptimal);
+          EXPECT_EQ(r1.iterations, r0.iterations);
+          EXPECT_LE((z1 - z0).cwiseAbs().maxCoeff(), 0.0);
+        }
+      }
+    }
+  }
+  EXPECT_GT(cut, 50);
+  EXPECT_GT(whole, 5);
+}
