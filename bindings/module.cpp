@@ -333,7 +333,7 @@ NB_MODULE(_core, mod) {
            "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
            "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1,
            "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0,
-           "decouple"_a = -1, "max_solve_time"_a.none() = nb::none(), "time_check_interval"_a = 4)
+           "decouple"_a = -1, "max_solve_time"_a.none() = nb::none(), "time_check_interval"_a = 1)
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref, double t) {

@@ -435,7 +435,17 @@ void MPIC::speed_clamp(const VectorXd& x, VectorXd& u) const {
     if (std::isfinite(L.velocity_max[i])) u[i] = std::min(u[i], braking_accel(L.velocity_max[i] - v, up, dt));
     if (std::isfinite(L.velocity_min[i])) u[i] = std::max(u[i], -braking_accel(v - L.velocity_min[i], up, dt));
   }
+  // Direction rows: along each unit direction the speed is dv/|d|, the bound max/|d| and the
+  // acceleration du/|d| ≤ amax_j (braking_accel). Projecting onto the faces one after the other
+  // is wrong when several bind (the projections undo each other, and beyond the polytope they
+  // can even accelerate outwards), so:
+  //  - if some face needs braking (amax_j < 0: the speed is beyond its braking curve), u is the
+  //    braking acceleration −κ ṗ along the velocity itself, κ the smallest that meets every such
+  //    face: scaling ṗ towards 0 keeps every face that holds (the polytope contains 0);
+  //  - otherwise u is scaled by the largest s ∈ [0, 1] with s·du_j/|d_j| ≤ amax_j (≥ 0) for all j.
   const int nd = static_cast<int>(L.velocity_directions.rows());
+  double kappa = 0.0, s = 1.0;
+  bool brake = false;
   for (int j = 0; j < nd; ++j) {
     double dd = 0.0, dv = 0.0, du = 0.0, step = kInf;
     for (int i = 0; i < m; ++i) {
@@ -447,11 +457,26 @@ void MPIC::speed_clamp(const VectorXd& x, VectorXd& u) const {
     }
     if (!(dd > 0.0)) continue;
     const double nrm = std::sqrt(dd);
-    // along the unit direction: speed dv/|d|, bound max/|d|, acceleration du/|d|
     const double amax = braking_accel((L.velocity_direction_max[j] - dv) / nrm, step, dt);
-    const double excess = du / nrm - amax;
-    if (excess > 0.0)
-      for (int i = 0; i < m; ++i) u[i] -= excess * L.velocity_directions(j, i) / nrm;
+    if (amax < 0.0 && dv > 0.0) {
+      brake = true;
+      kappa = std::max(kappa, -amax * nrm / dv);  // −κ d·ṗ/|d| ≤ amax
+    } else if (du / nrm > amax) {
+      s = std::min(s, std::max(0.0, amax * nrm / du));
+    }
+  }
+  if (brake) {
+    for (int i = 0; i < m; ++i) {
+      bool in_span = false;  // the axes the direction rows act on
+      for (int j = 0; j < nd; ++j) in_span |= L.velocity_directions(j, i) != 0.0;
+      if (in_span) u[i] = -kappa * x[i];
+    }
+  } else if (s < 1.0) {
+    for (int i = 0; i < m; ++i) {
+      bool in_span = false;
+      for (int j = 0; j < nd; ++j) in_span |= L.velocity_directions(j, i) != 0.0;
+      if (in_span) u[i] *= s;
+    }
   }
   for (int i = 0; i < m; ++i)
     if (!std::isfinite(u[i])) u[i] = 0.0;
@@ -590,8 +615,11 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
           r.n_active += ns;  // the slack bounds σ ≥ 0
         }
         hard_iterations = rh.iterations;
+        if (rh.status == QpStatus::kTimeLimit) r = rh;  // out of time: no soft solve after it
       }
-      if (!hard_ok) {
+      if (r.status == QpStatus::kTimeLimit) {
+        soft_last_ = false;
+      } else if (!hard_ok) {
         if (hard_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);  // not needed until here
         r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
         r.iterations += hard_iterations;

@@ -291,18 +291,26 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   const double tol = settings_.feasibility_tol;
   int iter = 0;
   // Time budget: the clock is read before the first iteration and then every check_every
-  // iterations; no iteration starts after a read at or past the deadline.
+  // iterations; no iteration starts after a read at or past the deadline, nor when the time
+  // the last interval between two reads took would end past it (an iteration costs O(n²):
+  // about 60 µs at n = 600, so waiting for the deadline itself would overrun it by that).
   const bool timed = deadline_.active();
   const int every = deadline_.check_every > 0 ? deadline_.check_every : 1;
   int next_check = 0;  // iteration count at which the clock is read next
   bool expired = false;
+  double last_read = 0.0;
+  bool have_read = false;
   auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
   auto time_up = [&]() -> bool {
     if (!timed) return false;
     if (expired) return true;
     if (iter < next_check) return false;
     next_check = iter + every;
-    expired = deadline_.clock->now() >= deadline_.at;
+    const double now = deadline_.clock->now();
+    const double interval = have_read ? now - last_read : 0.0;
+    last_read = now;
+    have_read = true;
+    expired = now >= deadline_.at || now + interval > deadline_.at;
     return expired;
   };
   auto bound_of = [&](int c, int side) -> double {

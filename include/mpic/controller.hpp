@@ -67,7 +67,7 @@ struct MpicSettings {
   /// clamped IC fallback. update() then returns within the budget plus a margin of at most
   /// time_check_interval solver iterations and the O(rows + H m²) check and prediction.
   double max_solve_time = std::numeric_limits<double>::infinity();  // [s]
-  int time_check_interval = 4;  ///< solver iterations between clock reads (with max_solve_time)
+  int time_check_interval = 1;  ///< solver iterations between clock reads (with max_solve_time)
   void validate() const;               ///< throws std::invalid_argument
 };
 

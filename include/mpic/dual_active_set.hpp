@@ -17,8 +17,9 @@ namespace mpic {
 /// updated by a Householder reflection (add) and Givens rotations (drop): O(n²) per
 /// iteration, no allocation after setup(). With a Deadline (set_deadline) it reads the clock
 /// before its first iteration and then every Deadline::check_every iterations, and starts no
-/// iteration after a read at or past the deadline (QpStatus::kTimeLimit; the active set reached
-/// so far is kept as the next warm start, since it is dual feasible).
+/// iteration after a read at or past the deadline, or after a read from which the last interval
+/// between two reads would end past it (QpStatus::kTimeLimit; the active set reached so far is
+/// kept as the next warm start, since it is dual feasible).
 class DualActiveSetSolver final : public QpSolver {
  public:
   void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;

@@ -165,6 +165,10 @@ class RobotConfig(_Base):
     controller_model: Optional[str] = None   # URDF/MJCF for the controller (default: model)
     controller_ee_frame: Optional[str] = None
     controller_ee_offset: Optional[list[float]] = None
+    # URDF: directories searched first for package:// URIs (relative to the task file), then
+    # ROS_PACKAGE_PATH and AMENT_PREFIX_PATH/share (mpic.robot.urdf)
+    package_dirs: list[str] = []
+    collision: Literal["mesh", "none"] = "mesh"   # none: no collision geometry (no contacts)
 
     @model_validator(mode="after")
     def _check(self, info):
@@ -544,7 +548,8 @@ class TaskConfig(_Base):
         rb = self.robot
         return load_arm(rb.model, rb.ee_frame, ee_offset=rb.ee_offset, home=rb.home,
                         torque_limits=rb.torque_limits, friction=rb.friction,
-                        base_dir=self._base_dir)
+                        base_dir=self._base_dir, package_dirs=tuple(rb.package_dirs),
+                        collision=rb.collision)
 
     def scene_kwargs(self, arm=None) -> dict:
         """Keyword arguments of mpic.sim.scene.build_scene for ``scene``."""

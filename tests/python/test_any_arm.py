@@ -120,8 +120,16 @@ def test_fr3_urdf_arm_tracks_the_same_circle():
     mujoco.mj_fullM(m, d, M)
     full.update(a.q_home, np.full(7, 0.3))
     assert np.abs(M - full.M).max() < 1e-9 and np.abs(d.qfrc_bias - full.nle).max() < 1e-9
-    # and no keyframe in the URDF: zero pose clipped into the ranges
-    assert np.allclose(Arm("fr3_urdf").q_home[3], -0.1169)
+    # and no keyframe in the URDF: a well-conditioned home inside the ranges (with the margin),
+    # better conditioned than the zero pose clipped into them
+    from mpic.robot.arm import HOME_MARGIN
+    from mpic.robot.home import manipulability
+    b = Arm("fr3_urdf")
+    mg = np.minimum(HOME_MARGIN, 0.1 * (b.q_upper - b.q_lower))
+    assert np.all(b.q_home >= b.q_lower + mg - 1e-9) and np.all(b.q_home <= b.q_upper - mg + 1e-9)
+    zero = np.clip(np.zeros(7), b.q_lower + mg, b.q_upper - mg)
+    assert (manipulability(b.mj_model, b.ee_site, b.q_home, b.joint_names)
+            > manipulability(b.mj_model, b.ee_site, zero, b.joint_names) + 1.0)
     task = load_task(CIRCLE, {"robot.model": "fr3_urdf", "robot.home": a.q_home.tolist(),
                               "duration": 4.5})
     err, vmax = _track(task.make_simulation().run())

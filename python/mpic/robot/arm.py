@@ -15,7 +15,8 @@ the simulation and the controller need:
   ``actuatorfrcrange``, the URDF ``<limit effort>``.  A file whose motors already are
   such motors (the bundled iiwa 14) keeps them.
 * **Home posture.** ``home`` (keyframe name or n joint angles), else keyframe "home",
-  else the first keyframe, else the zero pose clipped into the joint ranges; stored as
+  else the first keyframe, else the zero pose clipped into the joint ranges with a margin
+  (``HOME_MARGIN`` = 0.3 rad, at most a tenth of the range); stored as
   the keyframe "home" of the prepared model (it is the nullspace posture target).
 * **End-effector site.** ``ee_frame`` names a site or a body (MJCF) / link (URDF);
   with an ``ee_offset`` a site ``mpic_ee`` is added there.
@@ -68,6 +69,8 @@ from mpic.models import BUILTIN_ARMS, IIWA14_XML
 __all__ = ["Arm", "load_arm", "resolve_model"]
 
 _HINGE, _SLIDE = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
+#: distance [rad or m] the default home posture keeps from each joint limit (or a tenth of the range)
+HOME_MARGIN = 0.3
 _QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4, _HINGE: 1, _SLIDE: 1}
 
 
@@ -124,17 +127,25 @@ def _urdf_efforts(path: Path) -> dict:
 
 
 def _load_spec(path: Path) -> mujoco.MjSpec:
+    """The MjSpec of an MJCF file, or of a URDF prepared by :func:`mpic.robot.urdf.prepare_urdf`
+    (absolute, uniquely named mesh paths)."""
     if path.suffix.lower() == ".urdf":
         text = path.read_text()
-        # keep fixed links as bodies (tool body for the F/T sensor), drop visuals
-        ext = '<mujoco><compiler fusestatic="false" discardvisual="true" strippath="true"/></mujoco>'
+        # keep fixed links as bodies (tool body for the F/T sensor), drop visuals, keep the mesh
+        # paths whole, and take the inertias from the URDF's <inertial> elements only, as
+        # Pinocchio does (MuJoCo's default would give a link without <inertial> the mass of its
+        # collision geometry at 1000 kg/m^3, which the controller model does not have)
+        ext = ('<mujoco><compiler fusestatic="false" discardvisual="true" strippath="false" '
+               'inertiafromgeom="false"/></mujoco>')
         text, k = re.subn(r"(<robot\b[^>]*>)", r"\1" + ext, text, count=1)
         if not k:
             raise ValueError(f"{path.name}: no <robot> element")
-        spec = mujoco.MjSpec.from_string(text)
-        spec.modelfiledir = str(path.parent) if hasattr(spec, "modelfiledir") else None
-    else:
-        spec = mujoco.MjSpec.from_file(str(path))
+        try:
+            spec = mujoco.MjSpec.from_string(text)
+        except ValueError as e:
+            raise ValueError(f"{path.name}: MuJoCo cannot read it: {e}") from None
+        return spec
+    spec = mujoco.MjSpec.from_file(str(path))
     _mesh_dir(spec, path)
     return spec
 
@@ -163,11 +174,25 @@ class Arm:
                  ee_offset: Sequence[float] | None = None, home=None,
                  torque_limits: Sequence[float] | None = None, min_armature: float = 0.01,
                  visuals: bool = False, base_dir: str | os.PathLike | None = None,
-                 friction: str = "compensated"):
+                 friction: str = "compensated", package_dirs: Sequence[str | os.PathLike] = (),
+                 collision: str = "mesh"):
         path, ee_def, off_def, builtin = resolve_model(model, base_dir)
         self.path, self.builtin = path, builtin
         self.name = builtin or path.stem
         self.is_urdf = path.suffix.lower() == ".urdf"
+        #: the URDF both models load (package:// and file:// resolved, meshes MuJoCo cannot
+        #: read replaced; mpic.robot.urdf), and the warnings of that preparation
+        self.urdf, self.warnings = None, []
+        if self.is_urdf:
+            from mpic.robot.urdf import prepare_urdf
+            base = [Path(base_dir) / d if base_dir is not None and not Path(d).is_absolute() else d
+                    for d in package_dirs]
+            self.urdf = prepare_urdf(path, base, collision=collision)
+            self.warnings = list(self.urdf.warnings)
+        elif collision != "mesh":
+            if collision != "none":
+                raise ValueError(f"collision={collision!r}: expected 'mesh' or 'none'")
+        self.collision = collision
         ee_frame = ee_def if ee_frame is None else ee_frame
         if ee_frame is None:
             raise ValueError(f"ee_frame: required for the model file {path.name} "
@@ -183,11 +208,24 @@ class Arm:
         if not min_armature >= 0:
             raise ValueError(f"min_armature={min_armature!r}: must be >= 0 [kg m^2]")
         self.ee_frame, self.ee_offset = ee_frame, off
-        spec = _load_spec(path)
+        spec = _load_spec(self.urdf.path if self.is_urdf else path)
+        if collision == "none" and not self.is_urdf:
+            for g in spec.geoms:
+                g.contype = g.conaffinity = 0
+            self.warnings.append(f"{path.name}: collision geometry off (robot.collision: none): "
+                                 "the arm has no contacts")
         self._prepare(spec, home, torque_limits, float(min_armature), bool(visuals))
         self._spec = spec
         self._robot_xml = None
         m = spec.copy().compile()
+        if self._home_box is not None:
+            # no home in the file: a well-conditioned posture near the zero pose (robot/home.py)
+            from mpic.robot.home import well_conditioned_home
+            q = well_conditioned_home(m, self.ee_site, self.joint_names, self.q_home, *self._home_box)
+            self.q_home = q
+            key = next(k for k in spec.keys if k.name == "home")
+            key.qpos = q.tolist()
+            m = spec.copy().compile()
         self.mj_model = m   # the robot alone (no scene)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, 0)
@@ -243,6 +281,7 @@ class Arm:
         self.n = n = len(names)
 
         # --- home posture: read the keyframe before any joint is removed
+        self._home_box = None          # set when the home is the default (no keyframe, no home=)
         adr, a = {}, 0
         for j in spec.joints:
             adr[j.name] = a
@@ -260,11 +299,19 @@ class Arm:
             if key is not None and len(key.qpos) >= a:
                 q_home = np.array([key.qpos[adr[nm]] for nm in names], float)
             else:
+                # the zero pose, kept HOME_MARGIN (or a tenth of the range) inside the joint
+                # limits: a joint of the zero pose at its limit (the FR3's elbow and wrist) would
+                # start the task against the limit, which the impedance law does not know about
+                # (measured on fr3.urdf: 10.8 mm tracking error on the circle task at the
+                # limit, 0.2 mm with the margin)
                 q_home = np.zeros(n)
+                self._home_box = (np.full(n, -np.inf), np.full(n, np.inf))
                 for i, j in enumerate(arm_joints):
                     lo, hi = j.range
-                    if hi > lo:
-                        q_home[i] = min(max(0.0, lo), hi)
+                    if hi > lo and j.limited != mujoco.mjtLimited.mjLIMITED_FALSE:
+                        mg = min(HOME_MARGIN, 0.1 * (hi - lo))
+                        q_home[i] = min(max(0.0, lo + mg), hi - mg)
+                        self._home_box[0][i], self._home_box[1][i] = lo + mg, hi - mg
         else:
             q_home = np.asarray(home, float).reshape(-1)
             if q_home.shape != (n,) or not np.all(np.isfinite(q_home)):
@@ -438,8 +485,8 @@ class Arm:
             rm = RobotModel(path, self.ee_site, sensor_frame=self.ft_site, **kw)
             rm.remove_payload(payload_inertia(m, self.ft_body, self.wrist_body))
             return rm
-        if controller_model is None:       # URDF arm: Pinocchio reads the URDF
-            path, ee, off, tool_in_model = self.path, self.ee_frame, self.ee_offset, True
+        if controller_model is None:       # URDF arm: Pinocchio reads the (prepared) URDF
+            path, ee, off, tool_in_model = self.urdf.path, self.ee_frame, self.ee_offset, True
         else:
             path, ee, off, _ = resolve_model(controller_model, base_dir)
             if ee_frame is not None:

@@ -498,6 +498,7 @@ class FrankaDriver:
         return log, stats
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
+        LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
         pf, arm = self.pf, self.arm_controller
         dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
         table = ReferenceTable(self.reference, dt, H if mpc else 1)
@@ -552,8 +553,8 @@ class FrankaDriver:
             status = float(STATUS_BRAKE) if out.flags & A_BRAKE else float(out.status.value)
             row[25], row[26], row[27] = status, out.slack, out.solve_time
             row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
-            row[40:47], row[47:54], row[54:61] = q, dq, tau
-            row[61] = compute
+            row[LQ], row[LDQ], row[LTAU] = q, dq, tau
+            row[LC] = compute
             stats.max_compute = max(stats.max_compute, compute)
             stats.compute.append(compute)
             if done:

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "FAULT_COLUMNS", "MCAP_CHANNELS", "SimLog", "log_format", "read_csv",
+__all__ = ["COLUMNS", "FAULT_COLUMNS", "MCAP_CHANNELS", "SimLog", "columns", "log_format", "read_csv",
            "read_mcap", "read_log"]
 
 #: file formats by extension (lower case)
@@ -52,15 +52,34 @@ def _c(prefix, suffixes=_xyz):
     return [f"{prefix}_{s}" for s in suffixes]
 
 
-#: column names, in order
-COLUMNS = (
+#: the task-space columns, in order (then the joint columns q1..qn, dq1..dqn, tau1..taun)
+TASK_COLUMNS = (
     ["t"] + _c("p") + _c("v") + _c("a") + _c("u") + _c("f")
     + _c("pr") + _c("vr") + _c("ar")
     + ["status", "slack", "solve_time"]
     + _c("o") + _c("w") + ["u_rx", "u_ry", "u_rz"] + _c("m")
-    + [f"q{i}" for i in range(1, 8)] + [f"dq{i}" for i in range(1, 8)]
-    + [f"tau{i}" for i in range(1, 8)]
 )
+
+
+def columns(n_joints: int = 7) -> list:
+    """Column names of the log of an arm with ``n_joints`` joints: the task-space columns,
+    then ``q1..qn``, ``dq1..dqn`` and ``tau1..taun``."""
+    if isinstance(n_joints, bool) or not isinstance(n_joints, (int, np.integer)) or n_joints < 1:
+        raise ValueError(f"n_joints={n_joints!r}: must be an integer >= 1")
+    n = int(n_joints)
+    return (list(TASK_COLUMNS) + [f"q{i}" for i in range(1, n + 1)]
+            + [f"dq{i}" for i in range(1, n + 1)] + [f"tau{i}" for i in range(1, n + 1)])
+
+
+def _joint_columns(cols, prefix: str) -> list:
+    """``prefix1..prefixN`` present in cols, in joint order."""
+    found = [(int(c[len(prefix):]), c) for c in cols
+             if c.startswith(prefix) and c[len(prefix):].isdigit()]
+    return [c for _, c in sorted(found)]
+
+
+#: column names of a 7-joint arm (the bundled iiwa 14 and the FR3)
+COLUMNS = columns(7)
 
 #: extra columns written when a simulation logs its fault flags (appended after COLUMNS):
 #: ``flags`` = mpic.sim.sensors.FaultFlag bits, ``ctrl_flags`` = the core's MpicOutput.flags
@@ -98,10 +117,11 @@ MCAP_CHANNELS = (
         ("num", "solve_time", ["solve_time"], "s", "controller update time"),
         ("int", "flags", ["flags"], "", "mpic.sim.sensors.FaultFlag bits"),
         ("int", "ctrl_flags", ["ctrl_flags"], "", "MpicOutput.flags of the core"))),
-    ("/joints", "mpic.JointState", "joint state and commanded torque, joints 1..7", (
-        ("arr", "q", [f"q{i}" for i in range(1, 8)], "rad", "measured joint positions"),
-        ("arr", "dq", [f"dq{i}" for i in range(1, 8)], "rad/s", "joint velocities"),
-        ("arr", "tau", [f"tau{i}" for i in range(1, 8)], "Nm", "commanded joint torques"))),
+    # the joint columns are those of the log (q1..qn, any n): filled in by _mcap_channels
+    ("/joints", "mpic.JointState", "joint state and commanded torque, joints 1..n", (
+        ("arr", "q", "q", "rad", "measured joint positions"),
+        ("arr", "dq", "dq", "rad/s", "joint velocities"),
+        ("arr", "tau", "tau", "Nm", "commanded joint torques"))),
 )
 
 _MCAP_META = "mpic.log"        # name of the metadata record holding the column order
@@ -231,7 +251,10 @@ def _mcap_channels(columns) -> list:
         raise ValueError("MCAP log: needs a column 't' (the log time)")
     used, chans = {"t"}, []
     for topic, name, desc, fields in MCAP_CHANNELS:
-        fs = [f for f in fields if all(c in index for c in f[2])]
+        # a field given by a prefix (str) takes that prefix's joint columns
+        fields = [(k, key, _joint_columns(columns, fc) if isinstance(fc, str) else fc, u, d)
+                  for k, key, fc, u, d in fields]
+        fs = [f for f in fields if f[2] and all(c in index for c in f[2])]
         if fs:
             chans.append(_Channel(topic, name, desc, fs, index))
             used.update(c for f in fs for c in f[2])
@@ -321,10 +344,9 @@ class SimLog:
     W = slice(31, 34)
     UR = slice(34, 37)
     M = slice(37, 40)
-    Q = slice(40, 47)
-    DQ = slice(47, 54)
-    TAU = slice(54, 61)
-    FLAGS, CTRL_FLAGS = 61, 62   # with FAULT_COLUMNS: FaultFlag bits; MpicOutput.flags
+    # the joint slices Q, DQ, TAU (q1..qn, dq1..dqn, tau1..taun) and the column numbers FLAGS,
+    # CTRL_FLAGS (with FAULT_COLUMNS: FaultFlag bits; MpicOutput.flags) depend on the columns:
+    # instance attributes, set by __init__ (None when the log has no such columns)
 
     def __init__(self, n_rows: int, path: str | os.PathLike | None = None,
                  flush_rows: int = 500, columns=COLUMNS):
@@ -334,6 +356,14 @@ class SimLog:
             raise ValueError(f"flush_rows={flush_rows!r}: must be >= 1")
         self.columns = list(columns)
         self.index = {c: i for i, c in enumerate(self.columns)}
+        for attr, prefix in (("Q", "q"), ("DQ", "dq"), ("TAU", "tau")):
+            cols = _joint_columns(self.columns, prefix)
+            idx = [self.index[c] for c in cols]
+            contiguous = bool(idx) and idx == list(range(idx[0], idx[0] + len(idx)))
+            setattr(self, attr, slice(idx[0], idx[0] + len(idx)) if contiguous else (idx or None))
+        self.n_joints = len(_joint_columns(self.columns, "q"))
+        self.FLAGS = self.index.get("flags")
+        self.CTRL_FLAGS = self.index.get("ctrl_flags")
         self.data = np.full((int(n_rows), len(self.columns)), np.nan)
         self.n = 0
         self.flush_rows = int(flush_rows)
@@ -399,10 +429,9 @@ class SimLog:
 
     def block(self, prefix: str) -> np.ndarray:
         """(n, k) array of the columns ``prefix_*`` / ``prefix<digit>`` in order,
-        e.g. "p" -> p_x p_y p_z, "q" -> q1..q7."""
-        cols = [i for c, i in self.index.items()
-                if c.startswith(prefix + "_") and c[len(prefix) + 1:] in _xyz
-                or (c.startswith(prefix) and c[len(prefix):].isdigit())]
+        e.g. "p" -> p_x p_y p_z, "q" -> q1..qn (in joint order)."""
+        cols = [i for c, i in self.index.items() if c.startswith(prefix + "_") and c[len(prefix) + 1:] in _xyz]
+        cols += [self.index[c] for c in _joint_columns(self.columns, prefix)]
         if not cols:
             raise ValueError(f"prefix {prefix!r}: no such columns")
         return self.data[: self.n, cols]

@@ -37,7 +37,7 @@ import numpy as np
 from mpic.models import IIWA14_XML
 from mpic.robot.arm import Arm
 from mpic.robot.model import RobotModel
-from mpic.sim.log import COLUMNS, FAULT_COLUMNS, SimLog
+from mpic.sim.log import FAULT_COLUMNS, SimLog, columns
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
 from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault, payload_inertia
 from mpic._core import ArmFlag
@@ -585,7 +585,7 @@ class Simulation:
         """Run ``duration`` seconds (default: the constructor's) and return the log."""
         duration = self.duration if duration is None else float(duration)
         n = int(round(duration / self.dt))
-        cols = COLUMNS + list(FAULT_COLUMNS) if self.log_flags else COLUMNS
+        cols = columns(self.n) + (list(FAULT_COLUMNS) if self.log_flags else [])
         log = SimLog(n, self.out, flush_rows=max(1, int(round(1.0 / self.dt))), columns=cols)
         self.log = log
         self.flags = np.zeros(n, dtype=np.int64)       # FaultFlag bits per step
@@ -620,7 +620,7 @@ class Simulation:
         A_BRAKE, A_CMD = int(ArmFlag.BRAKE), int(ArmFlag.COMMAND_NONFINITE)
         A_TAU, A_SAT = int(ArmFlag.TORQUE_NONFINITE), int(ArmFlag.SATURATED)
         nj = self.n
-        nl = min(nj, 7)
+        LQ, LDQ, LTAU, LF, LCF = log.Q, log.DQ, log.TAU, log.FLAGS, log.CTRL_FLAGS
         # the reference is a function of time only: sampled for a block of steps at once
         table = ReferenceTable(self.reference, dt, H if mpc else 1, block=max(1, int(round(1.0 / dt))))
         try:
@@ -694,14 +694,14 @@ class Simulation:
                 row[31:34] = v[3:]
                 row[34:37] = u[3:]
                 row[37:40] = f[3:]
-                row[40:40 + nl] = meas.q[:nl]              # the log has 7 joint columns
-                row[47:47 + nl] = meas.dq[:nl]
-                row[54:54 + nl] = tau[:nl]
+                row[LQ] = meas.q                                # q1..qn, dq1..dqn, tau1..taun
+                row[LDQ] = meas.dq
+                row[LTAU] = tau
                 self.flags[k] = flags
                 self.ctrl_flags[k] = ctrl_flags
                 if log_flags:
-                    row[61] = flags
-                    row[62] = ctrl_flags
+                    row[LF] = flags
+                    row[LCF] = ctrl_flags
                 self.k += 1
                 self.t = self.k * dt
                 if callback is not None:
@@ -890,6 +890,10 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                     help="task file only: arm (iiwa14, fr3, or an MJCF/URDF file)")
     ap.add_argument("--ee-frame", default=None,
                     help="task file only: end-effector site/body/link of --robot")
+    ap.add_argument("--package-dirs", default=None, metavar="DIR[:DIR]",
+                    help="task file only: directories holding the ROS packages of a URDF's "
+                         "package:// URIs (searched before robot.package_dirs, ROS_PACKAGE_PATH "
+                         "and AMENT_PREFIX_PATH/share)")
     ap.add_argument("--controller", choices=("ic", "mpic"), default=None, help="default mpic")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default 10)")
     ap.add_argument("--out", default=None, help="log file: .csv or .mcap")
@@ -932,9 +936,10 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                 "rate": task.controller.rate, "timestep": task.scene.timestep,
                 "horizon": task.controller.horizon, "seed": task.seed}.get(k, v))
     try:
-        if task is None and (args.robot is not None or args.ee_frame is not None):
-            raise ValueError("--robot/--ee-frame: need a task file (mpic simulate TASK.yaml "
-                             "--robot fr3)")
+        if task is None and (args.robot is not None or args.ee_frame is not None
+                             or args.package_dirs is not None):
+            raise ValueError("--robot/--ee-frame/--package-dirs: need a task file (mpic simulate "
+                             "TASK.yaml --robot fr3)")
         for flag, v, lo, lo_open, unit in (("--duration", args.duration, 0.0, False, "s"),
                                            ("--rate", args.rate, 0.0, True, "Hz"),
                                            ("--timestep", args.timestep, 0.0, True, "s"),
@@ -1033,6 +1038,8 @@ def _task_simulation(args):
             ov[key] = getattr(args, flag)
     if args.robot is not None and os.path.isfile(args.robot):
         ov["robot.model"] = os.path.abspath(args.robot)   # a file on the command line: from cwd
+    if args.package_dirs is not None:
+        ov["robot.package_dirs"] = [os.path.abspath(d) for d in args.package_dirs.split(os.pathsep) if d]
     if args.no_obstacle:
         ov["scene.obstacle"] = None
     if args.speed_limit is not None:
