@@ -162,14 +162,24 @@ def test_arm_errors(tmp_path):
         Arm("iiwa14", home=[0, 0])
     with pytest.raises(ValueError, match="torque_limits: need 7 values > 0"):
         Arm("iiwa14", torque_limits=[1] * 6)
-    # a file without any torque limit
-    p = tmp_path / "arm.xml"
+    # a 2-joint arm cannot serve the 6-D task
+    p = tmp_path / "arm2.xml"
     p.write_text("""<mujoco><worldbody><body name="l1"><joint name="j1" axis="0 0 1"/>
       <geom type="capsule" size="0.03" fromto="0 0 0 0.3 0 0" mass="1"/>
       <body name="l2" pos="0.3 0 0"><joint name="j2" axis="0 1 0"/>
       <geom type="capsule" size="0.03" fromto="0 0 0 0.3 0 0" mass="1"/>
       <site name="tip" pos="0.3 0 0"/></body></body></worldbody></mujoco>""")
-    with pytest.raises(ValueError, match=r"no torque limit for joints \['j1', 'j2'\]"):
+    with pytest.raises(ValueError, match=r"2 joint\(s\) between the world and it \(j1, j2\).*at least 6"):
         Arm(p, "tip")
-    a = Arm(p, "tip", torque_limits=[10, 5])             # ee on the wrist link: massless tool body
-    assert a.n == 2 and a.ft_body == "mpic_tool" and a.mj_model.nu == 2
+    # a file without any torque limit (6 joints, alternating axes)
+    axes = ["0 0 1", "0 1 0", "1 0 0", "0 1 0", "1 0 0", "0 0 1"]
+    body = '<site name="tip" pos="0.1 0 0"/>'
+    for i in range(6, 0, -1):
+        body = (f'<body name="l{i}" pos="{0.0 if i == 1 else 0.1} 0 0"><joint name="j{i}" axis="{axes[i - 1]}"/>'
+                f'<geom type="capsule" size="0.02" fromto="0 0 0 0.1 0 0" mass="1"/>{body}</body>')
+    p = tmp_path / "arm.xml"
+    p.write_text(f"<mujoco><worldbody>{body}</worldbody></mujoco>")
+    with pytest.raises(ValueError, match=r"no torque limit for joints \['j1', 'j2', 'j3', 'j4', 'j5', 'j6'\]"):
+        Arm(p, "tip")
+    a = Arm(p, "tip", torque_limits=[10, 10, 10, 5, 5, 5])  # ee on the wrist link: massless tool body
+    assert a.n == 6 and a.ft_body == "mpic_tool" and a.mj_model.nu == 6

@@ -62,3 +62,38 @@ def test_stale_input_brakes_within_velocity_box(seed):
         x = A @ x + B @ u
         assert np.all(np.abs(x[:m]) <= vb * (1 + 1e-9))
     assert np.abs(x[:m]).max() < 0.05 * speed0 + 1e-6      # it has stopped
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fallback_brakes_a_speed_beyond_the_polytope(seed):
+    """Started at 2-6 times the speed of a 12-face polytope (hard rows: every QP infeasible until
+    the speed is back), with the reference running away, the fallback decelerates along the
+    velocity: the speed never grows and ends inside the polytope. (Projecting onto the violated
+    faces one after the other instead accelerated outwards: 1 m/s became 5 m/s.)"""
+    from mpic.safety import reduced_speed_limits
+    rng = np.random.default_rng(100 + seed)
+    imp = mpic.Impedance([5.0] * 3 + [2.0] * 3, [77.5] * 3 + [63.2] * 3, [300.0] * 3 + [500.0] * 3)
+    lim = mpic.Limits(6)
+    d = rng.uniform(0.05, 0.5)
+    lim.delta_u_min[:], lim.delta_u_max[:] = -d, d
+    lim.acceleration_min[:], lim.acceleration_max[:] = -3.0, 3.0
+    sl = reduced_speed_limits()
+    sl.apply(lim, use_polytope=True)
+    lim.soft_velocity = False
+    ctrl = mpic.MPIC(imp, dt=0.002, horizon=10, limits=lim)
+    A, B = ctrl.problem.A, ctrl.problem.B
+    v0 = rng.normal(size=3)
+    v0 *= rng.uniform(2, 6) * sl.v_max / np.linalg.norm(v0)
+    x, u = np.zeros(18), np.zeros(6)
+    x[:3] = v0
+    speed0, top = np.linalg.norm(v0), 0.0
+    for k in range(1500):
+        xr = np.zeros(18)
+        xr[:3], xr[6:9] = v0, v0 * k * 0.002          # the reference keeps going
+        out = ctrl.update(x, u, xr, np.zeros(6))
+        u = np.asarray(out.u)
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 3.0 + 1e-9)
+        x = A @ x + B @ u
+        top = max(top, float(np.linalg.norm(x[:3])))
+    assert top <= speed0 * (1 + 1e-9), (top, speed0)
+    assert np.all(sl.directions[:, :3] @ x[:3] <= sl.offsets + 1e-6)

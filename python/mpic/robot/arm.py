@@ -69,6 +69,8 @@ from mpic.models import BUILTIN_ARMS, IIWA14_XML
 __all__ = ["Arm", "load_arm", "resolve_model"]
 
 _HINGE, _SLIDE = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
+#: joints an arm needs on its chain: the task space is 6-D (position and orientation)
+MIN_JOINTS = 6
 #: distance [rad or m] the default home posture keeps from each joint limit (or a tenth of the range)
 HOME_MARGIN = 0.3
 _QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4, _HINGE: 1, _SLIDE: 1}
@@ -255,9 +257,13 @@ class Arm:
         site = spec.site(ee)
         body = site.parent if site is not None else spec.body(ee)
         if body is None:
-            names = [b.name for b in spec.bodies if b.name] + [s.name for s in spec.sites if s.name]
-            raise ValueError(f"ee_frame={ee!r}: no such site or body in {self.path.name} "
-                             f"(e.g. {names[-12:]})")
+            names = [b.name for b in spec.bodies if b.name and b.name != "world"]
+            if not self.is_urdf:
+                names += [s.name for s in spec.sites if s.name]
+            kind = "link" if self.is_urdf else "site or body"
+            shown = ", ".join(names[:40]) + (" ..." if len(names) > 40 else "")
+            raise ValueError(f"ee_frame={ee!r}: no such {kind} in {self.path.name} (its "
+                             f"{'links' if self.is_urdf else 'bodies and sites'}: {shown})")
         chain = []          # bodies world -> ee body
         b = body
         while b is not None and b.name != "world" and b != spec.worldbody:
@@ -273,6 +279,10 @@ class Arm:
                 arm_joints.append(j)
         if not arm_joints:
             raise ValueError(f"ee_frame={ee!r}: no joint between the world and it")
+        if len(arm_joints) < MIN_JOINTS:
+            raise ValueError(f"ee_frame={ee!r}: {len(arm_joints)} joint(s) between the world and it "
+                             f"({', '.join(j.name for j in arm_joints)}); the 6-D task needs an arm of "
+                             f"at least {MIN_JOINTS}")
         for i, j in enumerate(arm_joints):
             if not j.name:
                 j.name = f"mpic_joint{i + 1}"
@@ -503,8 +513,8 @@ class Arm:
             lock = [pm.getJointId(nm) for nm in jn[self.n:]]   # other names: by order
         if lock:
             pm = pin.buildReducedModel(pm, lock, pin.neutral(pm))
-        if pm.nq != self.n:
-            raise ValueError(f"controller model {path.name}: {pm.nq} joints, the arm has {self.n}")
+        if pm.nv != self.n:
+            raise ValueError(f"controller model {path.name}: {pm.nv} joints, the arm has {self.n}")
         if not pm.existFrame(ee):
             raise ValueError(f"controller ee_frame={ee!r}: no such frame in {path.name}")
         f = pm.frames[pm.getFrameId(ee)]
@@ -522,6 +532,50 @@ class Arm:
         else:
             rm.payload_removed = True
         return rm
+
+    def model_check(self, configurations: int = 3, seed: int = 0) -> dict:
+        """The simulated plant (MuJoCo) against the controller's model (Pinocchio, with the
+        tool, before it is taken out) at ``configurations`` seeded joint states near home:
+        the largest relative differences of M(q) (+ armature), C(q, dq) dq + G(q) and the
+        world-aligned ee Jacobian, as {"M": .., "bias": .., "J": ..} (relative to the largest
+        entry of MuJoCo's). Both come from the same prepared file, so they should agree to
+        round-off; a difference names what the two parsers read differently."""
+        import pinocchio as pin
+
+        from mpic.robot.model import RobotModel
+
+        src = self.urdf.path if self.is_urdf else self._controller_xml()
+        pm = pin.buildModelFromUrdf(str(src)) if self.is_urdf else pin.buildModelFromMJCF(str(src))
+        lock = [pm.getJointId(pm.names[i]) for i in range(1, pm.njoints) if pm.names[i] not in self.joint_names]
+        if lock:
+            pm = pin.buildReducedModel(pm, lock, pin.neutral(pm))
+        ee, off = (self.ee_frame, self.ee_offset) if self.is_urdf else (self.ee_site, np.zeros(3))
+        if not pm.existFrame(ee):
+            return {}
+        f = pm.frames[pm.getFrameId(ee)]
+        pm.addFrame(pin.Frame("mpic_check_ee", f.parentJoint, pm.getFrameId(ee),
+                              f.placement * pin.SE3(np.eye(3), np.asarray(off, float)), pin.FrameType.OP_FRAME))
+        rm = RobotModel(src, "mpic_check_ee", model=pm, armature=self.armature)
+        m = self.mj_model
+        d = mujoco.MjData(m)
+        sid = m.site(self.ee_site).id
+        rng = np.random.default_rng(seed)
+        worst = {"M": 0.0, "bias": 0.0, "J": 0.0}
+        lo = np.where(np.isfinite(self.q_lower), self.q_lower, -np.pi)
+        hi = np.where(np.isfinite(self.q_upper), self.q_upper, np.pi)
+        for _ in range(configurations):
+            q = np.clip(self.q_home + rng.normal(0.0, 0.3, self.n), lo, hi)
+            dq = rng.normal(0.0, 0.5, self.n)
+            d.qpos[:], d.qvel[:] = q, dq
+            mujoco.mj_forward(m, d)
+            M = np.zeros((m.nv, m.nv))
+            mujoco.mj_fullM(m, d, M)
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+            rm.update(q, dq)
+            for key, a, b in (("M", M, rm.M), ("bias", d.qfrc_bias, rm.nle), ("J", np.vstack([jp, jr]), rm.J)):
+                worst[key] = max(worst[key], float(np.abs(a - b).max() / max(np.abs(a).max(), 1e-12)))
+        return worst
 
     def site_in_site(self, a: str, b: str):
         """(R, p): pose of site b in the frame of site a (both rigid on one body chain)."""
@@ -553,7 +607,11 @@ _CACHE: dict = {}
 def load_arm(model: str | os.PathLike = "iiwa14", ee_frame: str | None = None, **kw) -> Arm:
     """Cached :class:`Arm` (same arguments -> same object; the file's mtime is part of the key)."""
     path, *_ = resolve_model(model, kw.get("base_dir"))
-    key = (str(path), path.stat().st_mtime, ee_frame,
+    search = ()
+    if path.suffix.lower() == ".urdf":     # package:// lookups depend on the environment too
+        from mpic.robot.urdf import package_search_path
+        search = tuple(str(d) for d in package_search_path(kw.get("package_dirs", ())))
+    key = (str(path), path.stat().st_mtime, ee_frame, search,
            repr({k: (np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray)) else v)
                  for k, v in sorted(kw.items())}))
     if key not in _CACHE:

@@ -74,7 +74,8 @@ def well_conditioned_home(m: mujoco.MjModel, site: str, joints, q0, lo, hi,
             v += LIMIT_WEIGHT * np.sum(np.log(a * b / width[lim] ** 2))
         return v
 
-    mid = np.where(lim, 0.5 * (lo + hi), 0.0)
+    mid = np.zeros_like(q)
+    mid[lim] = 0.5 * (lo[lim] + hi[lim])
     best, fbest = q, -np.inf
     for start in (q, mid, 0.5 * (q + mid)):
         # strictly inside the ranges

@@ -103,9 +103,22 @@ class RobotModel:
         self.path = path
         model = self.model
         self.n = n = model.nv
-        if model.nq != n:
-            raise ValueError(f"path={str(path)!r}: only revolute/prismatic joints supported "
-                             f"(nq={model.nq} != nv={n})")
+        # continuous (unbounded revolute) joints: Pinocchio's configuration is (cos q, sin q)
+        # (nq = 2, nv = 1); every method here takes the joint angles q (n,) and maps them
+        self._iq, self._iv, self._cq, self._cv = [], [], [], []
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            if jm.nq == jm.nv:
+                self._iq += range(jm.idx_q, jm.idx_q + jm.nq)
+                self._iv += range(jm.idx_v, jm.idx_v + jm.nv)
+            elif jm.nq == 2 and jm.nv == 1:
+                self._cq.append(jm.idx_q)
+                self._cv.append(jm.idx_v)
+            else:
+                raise ValueError(f"path={str(path)!r}: joint {model.names[j]!r} ({jm.shortname()}): "
+                                 "only revolute, continuous and prismatic joints are supported")
+        self._mapped = bool(self._cq)
+        self._qconf = np.zeros(model.nq)
         if not model.existFrame(ee_frame):
             raise ValueError(f"ee_frame={ee_frame!r}: no such frame in {path.name} "
                              f"(frames: {[f.name for f in model.frames]})")
@@ -219,6 +232,17 @@ class RobotModel:
             raise ValueError(f"{name}: expected shape ({self.n},), got {q.shape}")
         return q
 
+    def configuration(self, q) -> np.ndarray:
+        """Pinocchio's configuration (nq,) of the joint angles q (n,): (cos q, sin q) for a
+        continuous joint, q itself otherwise (the same array when there is none)."""
+        if not self._mapped:
+            return q
+        c = self._qconf
+        c[self._iq] = q[self._iv]
+        c[self._cq] = np.cos(q[self._cv])
+        c[[i + 1 for i in self._cq]] = np.sin(q[self._cv])
+        return c
+
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Compute every term for one control step (one pass of each algorithm).
 
@@ -230,9 +254,9 @@ class RobotModel:
         m, d = self.model, self.data
         self.q[:] = q
         self.dq[:] = dq
-        pin.computeAllTerms(m, d, q, dq)            # M (crba, + armature), nle, joint Jacobians
-        pin.computeMinverse(m, d, q)                # M^-1 (full symmetric matrix)
-        pin.forwardKinematics(m, d, q, dq, self._zero)   # a = 0  ->  drift J'q'  (eq. 3)
+        pin.computeAllTerms(m, d, self.configuration(q), dq)            # M (crba, + armature), nle, joint Jacobians
+        pin.computeMinverse(m, d, self.configuration(q))                # M^-1 (full symmetric matrix)
+        pin.forwardKinematics(m, d, self.configuration(q), dq, self._zero)   # a = 0  ->  drift J'q'  (eq. 3)
         X = pin.updateFramePlacement(m, d, self.fid)
         self.J[:] = pin.getFrameJacobian(m, d, self.fid, LWA)
         self.Jdot_qdot[:] = pin.getFrameClassicalAcceleration(m, d, self.fid, LWA).vector
@@ -246,7 +270,7 @@ class RobotModel:
     def kinematics(self, q: np.ndarray) -> None:
         """Forward kinematics only: fills x and R (the ee pose) for the measured q [rad]
         (what a sensor model needs to express a wrench in the world axes)."""
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self.configuration(np.asarray(q, float)))
         X = pin.updateFramePlacement(self.model, self.data, self.fid)
         self.x[:] = X.translation
         self.R[:] = X.rotation
@@ -279,16 +303,16 @@ class RobotModel:
 
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) (n, n) including armature [kg m^2]."""
-        M = pin.crba(self.model, self.data, self._check_q(q)).copy()
+        M = pin.crba(self.model, self.data, self.configuration(self._check_q(q))).copy()
         return np.triu(M) + np.triu(M, 1).T
 
     def nonlinear_effects(self, q, dq) -> np.ndarray:
         """C(q, dq) dq + G(q) [Nm]."""
-        return pin.nonLinearEffects(self.model, self.data, self._check_q(q), self._check_q(dq, "dq")).copy()
+        return pin.nonLinearEffects(self.model, self.data, self.configuration(self._check_q(q)), self._check_q(dq, "dq")).copy()
 
     def gravity(self, q) -> np.ndarray:
         """G(q) [Nm]."""
-        return pin.computeGeneralizedGravity(self.model, self.data, self._check_q(q)).copy()
+        return pin.computeGeneralizedGravity(self.model, self.data, self.configuration(self._check_q(q))).copy()
 
     def coriolis(self, q, dq) -> np.ndarray:
         """C(q, dq) dq [Nm]."""
@@ -296,11 +320,11 @@ class RobotModel:
 
     def jacobian(self, q) -> np.ndarray:
         """6 x n world-aligned Jacobian of the ee frame [linear; angular]."""
-        return pin.computeFrameJacobian(self.model, self.data, self._check_q(q), self.fid, LWA).copy()
+        return pin.computeFrameJacobian(self.model, self.data, self.configuration(self._check_q(q)), self.fid, LWA).copy()
 
     def jdot_qdot(self, q, dq) -> np.ndarray:
         """Classical acceleration drift J'(q, dq) dq of the ee frame (6,), world axes."""
-        pin.forwardKinematics(self.model, self.data, self._check_q(q), self._check_q(dq, "dq"), self._zero)
+        pin.forwardKinematics(self.model, self.data, self.configuration(self._check_q(q)), self._check_q(dq, "dq"), self._zero)
         return pin.getFrameClassicalAcceleration(self.model, self.data, self.fid, LWA).vector.copy()
 
     def frame_pose(self, q, frame: str | None = None):
@@ -308,6 +332,6 @@ class RobotModel:
         fid = self.fid if frame is None else self.model.getFrameId(frame)
         if frame is not None and not self.model.existFrame(frame):
             raise ValueError(f"frame={frame!r}: no such frame")
-        pin.framesForwardKinematics(self.model, self.data, self._check_q(q))
+        pin.framesForwardKinematics(self.model, self.data, self.configuration(self._check_q(q)))
         X = self.data.oMf[fid]
         return X.translation.copy(), X.rotation.copy()

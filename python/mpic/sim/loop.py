@@ -1053,6 +1053,17 @@ def _task_simulation(args):
     task = load_task(args.task, ov)
     if args.speed_limit is not None and task.controller.type != "mpic":
         raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
+    arm = task.make_arm()
+    for w in arm.warnings:                       # one line per kind of substitution
+        print(f"mpic simulate: warning: {w}", file=sys.stderr)
+    if arm.builtin is None:                      # a model file: check the model pair once
+        chk = arm.model_check()
+        if chk:
+            worst = max(chk.values())
+            line = (f"model check (Pinocchio vs MuJoCo, 3 configurations): largest relative difference "
+                    f"M {chk['M']:.1e}, C dq + G {chk['bias']:.1e}, J {chk['J']:.1e}")
+            print(line if worst <= 1e-6 else f"mpic simulate: warning: {line} (above 1e-6: the "
+                  "controller's model is not the simulated arm)", file=sys.stderr if worst > 1e-6 else sys.stdout)
     sim = task.make_simulation(out=args.out)
     limits = task.make_limits(sim.dt) if task.controller.type == "mpic" else None
     sl = task._speed_limits() if task.limits.speed_limit is not None else None
