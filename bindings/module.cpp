@@ -90,7 +90,8 @@ NB_MODULE(_core, mod) {
       .value("TIME_GAP", mpic::kFlagTimeGap)
       .value("FALLBACK", mpic::kFlagFallback)
       .value("FORCE_LIMIT", mpic::kFlagForceLimit)
-      .value("SHIFTED_PLAN", mpic::kFlagShiftedPlan);
+      .value("SHIFTED_PLAN", mpic::kFlagShiftedPlan)
+      .value("RELAXED_HARD", mpic::kFlagRelaxedHard);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")

@@ -176,6 +176,32 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
           }
     }
   }
+  // Hard state rows (position, velocity, direction) can turn infeasible (a push, a jump of the
+  // state): then the same QP with those rows soft is solved, which keeps them as closely as the
+  // Δu box and the acceleration bounds allow, before the clamped IC law (which knows no
+  // position bound) is used.
+  const bool hard_state_rows =
+      (!limits.soft_position && limits.has_position()) ||
+      (!limits.soft_velocity && (limits.has_velocity() || limits.has_velocity_directions()));
+  if (axes_.empty() && hard_state_rows && problem_.n_rows() > 0 && settings_.backend == QpBackend::kDualActiveSet) {
+    Limits sl = limits;
+    sl.soft_position = sl.soft_velocity = true;
+    relaxed_ = std::make_unique<CondensedProblem>(imp, sl, settings.dt, settings.horizon, settings.weight,
+                                                  settings.soft_penalty_linear, settings.soft_penalty_quadratic,
+                                                  resolve_lookahead(settings, limits));
+    relaxed_solver_ = std::make_unique<DualActiveSetSolver>();
+    QpSettings qs;
+    qs.max_iterations = std::max(settings_.max_iterations, std::max(100, 3 * (relaxed_->n_var() + relaxed_->n_rows())));
+    relaxed_solver_->setup(relaxed_->P(), relaxed_->G(), qs);
+    relaxed_solver_->set_row_structure(relaxed_->row_structure());
+    const int rn = relaxed_->n_var(), rr = relaxed_->n_rows();
+    rlb_.setZero(rn);
+    rub_.setZero(rn);
+    rlbA_.setZero(rr);
+    rubA_.setZero(rr);
+    rz_.setZero(rn);
+    rzu_.setZero(rn);
+  }
   c_.setZero(nu);
   q_.setZero(nv);
   lb_.setZero(nv);
@@ -234,6 +260,7 @@ void MPIC::reset(const VectorXd& u_prev) {
   detail::check_finite("u_prev", u_prev);
   if (solver_) solver_->reset();
   if (hard_solver_) hard_solver_->reset();
+  if (relaxed_solver_) relaxed_solver_->reset();
   soft_last_ = false;
   plan_ok_ = false;
   for (std::size_t i = 0; i < axes_.size(); ++i) {
@@ -252,6 +279,7 @@ void MPIC::set_clock(Clock* clock) {
 void MPIC::set_deadline(const Deadline& d) {
   if (solver_) solver_->set_deadline(d);
   if (hard_solver_) hard_solver_->set_deadline(d);
+  if (relaxed_solver_) relaxed_solver_->set_deadline(d);
   for (auto& a : axes_) a->set_deadline(d);
 }
 
@@ -260,6 +288,7 @@ void MPIC::set_max_iterations(int n) {
   settings_.max_iterations = n;
   if (solver_) solver_->set_max_iterations(n);
   if (hard_solver_) hard_solver_->set_max_iterations(n);
+  if (relaxed_solver_) relaxed_solver_->set_max_iterations(n);
   for (auto& a : axes_) a->set_max_iterations(n);
 }
 
@@ -495,6 +524,30 @@ static int severity(Status s) {
   }
 }
 
+// The QP of an infeasible step with its hard position/velocity/direction rows made soft
+// (exact-penalty slacks, as for soft bounds): the Δu box and the acceleration rows stay hard.
+bool MPIC::relaxed_solve(const MpicInput& in, MpicOutput& out) {
+  if (!relaxed_) return false;
+  const int m = problem_.m(), nu = problem_.n_du(), ns = relaxed_->n_slack();
+  relaxed_->bounds(xw_, in.u_prev, rlb_, rub_, rlbA_, rubA_);
+  // the unconstrained point's Δu part is the problem's (zu_, set by solve_core or, on the split
+  // path, by the parent, whose axes get stage 0 of the reference only); its slacks are −w₁/w₂
+  rzu_.head(nu) = zu_.head(nu);
+  rzu_.tail(ns).setConstant(relaxed_->unconstrained_slack());
+  Eigen::VectorXd& y = y_;  // empty: multipliers not needed
+  const QpResult r = relaxed_solver_->solve_from_unconstrained(rzu_, rlb_, rub_, rlbA_, rubA_, rz_, y);
+  if (r.status != QpStatus::kOptimal || !all_finite(rz_.data(), rz_.size())) return false;
+  out.du = rz_.head(nu);
+  out.u = in.u_prev + out.du.head(m);
+  if (predict_in_core_) problem_.predict(xw_, in.u_prev, out.du, out.x_pred);
+  out.slack_variables.setZero();
+  out.slack = ns > 0 ? std::max(0.0, relaxed_->max_violation(xw_, in.u_prev, rz_, true)) : 0.0;
+  out.iterations += r.iterations;
+  plan_ = out.du;
+  plan_ok_ = true;
+  return true;
+}
+
 Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
   // With diagonal M_v, D_v, K_v, R and per-axis bounds, 𝓗 and 𝓕 have no cross-axis terms:
   // the QP of eq. 23 is m independent QPs of H variables (one per task axis).
@@ -536,7 +589,8 @@ Status MPIC::update_decoupled(const MpicInput& in, MpicOutput& out) noexcept {
     const Status si = a.solve_core(ai, ao, axes_take_zu_);
     if (severity(si) > severity(st) || (si == Status::kTimeLimit && st == Status::kIterationLimit)) st = si;
     shifted_ = shifted_ || a.shifted_;
-    fell_back_ = fell_back_ || (!is_solved(si) && !a.shifted_);
+    relaxed_used_ = relaxed_used_ || a.relaxed_used_;
+    fell_back_ = fell_back_ || (!is_solved(si) && !a.shifted_ && !a.relaxed_used_);
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
                                  ? -1 : out.active_constraints + ao.active_constraints;
@@ -561,7 +615,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
   Status st = Status::kOptimal;
   out.iterations = 0;
   out.active_constraints = 0;
-  shifted_ = false;
+  shifted_ = relaxed_used_ = false;
   if (!problem_.has_constraints()) {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
     if (zu_ready)
@@ -672,6 +726,8 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     if (is_solved(st)) st = Status::kSolverError;
     if (st == Status::kTimeLimit && shifted_plan(in, out)) {
       shifted_ = true;
+    } else if (st == Status::kInfeasible && relaxed_solve(in, out)) {
+      relaxed_used_ = true;
     } else {
       fallback(in, false, false, out);
     }
@@ -686,7 +742,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   unsigned flags = 0;
   out.iterations = 0;
   out.active_constraints = 0;
-  shifted_ = fell_back_ = false;
+  shifted_ = fell_back_ = relaxed_used_ = false;
   if (std::isfinite(settings_.max_solve_time) && predict_in_core_) {  // the parent sets the axes'
     Deadline d;
     d.clock = clock_;
@@ -750,12 +806,13 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     out.du.setZero();
     for (int i = 0; i < m; ++i) out.u[i] = std::isfinite(last_u_[i]) ? last_u_[i] : 0.0;
     out.x_pred.setZero();
-    shifted_ = false;
+    shifted_ = relaxed_used_ = false;
     plan_ok_ = false;
   }
   last_u_ = out.u;
   if (shifted_) flags |= kFlagShiftedPlan;
-  if (!is_solved(st) && (!shifted_ || fell_back_)) flags |= kFlagFallback;
+  if (relaxed_used_) flags |= kFlagRelaxedHard;
+  if (!is_solved(st) && (!(shifted_ || relaxed_used_) || fell_back_)) flags |= kFlagFallback;
   out.flags = flags;
   out.status = st;
   counts_[static_cast<int>(st)]++;

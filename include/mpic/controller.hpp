@@ -136,6 +136,8 @@ class MPIC {
   void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
   // the previous plan shifted by one stage, if it keeps the hard rows at the current state
   bool shifted_plan(const MpicInput& in, MpicOutput& out);
+  // infeasible hard position/velocity rows: the soft version of the same QP
+  bool relaxed_solve(const MpicInput& in, MpicOutput& out);
   void set_deadline(const Deadline& d);
   void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
   bool shape_reference(const MpicInput& in);
@@ -177,6 +179,12 @@ class MPIC {
   bool plan_ok_ = false;
   bool shifted_ = false;    // part of the last command is a shifted plan (kFlagShiftedPlan)
   bool fell_back_ = false;  // split path: some axis used its fallback
+  // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
+  // soft (built at setup when there are such rows), solved before the clamped IC fallback.
+  std::unique_ptr<CondensedProblem> relaxed_;
+  std::unique_ptr<DualActiveSetSolver> relaxed_solver_;
+  Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
+  bool relaxed_used_ = false;
   // decoupled path: one 1-D controller per axis with its own input/output
   std::vector<std::unique_ptr<MPIC>> axes_;
   std::vector<MpicInput> axis_in_;

@@ -10,7 +10,8 @@ namespace mpic {
 enum class Status : int {
   kOptimal = 0,             ///< QP solved; every constraint holds (soft ones with zero slack).
   kSoftConstraintsRelaxed,  ///< QP solved; some soft position/velocity bounds needed slack.
-  kInfeasible,              ///< hard bounds cannot all hold: closest admissible command applied.
+  kInfeasible,              ///< hard bounds cannot all hold: the QP with the hard position/velocity
+                            ///< rows made soft (kFlagRelaxedHard), else the clamped IC command.
   kIterationLimit,          ///< the solver hit its iteration cap: clamped IC command applied.
   kInvalidInput,            ///< non-finite or out-of-range input: clamped IC on the last valid data.
   kSolverError,             ///< the backend reported an error: clamped IC command applied.
@@ -34,6 +35,7 @@ enum Flag : unsigned {
   kFlagFallback = 1u << 5,       ///< the command is a fallback, not the optimizer's
   kFlagForceLimit = 1u << 6,     ///< the reference was shaped by Limits::force_max
   kFlagShiftedPlan = 1u << 7,    ///< the command is the previous plan shifted by one stage (kTimeLimit)
+  kFlagRelaxedHard = 1u << 8,    ///< kInfeasible: the command solves the QP with the hard state rows soft
 };
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).

@@ -92,6 +92,14 @@ def _cfg_coupled_h20_safety(mpic, rng):
     return mpic.MPIC(imp, dt=DT, horizon=20, limits=lim), True, lim
 
 
+def _cfg_coupled_h20_safety_budget(mpic, rng):
+    """The same with the time budget max_solve_time = 200 us (the real-time issue's target:
+    p99.99 <= 250 us)."""
+    ctrl, stamp, lim = _cfg_coupled_h20_safety(mpic, rng)
+    imp = ctrl.impedance
+    return mpic.MPIC(imp, dt=DT, horizon=20, limits=lim, max_solve_time=200e-6), stamp, lim
+
+
 def _cfg_unconstrained_h5(mpic, rng):
     return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5), True, None
 
@@ -117,6 +125,7 @@ CONFIGS: dict[str, Callable] = {
     "paper_hard_H5": _cfg_paper_hard,
     "coupled_spd_H1": _cfg_coupled_h1,
     "coupled_spd_H20_speed_force": _cfg_coupled_h20_safety,
+    "coupled_spd_H20_speed_force_budget200": _cfg_coupled_h20_safety_budget,
     "unconstrained_H5": _cfg_unconstrained_h5,
     "paper_soft_H5_cap1": _cfg_cap1_h5,
     "paper_hard_H20_cap1": _cfg_hard_h20_cap1,
@@ -158,7 +167,7 @@ class FuzzResult:
         for name, c in self.per_config.items():
             L.append(f"  {name:30s} {c['inputs']:>9,} inputs  {c['rate']:>9,.0f} updates/s  "
                      f"solve median {c['solve_median_us']:.1f} us, p99 {c['solve_p99_us']:.0f} us, "
-                     f"max {c['solve_max_us']:.0f} us")
+                     f"p99.99 {c['solve_p9999_us']:.0f} us, max {c['solve_max_us']:.0f} us")
         for e in self.examples:
             L.append(f"  example failure: {e}")
         L.append("  result: " + ("PASS" if self.ok else "FAIL"))
@@ -276,6 +285,7 @@ def run_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] | Non
         res.per_config[s.name] = dict(inputs=s.n, rate=s.n / max(s.wall, 1e-12),
                                       solve_median_us=float(np.median(st)),
                                       solve_p99_us=float(np.percentile(st, 99)),
+                                      solve_p9999_us=float(np.percentile(st, 99.99)),
                                       solve_max_us=float(st.max()),
                                       status_counts=dict(s.ctrl.status_counts()))
     return res
