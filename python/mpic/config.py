@@ -239,6 +239,8 @@ class ControllerConfig(_Base):
     weight: Any = None                           # R of the QP: null (I), a number, 6 values or 6x6
     lookahead_steps: int = Field(-1, ge=-1)
     backend: Literal["dual_active_set", "qpoases"] = "dual_active_set"
+    # time budget of one MPIC update [s] (null: none); see mpic.MPIC max_solve_time
+    max_solve_time: Optional[float] = Field(None, gt=0)
 
     @field_validator("weight")
     @classmethod
@@ -522,7 +524,7 @@ class TaskConfig(_Base):
             w, _ = _matrix_or_vector("weight", c.weight)
         return _core.MPIC(self.make_impedance(), dt=dt, horizon=c.horizon,
                           limits=self.make_limits(dt), weight=w, backend=c.backend,
-                          lookahead_steps=c.lookahead_steps)
+                          lookahead_steps=c.lookahead_steps, max_solve_time=c.max_solve_time)
 
     def make_reference(self, p0):
         """The reference (mpic.sim.loop.Reference) starting at the pose p0 (3 or 6 values,

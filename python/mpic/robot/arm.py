@@ -357,7 +357,7 @@ class Arm:
             if bad:
                 raise ValueError(f"{self.path.name}: no torque limit for joints {bad} in the file "
                                  "(actuator ctrlrange/forcerange, joint actuatorfrcrange, URDF "
-                                 "effort); pass torque_limits")
+                                 "effort); pass torque_limits (robot.torque_limits in a task file) [Nm]")
         self.tau_max = tau
 
         # --- remove everything that is not the torque-driven serial chain
