@@ -1,4 +1,4 @@
-"""``mpic bench``: per-step cost of MPIC, against qpOASES (C++) and DAQP, ProxQP, OSQP (Python).
+"""``mpic bench``: per-step cost of MPIC, against qpOASES (C++) and DAQP, ProxQP, OSQP, PIQP (Python).
 
 * C++ timings come from the ``mpic_bench`` executable installed with the package: the
   closed-loop scenario of the performance issue (paper's 6-D problem, Δu box, p_x ≥ −0.006,

@@ -31,3 +31,28 @@ def test_bench_rejects_bad_flags():
     run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--peers", "daqp,qpswift"], capture_output=True,
                          text=True, timeout=60)
     assert run.returncode != 0 and "--peers[1]: unknown peer 'qpswift'" in run.stderr
+
+
+def test_bench_safety_scenario_quick_json():
+    """The safety scenario: polytope rows in every stage, qpOASES and the Python peers on the
+    same QPs agree with ours; with a budget the cut steps are counted."""
+    run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--scenario", "safety", "--quick", "--json",
+                          "--peers", "daqp,piqp", "--dts", "0.002"], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    doc = json.loads(run.stdout)
+    assert doc["scenario"] == "safety" and doc["budget_us"] is None
+    for r in doc["cpp"]:
+        assert r["scenario"] == "safety" and r["rows"] >= 12 * r["H"]   # 12 faces per stage at least
+        assert r["active_fraction"] > 0.9 and r["time_limit_steps"] == 0
+        if r["backend"] == "dual_active_set":
+            assert r["max_abs_du_vs_qpoases"] <= 1e-6, r           # qpOASES' own accuracy
+    py = {(r["H"], r["solver"]): r for r in doc["python"]}
+    assert py[(5, "daqp")]["max_abs_u_vs_ours"] <= 1e-8
+    assert py[(5, "piqp")]["max_abs_u_vs_ours"] <= 1e-5            # PIQP's 1e-9 tolerance
+    run = subprocess.run([sys.executable, "-m", "mpic.cli", "bench", "--scenario", "safety", "--quick", "--json",
+                          "--peers", "none", "--budget", "5", "--horizons", "20"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    doc = json.loads(run.stdout)
+    ours = [r for r in doc["cpp"] if r["backend"] == "dual_active_set"]
+    assert ours and all(r["time_limit_steps"] > 0 for r in ours)
