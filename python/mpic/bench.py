@@ -90,6 +90,22 @@ def write_polytope(path):
     np.savetxt(path, np.c_[s.directions, s.offsets], fmt="%.17g")
 
 
+def _warm_solve(state: dict, times: list, make, first, update):
+    """A peer that keeps its solver between the QPs of a sequence: made once (untimed), then
+    ``first(s)`` for the first QP and ``update(s)`` for the next ones, each followed by
+    ``s.solve()``; the time of that pair is appended to ``times`` [us]."""
+    if "qp" not in state:
+        state["qp"], step = make(), first
+    else:
+        step = update
+    s = state["qp"]
+    t0 = time.perf_counter()
+    step(s)
+    s.solve()
+    times.append((time.perf_counter() - t0) * 1e6)
+    return s
+
+
 def python_peers(H: int, dt: float, steps: int, peers: Sequence[str], scenario: str = "box"):
     """Our binding and the Python peers on the same closed-loop QP sequence."""
     import mpic
@@ -152,21 +168,15 @@ def python_peers(H: int, dt: float, steps: int, peers: Sequence[str], scenario: 
                     big = 1e20
                     l, uu = np.maximum(lbA, -big), np.minimum(ubA, big)
                     lbx, ubx = np.maximum(lb, -big), np.minimum(ub, big)
-                    if "qp" not in state:
+                    def make():
                         s = proxsuite.proxqp.dense.QP(P.shape[0], 0, G.shape[0], True)
                         s.settings.eps_abs = 1e-9
                         s.settings.verbose = False
-                        t0 = time.perf_counter()
-                        s.init(P, q, None, None, G, l, uu, lbx, ubx)
-                        s.solve()
-                        times.append((time.perf_counter() - t0) * 1e6)
-                        state["qp"] = s
-                    else:
-                        s = state["qp"]
-                        t0 = time.perf_counter()
-                        s.update(g=q, l=l, u=uu, l_box=lbx, u_box=ubx)
-                        s.solve()
-                        times.append((time.perf_counter() - t0) * 1e6)
+                        return s
+
+                    s = _warm_solve(state, times, make,
+                                    lambda s: s.init(P, q, None, None, G, l, uu, lbx, ubx),
+                                    lambda s: s.update(g=q, l=l, u=uu, l_box=lbx, u_box=ubx))
                     z = np.array(s.results.x)
                 elif peer == "piqp":
                     import piqp
@@ -174,22 +184,17 @@ def python_peers(H: int, dt: float, steps: int, peers: Sequence[str], scenario: 
                     big = 1e30
                     l, uu = np.maximum(lbA, -big), np.minimum(ubA, big)
                     lbx, ubx = np.maximum(lb, -big), np.minimum(ub, big)
-                    if "qp" not in state:
+                    def make():
                         s = piqp.DenseSolver()
                         s.settings.verbose = False
                         s.settings.eps_abs = 1e-9
                         s.settings.eps_rel = 0.0
-                        t0 = time.perf_counter()
-                        s.setup(np.asfortranarray(P), q, None, None, np.asfortranarray(G), l, uu, lbx, ubx)
-                        s.solve()
-                        times.append((time.perf_counter() - t0) * 1e6)
-                        state["qp"] = s
-                    else:
-                        s = state["qp"]
-                        t0 = time.perf_counter()
-                        s.update(c=q, h_l=l, h_u=uu, x_l=lbx, x_u=ubx)
-                        s.solve()
-                        times.append((time.perf_counter() - t0) * 1e6)
+                        return s
+
+                    s = _warm_solve(state, times, make,
+                                    lambda s: s.setup(np.asfortranarray(P), q, None, None, np.asfortranarray(G),
+                                                      l, uu, lbx, ubx),
+                                    lambda s: s.update(c=q, h_l=l, h_u=uu, x_l=lbx, x_u=ubx))
                     z = np.array(s.result.x)
                 elif peer == "osqp":
                     import osqp
