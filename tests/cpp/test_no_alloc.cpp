@@ -180,3 +180,43 @@ TEST(NoAlloc, TimeBudgetCutAndShiftedPlan) {
     EXPECT_GT(ctrl.status_counts()[static_cast<int>(mpic::Status::kTimeLimit)], 0u) << "decouple " << decouple;
   }
 }
+
+TEST(NoAlloc, InfeasibleHardRowsRelaxedQp) {
+  // Hard position/velocity rows made infeasible by state jumps (moving out through p_x ≥ −6 mm):
+  // the relaxed (soft) QP solved instead allocates nothing either.
+  for (int decouple : {-1, 0}) {
+    mpic::MpicSettings s;
+    s.horizon = 10;
+    s.decouple = decouple;
+    mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(false), s);
+    mpic::MpicInput in = ctrl.make_input();
+    mpic::MpicOutput out = ctrl.make_output();
+    const auto& A = ctrl.problem().model().A;
+    const auto& B = ctrl.problem().model().B;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(18), xn(18), u = Eigen::VectorXd::Zero(6);
+    in.x_ref.setZero();
+    for (int k = 0; k < in.x_ref.rows(); ++k) in.x_ref(k, 6) = -0.03;
+    ctrl.update(in, out);
+    long allocs = 0, relaxed = 0;
+    for (int k = 0; k < 900; ++k) {
+      if (k % 300 == 100) {
+        x[0] = -0.05;
+        x[6] = -0.0058;
+        u.setZero();
+      }
+      in.x0 = x;
+      in.u_prev = u;
+      {
+        Tracker t;
+        ctrl.update(in, out);
+        allocs += t.count();
+      }
+      if (out.flags & mpic::kFlagRelaxedHard) ++relaxed;
+      u = out.u;
+      xn = A * x + B * u;
+      x = xn;
+    }
+    EXPECT_EQ(allocs, 0) << "decouple " << decouple;
+    EXPECT_GT(relaxed, 10) << "decouple " << decouple;
+  }
+}
