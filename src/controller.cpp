@@ -65,6 +65,23 @@ static int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
 }
 
+// The same QP with the soft flags of the position/velocity families set to `soft` (the hard-first
+// and the relaxed problems of solve_core), and a built-in solver set up on it.
+static std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, const Limits& limits,
+                                                         const MpicSettings& s, bool soft) {
+  Limits l = limits;
+  l.soft_position = l.soft_velocity = soft;
+  return std::make_unique<CondensedProblem>(imp, l, s.dt, s.horizon, s.weight, s.soft_penalty_linear,
+                                            s.soft_penalty_quadratic, resolve_lookahead(s, limits));
+}
+
+static std::unique_ptr<DualActiveSetSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
+  auto solver = std::make_unique<DualActiveSetSolver>();
+  solver->setup(p.P(), p.G(), qs);
+  solver->set_row_structure(p.row_structure());
+  return solver;
+}
+
 static MpicSettings validated(const MpicSettings& s) {
   s.validate();
   return s;
@@ -146,14 +163,8 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     if (problem_.n_slack() > 0 && settings_.backend == QpBackend::kDualActiveSet) {
       // The same rows with the soft families held hard (no slack variables, a two-sided soft
       // family is one two-sided row): solved first in solve_core.
-      Limits hl = limits;
-      hl.soft_position = hl.soft_velocity = false;
-      hard_ = std::make_unique<CondensedProblem>(imp, hl, settings.dt, settings.horizon, settings.weight,
-                                                 settings.soft_penalty_linear, settings.soft_penalty_quadratic,
-                                                 resolve_lookahead(settings, limits));
-      hard_solver_ = std::make_unique<DualActiveSetSolver>();
-      hard_solver_->setup(hard_->P(), hard_->G(), qs);
-      hard_solver_->set_row_structure(hard_->row_structure());
+      hard_ = with_soft_flags(imp, limits, settings, false);
+      hard_solver_ = solver_for(*hard_, qs);
       const int hn = hard_->n_var(), hr = hard_->n_rows();
       hlb_.setZero(hn);
       hub_.setZero(hn);
@@ -184,16 +195,10 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       (!limits.soft_position && limits.has_position()) ||
       (!limits.soft_velocity && (limits.has_velocity() || limits.has_velocity_directions()));
   if (axes_.empty() && hard_state_rows && problem_.n_rows() > 0 && settings_.backend == QpBackend::kDualActiveSet) {
-    Limits sl = limits;
-    sl.soft_position = sl.soft_velocity = true;
-    relaxed_ = std::make_unique<CondensedProblem>(imp, sl, settings.dt, settings.horizon, settings.weight,
-                                                  settings.soft_penalty_linear, settings.soft_penalty_quadratic,
-                                                  resolve_lookahead(settings, limits));
-    relaxed_solver_ = std::make_unique<DualActiveSetSolver>();
+    relaxed_ = with_soft_flags(imp, limits, settings, true);
     QpSettings qs;
     qs.max_iterations = std::max(settings_.max_iterations, std::max(100, 3 * (relaxed_->n_var() + relaxed_->n_rows())));
-    relaxed_solver_->setup(relaxed_->P(), relaxed_->G(), qs);
-    relaxed_solver_->set_row_structure(relaxed_->row_structure());
+    relaxed_solver_ = solver_for(*relaxed_, qs);
     const int rn = relaxed_->n_var(), rr = relaxed_->n_rows();
     rlb_.setZero(rn);
     rub_.setZero(rn);

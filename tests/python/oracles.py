@@ -130,3 +130,21 @@ def clarabel_qp(P, q, Gin, hin, tol=1e-11):
         if np.all(Gin @ zp - hin <= 1e-10) and np.all(lam >= -1e-9):
             z = zp
     return z, str(sol.status)
+
+
+def kkt_residual(qp, z, y):
+    """Largest KKT residual of a solution z with multipliers y (P z + q = y_b + G^T y_c) of the QP
+    dict of ``CondensedProblem.qp``: stationarity and complementarity relative to max(1, |q|),
+    primal feasibility of the bounds and rows absolute, dual signs through the complementarity."""
+    n = z.size
+    Gz = qp["G"] @ z
+    scale = max(1.0, np.abs(qp["q"]).max())
+    stat = qp["P"] @ z + qp["q"] - y[:n] - qp["G"].T @ y[n:]
+    r = [np.abs(stat).max() / scale,
+         max(0.0, (qp["lb"] - z).max(), (z - qp["ub"]).max()),
+         max(0.0, (qp["lbA"] - Gz).max(initial=0.0), (Gz - qp["ubA"]).max(initial=0.0))]
+    for val, lo, hi, yy in ((z, qp["lb"], qp["ub"], y[:n]), (Gz, qp["lbA"], qp["ubA"], y[n:])):
+        pos, neg = yy > 0, yy < 0
+        r.append(max(0.0, float(np.max(yy[pos] * (val[pos] - lo[pos]), initial=0.0)) / scale))
+        r.append(max(0.0, float(np.max(yy[neg] * (hi[neg] - val[neg]), initial=0.0)) / scale))
+    return float(max(r))

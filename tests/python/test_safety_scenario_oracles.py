@@ -8,7 +8,7 @@ import pytest
 import mpic
 from mpic.bench import _safety_reference
 from mpic.safety import reduced_speed_limits
-from oracles import clarabel_qp, random_spd
+from oracles import clarabel_qp, kkt_residual, random_spd
 
 M_IMP = ([5.0, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300.0, 300, 50, 500, 500, 500])
 
@@ -62,19 +62,8 @@ def test_safety_sequence_matches_clarabel_and_kkt(coupled, H, steps):
         # KKT of the built-in solver on the same QP: stationarity, feasibility, complementarity
         st2, z2, y, _ = mpic.solve_qp(qp["P"], qp["q"], qp["G"], qp["lb"], qp["ub"], qp["lbA"], qp["ubA"])
         assert st2 == mpic.QpStatus.OPTIMAL
-        n = z2.size
-        Gz = qp["G"] @ z2
-        scale = max(1.0, np.abs(qp["q"]).max())
-        stat = qp["P"] @ z2 + qp["q"] - y[:n] - qp["G"].T @ y[n:]
-        r = [np.abs(stat).max() / scale,
-             max(0.0, (qp["lb"] - z2).max(), (z2 - qp["ub"]).max()),
-             max(0.0, (qp["lbA"] - Gz).max(), (Gz - qp["ubA"]).max())]
-        for val, lo, hi, yy in ((z2, qp["lb"], qp["ub"], y[:n]), (Gz, qp["lbA"], qp["ubA"], y[n:])):
-            pos, neg = yy > 0, yy < 0
-            r.append(max(0.0, float(np.max(yy[pos] * (val[pos] - lo[pos]), initial=0.0)) / scale))
-            r.append(max(0.0, float(np.max(yy[neg] * (hi[neg] - val[neg]), initial=0.0)) / scale))
-        worst_kkt = max(worst_kkt, max(r))
-        active += int(np.any(np.abs(y[n:]) > 0))
+        worst_kkt = max(worst_kkt, kkt_residual(qp, z2, y))
+        active += int(np.any(np.abs(y[z2.size:]) > 0))
         u = np.asarray(out.u).copy()
         x = A @ x + B @ u
     assert worst_kkt <= 1e-9, worst_kkt
