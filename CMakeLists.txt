@@ -50,7 +50,8 @@ set(MPIC_SOURCES
   src/row_structure.cpp
   src/dual_active_set.cpp
   src/qp_solver.cpp
-  src/controller.cpp)
+  src/controller.cpp
+  src/energy_tank.cpp)
 if(MPIC_WITH_QPOASES)
   list(APPEND MPIC_SOURCES src/qpoases_backend.cpp)
 endif()

@@ -405,6 +405,12 @@ void bind_arm(nb::module_& mod) {
            "The dynamics terms of the last step or task_state (copies): M, Minv, nle, gravity, J, Jdot_qdot, "
            "position, rotation.")
       .def("reset", [](PyArmController& c) { c.ctrl.reset(); }, "Forgets time, filters, brake state, warm start.")
+      .def("set_impedance",
+           [](PyArmController& c, nb::handle imp, nb::handle damping, nb::handle stiffness) {
+             c.ctrl.set_impedance(impedance_arg(imp, damping, stiffness));
+           },
+           "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
+           "Online 6-D impedance (IC or the MPIC's, in place): the next step() uses it.")
       .def("status_counts", [](const PyArmController& c) {
         nb::dict d;
         const auto& n = c.ctrl.status_counts();

@@ -95,6 +95,21 @@ struct ProblemInputs {
 };
 
 
+/// An impedance from set_impedance(imp) or set_impedance(mass, damping, stiffness) (vectors =
+/// diagonal); ValueError naming the parameter when it is not SPD or not finite.
+inline mpic::Impedance impedance_arg(nb::handle imp, nb::handle damping, nb::handle stiffness) {
+  mpic::Impedance* p = nullptr;
+  if (damping.is_none() && stiffness.is_none()) {
+    if (!nb::try_cast(imp, p, false) || p == nullptr)
+      throw nb::value_error("impedance: expected a mpic.Impedance, or mass, damping and stiffness");
+    return *p;
+  }
+  if (damping.is_none() || stiffness.is_none())
+    throw nb::value_error("impedance: give a mpic.Impedance, or all of mass, damping and stiffness");
+  return mpic::Impedance(as_matrix_or_diag(imp, "mass"), as_matrix_or_diag(damping, "damping"),
+                         as_matrix_or_diag(stiffness, "stiffness"));
+}
+
 /// Python-side MPIC: owns the controller and its preallocated input/output.
 struct PyMPIC {
   mpic::MPIC ctrl;

@@ -8,6 +8,7 @@
 #include <nanobind/stl/pair.h>
 
 #include <mpic/mpic.hpp>
+#include <mpic/energy_tank.hpp>
 
 #include <cstring>
 #include <limits>
@@ -208,7 +209,59 @@ NB_MODULE(_core, mod) {
              c.update(x, xr, ur, u);
              return u;
            },
-           "x0"_a, "x_ref"_a, "u_ref"_a, "u = u_ref + K (x_ref - x0); x0, x_ref shape (3m,), u_ref shape (m,).");
+           "x0"_a, "x_ref"_a, "u_ref"_a, "u = u_ref + K (x_ref - x0); x0, x_ref shape (3m,), u_ref shape (m,).")
+      .def("set_impedance",
+           [](mpic::ImpedanceController& c, nb::handle imp, nb::handle damping, nb::handle stiffness) {
+             c.set_impedance(impedance_arg(imp, damping, stiffness));
+           },
+           "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
+           "Online impedance: a mpic.Impedance, or (mass, damping, stiffness). The next update() uses it.");
+
+  // ------------------------------------------------------------------ energy tank (variable impedance)
+  nb::class_<mpic::EnergyTank>(mod, "EnergyTank",
+                               "Energy tank that keeps online impedance changes passive (Ferraguti et al., "
+                               "ICRA 2013): the damping fills it, a stiffness or inertia change spends from it.")
+      .def(nb::init<double, double, double, const mpic::Impedance&>(), "energy"_a, "energy_min"_a, "energy_max"_a,
+           "initial"_a, "energy, energy_min, energy_max [J] (energy_max may be inf); initial: the applied impedance.")
+      .def(
+          "step",
+          [](mpic::EnergyTank& t, const mpic::Impedance& desired, nb::handle x, nb::handle x_ref, double dt) {
+            const int m = t.dim();
+            nb::object k1, k2;
+            Arr a = as_array(x, k1, "x"), b = as_array(x_ref, k2, "x_ref");
+            if (a.ndim() != 1 || (a.shape(0) != size_t(2 * m) && a.shape(0) != size_t(3 * m)))
+              throw nb::value_error(("x: expected shape (" + std::to_string(2 * m) + ",) or (" +
+                                     std::to_string(3 * m) + ",)").c_str());
+            if (b.ndim() != 1 || b.shape(0) != a.shape(0))
+              throw nb::value_error(("x_ref: expected shape (" + std::to_string(a.shape(0)) + ",) like x").c_str());
+            if (desired.dim() != m)
+              throw nb::value_error(("desired: dimension " + std::to_string(desired.dim()) + ", the tank has m = " +
+                                     std::to_string(m)).c_str());
+            if (!(dt > 0.0) || !std::isfinite(dt)) throw nb::value_error("dt: must be > 0 and finite [s]");
+            Eigen::Map<const VectorXd> xv(a.data(), a.shape(0)), xr(b.data(), b.shape(0));
+            t.step(desired, xv, xr, dt);  // non-finite states: no change
+            return t.applied();
+          },
+          "desired"_a, "x"_a, "x_ref"_a, "dt"_a,
+          "One tick: returns the impedance to apply (a copy). x, x_ref: [pdot; p] or [pdot; p; f] (2m or 3m).")
+      .def_prop_ro("applied", &mpic::EnergyTank::applied, "the impedance to apply (a copy)")
+      .def_prop_ro("energy", &mpic::EnergyTank::energy, "tank energy [J]")
+      .def_prop_ro("energy_min", &mpic::EnergyTank::energy_min)
+      .def_prop_ro("energy_max", &mpic::EnergyTank::energy_max)
+      .def_prop_ro("dim", &mpic::EnergyTank::dim)
+      .def_prop_ro("limited", &mpic::EnergyTank::limited, "the last step applied the change only in part")
+      .def_prop_ro("fraction", &mpic::EnergyTank::fraction, "the part of the desired M, K change applied (alpha)")
+      .def_prop_ro("spent", &mpic::EnergyTank::spent, "energy the last change took from the tank [J]")
+      .def_prop_ro("filled", &mpic::EnergyTank::filled, "energy the damping put in at the last step [J]")
+      .def("reset", &mpic::EnergyTank::reset, "energy"_a, "applied"_a)
+      .def_static(
+          "stored_energy",
+          [](const mpic::Impedance& imp, const VectorXd& x, const VectorXd& x_ref) {
+            if (x.size() < 2 * imp.dim() || x_ref.size() != x.size())
+              throw nb::value_error("x, x_ref: expected equal shapes of at least 2m entries");
+            return mpic::EnergyTank::stored_energy(imp, x, x_ref);
+          },
+          "impedance"_a, "x"_a, "x_ref"_a, "1/2 edot' M_v edot + 1/2 e' K_v e with e = p_r - p [J].");
 
   // ------------------------------------------------------------------ condensed problem (eq. 18-25)
   nb::class_<mpic::ConstraintRow>(mod, "ConstraintRow")
@@ -365,6 +418,32 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
+      .def_prop_ro("limits", [](const PyMPIC& s) { return s.ctrl.limits(); }, "the limits in use (a copy)")
+      .def("set_impedance",
+           [](PyMPIC& s, nb::handle imp, nb::handle damping, nb::handle stiffness) {
+             s.ctrl.set_impedance(impedance_arg(imp, damping, stiffness));
+           },
+           "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
+           "Online impedance, in place (no allocation in C++): a mpic.Impedance or (mass, damping, stiffness). "
+           "The next update() uses it; limits, u_prev and the warm start stay.")
+      .def("set_limits", [](PyMPIC& s, const mpic::Limits& lim) { s.ctrl.set_limits(lim); }, "limits"_a,
+           "New bound values with the same rows, in place (ValueError when rows would change: use request_limits).")
+      .def("request_impedance",
+           [](PyMPIC& s, nb::handle imp, nb::handle damping, nb::handle stiffness) {
+             mpic::Impedance i = impedance_arg(imp, damping, stiffness);
+             nb::gil_scoped_release nogil;
+             s.ctrl.request_impedance(i);
+           },
+           "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
+           "From another thread: builds the controller for a new impedance there; the next update() swaps it in.")
+      .def("request_limits",
+           [](PyMPIC& s, const mpic::Limits& lim) {
+             nb::gil_scoped_release nogil;
+             s.ctrl.request_limits(lim);
+           },
+           "limits"_a, "From another thread: any new limits, swapped in by the next update().")
+      .def_prop_ro("request_pending", [](const PyMPIC& s) { return s.ctrl.request_pending(); })
+      .def_prop_ro("requests_applied", [](const PyMPIC& s) { return s.ctrl.requests_applied(); })
       .def_prop_ro("max_solve_time", [](const PyMPIC& s) { return s.ctrl.settings().max_solve_time; },
                    "time budget of update() [s] (inf = none)")
       .def_prop_ro("time_check_interval", [](const PyMPIC& s) { return s.ctrl.settings().time_check_interval; })

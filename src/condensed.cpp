@@ -1,7 +1,9 @@
 #include "mpic/condensed.hpp"
 
 #include <algorithm>
+#include <cmath>
 
+#include "dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {
@@ -28,31 +30,6 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     R_ = 0.5 * (weight + weight.transpose());
   }
   K_ = imp.gain();
-  {
-    // a diagonal gain K = [diag(k_v) diag(k_p) diag(k_f)] (diagonal M_v, D_v, K_v)
-    const int mm = K_.rows();
-    k_diag_ = mm > 1;
-    kdiag_.setZero(3 * mm);
-    for (int i = 0; i < mm; ++i)
-      for (int j = 0; j < 3 * mm; ++j) {
-        if (j % mm == i) kdiag_[(j / mm) * mm + i] = K_(i, j);
-        else if (K_(i, j) != 0.0) k_diag_ = false;
-      }
-  }
-  if (K_.rows() == 1) {
-    const double kv = K_(0, 0), kp = K_(0, 1), h2 = 0.5 * dt * dt;
-    const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
-    acl_[0] = a11;  // A_cl: (v, p) under u = c − k_v v − k_p p on eq. 13
-    acl_[1] = a12;
-    acl_[2] = a21;
-    acl_[3] = a22;
-    b11_ = a11 * a11 + a12 * a21;  // A_cl²
-    b12_ = a11 * a12 + a12 * a22;
-    b21_ = a21 * a11 + a22 * a21;
-    b22_ = a21 * a12 + a22 * a22;
-    e1_ = a11 * dt + a12 * h2;     // A_cl b
-    e2_ = a21 * dt + a22 * h2;
-  }
   const MatrixXd& A = model_.A;
   const MatrixXd& B = model_.B;
   const MatrixXd I = MatrixXd::Identity(m, m);
@@ -73,34 +50,22 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     Sdu_.middleRows((k + 1) * n, n) = A * Sdu_.middleRows(k * n, n) + B * T_.middleRows(k * m, m);
   }
 
-  // Stage residuals of eq. 15: e_k = u_k + K x_k − (u^r_k + K x^r_k) = Γ_k Δu + c_k
-  Gamma_.resize(nu, nu);
-  Ex_.resize(nu, n);
-  Eu_.resize(nu, m);
-  for (int k = 0; k < H; ++k) {
-    Gamma_.middleRows(k * m, m) = T_.middleRows(k * m, m) + K_ * Sdu_.middleRows(k * n, n);
-    Ex_.middleRows(k * m, m) = K_ * Sx_.middleRows(k * n, n);
-    Eu_.middleRows(k * m, m) = I + K_ * Su_.middleRows(k * n, n);
-  }
+  // Stage residuals of eq. 15 and the cost of eq. 22–24 (build_gain_terms)
+  const int nth = theta_dim();
+  Gamma_.setZero(nu, nu);
+  Ex_.setZero(nu, n);
+  Eu_.setZero(nu, m);
   Rbar_ = MatrixXd::Zero(nu, nu);
   for (int k = 0; k < H; ++k) Rbar_.block(k * m, k * m, m, m) = R_;
-  W_ = Gamma_.transpose() * Rbar_;
-  w_upper_ = (MatrixXd(W_.triangularView<Eigen::StrictlyLower>())).cwiseAbs().maxCoeff() == 0.0;
-  Hc_ = W_ * Gamma_;  // 𝓗 (eq. 22)
-  Hc_ = 0.5 * (Hc_ + Hc_.transpose()).eval();
-
-  // 𝓕 (eq. 22): 𝓕θ = Γᵀ R̄ c(θ) with c = [Ex  Eu  −I  −blkdiag(K)] θ
-  const int nth = theta_dim();
-  MatrixXd E = MatrixXd::Zero(nu, nth);
-  E.leftCols(n) = Ex_;
-  E.middleCols(n, m) = Eu_;
-  E.middleCols(n + m, nu) = -MatrixXd::Identity(nu, nu);
-  for (int k = 0; k < H; ++k) E.block(k * m, n + m + nu + k * n, m, n) = -K_;
-  Fc_ = W_ * E;
-  // eq. 24: Δu = −𝓗⁻¹𝓕θ; the first move only
-  Eigen::LLT<MatrixXd> llt(Hc_);
-  if (llt.info() != Eigen::Success) detail::fail("internal: condensed Hessian is not positive definite");
-  gain24_ = -(llt.solve(Fc_)).topRows(m);
+  W_.setZero(nu, nu);
+  Hc_.setZero(nu, nu);
+  Fc_.setZero(nu, nth);
+  gain24_.setZero(m, nth);
+  hc_l_.setZero(nu, nu);
+  x24_.setZero(nu, m);
+  kdiag_.setZero(3 * m);
+  K_old_ = K_;
+  if (!build_gain_terms(false)) detail::fail("internal: condensed Hessian is not positive definite");
 
   // ---------------------------------------------------------------- constraint rows (eq. 25)
   has_du_box_ = lim.has_delta_u();
@@ -220,15 +185,10 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   row_work_.setZero(nr);
   roll_x_.setZero(n + m);
   roll_u_.setZero(m);
-  // scaled QP bounds of the rows, −inf / +inf where a side is absent (soft rows carry one side)
   row_lo_s_.assign(nr, -kInf);
   row_hi_s_.assign(nr, kInf);
   row_sc_.assign(nr, 0.0);
-  for (int r = 0; r < nr; ++r) {
-    row_sc_[r] = rows_[r].scale;
-    if (rows_[r].side >= 0 && std::isfinite(row_lo_[r])) row_lo_s_[r] = rows_[r].scale * row_lo_[r];
-    if (rows_[r].side <= 0 && std::isfinite(row_hi_[r])) row_hi_s_[r] = rows_[r].scale * row_hi_[r];
-  }
+  build_row_bounds();
   off_ptr_.assign(1, 0);
   off_idx_.clear();
   off_val_.clear();
@@ -277,9 +237,173 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
 }
 
+void CondensedProblem::build_rollout_caches() noexcept {
+  const int m = m_;
+  // a diagonal gain K = [diag(k_v) diag(k_p) diag(k_f)] (diagonal M_v, D_v, K_v)
+  k_diag_ = m > 1;
+  kdiag_.setZero();
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < 3 * m; ++j) {
+      if (j % m == i) kdiag_[(j / m) * m + i] = K_(i, j);
+      else if (K_(i, j) != 0.0) k_diag_ = false;
+    }
+  if (m == 1) {
+    const double dt = model_.dt;
+    const double kv = K_(0, 0), kp = K_(0, 1), h2 = 0.5 * dt * dt;
+    const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
+    acl_[0] = a11;  // A_cl: (v, p) under u = c − k_v v − k_p p on eq. 13
+    acl_[1] = a12;
+    acl_[2] = a21;
+    acl_[3] = a22;
+    b11_ = a11 * a11 + a12 * a21;  // A_cl²
+    b12_ = a11 * a12 + a12 * a22;
+    b21_ = a21 * a11 + a22 * a21;
+    b22_ = a21 * a12 + a22 * a22;
+    e1_ = a11 * dt + a12 * h2;     // A_cl b
+    e2_ = a21 * dt + a22 * h2;
+  }
+}
+
+bool CondensedProblem::build_gain_terms(bool in_place) noexcept {
+  const int m = m_, H = H_, n = 3 * m, nu = m * H;
+  build_rollout_caches();
+  // Stage residuals of eq. 15: e_k = u_k + K x_k − (u^r_k + K x^r_k) = Γ_k Δu + c_k
+  // (lazy products: coefficient-wise kernels, which allocate no blocking workspace)
+  for (int k = 0; k < H; ++k) {
+    Gamma_.middleRows(k * m, m) = T_.middleRows(k * m, m);
+    Gamma_.middleRows(k * m, m).noalias() += K_.lazyProduct(Sdu_.middleRows(k * n, n));
+    Ex_.middleRows(k * m, m).noalias() = K_.lazyProduct(Sx_.middleRows(k * n, n));
+    Eu_.middleRows(k * m, m).setIdentity();
+    Eu_.middleRows(k * m, m).noalias() += K_.lazyProduct(Su_.middleRows(k * n, n));
+  }
+  // the two O((mH)³) products: the blocked kernels at setup (they may allocate their
+  // workspace), coefficient-wise lazy products in place
+  if (in_place) W_.noalias() = Gamma_.transpose().lazyProduct(Rbar_);
+  else W_.noalias() = Gamma_.transpose() * Rbar_;
+  w_upper_ = true;
+  for (int j = 0; j < nu && w_upper_; ++j)
+    for (int i = j + 1; i < nu; ++i)
+      if (W_(i, j) != 0.0) {
+        w_upper_ = false;
+        break;
+      }
+  if (in_place) Hc_.noalias() = W_.lazyProduct(Gamma_);  // 𝓗 (eq. 22)
+  else Hc_.noalias() = W_ * Gamma_;
+  for (int j = 0; j < nu; ++j)
+    for (int i = j + 1; i < nu; ++i) Hc_(i, j) = Hc_(j, i) = 0.5 * (Hc_(i, j) + Hc_(j, i));
+  // 𝓕 (eq. 22): 𝓕θ = Γᵀ R̄ c(θ) with c = [Ex  Eu  −I  −blkdiag(K)] θ
+  Fc_.leftCols(n).noalias() = W_.lazyProduct(Ex_);
+  Fc_.middleCols(n, m).noalias() = W_.lazyProduct(Eu_);
+  Fc_.middleCols(n + m, nu) = -W_;
+  for (int k = 0; k < H; ++k)
+    Fc_.middleCols(n + m + nu + k * n, n).noalias() = -(W_.middleCols(k * m, m).lazyProduct(K_));
+  // eq. 24: Δu = −𝓗⁻¹𝓕θ; the first move only: gain = −([I_m 0] 𝓗⁻¹) 𝓕 = −X ᵀ𝓕, 𝓗 X = [I_m; 0]
+  if (!detail::cholesky_upper(hc_l_, Hc_)) return false;  // 𝓗 = Uᵀ U
+  x24_.setZero();
+  for (int c = 0; c < m; ++c) {
+    x24_(c, c) = 1.0;
+    for (int i = 0; i < nu; ++i)  // Uᵀ y = e_c
+      x24_(i, c) = (x24_(i, c) - hc_l_.col(i).head(i).dot(x24_.col(c).head(i))) / hc_l_(i, i);
+    for (int i = nu - 1; i >= 0; --i) {  // U x = y
+      double s = x24_(i, c);
+      for (int k = i + 1; k < nu; ++k) s -= hc_l_(i, k) * x24_(k, c);
+      x24_(i, c) = s / hc_l_(i, i);
+    }
+  }
+  gain24_.noalias() = -(x24_.transpose().lazyProduct(Fc_));
+  if (P_.rows() == nu + ns_) P_.topLeftCorner(nu, nu) = Hc_;
+  return true;
+}
+
+void CondensedProblem::refresh() noexcept {
+  stale_ = false;
+  build_gain_terms(true);
+}
+
+bool CondensedProblem::set_impedance(const Impedance& imp, bool defer) noexcept {
+  if (imp.dim() != m_) return false;
+  K_old_ = K_;
+  K_ = imp.gain();
+  if (defer) {
+    build_rollout_caches();
+    stale_ = true;
+    return true;
+  }
+  stale_ = false;
+  if (build_gain_terms(true)) return true;
+  K_ = K_old_;  // cannot happen for an SPD impedance (Γ is invertible, R ≻ 0): restore
+  build_gain_terms(true);
+  return false;
+}
+
+void CondensedProblem::build_row_bounds() noexcept {
+  const int nr = n_rows();
+  for (int r = 0; r < nr; ++r) {
+    const ConstraintRow& cr = rows_[r];
+    const int i = cr.axis;
+    switch (cr.kind) {
+      case RowKind::kVelocity: row_lo_[r] = lim_.velocity_min[i], row_hi_[r] = lim_.velocity_max[i]; break;
+      case RowKind::kPosition: row_lo_[r] = lim_.position_min[i], row_hi_[r] = lim_.position_max[i]; break;
+      case RowKind::kAcceleration: row_lo_[r] = lim_.acceleration_min[i], row_hi_[r] = lim_.acceleration_max[i]; break;
+      case RowKind::kVelocityDirection: row_lo_[r] = -kInf, row_hi_[r] = lim_.velocity_direction_max[i]; break;
+    }
+    // scaled QP bounds of the rows, −inf / +inf where a side is absent (soft rows carry one side)
+    row_sc_[r] = cr.scale;
+    row_lo_s_[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * row_lo_[r] : -kInf;
+    row_hi_s_[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * row_hi_[r] : kInf;
+  }
+}
+
+bool CondensedProblem::same_rows(const Limits& lim, int axis) const noexcept {
+  const int want = axis < 0 ? m_ : 1;
+  if (axis >= 0 && (m_ != 1 || axis >= lim.dim())) return false;
+  if (axis < 0 && lim.dim() != m_) return false;
+  const Eigen::VectorXd* mine[8] = {&lim_.position_min, &lim_.position_max, &lim_.velocity_min,
+                                    &lim_.velocity_max, &lim_.acceleration_min, &lim_.acceleration_max,
+                                    &lim_.delta_u_min, &lim_.delta_u_max};
+  const Eigen::VectorXd* theirs[8] = {&lim.position_min, &lim.position_max, &lim.velocity_min,
+                                      &lim.velocity_max, &lim.acceleration_min, &lim.acceleration_max,
+                                      &lim.delta_u_min, &lim.delta_u_max};
+  for (int f = 0; f < 8; ++f)
+    for (int i = 0; i < want; ++i) {
+      const double a = (*mine[f])[i], b = (*theirs[f])[axis < 0 ? i : axis];
+      if (std::isnan(b) || std::isfinite(a) != std::isfinite(b)) return false;
+    }
+  if (axis >= 0) return lim.velocity_directions.rows() == 0 && lim_.velocity_directions.rows() == 0;
+  if (lim.velocity_directions.rows() != lim_.velocity_directions.rows() ||
+      lim.velocity_directions.cols() != lim_.velocity_directions.cols())
+    return false;
+  if (lim.velocity_directions.rows() > 0 && lim.velocity_directions != lim_.velocity_directions) return false;
+  for (Eigen::Index j = 0; j < lim.velocity_direction_max.size(); ++j)
+    if (std::isnan(lim.velocity_direction_max[j]) ||
+        std::isfinite(lim.velocity_direction_max[j]) != std::isfinite(lim_.velocity_direction_max[j]))
+      return false;
+  return true;
+}
+
+bool CondensedProblem::set_limit_values(const Limits& lim, int axis) noexcept {
+  if (!same_rows(lim, axis)) return false;
+  if (axis < 0) {
+    lim_.position_min = lim.position_min, lim_.position_max = lim.position_max;
+    lim_.velocity_min = lim.velocity_min, lim_.velocity_max = lim.velocity_max;
+    lim_.acceleration_min = lim.acceleration_min, lim_.acceleration_max = lim.acceleration_max;
+    lim_.delta_u_min = lim.delta_u_min, lim_.delta_u_max = lim.delta_u_max;
+    lim_.velocity_direction_max = lim.velocity_direction_max;
+    if (lim.force_max.size() == lim_.force_max.size()) lim_.force_max = lim.force_max;
+  } else {
+    lim_.position_min[0] = lim.position_min[axis], lim_.position_max[0] = lim.position_max[axis];
+    lim_.velocity_min[0] = lim.velocity_min[axis], lim_.velocity_max[0] = lim.velocity_max[axis];
+    lim_.acceleration_min[0] = lim.acceleration_min[axis], lim_.acceleration_max[0] = lim.acceleration_max[axis];
+    lim_.delta_u_min[0] = lim.delta_u_min[axis], lim_.delta_u_max[0] = lim.delta_u_max[axis];
+  }
+  build_row_bounds();
+  return true;
+}
+
 void CondensedProblem::residual_offset(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
                                        const RowMatrixXd& u_ref, VectorXd& c) const {
   // c_k = K A^k x0 + (I + K Su_k) u_{−1} − u^r_k − K x^r_k   (eq. 15 with Δu = 0)
+  refreshed(Ex_);
   c.noalias() = Ex_ * x0;
   c.noalias() += Eu_ * u_prev;
   for (int k = 0; k < H_; ++k) {

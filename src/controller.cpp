@@ -5,8 +5,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <atomic>
 #include <limits>
+#include <mutex>
+#include <string>
 
+#include "dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {
@@ -16,6 +20,13 @@ using Eigen::VectorXd;
 
 // ---------------------------------------------------------------- IC (eq. 6, 8, 14)
 ImpedanceController::ImpedanceController(const Impedance& imp) : imp_(imp), m_(imp.dim()), K_(imp.gain()) {}
+
+void ImpedanceController::set_impedance(const Impedance& imp) {
+  if (imp.dim() != m_)
+    detail::fail("impedance: dimension " + std::to_string(imp.dim()) + ", the controller has m = " + std::to_string(m_));
+  imp_.assign(imp);
+  K_ = imp_.gain();
+}
 
 void ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const VectorXd>& x_ref,
                                  const Eigen::Ref<const VectorXd>& u_ref, Eigen::Ref<VectorXd> u) const {
@@ -126,6 +137,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       si.max_iterations = user_cap ? settings_.max_iterations : 0;
       axes_.push_back(std::make_unique<MPIC>(Impedance::diagonal(Mi, Di, Ki), Li, si));
       axes_.back()->predict_in_core_ = false;
+      axes_.back()->exchange_.reset();  // requests go to the parent
       axis_in_.push_back(axes_.back()->make_input());
       axis_out_.push_back(axes_.back()->make_output());
       // map the axis' slacks onto the slack order of the full problem (same family and axis)
@@ -234,10 +246,11 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   force_limit_ = limits.has_force();
   fs_.setZero(m);
   es_.setZero(m);
-  if (force_limit_) {
-    shaped_ = make_input();
-    Kv_inv_ = imp.stiffness().inverse();
-  }
+  // the force limit's buffers always (set_limits may turn it on)
+  shaped_ = make_input();
+  Kv_inv_ = imp.stiffness().inverse();
+  Kv_llt_.setZero(m, m);
+  exchange_ = std::make_unique<Exchange>(imp, limits, settings);
 }
 
 MpicInput MPIC::make_input() const {
@@ -295,6 +308,217 @@ void MPIC::set_max_iterations(int n) {
   if (hard_solver_) hard_solver_->set_max_iterations(n);
   if (relaxed_solver_) relaxed_solver_->set_max_iterations(n);
   for (auto& a : axes_) a->set_max_iterations(n);
+}
+
+// ---------------------------------------------------------------- online impedance and limits
+// The staged controller of request_impedance / request_limits. The requesting thread builds
+// it (allocating) and publishes it in `pending`; update() takes it with one atomic exchange,
+// swaps it in, and hands the swapped-out parts back in `retired`, which the next request (or
+// the destructor) frees. update() takes only when `retired` is empty, so it never frees and
+// never waits; the requesters serialize on `mutex`, which update() never touches.
+struct MPIC::Exchange {
+  Exchange(const Impedance& imp, const Limits& lim, const MpicSettings& s) : imp(imp), lim(lim), settings(s) {}
+  ~Exchange() {
+    delete pending.exchange(nullptr);
+    delete retired.exchange(nullptr);
+  }
+  std::mutex mutex;
+  Impedance imp;          // what the next request builds from (requesters only)
+  Limits lim;
+  MpicSettings settings;  // as given to the constructor
+  std::atomic<MPIC*> pending{nullptr};
+  std::atomic<MPIC*> retired{nullptr};
+  std::atomic<std::uint64_t> applied{0};
+};
+
+MPIC::~MPIC() = default;
+MPIC::MPIC(MPIC&&) noexcept = default;
+MPIC& MPIC::operator=(MPIC&&) noexcept = default;
+
+bool MPIC::rebuild_impedance() noexcept {
+  bool ok = true;
+  if (!axes_.empty()) {
+    // the split path: every axis' own (1-D) problems and solvers; the full problem only keeps
+    // K for the fallback and the joint rollout, its O((mH)³) terms are deferred to their next use
+    for (std::size_t i = 0; i < axes_.size(); ++i) {
+      const auto a = static_cast<Eigen::Index>(i);
+      MPIC& ax = *axes_[i];
+      ok = ax.imp_.assign(imp_.mass().block(a, a, 1, 1), imp_.damping().block(a, a, 1, 1),
+                          imp_.stiffness().block(a, a, 1, 1)) && ok;
+      ok = ax.rebuild_impedance() && ok;
+    }
+    ok = problem_.set_impedance(imp_, true) && ok;
+  } else {
+    QpSettings qs;
+    qs.max_iterations = settings_.max_iterations;
+    ok = problem_.set_impedance(imp_) && ok;
+    if (solver_ && !solver_->update_hessian(problem_.P())) {
+      // a backend that cannot refactor in place (qpOASES): set up again (allocates)
+      solver_->setup(problem_.P(), problem_.G(), qs);
+      solver_->set_row_structure(problem_.row_structure());
+    }
+    if (hard_) ok = hard_->set_impedance(imp_) && hard_solver_->update_hessian(hard_->P()) && ok;
+    if (relaxed_) ok = relaxed_->set_impedance(imp_) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
+  }
+  // K_v⁻¹ of the force limit, by Cholesky in place (K_v is SPD)
+  if (!detail::cholesky_upper(Kv_llt_, imp_.stiffness())) return false;
+  const int m = problem_.m();
+  Kv_inv_.setIdentity();
+  for (int c = 0; c < m; ++c) {  // K_v X = I with K_v = UᵀU: Uᵀ y = e_c, then U x = y
+    for (int i = 0; i < m; ++i) Kv_inv_(i, c) = (Kv_inv_(i, c) - Kv_llt_.col(i).head(i).dot(Kv_inv_.col(c).head(i))) / Kv_llt_(i, i);
+    for (int i = m - 1; i >= 0; --i) {
+      double acc = Kv_inv_(i, c);
+      for (int k = i + 1; k < m; ++k) acc -= Kv_llt_(i, k) * Kv_inv_(k, c);
+      Kv_inv_(i, c) = acc / Kv_llt_(i, i);
+    }
+  }
+  return ok;
+}
+
+void MPIC::set_impedance(const Impedance& imp) {
+  if (imp.dim() != problem_.m())
+    detail::fail("impedance: dimension " + std::to_string(imp.dim()) + ", the controller has m = " +
+                 std::to_string(problem_.m()));
+  if (!axes_.empty() && !imp.is_diagonal())
+    detail::fail("impedance: this controller solves per axis (diagonal M_v, D_v, K_v at construction), a coupled "
+                 "impedance needs one built with decouple = 0, or request_impedance()");
+  imp_.assign(imp);
+  if (!rebuild_impedance()) detail::fail("impedance: internal: the new QP Hessian is not positive definite");
+}
+
+// Why lim cannot be set in place on this controller ("" when it can).
+static std::string limits_change_reason(const Limits& now, const Limits& lim) {
+  if (lim.soft_position != now.soft_position) return "soft_position changes";
+  if (lim.soft_velocity != now.soft_velocity) return "soft_velocity changes";
+  const Eigen::VectorXd* a[8] = {&now.position_min, &now.position_max, &now.velocity_min, &now.velocity_max,
+                                 &now.acceleration_min, &now.acceleration_max, &now.delta_u_min, &now.delta_u_max};
+  const Eigen::VectorXd* b[8] = {&lim.position_min, &lim.position_max, &lim.velocity_min, &lim.velocity_max,
+                                 &lim.acceleration_min, &lim.acceleration_max, &lim.delta_u_min, &lim.delta_u_max};
+  const char* names[8] = {"position_min", "position_max", "velocity_min", "velocity_max",
+                          "acceleration_min", "acceleration_max", "delta_u_min", "delta_u_max"};
+  for (int f = 0; f < 8; ++f)
+    for (Eigen::Index i = 0; i < a[f]->size(); ++i)
+      if (std::isfinite((*a[f])[i]) != std::isfinite((*b[f])[i]))
+        return std::string(names[f]) + "[" + std::to_string(i) + "] turns " +
+               (std::isfinite((*b[f])[i]) ? "finite" : "infinite") + " (a row is added or removed)";
+  if (lim.velocity_directions.rows() != now.velocity_directions.rows() ||
+      (lim.velocity_directions.rows() > 0 && lim.velocity_directions != now.velocity_directions))
+    return "velocity_directions change (the rows of G)";
+  for (Eigen::Index j = 0; j < lim.velocity_direction_max.size(); ++j)
+    if (std::isfinite(lim.velocity_direction_max[j]) != std::isfinite(now.velocity_direction_max[j]))
+      return "velocity_direction_max[" + std::to_string(j) + "] turns finite or infinite";
+  return "";
+}
+
+void MPIC::set_limits(const Limits& lim) {
+  lim.validate(problem_.m());
+  const std::string why = limits_change_reason(problem_.limits(), lim);
+  if (!why.empty()) detail::fail("limits: set_limits changes bound values only, but " + why + "; use request_limits()");
+  bool ok = problem_.set_limit_values(lim);
+  for (std::size_t i = 0; i < axes_.size(); ++i) {
+    MPIC& ax = *axes_[i];
+    const int a = static_cast<int>(i);
+    ok = ax.problem_.set_limit_values(lim, a) && ok;
+    if (ax.hard_) ok = ax.hard_->set_limit_values(lim, a) && ok;
+    if (ax.relaxed_) ok = ax.relaxed_->set_limit_values(lim, a) && ok;
+  }
+  if (hard_) ok = hard_->set_limit_values(lim) && ok;
+  if (relaxed_) ok = relaxed_->set_limit_values(lim) && ok;
+  force_limit_ = lim.has_force();
+  if (!ok) detail::fail("limits: internal: the rows of a sub-problem differ");
+}
+
+void MPIC::stage(std::unique_ptr<MPIC> next) {
+  next->exchange_.reset();  // a staged controller never stages itself
+  next->set_clock(clock_);
+  MPIC* old = exchange_->pending.exchange(next.release(), std::memory_order_acq_rel);
+  delete old;  // staged but never taken (update() takes with an exchange, so it is ours)
+}
+
+void MPIC::request_impedance(const Impedance& imp) {
+  if (!exchange_) detail::fail("request_impedance: not available on a per-axis controller");
+  std::lock_guard<std::mutex> lock(exchange_->mutex);
+  delete exchange_->retired.exchange(nullptr, std::memory_order_acq_rel);
+  if (imp.dim() != problem_.m())
+    detail::fail("impedance: dimension " + std::to_string(imp.dim()) + ", the controller has m = " +
+                 std::to_string(problem_.m()));
+  auto next = std::make_unique<MPIC>(imp, exchange_->lim, exchange_->settings);  // throws: nothing staged
+  exchange_->imp.assign(imp);
+  stage(std::move(next));
+}
+
+void MPIC::request_limits(const Limits& lim) {
+  if (!exchange_) detail::fail("request_limits: not available on a per-axis controller");
+  std::lock_guard<std::mutex> lock(exchange_->mutex);
+  delete exchange_->retired.exchange(nullptr, std::memory_order_acq_rel);
+  auto next = std::make_unique<MPIC>(exchange_->imp, lim, exchange_->settings);  // validates
+  exchange_->lim = lim;
+  stage(std::move(next));
+}
+
+bool MPIC::request_pending() const noexcept {
+  return exchange_ && exchange_->pending.load(std::memory_order_acquire) != nullptr;
+}
+
+std::uint64_t MPIC::requests_applied() const noexcept {
+  return exchange_ ? exchange_->applied.load(std::memory_order_acquire) : 0;
+}
+
+// At the start of update(): swap in a staged controller. The run-time state moves into it
+// first (same sizes, no allocation), then the two objects swap wholesale (moves of the
+// members: pointer swaps), and the exchange stays with this controller.
+void MPIC::adopt_pending() noexcept {
+  Exchange& ex = *exchange_;
+  if (ex.pending.load(std::memory_order_acquire) == nullptr) return;
+  if (ex.retired.load(std::memory_order_acquire) != nullptr) return;  // not freed yet: next tick
+  MPIC* next = ex.pending.exchange(nullptr, std::memory_order_acq_rel);
+  if (!next) return;
+  MPIC& n = *next;
+  const bool same = n.problem_.n_du() == problem_.n_du();
+  n.last_t_ = last_t_;
+  n.have_force_ = have_force_;
+  n.force_rejects_ = force_rejects_;
+  n.last_x0_ = last_x0_;
+  n.last_u_ = last_u_;
+  n.last_xr_ = last_xr_;
+  n.last_ur_ = last_ur_;
+  n.fs_ = fs_;
+  n.counts_ = counts_;
+  n.clock_ = clock_;
+  n.soft_last_ = soft_last_;
+  if (same) {
+    n.plan_ = plan_;
+    n.plan_ok_ = plan_ok_;  // shifted_plan() checks the hard rows at the new state anyway
+  }
+  // the warm start: the last active sets, re-imposed under the new problems where the rows match
+  auto warm = [](QpSolver* to, const QpSolver* from) {
+    if (to && from) to->copy_warm_start(*from);
+  };
+  warm(n.solver_.get(), solver_.get());
+  warm(n.hard_solver_.get(), hard_solver_.get());
+  warm(n.relaxed_solver_.get(), relaxed_solver_.get());
+  if (n.axes_.size() == axes_.size())
+    for (std::size_t i = 0; i < axes_.size(); ++i) {
+      MPIC& a = *axes_[i];
+      MPIC& b = *n.axes_[i];
+      warm(b.solver_.get(), a.solver_.get());
+      warm(b.hard_solver_.get(), a.hard_solver_.get());
+      warm(b.relaxed_solver_.get(), a.relaxed_solver_.get());
+      b.soft_last_ = a.soft_last_;
+      b.last_u_ = a.last_u_;
+      b.last_x0_ = a.last_x0_;
+      b.last_xr_ = a.last_xr_;
+      b.last_ur_ = a.last_ur_;
+      if (b.plan_.size() == a.plan_.size()) {
+        b.plan_ = a.plan_;
+        b.plan_ok_ = a.plan_ok_;
+      }
+    }
+  std::unique_ptr<Exchange> mine = std::move(exchange_);
+  std::swap(*this, n);  // moves only
+  exchange_ = std::move(mine);
+  ex.retired.store(next, std::memory_order_release);
+  ex.applied.fetch_add(1, std::memory_order_acq_rel);
 }
 
 // Vectorized checks of the control loop (Eigen's packet reductions; plain loops of comparisons
@@ -741,6 +965,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
 }
 
 Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
+  if (exchange_) adopt_pending();  // a requested impedance or limits, at the tick boundary
   const double t0 = clock_->now();
   const int m = problem_.m();
   Status st = Status::kOptimal;

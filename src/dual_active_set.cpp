@@ -7,6 +7,7 @@
 #include <limits>
 #include <string>
 
+#include "dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {
@@ -79,6 +80,60 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   n_warm_ = 0;
   warm_solves_ = cold_phase_;
   has_rows_ = false;
+  U_.setZero(n_, n_);
+}
+
+bool DualActiveSetSolver::update_hessian(const MatrixXd& P) noexcept {
+  if (P.rows() != n_ || P.cols() != n_) return false;
+  if (!detail::cholesky_upper(U_, P)) return false;  // P = UᵀU = L Lᵀ with L = Uᵀ
+  // J0 = L⁻ᵀ = U⁻¹ (upper triangular), column by column from U J0 = I
+  J0_.setZero();
+  for (int c = 0; c < n_; ++c) {
+    J0_(c, c) = 1.0 / U_(c, c);
+    for (int i = c - 1; i >= 0; --i) {
+      double s = 0.0;
+      for (int k = i + 1; k <= c; ++k) s += U_(i, k) * J0_(k, c);
+      J0_(i, c) = -s / U_(i, i);
+    }
+  }
+  Pinv_.noalias() = J0_.lazyProduct(J0_.transpose());  // P⁻¹ = L⁻ᵀ L⁻¹
+  for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
+  for (int j = 0; j < nc_; ++j) {  // 1/‖L⁻¹ g_j‖ (see setup)
+    tmp_.noalias() = J0_.transpose().lazyProduct(Gr_.row(j).transpose());
+    const double nn = tmp_.norm();
+    sel_row_[j] = nn > 0 ? 1.0 / nn : 0.0;
+  }
+  reimpose_active_set();  // the last active set, re-added under the new metric
+  return true;
+}
+
+bool DualActiveSetSolver::copy_warm_start(const QpSolver& from) noexcept {
+  const auto* o = dynamic_cast<const DualActiveSetSolver*>(&from);
+  if (!o || o->n_ != n_ || o->nc_ != nc_) return false;
+  for (int j = 0; j < o->n_warm_; ++j) {
+    active_idx_[j] = o->active_idx_[j];
+    active_side_[j] = o->active_side_[j];
+  }
+  n_warm_ = o->n_warm_;
+  warm_solves_ = o->warm_solves_;
+  reimpose_active_set();
+  return true;
+}
+
+void DualActiveSetSolver::reimpose_active_set() noexcept {
+  J_ = J0_;
+  j_rotated_ = false;
+  int qa = 0;
+  for (int j = 0; j < n_warm_; ++j) {
+    const int c = active_idx_[j];
+    const signed char side = active_side_[j];
+    jt_times_normal(c, side, d_);
+    if (!add_constraint(qa)) continue;  // dependent under round-off: left out
+    active_idx_[qa] = c;
+    active_side_[qa] = side;
+    ++qa;
+  }
+  n_warm_ = qa;
 }
 
 // Small problems (n ≤ kSmall, e.g. H = 5 per axis) use plain loops for the products of the

@@ -2,9 +2,75 @@
 
 #include "validate.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 namespace mpic {
 
 using detail::fail;
+
+namespace {
+// m ≤ 6: fixed-capacity matrices on the stack (no heap), for the in-place assign()
+using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
+using SmallWide = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 18>;
+
+// finite, symmetric (relative 1e-9), positive definite (Cholesky succeeds), without allocation
+bool spd_ok(const Eigen::Ref<const Eigen::MatrixXd>& a, int m) noexcept {
+  if (a.rows() != m || a.cols() != m) return false;
+  double scale = 1.0;
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < m; ++i) {
+      if (!std::isfinite(a(i, j))) return false;
+      scale = std::max(scale, std::abs(a(i, j)));
+    }
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j)
+      if (std::abs(a(i, j) - a(j, i)) > 1e-9 * scale) return false;
+  Small s = 0.5 * (a + a.transpose());
+  Eigen::LLT<Small> llt(s);
+  return llt.info() == Eigen::Success;
+}
+
+bool is_diag(const Eigen::MatrixXd& a) {
+  for (Eigen::Index j = 0; j < a.cols(); ++j)
+    for (Eigen::Index i = 0; i < a.rows(); ++i)
+      if (i != j && a(i, j) != 0.0) return false;
+  return true;
+}
+}  // namespace
+
+bool Impedance::assign(const Eigen::Ref<const Eigen::MatrixXd>& mass, const Eigen::Ref<const Eigen::MatrixXd>& damping,
+                       const Eigen::Ref<const Eigen::MatrixXd>& stiffness) noexcept {
+  if (!spd_ok(mass, m_) || !spd_ok(damping, m_) || !spd_ok(stiffness, m_)) return false;
+  // via stack copies: the arguments may alias M_, D_, K_
+  const Small M = 0.5 * (mass + mass.transpose()), D = 0.5 * (damping + damping.transpose()),
+              K = 0.5 * (stiffness + stiffness.transpose());
+  M_ = M;
+  D_ = D;
+  K_ = K;
+  // K = M_v⁻¹ [D_v  K_v  I]   (eq. 11)
+  SmallWide DKI(m_, 3 * m_);
+  DKI.leftCols(m_) = D;
+  DKI.middleCols(m_, m_) = K;
+  DKI.rightCols(m_).setIdentity();
+  Eigen::LLT<Small> llt(M);
+  llt.solveInPlace(DKI);
+  gain_ = DKI;
+  diagonal_ = is_diag(M_) && is_diag(D_) && is_diag(K_);
+  return true;
+}
+
+std::string Impedance::check(const Eigen::MatrixXd& mass, const Eigen::MatrixXd& damping,
+                             const Eigen::MatrixXd& stiffness, int m) {
+  try {
+    Impedance probe(mass, damping, stiffness);
+    if (probe.dim() != m)
+      return "impedance: dimension " + std::to_string(probe.dim()) + ", the controller has m = " + std::to_string(m);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
 
 static void check_dim(const Eigen::MatrixXd& M) {
   if (M.rows() < 1 || M.rows() > 6)
@@ -50,9 +116,6 @@ Impedance::Impedance(const Eigen::MatrixXd& mass, const Eigen::MatrixXd& damping
   Eigen::MatrixXd DKI(m_, 3 * m_);
   DKI << D_, K_, Eigen::MatrixXd::Identity(m_, m_);
   gain_ = M_.llt().solve(DKI);
-  auto is_diag = [](const Eigen::MatrixXd& a) {
-    return (a - Eigen::MatrixXd(a.diagonal().asDiagonal())).cwiseAbs().maxCoeff() == 0.0;
-  };
   diagonal_ = is_diag(M_) && is_diag(D_) && is_diag(K_);
 }
 

@@ -160,7 +160,12 @@ class ArmController {
   void reset();
 
   const ArmSettings& settings() const { return settings_; }
-  const Impedance& impedance() const { return imp_; }
+  /// The impedance in use (the MPIC's, when there is one: it may have taken a request).
+  const Impedance& impedance() const { return mpic_ ? mpic_->impedance() : imp_; }
+  /// Online impedance (6-D), on the control thread: the next step() uses it, with IC or with
+  /// the MPIC (MPIC::set_impedance: no allocation). Throws std::invalid_argument and keeps the
+  /// old impedance when it is not 6-D (or not diagonal for a per-axis MPIC).
+  void set_impedance(const Impedance& imp);
   const ArmModel& model() const { return model_; }
   MPIC* mpic() const { return mpic_; }
   const Eigen::VectorXd& torque_limits() const { return tau_max_; }

@@ -62,14 +62,14 @@ class CondensedProblem {
   const Eigen::MatrixXd& Su() const { return Su_; }    ///< 3m(H+1) × m    (𝓒𝓘)
   const Eigen::MatrixXd& Sdu() const { return Sdu_; }  ///< 3m(H+1) × mH   (𝓒𝓣)
   const Eigen::MatrixXd& T() const { return T_; }      ///< mH × mH
-  const Eigen::MatrixXd& Gamma() const { return Gamma_; }   ///< mH × mH
-  const Eigen::MatrixXd& Hess() const { return Hc_; }       ///< 𝓗 (eq. 22)
-  const Eigen::MatrixXd& F() const { return Fc_; }          ///< 𝓕 (eq. 22), mH × theta_dim
+  const Eigen::MatrixXd& Gamma() const { return refreshed(Gamma_); }   ///< mH × mH
+  const Eigen::MatrixXd& Hess() const { return refreshed(Hc_); }       ///< 𝓗 (eq. 22)
+  const Eigen::MatrixXd& F() const { return refreshed(Fc_); }          ///< 𝓕 (eq. 22), mH × theta_dim
   /// First-move gain of the unconstrained solution (eq. 24): Δu_0 = gain · θ.
-  const Eigen::MatrixXd& unconstrained_gain() const { return gain24_; }
+  const Eigen::MatrixXd& unconstrained_gain() const { return refreshed(gain24_); }
 
-  // QP data (fixed).
-  const Eigen::MatrixXd& P() const { return P_; }
+  // QP data (fixed between impedance changes).
+  const Eigen::MatrixXd& P() const { return refreshed(P_); }
   const Eigen::MatrixXd& G() const { return Gc_; }
   /// The rows of G as a trajectory recursion: row_structure().apply(z) = G z in O(rows).
   const RowStructure& row_structure() const { return structure_; }
@@ -103,7 +103,38 @@ class CondensedProblem {
 
   const Limits& limits() const { return lim_; }
 
+  /// Online impedance (MPIC::set_impedance): recomputes every term that depends on the
+  /// impedance, K (eq. 11), Γ, 𝓗 and 𝓕 (eq. 22), the gain of eq. 24 and P, in place and without
+  /// allocation; O((mH)² (mH + 4m)) flops. The rows of eq. 25 bound the prediction of eq. 13,
+  /// which does not depend on the impedance, so they stay. Returns false and keeps the old
+  /// impedance when imp.dim() != m.
+  /// With defer = true only K and the rollout caches of unconstrained_point() are updated now,
+  /// and the O((mH)³) terms on their next use (the full problem of a split MPIC, whose QPs are
+  /// the per-axis ones).
+  bool set_impedance(const Impedance& imp, bool defer = false) noexcept;
+  /// Online limits with the same rows: new bound values in place, without allocation. `axis`
+  /// = −1 takes lim as it is (dimension m); axis = i takes entry i of every bound of lim (the
+  /// per-axis problems of the split path, m = 1). This problem's soft flags stay. Returns false
+  /// (unchanged) when lim would add or remove a row or change G: another pattern of finite
+  /// bounds, other direction rows.
+  bool set_limit_values(const Limits& lim, int axis = -1) noexcept;
+  /// Whether set_limit_values(lim, axis) would succeed.
+  bool same_rows(const Limits& lim, int axis = -1) const noexcept;
+
  private:
+  // the impedance-dependent terms from K_ (constructor; set_impedance with in_place = true,
+  // which allocates nothing)
+  bool build_gain_terms(bool in_place) noexcept;
+  void build_rollout_caches() noexcept;  // kdiag_, acl_ … from K_ (O(m²))
+  // the deferred terms of set_impedance(imp, true), built on first use (no allocation)
+  const Eigen::MatrixXd& refreshed(const Eigen::MatrixXd& a) const {
+    if (stale_) const_cast<CondensedProblem*>(this)->refresh();
+    return a;
+  }
+  void refresh() noexcept;
+  bool stale_ = false;
+  // the rows' physical and scaled bounds from lim_ (constructor and set_limit_values)
+  void build_row_bounds() noexcept;
 
   int m_, H_, ns_ = 0;
   bool has_du_box_ = false;
@@ -113,6 +144,7 @@ class CondensedProblem {
   Eigen::MatrixXd Sx_, Su_, Sdu_, T_, Gamma_, Hc_, Fc_, gain24_;
   Eigen::MatrixXd Ex_, Eu_;    // c = Ex x0 + Eu u_{−1} − u^r − K x^r (per stage)
   Eigen::MatrixXd W_;          // Γᵀ R̄ (mH × mH)
+  Eigen::MatrixXd hc_l_, x24_, K_old_;  // workspace of build_gain_terms: U of 𝓗 = UᵀU, 𝓗⁻¹[I_m; 0], last K
   Eigen::MatrixXd P_, Gc_;
   Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
   std::vector<ConstraintRow> rows_;

@@ -23,6 +23,9 @@ class ImpedanceController {
  public:
   explicit ImpedanceController(const Impedance& imp);
   int dim() const { return m_; }
+  /// Online impedance: the next update() uses imp. No allocation. Throws std::invalid_argument
+  /// (and keeps the old impedance) when imp.dim() differs.
+  void set_impedance(const Impedance& imp);
   /// u = u^r + K(x^r − x); x0, x_ref of size 3m, u_ref and u of size m. No allocation.
   void update(const Eigen::Ref<const Eigen::VectorXd>& x0, const Eigen::Ref<const Eigen::VectorXd>& x_ref,
               const Eigen::Ref<const Eigen::VectorXd>& u_ref, Eigen::Ref<Eigen::VectorXd> u) const;
@@ -99,12 +102,49 @@ struct MpicOutput {
 
 /// Model predictive impedance controller (the paper's MPIC).
 ///
-/// Allocation: the constructor is the only function that allocates (with the default
-/// backend). update() allocates nothing, has a bounded cost (iteration cap), never throws
-/// and always returns a finite command with a status.
+/// Allocation: the constructor is the only function of the control thread that allocates
+/// (with the default backend). update() allocates nothing, has a bounded cost (iteration
+/// cap), never throws and always returns a finite command with a status. set_impedance() and
+/// set_limits() change the controller in place without allocation; request_impedance() and
+/// request_limits() allocate, on the caller's (non-real-time) thread.
 class MPIC {
  public:
   MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& settings = {});
+  ~MPIC();
+  MPIC(MPIC&&) noexcept;
+  MPIC& operator=(MPIC&&) noexcept;
+
+  // ---------------------------------------------------------------- online changes
+  /// Online impedance, on the control thread: the next update() uses M_v, D_v, K_v of imp.
+  /// Nothing else changes: the limits, the last applied u_{−1} of the input (so the Δu box
+  /// bounds the jump of u), and the warm start (the last active set, re-imposed under the new
+  /// Hessian). No allocation; the cost is a rebuild of the impedance-dependent terms of
+  /// eq. 11 and 22–24 and a refactorization of the QP (per axis on the split path), O((mH)³):
+  /// bench_online prints it. Where that does not fit one control period (coupled impedances,
+  /// long horizons), use request_impedance(). Throws std::invalid_argument and keeps the old
+  /// impedance when imp.dim() differs, or when the controller solves per axis
+  /// (decoupled()) and imp is not diagonal.
+  void set_impedance(const Impedance& imp);
+  /// Online limits with the same rows, on the control thread: new bound values (position,
+  /// velocity, acceleration, Δu, direction speeds, force), no allocation. Throws
+  /// std::invalid_argument (and keeps the old limits) when lim is invalid or would add or
+  /// remove a constraint row (a bound that turns finite or infinite, other direction rows, other
+  /// soft flags); use request_limits() for those.
+  void set_limits(const Limits& lim);
+  /// Off the control thread (any one thread at a time; allocates there): builds a controller
+  /// with imp and the current requested limits, which the next update() swaps in at its start,
+  /// in O(1) and without allocation. Latency: the first update() that starts after this call
+  /// returns (one tick), or one tick more if the controller swapped out by the previous request
+  /// has not been freed yet (this call frees it). The run-time state (u_{−1} is the input's,
+  /// the warm start, status counts, timestamps, fallback data, clock) carries over. Throws
+  /// std::invalid_argument (nothing staged) on a bad impedance.
+  void request_impedance(const Impedance& imp);
+  /// request_impedance() for limits, with any change of rows.
+  void request_limits(const Limits& lim);
+  /// A requested controller is staged and not yet swapped in.
+  bool request_pending() const noexcept;
+  /// How many requested controllers update() has swapped in.
+  std::uint64_t requests_applied() const noexcept;
 
   int dim() const { return problem_.m(); }
   int horizon() const { return problem_.horizon(); }
@@ -121,6 +161,7 @@ class MPIC {
   /// True when update() solves m independent per-axis QPs (see MpicSettings::decouple).
   bool decoupled() const { return !axes_.empty(); }
   const Impedance& impedance() const { return imp_; }
+  const Limits& limits() const { return problem_.limits(); }
   /// How often each Status was returned since construction (index = int(Status)).
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
   void set_max_iterations(int n);
@@ -129,6 +170,11 @@ class MPIC {
   void set_clock(Clock* clock);
 
  private:
+  struct Exchange;  // the staged controller of request_impedance/request_limits (controller.cpp)
+  // rebuild every impedance-dependent part from imp_ (no allocation with the built-in solver)
+  bool rebuild_impedance() noexcept;
+  void adopt_pending() noexcept;
+  void stage(std::unique_ptr<MPIC> next);
   bool input_valid(const MpicInput& in, unsigned& flags) const;
   Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
   // zu_ready: zu_ already holds the unconstrained point (set by the parent of a split path)
@@ -190,6 +236,8 @@ class MPIC {
   std::vector<MpicInput> axis_in_;
   std::vector<MpicOutput> axis_out_;
   std::vector<std::vector<int>> slack_map_;
+  Eigen::MatrixXd Kv_llt_;  // workspace of rebuild_impedance (K_v⁻¹)
+  std::unique_ptr<Exchange> exchange_;
 };
 
 }  // namespace mpic

@@ -45,6 +45,11 @@ class DualActiveSetSolver final : public QpSolver {
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
   void set_deadline(const Deadline& d) override { deadline_ = d; }
+  /// O(n³ + rows·n²), no allocation: refactors P, recomputes P⁻¹ and the selection scales, and
+  /// re-adds the last active set one constraint at a time (its multipliers are recomputed by the
+  /// next solve's warm start).
+  bool update_hessian(const Eigen::MatrixXd& P) noexcept override;
+  bool copy_warm_start(const QpSolver& from) noexcept override;
 
  private:
   // constraint normal of constraint c (bounds first, then rows), times side sign
@@ -60,6 +65,8 @@ class DualActiveSetSolver final : public QpSolver {
   QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                    const Eigen::VectorXd& ubA, Eigen::VectorXd& x, Eigen::VectorXd& y);
   void drop_constraint(int k, int qa, bool rotate_d = false);
+  // J = J0, then the kept active set (active_idx_/side_[0..n_warm_)) re-added: the warm start
+  void reimpose_active_set() noexcept;
 
   int n_ = 0, nc_ = 0;
   QpSettings settings_;
@@ -71,6 +78,7 @@ class DualActiveSetSolver final : public QpSolver {
   Eigen::VectorXd sel_bound_, sel_row_, row_tol_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ
+  Eigen::MatrixXd U_;          // workspace of update_hessian: P = UᵀU
   Eigen::MatrixXd J_, R_;
   Eigen::VectorXd rinv_;       // 1 / diag(R) (the small triangular solves multiply)
   Eigen::VectorXd d_, step_, r_, u_, gz_, gstep_, tmp_, hv_, hw_;

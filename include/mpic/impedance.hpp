@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <string>
 
 namespace mpic {
 
@@ -11,8 +12,10 @@ namespace mpic {
 /// feels −f_ext). Pushing into a wall in +x thus gives f_x > 0 and, in steady state,
 /// p_x = p_r,x − f_x / K_v,x: the robot yields against its own push.
 ///
-/// Immutable after construction. The constructor validates (symmetric positive definite,
-/// finite, sizes 1..6) and throws std::invalid_argument naming the parameter, index and reason.
+/// The constructor validates (symmetric positive definite, finite, sizes 1..6) and throws
+/// std::invalid_argument naming the parameter, index and reason. The only change after
+/// construction is assign(), which keeps the dimension and allocates nothing (online
+/// impedance: MPIC::set_impedance, EnergyTank).
 class Impedance {
  public:
   /// Diagonal impedance from length-m vectors (virtual mass [kg], damping [N s/m], stiffness [N/m]).
@@ -30,6 +33,18 @@ class Impedance {
   const Eigen::MatrixXd& gain() const { return gain_; }
   /// True when M_v, D_v, K_v are all diagonal (the QP then splits per axis).
   bool is_diagonal() const { return diagonal_; }
+
+  /// In place, same dimension m, allocation-free and noexcept: takes M_v, D_v, K_v (m×m each)
+  /// and recomputes the gain (eq. 11). Returns false and leaves *this unchanged when a size
+  /// differs or a matrix is not finite, symmetric (relative 1e-9) and positive definite.
+  bool assign(const Eigen::Ref<const Eigen::MatrixXd>& mass, const Eigen::Ref<const Eigen::MatrixXd>& damping,
+              const Eigen::Ref<const Eigen::MatrixXd>& stiffness) noexcept;
+  /// assign() from another impedance of the same dimension.
+  bool assign(const Impedance& other) noexcept { return assign(other.M_, other.D_, other.K_); }
+  /// Why assign() or the constructor would reject these matrices ("" when they are valid);
+  /// allocates (setup-time messages).
+  static std::string check(const Eigen::MatrixXd& mass, const Eigen::MatrixXd& damping,
+                           const Eigen::MatrixXd& stiffness, int m);
 
  private:
   int m_;

@@ -9,3 +9,4 @@
 #include "mpic/qp_solver.hpp"
 #include "mpic/status.hpp"
 #include "mpic/version.hpp"
+#include "mpic/energy_tank.hpp"

@@ -71,6 +71,20 @@ class QpSolver {
   /// Optional: stop at `d` (see Deadline) from the next solve on, with QpStatus::kTimeLimit.
   /// Backends that cannot keep a deadline ignore it (the built-in solver keeps it).
   virtual void set_deadline(const Deadline& d) { (void)d; }
+  /// Optional: a new Hessian P of the same size (G stays), in place and without allocation
+  /// (online impedance, MPIC::set_impedance). The built-in solver refactors P and re-imposes
+  /// its last active set under the new P as the next warm start. Returns false when the backend
+  /// cannot (then call setup() again) or P is not positive definite (then nothing changed).
+  virtual bool update_hessian(const Eigen::MatrixXd& P) noexcept {
+    (void)P;
+    return false;
+  }
+  /// Optional: take the last active set of `from` (same sizes and rows) as the next warm
+  /// start, re-imposed under this solver's P, without allocation. False when not supported.
+  virtual bool copy_warm_start(const QpSolver& from) noexcept {
+    (void)from;
+    return false;
+  }
   /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
   /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
   virtual void set_row_structure(const RowStructure& s) { (void)s; }

@@ -23,6 +23,7 @@ from ._core import (  # noqa: F401
     CondensedProblem,
     ConstraintRow,
     DiscreteModel,
+    EnergyTank,
     Flag,
     Impedance,
     ImpedanceController,

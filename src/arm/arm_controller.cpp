@@ -154,6 +154,13 @@ ArmController::~ArmController() = default;
 int ArmController::dof() const { return n_; }
 int ArmController::horizon() const { return H_; }
 
+void ArmController::set_impedance(const Impedance& imp) {
+  if (imp.dim() != 6) fail("impedance: the arm controller needs a 6-D impedance, got m=" + std::to_string(imp.dim()));
+  if (mpic_) mpic_->set_impedance(imp);  // throws first (nothing changed) when the MPIC refuses
+  imp_.assign(imp);
+  ic_.set_impedance(imp);
+}
+
 ArmInput ArmController::make_input() const {
   ArmInput in;
   in.q = in.dq = Eigen::VectorXd::Zero(n_);
