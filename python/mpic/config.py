@@ -12,6 +12,8 @@ Public API (used by ``mpic simulate TASK.yaml`` and by the robot drivers, e.g.
     P, V, A = ref.horizon(t, dt, H)  # p_r, p_dot_r, p_ddot_r (H, 6) at t + k dt
     task.make_arm()             # mpic.robot.arm.Arm (MuJoCo plant + Pinocchio model)
     task.make_simulation()      # mpic.sim.loop.Simulation of the whole task
+    task.make_impedance_schedule()  # impedance.schedule (mpic.sim.impedance) or None
+    task.make_tank()            # mpic.EnergyTank of ``tank`` or None
 
 The reference is a function of time only: ``ref(t)`` gives (p, v, a), ``ref.horizon``
 the MPIC horizon.  Every offset in the file (circle centre, waypoints) is relative to
@@ -25,6 +27,13 @@ tool tip, so p0 = (0, 0, 0.05)) or relative to p0 (``position_frame: start``, th
 Vectors (limits, ee offsets): 3 values = x y z (the rotational axes unbounded), 6 values
 = x y z rx ry rz, a single number = the same for x y z; ``null`` or ``.inf`` = no bound.
 Impedance: 6 values (diagonal) or a 6 x 6 symmetric positive definite matrix.
+
+Variable impedance (optional): ``impedance.schedule`` gives the desired impedance over the
+run, piecewise in time (``type: time``, ``points`` of {t, mass?, damping?, stiffness?}) or
+switched by the contact force (``type: contact``, ``force_threshold``,
+``release_threshold``, ``contact: {stiffness, damping, mass}``); omitted values are the
+base ones of ``impedance``.  ``tank: {energy, energy_min, energy_max}`` [J] passes each
+change through an energy tank (mpic.EnergyTank).
 
 Errors: :func:`load_task` raises :class:`ConfigError` (a ValueError) whose ``problems``
 lists one message per problem, all at once, each with its YAML path, e.g.
@@ -43,6 +52,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = ["ConfigError", "TaskConfig", "load_task", "parse_task", "RobotConfig", "ImpedanceConfig",
+           "ImpedanceScheduleConfig", "SchedulePointConfig", "ImpedanceValuesConfig", "TankConfig",
            "ControllerConfig", "LimitsConfig", "SpeedLimitConfig", "ReferenceConfig", "SceneConfig",
            "ObstacleConfig"]
 
@@ -210,16 +220,112 @@ class RobotConfig(_Base):
         return self
 
 
-class ImpedanceConfig(_Base):
-    """impedance (eq. 5): 6 values (diagonal, x y z rx ry rz) or 6x6 SPD matrices."""
-    mass: Any = Field(default_factory=lambda: [5.0, 5.0, 5.0, 2.0, 2.0, 2.0])
-    damping: Any = Field(default_factory=lambda: [77.5, 77.5, 31.6, 63.2, 63.2, 63.2])
-    stiffness: Any = Field(default_factory=lambda: [300.0, 300.0, 50.0, 500.0, 500.0, 500.0])
+_IMP_KEYS = ("mass", "damping", "stiffness")
+
+
+def _impedance_problems(obj, need_one: bool) -> list:
+    """Problems of the optional mass / damping / stiffness of obj (None = not given)."""
+    probs = []
+    for k in _IMP_KEYS:
+        v = getattr(obj, k)
+        if v is not None:
+            probs += [((k,) + sub, m) for sub, m in _matrix_or_vector(k, v)[1]]
+    if need_one and all(getattr(obj, k) is None for k in _IMP_KEYS):
+        probs.append(((), "must give at least one of mass, damping, stiffness"))
+    return probs
+
+
+class ImpedanceValuesConfig(_Base):
+    """impedance.schedule.contact: the impedance in contact; each of mass, damping,
+    stiffness as in ``impedance`` (omitted = the base value of ``impedance``)."""
+    mass: Any = None
+    damping: Any = None
+    stiffness: Any = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        probs = _impedance_problems(self, need_one=True)
+        if probs:
+            raise _Problems(probs)
+        return self
+
+    def arrays(self, base: dict) -> dict:
+        """{"mass", "damping", "stiffness"} arrays, the omitted ones from ``base``."""
+        return {k: base[k] if getattr(self, k) is None else _matrix_or_vector(k, getattr(self, k))[0]
+                for k in _IMP_KEYS}
+
+
+class SchedulePointConfig(ImpedanceValuesConfig):
+    """impedance.schedule.points[i]: the impedance from time t [s] on."""
+    t: float = Field(ge=0, allow_inf_nan=False)
+
+
+class ImpedanceScheduleConfig(_Base):
+    """impedance.schedule: the desired impedance over the run (mpic.sim.impedance).
+
+    ``type: time``: piecewise in time, ``points`` = [{t, mass?, damping?, stiffness?}, ...]
+    with t strictly increasing; ``interpolation: constant`` holds each point's impedance
+    until the next point, ``linear`` ramps from the previous point (the base impedance at
+    t = 0) to each point, reaching it at its t.  ``type: contact``: the ``contact``
+    impedance while the contact force norm |f_xyz| exceeds ``force_threshold`` [N], the
+    base again once it falls below ``release_threshold`` [N] (<= force_threshold;
+    default: force_threshold)."""
+    type: Literal["time", "contact"]
+    # time
+    interpolation: Literal["constant", "linear"] = "constant"
+    points: Optional[list[SchedulePointConfig]] = None
+    # contact
+    force_threshold: Optional[float] = Field(None, gt=0, allow_inf_nan=False)      # [N]
+    release_threshold: Optional[float] = Field(None, ge=0, allow_inf_nan=False)    # [N]
+    contact: Optional[ImpedanceValuesConfig] = None
 
     @model_validator(mode="after")
     def _check(self):
         probs = []
-        for k in ("mass", "damping", "stiffness"):
+        given = self.model_fields_set
+        if self.type == "time":
+            if self.points is None:
+                probs.append((("points",), "required for type time"))
+            elif not self.points:
+                probs.append((("points",), "needs at least one point"))
+            else:
+                for i in range(1, len(self.points)):
+                    a, b = self.points[i - 1].t, self.points[i].t
+                    if not b > a:
+                        probs.append((("points", i, "t"), f"must be > points[{i - 1}].t ({_fmt(a)} s): "
+                                                          f"times strictly increasing, got {_fmt(b)}"))
+        else:
+            for k in ("force_threshold", "contact"):
+                if getattr(self, k) is None:
+                    probs.append(((k,), "required for type contact"))
+            th, rel = self.force_threshold, self.release_threshold
+            if th is not None and rel is not None and rel > th:
+                probs.append((("release_threshold",), f"must be <= force_threshold ({_fmt(th)} N), "
+                                                      f"got {_fmt(rel)}"))
+        own = {"time": ("interpolation", "points"),
+               "contact": ("force_threshold", "release_threshold", "contact")}
+        for kind, keys in own.items():
+            if kind != self.type:
+                for k in keys:
+                    if k in given:
+                        probs.append(((k,), f"only for type {kind} (type is {self.type})"))
+        if probs:
+            raise _Problems(probs)
+        return self
+
+
+class ImpedanceConfig(_Base):
+    """impedance (eq. 5): 6 values (diagonal, x y z rx ry rz) or 6x6 SPD matrices; with
+    ``schedule`` these are the base impedance (at t = 0, and out of contact)."""
+    mass: Any = Field(default_factory=lambda: [5.0, 5.0, 5.0, 2.0, 2.0, 2.0])
+    damping: Any = Field(default_factory=lambda: [77.5, 77.5, 31.6, 63.2, 63.2, 63.2])
+    stiffness: Any = Field(default_factory=lambda: [300.0, 300.0, 50.0, 500.0, 500.0, 500.0])
+    schedule: Optional[ImpedanceScheduleConfig] = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        probs = []
+        for k in _IMP_KEYS:
             a, p = _matrix_or_vector(k, getattr(self, k))
             probs += [((k,) + sub, m) for sub, m in p]
         if probs:
@@ -228,7 +334,40 @@ class ImpedanceConfig(_Base):
 
     def arrays(self) -> dict:
         """{"mass", "damping", "stiffness"} as (6,) or (6, 6) arrays."""
-        return {k: _matrix_or_vector(k, getattr(self, k))[0] for k in ("mass", "damping", "stiffness")}
+        return {k: _matrix_or_vector(k, getattr(self, k))[0] for k in _IMP_KEYS}
+
+
+class TankConfig(_Base):
+    """tank: the energy tank that keeps impedance changes passive (mpic.EnergyTank): initial
+    ``energy``, floor ``energy_min`` and cap ``energy_max`` [J] (omitted or .inf = no cap)."""
+    energy: float = Field(ge=0, allow_inf_nan=False)         # [J]
+    energy_min: float = Field(ge=0, allow_inf_nan=False)     # [J]
+    energy_max: Optional[float] = None                       # [J]; None = inf
+
+    @field_validator("energy_max")
+    @classmethod
+    def _emax(cls, v):
+        if v is not None and math.isnan(v):
+            raise ValueError("must not be NaN")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self):
+        probs = []
+        e, lo = self.energy, self.energy_min
+        hi = math.inf if self.energy_max is None else self.energy_max
+        if lo > e:
+            probs.append((("energy_min",), f"must be <= energy ({_fmt(e)} J), got {_fmt(lo)}"))
+        if hi < e:
+            probs.append((("energy_max",), f"must be >= energy ({_fmt(e)} J), got {_fmt(hi)}"))
+        if probs:
+            raise _Problems(probs)
+        return self
+
+    @property
+    def cap(self) -> float:
+        """energy_max [J] (inf when omitted)."""
+        return math.inf if self.energy_max is None else float(self.energy_max)
 
 
 class ControllerConfig(_Base):
@@ -448,6 +587,7 @@ class TaskConfig(_Base):
     limits: LimitsConfig = Field(default_factory=LimitsConfig)
     reference: ReferenceConfig = Field(default_factory=ReferenceConfig)
     scene: SceneConfig = Field(default_factory=SceneConfig)
+    tank: Optional[TankConfig] = None
 
     _base_dir: Optional[str] = None
     _source: str = "task"
@@ -467,6 +607,32 @@ class TaskConfig(_Base):
         from mpic import _core
         a = self.impedance.arrays()
         return _core.Impedance(a["mass"], a["damping"], a["stiffness"])
+
+    @property
+    def variable_impedance(self) -> bool:
+        """The file has an impedance schedule or an energy tank."""
+        return self.impedance.schedule is not None or self.tank is not None
+
+    def make_impedance_schedule(self):
+        """The desired impedance over the run (mpic.sim.impedance.TimeSchedule or
+        ContactSchedule), or None without ``impedance.schedule``."""
+        from mpic.sim.impedance import ContactSchedule, TimeSchedule
+        s = self.impedance.schedule
+        if s is None:
+            return None
+        base = self.impedance.arrays()
+        if s.type == "time":
+            return TimeSchedule(base, [(p.t, p.arrays(base)) for p in s.points], s.interpolation)
+        rel = s.force_threshold if s.release_threshold is None else s.release_threshold
+        return ContactSchedule(base, s.contact.arrays(base), s.force_threshold, rel)
+
+    def make_tank(self):
+        """mpic.EnergyTank of ``tank`` holding the base impedance, or None without it."""
+        if self.tank is None:
+            return None
+        from mpic import _core
+        T = self.tank
+        return _core.EnergyTank(T.energy, T.energy_min, T.cap, self.make_impedance())
 
     def make_limits(self, dt: float | None = None, p0=None):
         """mpic.Limits(6) from ``limits``; dt [s] (default 1/rate) turns jerk into the
@@ -587,6 +753,10 @@ class TaskConfig(_Base):
                                     task_origin=task_frame(model))
         dt = self.dt
         ctrl = self.make_controller(dt)
+        if "impedance_schedule" not in kw:
+            kw["impedance_schedule"] = self.make_impedance_schedule()
+        if "tank" not in kw:
+            kw["tank"] = self.make_tank()
         return Simulation(ctrl, lambda sim: self.make_reference(sim.p0),
                           duration=self.duration if duration is None else duration,
                           control_rate=self.controller.rate, timestep=self.scene.timestep,

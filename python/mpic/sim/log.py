@@ -13,7 +13,8 @@ system call of whole rows on an unbuffered file; should a kill still cut a block
 MCAP (https://mcap.dev, opens in Foxglove and PlotJuggler): JSON-encoded messages, one
 message per control step on each channel of :data:`MCAP_CHANNELS` (``/ee/pose``,
 ``/ee/velocity``, ``/ee/acceleration``, ``/command/u``, ``/wrench/measured``,
-``/reference``, ``/controller/status``, ``/joints``; columns outside them go to
+``/reference``, ``/controller/status``, ``/joints``; with an impedance schedule or a tank
+also ``/impedance`` of :data:`MCAP_OPTIONAL_CHANNELS`; columns outside them go to
 ``/log/other``), each channel with a JSON Schema (encoding ``jsonschema``) that names
 fields and units.  log_time = publish_time = the simulated time t [ns], sequence = the
 step index.  Non-finite values are written as ``null`` (the schemas say ``number``; a
@@ -39,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "FAULT_COLUMNS", "MCAP_CHANNELS", "SimLog", "columns", "log_format", "read_csv",
+__all__ = ["COLUMNS", "FAULT_COLUMNS", "IMPEDANCE_COLUMNS", "MCAP_CHANNELS", "MCAP_OPTIONAL_CHANNELS", "SimLog", "columns", "log_format", "read_csv",
            "read_mcap", "read_log"]
 
 #: file formats by extension (lower case)
@@ -85,6 +86,15 @@ COLUMNS = columns(7)
 #: ``flags`` = mpic.sim.sensors.FaultFlag bits, ``ctrl_flags`` = the core's MpicOutput.flags
 FAULT_COLUMNS = ("flags", "ctrl_flags")
 
+_axes6 = ("x", "y", "z", "rx", "ry", "rz")
+
+#: extra columns written when a simulation has an impedance schedule or an energy tank
+#: (appended after COLUMNS and FAULT_COLUMNS): tank energy [J] (NaN without a tank), 1 when
+#: the tank applied the desired change only in part (else 0), the diagonal of the desired
+#: (schedule) and of the applied (after the tank) K_v [N/m | Nm/rad], axes x y z rx ry rz
+IMPEDANCE_COLUMNS = (("tank_energy", "tank_limited") + tuple(_c("stiffness_desired", _axes6))
+                     + tuple(_c("stiffness_applied", _axes6)))
+
 #: MCAP channels: (topic, schema name, description, fields); a field is
 #: (kind, key, columns, unit, description) with kind "vec" ({x, y, z}), "arr" (list),
 #: "num" or "int" (one column).  Fields whose columns are not all in the log are left
@@ -122,6 +132,19 @@ MCAP_CHANNELS = (
         ("arr", "q", "q", "rad", "measured joint positions"),
         ("arr", "dq", "dq", "rad/s", "joint velocities"),
         ("arr", "tau", "tau", "Nm", "commanded joint torques"))),
+)
+
+#: MCAP channels of optional column groups, in the form of MCAP_CHANNELS, written after them
+#: when the log has their columns: ``/impedance`` (IMPEDANCE_COLUMNS: impedance schedule, tank)
+MCAP_OPTIONAL_CHANNELS = (
+    ("/impedance", "mpic.VariableImpedance", "online variable impedance: the schedule's "
+                                             "stiffness, the applied one and the energy tank", (
+        ("arr", "stiffness_desired", _c("stiffness_desired", _axes6), "N/m, Nm/rad",
+         "diagonal of the desired K_v (x y z rx ry rz)"),
+        ("arr", "stiffness_applied", _c("stiffness_applied", _axes6), "N/m, Nm/rad",
+         "diagonal of the applied K_v, after the energy tank (x y z rx ry rz)"),
+        ("num", "tank_energy", ["tank_energy"], "J", "energy tank level (null: no tank)"),
+        ("int", "tank_limited", ["tank_limited"], "", "1: the tank applied the change only in part"))),
 )
 
 _MCAP_META = "mpic.log"        # name of the metadata record holding the column order
@@ -250,7 +273,7 @@ def _mcap_channels(columns) -> list:
     if "t" not in index:
         raise ValueError("MCAP log: needs a column 't' (the log time)")
     used, chans = {"t"}, []
-    for topic, name, desc, fields in MCAP_CHANNELS:
+    for topic, name, desc, fields in MCAP_CHANNELS + MCAP_OPTIONAL_CHANNELS:
         # a field given by a prefix (str) takes that prefix's joint columns
         fields = [(k, key, _joint_columns(columns, fc) if isinstance(fc, str) else fc, u, d)
                   for k, key, fc, u, d in fields]

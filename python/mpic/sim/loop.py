@@ -37,7 +37,7 @@ import numpy as np
 from mpic.models import IIWA14_XML
 from mpic.robot.arm import Arm
 from mpic.robot.model import RobotModel
-from mpic.sim.log import FAULT_COLUMNS, SimLog, columns
+from mpic.sim.log import FAULT_COLUMNS, IMPEDANCE_COLUMNS, SimLog, columns
 from mpic.sim.scene import DEFAULT_OBSTACLE, Box, build_scene, task_frame
 from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault, payload_inertia
 from mpic._core import ArmFlag
@@ -422,6 +422,12 @@ class Simulation:
         ``faults`` are given); the flags are always kept in ``sim.flags``.
     controller_time: pass the packet time stamp to the core MPIC's update (its own
         stale check, Status.STALE_INPUT); None = when ``faults`` are given.
+    impedance_schedule: online variable impedance, ``fn(t, f) -> mpic.Impedance`` (e.g.
+        :class:`mpic.sim.impedance.TimeSchedule`, ``ContactSchedule``; f = the wrench the
+        controller uses): the desired impedance of every tick.
+    tank: an :class:`mpic.EnergyTank` holding the initial impedance: each change of the
+        impedance passes through it (:mod:`mpic.sim.impedance`).  With either, the log gets the
+        columns :data:`mpic.sim.log.IMPEDANCE_COLUMNS`; needs the core IC or MPIC.
     """
 
     def __init__(self, controller="ic", reference=None, *, duration: float = 10.0,
@@ -436,7 +442,7 @@ class Simulation:
                  faults: Sequence[SensorFault] | None = None, brake_time_constant: float = 0.1,
                  stale_timeout: float = 0.0, ft_timeout: float = 0.25,
                  controller_time: bool | None = None, log_flags: bool | None = None,
-                 arm: Arm | None = None):
+                 arm: Arm | None = None, impedance_schedule: Callable | None = None, tank=None):
         _check_number("control_rate", control_rate, lo=0.0, lo_open=True, unit="Hz")
         _check_number("duration", duration, lo=0.0, unit="s")
         _check_number("timestep", timestep, lo=0.0, lo_open=True, unit="s")
@@ -560,6 +566,13 @@ class Simulation:
         self.arm_controller.task_origin = self.robot.task_origin
         self.arm_controller.R_ref = self.robot.R_ref
         self.sensors.attach(self.arm_controller)       # the wrench at the ee, by the C++ kinematics
+        self.variable_impedance = None                 # online impedance: mpic.sim.impedance
+        if impedance_schedule is not None or tank is not None:
+            if self.custom_law:
+                raise ValueError("impedance_schedule / tank: need the core IC or MPIC (controller "
+                                 "'ic', 'mpic' or an mpic.MPIC; a custom law computes its own u)")
+            from mpic.sim.impedance import VariableImpedance
+            self.variable_impedance = VariableImpedance(impedance_schedule, tank, imp_core, self.dt)
         if np.any(np.asarray(kp) != 0) or np.any(np.asarray(kd) != 0):
             self.arm_controller.posture = (self.q_posture, kp, kd)
         if reference is None:
@@ -585,7 +598,9 @@ class Simulation:
         """Run ``duration`` seconds (default: the constructor's) and return the log."""
         duration = self.duration if duration is None else float(duration)
         n = int(round(duration / self.dt))
-        cols = columns(self.n) + (list(FAULT_COLUMNS) if self.log_flags else [])
+        vi = self.variable_impedance
+        cols = (columns(self.n) + (list(FAULT_COLUMNS) if self.log_flags else [])
+                + (list(IMPEDANCE_COLUMNS) if vi is not None else []))
         log = SimLog(n, self.out, flush_rows=max(1, int(round(1.0 / self.dt))), columns=cols)
         self.log = log
         self.flags = np.zeros(n, dtype=np.int64)       # FaultFlag bits per step
@@ -621,6 +636,9 @@ class Simulation:
         A_TAU, A_SAT = int(ArmFlag.TORQUE_NONFINITE), int(ArmFlag.SATURATED)
         nj = self.n
         LQ, LDQ, LTAU, LF, LCF = log.Q, log.DQ, log.TAU, log.FLAGS, log.CTRL_FLAGS
+        if vi is not None:
+            i0 = log.index[IMPEDANCE_COLUMNS[0]]
+            LVI = slice(i0, i0 + len(IMPEDANCE_COLUMNS))
         # the reference is a function of time only: sampled for a block of steps at once
         table = ReferenceTable(self.reference, dt, H if mpc else 1, block=max(1, int(round(1.0 / dt))))
         try:
@@ -636,6 +654,10 @@ class Simulation:
                     flags |= F_TIMEOUT
                 brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & F_TIMEOUT)
                 P, V, A = table.at(self.k)                             # references over the horizon
+                if vi is not None:                                     # online impedance (+ tank)
+                    imp_new = vi.update(t, meas.f, arm, meas.q, meas.dq, P[0], V[0])
+                    if imp_new is not None:
+                        arm.set_impedance(imp_new)
                 u_cmd = None
                 if custom and not brake:                               # the caller's own law
                     p_c, v_c = arm.task_state(meas.q, meas.dq)
@@ -702,6 +724,8 @@ class Simulation:
                 if log_flags:
                     row[LF] = flags
                     row[LCF] = ctrl_flags
+                if vi is not None:
+                    row[LVI] = vi.row
                 self.k += 1
                 self.t = self.k * dt
                 if callback is not None:
