@@ -4,6 +4,8 @@ Every function takes :class:`mpic.sim.log.SimLog` objects (IC and MPIC of one ca
 draws IC and MPIC overlaid with the reference (and the bound, when there is one) and
 returns a matplotlib Figure; :func:`save` writes it as PNG and SVG.  Units on the axes:
 mm, mm/s, m/s^2, N (the paper's figures use the same quantities).
+:func:`variable_impedance_figure` shows one run with online variable impedance (schedule,
+energy tank; ``mpic simulate`` writes it as ``variable_impedance.png``).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["trajectory_figure", "time_figure", "save", "obstacle_outline",
+__all__ = ["trajectory_figure", "time_figure", "variable_impedance_figure", "save", "obstacle_outline",
            "IC_STYLE", "MPIC_STYLE", "REF_STYLE", "BOUND_STYLE"]
 
 IC_STYLE = dict(color="tab:blue", lw=1.4, label="IC")
@@ -160,6 +162,85 @@ def time_figure(ic, mpic, quantity: str, title: str, axes_: Sequence[str] = ("x"
     for j in range(ncol):
         axs[-1, j].set_xlabel("t [s]")
     fig.suptitle(_wrap(title, 95 if ncol == 1 else 150), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _runs(mask: np.ndarray):
+    """(start, stop) index pairs of the runs of True in a boolean array."""
+    m = np.r_[False, np.asarray(mask, bool), False]
+    d = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return list(zip(d[0::2], d[1::2]))
+
+
+_AXIS_COLORS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
+
+
+def variable_impedance_figure(log, energy_min: float | None = None, energy_max: float | None = None,
+                              force_threshold: float | None = None,
+                              release_threshold: float | None = None, title: str | None = None):
+    """Online variable impedance of one run (a log with the columns of
+    :data:`mpic.sim.log.IMPEDANCE_COLUMNS`): (a) the translational stiffness desired by the
+    schedule and applied after the energy tank [N/m], (b) the tank energy with energy_min
+    (and energy_max) [J, or mJ below 1 J], (c) the contact force norm |f_xyz| [N] with the
+    contact schedule's thresholds.  Steps where the tank limited the change are shaded."""
+    plt = _plt()
+    t = log.t
+    fig, axs = plt.subplots(3, 1, figsize=(10.0, 8.2), sharex=True)
+    limited = np.asarray(log["tank_limited"]) > 0.5
+    spans = [(t[a], t[b - 1] + (t[1] - t[0] if len(t) > 1 else 0.0)) for a, b in _runs(limited)]
+
+    def shade(ax, label):
+        for i, (a, b) in enumerate(spans):
+            ax.axvspan(a, b, color="tab:red", alpha=0.15, lw=0,
+                       label="tank limited" if (i == 0 and label) else None)
+
+    ax = axs[0]
+    for a in ("x", "y", "z"):
+        c = _AXIS_COLORS[a]
+        ax.plot(t, log[f"stiffness_desired_{a}"], color=c, lw=1.0, ls="--", label=f"$K_{a}$ desired")
+        ax.plot(t, log[f"stiffness_applied_{a}"], color=c, lw=1.6, alpha=0.85, label=f"$K_{a}$ applied")
+    shade(ax, True)
+    ax.set_ylabel("stiffness $K_v$ [N/m]")
+    ax.set_title("(a) translational stiffness: desired (schedule) and applied (after the tank)", fontsize=9)
+
+    ax = axs[1]
+    E = np.asarray(log["tank_energy"], float)
+    if np.any(np.isfinite(E)):
+        big = np.nanmax(np.abs(E)) >= 1.0
+        scale, unit = (1.0, "J") if big else (1e3, "mJ")
+        ax.plot(t, scale * E, color="tab:purple", lw=1.4, label="tank energy")
+        if energy_min is not None:
+            ax.axhline(scale * energy_min, **{**BOUND_STYLE, "label": f"energy_min {scale * energy_min:g} {unit}"})
+        if energy_max is not None and np.isfinite(energy_max):
+            ax.axhline(scale * energy_max, color="0.4", lw=1.0, ls=":",
+                       label=f"energy_max {scale * energy_max:g} {unit}")
+        ax.set_ylabel(f"tank energy [{unit}]")
+        shade(ax, True)
+    else:
+        ax.text(0.5, 0.5, "no energy tank (tank: not in the task)", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+        ax.set_ylabel("tank energy [J]")
+    ax.set_title("(b) energy tank", fontsize=9)
+
+    ax = axs[2]
+    fn = np.linalg.norm(log.block("f"), axis=1)
+    ax.plot(t, fn, color="0.2", lw=1.0, label="$|f_{xyz}|$ measured")
+    if force_threshold is not None:
+        ax.axhline(force_threshold, color="tab:red", lw=1.1, ls="-.",
+                   label=f"force_threshold {force_threshold:g} N")
+    if release_threshold is not None:
+        ax.axhline(release_threshold, color="tab:blue", lw=1.1, ls="-.",
+                   label=f"release_threshold {release_threshold:g} N")
+    shade(ax, False)
+    ax.set_ylabel("contact force norm [N]")
+    ax.set_xlabel("t [s]")
+    ax.set_title("(c) contact force (translational part of the F/T wrench the controller uses)", fontsize=9)
+    for ax in axs:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    fig.suptitle(_wrap(title or "online variable impedance", 95), fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -920,7 +920,11 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                          "and AMENT_PREFIX_PATH/share)")
     ap.add_argument("--controller", choices=("ic", "mpic"), default=None, help="default mpic")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default 10)")
-    ap.add_argument("--out", default=None, help="log file: .csv or .mcap")
+    ap.add_argument("--out", default=None,
+                    help="log file: .csv or .mcap; or a directory (an existing one, or a path "
+                         "without extension) for TASK.csv (simulate.csv without a task file) "
+                         "and, when the task has an impedance schedule or a tank, "
+                         "variable_impedance.png")
     ap.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default 500)")
     ap.add_argument("--timestep", type=float, default=None,
                     help="physics step [s] (<= 0.001, default 0.001)")
@@ -945,6 +949,15 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
                          "with the reference path and the bounds (PATH default: --out with "
                          ".mp4, else simulate.mp4)")
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    out_dir = None
+    if args.out is not None:
+        if os.path.isdir(args.out) or not os.path.splitext(args.out.rstrip("/" + os.sep))[1] \
+                or args.out.endswith(("/", os.sep)):
+            out_dir = args.out              # a directory: the log goes in as TASK.csv
+            stem = os.path.splitext(os.path.basename(args.task))[0] if args.task else "simulate"
+            args.out = os.path.join(out_dir, stem + ".csv")
+        else:
+            out_dir = os.path.dirname(args.out) or "."
     task = limits = sl = None
     if args.task is not None:
         try:
@@ -1041,7 +1054,37 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
     if faults:
         h = sim.status_history()
         print(f"faults: {h['loop']}; controller: {h['controller']}")
+    if task is not None and task.variable_impedance and log.n:
+        _report_variable_impedance(task, sim, log, out_dir)
     return 0
+
+
+def _report_variable_impedance(task, sim, log, out_dir) -> None:
+    """Summary line of the schedule / tank and, with --out, variable_impedance.png."""
+    vi = sim.variable_impedance
+    ka = log.block("stiffness_applied")
+    E = log["tank_energy"]
+    line = (f"variable impedance: {vi.changes} changes; applied K x y z min "
+            f"{' '.join(f'{x:.0f}' for x in ka.min(axis=0))}, max "
+            f"{' '.join(f'{x:.0f}' for x in ka.max(axis=0))} N/m")
+    if task.tank is not None:
+        line += (f"; tank {E[0]:.4g} -> {E[-1]:.4g} J (min {np.nanmin(E):.4g}, energy_min "
+                 f"{task.tank.energy_min:g}), limited in {vi.limited_steps} steps")
+    if out_dir is not None:
+        from mpic import plots
+        s = task.impedance.schedule
+        th = rel = None
+        if s is not None and s.type == "contact":
+            th = s.force_threshold
+            rel = th if s.release_threshold is None else s.release_threshold
+        fig = plots.variable_impedance_figure(
+            log, energy_min=None if task.tank is None else task.tank.energy_min,
+            energy_max=None if task.tank is None else task.tank.cap, force_threshold=th,
+            release_threshold=rel,
+            title=f"{task.name or 'task'}: online variable impedance ({sim.kind.upper()})")
+        path = plots.save(fig, os.path.join(out_dir, "variable_impedance"), formats=("png",))[0]
+        line += f"; figure: {path}"
+    print(line)
 
 
 def _task_simulation(args):
