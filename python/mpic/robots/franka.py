@@ -613,6 +613,9 @@ def _from_config(ap, path: str, dt: float):
         ap.error(f"--config={path!r}: no such file")
     try:
         task = config.load_task(path)
+        if task.variable_impedance:
+            raise ValueError("impedance.schedule / tank: only mpic simulate applies them so far "
+                             "(mpic run would hold the base impedance); remove them for the robot")
         c = task.make_controller(dt)
         if isinstance(c, str):
             if c != "ic":
