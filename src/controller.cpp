@@ -18,6 +18,46 @@ namespace mpic {
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
+// ---------------------------------------------------------------- online impedance and limits
+// The staged controller of request_impedance / request_limits. The requesting thread builds
+// it (allocating) and publishes it in `pending`; update() takes it with one atomic exchange,
+// swaps it in, and pushes the swapped-out parts onto the `retired` list (a lock-free push),
+// which the next request (or the destructor) frees. update() thus never frees, never waits and
+// never defers a staged controller; the requesters serialize on `mutex`, which update() never
+// touches.
+struct MPIC::Exchange {
+  Exchange(const Impedance& imp, const Limits& lim, const MpicSettings& s, int m)
+      : imp(imp), lim(lim), settings(s), m(m) {}
+  ~Exchange() {
+    delete pending.exchange(nullptr);
+    free_retired();
+  }
+  void free_retired() {
+    MPIC* r = retired.exchange(nullptr, std::memory_order_acq_rel);
+    while (r) {
+      MPIC* next = r->retired_next_;
+      delete r;
+      r = next;
+    }
+  }
+  // update(): push without allocation (the list is intrusive)
+  void retire(MPIC* r) noexcept {
+    MPIC* head = retired.load(std::memory_order_relaxed);
+    do {
+      r->retired_next_ = head;
+    } while (!retired.compare_exchange_weak(head, r, std::memory_order_release, std::memory_order_relaxed));
+  }
+  std::mutex mutex;
+  Impedance imp;          // what the next request builds from (requesters only)
+  Limits lim;
+  MpicSettings settings;  // as given to the constructor
+  const int m;            // task dimension
+  std::atomic<Clock*> clock{nullptr};  // set_clock's, for the staged controllers
+  std::atomic<MPIC*> pending{nullptr};
+  std::atomic<MPIC*> retired{nullptr};  // a list through MPIC::retired_next_
+  std::atomic<std::uint64_t> applied{0};
+};
+
 // ---------------------------------------------------------------- IC (eq. 6, 8, 14)
 ImpedanceController::ImpedanceController(const Impedance& imp) : imp_(imp), m_(imp.dim()), K_(imp.gain()) {}
 
@@ -137,7 +177,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
       si.max_iterations = user_cap ? settings_.max_iterations : 0;
       axes_.push_back(std::make_unique<MPIC>(Impedance::diagonal(Mi, Di, Ki), Li, si));
       axes_.back()->predict_in_core_ = false;
-      axes_.back()->exchange_.reset();  // requests go to the parent
+      axes_.back()->exchange_.p.reset();  // requests go to the parent
       axis_in_.push_back(axes_.back()->make_input());
       axis_out_.push_back(axes_.back()->make_output());
       // map the axis' slacks onto the slack order of the full problem (same family and axis)
@@ -250,7 +290,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   shaped_ = make_input();
   Kv_inv_ = imp.stiffness().inverse();
   Kv_llt_.setZero(m, m);
-  exchange_ = std::make_unique<Exchange>(imp, limits, settings);
+  exchange_.p = std::make_unique<Exchange>(imp, limits, settings, m);
 }
 
 MpicInput MPIC::make_input() const {
@@ -291,6 +331,7 @@ void MPIC::reset(const VectorXd& u_prev) {
 
 void MPIC::set_clock(Clock* clock) {
   clock_ = clock ? clock : &SteadyClock::instance();
+  if (exchange_) exchange_->clock.store(clock, std::memory_order_release);
   for (auto& a : axes_) a->set_clock(clock);
 }
 
@@ -310,27 +351,9 @@ void MPIC::set_max_iterations(int n) {
   for (auto& a : axes_) a->set_max_iterations(n);
 }
 
-// ---------------------------------------------------------------- online impedance and limits
-// The staged controller of request_impedance / request_limits. The requesting thread builds
-// it (allocating) and publishes it in `pending`; update() takes it with one atomic exchange,
-// swaps it in, and hands the swapped-out parts back in `retired`, which the next request (or
-// the destructor) frees. update() takes only when `retired` is empty, so it never frees and
-// never waits; the requesters serialize on `mutex`, which update() never touches.
-struct MPIC::Exchange {
-  Exchange(const Impedance& imp, const Limits& lim, const MpicSettings& s) : imp(imp), lim(lim), settings(s) {}
-  ~Exchange() {
-    delete pending.exchange(nullptr);
-    delete retired.exchange(nullptr);
-  }
-  std::mutex mutex;
-  Impedance imp;          // what the next request builds from (requesters only)
-  Limits lim;
-  MpicSettings settings;  // as given to the constructor
-  std::atomic<MPIC*> pending{nullptr};
-  std::atomic<MPIC*> retired{nullptr};
-  std::atomic<std::uint64_t> applied{0};
-};
-
+MPIC::ExchangeSlot::ExchangeSlot() = default;
+MPIC::ExchangeSlot::ExchangeSlot(ExchangeSlot&& o) noexcept : p(std::move(o.p)) {}
+MPIC::ExchangeSlot::~ExchangeSlot() = default;
 MPIC::~MPIC() = default;
 MPIC::MPIC(MPIC&&) noexcept = default;
 MPIC& MPIC::operator=(MPIC&&) noexcept = default;
@@ -429,8 +452,8 @@ void MPIC::set_limits(const Limits& lim) {
 }
 
 void MPIC::stage(std::unique_ptr<MPIC> next) {
-  next->exchange_.reset();  // a staged controller never stages itself
-  next->set_clock(clock_);
+  next->exchange_.p.reset();  // a staged controller never stages itself
+  next->set_clock(exchange_->clock.load(std::memory_order_acquire));
   MPIC* old = exchange_->pending.exchange(next.release(), std::memory_order_acq_rel);
   delete old;  // staged but never taken (update() takes with an exchange, so it is ours)
 }
@@ -438,10 +461,11 @@ void MPIC::stage(std::unique_ptr<MPIC> next) {
 void MPIC::request_impedance(const Impedance& imp) {
   if (!exchange_) detail::fail("request_impedance: not available on a per-axis controller");
   std::lock_guard<std::mutex> lock(exchange_->mutex);
-  delete exchange_->retired.exchange(nullptr, std::memory_order_acq_rel);
-  if (imp.dim() != problem_.m())
+  exchange_->free_retired();
+  // (only the exchange is read here: update() may be swapping the rest meanwhile)
+  if (imp.dim() != exchange_->m)
     detail::fail("impedance: dimension " + std::to_string(imp.dim()) + ", the controller has m = " +
-                 std::to_string(problem_.m()));
+                 std::to_string(exchange_->m));
   auto next = std::make_unique<MPIC>(imp, exchange_->lim, exchange_->settings);  // throws: nothing staged
   exchange_->imp.assign(imp);
   stage(std::move(next));
@@ -450,7 +474,7 @@ void MPIC::request_impedance(const Impedance& imp) {
 void MPIC::request_limits(const Limits& lim) {
   if (!exchange_) detail::fail("request_limits: not available on a per-axis controller");
   std::lock_guard<std::mutex> lock(exchange_->mutex);
-  delete exchange_->retired.exchange(nullptr, std::memory_order_acq_rel);
+  exchange_->free_retired();
   auto next = std::make_unique<MPIC>(exchange_->imp, lim, exchange_->settings);  // validates
   exchange_->lim = lim;
   stage(std::move(next));
@@ -468,9 +492,8 @@ std::uint64_t MPIC::requests_applied() const noexcept {
 // first (same sizes, no allocation), then the two objects swap wholesale (moves of the
 // members: pointer swaps), and the exchange stays with this controller.
 void MPIC::adopt_pending() noexcept {
-  Exchange& ex = *exchange_;
+  Exchange& ex = *exchange_.p;
   if (ex.pending.load(std::memory_order_acquire) == nullptr) return;
-  if (ex.retired.load(std::memory_order_acquire) != nullptr) return;  // not freed yet: next tick
   MPIC* next = ex.pending.exchange(nullptr, std::memory_order_acq_rel);
   if (!next) return;
   MPIC& n = *next;
@@ -514,10 +537,11 @@ void MPIC::adopt_pending() noexcept {
         b.plan_ok_ = a.plan_ok_;
       }
     }
-  std::unique_ptr<Exchange> mine = std::move(exchange_);
-  std::swap(*this, n);  // moves only
-  exchange_ = std::move(mine);
-  ex.retired.store(next, std::memory_order_release);
+  // swap by moves (pointer swaps); the move assignments leave both request channels alone
+  MPIC tmp(std::move(n));
+  n = std::move(*this);
+  *this = std::move(tmp);
+  ex.retire(next);
   ex.applied.fetch_add(1, std::memory_order_acq_rel);
 }
 

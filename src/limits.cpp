@@ -39,26 +39,27 @@ bool Limits::has_acceleration() const { return finite_any(acceleration_min, acce
 bool Limits::has_delta_u() const { return finite_any(delta_u_min, delta_u_max); }
 
 void Limits::validate(int m) const {
-  const std::pair<const char*, const Eigen::VectorXd*> lo[4] = {{"position_min", &position_min},
-                                                                  {"velocity_min", &velocity_min},
-                                                                  {"acceleration_min", &acceleration_min},
-                                                                  {"delta_u_min", &delta_u_min}};
-  const std::pair<const char*, const Eigen::VectorXd*> hi[4] = {{"position_max", &position_max},
-                                                                  {"velocity_max", &velocity_max},
-                                                                  {"acceleration_max", &acceleration_max},
-                                                                  {"delta_u_max", &delta_u_max}};
+  // (no std::string is built unless a check fails: set_limits validates in the control loop)
+  const std::pair<const char*, const Eigen::VectorXd*> lo[4] = {{"limits.position_min", &position_min},
+                                                                  {"limits.velocity_min", &velocity_min},
+                                                                  {"limits.acceleration_min", &acceleration_min},
+                                                                  {"limits.delta_u_min", &delta_u_min}};
+  const std::pair<const char*, const Eigen::VectorXd*> hi[4] = {{"limits.position_max", &position_max},
+                                                                  {"limits.velocity_max", &velocity_max},
+                                                                  {"limits.acceleration_max", &acceleration_max},
+                                                                  {"limits.delta_u_max", &delta_u_max}};
   for (int k = 0; k < 4; ++k) {
-    detail::check_size(std::string("limits.") + lo[k].first, lo[k].second->size(), m);
-    detail::check_size(std::string("limits.") + hi[k].first, hi[k].second->size(), m);
-    detail::check_no_nan(std::string("limits.") + lo[k].first, *lo[k].second);
-    detail::check_no_nan(std::string("limits.") + hi[k].first, *hi[k].second);
+    detail::check_size(lo[k].first, lo[k].second->size(), m);
+    detail::check_size(hi[k].first, hi[k].second->size(), m);
+    detail::check_no_nan(lo[k].first, *lo[k].second);
+    detail::check_no_nan(hi[k].first, *hi[k].second);
     for (int i = 0; i < m; ++i) {
       const double a = (*lo[k].second)[i], b = (*hi[k].second)[i];
       if (a > b)
-        detail::fail(std::string("limits.") + lo[k].first + "[" + std::to_string(i) + "]: min > max (" +
+        detail::fail(std::string(lo[k].first) + "[" + std::to_string(i) + "]: min > max (" +
                      detail::num(a) + " > " + detail::num(b) + ")");
-      if (a == kInf) detail::fail(std::string("limits.") + lo[k].first + "[" + std::to_string(i) + "]: must not be +inf");
-      if (b == -kInf) detail::fail(std::string("limits.") + hi[k].first + "[" + std::to_string(i) + "]: must not be -inf");
+      if (a == kInf) detail::fail(std::string(lo[k].first) + "[" + std::to_string(i) + "]: must not be +inf");
+      if (b == -kInf) detail::fail(std::string(hi[k].first) + "[" + std::to_string(i) + "]: must not be -inf");
     }
   }
   detail::check_size("limits.force_max", force_max.size(), m);
@@ -70,11 +71,11 @@ void Limits::validate(int m) const {
                  std::to_string(velocity_directions.cols()));
   detail::check_size("limits.velocity_direction_max", velocity_direction_max.size(), velocity_directions.rows());
   for (Eigen::Index j = 0; j < velocity_directions.rows(); ++j) {
-    const std::string idx = "[" + std::to_string(j) + "]";
+    auto idx = [j] { return "[" + std::to_string(j) + "]"; };
     if (!velocity_directions.row(j).allFinite() || !(velocity_directions.row(j).norm() > 0.0))
-      detail::fail("limits.velocity_directions" + idx + ": must be finite and nonzero");
+      detail::fail("limits.velocity_directions" + idx() + ": must be finite and nonzero");
     if (!(velocity_direction_max[j] >= 0.0) || !std::isfinite(velocity_direction_max[j]))
-      detail::fail("limits.velocity_direction_max" + idx + ": must be finite and >= 0, got " +
+      detail::fail("limits.velocity_direction_max" + idx() + ": must be finite and >= 0, got " +
                    detail::num(velocity_direction_max[j]));
   }
   // A Δu box that excludes zero would forbid holding the input.

@@ -22,6 +22,12 @@ inline void check_size(const std::string& name, Eigen::Index got, Eigen::Index w
   if (got != want) fail(name + ": wrong size, expected " + std::to_string(want) + ", got " + std::to_string(got));
 }
 
+// const char* overloads: no std::string is built unless the check fails (allocation-free
+// validation in online calls such as MPIC::set_limits)
+inline void check_size(const char* name, Eigen::Index got, Eigen::Index want) {
+  if (got != want) check_size(std::string(name), got, want);
+}
+
 inline void check_finite(const std::string& name, const Eigen::MatrixXd& a) {
   for (Eigen::Index i = 0; i < a.rows(); ++i)
     for (Eigen::Index j = 0; j < a.cols(); ++j)
@@ -35,6 +41,10 @@ inline void check_finite(const std::string& name, const Eigen::MatrixXd& a) {
 inline void check_no_nan(const std::string& name, const Eigen::VectorXd& a) {
   for (Eigen::Index i = 0; i < a.size(); ++i)
     if (std::isnan(a[i])) fail(name + "[" + std::to_string(i) + "]: must not be NaN");
+}
+inline void check_no_nan(const char* name, const Eigen::VectorXd& a) {
+  for (Eigen::Index i = 0; i < a.size(); ++i)
+    if (std::isnan(a[i])) check_no_nan(std::string(name), a);
 }
 
 /// Square, finite, symmetric (relative 1e-9) and positive definite.

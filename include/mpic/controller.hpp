@@ -112,6 +112,7 @@ class MPIC {
   MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& settings = {});
   ~MPIC();
   MPIC(MPIC&&) noexcept;
+  /// Move assignment keeps this controller's request channel (request_impedance).
   MPIC& operator=(MPIC&&) noexcept;
 
   // ---------------------------------------------------------------- online changes
@@ -134,8 +135,8 @@ class MPIC {
   /// Off the control thread (any one thread at a time; allocates there): builds a controller
   /// with imp and the current requested limits, which the next update() swaps in at its start,
   /// in O(1) and without allocation. Latency: the first update() that starts after this call
-  /// returns (one tick), or one tick more if the controller swapped out by the previous request
-  /// has not been freed yet (this call frees it). The run-time state (u_{−1} is the input's,
+  /// returns (one tick); the controllers swapped out before are freed by the next request (or
+  /// the destructor), never by update(). The run-time state (u_{−1} is the input's,
   /// the warm start, status counts, timestamps, fallback data, clock) carries over. Throws
   /// std::invalid_argument (nothing staged) on a bad impedance.
   void request_impedance(const Impedance& imp);
@@ -237,7 +238,20 @@ class MPIC {
   std::vector<MpicOutput> axis_out_;
   std::vector<std::vector<int>> slack_map_;
   Eigen::MatrixXd Kv_llt_;  // workspace of rebuild_impedance (K_v⁻¹)
-  std::unique_ptr<Exchange> exchange_;
+  // The request channel stays with its controller: a move constructor takes it, a move
+  // assignment leaves it as it is, so that adopt_pending() swaps everything else without
+  // writing the pointer a requesting thread reads.
+  struct ExchangeSlot {
+    std::unique_ptr<Exchange> p;
+    ExchangeSlot();
+    ExchangeSlot(ExchangeSlot&& o) noexcept;
+    ExchangeSlot& operator=(ExchangeSlot&&) noexcept { return *this; }
+    ~ExchangeSlot();
+    Exchange* operator->() const { return p.get(); }
+    explicit operator bool() const { return p != nullptr; }
+  };
+  ExchangeSlot exchange_;
+  MPIC* retired_next_ = nullptr;  // the exchange's list of swapped-out controllers
 };
 
 }  // namespace mpic

@@ -9,6 +9,8 @@
 #include <atomic>
 #include <cstddef>
 
+#include "alloc_tracker_decl.hpp"
+
 extern "C" {
 void* __libc_malloc(size_t);
 void* __libc_calloc(size_t, size_t);
@@ -41,19 +43,17 @@ extern "C" void* aligned_alloc(size_t a, size_t n) {
   return __libc_memalign(a, n);
 }
 
-struct Tracker {
-  Tracker() {
-    g_allocs = 0;
+Tracker::Tracker() {
+  g_allocs = 0;
 #ifdef EIGEN_RUNTIME_NO_MALLOC
-    Eigen::internal::set_is_malloc_allowed(false);
+  Eigen::internal::set_is_malloc_allowed(false);
 #endif
-    g_tracking = true;
-  }
-  ~Tracker() {
-    g_tracking = false;
+  g_tracking = true;
+}
+Tracker::~Tracker() {
+  g_tracking = false;
 #ifdef EIGEN_RUNTIME_NO_MALLOC
-    Eigen::internal::set_is_malloc_allowed(true);
+  Eigen::internal::set_is_malloc_allowed(true);
 #endif
-  }
-  long count() const { return g_allocs.load(); }
-};
+}
+long Tracker::count() const { return g_allocs.load(); }
