@@ -2,10 +2,12 @@
 #pragma once
 
 #include <nanobind/nanobind.h>
+#include <optional>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/ndarray.h>
 
 #include <mpic/mpic.hpp>
+#include <mpic/energy_tank.hpp>
 
 #include <cstring>
 #include <string>
@@ -109,6 +111,18 @@ inline mpic::Impedance impedance_arg(nb::handle imp, nb::handle damping, nb::han
   return mpic::Impedance(as_matrix_or_diag(imp, "mass"), as_matrix_or_diag(damping, "damping"),
                          as_matrix_or_diag(stiffness, "stiffness"));
 }
+
+/// Python-side energy tank: the C++ tank once its dimension is known (at `initial`, or at the
+/// first step). The parameters are validated at once, by a probe tank.
+struct PyEnergyTank {
+  double energy, energy_min, energy_max;
+  std::optional<mpic::EnergyTank> tank;
+  PyEnergyTank(double e, double lo, double hi) : energy(e), energy_min(lo), energy_max(hi) {
+    Eigen::VectorXd one = Eigen::VectorXd::Ones(1);
+    mpic::EnergyTank probe(e, lo, hi, mpic::Impedance::diagonal(one, one, one));  // throws ValueError
+  }
+  void start(const mpic::Impedance& initial) { tank.emplace(energy, energy_min, energy_max, initial); }
+};
 
 /// Python-side MPIC: owns the controller and its preallocated input/output.
 struct PyMPIC {

@@ -58,6 +58,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   Rbar_ = MatrixXd::Zero(nu, nu);
   for (int k = 0; k < H; ++k) Rbar_.block(k * m, k * m, m, m) = R_;
   W_.setZero(nu, nu);
+  Wt_.setZero(nu, nu);
   Hc_.setZero(nu, nu);
   Fc_.setZero(nu, nth);
   gain24_.setZero(m, nth);
@@ -65,7 +66,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   x24_.setZero(nu, m);
   kdiag_.setZero(3 * m);
   K_old_ = K_;
-  if (!build_gain_terms(false)) detail::fail("internal: condensed Hessian is not positive definite");
+  if (!build_gain_terms()) detail::fail("internal: condensed Hessian is not positive definite");
 
   // ---------------------------------------------------------------- constraint rows (eq. 25)
   has_du_box_ = lim.has_delta_u();
@@ -264,7 +265,7 @@ void CondensedProblem::build_rollout_caches() noexcept {
   }
 }
 
-bool CondensedProblem::build_gain_terms(bool in_place) noexcept {
+bool CondensedProblem::build_gain_terms() noexcept {
   const int m = m_, H = H_, n = 3 * m, nu = m * H;
   build_rollout_caches();
   // Stage residuals of eq. 15: e_k = u_k + K x_k − (u^r_k + K x^r_k) = Γ_k Δu + c_k
@@ -276,10 +277,12 @@ bool CondensedProblem::build_gain_terms(bool in_place) noexcept {
     Eu_.middleRows(k * m, m).setIdentity();
     Eu_.middleRows(k * m, m).noalias() += K_.lazyProduct(Su_.middleRows(k * n, n));
   }
-  // the two O((mH)³) products: the blocked kernels at setup (they may allocate their
-  // workspace), coefficient-wise lazy products in place
-  if (in_place) W_.noalias() = Gamma_.transpose().lazyProduct(Rbar_);
-  else W_.noalias() = Gamma_.transpose() * Rbar_;
+  // Γᵀ R̄ and 𝓗 = Γᵀ R̄ Γ from the structure: R̄ is block diagonal, and Γ is block lower
+  // triangular (x_k depends on Δu_0..Δu_{k−1}, u_k on Δu_0..Δu_k), so that
+  //   (R̄Γ) block row k = R Γ_k,   𝓗(a, b) = Σ_{r ≥ first row of b's block} (R̄Γ)(r, a) Γ(r, b)
+  // for a ≤ b (𝓗 is symmetric): contiguous column dot products, (mH)³/6 flops, no workspace.
+  for (int k = 0; k < H; ++k) Wt_.middleRows(k * m, m).noalias() = R_.lazyProduct(Gamma_.middleRows(k * m, m));
+  W_ = Wt_.transpose();
   w_upper_ = true;
   for (int j = 0; j < nu && w_upper_; ++j)
     for (int i = j + 1; i < nu; ++i)
@@ -287,10 +290,10 @@ bool CondensedProblem::build_gain_terms(bool in_place) noexcept {
         w_upper_ = false;
         break;
       }
-  if (in_place) Hc_.noalias() = W_.lazyProduct(Gamma_);  // 𝓗 (eq. 22)
-  else Hc_.noalias() = W_ * Gamma_;
-  for (int j = 0; j < nu; ++j)
-    for (int i = j + 1; i < nu; ++i) Hc_(i, j) = Hc_(j, i) = 0.5 * (Hc_(i, j) + Hc_(j, i));
+  for (int b = 0; b < nu; ++b) {
+    const int r0 = (b / m) * m, len = nu - r0;
+    for (int a = 0; a <= b; ++a) Hc_(a, b) = Hc_(b, a) = Wt_.col(a).segment(r0, len).dot(Gamma_.col(b).segment(r0, len));
+  }
   // 𝓕 (eq. 22): 𝓕θ = Γᵀ R̄ c(θ) with c = [Ex  Eu  −I  −blkdiag(K)] θ
   Fc_.leftCols(n).noalias() = W_.lazyProduct(Ex_);
   Fc_.middleCols(n, m).noalias() = W_.lazyProduct(Eu_);
@@ -317,7 +320,7 @@ bool CondensedProblem::build_gain_terms(bool in_place) noexcept {
 
 void CondensedProblem::refresh() noexcept {
   stale_ = false;
-  build_gain_terms(true);
+  build_gain_terms();
 }
 
 bool CondensedProblem::set_impedance(const Impedance& imp, bool defer) noexcept {
@@ -330,10 +333,32 @@ bool CondensedProblem::set_impedance(const Impedance& imp, bool defer) noexcept 
     return true;
   }
   stale_ = false;
-  if (build_gain_terms(true)) return true;
+  if (build_gain_terms()) return true;
   K_ = K_old_;  // cannot happen for an SPD impedance (Γ is invertible, R ≻ 0): restore
-  build_gain_terms(true);
+  build_gain_terms();
   return false;
+}
+
+bool CondensedProblem::copy_impedance_terms(const CondensedProblem& from) noexcept {
+  if (from.m_ != m_ || from.H_ != H_ || from.R_ != R_ || from.model_.dt != model_.dt) return false;
+  if (from.stale_) const_cast<CondensedProblem&>(from).refresh();
+  K_ = from.K_;
+  k_diag_ = from.k_diag_;
+  kdiag_ = from.kdiag_;
+  for (int i = 0; i < 4; ++i) acl_[i] = from.acl_[i];
+  b11_ = from.b11_, b12_ = from.b12_, b21_ = from.b21_, b22_ = from.b22_, e1_ = from.e1_, e2_ = from.e2_;
+  Gamma_ = from.Gamma_;
+  Ex_ = from.Ex_;
+  Eu_ = from.Eu_;
+  W_ = from.W_;
+  Wt_ = from.Wt_;
+  w_upper_ = from.w_upper_;
+  Hc_ = from.Hc_;
+  Fc_ = from.Fc_;
+  gain24_ = from.gain24_;
+  stale_ = false;
+  P_.topLeftCorner(n_du(), n_du()) = Hc_;
+  return true;
 }
 
 void CondensedProblem::build_row_bounds() noexcept {

@@ -380,8 +380,9 @@ bool MPIC::rebuild_impedance() noexcept {
       solver_->setup(problem_.P(), problem_.G(), qs);
       solver_->set_row_structure(problem_.row_structure());
     }
-    if (hard_) ok = hard_->set_impedance(imp_) && hard_solver_->update_hessian(hard_->P()) && ok;
-    if (relaxed_) ok = relaxed_->set_impedance(imp_) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
+    // the hard-first and relaxed variants share every impedance term (same Δu part, R, dt)
+    if (hard_) ok = hard_->copy_impedance_terms(problem_) && hard_solver_->update_hessian(hard_->P()) && ok;
+    if (relaxed_) ok = relaxed_->copy_impedance_terms(problem_) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
   }
   // K_v⁻¹ of the force limit, by Cholesky in place (K_v is SPD)
   if (!detail::cholesky_upper(Kv_llt_, imp_.stiffness())) return false;

@@ -86,21 +86,30 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
 bool DualActiveSetSolver::update_hessian(const MatrixXd& P) noexcept {
   if (P.rows() != n_ || P.cols() != n_) return false;
   if (!detail::cholesky_upper(U_, P)) return false;  // P = UᵀU = L Lᵀ with L = Uᵀ
-  // J0 = L⁻ᵀ = U⁻¹ (upper triangular), column by column from U J0 = I
+  // J0 = L⁻ᵀ = U⁻¹ (upper triangular), column c from U x = e_c by column sweeps (axpys over
+  // the contiguous columns of U)
   J0_.setZero();
   for (int c = 0; c < n_; ++c) {
-    J0_(c, c) = 1.0 / U_(c, c);
-    for (int i = c - 1; i >= 0; --i) {
-      double s = 0.0;
-      for (int k = i + 1; k <= c; ++k) s += U_(i, k) * J0_(k, c);
-      J0_(i, c) = -s / U_(i, i);
+    auto x = J0_.col(c);
+    x[c] = 1.0;
+    for (int k = c; k >= 0; --k) {
+      x[k] /= U_(k, k);
+      if (k > 0) x.head(k) -= x[k] * U_.col(k).head(k);
     }
   }
-  Pinv_.noalias() = J0_.lazyProduct(J0_.transpose());  // P⁻¹ = L⁻ᵀ L⁻¹
+  // P⁻¹ = J0 J0ᵀ: with J0ᵀ (lower triangular) in U_, P⁻¹(a, b) = Σ_{k ≥ b} J0ᵀ(k, a) J0ᵀ(k, b), a ≤ b
+  U_ = J0_.transpose();
+  for (int b = 0; b < n_; ++b)
+    for (int a = 0; a <= b; ++a) Pinv_(a, b) = Pinv_(b, a) = U_.col(a).tail(n_ - b).dot(U_.col(b).tail(n_ - b));
   for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
-  for (int j = 0; j < nc_; ++j) {  // 1/‖L⁻¹ g_j‖ (see setup)
-    tmp_.noalias() = J0_.transpose().lazyProduct(Gr_.row(j).transpose());
-    const double nn = tmp_.norm();
+  for (int j = 0; j < nc_; ++j) {  // 1/‖L⁻¹ g_j‖ (see setup); (L⁻¹ g)_i = Σ_{k ≤ i} J0(k, i) g_k
+    const auto g = Gr_.row(j);
+    double nn = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double v = J0_.col(i).head(i + 1).dot(g.head(i + 1).transpose());
+      nn += v * v;
+    }
+    nn = std::sqrt(nn);
     sel_row_[j] = nn > 0 ? 1.0 / nn : 0.0;
   }
   reimpose_active_set();  // the last active set, re-added under the new metric

@@ -90,6 +90,7 @@ bool EnergyTank::step(const Impedance& desired, const Eigen::Ref<const Eigen::Ve
   limited_ = alpha < 1.0;
   spent_ = alpha >= 1.0 ? ds1 : alpha * ds1;
   energy_ -= spent_;
+  if (limited_) energy_ = std::max(energy_, energy_min_);  // α was chosen to land on energy_min (round-off)
   // 2. fill: S(ξ) − S(Φ ξ) under the applied impedance (one tick of the sampled loop, f = 0)
   const Eigen::MatrixXd &M = applied_.mass(), &D = applied_.damping(), &K = applied_.stiffness();
   const double s0 = 0.5 * quad(M, ed_) + 0.5 * quad(K, e_);
@@ -100,8 +101,9 @@ bool EnergyTank::step(const Impedance& desired, const Eigen::Ref<const Eigen::Ve
   for (int i = m - 1; i >= 0; --i) {
     double s = acc_[i];
     for (int k = i + 1; k < m; ++k) s -= U_(i, k) * acc_[k];
-    acc_[i] = -s / U_(i, i);  // ë = −M_v⁻¹(D_v ė + K_v e)
+    acc_[i] = s / U_(i, i);
   }
+  acc_ = -acc_;  // ë = −M_v⁻¹(D_v ė + K_v e)
   w_ = e_ + dt * ed_ + (0.5 * dt * dt) * acc_;  // e'
   e_ = w_;
   ed_ += dt * acc_;                              // ė'

@@ -118,13 +118,15 @@ class CondensedProblem {
   /// (unchanged) when lim would add or remove a row or change G: another pattern of finite
   /// bounds, other direction rows.
   bool set_limit_values(const Limits& lim, int axis = -1) noexcept;
+  /// The impedance-dependent terms of another problem with the same m, H, R and dt (the same
+  /// rows need not match: the hard-first and relaxed variants), copied in place.
+  bool copy_impedance_terms(const CondensedProblem& from) noexcept;
   /// Whether set_limit_values(lim, axis) would succeed.
   bool same_rows(const Limits& lim, int axis = -1) const noexcept;
 
  private:
-  // the impedance-dependent terms from K_ (constructor; set_impedance with in_place = true,
-  // which allocates nothing)
-  bool build_gain_terms(bool in_place) noexcept;
+  // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
+  bool build_gain_terms() noexcept;
   void build_rollout_caches() noexcept;  // kdiag_, acl_ … from K_ (O(m²))
   // the deferred terms of set_impedance(imp, true), built on first use (no allocation)
   const Eigen::MatrixXd& refreshed(const Eigen::MatrixXd& a) const {
@@ -143,7 +145,7 @@ class CondensedProblem {
   Eigen::MatrixXd K_, R_, Rbar_;
   Eigen::MatrixXd Sx_, Su_, Sdu_, T_, Gamma_, Hc_, Fc_, gain24_;
   Eigen::MatrixXd Ex_, Eu_;    // c = Ex x0 + Eu u_{−1} − u^r − K x^r (per stage)
-  Eigen::MatrixXd W_;          // Γᵀ R̄ (mH × mH)
+  Eigen::MatrixXd W_, Wt_;     // Γᵀ R̄ and its transpose R̄ Γ (mH × mH)
   Eigen::MatrixXd hc_l_, x24_, K_old_;  // workspace of build_gain_terms: U of 𝓗 = UᵀU, 𝓗⁻¹[I_m; 0], last K
   Eigen::MatrixXd P_, Gc_;
   Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
