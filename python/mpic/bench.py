@@ -234,9 +234,10 @@ def _fit_exponent(H, med):
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="mpic bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
-    ap.add_argument("--scenario", choices=("box", "safety"), default="box",
+    ap.add_argument("--scenario", choices=("box", "safety", "online"), default="box",
                     help="box: the paper's per-axis bounds (default); safety: speed polytope, force_max, "
-                         "fast reference and a 40 N push")
+                         "fast reference and a 40 N push; online: the cost of an impedance change "
+                         "(set_impedance, request_impedance) against update() and a new MPIC")
     ap.add_argument("--budget", type=float, default=None,
                     help="max_solve_time of our solver in the C++ runs [us] (default: none)")
     ap.add_argument("--horizons", default=None, help="C++ horizons (comma separated; default 5,10,20,50,100, "
@@ -262,6 +263,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             if h < 1:
                 ap.error(f"{name}[{i}]: must be >= 1, got {h}")
         return v
+
+    if a.scenario == "online":  # the C++ driver prints its own table (H = 5, 20, 50)
+        exe = _bench_exe() + "_online"
+        if not os.path.exists(exe):
+            print(f"mpic bench: {exe} is not installed (build with MPIC_BUILD_BENCHMARKS)", file=sys.stderr)
+            return 2
+        return subprocess.run([exe, "--repeat", str(max(5, a.repeat if a.repeat > 3 else 200))]).returncode
 
     safety = a.scenario == "safety"
     if a.horizons is None:
