@@ -478,6 +478,8 @@ class Simulation:
             model = build_scene(**sc)
         self.model = model
         self.timestep = float(model.opt.timestep)
+        from mpic.sim.contact import explicit_friction
+        self.contact_friction = explicit_friction(model)   # None: the solver's friction cone
         nsub = self.dt / self.timestep
         self.nsub = int(round(nsub))
         if self.nsub < 1 or abs(nsub - self.nsub) > 1e-9 * max(1.0, nsub):
@@ -614,6 +616,7 @@ class Simulation:
         sensors, ctrl = self.sensors, self.controller
         arm = self.arm_controller
         nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
+        friction = self.contact_friction
         custom, custom_mpc = self.custom_law, self.custom_law and mpc
         feed_raw = self.robot.payload_removed     # eq. 1 gets the raw sensor wrench (tool removed)
         disturbance, callback = self.disturbance, self.callback
@@ -694,7 +697,12 @@ class Simulation:
                 d.ctrl[:nj] = tau
                 if disturbance is not None:
                     disturbance(self, t)
-                mujoco.mj_step(m, d, nsub)                             # 4. physics
+                if friction is None:
+                    mujoco.mj_step(m, d, nsub)                         # 4. physics
+                else:                                                  # (+ explicit tool friction)
+                    for _ in range(nsub):
+                        friction.apply(m, d)
+                        mujoco.mj_step(m, d)
                 t4 = pc()
                 u_prev[:] = u
                 row = log.next_row()                                   # 5. log

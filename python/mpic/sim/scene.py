@@ -27,7 +27,7 @@ import numpy as np
 from mpic.models import IIWA14_XML, menagerie_iiwa_dir
 
 __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_frame",
-           "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP"]
+           "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP", "OBSTACLE_SOLREF"]
 
 #: contact parameters of table / obstacle / probe (stiff but stable at dt <= 1 ms).
 #: solref = (time constant [s], damping ratio); the time constant is raised to
@@ -38,6 +38,15 @@ __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_f
 CONTACT_SOLREF = (0.02, 1.0)
 #: solimp = (d0, dwidth, width [m], midpoint, power): impedance 0.9 -> 0.95 within 1 mm
 CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+#: solref of the tool against an obstacle (the bar), from the physical estimate: a steel
+#: Ø12 x 110 mm probe rod bending against the bar, 3EI/L^3 = 3 * 210e9 * (pi 0.012^4 / 64) /
+#: 0.11^3 ~ 4.8e5 N/m, in series with a Hertz contact (~1e7) and the F/T sensor (1e6-1e7):
+#: about 4e5 N/m, i.e. a time constant of about 0.011 s for MuJoCo's contact spring (against
+#: 1.25e5 N/m with CONTACT_SOLREF). The obstacle geoms get priority 1, so that these
+#: parameters (and their friction) govern the tool's contacts with them. The table keeps
+#: CONTACT_SOLREF: along its normal the rod is loaded axially (far stiffer), and a table contact
+#: that stiff would make the sampled force feedback chatter (see mpic.sim.sensors.RobotSensors).
+OBSTACLE_SOLREF = (0.011, 1.0)
 
 # collision bits: robot geoms have contype 1 / conaffinity 0 (they never collide with
 # each other); environment geoms have contype 0 / conaffinity 1.
@@ -101,7 +110,8 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
                      solref: Sequence[float] = CONTACT_SOLREF,
                      solimp: Sequence[float] = CONTACT_SOLIMP,
                      robot_xml: str | os.PathLike = IIWA14_XML,
-                     robot=None, hover: float = 0.05) -> mujoco.MjSpec:
+                     robot=None, hover: float = 0.05,
+                     friction_model: str = "explicit") -> mujoco.MjSpec:
     """The scene as an editable ``mujoco.MjSpec`` (see :func:`build_scene`)."""
     if robot is not None and (robot.builtin != "iiwa14" or robot.ee_site != "tip"):
         # task frame under the home ee point, table top `hover` below it (module docstring)
@@ -139,8 +149,14 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     if not friction >= 0:
         raise ValueError(f"friction={friction!r}: must be >= 0")
     solref = np.array([max(solref[0], 2.0 * timestep), solref[1]])
-    # MuJoCo's pyramidal cone degenerates with zero friction: use frictionless contacts
-    condim = 3 if friction > 0 else 1
+    if friction_model not in ("explicit", "solver"):
+        raise ValueError(f"friction_model={friction_model!r}: expected 'explicit' (frictionless solver "
+                         "contacts + an explicit Coulomb force, mpic.sim.contact) or 'solver' (MuJoCo's cone)")
+    # explicit: normal-only solver contacts, the friction comes from mpic.sim.contact (the
+    # friction coefficients stay in the geoms for it); MuJoCo's pyramidal cone also
+    # degenerates with zero friction: frictionless contacts then too
+    explicit = friction_model == "explicit"
+    condim = 3 if friction > 0 and not explicit else 1
 
     if robot is None:
         spec = mujoco.MjSpec.from_file(str(robot_xml))
@@ -166,6 +182,10 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
         g.friction = [friction, 0.005, 0.0001]
         g.condim = condim
 
+    if explicit:
+        from mpic.sim.contact import DEFAULT_SLIP_SPEED, EXPLICIT_FRICTION_KEY
+        spec.add_numeric(name=EXPLICIT_FRICTION_KEY, data=[DEFAULT_SLIP_SPEED], size=1)
+
     wb.add_light(name="top", pos=[0.5, 0.0, table_height + 2.0], dir=[0, 0, -1])
     wb.add_camera(name="overview", pos=[1.9, -1.4, table_height + 1.2],
                   xyaxes=[0.6, 0.8, 0, -0.3, 0.22, 0.93])
@@ -181,9 +201,11 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
         c = np.asarray(obstacle.center_xy, float)
         body = wb.add_body(name="obstacle", pos=[c[0], c[1], table_height + h[2]],
                            quat=[np.cos(obstacle.yaw / 2), 0, 0, np.sin(obstacle.yaw / 2)])
+        osolref = [max(OBSTACLE_SOLREF[0], 2.0 * timestep), OBSTACLE_SOLREF[1]]
         body.add_geom(name="obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=h.tolist(),
                       rgba=[0.2, 0.35, 0.8, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
-                      condim=condim, friction=[friction, 0.005, 0.0001], solref=solref, solimp=solimp)
+                      condim=condim, friction=[friction, 0.005, 0.0001], solref=osolref, solimp=solimp,
+                      priority=1)
 
     # task frame: origin on the table top, axes aligned with the world
     wb.add_site(name="task_frame", pos=[origin_xy[0], origin_xy[1], table_height],

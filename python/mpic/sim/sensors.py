@@ -332,13 +332,19 @@ class RobotSensors:
     mj_model: the compiled scene (with the ``ft_force``/``ft_torque`` sensors);
     robot: the controller-side :class:`RobotModel` (the sensor frame; FK for the reading at rest);
     dt: control period [s].
-    force_cutoff_hz: first-order low-pass on the wrench [Hz] (None = raw, like the
-    sensor's own configurable filter).  It is needed for stiff contact: with the
-    wrench fed back every control period (J^T f_ext in eq. 2 and -M_v^-1 f_ext in
-    eq. 6) a rigid contact gives the recursion f_{k+1} ~ (1 - alpha Lambda / M_v) f_k,
-    Lambda the task-space inertia of the arm (about 10-16 kg along z for the iiwa,
-    more than 2 M_v = 10 kg), which alternates and chatters unless
-    alpha Lambda / M_v < 2 (alpha = filter gain, 0.31 at 30 Hz / 500 Hz).
+    force_cutoff_hz: first-order low-pass on the wrench [Hz]; None (default) = the raw
+    sensor wrench, as the paper's setup feeds it (it filters only the velocity). The F/T
+    sample the controller gets each tick is MuJoCo's force/torque sensor of the last physics
+    step, i.e. the wrench one physics step (1 ms at the default step) before the tick, as a
+    several-kHz sensor (ATI Mini40: 7 kHz) read by a 500 Hz loop delivers its latest sample.
+    A filter is needed only for contacts far stiffer than this scene's: with the wrench fed
+    back every control period (J^T f_ext in eq. 2 and -M_v^-1 f_ext in eq. 6) a rigid contact
+    gives the recursion f_{k+1} ~ (1 - alpha Lambda / M_v) f_k, Lambda the task-space inertia
+    of the arm (about 10-16 kg along z for the iiwa, more than 2 M_v = 10 kg), which
+    alternates and chatters unless alpha Lambda / M_v < 2 (alpha = filter gain, 0.31 at
+    30 Hz / 500 Hz). A filter delays the force fed to eq. 1-2 (30 Hz: about 5 ms), so that the
+    arm no longer realises eq. 5 with the measured force (the identified mass drops to 40 %).
+    ft_fresh: read the F/T at the tick's own state (sample age 0; costs one mj_forward per tick).
     joint_names, ft_site, ft_body, ft_sensors: names in the scene (default: the bundled
     iiwa 14's; :class:`mpic.robot.arm.Arm` gives them for any arm).
     Extra keywords go to :class:`JointSensor`
@@ -348,12 +354,15 @@ class RobotSensors:
 
     def __init__(self, mj_model: mujoco.MjModel, robot: RobotModel, dt: float, *,
                  cutoff_hz: float = 50.0, resolution: float | None = None,
-                 accel_cutoff_hz: float = 50.0, force_cutoff_hz: float | None = 30.0,
+                 accel_cutoff_hz: float = 50.0, force_cutoff_hz: float | None = None,
                  ft_noise_std=(0.01, 2.5e-4), ft_bias=None, ft_tare_samples: int = 500,
                  seed: int | None = 0, ft_max_jump=(200.0, 20.0), ft_jump_hold: int = 2,
                  faults: Sequence[SensorFault] = (), joint_names: Sequence[str] = JOINT_NAMES,
                  ft_site: str = FT_SITE, ft_body: str = FT_BODY,
-                 ft_sensors: Sequence[str] = ("ft_force", "ft_torque")):
+                 ft_sensors: Sequence[str] = ("ft_force", "ft_torque"),
+                 ft_fresh: bool = False):
+        self._mj_model = mj_model
+        self.ft_fresh = bool(ft_fresh)
         fj = np.asarray(ft_max_jump, float).reshape(-1)
         if fj.shape != (2,) or np.isnan(fj).any() or np.any(fj <= 0):
             raise ValueError(f"ft_max_jump={ft_max_jump!r}: need (force [N], torque [Nm]), "
@@ -446,7 +455,11 @@ class RobotSensors:
         return self.joints.measure(q_true)
 
     def read_packet(self, data: mujoco.MjData) -> Packet:
-        """The packet the interface delivers now (before fault injection)."""
+        """The packet the interface delivers now (before fault injection). The F/T sample is
+        that of the last physics step (age one step), or with ``ft_fresh`` that of the current
+        state (one more mj_forward per tick; a diagnostic of the sample age)."""
+        if self.ft_fresh:
+            mujoco.mj_forward(self._mj_model, data)
         q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
         self._seq += 1
         return Packet(self._seq, float(data.time), np.array(q_true, float),

@@ -1,0 +1,78 @@
+"""The table task of `mpic reproduce` (full path, IC, unconstrained case) under variants of
+the contact model and of the F/T signal fed to eqs. 1-2 and 6: contact quality while sliding
+and the plain eq. 5 fit (and the force-rate diagnostic), to explain the remaining mass bias.
+
+    python benchmarks/sim_fidelity_variants.py [--quick]
+
+Rows: the default (explicit Coulomb friction on frictionless solver contacts, raw F/T, sample
+age one physics step, 500 Hz), MuJoCo's own friction cone with the former 30 Hz F/T filter,
+a 30 Hz and a 200 Hz F/T filter, a fresh F/T sample (age 0: one mj_forward per tick), a
+1 kHz loop (J^T f held 1 ms instead of 2 ms), and the former softer bar (solref 0.02 s).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def run(variant: dict, quick: bool):
+    from mpic import reproduce as R
+    from mpic.identify import identify_log
+    from mpic.sim.loop import Simulation
+    from mpic.sim.scene import build_scene_spec
+
+    spec = build_scene_spec(obstacle=R.OBSTACLE, friction_model=variant.get("friction", "explicit"))
+    g = spec.geom("obstacle")
+    g.friction = [R.OBSTACLE_FRICTION, 0.005, 0.0001]
+    g.condim = 1                                  # the frictionless bar of mpic reproduce
+    if "bar_solref" in variant:
+        g.solref = variant["bar_solref"]
+    model = spec.compile()
+    path = R.QUICK_PATH if quick else R.PATH
+    rate = variant.get("rate", 500.0)
+    sensors = {"force_cutoff_hz": variant.get("ft_hz"), "ft_fresh": variant.get("fresh", False)}
+    sim = Simulation("ic", lambda s: R.make_reference(s.p0, path), model=model, duration=path.duration,
+                     control_rate=rate, horizon=1, sensors=sensors)
+    w = time.perf_counter()
+    log = sim.run()
+    w = time.perf_counter() - w
+    c = R.contact_quality(log)
+    fits = {}
+    for meth, kw in (("plain", dict(force_rate=(), lowpass_hz=5.0)),
+                     ("force_rate", dict(force_rate=("x", "y", "z"), lowpass_hz=5.0))):
+        fits[meth] = identify_log(log, ("x", "y"), **kw)
+    return c, fits, w
+
+
+VARIANTS = [
+    ("default: explicit friction, raw F/T (age 1 step), 500 Hz", {}),
+    ("MuJoCo friction cone, F/T 30 Hz (before)", {"friction": "solver", "ft_hz": 30.0}),
+    ("explicit friction, F/T 30 Hz", {"ft_hz": 30.0}),
+    ("explicit friction, F/T 200 Hz", {"ft_hz": 200.0}),
+    ("explicit friction, raw F/T, fresh sample (age 0)", {"fresh": True}),
+    ("explicit friction, raw F/T, 1 kHz loop (J^T f held 1 ms)", {"rate": 1000.0}),
+    ("explicit friction, raw F/T, softer bar (solref 0.02 s)", {"bar_solref": [0.02, 1.0]}),
+]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="the short path (less excitation)")
+    a = ap.parse_args(argv)
+    print("| variant | contact lost % | f_z std [N] | plain M_v x / y | plain D_v x / y | plain K_v x / y | "
+          "force-rate M_v x / y | force-rate D_v x / y | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, v in VARIANTS:
+        c, f, w = run(v, a.quick)
+        p, r = f["plain"], f["force_rate"]
+        print(f"| {name} | {c['contact_lost_pct']:.1f} | {c['f_z_std_N']:.3f} | "
+              f"{p['x'].M:.2f} / {p['y'].M:.2f} | {p['x'].D:.1f} / {p['y'].D:.1f} | {p['x'].K:.1f} / {p['y'].K:.1f} | "
+              f"{r['x'].M:.2f} / {r['y'].M:.2f} | {r['x'].D:.1f} / {r['y'].D:.1f} | {w:.1f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
