@@ -10,7 +10,7 @@ iterations, condim 4/6, smaller steps and softer solimp do not remove it. With f
 solver contacts the normal force is smooth (std 0.04 N while sliding).
 
 What.  The scene then gives the tool's contacts condim 1 (normal only), and before every
-physics step :class:`CoulombFriction` adds, per tool contact, the Coulomb force of the
+control tick :class:`CoulombFriction` adds, per tool contact, the Coulomb force of the
 contact's friction coefficient mu at the contact point,
 
     F_t = -mu f_n v_t / sqrt(|v_t|^2 + v_s^2),
@@ -20,7 +20,11 @@ at the contact point, and v_s = 1 mm/s the smoothing below which the force fades
 (a viscous stick of mu f_n / v_s, 100 N s/m at 1 N with mu = 0.1). It is applied as a
 Cartesian wrench on the tool body (``xfrc_applied``), so that the F/T sensor measures it as
 a real sensor measures friction. mu follows MuJoCo's pair rule: the higher-priority geom's
-friction, else the larger one. Contacts that the solver handles with friction (condim > 1:
+friction, else the larger one. It is computed once per control tick from that tick's contacts
+and held over the tick's physics steps (like the torques). Being explicit, its viscous stick
+mu f_n / v_s is stable while mu f_n dt / (v_s m_t) < 2, m_t the tool's tangential inertia and
+dt the hold time: about 0.04 for the iiwa's tool on the table (f_n ~ 1 N, m_t ~ 5-15 kg, 2 ms);
+at a hard impact it may chatter, bounded by mu f_n, for the few steps the normal force is large. Contacts that the solver handles with friction (condim > 1:
 e.g. a link touching the table in a scene built with ``friction_model="solver"``) are left
 to it.
 """
@@ -43,8 +47,8 @@ class CoulombFriction:
     module docstring); each contact's force acts on the robot body of its geom.
 
     model: the compiled scene; slip_speed: v_s [m/s] (default: the model's
-    ``mpic_explicit_friction`` numeric). :meth:`apply` before each ``mj_step(m, d)`` (one
-    physics step at a time)."""
+    ``mpic_explicit_friction`` numeric). :meth:`apply` once per control tick, before the tick's
+    physics steps (or before each step: Simulation.friction_every_step)."""
 
     def __init__(self, model: mujoco.MjModel, slip_speed: float | None = None):
         m = model
@@ -55,11 +59,14 @@ class CoulombFriction:
             raise ValueError(f"slip_speed={slip_speed!r}: must be > 0 [m/s]")
         self.slip_speed = float(slip_speed)
         self.env = (m.geom_contype == 0) & (m.geom_conaffinity != 0)
-        self._wrench = np.zeros((m.nbody, 6))   # the friction part of xfrc_applied now
-        self._new = np.zeros((m.nbody, 6))
+        self._prev: dict = {}            # body -> the friction wrench in xfrc_applied now
+        self._env = self.env.tolist()
+        self._prio = m.geom_priority.tolist()
+        self._fric = m.geom_friction[:, 0].tolist()
+        self._body = m.geom_bodyid.tolist()
         self._f6 = np.zeros(6)
         self._vel = np.zeros(6)
-        self.last_force = np.zeros(3)    # total friction force of the last apply() [N] (world)
+        self.last_force = [0.0, 0.0, 0.0]  # total friction force of the last apply() [N] (world)
 
     @staticmethod
     def mu(m: mujoco.MjModel, g1: int, g2: int) -> float:
@@ -70,45 +77,80 @@ class CoulombFriction:
         return float(max(m.geom_friction[g1, 0], m.geom_friction[g2, 0]))
 
     def reset(self, d: mujoco.MjData) -> None:
-        d.xfrc_applied -= self._wrench
-        self._wrench[:] = 0.0
-        self.last_force[:] = 0.0
+        for b, w in self._prev.items():
+            d.xfrc_applied[b] -= w
+        self._prev = {}
+        self.last_force = [0.0, 0.0, 0.0]
 
     def apply(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Replaces the friction wrenches on the robot bodies by those of the current
-        contacts (other users of xfrc_applied, such as a hand push, are kept)."""
-        new = self._new
-        new[:] = 0.0
-        vs2 = self.slip_speed ** 2
-        env = self.env
-        total = np.zeros(3)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = c.geom1, c.geom2
-            if c.dim != 1 or env[g1] == env[g2] or c.efc_address < 0:
-                continue
-            mu = self.mu(m, g1, g2)
-            if mu <= 0.0:
-                continue
-            mujoco.mj_contactForce(m, d, i, self._f6)
-            fn = self._f6[0]
-            if not fn > 0.0:
-                continue
-            b = m.geom_bodyid[g2 if env[g1] else g1]
-            n = c.frame[:3]
-            pos = c.pos
-            # the robot body's velocity at the contact point (world axes): [w; v] at its origin
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, self._vel, 0)
-            v = self._vel[3:] + np.cross(self._vel[:3], pos - d.xpos[b])
-            vt = v - np.dot(v, n) * n
-            f = (-mu * fn / np.sqrt(np.dot(vt, vt) + vs2)) * vt
-            new[b, :3] += f
-            new[b, 3:] += np.cross(pos - d.xipos[b], f)   # xfrc_applied acts at the body's com
-            total += f
-        d.xfrc_applied += new - self._wrench
-        self._wrench[:] = new
+        contacts (other users of xfrc_applied, such as a hand push, are kept). For a
+        frictionless (condim 1) contact the solver's only row is the normal force, read from
+        efc_force; plain float arithmetic (this runs before every physics step)."""
+        ncon = d.ncon
+        prev = self._prev
+        if ncon == 0 and not prev:
+            return
+        new = {}
+        total = [0.0, 0.0, 0.0]
+        if ncon:
+            con = d.contact
+            geoms = con.geom.tolist()
+            dims = con.dim.tolist()
+            adrs = con.efc_address.tolist()
+            frames, poss = con.frame, con.pos
+            efc = d.efc_force
+            env, prio, fric, body = self._env, self._prio, self._fric, self._body
+            vs2 = self.slip_speed ** 2
+            vel = self._vel
+            for i in range(ncon):
+                g1, g2 = geoms[i]
+                e1 = env[g1]
+                if dims[i] != 1 or e1 == env[g2] or adrs[i] < 0:
+                    continue
+                fn = float(efc[adrs[i]])
+                if not fn > 0.0:
+                    continue
+                # MuJoCo's pair rule: the higher-priority geom's friction, else the larger one
+                p1, p2 = prio[g1], prio[g2]
+                mu = (fric[g1] if p1 > p2 else fric[g2]) if p1 != p2 else max(fric[g1], fric[g2])
+                if mu <= 0.0:
+                    continue
+                b = body[g2] if e1 else body[g1]
+                nx, ny, nz = frames[i, :3].tolist()
+                px, py, pz = poss[i].tolist()
+                mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+                wx, wy, wz, vx, vy, vz = vel.tolist()
+                ox, oy, oz = d.xpos[b].tolist()
+                rx, ry, rz = px - ox, py - oy, pz - oz
+                vx += wy * rz - wz * ry            # v at the contact point: v + w x r
+                vy += wz * rx - wx * rz
+                vz += wx * ry - wy * rx
+                vn = vx * nx + vy * ny + vz * nz
+                tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+                k = -mu * fn / (tx * tx + ty * ty + tz * tz + vs2) ** 0.5
+                fx, fy, fz = k * tx, k * ty, k * tz
+                cx, cy, cz = d.xipos[b].tolist()   # xfrc_applied acts at the body's com
+                qx, qy, qz = px - cx, py - cy, pz - cz
+                w = new.setdefault(b, [0.0] * 6)
+                w[0] += fx
+                w[1] += fy
+                w[2] += fz
+                w[3] += qy * fz - qz * fy
+                w[4] += qz * fx - qx * fz
+                w[5] += qx * fy - qy * fx
+                total[0] += fx
+                total[1] += fy
+                total[2] += fz
+        xfrc = d.xfrc_applied                  # replace the previous friction wrenches
+        for b, w in new.items():
+            old = prev.get(b)
+            xfrc[b] += w if old is None else [a - c for a, c in zip(w, old)]
+        for b, old in prev.items():
+            if b not in new:
+                xfrc[b] -= old
+        self._prev = new
         self.last_force = total
-
 
 def explicit_friction(model: mujoco.MjModel) -> CoulombFriction | None:
     """The model's CoulombFriction when the scene was built with explicit friction, else None."""

@@ -480,6 +480,7 @@ class Simulation:
         self.timestep = float(model.opt.timestep)
         from mpic.sim.contact import explicit_friction
         self.contact_friction = explicit_friction(model)   # None: the solver's friction cone
+        self.friction_every_step = False   # True: recompute it before every physics step
         nsub = self.dt / self.timestep
         self.nsub = int(round(nsub))
         if self.nsub < 1 or abs(nsub - self.nsub) > 1e-9 * max(1.0, nsub):
@@ -617,6 +618,7 @@ class Simulation:
         arm = self.arm_controller
         nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
         friction = self.contact_friction
+        friction_every_step = self.friction_every_step
         custom, custom_mpc = self.custom_law, self.custom_law and mpc
         feed_raw = self.robot.payload_removed     # eq. 1 gets the raw sensor wrench (tool removed)
         disturbance, callback = self.disturbance, self.callback
@@ -697,12 +699,16 @@ class Simulation:
                 d.ctrl[:nj] = tau
                 if disturbance is not None:
                     disturbance(self, t)
-                if friction is None:
-                    mujoco.mj_step(m, d, nsub)                         # 4. physics
-                else:                                                  # (+ explicit tool friction)
-                    for _ in range(nsub):
+                if friction is not None:                               # explicit tool friction
+                    if friction_every_step:
+                        for _ in range(nsub):
+                            friction.apply(m, d)
+                            mujoco.mj_step(m, d)
+                    else:
                         friction.apply(m, d)
-                        mujoco.mj_step(m, d)
+                        mujoco.mj_step(m, d, nsub)                     # 4. physics
+                else:
+                    mujoco.mj_step(m, d, nsub)                         # 4. physics
                 t4 = pc()
                 u_prev[:] = u
                 row = log.next_row()                                   # 5. log
