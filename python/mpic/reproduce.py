@@ -762,11 +762,12 @@ def reproduce_main(argv: Sequence[str] | None = None) -> int:
         if "nolimits_vs_ic" in c:
             line += f" | no-limits vs IC {c['nolimits_vs_ic']['max_abs_position_m']:.1e} m"
         print(line)
-        idn = c["identification"]["ic"]["force_rate"]
-        print(" " * 14 + "identified (IC): " + "; ".join(
-            f"{ax}: M {e['M']:.3f} D {e['D']:.2f} K {e['K']:.2f} "
-            f"({e['err_pct']['M']:+.1f}/{e['err_pct']['D']:+.1f}/{e['err_pct']['K']:+.1f} %)"
-            for ax, e in idn.items()))
+        for meth, label in (("plain_eq5", "plain eq. 5"), ("force_rate", "force-rate diagnostic")):
+            idn = c["identification"]["ic"][meth]
+            print(" " * 14 + f"identified (IC, {label}): " + "; ".join(
+                f"{ax}: M {e['M']:.3f} D {e['D']:.2f} K {e['K']:.2f} "
+                f"({e['err_pct']['M']:+.1f}/{e['err_pct']['D']:+.1f}/{e['err_pct']['K']:+.1f} %)"
+                for ax, e in idn.items()))
     fails = [f"{n}: {k}" for n, c in s["cases"].items() for k, v in c["acceptance"].items() if not v]
     print(f"wrote {a.out}/summary.json, {a.out}/report.md ({s['setup']['wall_s']:.1f} s)"
           + (f"; acceptance checks not met: {fails}" if fails else "; all acceptance checks met"))
