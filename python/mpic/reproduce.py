@@ -596,11 +596,18 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
             L.append(f"| {k} | {v['ic']:.4g} {v['unit']} | {v['mpic']:.4g} {v['unit']} | "
                      f"{CASES[name].tolerance:g} {v['unit']} |")
         for k, v in c.get("mpic_hold", {}).items():
+            sl = c.get("mpic_sliding", {}).get(k)
+            how = ""
+            if sl is not None:
+                how = (f" From the first approach within 0.5 mm ({sl['first_near_s']:.2f} s) it stays within "
+                       f"{sl['max_distance_mm']:.2f} mm of the bound while the reference is beyond it, "
+                       f"largest violation {sl['max_violation_mm']:.3f} mm: "
+                       + ("it slides along the bound without rebounds (zoom panel)."
+                          if sl["max_distance_mm"] <= 1.0 else "it rebounds from the bound (zoom panel)."))
             L += ["", f"While the reference is more than 2 mm beyond the bound ({v['window_s']:.2f} s), MPIC "
-                  f"stays on average {v['mean_gap_mm']:.2f} mm and at most {v['max_gap_mm']:.2f} mm inside it: "
-                  "it holds the bound, but first rebounds from it a few times (zoom panel) before it slides "
-                  "along it. (With `lookahead_steps=0`, the paper's plain formulation, the rebounds are larger "
-                  "and the bound is overshot by about 0.8 mm in this run.)"]
+                  f"stays on average {v['mean_gap_mm']:.2f} mm and at most {v['max_gap_mm']:.2f} mm inside it."
+                  + how + " (The look-ahead stages of MPIC let the H = 5 horizon plan the stop under the du box; "
+                  "with `lookahead_steps=0`, the paper's plain formulation, it rebounds.)"]
         d = c["ic_vs_mpic_mm"]
         L += ["", f"IC - MPIC position difference: mean {_f(d['x']['mean'], 3)} / {_f(d['y']['mean'], 3)} mm, "
               f"std {_f(d['x']['std'], 3)} / {_f(d['y']['std'], 3)} mm, largest {_f(d['x']['max_abs'], 2)} / "
