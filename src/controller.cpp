@@ -403,11 +403,17 @@ void MPIC::set_impedance(const Impedance& imp) {
   if (imp.dim() != problem_.m())
     detail::fail("impedance: dimension " + std::to_string(imp.dim()) + ", the controller has m = " +
                  std::to_string(problem_.m()));
-  if (!axes_.empty() && !imp.is_diagonal())
-    detail::fail("impedance: this controller solves per axis (diagonal M_v, D_v, K_v at construction), a coupled "
-                 "impedance needs one built with decouple = 0, or request_impedance()");
+  if (!axes_.empty() && !imp.is_diagonal()) {
+    if (settings_.decouple == 1)
+      detail::fail("impedance: the controller was built with decouple = 1 (per axis), which a coupled impedance "
+                   "does not allow");
+    rebuild_with(imp, problem_.limits());  // per axis -> one coupled QP: a new problem (allocates)
+    remember(&imp_, nullptr);
+    return;
+  }
   imp_.assign(imp);
   if (!rebuild_impedance()) detail::fail("impedance: internal: the new QP Hessian is not positive definite");
+  remember(&imp_, nullptr);
 }
 
 // Why lim cannot be set in place on this controller ("" when it can).
@@ -436,8 +442,11 @@ static std::string limits_change_reason(const Limits& now, const Limits& lim) {
 
 void MPIC::set_limits(const Limits& lim) {
   lim.validate(problem_.m());
-  const std::string why = limits_change_reason(problem_.limits(), lim);
-  if (!why.empty()) detail::fail("limits: set_limits changes bound values only, but " + why + "; use request_limits()");
+  if (!limits_change_reason(problem_.limits(), lim).empty()) {
+    rebuild_with(imp_, lim);  // rows added or removed: a new problem (allocates)
+    remember(nullptr, &lim);
+    return;
+  }
   bool ok = problem_.set_limit_values(lim);
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     MPIC& ax = *axes_[i];
@@ -450,6 +459,7 @@ void MPIC::set_limits(const Limits& lim) {
   if (relaxed_) ok = relaxed_->set_limit_values(lim) && ok;
   force_limit_ = lim.has_force();
   if (!ok) detail::fail("limits: internal: the rows of a sub-problem differ");
+  remember(nullptr, &lim);
 }
 
 void MPIC::stage(std::unique_ptr<MPIC> next) {
@@ -497,7 +507,12 @@ void MPIC::adopt_pending() noexcept {
   if (ex.pending.load(std::memory_order_acquire) == nullptr) return;
   MPIC* next = ex.pending.exchange(nullptr, std::memory_order_acq_rel);
   if (!next) return;
-  MPIC& n = *next;
+  swap_in(*next);
+  ex.retire(next);
+  ex.applied.fetch_add(1, std::memory_order_acq_rel);
+}
+
+void MPIC::swap_in(MPIC& n) noexcept {
   const bool same = n.problem_.n_du() == problem_.n_du();
   n.last_t_ = last_t_;
   n.have_force_ = have_force_;
@@ -542,8 +557,20 @@ void MPIC::adopt_pending() noexcept {
   MPIC tmp(std::move(n));
   n = std::move(*this);
   *this = std::move(tmp);
-  ex.retire(next);
-  ex.applied.fetch_add(1, std::memory_order_acq_rel);
+}
+
+void MPIC::rebuild_with(const Impedance& imp, const Limits& lim) {
+  auto next = std::make_unique<MPIC>(imp, lim, exchange_ ? exchange_->settings : settings_);  // throws: no change
+  next->exchange_.p.reset();
+  next->set_clock(clock_);
+  swap_in(*next);
+}  // the swapped-out parts are freed here
+
+void MPIC::remember(const Impedance* imp, const Limits* lim) {
+  if (!exchange_) return;
+  std::lock_guard<std::mutex> lock(exchange_->mutex);  // uncontended unless a request is being built
+  if (imp) exchange_->imp.assign(*imp);
+  if (lim) exchange_->lim = *lim;
 }
 
 // Vectorized checks of the control loop (Eigen's packet reductions; plain loops of comparisons

@@ -122,15 +122,16 @@ class MPIC {
   /// Hessian). No allocation; the cost is a rebuild of the impedance-dependent terms of
   /// eq. 11 and 22–24 and a refactorization of the QP (per axis on the split path), O((mH)³):
   /// bench_online prints it. Where that does not fit one control period (coupled impedances,
-  /// long horizons), use request_impedance(). Throws std::invalid_argument and keeps the old
-  /// impedance when imp.dim() differs, or when the controller solves per axis
-  /// (decoupled()) and imp is not diagonal.
+  /// long horizons), use request_impedance(). The one structure change, a coupled impedance on
+  /// a per-axis controller (decoupled()), builds the coupled problem anew: that call allocates.
+  /// Throws std::invalid_argument and keeps the old impedance when imp.dim() differs (or for a
+  /// coupled impedance under decouple = 1).
   void set_impedance(const Impedance& imp);
-  /// Online limits with the same rows, on the control thread: new bound values (position,
-  /// velocity, acceleration, Δu, direction speeds, force), no allocation. Throws
-  /// std::invalid_argument (and keeps the old limits) when lim is invalid or would add or
-  /// remove a constraint row (a bound that turns finite or infinite, other direction rows, other
-  /// soft flags); use request_limits() for those.
+  /// Online limits, on the control thread: new bound values (position, velocity, acceleration,
+  /// Δu, direction speeds, force) in place without allocation when the rows stay (no bound
+  /// turning finite or infinite, the same direction rows and soft flags); otherwise the problem
+  /// is built anew (that call allocates; from a real-time loop use request_limits()). Throws
+  /// std::invalid_argument (and keeps the old limits) when lim is invalid.
   void set_limits(const Limits& lim);
   /// Off the control thread (any one thread at a time; allocates there): builds a controller
   /// with imp and the current requested limits, which the next update() swaps in at its start,
@@ -175,6 +176,12 @@ class MPIC {
   // rebuild every impedance-dependent part from imp_ (no allocation with the built-in solver)
   bool rebuild_impedance() noexcept;
   void adopt_pending() noexcept;
+  // the built parts of n swapped in, the run-time state kept (no allocation)
+  void swap_in(MPIC& n) noexcept;
+  // a controller built anew with imp, lim and swapped in (allocates; set_* on a structure change)
+  void rebuild_with(const Impedance& imp, const Limits& lim);
+  // the exchange's copy of the impedance / limits in use, for later requests
+  void remember(const Impedance* imp, const Limits* lim);
   void stage(std::unique_ptr<MPIC> next);
   bool input_valid(const MpicInput& in, unsigned& flags) const;
   Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;

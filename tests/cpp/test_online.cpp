@@ -241,17 +241,50 @@ TEST(Online, BadChangesAreRejectedAndKeepTheOldOnes) {
   mpic::MPIC split(mpic_test::paper_impedance(), mpic_test::paper_limits(true));
   std::mt19937 rng(18);
   const Eigen::MatrixXd K0 = split.impedance().stiffness();
-  EXPECT_THROW(split.set_impedance(random_full(rng, 6)), std::invalid_argument);  // coupled on the split path
   EXPECT_THROW(split.set_impedance(random_diag(rng, 3)), std::invalid_argument);  // wrong dimension
   EXPECT_EQ((split.impedance().stiffness() - K0).cwiseAbs().maxCoeff(), 0.0);
-  mpic::Limits L = mpic_test::paper_limits(true);
-  L.position_max[2] = 0.1;  // a new row
-  EXPECT_THROW(split.set_limits(L), std::invalid_argument);
-  L = mpic_test::paper_limits(false);  // other soft flags
-  EXPECT_THROW(split.set_limits(L), std::invalid_argument);
-  EXPECT_NO_THROW(split.request_limits(L));  // any change through a request
+  mpic::Limits bad = mpic_test::paper_limits(true);
+  bad.position_min[1] = 1.0;
+  bad.position_max[1] = 0.0;  // min > max
+  EXPECT_THROW(split.set_limits(bad), std::invalid_argument);
+  EXPECT_EQ(split.limits().position_min[1], -mpic::kInf);
   mpic::Impedance imp = mpic_test::paper_impedance();
   EXPECT_THROW(mpic::EnergyTank(1.0, 2.0, 5.0, imp), std::invalid_argument);  // energy < energy_min
   EXPECT_THROW(mpic::EnergyTank(6.0, 0.0, 5.0, imp), std::invalid_argument);  // energy > energy_max
   EXPECT_THROW(mpic::EnergyTank(1.0, -1.0, 5.0, imp), std::invalid_argument);
+}
+
+TEST(Online, StructureChangesBuildTheProblemAnewAndMatchAFreshController) {
+  // a coupled impedance on a per-axis controller, and limits that add rows: set_* builds the
+  // new problem (allocating) and the command equals that of a controller built with them
+  std::mt19937 rng(19);
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(true));
+  ASSERT_TRUE(ctrl.decoupled());
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output(), ref = ctrl.make_output();
+  Eigen::VectorXd xr = Eigen::VectorXd::Zero(18);
+  xr[6] = 0.05;
+  in.set_constant_reference(xr, Eigen::VectorXd::Zero(6));
+  ctrl.update(in, out);
+  const mpic::Impedance full = random_full(rng, 6);
+  ctrl.set_impedance(full);
+  EXPECT_FALSE(ctrl.decoupled());
+  mpic::Limits more = mpic_test::paper_limits(true);
+  more.position_max[2] = 0.1;  // a new row family
+  more.set_velocity_directions(Eigen::MatrixXd::Identity(2, 6), Eigen::VectorXd::Constant(2, 0.05));
+  ctrl.set_limits(more);
+  in.u_prev = out.u;
+  ctrl.update(in, out);
+  mpic::MPIC fresh(full, more);
+  fresh.update(in, ref);
+  EXPECT_LT((out.u - ref.u).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_EQ(ctrl.status_counts()[0] + ctrl.status_counts()[1], 2u);  // the run-time state carried over
+  // a later request builds from what is in use now (the coupled impedance, the new limits)
+  ctrl.request_limits(more);
+  ctrl.update(in, out);
+  EXPECT_EQ((ctrl.impedance().stiffness() - full.stiffness()).cwiseAbs().maxCoeff(), 0.0);
+  mpic::MpicSettings per_axis;
+  per_axis.decouple = 1;
+  mpic::MPIC strict(mpic_test::paper_impedance(), mpic_test::paper_limits(true), per_axis);
+  EXPECT_THROW(strict.set_impedance(full), std::invalid_argument);
 }

@@ -139,13 +139,7 @@ def test_bad_changes_are_rejected_with_the_parameter_named_and_the_old_ones_kept
         ctrl.set_impedance(np.full(6, np.nan), imp.damping, imp.stiffness)
     with pytest.raises(ValueError, match="dimension"):
         ctrl.set_impedance(random_impedance(rng, 3, False))
-    with pytest.raises(ValueError, match="per axis"):
-        ctrl.set_impedance(random_impedance(rng, 6, True))
     np.testing.assert_array_equal(ctrl.impedance.stiffness, imp.stiffness)
-    grown = mpic.Limits(6)
-    grown.position_max = np.full(6, 0.1)  # adds rows
-    with pytest.raises(ValueError, match="request_limits"):
-        ctrl.set_limits(grown)
     with pytest.raises(ValueError, match=r"velocity_max\[0\]"):
         nan_lim = mpic.Limits(6)
         nan_lim.velocity_max = np.array([np.nan, 1, 1, 1, 1, 1])
@@ -308,3 +302,25 @@ def test_arm_controller_set_impedance_reaches_the_impedance_law(law):
         assert np.abs(out.u - u_ic).max() < 1e-9, k
     with pytest.raises(ValueError, match="6-D"):
         ctl.set_impedance(random_impedance(rng, 3, False))
+
+
+def test_structure_changes_build_anew_and_equal_a_fresh_controller():
+    """A coupled impedance on a per-axis controller, and limits that add rows: set_impedance /
+    set_limits build the new problem (allocating) and command what a fresh controller does."""
+    rng = np.random.default_rng(11)
+    lim = mpic.Limits(6)
+    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
+    ctrl = mpic.MPIC(random_impedance(rng, 6, False), dt=DT, limits=lim)
+    assert ctrl.decoupled
+    full = random_impedance(rng, 6, True)
+    ctrl.set_impedance(full)
+    assert not ctrl.decoupled
+    more = mpic.Limits(6)
+    more.delta_u_min, more.delta_u_max = -0.1, 0.1
+    more.position_max = np.full(6, 0.01)
+    ctrl.set_limits(more)
+    x, xr, up = rng.normal(size=18) * 0.01, ref(rng, 6) * 0.01, np.zeros(6)
+    out = ctrl.update(x, up, xr, np.zeros(6))
+    fresh = mpic.MPIC(full, dt=DT, limits=more).update(x, up, xr, np.zeros(6))
+    assert np.abs(out.u - fresh.u).max() < 1e-9
+    np.testing.assert_array_equal(ctrl.limits.position_max, more.position_max)
