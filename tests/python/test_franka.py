@@ -358,3 +358,33 @@ def test_franky_sim_task_file(franky_sim_host, tmp_path):
     assert 0.03 < np.abs(v).max() <= 0.05 * 1.05                  # moving, soft bound held
     e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
     assert e.max() < 0.02, f"max tracking error {e.max() * 1e3:.1f} mm"
+
+
+def test_franky_sim_impedance_schedule_and_tank(franky_sim_host, tmp_path):
+    """`mpic run --config` applies a task file's impedance schedule through the tank on the
+    robot, as `mpic simulate` does: the stiffness is stepped down at 1 s and back up at 2 s
+    (a raise that the small tank may limit), and the log carries the impedance columns."""
+    import yaml
+    from mpic.sim.log import read_csv
+
+    src = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "fr3_circle.yaml")
+    task = yaml.safe_load(open(src))
+    base = task["impedance"]["stiffness"]
+    soft = [100, 100, 100] + base[3:]
+    task["impedance"]["schedule"] = {"type": "time", "interpolation": "constant",
+                                     "points": [{"t": 1.0, "stiffness": soft}, {"t": 2.0, "stiffness": base}]}
+    task["tank"] = {"energy": 0.05, "energy_min": 0.01, "energy_max": 0.2}
+    path = tmp_path / "schedule.yaml"
+    path.write_text(yaml.safe_dump(task))
+    out = tmp_path / "schedule.csv"
+    r = _mpic_run(franky_sim_host, "--config", str(path), "--duration", "3.0", "--out", str(out))
+    print(r.stdout, r.stderr)
+    assert r.returncode == 0, r.stderr
+    log = read_csv(out)
+    t, kd, ka = log["t"], log["stiffness_desired_x"], log["stiffness_applied_x"]
+    assert np.all(kd[(t > 0.05) & (t < 0.99)] == base[0])
+    assert np.all(kd[(t > 1.01) & (t < 1.99)] == soft[0])
+    assert np.all(ka[(t > 1.01) & (t < 1.99)] == soft[0])         # a drop releases energy: applied at once
+    assert np.all(kd[t > 2.01] == base[0])
+    assert np.all((ka >= soft[0] - 1e-9) & (ka <= base[0] + 1e-9))
+    assert np.all(log["tank_energy"] >= 0.01 - 1e-9)

@@ -341,15 +341,16 @@ def test_variable_impedance_figure_reads_a_log(tmp_path):
     assert paths[0].is_file()
 
 
-def test_robot_driver_refuses_a_schedule_it_would_not_apply(tmp_path, capsys):
+def test_robot_driver_takes_the_schedule_and_tank_of_a_task_file(tmp_path):
     import argparse
     from mpic.robots.franka import _from_config
     p = tmp_path / "task.yaml"
     p.write_text(yaml.safe_dump(CONTACT))
     ap = argparse.ArgumentParser(prog="mpic run")
-    with pytest.raises(SystemExit):
-        _from_config(ap, str(p), 0.001)
-    assert "impedance.schedule / tank: only mpic simulate applies them" in capsys.readouterr().err
+    ctrl, ref, online = _from_config(ap, str(p), 0.001)
+    assert online["impedance_schedule"] is not None
     q = tmp_path / "plain.yaml"
     q.write_text("controller: {type: ic}\n")
-    assert _from_config(ap, str(q), 0.001)[0] is not None
+    c, _, online = _from_config(ap, str(q), 0.001)
+    assert c is not None and online == {"impedance_schedule": None, "tank": None}
+

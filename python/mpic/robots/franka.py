@@ -98,7 +98,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from mpic.sim.log import COLUMNS, SimLog
+from mpic.sim.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
 from mpic.sim.loop import (PAPER_IMPEDANCE, STATUS_BRAKE, CircleReference, ConstantReference,  # noqa: F401
                            Reference, ReferenceTable, core_module, make_controller)
 from mpic._core import ArmFlag
@@ -313,7 +313,7 @@ class FrankaDriver:
                  wrench: str = "auto", ft_sensor=None, posture=(10.0, 2.0),
                  cutoff: float = DEFAULT_CUTOFF, max_recoveries: int = 1,
                  realtime: str = "enforce", sim_plant: str = "auto", friction_eps: float = 0.005,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None):
         if dynamics not in ("pinocchio", "libfranka"):
             raise ValueError(f"dynamics={dynamics!r}: expected 'pinocchio' or 'libfranka'")
         if wrench not in ("auto", "estimate", "torque", "none"):
@@ -398,6 +398,12 @@ class FrankaDriver:
         self.controller = controller
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
         self.arm_controller = self._arm_controller()
+        # online impedance (task files: impedance.schedule, tank), as in mpic simulate
+        self.variable_impedance = None
+        if impedance_schedule is not None or tank is not None:
+            from mpic.sim.impedance import VariableImpedance
+            self.variable_impedance = VariableImpedance(impedance_schedule, tank,
+                                                        self.controller.impedance, self.dt)
         if reference is None:
             reference = ConstantReference(self.p0)
         elif not isinstance(reference, Reference) and callable(reference):
@@ -452,7 +458,8 @@ class FrankaDriver:
         """Run ``duration`` seconds of robot time; returns (log, stats)."""
         pf, robot = self.pf, self.robot
         n_rows = int(math.ceil(duration / self.dt)) + 2
-        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS + ["compute_time"])
+        vi_cols = [] if self.variable_impedance is None else list(IMPEDANCE_COLUMNS)
+        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS + ["compute_time"] + vi_cols)
         stats = RunStats(quirks=dict(self.quirks), wrench=self.wrench)
         self.stats, self.log = stats, log
         w0 = time.perf_counter()
@@ -499,6 +506,10 @@ class FrankaDriver:
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
         LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
+        vi = self.variable_impedance
+        if vi is not None:
+            i0 = log.index[IMPEDANCE_COLUMNS[0]]
+            LVI = slice(i0, i0 + len(IMPEDANCE_COLUMNS))
         pf, arm = self.pf, self.arm_controller
         dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
         table = ReferenceTable(self.reference, dt, H if mpc else 1)
@@ -530,6 +541,10 @@ class FrankaDriver:
             f = self._wrench(state, J)
             table.reference = self.reference
             P, V, A = table.at(int(round(t / dt)))     # robot time is a whole number of ticks
+            if vi is not None:                         # online impedance (+ tank), as in simulation
+                imp_new = vi.update(t, f, arm, q, dq, P[0], V[0])
+                if imp_new is not None:
+                    arm.set_impedance(imp_new)
             # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
             # libfranka's low-pass and rate limit on the robot's last command tau_J_d
             out = arm.step(nan, q, dq, f, P, V, A, tau_last=np.asarray(state.tau_J_d, float),
@@ -555,6 +570,8 @@ class FrankaDriver:
             row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
             row[LQ], row[LDQ], row[LTAU] = q, dq, tau
             row[LC] = compute
+            if vi is not None:
+                row[LVI] = vi.row
             stats.max_compute = max(stats.max_compute, compute)
             stats.compute.append(compute)
             if done:
@@ -604,7 +621,8 @@ def _load_ft_sensor(ap, spec: str):
 
 
 def _from_config(ap, path: str, dt: float):
-    """(controller, reference factory, description) from mpic.config.load_task."""
+    """(controller, reference factory, online impedance keywords of FrankaDriver) from
+    mpic.config.load_task."""
     try:
         config = importlib.import_module("mpic.config")
     except ImportError as e:
@@ -613,9 +631,6 @@ def _from_config(ap, path: str, dt: float):
         ap.error(f"--config={path!r}: no such file")
     try:
         task = config.load_task(path)
-        if task.variable_impedance:
-            raise ValueError("impedance.schedule / tank: only mpic simulate applies them so far "
-                             "(mpic run would hold the base impedance); remove them for the robot")
         c = task.make_controller(dt)
         if isinstance(c, str):
             if c != "ic":
@@ -623,9 +638,10 @@ def _from_config(ap, path: str, dt: float):
             imp = task.make_impedance()
             core = core_module()
             c = imp if hasattr(imp, "update") else core.ImpedanceController(imp)
+        online = {"impedance_schedule": task.make_impedance_schedule(), "tank": task.make_tank()}
     except (ValueError, TypeError, KeyError, OSError) as e:
         ap.error(f"--config={path!r}: {e}")
-    return c, task.make_reference
+    return c, task.make_reference, online
 
 
 def run_main(argv: Sequence[str] | None = None) -> int:
@@ -713,7 +729,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
                  f"{2 * math.pi * radius / period:.3f} m/s exceeds 0.25 m/s (ISO 10218 reduced speed)")
     ft = _load_ft_sensor(ap, a.ft_sensor) if a.ft_sensor is not None else None
     if a.config is not None:
-        controller, reference = _from_config(ap, a.config, DELTA_T)
+        controller, reference, online = _from_config(ap, a.config, DELTA_T)
         task = f"task {a.config}"
     try:
         import pylibfranka  # noqa: F401
@@ -722,6 +738,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if a.config is None:
+        online = {}
         controller = a.controller
         reference = (lambda p0: CircleReference(p0, radius, period)) if radius > 0 else None
         task = (f"circle r={radius * 1e3:g} mm, {period:g} s/turn "
@@ -732,7 +749,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
         drv = FrankaDriver(a.host, controller=controller, reference=reference, horizon=horizon,
                            limits=limits, dynamics=a.dynamics, urdf=a.urdf, wrench=a.wrench,
                            ft_sensor=ft, cutoff=cutoff, max_recoveries=max_rec,
-                           realtime=a.realtime, sim_plant=a.sim_plant)
+                           realtime=a.realtime, sim_plant=a.sim_plant, **online)
     except (ValueError, RuntimeError) as e:
         print(f"mpic run: error: {e}", file=sys.stderr)
         return 2
