@@ -8,6 +8,7 @@ Subcommands:
   mpic fuzz        a seeded fuzz campaign of MPIC.update (non-finite outputs, exceptions, statuses)
   mpic identify    Table I's least-squares identification of M_v, D_v, K_v on a CSV log
   mpic plot        the standard figures (path, p, v, u, f against time) of a CSV or MCAP log
+  mpic sweep       a task file over a parameter grid x Monte-Carlo seeds (local, Ray or Dask)
   mpic run         IC / MPIC on a real robot: --robot franka --host HOST (pylibfranka, 1 kHz torque loop)
 """
 from __future__ import annotations
@@ -207,6 +208,12 @@ def _plot(argv: Sequence[str]) -> int:
     return 0
 
 
+def _sweep(argv: Sequence[str]) -> int:
+    from .sweep.cli import sweep_main
+
+    return sweep_main(argv)
+
+
 def _run(argv: Sequence[str]) -> int:
     from .robots.franka import run_main
 
@@ -214,7 +221,7 @@ def _run(argv: Sequence[str]) -> int:
 
 
 COMMANDS = {"demo": _demo, "simulate": _simulate, "reproduce": _reproduce, "bench": _bench, "fuzz": _fuzz,
-            "identify": _identify, "plot": _plot, "run": _run}
+            "identify": _identify, "plot": _plot, "sweep": _sweep, "run": _run}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

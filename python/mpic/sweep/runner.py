@@ -1,0 +1,125 @@
+"""The sweep driver: resolve and validate every run, skip the finished ones, submit the rest to
+an executor, store each row as it comes, keep the table current, report at the end."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from mpic.sweep.executors import check_executor, open_executor
+from mpic.sweep.spec import parse_grid, parse_random, parse_seeds, resolve_runs
+from mpic.sweep.store import Store
+from mpic.sweep.worker import run_one
+
+__all__ = ["run", "plan"]
+
+TABLE_EVERY_S = 2.0     # rewrite results.parquet / .csv at most this often while running
+
+
+def plan(task, grid=None, random=None, seeds=None, identify=()):
+    """Every run of the sweep, validated (list of mpic.sweep.spec.RunSpec), duplicates of the
+    same resolved task and seed removed.  Raises SpecError (one line) on a bad path or value."""
+    g, r, s = parse_grid(grid or {}), parse_random(random or ()), parse_seeds(seeds)
+    extra = {"identify": list(identify)} if identify else None
+    runs = resolve_runs(task, g, r, s, extra)
+    seen, out = set(), []
+    for x in runs:
+        if x.key not in seen:
+            seen.add(x.key)
+            out.append(x)
+    return out, g, r, s
+
+
+def run(task, grid=None, random=None, seeds=None, executor="local", *, address=None,
+        workers=None, out=None, run_timeout=None, keep_logs=False, identify=(), progress=True,
+        retry_failed=False, report=True):
+    """Run a sweep and return its table (pandas DataFrame, one row per run).
+
+    task: task file path; grid: {PATH: [values]} or ["PATH=V1,V2", ...]; random:
+    {PATH: "normal(mu,sigma)"} or ["PATH=DIST", ...]; seeds: N, "A-B" or a list (None: the
+    task's seed); executor: "local", "ray", "dask" or any concurrent.futures.Executor;
+    out: the sweep directory (results.parquet, results.csv, runs/, report.md; None: a
+    temporary one, removed after); identify: task axes for the eq. 5 fit (e.g. ("x", "y")).
+    """
+    check_executor(executor)
+    runs, g, r, s = plan(task, grid, random, seeds, identify)
+    tmp = None
+    if out is None:
+        tmp = out = tempfile.mkdtemp(prefix="mpic-sweep-")
+        report = False
+    try:
+        store = Store(out).create()
+        store.write_meta({"task": str(Path(task).resolve()), "grid": g,
+                          "random": {x.path: x.text() for x in r}, "seeds": s,
+                          "identify": list(identify), "runs": len(runs)})
+        df = _execute(runs, store, task, executor, address, workers, run_timeout,
+                      keep_logs, identify, progress, retry_failed)
+        if report and len(df):
+            from mpic.sweep.report import write_report
+            write_report(out, df)
+        return df
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _payload(run, task, store, run_timeout, keep_logs, identify) -> dict:
+    return {"key": run.key, "index": run.index, "overrides": run.overrides, "seed": run.seed,
+            "document": run.document, "base_dir": str(Path(task).resolve().parent),
+            "source": str(task), "identify": list(identify), "run_timeout": run_timeout,
+            "log_dir": str(store.dir / "logs") if keep_logs else None}
+
+
+def _execute(runs, store, task, executor, address, workers, run_timeout, keep_logs, identify,
+             progress, retry_failed):
+    done = store.done_keys()
+    if retry_failed:
+        for k in store.failed_keys():
+            store.forget(k)
+        done = store.done_keys()
+    keys = {x.key for x in runs}
+    todo = [x for x in runs if x.key not in done]
+    n_failed = sum(1 for row in store.rows() if row["key"] in keys and row.get("error"))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", dynamic_ncols=True,
+                   desc="sweep")
+        bar.set_postfix(failed=n_failed, refresh=False)
+    last = time.monotonic()
+    futures = {}
+    try:
+        if todo:
+            with open_executor(executor, address, workers) as (ex, info):
+                for x in todo:
+                    futures[ex.submit(run_one, _payload(x, task, store, run_timeout, keep_logs,
+                                                        identify))] = x
+                for f in cf.as_completed(futures):
+                    x = futures.pop(f)
+                    try:
+                        row = f.result()
+                    except Exception as e:          # the executor lost the run (worker died ...)
+                        row = {"key": x.key, "index": x.index, "seed": x.seed,
+                               **{f"ov.{k}": v for k, v in x.overrides.items()},
+                               "error": f"executor: {type(e).__name__}: {e}"[:500], "wall_s": float("nan")}
+                    store.add(row)
+                    if row.get("error"):
+                        n_failed += 1
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(failed=n_failed, refresh=False)
+                    if time.monotonic() - last > TABLE_EVERY_S:
+                        store.write_table()
+                        last = time.monotonic()
+    except KeyboardInterrupt:
+        for f in futures:
+            f.cancel()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        df = store.write_table()
+    return df[df["key"].isin(keys)].reset_index(drop=True)
