@@ -106,7 +106,9 @@ def set_path(doc: dict, path: str, value, base_cfg=None) -> None:
             node[p] = cur
         elif isinstance(nxt, str) and not isinstance(cur, dict):
             if cur is not None:
-                raise SpecError(f"{path}: {_fmt_path(parts[:i + 1])} is {_kind(cur)}, not a mapping")
+                hint = _fmt_path(parts[:i] + parts[-1:])
+                raise SpecError(f"{path}: {_fmt_path(parts[:i + 1])} is {_kind(cur)}, not a mapping "
+                                f"(did you mean {hint}?)")
             cur = {}
             node[p] = cur
         node = cur
