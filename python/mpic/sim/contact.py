@@ -64,8 +64,8 @@ class CoulombFriction:
         self._prio = m.geom_priority.tolist()
         self._fric = m.geom_friction[:, 0].tolist()
         self._body = m.geom_bodyid.tolist()
+        self._root = m.body_rootid.tolist()
         self._f6 = np.zeros(6)
-        self._vel = np.zeros(6)
         self.last_force = [0.0, 0.0, 0.0]  # total friction force of the last apply() [N] (world)
 
     @staticmethod
@@ -102,7 +102,6 @@ class CoulombFriction:
             efc = d.efc_force
             env, prio, fric, body = self._env, self._prio, self._fric, self._body
             vs2 = self.slip_speed ** 2
-            vel = self._vel
             for i in range(ncon):
                 g1, g2 = geoms[i]
                 e1 = env[g1]
@@ -119,9 +118,10 @@ class CoulombFriction:
                 b = body[g2] if e1 else body[g1]
                 nx, ny, nz = frames[i, :3].tolist()
                 px, py, pz = poss[i].tolist()
-                mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
-                wx, wy, wz, vx, vy, vz = vel.tolist()
-                ox, oy, oz = d.xpos[b].tolist()
+                # the body's velocity at the contact point from its com-based velocity cvel
+                # ([w; v] at the subtree com of its tree's root, world axes), as mj_objectVelocity
+                wx, wy, wz, vx, vy, vz = d.cvel[b].tolist()
+                ox, oy, oz = d.subtree_com[self._root[b]].tolist()
                 rx, ry, rz = px - ox, py - oy, pz - oz
                 vx += wy * rz - wz * ry            # v at the contact point: v + w x r
                 vy += wz * rx - wx * rz
