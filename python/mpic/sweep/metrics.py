@@ -6,6 +6,10 @@
   and max, delta_u (the change of u per step), force_max (the spring force |K (p_r - p)|)
   and the speed polytope (``viol_speed``, rows of velocity_directions); > 0 = violated, in
   the bound's SI unit; ``viol_max`` = the largest of them (NaN for IC or a task without bounds);
+* ``slide_position_<min|max>_<axis>`` [m]: for each position bound, the largest distance from
+  the bound while the reference lies more than 2 mm beyond it, from the first time the tool
+  came within 0.5 mm (:func:`mpic.reproduce.bound_sliding`): small = it slides along the
+  bound, large = it rebounds; NaN = never reached;
 * ``force_peak`` [N]: max |f_xyz|;
 * ``time_<status>`` [s]: time in each controller status (mpic.Status names, lower case);
 * ``update_p99_us`` [us]: 99th percentile of the controller update time (log ``solve_time``);
@@ -71,6 +75,8 @@ def bound_violations(task, sim, log) -> dict:
     if lim is None or not log.n:
         out["viol_max"] = float("nan")
         return out
+    slides = {}
+
     def sig(kind, i):
         c = _COLS[kind][i]
         return log[c]
@@ -83,6 +89,17 @@ def bound_violations(task, sim, log) -> dict:
                     x = sig(kind, i)
                     out[f"viol_{name}_{side}_{_AX[i]}"] = float((b[i] - x).max() if side == "min"
                                                                 else (x - b[i]).max())
+    # sliding along a position bound (mpic.reproduce.bound_sliding): the largest distance from
+    # the bound while the reference lies > 2 mm beyond it, from the first sample within 0.5 mm;
+    # a rebound off the bound shows as a large distance (NaN: the bound was never reached)
+    from mpic.reproduce import bound_sliding
+    for side in ("min", "max"):
+        b = np.asarray(getattr(lim, f"position_{side}"), float)
+        for i in range(3):
+            if np.isfinite(b[i]):
+                r = bound_sliding(log, _COLS["p"][i], side, float(b[i]))
+                slides[f"slide_position_{side}_{_AX[i]}"] = (float("nan") if r is None
+                                                             else r["max_distance_mm"] * 1e-3)
     U = np.column_stack([log[c] for c in _COLS["u"]])
     dU = np.diff(np.vstack([np.zeros((1, 6)), U]), axis=0)
     for side in ("min", "max"):
@@ -106,4 +123,5 @@ def bound_violations(task, sim, log) -> dict:
         out["viol_speed"] = float((V[:, :D.shape[1]] @ D.T - bmax).max())
     vals = [v for k, v in out.items()]
     out["viol_max"] = float(max(vals)) if vals else float("nan")
+    out.update(slides)
     return out

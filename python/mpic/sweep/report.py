@@ -23,7 +23,7 @@ MAIN_METRICS = ("track_err_max", "track_err_rms", "viol_max", "force_peak", "upd
 _UNITS = {"track_err": ("mm", 1e3), "viol_position": ("mm", 1e3), "viol_velocity": ("mm/s", 1e3),
           "force": ("N", 1.0), "viol_force": ("N", 1.0), "update": ("us", 1.0), "time_": ("s", 1.0),
           "viol_acceleration": ("m/s^2", 1.0), "viol_delta_u": ("m/s^2", 1.0),
-          "viol_speed": ("mm/s", 1e3), "ident_M": ("kg", 1.0), "ident_D": ("Ns/m", 1.0),
+          "viol_speed": ("mm/s", 1e3), "slide_position": ("mm", 1e3), "ident_M": ("kg", 1.0), "ident_D": ("Ns/m", 1.0),
           "ident_K": ("N/m", 1.0)}
 
 
@@ -61,6 +61,7 @@ def grid_columns(df) -> list:
 def metric_columns(df) -> list:
     ms = [m for m in MAIN_METRICS if m in df.columns]
     ms += sorted(c for c in df.columns if c.startswith("viol_") and c != "viol_max")
+    ms += sorted(c for c in df.columns if c.startswith("slide_"))
     ms += sorted(c for c in df.columns if c.startswith("ident_"))
     ms += sorted(c for c in df.columns if c.startswith("time_") and np.nansum(df[c].to_numpy(float)) > 0)
     return ms
@@ -75,8 +76,13 @@ def pareto_front(x, y) -> np.ndarray:
     return np.array(sorted(front, key=lambda i: (x[i], y[i])), int)
 
 
+def _isnum(v) -> bool:
+    import numbers
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 def _sortkey(v):
-    return (0, float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, str(v))
+    return (0, float(v)) if _isnum(v) else (1, str(v))
 
 
 def _short(c: str) -> str:
@@ -109,7 +115,7 @@ def write_report(out_dir, df=None) -> Path:
         nrow = max(1, -(-len(ms) // ncol))
         fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.3 * nrow), squeeze=False)
         xs = sorted(ok[g].unique(), key=_sortkey)
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs)
+        numeric = all(_isnum(v) for v in xs)
         xpos = {v: (float(v) if numeric else i) for i, v in enumerate(xs)}
         groups = list(ok.groupby(others, sort=True)) if others else [((), ok)]
         for ax, m in zip(axes.flat, ms):

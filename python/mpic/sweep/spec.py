@@ -3,7 +3,8 @@ resolved into one validated task per run before any run starts.
 
 PATH is a dotted path into the task file with optional list indexes, e.g.
 ``controller.horizon``, ``impedance.stiffness[0]``, ``limits.velocity_max[1]``,
-``scene.friction``.  Values are YAML scalars or flow lists (``5``, ``0.1``, ``null``,
+``scene.friction``; ``A+B`` links paths (each value a list with one entry per path, e.g.
+``limits.delta_u_min+limits.delta_u_max=[-0.1,0.1],[-0.2,0.2]``).  Values are YAML scalars or flow lists (``5``, ``0.1``, ``null``,
 ``[0.1, 0.1, 0.1]``).  Distributions: ``normal(mu,sigma)``, ``uniform(a,b)``,
 ``lognormal(mu,sigma)`` (of the log), ``randint(a,b)`` (a..b inclusive), ``choice(v1,v2,...)``.
 A random parameter is drawn once per seed (the same draw at every grid point: common random
@@ -157,7 +158,8 @@ def _flag_kv(spec: str, flag: str):
     if not sep or not path.strip():
         raise SpecError(f"{flag} {spec!r}: expected PATH=VALUES")
     path = path.strip()
-    split_path(path)
+    for p in path.split("+"):
+        split_path(p)
     return path, rest.strip()
 
 
@@ -166,7 +168,8 @@ def parse_grid(specs) -> dict:
     if isinstance(specs, dict):
         out = {}
         for k, v in specs.items():
-            split_path(k)
+            for p in k.split("+"):
+                split_path(p)
             vals = list(v) if isinstance(v, (list, tuple)) else [v]
             if not vals:
                 raise SpecError(f"--grid {k}: no values")
@@ -314,7 +317,8 @@ def resolve_runs(task_path, grid: dict, random: list, seeds: list, extra_key: di
             for path, val in ov.items():
                 flag = "--grid" if path in grid else "--random"
                 try:
-                    set_path(doc, path, val, base)
+                    for p, v in _linked(path, val):
+                        set_path(doc, p, v, base)
                 except SpecError as e:
                     raise SpecError(f"{flag} {path}={json.dumps(val)}: {e}") from None
             if seed is not None:
@@ -331,14 +335,25 @@ def resolve_runs(task_path, grid: dict, random: list, seeds: list, extra_key: di
     return runs
 
 
+def _linked(path: str, val) -> list:
+    """``A+B`` = linked paths: each value is a list with one entry per path (e.g. a symmetric
+    box: ``limits.delta_u_min+limits.delta_u_max=[-0.1,0.1],[-0.2,0.2]``)."""
+    parts = path.split("+")
+    if len(parts) == 1:
+        return [(path, val)]
+    if not isinstance(val, list) or len(val) != len(parts):
+        raise SpecError(f"linked paths take a list of {len(parts)} values per grid point")
+    return list(zip(parts, val))
+
+
 def _explain(problems, ov, grid) -> str:
     """One line: the flag whose path the first problem names, else the overrides."""
     first = problems[0]
+    head = first.split(":", 1)[0]
     for path, val in ov.items():
-        norm = _fmt_path(split_path(path))
-        head = first.split(":", 1)[0]
-        if head == norm or head.startswith(norm + ".") or head.startswith(norm + "[") \
-                or norm.startswith(head + ".") or norm.startswith(head + "["):
+        norms = [_fmt_path(split_path(p)) for p in path.split("+")]
+        if any(head == n or head.startswith(n + ".") or head.startswith(n + "[")
+               or n.startswith(head + ".") or n.startswith(head + "[") for n in norms):
             flag = "--grid" if path in grid else "--random"
             return f"{flag} {path}={json.dumps(val)}: {'; '.join(problems)}"
     return f"overrides {json.dumps(ov)}: {'; '.join(problems)}"
