@@ -149,7 +149,9 @@ def write_report(out_dir, df=None) -> Path:
     # ---- heat maps for a two-parameter grid
     if len(grid) == 2:
         a, b = grid
-        for m in [m for m in ("track_err_rms", "viol_max", "force_peak") if m in ok.columns]:
+        hm = [m for m in ("track_err_rms", "viol_max", "force_peak") if m in ok.columns]
+        hm += sorted(c for c in ok.columns if c.startswith("slide_") and ok[c].notna().any())
+        for m in hm:
             _, scale = _unit(m)
             piv = ok.pivot_table(index=a, columns=b, values=m, aggfunc="mean")
             piv = piv.loc[sorted(piv.index, key=_sortkey), sorted(piv.columns, key=_sortkey)]
@@ -185,13 +187,19 @@ def write_report(out_dir, df=None) -> Path:
         y = summary["viol_max_mean"].to_numpy(float)
         if np.isfinite(y).any():
             front = pareto_front(x, y)
-            fig, ax = plt.subplots(figsize=(6.4, 4.6))
+            fig, (ax, tx) = plt.subplots(1, 2, figsize=(10.5, 4.8), gridspec_kw={"width_ratios": [3, 2]})
             ax.scatter(x, y, c="0.6", s=25, label="grid points (seed means)")
             if len(front):
                 ax.plot(x[front], y[front], "o-", c="C3", label="Pareto front")
+            names = [_short(c).split("+")[-1].split(".")[-1] for c in grid]
+            lines = []
             for i in range(len(summary)):
-                lab = ", ".join(f"{_short(c)}={summary[c].iloc[i]}" for c in grid)
-                ax.annotate(lab, (x[i], y[i]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+                ax.annotate(str(i + 1), (x[i], y[i]), fontsize=8, xytext=(3, 3), textcoords="offset points")
+                star = " *" if i in set(front.tolist()) else ""
+                lines.append(f"{i + 1:2d}: " + ", ".join(f"{n}={summary[c].iloc[i]}" for n, c in zip(names, grid)) + star)
+            tx.axis("off")
+            tx.text(0, 1, "\n".join(lines + ["", "* on the Pareto front"]), va="top", family="monospace",
+                    fontsize=8, transform=tx.transAxes)
             ax.axhline(0, c="k", lw=0.6)
             ax.set_xlabel("rms tracking error [mm]")
             ax.set_ylabel("largest bound violation (viol_max) [SI: m, m/s, m/s^2, N]")
