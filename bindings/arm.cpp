@@ -288,6 +288,8 @@ void bind_arm(nb::module_& mod) {
       .def_prop_ro("dof", [](const PyArmController& c) { return c.ctrl.dof(); })
       .def_prop_ro("horizon", [](const PyArmController& c) { return c.ctrl.horizon(); })
       .def_prop_ro("is_mpic", [](const PyArmController& c) { return c.ctrl.is_mpic(); })
+      .def_prop_ro("impedance", [](const PyArmController& c) { return c.ctrl.impedance(); },
+                   "the impedance in use (a copy; the MPIC's when there is one)")
       .def_prop_ro("controller", [](const PyArmController& c) { return c.mpic_obj; })
       .def_prop_ro("settings", [](const PyArmController& c) { return c.ctrl.settings(); })
       .def_prop_ro("torque_limits", [](const PyArmController& c) { return c.ctrl.torque_limits(); })

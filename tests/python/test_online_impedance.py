@@ -300,6 +300,7 @@ def test_arm_controller_set_impedance_reaches_the_impedance_law(law):
         out = ctl.step(float("nan"), q, dq, f, pr, vr, ar)
         u_ic = ic_law(imp, np.r_[out.v, out.p, f], np.r_[vr, pr, np.zeros(6)], ar)
         assert np.abs(out.u - u_ic).max() < 1e-9, k
+        np.testing.assert_array_equal(ctl.impedance.stiffness, imp.stiffness)
     with pytest.raises(ValueError, match="6-D"):
         ctl.set_impedance(random_impedance(rng, 3, False))
 
