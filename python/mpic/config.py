@@ -575,6 +575,51 @@ class SceneConfig(_Base):
         return self
 
 
+class SensorsConfig(_Base):
+    """sensors: the simulated sensor model (mpic.sim.sensors.RobotSensors); the defaults are
+    the paper-like setup (50 Hz filtered velocity, raw F/T wrench, ATI Mini40 noise)."""
+    velocity_cutoff_hz: float = Field(50.0, gt=0)            # joint velocity filter [Hz]
+    force_cutoff_hz: Optional[float] = Field(None, gt=0)     # F/T low-pass [Hz]; null = raw
+    ft_fresh: bool = False                                   # F/T sample age 0 (default: 1 physics step)
+    ft_noise_force: float = Field(0.01, ge=0)                # F/T noise std [N]
+    ft_noise_torque: float = Field(2.5e-4, ge=0)             # F/T noise std [N m]
+    ft_bias: Optional[list] = None                           # 6 values [N, N m]; null = random (seeded)
+
+    @field_validator("ft_bias")
+    @classmethod
+    def _bias(cls, v):
+        if v is None:
+            return v
+        if not isinstance(v, (list, tuple)) or len(v) != 6 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in v):
+            raise ValueError(f"must be 6 finite numbers [N, N m], got {_fmt(v)}")
+        return [float(x) for x in v]
+
+    def kwargs(self) -> dict:
+        kw = dict(cutoff_hz=self.velocity_cutoff_hz, force_cutoff_hz=self.force_cutoff_hz,
+                  ft_fresh=self.ft_fresh, ft_noise_std=(self.ft_noise_force, self.ft_noise_torque))
+        if self.ft_bias is not None:
+            kw["ft_bias"] = np.asarray(self.ft_bias, float)
+        return kw
+
+
+class PushConfig(_Base):
+    """push: a simulated hand pushing the tool (mpic.sim.loop.HandPush)."""
+    t0: float = Field(..., ge=0)                  # start [s]
+    duration: float = Field(0.5, gt=0)            # [s]
+    force: float = Field(40.0, ge=0)              # [N]
+    direction: list = Field(default_factory=lambda: [1.0, 0.0, 0.0])   # world axes
+
+    @field_validator("direction")
+    @classmethod
+    def _dir(cls, v):
+        if not isinstance(v, (list, tuple)) or len(v) != 3 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in v) \
+                or not any(x != 0 for x in v):
+            raise ValueError(f"must be a nonzero 3-vector, got {_fmt(v)}")
+        return [float(x) for x in v]
+
+
 class TaskConfig(_Base):
     """A whole task file (see the module docstring for the API)."""
     name: Optional[str] = None
@@ -588,6 +633,8 @@ class TaskConfig(_Base):
     reference: ReferenceConfig = Field(default_factory=ReferenceConfig)
     scene: SceneConfig = Field(default_factory=SceneConfig)
     tank: Optional[TankConfig] = None
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    push: Optional[PushConfig] = None
 
     _base_dir: Optional[str] = None
     _source: str = "task"
@@ -757,6 +804,13 @@ class TaskConfig(_Base):
             kw["impedance_schedule"] = self.make_impedance_schedule()
         if "tank" not in kw:
             kw["tank"] = self.make_tank()
+        sensors = dict(self.sensors.kwargs())
+        sensors.update(kw.pop("sensors", None) or {})
+        kw["sensors"] = sensors
+        if self.push is not None and "disturbance" not in kw:
+            from mpic.sim.loop import HandPush
+            p = self.push
+            kw["disturbance"] = HandPush(p.t0, duration=p.duration, force=p.force, direction=p.direction)
         return Simulation(ctrl, lambda sim: self.make_reference(sim.p0),
                           duration=self.duration if duration is None else duration,
                           control_rate=self.controller.rate, timestep=self.scene.timestep,
