@@ -305,13 +305,7 @@ bool CondensedProblem::build_gain_terms() noexcept {
   x24_.setZero();
   for (int c = 0; c < m; ++c) {
     x24_(c, c) = 1.0;
-    for (int i = 0; i < nu; ++i)  // Uᵀ y = e_c
-      x24_(i, c) = (x24_(i, c) - hc_l_.col(i).head(i).dot(x24_.col(c).head(i))) / hc_l_(i, i);
-    for (int i = nu - 1; i >= 0; --i) {  // U x = y
-      double s = x24_(i, c);
-      for (int k = i + 1; k < nu; ++k) s -= hc_l_(i, k) * x24_(k, c);
-      x24_(i, c) = s / hc_l_(i, i);
-    }
+    detail::cholesky_solve_upper(hc_l_, x24_.col(c));
   }
   gain24_.noalias() = -(x24_.transpose().lazyProduct(Fc_));
   if (P_.rows() == nu + ns_) P_.topLeftCorner(nu, nu) = Hc_;

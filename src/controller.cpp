@@ -388,14 +388,7 @@ bool MPIC::rebuild_impedance() noexcept {
   if (!detail::cholesky_upper(Kv_llt_, imp_.stiffness())) return false;
   const int m = problem_.m();
   Kv_inv_.setIdentity();
-  for (int c = 0; c < m; ++c) {  // K_v X = I with K_v = UᵀU: Uᵀ y = e_c, then U x = y
-    for (int i = 0; i < m; ++i) Kv_inv_(i, c) = (Kv_inv_(i, c) - Kv_llt_.col(i).head(i).dot(Kv_inv_.col(c).head(i))) / Kv_llt_(i, i);
-    for (int i = m - 1; i >= 0; --i) {
-      double acc = Kv_inv_(i, c);
-      for (int k = i + 1; k < m; ++k) acc -= Kv_llt_(i, k) * Kv_inv_(k, c);
-      Kv_inv_(i, c) = acc / Kv_llt_(i, i);
-    }
-  }
+  for (int c = 0; c < m; ++c) detail::cholesky_solve_upper(Kv_llt_, Kv_inv_.col(c));  // K_v X = I
   return ok;
 }
 

@@ -22,4 +22,16 @@ inline bool cholesky_upper(Eigen::MatrixXd& U, const Eigen::MatrixXd& A) noexcep
   return true;
 }
 
+/// Solves Uᵀ U x = b in place (x holds b on entry) with the factor of cholesky_upper: the
+/// forward solve down the contiguous columns of U, then the back substitution.
+inline void cholesky_solve_upper(const Eigen::MatrixXd& U, Eigen::Ref<Eigen::VectorXd> x) noexcept {
+  const Eigen::Index n = x.size();
+  for (Eigen::Index i = 0; i < n; ++i) x[i] = (x[i] - U.col(i).head(i).dot(x.head(i))) / U(i, i);  // Uᵀ y = b
+  for (Eigen::Index i = n - 1; i >= 0; --i) {  // U x = y
+    double s = x[i];
+    for (Eigen::Index k = i + 1; k < n; ++k) s -= U(i, k) * x[k];
+    x[i] = s / U(i, i);
+  }
+}
+
 }  // namespace mpic::detail

@@ -97,12 +97,8 @@ bool EnergyTank::step(const Impedance& desired, const Eigen::Ref<const Eigen::Ve
   w_.noalias() = D * ed_;
   w_.noalias() += K * e_;
   if (!detail::cholesky_upper(U_, M)) return true;  // cannot happen (M_v is SPD)
-  for (int i = 0; i < m; ++i) acc_[i] = (w_[i] - U_.col(i).head(i).dot(acc_.head(i))) / U_(i, i);
-  for (int i = m - 1; i >= 0; --i) {
-    double s = acc_[i];
-    for (int k = i + 1; k < m; ++k) s -= U_(i, k) * acc_[k];
-    acc_[i] = s / U_(i, i);
-  }
+  acc_ = w_;
+  detail::cholesky_solve_upper(U_, acc_);
   acc_ = -acc_;  // ë = −M_v⁻¹(D_v ė + K_v e)
   w_ = e_ + dt * ed_ + (0.5 * dt * dt) * acc_;  // e'
   e_ = w_;

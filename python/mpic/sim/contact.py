@@ -58,23 +58,15 @@ class CoulombFriction:
         if not slip_speed > 0:
             raise ValueError(f"slip_speed={slip_speed!r}: must be > 0 [m/s]")
         self.slip_speed = float(slip_speed)
-        self.env = (m.geom_contype == 0) & (m.geom_conaffinity != 0)
+        # environment geoms (the scene's convention: contype 0, conaffinity 1)
+        self.env = ((m.geom_contype == 0) & (m.geom_conaffinity != 0)).tolist()
         self._prev: dict = {}            # body -> the friction wrench in xfrc_applied now
-        self._env = self.env.tolist()
         self._prio = m.geom_priority.tolist()
         self._fric = m.geom_friction[:, 0].tolist()
         self._body = m.geom_bodyid.tolist()
         self._root = m.body_rootid.tolist()
         self._f6 = np.zeros(6)
         self.last_force = [0.0, 0.0, 0.0]  # total friction force of the last apply() [N] (world)
-
-    @staticmethod
-    def mu(m: mujoco.MjModel, g1: int, g2: int) -> float:
-        """MuJoCo's pair rule: the higher-priority geom's friction, else the larger one."""
-        p1, p2 = m.geom_priority[g1], m.geom_priority[g2]
-        if p1 != p2:
-            return float(m.geom_friction[g1 if p1 > p2 else g2, 0])
-        return float(max(m.geom_friction[g1, 0], m.geom_friction[g2, 0]))
 
     def reset(self, d: mujoco.MjData) -> None:
         for b, w in self._prev.items():
@@ -100,7 +92,7 @@ class CoulombFriction:
             adrs = con.efc_address.tolist()
             frames, poss = con.frame, con.pos
             efc = d.efc_force
-            env, prio, fric, body = self._env, self._prio, self._fric, self._body
+            env, prio, fric, body = self.env, self._prio, self._fric, self._body
             vs2 = self.slip_speed ** 2
             for i in range(ncon):
                 g1, g2 = geoms[i]
