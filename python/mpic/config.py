@@ -559,14 +559,33 @@ class ObstacleConfig(_Base):
         return self
 
 
+class PayloadConfig(_Base):
+    """scene.payload: an unknown payload on the tool, i.e. a payload error. The simulated
+    plant carries it (a 2 cm solid sphere, no contacts); the controller's model and the F/T
+    tool calibration do not, so its weight and inertia reach the impedance law as an external
+    force (a sag of m g / K_z at rest)."""
+    mass: float = Field(0.0, ge=0)                          # [kg]
+    com: list = Field(default_factory=lambda: [0.0, 0.0, 0.0])   # F/T sensor frame [m]
+
+    @field_validator("com")
+    @classmethod
+    def _com(cls, v):
+        if not isinstance(v, (list, tuple)) or len(v) != 3 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in v):
+            raise ValueError(f"must be 3 finite numbers [m], got {_fmt(v)}")
+        return [float(x) for x in v]
+
+
 class SceneConfig(_Base):
-    """scene: table (top = task xy plane), optional obstacle, physics step."""
+    """scene: table (top = task xy plane), optional obstacle, physics step, and an unknown
+    payload on the tool (a payload error)."""
     table: bool = True
     table_height: Optional[float] = None        # world z [m]; default: hover below the home ee
     hover: float = Field(0.05, ge=0)            # home ee height above the table [m] (not iiwa14)
     obstacle: Optional[ObstacleConfig] = None
     timestep: float = Field(0.001, gt=0, le=0.001)
     friction: float = Field(0.1, ge=0)
+    payload: PayloadConfig = Field(default_factory=PayloadConfig)
 
     @model_validator(mode="after")
     def _check(self):
@@ -774,6 +793,8 @@ class TaskConfig(_Base):
                   table_height=s.table_height, obstacle=None)
         if arm is not None:
             kw["robot"] = arm
+        if s.payload.mass > 0:
+            kw["payload"] = dict(mass=s.payload.mass, com=list(s.payload.com))
         if s.obstacle is not None:
             if arm is not None and (arm.builtin != "iiwa14" or arm.ee_site != "tip"):
                 origin = np.asarray(arm.ee_home[:2], float)

@@ -20,6 +20,9 @@ IIWA14_XML = MODELS_DIR / "iiwa14.xml"
 TIP_SITE = "tip"            # end-effector frame (outer pole of the probe ball)
 FT_SITE = "ft_site"         # F/T sensor frame (tool-side face of the sensor)
 FT_BODY = "ft_sensor"       # body whose subtree is the tool after the sensor
+#: body of an unknown payload on the tool (mpic.sim.scene.build_scene(payload=...)): part of
+#: the simulated plant, left out of every calibration the controller is given
+PAYLOAD_BODY = "mpic_unknown_payload"
 JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 8))
 LINK_NAMES = ("base",) + tuple(f"link{i}" for i in range(1, 8))
 

@@ -24,7 +24,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from mpic.models import IIWA14_XML, menagerie_iiwa_dir
+from mpic.models import FT_BODY, FT_SITE, IIWA14_XML, PAYLOAD_BODY, menagerie_iiwa_dir
 
 __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_frame",
            "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP", "OBSTACLE_SOLREF"]
@@ -111,7 +111,8 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
                      solimp: Sequence[float] = CONTACT_SOLIMP,
                      robot_xml: str | os.PathLike = IIWA14_XML,
                      robot=None, hover: float = 0.05,
-                     friction_model: str = "explicit") -> mujoco.MjSpec:
+                     friction_model: str = "explicit",
+                     payload: dict | None = None) -> mujoco.MjSpec:
     """The scene as an editable ``mujoco.MjSpec`` (see :func:`build_scene`)."""
     if robot is not None and (robot.builtin != "iiwa14" or robot.ee_site != "tip"):
         # task frame under the home ee point, table top `hover` below it (module docstring)
@@ -211,6 +212,10 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     wb.add_site(name="task_frame", pos=[origin_xy[0], origin_xy[1], table_height],
                 size=[0.01, 0.01, 0.01], rgba=[0, 1, 0, 0.5], group=4)
 
+    if payload is not None:
+        _add_payload(spec, payload, FT_BODY if robot is None else robot.ft_body,
+                     FT_SITE if robot is None else robot.ft_site)
+
     if meshes is not None:
         if robot is not None and robot.builtin != "iiwa14":
             raise ValueError("meshes: Menagerie visuals exist for the iiwa 14 only "
@@ -220,6 +225,39 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
             raise ValueError(f"meshes={str(meshes)!r}: no kuka_iiwa_14/assets directory there")
         _add_menagerie_visuals(spec, mdir / "assets")
     return spec
+
+
+#: radius [m] of the solid sphere whose inertia an unknown payload gets
+PAYLOAD_RADIUS = 0.02
+
+
+def _add_payload(spec: mujoco.MjSpec, payload: dict, ft_body: str, ft_site: str) -> None:
+    """An unknown payload (a payload error): a solid sphere of ``mass`` [kg] and radius
+    PAYLOAD_RADIUS centred at ``com`` [m] (F/T sensor frame), rigidly on the tool.  It has no
+    geometry, so it adds weight and inertia, no contacts.  The F/T sensor measures it; the tool
+    calibration the controller gets (mpic.sim.sensors) and the controller's model leave it out,
+    so its weight reaches the impedance law as an external force."""
+    unknown = set(payload) - {"mass", "com"}
+    if unknown:
+        raise ValueError(f"payload: unknown keys {sorted(unknown)} (expected mass, com)")
+    mass = payload.get("mass", 0.0)
+    com = _check_vec("payload.com", payload.get("com", (0.0, 0.0, 0.0)), 3)
+    if isinstance(mass, bool) or not isinstance(mass, (int, float, np.floating)) \
+            or not np.isfinite(mass) or mass < 0:
+        raise ValueError(f"payload.mass={mass!r}: must be a finite number >= 0 [kg]")
+    if mass == 0:
+        return
+    body, site = spec.body(ft_body), spec.site(ft_site)
+    if body is None or site is None:
+        raise ValueError(f"payload: the scene has no F/T body {ft_body!r} / site {ft_site!r}")
+    if site.parent.name != body.name:
+        raise ValueError(f"payload: site {ft_site!r} must be on body {ft_body!r}")
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(site.quat, float))
+    pos = np.asarray(site.pos, float) + R.reshape(3, 3) @ com      # in the F/T body's frame
+    i = 0.4 * float(mass) * PAYLOAD_RADIUS ** 2
+    body.add_body(name=PAYLOAD_BODY, pos=pos.tolist(), mass=float(mass),
+                  inertia=[i, i, i], ipos=[0.0, 0.0, 0.0])
 
 
 def _subtree_geoms(body):
@@ -265,7 +303,8 @@ def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     (x, y) of the task-frame origin on the table top, default (0.55, 0)),
     ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``,
     ``robot`` (a :class:`mpic.robot.arm.Arm`; default: the bundled iiwa 14 file),
-    ``hover`` [m].
+    ``hover`` [m], ``friction_model``, ``payload`` (``{"mass": kg, "com": [m] in the F/T
+    sensor frame}``: an unknown payload on the tool, a payload error; see ``_add_payload``).
     """
     return build_scene_spec(obstacle, table_height, timestep, meshes, **kwargs).compile()
 

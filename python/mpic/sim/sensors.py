@@ -48,7 +48,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from mpic.models import FT_BODY, FT_SITE, JOINT_NAMES
+from mpic.models import FT_BODY, FT_SITE, JOINT_NAMES, PAYLOAD_BODY
 from mpic.robot.model import RobotModel
 
 __all__ = ["LowPass", "JointSensor", "FTSensor", "Measurement", "RobotSensors", "Packet",
@@ -551,12 +551,13 @@ def payload_inertia(m: mujoco.MjModel, body_name: str = FT_BODY, frame_body: str
     (default: the body's parent), from the compiled MuJoCo model at qpos0.
 
     Sum over the subtree's bodies i of X_{f,i} I_i, with I_i the body inertia about its
-    centre of mass (principal axes body_iquat) and X_{f,i} its pose in the frame f."""
+    centre of mass (principal axes body_iquat) and X_{f,i} its pose in the frame f.
+    An unknown payload (``PAYLOAD_BODY``, a payload error of the scene) is left out."""
     import pinocchio as pin
     b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
     if b < 0:
         raise ValueError(f"body_name={body_name!r}: no such body")
-    sub = [i for i in range(m.nbody) if _in_subtree(m, i, b)]
+    sub = _calibrated_subtree(m, b)
     if any(m.body_jntnum[i] for i in sub):
         raise ValueError(f"body_name={body_name!r}: its subtree has joints (not rigid)")
     f = m.body_parentid[b] if frame_body is None else mujoco.mj_name2id(
@@ -589,11 +590,23 @@ def _in_subtree(m: mujoco.MjModel, i: int, root: int) -> bool:
     return root == 0
 
 
+def _calibrated_subtree(m: mujoco.MjModel, root: int) -> list:
+    """The bodies of root's subtree that the tool's calibration data include: all but an
+    unknown payload (PAYLOAD_BODY, mpic.sim.scene) and what hangs on it."""
+    pl = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
+    return [i for i in range(m.nbody)
+            if _in_subtree(m, i, root) and not (pl >= 0 and _in_subtree(m, i, pl))]
+
+
 def _subtree_mass_com_in_site(m: mujoco.MjModel, body: int, site: int):
-    """Mass [kg] and centre of mass [m] of a body's subtree, in a site's frame (at qpos0)."""
+    """Mass [kg] and centre of mass [m] of a body's subtree, in a site's frame (at qpos0),
+    without an unknown payload (the tool's calibration data)."""
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    com_w = d.subtree_com[body]
+    sub = _calibrated_subtree(m, body)
+    mass = float(sum(m.body_mass[i] for i in sub))
     R = d.site_xmat[site].reshape(3, 3)
-    return float(m.body_subtreemass[body]), R.T @ (com_w - d.site_xpos[site])
+    if mass <= 0:
+        return 0.0, np.zeros(3)
+    com_w = sum(m.body_mass[i] * d.xipos[i] for i in sub) / mass
+    return mass, R.T @ (com_w - d.site_xpos[site])
