@@ -55,8 +55,9 @@ def run(task, grid=None, random=None, seeds=None, executor="local", *, address=N
         store.write_meta({"task": str(Path(task).resolve()), "grid": g,
                           "random": {x.path: x.text() for x in r}, "seeds": s,
                           "identify": list(identify), "runs": len(runs)})
-        df = _execute(runs, store, task, executor, address, workers, run_timeout,
-                      keep_logs, identify, progress, retry_failed)
+        df, start_s = _execute(runs, store, task, executor, address, workers, run_timeout,
+                               keep_logs, identify, progress, retry_failed)
+        df.attrs["executor_start_s"] = start_s   # opening the executor (a cluster's start) [s]
         if report and len(df):
             from mpic.sweep.report import write_report
             write_report(out, df)
@@ -91,9 +92,12 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
         bar.set_postfix(failed=n_failed, refresh=False)
     last = time.monotonic()
     futures = {}
+    start_s = 0.0
     try:
         if todo:
+            t_open = time.perf_counter()
             with open_executor(executor, address, workers) as (ex, info):
+                start_s = time.perf_counter() - t_open
                 for x in todo:
                     futures[ex.submit(run_one, _payload(x, task, store, run_timeout, keep_logs,
                                                         identify))] = x
@@ -122,4 +126,4 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
         if bar is not None:
             bar.close()
         df = store.write_table()
-    return df[df["key"].isin(keys)].reset_index(drop=True)
+    return df[df["key"].isin(keys)].reset_index(drop=True), start_s
