@@ -383,36 +383,104 @@ NB_MODULE(_core, mod) {
                " iterations=" + std::to_string(o.iterations) + ">";
       });
 
+  // MpicSettings: the C++ struct itself, so that every default lives in C++ once
+  // (include/mpic/controller.hpp). MPIC(..., settings=..., field=value) starts from it.
+  {
+    using S = mpic::MpicSettings;
+    auto cls = nb::class_<S>(mod, "MpicSettings",
+                             "Settings of mpic.MPIC (C++ mpic::MpicSettings); the defaults are the C++ ones. "
+                             "FIELDS lists the field names.");
+    cls.def(nb::init<>())
+        .def_rw("dt", &S::dt, "sampling period T_s [s]")
+        .def_rw("horizon", &S::horizon, "H (eq. 15)")
+        .def_rw("max_iterations", &S::max_iterations,
+                "QP iteration cap per QP (per axis on the split path); 0 = auto, 3 (variables + rows), >= 100")
+        .def_rw("soft_penalty_linear", &S::soft_penalty_linear, "w1: exact-penalty weight on the slack (du units)")
+        .def_rw("soft_penalty_quadratic", &S::soft_penalty_quadratic, "w2: keeps the QP strictly convex in the slacks")
+        .def_rw("max_abs_input", &S::max_abs_input, "plausibility bound on every input entry")
+        .def_rw("lookahead_steps", &S::lookahead_steps,
+                "look-ahead stages after the horizon for position/velocity/direction bounds; -1 = auto, 0 = the paper's")
+        .def_rw("decouple", &S::decouple, "per-axis split: -1 = auto, 0 = off, 1 = required")
+        .def_rw("max_force_jump", &S::max_force_jump, "force plausibility: largest accepted jump per sample [N] (inf = off)")
+        .def_rw("force_jump_hold", &S::force_jump_hold, "samples a rejected force jump is held at most")
+        .def_rw("max_time_gap", &S::max_time_gap, "largest timestamp gap before braking [s]; 0 = auto (5 dt)")
+        .def_rw("max_solve_time", &S::max_solve_time, "time budget of one update [s]; inf = none")
+        .def_rw("time_check_interval", &S::time_check_interval, "solver iterations between clock reads (with max_solve_time)")
+        .def_prop_rw(
+            "weight",
+            [](const S& st) -> nb::object {
+              if (st.weight.size() == 0) return nb::none();
+              return nb::cast(MatrixXd(st.weight));
+            },
+            [](S& st, nb::handle w) { st.weight = w.is_none() ? MatrixXd() : as_matrix_or_diag(w, "weight"); },
+            nb::arg("value").none(), "R of the QP (m x m SPD); None = identity; m values = diagonal")
+        .def_prop_rw(
+            "backend", [](const S& st) { return st.backend; },
+            [](S& st, nb::handle b) { st.backend = parse_backend(b); },
+            "QP backend: QpBackend or 'dual_active_set' / 'qpoases'")
+        .def("validate", [](const S& st) { st.validate(); }, "ValueError naming the field when a value is out of range")
+        .def("__copy__", [](const S& st) { return S(st); })
+        .def("__repr__", [](nb::handle self) {
+          std::string r = "MpicSettings(";
+          nb::tuple fields = nb::cast<nb::tuple>(self.attr("FIELDS"));
+          for (size_t i = 0; i < fields.size(); ++i) {
+            if (i) r += ", ";
+            std::string k = nb::cast<std::string>(fields[i]);
+            r += k + "=" + nb::cast<std::string>(nb::repr(self.attr(k.c_str())));
+          }
+          return r + ")";
+        });
+    cls.attr("FIELDS") = nb::make_tuple("dt", "horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
+                                        "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
+                                        "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
+                                        "time_check_interval");
+  }
+
   nb::class_<PyMPIC>(mod, "MPIC", "Model predictive impedance controller (eq. 15-25).")
       .def("__init__",
-           [](PyMPIC* self, const mpic::Impedance& imp, double dt, int horizon, const mpic::Limits* limits,
-              nb::handle weight, nb::handle backend, int max_iterations, double soft_penalty_linear,
-              double soft_penalty_quadratic, double max_abs_input, int lookahead_steps, double max_force_jump,
-              int force_jump_hold, double max_time_gap, int decouple, nb::handle max_solve_time,
-              int time_check_interval) {
-             mpic::MpicSettings s;
-             s.dt = dt;
-             s.horizon = horizon;
-             if (!weight.is_none()) s.weight = as_matrix_or_diag(weight, "weight");
-             s.backend = parse_backend(backend);
-             s.max_iterations = max_iterations;
-             s.soft_penalty_linear = soft_penalty_linear;
-             s.soft_penalty_quadratic = soft_penalty_quadratic;
-             s.max_abs_input = max_abs_input;
-             s.lookahead_steps = lookahead_steps;
-             s.max_force_jump = max_force_jump;
-             s.force_jump_hold = force_jump_hold;
-             s.max_time_gap = max_time_gap;
-             s.decouple = decouple;
-             if (!max_solve_time.is_none()) s.max_solve_time = nb::cast<double>(max_solve_time);
-             s.time_check_interval = time_check_interval;
-             new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), s);
+           [](PyMPIC* self, const mpic::Impedance& imp, nb::handle dt, nb::handle horizon, const mpic::Limits* limits,
+              const mpic::MpicSettings* settings, nb::kwargs overrides) {
+             nb::object s = nb::cast(settings ? *settings : mpic::MpicSettings());  // a copy
+             nb::tuple fields = nb::cast<nb::tuple>(s.attr("FIELDS"));
+             auto set = [&](const std::string& key, nb::handle value) {
+               if (value.is_none() && key != "weight") return;  // None = the setting's value
+               std::string msg;
+               try {
+                 nb::setattr(s, key.c_str(), value);
+                 return;
+               } catch (nb::python_error& e) {
+                 if (e.matches(PyExc_TypeError))
+                   msg = "expected " + nb::cast<std::string>(nb::type_name(s.attr(key.c_str()).type())) + ", got " +
+                         nb::cast<std::string>(nb::type_name(value.type()));
+                 else
+                   msg = nb::cast<std::string>(nb::str(e.value()));
+               } catch (nb::builtin_exception& e) {
+                 msg = e.what();
+               }
+               if (msg.rfind(key + ":", 0) == 0) throw nb::value_error(msg.c_str());
+               throw nb::value_error((key + ": " + msg).c_str());
+             };
+             set("dt", dt);
+             set("horizon", horizon);
+             for (auto [k, v] : overrides) {
+               std::string key = nb::cast<std::string>(k);
+               bool known = false;
+               for (size_t i = 0; i < fields.size(); ++i) known |= nb::cast<std::string>(fields[i]) == key;
+               if (!known) {
+                 std::string names;
+                 for (size_t i = 0; i < fields.size(); ++i) names += (i ? ", " : "") + nb::cast<std::string>(fields[i]);
+                 throw nb::type_error(("MPIC(): unknown keyword '" + key + "' (MpicSettings fields: " + names + ")").c_str());
+               }
+               if (key == "max_solve_time" && v.is_none()) continue;   // None = no budget (the default)
+               set(key, v);
+             }
+             new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), nb::cast<const mpic::MpicSettings&>(s));
            },
-           "impedance"_a, "dt"_a = 0.002, "horizon"_a = 5, "limits"_a.none() = nb::none(),
-           "weight"_a.none() = nb::none(), "backend"_a = "dual_active_set", "max_iterations"_a = 0,
-           "soft_penalty_linear"_a = 1e3, "soft_penalty_quadratic"_a = 1.0, "max_abs_input"_a = 1e6, "lookahead_steps"_a = -1,
-           "max_force_jump"_a = std::numeric_limits<double>::infinity(), "force_jump_hold"_a = 2, "max_time_gap"_a = 0.0,
-           "decouple"_a = -1, "max_solve_time"_a.none() = nb::none(), "time_check_interval"_a = 1)
+           "impedance"_a, "dt"_a.none() = nb::none(), "horizon"_a.none() = nb::none(), "limits"_a.none() = nb::none(),
+           "settings"_a.none() = nb::none(), "overrides"_a,
+           "MPIC(impedance, dt=None, horizon=None, limits=None, settings=None, **fields): the settings are "
+           "mpic.MpicSettings() (C++ defaults) or `settings`, with any of its FIELDS given as keywords on top "
+           "(None = keep).")
       .def(
           "update",
           [](PyMPIC& self, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref, double t) {
@@ -433,6 +501,7 @@ NB_MODULE(_core, mod) {
              self.ctrl.reset(u);
            },
            "u_prev"_a, "Clears the warm start.")
+      .def_prop_ro("settings", [](const PyMPIC& s) { return s.ctrl.settings(); }, "the settings in use (a copy)")
       .def_prop_ro("dim", [](const PyMPIC& s) { return s.ctrl.dim(); })
       .def_prop_ro("horizon", [](const PyMPIC& s) { return s.ctrl.horizon(); })
       .def_prop_ro("dt", [](const PyMPIC& s) { return s.ctrl.settings().dt; })

@@ -370,16 +370,34 @@ class TankConfig(_Base):
         return math.inf if self.energy_max is None else float(self.energy_max)
 
 
+#: the mpic.MpicSettings fields a task file sets under ``controller`` (dt is 1 / rate)
+MPIC_SETTINGS_FIELDS = ("horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
+                        "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
+                        "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
+                        "time_check_interval")
+
+
 class ControllerConfig(_Base):
-    """controller: IC (eq. 6) or MPIC (eq. 23) at ``rate``."""
+    """controller: IC (eq. 6) or MPIC (eq. 23) at ``rate``, and any field of
+    :class:`mpic.MpicSettings` (listed in MPIC_SETTINGS_FIELDS). A field left out takes the C++
+    default, read from ``mpic.MpicSettings()``, so that every default is defined once, in C++;
+    its range is checked by ``MpicSettings.validate`` (C++) too."""
     type: Literal["ic", "mpic"] = "mpic"
-    horizon: int = Field(5, ge=1)
-    rate: float = Field(500.0, gt=0)             # [Hz]
+    rate: Optional[float] = Field(None, gt=0)    # [Hz]; default 1 / MpicSettings().dt
+    horizon: Optional[int] = None                # H (eq. 15)
     weight: Any = None                           # R of the QP: null (I), a number, 6 values or 6x6
-    lookahead_steps: int = Field(-1, ge=-1)
-    backend: Literal["dual_active_set", "qpoases"] = "dual_active_set"
-    # time budget of one MPIC update [s] (null: none); see mpic.MPIC max_solve_time
-    max_solve_time: Optional[float] = Field(None, gt=0)
+    backend: Optional[Literal["dual_active_set", "qpoases"]] = None
+    max_iterations: Optional[int] = None         # 0 = auto
+    soft_penalty_linear: Optional[float] = None
+    soft_penalty_quadratic: Optional[float] = None
+    max_abs_input: Optional[float] = None
+    lookahead_steps: Optional[int] = None        # -1 = auto
+    decouple: Optional[int] = None               # -1 = auto, 0 = off, 1 = required
+    max_force_jump: Optional[float] = None       # [N]; .inf = off
+    force_jump_hold: Optional[int] = None
+    max_time_gap: Optional[float] = None         # [s]; 0 = auto
+    max_solve_time: Optional[float] = None       # time budget of one update [s]; .inf = none
+    time_check_interval: Optional[int] = None
 
     @field_validator("weight")
     @classmethod
@@ -390,6 +408,54 @@ class ControllerConfig(_Base):
         if p:
             raise _Problems(p)
         return v
+
+    @field_validator(*[k for k in MPIC_SETTINGS_FIELDS if k != "weight"])
+    @classmethod
+    def _cpp_range(cls, v, info):
+        """The C++ range check of the one field (MpicSettings.validate), so that a bad value is
+        reported beside the problems of other fields."""
+        if v is None:
+            return v
+        from mpic import _core
+        s, key = _core.MpicSettings(), info.field_name
+        try:
+            setattr(s, key, v)
+            s.validate()
+        except (TypeError, ValueError) as e:
+            msg = str(e)
+            raise ValueError(msg[len(key) + 2:] if msg.startswith(key + ": ") else msg) from None
+        return v
+
+    @model_validator(mode="after")
+    def _defaults_from_cpp(self):
+        from mpic import _core
+        d = _core.MpicSettings()
+        if self.rate is None:
+            self.rate = 1.0 / d.dt
+        for k in MPIC_SETTINGS_FIELDS:
+            if getattr(self, k) is None and k != "weight":
+                v = getattr(d, k)
+                setattr(self, k, v.name.lower() if k == "backend" else v)
+        try:
+            self.settings(1.0 / self.rate).validate()
+        except ValueError as e:
+            key, _, msg = str(e).partition(": ")
+            path = (key,) if key in MPIC_SETTINGS_FIELDS else ()
+            raise _Problems([(path, msg if path else str(e))]) from None
+        return self
+
+    def settings(self, dt: float):
+        """The mpic.MpicSettings of this section at period dt [s]."""
+        from mpic import _core
+        s = _core.MpicSettings()
+        s.dt = float(dt)
+        for k in MPIC_SETTINGS_FIELDS:
+            v = getattr(self, k)
+            if k == "weight":
+                s.weight = None if v is None else _matrix_or_vector("weight", v)[0]
+            elif v is not None:
+                setattr(s, k, v)
+        return s
 
 
 class SpeedLimitConfig(_Base):
@@ -744,19 +810,14 @@ class TaskConfig(_Base):
 
     def make_controller(self, dt: float | None = None):
         """``"ic"`` (impedance control, eq. 6: build it from :meth:`make_impedance`) or an
-        mpic.MPIC (eq. 15-25) with the file's horizon, weight and limits at period dt [s]
-        (default 1/rate)."""
+        mpic.MPIC (eq. 15-25) with the file's limits and settings (every mpic.MpicSettings
+        field of ``controller``) at period dt [s] (default 1/rate)."""
         if self.controller.type == "ic":
             return "ic"
         from mpic import _core
         dt = self.dt if dt is None else float(dt)
         c = self.controller
-        w = None
-        if c.weight is not None:
-            w, _ = _matrix_or_vector("weight", c.weight)
-        return _core.MPIC(self.make_impedance(), dt=dt, horizon=c.horizon,
-                          limits=self.make_limits(dt), weight=w, backend=c.backend,
-                          lookahead_steps=c.lookahead_steps, max_solve_time=c.max_solve_time)
+        return _core.MPIC(self.make_impedance(), limits=self.make_limits(dt), settings=c.settings(dt))
 
     def make_reference(self, p0):
         """The reference (mpic.sim.loop.Reference) starting at the pose p0 (3 or 6 values,

@@ -51,7 +51,7 @@ BAD = [
     ("controller: {rate: -500}", ["controller.rate: must be > 0, got -500"]),
     ("controller: {rate: fast}", ["controller.rate: must be a number, got 'fast'"]),
     ("controller: {weight: [1, 1, 1]}", ["controller.weight: must be 6 values (x y z rx ry rz) or a 6x6 matrix, got 3 values"]),
-    ("controller: {lookahead_steps: -2}", ["controller.lookahead_steps: must be >= -1, got -2"]),
+    ("controller: {lookahead_steps: -2}", ["controller.lookahead_steps: must be -1 (auto) or in 0..10000, got -2"]),
     ("controller: {backend: osqp}", ["controller.backend: must be one of 'dual_active_set' or 'qpoases', got 'osqp'"]),
     ("robot: {model: nosuch.xml}", ["robot.model: no such file", "built-in names: iiwa14, fr3"]),
     ("robot: {model: task.yaml}", ["robot.model: expected an MJCF (.xml) or URDF (.urdf) file"]),

@@ -12,11 +12,12 @@ from pathlib import Path
 from mpic.sweep.executors import check_executor, open_executor
 from mpic.sweep.spec import parse_grid, parse_random, parse_seeds, resolve_runs
 from mpic.sweep.store import Store
-from mpic.sweep.worker import run_one
+from mpic.sweep.worker import run_one, warm_up
 
 __all__ = ["run", "plan"]
 
 TABLE_EVERY_S = 2.0     # rewrite results.parquet / .csv at most this often while running
+TABLE_SHARE = 0.05      # ... and so that rewriting takes at most this share of the driver's time
 
 
 def plan(task, grid=None, random=None, seeds=None, identify=()):
@@ -57,7 +58,7 @@ def run(task, grid=None, random=None, seeds=None, executor="local", *, address=N
                           "identify": list(identify), "runs": len(runs)})
         df, start_s = _execute(runs, store, task, executor, address, workers, run_timeout,
                                keep_logs, identify, progress, retry_failed)
-        df.attrs["executor_start_s"] = start_s   # opening the executor (a cluster's start) [s]
+        df.attrs["executor_start_s"] = start_s   # executor + workers started and warmed up [s]
         if report and len(df):
             from mpic.sweep.report import write_report
             write_report(out, df)
@@ -91,12 +92,16 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
                    desc="sweep")
         bar.set_postfix(failed=n_failed, refresh=False)
     last = time.monotonic()
+    every = TABLE_EVERY_S
     futures = {}
     start_s = 0.0
     try:
         if todo:
             t_open = time.perf_counter()
             with open_executor(executor, address, workers) as (ex, info):
+                n_warm = min(len(todo), int(info.get("workers") or 1))
+                for f in [ex.submit(warm_up) for _ in range(n_warm)]:
+                    f.result()                       # workers started and imported (or raise here)
                 start_s = time.perf_counter() - t_open
                 for x in todo:
                     futures[ex.submit(run_one, _payload(x, task, store, run_timeout, keep_logs,
@@ -115,9 +120,11 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
                     if bar is not None:
                         bar.update(1)
                         bar.set_postfix(failed=n_failed, refresh=False)
-                    if time.monotonic() - last > TABLE_EVERY_S:
-                        store.write_table()
+                    if time.monotonic() - last > every:
+                        t_w = time.monotonic()
+                        store.write_table()          # O(rows): spaced out as the table grows
                         last = time.monotonic()
+                        every = max(TABLE_EVERY_S, (last - t_w) / TABLE_SHARE)
     except KeyboardInterrupt:
         for f in futures:
             f.cancel()

@@ -7,11 +7,21 @@ import os
 import time
 import traceback
 
-__all__ = ["run_one", "RunTimeout"]
+__all__ = ["run_one", "warm_up", "RunTimeout"]
 
 
 class RunTimeout(RuntimeError):
     """The run exceeded --run-timeout (wall time)."""
+
+
+def warm_up(seconds: float = 0.2) -> int:
+    """Import what a run needs (the task schema, the simulation, the metrics) in a worker, and
+    stay busy a little, so that concurrent warm-ups land on different workers. Returns the pid."""
+    import mpic.config  # noqa: F401
+    import mpic.sim.loop  # noqa: F401
+    import mpic.sweep.metrics  # noqa: F401
+    time.sleep(seconds)
+    return os.getpid()
 
 
 def run_one(payload: dict) -> dict:
