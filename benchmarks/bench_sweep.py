@@ -1,8 +1,8 @@
 """Runs per minute of ``mpic sweep`` on the example sweep (examples/sweep_horizon.yaml): 1 and 2
 local workers, a local Ray and a local Dask cluster of 2 workers, and the per-run overhead
 (executor + bookkeeping) = wall time of the sweep x workers / runs - the mean in-worker run
-time, as a share of the run time; "per run" leaves out the executor's start (a cluster's
-start-up, paid once per sweep), "with start" includes it.
+time, as a share of the run time; "per run" leaves out the executor's start and stop (a
+cluster's start-up and shut-down, paid once per sweep), "with start" includes them.
 
     python benchmarks/bench_sweep.py [--runs 8] [--repeat 3] [--duration S]
 
@@ -38,11 +38,11 @@ def one(executor: str, workers: int, runs: int, duration, out: str) -> dict:
                    progress=False, report=False)
     wall = time.perf_counter() - t0
     per_run = float(df["wall_s"].mean())
-    start = float(df.attrs.get("executor_start_s", 0.0))
+    start = float(df.attrs.get("executor_start_s", 0.0)) + float(df.attrs.get("executor_stop_s", 0.0))
     overhead = (wall - start) * workers / len(df) - per_run
     with_start = wall * workers / len(df) - per_run
     return {"executor": executor, "workers": workers, "runs": len(df), "failed": int((df["error"] != "").sum()),
-            "wall_s": wall, "start_s": start, "runs_per_min": 60.0 * len(df) / wall, "run_s": per_run,
+            "wall_s": wall, "start_stop_s": start, "runs_per_min": 60.0 * len(df) / wall, "run_s": per_run,
             "overhead_s": overhead, "overhead_pct": 100.0 * overhead / per_run,
             "overhead_start_pct": 100.0 * with_start / per_run}
 
@@ -90,14 +90,14 @@ def main(argv=None) -> int:
     print(f"{TASK.name}: {a.runs} runs per sweep, {os.cpu_count()} cores, {len(pairs)} alternating "
           "1-/2-worker pairs")
     print("| executor | workers | sweeps | runs/min (median; range) | speed-up | run [s] | "
-          "executor start [s] | overhead per run [%] | with start [%] |")
+          "executor start + stop [s] | overhead per run [%] | with start + stop [%] |")
     print("|---|---|---|---|---|---|---|---|---|")
     base = st.median(p[0]["runs_per_min"] for p in pairs) if pairs else float("nan")
 
     def line(name, w, rs, speed):
         rate = [r["runs_per_min"] for r in rs]
         print(f"| {name} | {w} | {len(rs)} | {st.median(rate):.1f}; {min(rate):.1f}-{max(rate):.1f} | {speed} | "
-              f"{st.median(r['run_s'] for r in rs):.2f} | {st.median(r['start_s'] for r in rs):.2f} | "
+              f"{st.median(r['run_s'] for r in rs):.2f} | {st.median(r['start_stop_s'] for r in rs):.2f} | "
               f"{st.median(r['overhead_pct'] for r in rs):.1f} | {st.median(r['overhead_start_pct'] for r in rs):.1f} |")
     if pairs:
         ratios = [p[1]["runs_per_min"] / p[0]["runs_per_min"] for p in pairs]

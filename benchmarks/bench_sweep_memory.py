@@ -88,9 +88,10 @@ def main(argv=None) -> int:
     print("| runs done | driver RSS [MiB] | largest worker RSS [MiB] |")
     print("|---|---|---|")
     marks = {}
+    alive = [x for x in samples if x[3] >= a.workers] or samples   # before the workers exit
     for frac in (0.1, 0.5, 1.0):
         n = int(round(frac * a.runs))
-        s = next((x for x in samples if x[0] >= n), samples[-1])
+        s = next((x for x in alive if x[0] >= n), alive[-1])
         marks[frac] = s
         print(f"| {s[0]} | {s[1]:.1f} | {s[2]:.1f} |")
     lo, hi = marks[0.1], marks[1.0]

@@ -67,6 +67,9 @@ class RayExecutor(cf.Executor):
         pass
 
 
+_SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _ray_env() -> None:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 
@@ -83,11 +86,21 @@ def open_executor(executor="local", address: str | None = None, workers: int | N
         raise ExecutorError(f"--workers {workers}: must be >= 1")
     if executor == "local":
         import multiprocessing as mp
+        # one thread per worker for the BLAS/OpenMP pools (as Ray and Dask set for theirs):
+        # the workers already fill the cores; the children inherit the environment at spawn
+        saved = {k: os.environ.get(k) for k in _SINGLE_THREAD_ENV}
+        for k in _SINGLE_THREAD_ENV:
+            os.environ.setdefault(k, "1")
         ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"))
         try:
             yield ex, {"name": "local", "workers": n, "addresses": []}
         finally:
             ex.shutdown(wait=True, cancel_futures=True)
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         return
     if executor == "ray":
         _ray_env()

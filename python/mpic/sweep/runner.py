@@ -56,9 +56,10 @@ def run(task, grid=None, random=None, seeds=None, executor="local", *, address=N
         store.write_meta({"task": str(Path(task).resolve()), "grid": g,
                           "random": {x.path: x.text() for x in r}, "seeds": s,
                           "identify": list(identify), "runs": len(runs)})
-        df, start_s = _execute(runs, store, task, executor, address, workers, run_timeout,
-                               keep_logs, identify, progress, retry_failed)
+        df, (start_s, stop_s) = _execute(runs, store, task, executor, address, workers, run_timeout,
+                                         keep_logs, identify, progress, retry_failed)
         df.attrs["executor_start_s"] = start_s   # executor + workers started and warmed up [s]
+        df.attrs["executor_stop_s"] = stop_s     # last result -> executor shut down [s]
         if report and len(df):
             from mpic.sweep.report import write_report
             write_report(out, df)
@@ -94,7 +95,7 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
     last = time.monotonic()
     every = TABLE_EVERY_S
     futures = {}
-    start_s = 0.0
+    start_s = stop_s = 0.0
     try:
         if todo:
             t_open = time.perf_counter()
@@ -125,6 +126,8 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
                         store.write_table()          # O(rows): spaced out as the table grows
                         last = time.monotonic()
                         every = max(TABLE_EVERY_S, (last - t_w) / TABLE_SHARE)
+                t_done = time.perf_counter()
+            stop_s = time.perf_counter() - t_done
     except KeyboardInterrupt:
         for f in futures:
             f.cancel()
@@ -133,4 +136,4 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
         if bar is not None:
             bar.close()
         df = store.write_table()
-    return df[df["key"].isin(keys)].reset_index(drop=True), start_s
+    return df[df["key"].isin(keys)].reset_index(drop=True), (start_s, stop_s)
