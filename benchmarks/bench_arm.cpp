@@ -120,7 +120,10 @@ int main(int argc, char** argv) {
     ctl.task_state(q, dq, out.p, out.v);  // the dynamics terms alone (Pinocchio)
     t_dyn.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     for (int s = 0; s < sub; ++s) {  // plant: q̈ = ABA(q, q̇, τ)
-      pinocchio::aba(pm, pd, q, dq, out.tau);
+      // Eigen::Ref arguments and the explicit convention match the instantiation compiled into
+      // libpinocchio (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION): no re-instantiation here
+      pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
+                     Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
       dq += h * pd.ddq;
       q += h * dq;
     }

@@ -30,5 +30,5 @@ echo "== Python tests"
 if [ "${MPIC_TEST_ALL:-0}" = "1" ]; then
   python -m pytest -q -m "" tests/python
 else
-  python -m pytest -q tests/python
+  python -m pytest -q --durations=15 tests/python
 fi

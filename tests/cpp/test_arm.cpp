@@ -99,7 +99,10 @@ Loop run_loop(mpic::ArmController& ctl, int steps, unsigned seed, bool adversari
     if ((out.tau.cwiseAbs().array() <= ctl.torque_limits().array() + 1e-9).all()) ++r.within;
     // plant: M q̈ + C + G = τ − Jᵀ f (eq. 1), semi-implicit Euler in 4 substeps
     for (int s = 0; s < 4; ++s) {
-      pinocchio::aba(pm, pd, q, dq, out.tau);
+      // Eigen::Ref arguments and the explicit convention match the instantiation compiled into
+      // libpinocchio (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION): no re-instantiation here
+      pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
+                     Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
       dq += 0.25 * dt * pd.ddq;
       q += 0.25 * dt * dq;
     }
