@@ -30,6 +30,8 @@ from typing import Sequence
 
 import numpy as np
 
+from mpic import paper
+
 
 def _bench_exe() -> str:
     from . import _core
@@ -45,12 +47,12 @@ def _stats(t_us):
 def _paper_problem(H, dt):
     import mpic
 
-    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300, 300, 50, 500, 500, 500])
+    imp = paper.impedance()
     lim = mpic.Limits(6)
-    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
-    lim.position_min[0] = -0.006
-    lim.velocity_min[:2], lim.velocity_max[:2] = -0.02, 0.02
-    lim.acceleration_min[1] = -0.4
+    lim.delta_u_min, lim.delta_u_max = -paper.DELTA_U, paper.DELTA_U
+    lim.position_min[0] = paper.POSITION_MIN_X
+    lim.velocity_min[:2], lim.velocity_max[:2] = -paper.VELOCITY_MAX_XY, paper.VELOCITY_MAX_XY
+    lim.acceleration_min[1] = paper.ACCELERATION_MIN_Y
     return imp, lim
 
 
@@ -66,9 +68,9 @@ def _safety_problem(dt):
     import mpic
     from .safety import reduced_speed_limits
 
-    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300, 300, 50, 500, 500, 500])
+    imp = paper.impedance()
     lim = mpic.Limits(6)
-    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
+    lim.delta_u_min, lim.delta_u_max = -paper.DELTA_U, paper.DELTA_U
     reduced_speed_limits(force_max=SAFETY_FORCE_MAX).apply(lim, use_polytope=True)
     return imp, lim
 

@@ -22,10 +22,11 @@ def _demo(argv: Sequence[str]) -> int:
     import numpy as np
 
     import mpic
+    from mpic import paper
 
     ap = argparse.ArgumentParser(prog="mpic demo", description="IC vs MPIC on the linearized task-space model")
-    ap.add_argument("--horizon", type=int, default=5, help="MPIC horizon H (default 5)")
-    ap.add_argument("--dt", type=float, default=0.002, help="control period [s] (default 0.002)")
+    ap.add_argument("--horizon", type=int, default=paper.HORIZON, help=f"MPIC horizon H (default {paper.HORIZON})")
+    ap.add_argument("--dt", type=float, default=paper.DT, help=f"control period [s] (default {paper.DT:g})")
     ap.add_argument("--steps", type=int, default=3000, help="closed-loop steps (default 3000)")
     a = ap.parse_args(argv)
     if a.horizon < 1:
@@ -34,12 +35,8 @@ def _demo(argv: Sequence[str]) -> int:
         ap.error(f"--dt: must be > 0, got {a.dt}")
     if a.steps < 1:
         ap.error(f"--steps: must be >= 1, got {a.steps}")
-    imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300, 300, 50, 500, 500, 500])
-    lim = mpic.Limits(6)
-    lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
-    lim.position_min[0] = -0.006
-    lim.velocity_max[:2] = 0.02
-    lim.acceleration_min[1] = -0.4
+    imp = paper.impedance()
+    lim = paper.limits(position=True, velocity=True, acceleration=True)
     ctrl = mpic.MPIC(imp, dt=a.dt, horizon=a.horizon, limits=lim)
     ic = mpic.ImpedanceController(imp)
     A, B = ctrl.problem.A, ctrl.problem.B

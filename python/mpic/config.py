@@ -51,6 +51,8 @@ from typing import Any, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from mpic import paper
+
 __all__ = ["ConfigError", "TaskConfig", "load_task", "parse_task", "RobotConfig", "ImpedanceConfig",
            "ImpedanceScheduleConfig", "SchedulePointConfig", "ImpedanceValuesConfig", "TankConfig",
            "ControllerConfig", "LimitsConfig", "SpeedLimitConfig", "ReferenceConfig", "SceneConfig",
@@ -317,9 +319,9 @@ class ImpedanceScheduleConfig(_Base):
 class ImpedanceConfig(_Base):
     """impedance (eq. 5): 6 values (diagonal, x y z rx ry rz) or 6x6 SPD matrices; with
     ``schedule`` these are the base impedance (at t = 0, and out of contact)."""
-    mass: Any = Field(default_factory=lambda: [5.0, 5.0, 5.0, 2.0, 2.0, 2.0])
-    damping: Any = Field(default_factory=lambda: [77.5, 77.5, 31.6, 63.2, 63.2, 63.2])
-    stiffness: Any = Field(default_factory=lambda: [300.0, 300.0, 50.0, 500.0, 500.0, 500.0])
+    mass: Any = Field(default_factory=lambda: list(paper.MASS))          # mpic.paper
+    damping: Any = Field(default_factory=lambda: list(paper.DAMPING))
+    stiffness: Any = Field(default_factory=lambda: list(paper.STIFFNESS))
     schedule: Optional[ImpedanceScheduleConfig] = None
 
     @model_validator(mode="after")

@@ -31,6 +31,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from mpic import paper
+
 __all__ = ["CONFIGS", "FuzzResult", "run_campaign", "main"]
 
 M = 6
@@ -40,9 +42,7 @@ SPECIALS = np.array([np.nan, np.inf, -np.inf, 1e300, -1e300, 5e-324, -5e-324,
 KINDS = ("random", "special", "huge_force", "ref_jump", "u_prev_far", "forms", "time")
 KIND_P = np.array([0.35, 0.25, 0.1, 0.1, 0.05, 0.1, 0.05])
 
-PAPER_M = [5.0, 5.0, 5.0, 2.0, 2.0, 2.0]
-PAPER_D = [77.5, 77.5, 31.6, 63.2, 63.2, 63.2]
-PAPER_K = [300.0, 300.0, 50.0, 500.0, 500.0, 500.0]
+PAPER_M, PAPER_D, PAPER_K = (list(v) for v in (paper.MASS, paper.DAMPING, paper.STIFFNESS))
 
 
 def _spd(rng, diag):

@@ -39,13 +39,15 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from mpic import paper
+
 __all__ = ["CASES", "Case", "PATH", "OBSTACLE", "build_model", "make_reference", "make_limits",
            "run_case", "reproduce", "reproduce_main", "PAPER"]
 
 # ---------------------------------------------------------------------------- setup
-DT = 0.002            # control period [s] (500 Hz)
-HORIZON = 5
-DELTA_U = 0.1         # |du| <= 0.1 (paper IV-B)
+DT = paper.DT         # control period [s] (500 Hz)
+HORIZON = paper.HORIZON
+DELTA_U = paper.DELTA_U   # |du| <= 0.1 (paper IV-B)
 DEPTH = 0.02          # reference below the table top [m]
 APPROACH_HEIGHT = 0.001   # the descent rests this high above the table top before going in [m]
 TASK_ORIGIN_XY = (0.55, 0.0)   # world xy of the task frame (scene default)
@@ -170,15 +172,17 @@ CASES = {
     "unconstrained": Case("unconstrained", "Case 1: no active constraint (MPIC: du box only), "
                           "obstacle on the path", "fig2"),
     "position": Case("position", "Case 2: MPIC with the position constraint p_x >= -0.006 m",
-                     "fig3", (Bound("p_x", "min", -0.006),), 0.5e-3, "m"),
+                     "fig3", (Bound("p_x", "min", paper.POSITION_MIN_X),), 0.5e-3, "m"),
     "velocity": Case("velocity", "Case 3: MPIC with the velocity constraints v_x <= 0.02 m/s, "
                      "v_y <= 0.02 m/s", "fig4",
-                     (Bound("v_x", "max", 0.02), Bound("v_y", "max", 0.02)), 2e-3, "m/s"),
+                     (Bound("v_x", "max", paper.VELOCITY_MAX_XY), Bound("v_y", "max", paper.VELOCITY_MAX_XY)), 2e-3, "m/s"),
     "input": Case("input", "Case 4: MPIC with the input constraint a_y >= -0.4 m/s^2",
-                  "fig5", (Bound("u_y", "min", -0.4),), 1e-9, "m/s^2"),
+                  "fig5", (Bound("u_y", "min", paper.ACCELERATION_MIN_Y),), 1e-9, "m/s^2"),
 }
 
-IMPOSED = {"M": 5.0, "D": 77.5, "K": 300.0}   # x and y components of the impedance
+IMPOSED = {"M": paper.MASS[0], "D": paper.DAMPING[0], "K": paper.STIFFNESS[0]}   # x and y (= the paper's x)
+assert paper.MASS[1] == paper.MASS[0] and paper.DAMPING[1] == paper.DAMPING[0] \
+    and paper.STIFFNESS[1] == paper.STIFFNESS[0]
 #: further IC runs (sensor-noise seeds) of case 1 for the spread of the identification
 IDENT_EXTRA_SEEDS = (1, 2, 3)
 
@@ -204,9 +208,7 @@ def make_limits(case: Case | None, delta_u: float | None = DELTA_U):
 
 def make_mpic(limits):
     import mpic
-    from mpic.sim.loop import PAPER_IMPEDANCE
-    imp = mpic.Impedance(PAPER_IMPEDANCE["mass"], PAPER_IMPEDANCE["damping"],
-                         PAPER_IMPEDANCE["stiffness"])
+    imp = paper.impedance()
     return mpic.MPIC(imp, dt=DT, horizon=HORIZON, limits=limits)
 
 
@@ -482,10 +484,10 @@ def make_figures(name: str, logs: dict, figdir: Path, formats=("png", "svg"), dp
         sv(plots.time_figure(ic, mp, "u", "Fig. 2c - end-effector (commanded) accelerations, "
                              + case.title), "fig2c_accelerations")
     elif name == "position":
-        below = np.flatnonzero(ic["p_x"] < -0.006)       # where IC crosses the bound
+        below = np.flatnonzero(ic["p_x"] < paper.POSITION_MIN_X)       # where IC crosses the bound
         zoom = ((float(ic.t[below[0]]) - 0.5, float(ic.t[below[-1]]) + 0.5) if len(below)
                 else None)
-        sv(plots.trajectory_figure(ic, mp, "Fig. 3 - " + case.title, ob, x_bounds=[-0.006],
+        sv(plots.trajectory_figure(ic, mp, "Fig. 3 - " + case.title, ob, x_bounds=[paper.POSITION_MIN_X],
                                    extra_panel="p_x", probe_radius=0.01, zoom=zoom), "fig3_position")
     elif name == "velocity":
         sv(plots.trajectory_figure(ic, mp, "Fig. 4a - " + case.title, ob, probe_radius=0.01),

@@ -34,6 +34,7 @@ from typing import Callable, Sequence
 import mujoco
 import numpy as np
 
+from mpic import paper
 from mpic.models import IIWA14_XML
 from mpic.robot.arm import Arm
 from mpic.robot.model import RobotModel
@@ -56,13 +57,8 @@ STATUS_BRAKE = 6
 
 M_TASK = 6  # task dimension m (3 translation + 3 rotation)
 
-#: impedance of the paper, section IV-B (mass [kg | kg m^2], damping [Ns/m | Nms/rad],
-#: stiffness [N/m | Nm/rad]), diagonal, order x y z rx ry rz
-PAPER_IMPEDANCE = dict(
-    mass=np.array([5.0, 5.0, 5.0, 2.0, 2.0, 2.0]),
-    damping=np.array([77.5, 77.5, 31.6, 63.2, 63.2, 63.2]),
-    stiffness=np.array([300.0, 300.0, 50.0, 500.0, 500.0, 500.0]),
-)
+#: impedance of the paper, section IV-B (defined in mpic.paper)
+PAPER_IMPEDANCE = paper.PAPER_IMPEDANCE
 
 
 # ---------------------------------------------------------------------------- references
