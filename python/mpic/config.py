@@ -662,6 +662,54 @@ class SceneConfig(_Base):
         return self
 
 
+def arm_settings_fields() -> tuple:
+    """The mpic.ArmSettings fields a task file sets under ``arm_controller`` (dt is 1 / rate)."""
+    from mpic import _core
+    s = _core.ArmSettings()
+    return tuple(k for k in dir(s) if not k.startswith("_") and k not in ("validate", "dt")
+                 and not callable(getattr(s, k)))
+
+
+class ArmControllerConfig(BaseModel):
+    """arm_controller: any field of :class:`mpic.ArmSettings` (the C++ arm controller's
+    settings: pseudo-inverse damping, friction compensation, output low-pass and rate limit,
+    braking, ...). A field left out keeps the value the simulation (or driver) chooses, whose
+    own default is the C++ one; each value is range-checked by ``ArmSettings.validate`` (C++)."""
+    model_config = ConfigDict(extra="allow")
+
+    @model_validator(mode="after")
+    def _check(self):
+        from mpic import _core
+        fields = arm_settings_fields()
+        probs = []
+        for k, v in (self.model_extra or {}).items():
+            if k not in fields:
+                near = difflib.get_close_matches(k, fields, n=1)
+                hint = f" (did you mean {near[0]!r}?)" if near else ""
+                probs.append(((k,), f"unknown arm controller setting{hint}; the fields of mpic.ArmSettings: "
+                                    + ", ".join(fields)))
+                continue
+            st = _core.ArmSettings()
+            cur = getattr(st, k)
+            if isinstance(v, bool) != isinstance(cur, bool) or not isinstance(v, (int, float)):
+                probs.append(((k,), f"must be {'true or false' if isinstance(cur, bool) else 'a number'}, "
+                                    f"got {_fmt(v)}"))
+                continue
+            try:
+                setattr(st, k, bool(v) if isinstance(cur, bool) else float(v))
+                st.validate()
+            except (TypeError, ValueError) as e:
+                msg = str(e)
+                probs.append(((k,), msg.split(": ", 1)[1] if ": " in msg else msg))
+        if probs:
+            raise _Problems(probs)
+        return self
+
+    def overrides(self) -> dict:
+        """{field: value} of the fields the file sets."""
+        return dict(self.model_extra or {})
+
+
 class SensorsConfig(_Base):
     """sensors: the simulated sensor model (mpic.sim.sensors.RobotSensors); the defaults are
     the paper-like setup (50 Hz filtered velocity, raw F/T wrench, ATI Mini40 noise)."""
@@ -721,6 +769,7 @@ class TaskConfig(_Base):
     scene: SceneConfig = Field(default_factory=SceneConfig)
     tank: Optional[TankConfig] = None
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    arm_controller: ArmControllerConfig = Field(default_factory=ArmControllerConfig)
     push: Optional[PushConfig] = None
 
     _base_dir: Optional[str] = None
@@ -891,6 +940,10 @@ class TaskConfig(_Base):
         sensors = dict(self.sensors.kwargs())
         sensors.update(kw.pop("sensors", None) or {})
         kw["sensors"] = sensors
+        arm_settings = self.arm_controller.overrides()
+        arm_settings.update(kw.pop("arm_settings", None) or {})
+        if arm_settings:
+            kw["arm_settings"] = arm_settings
         if self.push is not None and "disturbance" not in kw:
             from mpic.sim.loop import HandPush
             p = self.push

@@ -102,3 +102,39 @@ def test_settings_object_is_a_copy():
     got = c.settings
     got.horizon = 3
     assert c.settings.horizon == 8
+
+
+# ------------------------------------------------------------------ the arm controller's settings
+def _other_arm_value(key, default):
+    if isinstance(default, bool):
+        return not default
+    if math.isinf(default):
+        return 500.0
+    return default * 2.0 if default else 0.01
+
+
+def test_arm_schema_covers_every_arm_settings_field():
+    s = mpic.ArmSettings()
+    public = {k for k in dir(s) if not k.startswith("_") and not callable(getattr(s, k))}
+    assert set(C.arm_settings_fields()) == public - {"dt"}
+
+
+@pytest.mark.parametrize("key", C.arm_settings_fields())
+def test_every_arm_field_from_yaml_reaches_the_arm_controller(key):
+    v = _other_arm_value(key, getattr(mpic.ArmSettings(), key))
+    sim = C.parse_task({"duration": 0.1, "arm_controller": {key: v}}).make_simulation()
+    got = getattr(sim.arm_controller.settings, key)
+    assert got == pytest.approx(v), (key, got, v)
+    base = C.parse_task({"duration": 0.1}).make_simulation().arm_controller.settings
+    for other in C.arm_settings_fields():             # nothing else moved
+        if other != key:
+            assert getattr(sim.arm_controller.settings, other) == getattr(base, other), (key, other)
+
+
+def test_bad_arm_settings_name_the_field():
+    with pytest.raises(C.ConfigError, match=r"arm_controller\.torque_cutof: unknown .*did you mean 'torque_cutoff'"):
+        C.parse_task({"arm_controller": {"torque_cutof": 10.0}})
+    with pytest.raises(C.ConfigError, match=r"arm_controller\.brake_time_constant: must be finite and > 0"):
+        C.parse_task({"arm_controller": {"brake_time_constant": 0.0}})
+    with pytest.raises(C.ConfigError, match=r"arm_controller\.compensate_damping: must be true or false"):
+        C.parse_task({"arm_controller": {"compensate_damping": 1}})

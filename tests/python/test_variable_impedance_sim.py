@@ -352,5 +352,5 @@ def test_robot_driver_takes_the_schedule_and_tank_of_a_task_file(tmp_path):
     q = tmp_path / "plain.yaml"
     q.write_text("controller: {type: ic}\n")
     c, _, online = _from_config(ap, str(q), 0.001)
-    assert c is not None and online == {"impedance_schedule": None, "tank": None}
+    assert c is not None and online == {"impedance_schedule": None, "tank": None, "arm_settings": {}}
 

@@ -304,7 +304,8 @@ class FrankaDriver:
     "none"; ft_sensor: object with ``read()`` (overrides wrench).  posture: (stiffness
     [Nm/rad], damping [Nms/rad]) of the nullspace pull to the start joint positions.
     cutoff: libfranka low-pass cutoff [Hz] (1000 = off); max_recoveries: automatic error
-    recoveries before giving up; realtime: "enforce" or "ignore".
+    recoveries before giving up; realtime: "enforce" or "ignore".  arm_settings: fields of
+    mpic.ArmSettings over the driver's own (task files: ``arm_controller``).
     """
 
     def __init__(self, host: str | None = None, *, robot=None, controller="mpic",
@@ -313,7 +314,8 @@ class FrankaDriver:
                  wrench: str = "auto", ft_sensor=None, posture=(10.0, 2.0),
                  cutoff: float = DEFAULT_CUTOFF, max_recoveries: int = 1,
                  realtime: str = "enforce", sim_plant: str = "auto", friction_eps: float = 0.005,
-                 log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None):
+                 log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None,
+                 arm_settings: dict | None = None):
         if dynamics not in ("pinocchio", "libfranka"):
             raise ValueError(f"dynamics={dynamics!r}: expected 'pinocchio' or 'libfranka'")
         if wrench not in ("auto", "estimate", "torque", "none"):
@@ -397,6 +399,7 @@ class FrankaDriver:
             self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
         self.controller = controller
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
+        self.arm_settings = dict(arm_settings or {})
         self.arm_controller = self._arm_controller()
         # online impedance (task files: impedance.schedule, tank), as in mpic simulate
         self.variable_impedance = None
@@ -425,11 +428,11 @@ class FrankaDriver:
         else:
             raise ValueError(f"controller={ctrl!r}: expected 'mpic', 'ic' or a mpic.MPIC")
         plant = self.plant is not None
-        arm = _core.ArmController(
-            self.arm, imp, dt=self.dt, controller=inner, robot_adds_gravity=True,
-            torque_cutoff=self.cutoff if self.cutoff < MAX_CUTOFF else 0.0,
-            max_torque_rate=MAX_TORQUE_RATE, compensate_damping=plant, compensate_coulomb=plant,
-            friction_velocity=self.friction_eps, max_time_gap=float("inf"))
+        kw = dict(robot_adds_gravity=True, torque_cutoff=self.cutoff if self.cutoff < MAX_CUTOFF else 0.0,
+                  max_torque_rate=MAX_TORQUE_RATE, compensate_damping=plant, compensate_coulomb=plant,
+                  friction_velocity=self.friction_eps, max_time_gap=float("inf"))
+        kw.update(self.arm_settings)               # task file: arm_controller
+        arm = _core.ArmController(self.arm, imp, dt=self.dt, controller=inner, **kw)
         arm.R_ref = self.R_ref
         if self.kp_posture != 0.0 or self.kd_posture != 0.0:
             arm.posture = (self.q0, self.kp_posture, self.kd_posture)
@@ -638,7 +641,8 @@ def _from_config(ap, path: str, dt: float):
             imp = task.make_impedance()
             core = core_module()
             c = imp if hasattr(imp, "update") else core.ImpedanceController(imp)
-        online = {"impedance_schedule": task.make_impedance_schedule(), "tank": task.make_tank()}
+        online = {"impedance_schedule": task.make_impedance_schedule(), "tank": task.make_tank(),
+                  "arm_settings": task.arm_controller.overrides()}
     except (ValueError, TypeError, KeyError, OSError) as e:
         ap.error(f"--config={path!r}: {e}")
     return c, task.make_reference, online

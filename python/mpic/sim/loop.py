@@ -424,6 +424,9 @@ class Simulation:
     tank: an :class:`mpic.EnergyTank` holding the initial impedance: each change of the
         impedance passes through it (:mod:`mpic.sim.impedance`).  With either, the log gets the
         columns :data:`mpic.sim.log.IMPEDANCE_COLUMNS`; needs the core IC or MPIC.
+    arm_settings: fields of :class:`mpic.ArmSettings` for the arm controller, over the ones the
+        simulation sets (friction compensation, velocity lead, braking, pseudo-inverse damping,
+        no time-gap check); e.g. ``{"torque_cutoff": 100.0}`` (task files: ``arm_controller``).
     """
 
     def __init__(self, controller="ic", reference=None, *, duration: float = 10.0,
@@ -438,7 +441,8 @@ class Simulation:
                  faults: Sequence[SensorFault] | None = None, brake_time_constant: float = 0.1,
                  stale_timeout: float = 0.0, ft_timeout: float = 0.25,
                  controller_time: bool | None = None, log_flags: bool | None = None,
-                 arm: Arm | None = None, impedance_schedule: Callable | None = None, tank=None):
+                 arm: Arm | None = None, impedance_schedule: Callable | None = None, tank=None,
+                 arm_settings: dict | None = None):
         _check_number("control_rate", control_rate, lo=0.0, lo_open=True, unit="Hz")
         _check_number("duration", duration, lo=0.0, unit="s")
         _check_number("timestep", timestep, lo=0.0, lo_open=True, unit="s")
@@ -556,12 +560,13 @@ class Simulation:
             imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
             imp_core, inner = core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]), None
             self.custom_law = True
-        self.arm_controller = core.ArmController(
-            self.robot.arm_model(), imp_core, dt=self.dt, controller=inner,
-            compensate_damping=self.robot.friction_compensation,
-            velocity_lead=self.robot.velocity_lead, brake_time_constant=self.brake_time_constant,
-            pinv_damping=self.robot.pinv_damping, pinv_threshold=self.robot.pinv_threshold,
-            max_time_gap=float("inf"))     # the sensors restart the velocity filter after gaps
+        arm_kw = dict(compensate_damping=self.robot.friction_compensation,
+                      velocity_lead=self.robot.velocity_lead, brake_time_constant=self.brake_time_constant,
+                      pinv_damping=self.robot.pinv_damping, pinv_threshold=self.robot.pinv_threshold,
+                      max_time_gap=float("inf"))   # the sensors restart the velocity filter after gaps
+        arm_kw.update(arm_settings or {})            # the caller's (task file: arm_controller)
+        self.arm_controller = core.ArmController(self.robot.arm_model(), imp_core, dt=self.dt,
+                                                 controller=inner, **arm_kw)
         self.arm_controller.task_origin = self.robot.task_origin
         self.arm_controller.R_ref = self.robot.R_ref
         self.sensors.attach(self.arm_controller)       # the wrench at the ee, by the C++ kinematics
