@@ -439,7 +439,7 @@ NB_MODULE(_core, mod) {
   nb::class_<PyMPIC>(mod, "MPIC", "Model predictive impedance controller (eq. 15-25).")
       .def("__init__",
            [](PyMPIC* self, const mpic::Impedance& imp, nb::handle dt, nb::handle horizon, const mpic::Limits* limits,
-              const mpic::MpicSettings* settings, nb::kwargs overrides) {
+              nb::handle weight, const mpic::MpicSettings* settings, nb::kwargs overrides) {
              nb::object s = nb::cast(settings ? *settings : mpic::MpicSettings());  // a copy
              nb::tuple fields = nb::cast<nb::tuple>(s.attr("FIELDS"));
              auto set = [&](const std::string& key, nb::handle value) {
@@ -462,6 +462,7 @@ NB_MODULE(_core, mod) {
              };
              set("dt", dt);
              set("horizon", horizon);
+             if (!weight.is_none()) set("weight", weight);
              for (auto [k, v] : overrides) {
                std::string key = nb::cast<std::string>(k);
                bool known = false;
@@ -477,8 +478,8 @@ NB_MODULE(_core, mod) {
              new (self) PyMPIC(imp, limits ? *limits : mpic::Limits(imp.dim()), nb::cast<const mpic::MpicSettings&>(s));
            },
            "impedance"_a, "dt"_a.none() = nb::none(), "horizon"_a.none() = nb::none(), "limits"_a.none() = nb::none(),
-           "settings"_a.none() = nb::none(), "overrides"_a,
-           "MPIC(impedance, dt=None, horizon=None, limits=None, settings=None, **fields): the settings are "
+           "weight"_a.none() = nb::none(), "settings"_a.none() = nb::none(), "overrides"_a,
+           "MPIC(impedance, dt=None, horizon=None, limits=None, weight=None, settings=None, **fields): the settings are "
            "mpic.MpicSettings() (C++ defaults) or `settings`, with any of its FIELDS given as keywords on top "
            "(None = keep).")
       .def(

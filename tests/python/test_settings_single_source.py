@@ -138,3 +138,15 @@ def test_bad_arm_settings_name_the_field():
         C.parse_task({"arm_controller": {"brake_time_constant": 0.0}})
     with pytest.raises(C.ConfigError, match=r"arm_controller\.compensate_damping: must be true or false"):
         C.parse_task({"arm_controller": {"compensate_damping": 1}})
+
+
+def test_positional_arguments_keep_their_order():
+    """(impedance, dt, horizon, limits, weight) by position, as the constructor took them before."""
+    W = np.diag([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+    lim = mpic.Limits(6)
+    c = mpic.MPIC(IMP, 0.001, 7, lim, W)
+    assert c.settings.dt == pytest.approx(0.001) and c.horizon == 7
+    np.testing.assert_allclose(c.settings.weight, W)
+    s = mpic.MpicSettings()
+    s.weight = [4.0] * 6
+    np.testing.assert_allclose(mpic.MPIC(IMP, settings=s, weight=None).settings.weight, 4.0 * np.eye(6))
