@@ -89,6 +89,15 @@ def _short(c: str) -> str:
     return c[3:] if c.startswith("ov.") else c
 
 
+def _save(fig, path, title):
+    """Lay out, write (110 dpi) and close a figure; (title, path) for the report."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return title, path
+
+
 def write_report(out_dir, df=None) -> Path:
     """Draw the figures and write DIR/report.md from ``df`` (default: DIR/results.parquet)."""
     import matplotlib
@@ -141,11 +150,8 @@ def write_report(out_dir, df=None) -> Path:
         if others and len(groups) > 1:
             axes.flat[0].legend(fontsize=7)
         fig.suptitle(f"metrics against {_short(g)} (mean, +-1 std error bars, min..max band over seeds)")
-        fig.tight_layout()
-        p = out / f"metrics_vs_{_short(g).replace('.', '_').replace('[', '').replace(']', '')}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append((f"Metrics against `{_short(g)}`", p))
+        name = _short(g).replace('.', '_').replace('[', '').replace(']', '')
+        figs.append(_save(fig, out / f"metrics_vs_{name}.png", f"Metrics against `{_short(g)}`"))
     # ---- heat maps for a two-parameter grid
     if len(grid) == 2:
         a, b = grid
@@ -171,11 +177,7 @@ def write_report(out_dir, df=None) -> Path:
                                 color="black" if Z[i, j] > mid else "white")
             fig.colorbar(im, ax=ax, label=_label(m))
             ax.set_title(f"{m}: mean over seeds")
-            fig.tight_layout()
-            p = out / f"heatmap_{m}.png"
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            figs.append((f"Heat map of `{m}`", p))
+            figs.append(_save(fig, out / f"heatmap_{m}.png", f"Heat map of `{m}`"))
     # ---- Pareto front
     summary = None
     if grid and {"track_err_rms", "viol_max"} <= set(ok.columns) and len(ok):
@@ -206,11 +208,8 @@ def write_report(out_dir, df=None) -> Path:
             ax.set_title("tracking error against bound violation")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-            fig.tight_layout()
-            p = out / "pareto.png"
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            figs.append(("Pareto front: tracking error against the largest bound violation", p))
+            figs.append(_save(fig, out / "pareto.png",
+                              "Pareto front: tracking error against the largest bound violation"))
     # ---- report.md
     L = ["# Sweep report", "",
          f"{len(df)} runs, {len(df) - len(ok)} failed; grid parameters: "
