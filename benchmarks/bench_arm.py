@@ -37,7 +37,7 @@ def _stats(t):
 
 def _cpp(steps, H, ic):
     import mpic._core as core
-    from mpic.models import IIWA14_XML
+    from mpic.assets import IIWA14_XML
     exe = os.path.join(os.path.dirname(os.path.abspath(core.__file__)), "bin", "mpic_bench_arm")
     args = [exe, str(IIWA14_XML), "tip", "--steps", str(steps), "--horizon", str(H)] + (["--ic"] if ic else [])
     out = subprocess.run(args, capture_output=True, text=True, check=True).stdout
@@ -50,8 +50,8 @@ def _python_loop(steps, H, ic):
 
     import mpic
     from arm_oracle import PythonStep
-    from mpic.models import IIWA14_XML, TORQUE_LIMITS
-    from mpic.robot.model import RobotModel
+    from mpic.assets import IIWA14_XML, TORQUE_LIMITS
+    from mpic.model.robot_model import RobotModel
 
     P_ = dict(mass=[5, 5, 5, 2, 2, 2], damping=[77.5, 77.5, 31.6, 63.2, 63.2, 63.2],
               stiffness=[300, 300, 50, 500, 500, 500])

@@ -12,7 +12,8 @@ import time
 
 import numpy as np
 
-from mpic.sim.loop import Simulation, core_module, default_task_reference
+from mpic.sim import Simulation
+from mpic.references import default_task_reference
 
 
 def main(argv=None):

@@ -30,7 +30,7 @@ TASK = ROOT / "examples" / "sweep_horizon.yaml"
 
 
 def one(executor: str, workers: int, runs: int, duration, out: str) -> dict:
-    import mpic.sweep as sweep
+    import mpic.experiments.sweep as sweep
     seeds = list(range(runs))
     grid = {"duration": [duration]} if duration else None
     t0 = time.perf_counter()

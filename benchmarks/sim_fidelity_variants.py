@@ -19,9 +19,9 @@ import numpy as np
 
 
 def run(variant: dict, quick: bool):
-    from mpic import reproduce as R
-    from mpic.identify import identify_log
-    from mpic.sim.loop import Simulation
+    from mpic.experiments import reproduce as R
+    from mpic.experiments.identify import identify_log
+    from mpic.sim import Simulation
     from mpic.sim.scene import build_scene_spec
 
     spec = build_scene_spec(obstacle=R.OBSTACLE, friction_model=variant.get("friction", "explicit"))

@@ -8,7 +8,7 @@
 # 3 x 3 x 20 = 180 runs -> results/sweep_horizon/results.parquet, results.csv, report.md.
 # The iiwa 14 on the table under MPIC at 500 Hz with the paper's impedance (the defaults of
 # `impedance`), H = 5, |du| <= 0.1 and p_x >= -0.006 m; the reference goes 2 cm into the table
-# and round the closed path of mpic.reproduce.PATH (offsets from the start pose p0, 5 cm above
+# and round the closed path of mpic.experiments.reproduce.PATH (offsets from the start pose p0, 5 cm above
 # the table top; the first descent segment stops 1 mm above the table), a rigid bar across the
 # +y segment.  Differences from `mpic reproduce`: the bar has the scene friction (0.1; reproduce
 # makes it frictionless, which a task file cannot express), and the waypoints are relative to
@@ -42,6 +42,6 @@ reference:
 scene:
   table: true
   obstacle:
-    center: [0.06, 0.15]          # task frame x y [m] (mpic.reproduce.OBSTACLE)
+    center: [0.06, 0.15]          # task frame x y [m] (mpic.experiments.reproduce.OBSTACLE)
     half_size: [0.10, 0.01, 0.03]
     yaw: -0.6108652              # -35 deg

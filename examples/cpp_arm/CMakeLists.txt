@@ -3,7 +3,7 @@
 #   cmake -S examples/cpp_arm -B build/cpp_arm \
 #     -DCMAKE_PREFIX_PATH="$(python -c 'import mpic; print(mpic.cmake_prefix())');$(python -m cmeel cmake)" \
 #     -DMUJOCO_DIR="$(python -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__))')"
-#   cmake --build build/cpp_arm && build/cpp_arm/mpic_arm_mujoco "$(python -c 'import mpic.models as m; print(m.IIWA14_XML)')"
+#   cmake --build build/cpp_arm && build/cpp_arm/mpic_arm_mujoco "$(python -c 'import mpic.assets as m; print(m.IIWA14_XML)')"
 cmake_minimum_required(VERSION 3.18)
 project(mpic_arm_mujoco CXX)
 set(CMAKE_CXX_STANDARD 17)

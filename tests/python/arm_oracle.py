@@ -4,7 +4,7 @@
 ``joint_torque(robot, ...)`` is the former ``RobotModel.joint_torque`` (eqs. 2-4, damped
 pseudo-inverse, friction compensation, dynamically consistent nullspace, clipping),
 ``posture_torque`` the former ``RobotModel.posture_torque``, ``task_space_torque`` the former
-``mpic.robots.linearization`` law on given terms; ``PythonStep`` chains them with the IC / MPIC
+``mpic.drivers.linearization`` law on given terms; ``PythonStep`` chains them with the IC / MPIC
 update as the simulation loop did.  Call ``robot.update(q, dq)`` first.
 """
 from __future__ import annotations
@@ -133,7 +133,7 @@ class PythonStep:
         return tau, u, p, v
 
 
-# libfranka's output stage (the former mpic.robots.franka.limit_rate / lowpass)
+# libfranka's output stage (the former mpic.drivers.franka.limit_rate / lowpass)
 def limit_rate(tau: np.ndarray, tau_last: np.ndarray, max_rate: float = 1000.0 - 1e-3,
                dt: float = 1e-3) -> np.ndarray:
     """libfranka's limitRate for torques: the change per period is at most max_rate * dt."""

@@ -148,3 +148,18 @@ def kkt_residual(qp, z, y):
         r.append(max(0.0, float(np.max(yy[pos] * (val[pos] - lo[pos]), initial=0.0)) / scale))
         r.append(max(0.0, float(np.max(yy[neg] * (hi[neg] - val[neg]), initial=0.0)) / scale))
     return float(max(r))
+
+
+class NumpyImpedanceController:
+    """Eq. 6 in numpy, u = u_r + M_v^-1 (D_v (v_r - v) + K_v (p_r - p) - f), with the core's call
+    ``update(x0, x_ref, u_ref)``, x0 = [p_dot, p, f_ext], x_ref = [p_dot_r, p_r, 0], u_ref = p_ddot_r.
+    In a Simulation it is a custom law: the arm step takes its u as the command."""
+
+    def __init__(self, mass, damping, stiffness):
+        M, D, K = (np.diag(np.asarray(v, float)) if np.ndim(v) == 1 else np.asarray(v, float)
+                   for v in (mass, damping, stiffness))
+        self.Minv = np.linalg.inv(M)
+        self.K = self.Minv @ np.hstack([D, K, np.eye(len(M))])   # eq. 11
+
+    def update(self, x0, x_ref, u_ref):
+        return u_ref + self.K @ (x_ref - x0)                     # eqs. 8-10

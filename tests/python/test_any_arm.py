@@ -7,11 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mpic.config import load_task
-from mpic.models import IIWA14_XML, fr3_model_path
-from mpic.robot.arm import Arm
-from mpic.sim.log import read_csv
-from mpic.sim.loop import simulate_main
+from mpic.tasks import load_task
+from mpic.assets import IIWA14_XML, fr3_model_path
+from mpic.model.arm import Arm
+from mpic.logs.log import read_csv
+from mpic.cli.simulate import main as simulate_main
 
 from conftest import SHARED_DIR
 
@@ -106,7 +106,7 @@ def test_fr3_urdf_arm_tracks_the_same_circle():
     assert a.is_urdf and a.n == 7 and np.allclose(a.tau_max, [87, 87, 87, 87, 12, 12, 12])
     assert np.all(a.armature == 0.01)                    # URDF: no armature, min_armature added
     # the URDF read by Pinocchio agrees with MuJoCo's import of the same file
-    from mpic.robot.model import RobotModel
+    from mpic.model.robot_model import RobotModel
     import pinocchio as pin
     pm = pin.buildModelFromUrdf(str(a.path))
     pm = pin.buildReducedModel(pm, [pm.getJointId(n) for n in ("fr3_finger_joint1", "fr3_finger_joint2")],
@@ -122,8 +122,8 @@ def test_fr3_urdf_arm_tracks_the_same_circle():
     assert np.abs(M - full.M).max() < 1e-9 and np.abs(d.qfrc_bias - full.nle).max() < 1e-9
     # and no keyframe in the URDF: a well-conditioned home inside the ranges (with the margin),
     # better conditioned than the zero pose clipped into them
-    from mpic.robot.arm import HOME_MARGIN
-    from mpic.robot.home import manipulability
+    from mpic.model.arm import HOME_MARGIN
+    from mpic.model.home import manipulability
     b = Arm("fr3_urdf")
     mg = np.minimum(HOME_MARGIN, 0.1 * (b.q_upper - b.q_lower))
     assert np.all(b.q_home >= b.q_lower + mg - 1e-9) and np.all(b.q_home <= b.q_upper - mg + 1e-9)

@@ -11,9 +11,11 @@ import pinocchio as pin
 import pytest
 
 import mpic
-from mpic.models import IIWA14_XML
-from mpic.robot.model import RobotModel
-from mpic.sim.loop import CircleReference, PAPER_IMPEDANCE, Simulation, default_task_reference
+from mpic.assets import IIWA14_XML
+from mpic.model.robot_model import RobotModel
+from mpic.references import CircleReference, default_task_reference
+from mpic.controllers import PAPER_IMPEDANCE
+from mpic.sim import Simulation
 
 import arm_oracle
 
@@ -56,7 +58,7 @@ class Recorder:
 
 def _fr3_arm():
     pytest.importorskip("franky_sim")
-    from mpic.robot.arm import Arm
+    from mpic.model.arm import Arm
     return Arm("fr3")
 
 
@@ -113,7 +115,7 @@ def _model(name):
     if name == "iiwa14_mjcf":
         return RobotModel(IIWA14_XML, "tip", friction_compensation=False, torque_limits=[1e9] * 7)
     pytest.importorskip("franky_sim")
-    from mpic.robots.franka import fr3_urdf_path
+    from mpic.drivers.franka import fr3_urdf_path
     full = pin.buildModelFromUrdf(str(fr3_urdf_path()))
     lock = [full.getJointId(n) for n in full.names[1:] if not n.startswith("fr3_joint")]
     red = pin.buildReducedModel(full, lock, pin.neutral(full))

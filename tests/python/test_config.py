@@ -1,12 +1,13 @@
-"""Task files (mpic.config): schema validation messages with YAML paths, builders, CLI."""
+"""Task files (mpic.tasks): schema validation messages with YAML paths, builders, CLI."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import mpic
-from mpic.config import ConfigError, load_task, parse_task
-from mpic.sim.loop import CircleReference, ConstantReference, PolynomialPathReference, simulate_main
+from mpic.tasks import ConfigError, load_task, parse_task
+from mpic.references import CircleReference, ConstantReference, PolynomialPathReference
+from mpic.cli.simulate import main as simulate_main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import mpic
-from mpic.models import TORQUE_LIMITS
+from mpic.assets import TORQUE_LIMITS
 from mpic.safety import ISO10218_REDUCED_SPEED, reduced_speed_limits
-from mpic.sim.loop import (PAPER_IMPEDANCE, STATUS_BRAKE, FunctionReference, HandPush, Simulation,
-                           default_task_reference)
+from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE
+from mpic.references import FunctionReference, default_task_reference
+from mpic.sim import HandPush, Simulation
 from mpic.sim.sensors import (EncoderDropout, FaultFlag, FTDropout, FTSpike, Packet,
                               RobotSensors, SensorFreeze)
 
@@ -19,6 +20,13 @@ TAU_MAX = np.array(TORQUE_LIMITS)
 V_BOUND = 0.1        # soft speed bound on x, y for the table task [m/s]
 V_TOL = 0.015        # tolerance on it [m/s] (measured, filtered velocity)
 P_TOL = 0.005        # tolerance on position bounds [m]
+from oracles import NumpyImpedanceController
+
+
+def numpy_ic():
+    """The numpy eq. 6 (an oracle independent of the core) as the simulation's custom law."""
+    from mpic.controllers import PAPER_IMPEDANCE
+    return NumpyImpedanceController(**PAPER_IMPEDANCE)
 
 
 def _imp():
@@ -124,7 +132,7 @@ def test_ft_spikes_500N(nominal):
 
 def test_ft_jump_check_accepts_a_real_step():
     """A persistent step passes one sample late; a single spike never passes."""
-    sim = Simulation("ic", duration=0.0, use_core=False)
+    sim = Simulation(numpy_ic(), duration=0.0)
     s = sim.sensors
     out = []
     for w in [0, 0, 300, 300, 300, 900, 300, 0, 0]:
@@ -165,7 +173,7 @@ def test_encoder_nan_is_treated_as_stale():
 def test_hand_push_40N_half_second():
     """A hand (spring-damper to a moving anchor) pushes the tool with 40 N along +x
     for 0.5 s; soft bound p_x <= p0_x + 20 mm.  IC alone would yield ~40/300 = 0.13 m."""
-    p0 = Simulation("ic", duration=0.0, use_core=False).p0
+    p0 = Simulation(numpy_ic(), duration=0.0).p0
     lim = mpic.Limits(6)
     lim.delta_u_min, lim.delta_u_max = -0.5, 0.5
     lim.position_max[0] = p0[0] + 0.02
@@ -245,7 +253,7 @@ def test_nonfinite_command_from_a_custom_controller():
             return np.full(6, np.nan) if 300 <= self.k < 310 else np.zeros(6)
 
     rec = TruthRecorder()
-    sim = Simulation(Bad(), None, duration=1.0, callback=rec, use_core=False)
+    sim = Simulation(Bad(), None, duration=1.0, callback=rec)
     log = sim.run()
     assert_torques_safe(log, rec)
     assert sim.status_history()["loop"]["CMD_NONFINITE"] == 10
@@ -253,14 +261,14 @@ def test_nonfinite_command_from_a_custom_controller():
 
 
 def test_flags_columns_in_csv(tmp_path):
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
     out = tmp_path / "f.csv"
     sim, log, rec = _run_table([FTSpike([0.5], 500.0)], duration=1.0, out=out)
     back = read_csv(out)
     assert back.columns[-2:] == ["flags", "ctrl_flags"]
     assert int(back["flags"].astype(int).__and__(int(FaultFlag.FT_JUMP)).sum() > 0)
     # without faults the log keeps the historical column set
-    log2 = Simulation("ic", duration=0.1, use_core=False).run()
+    log2 = Simulation(numpy_ic(), duration=0.1).run()
     assert "flags" not in log2.columns
 
 
@@ -295,14 +303,14 @@ def test_validation_messages(call, message):
 
 
 def test_cli_faults_and_speed_limit(capsys, tmp_path):
-    from mpic.sim.loop import simulate_main
+    from mpic.cli.simulate import main as simulate_main
     out = tmp_path / "cli.csv"
     assert simulate_main(["--duration", "3", "--quiet", "--out", str(out), "--fault", "freeze@1:0.2",
                           "--fault", "spike@2", "--fault", "dropout@2.5",
                           "--speed-limit", "reduced"]) == 0
     text = capsys.readouterr().out
     assert "speed limit: 0.250 m/s" in text and "'STALE': 100" in text and "'FT_JUMP': 1" in text
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
     log = read_csv(out)
     assert log.columns[-2:] == ["flags", "ctrl_flags"] and log.n == 1500
 
@@ -324,7 +332,7 @@ def test_cli_faults_and_speed_limit(capsys, tmp_path):
     (["--controller", "ic", "--speed-limit", "hand"], "--speed-limit='hand': needs --controller mpic"),
 ])
 def test_cli_validation(argv, message, capsys):
-    from mpic.sim.loop import simulate_main
+    from mpic.cli.simulate import main as simulate_main
     assert simulate_main(argv + ["--quiet"]) == 2
     assert message in capsys.readouterr().err
 

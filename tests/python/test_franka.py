@@ -1,4 +1,4 @@
-"""Franka FR3 driver (mpic.robots.franka, ``mpic run --robot franka``).
+"""Franka FR3 driver (mpic.drivers.franka, ``mpic run --robot franka``).
 
 The acceptance test starts franky-sim (MuJoCo) on a loopback address as a subprocess,
 runs ``mpic run`` with MPIC for 3.5 s on a small circle with a velocity limit, checks
@@ -38,7 +38,7 @@ def test_driver_step_equals_the_linearization_oracle():
     import pinocchio as pin
 
     import mpic
-    from mpic.robots.franka import fr3_arm_model, fr3_urdf_path
+    from mpic.drivers.franka import fr3_arm_model, fr3_urdf_path
     from arm_oracle import task_space_torque
 
     full = pin.buildModelFromUrdf(str(fr3_urdf_path()))
@@ -76,7 +76,7 @@ def test_rate_limit_and_lowpass():
     """The oracle statements of libfranka's limitRate and lowpassFilter (arm_oracle)."""
     from arm_oracle import limit_rate, lowpass
 
-    from mpic.robots.franka import MAX_TORQUE_RATE
+    from mpic.drivers.franka import MAX_TORQUE_RATE
 
     last = np.zeros(7)
     out = limit_rate(np.r_[3.0, -3.0, 0.5, 0, 0, 0, 0], last)
@@ -87,7 +87,7 @@ def test_rate_limit_and_lowpass():
 
 
 def test_circle_reference_smooth_start():
-    from mpic.robots.franka import CircleReference
+    from mpic.drivers.franka import CircleReference
 
     p0 = np.r_[0.5, 0.0, 0.5, 0, 0, 0]
     ref = CircleReference(p0, radius=0.03, period=4.0, ramp=1.0)
@@ -128,7 +128,7 @@ BAD_FLAGS = [
     (["--ft-sensor", "math:pi"], "--ft-sensor='math:pi': pi is a float, not a callable"),
     (["--ft-sensor", "types:SimpleNamespace"],
      "--ft-sensor='types:SimpleNamespace': SimpleNamespace() returned SimpleNamespace, which has no read()"),
-    # without mpic.config in the checkout, or with it and a missing file
+    # without mpic.tasks in the checkout, or with it and a missing file
     (["--config", "/nonexistent/task.yaml"], "--config='/nonexistent/task.yaml': "),
 ]
 
@@ -166,7 +166,7 @@ class _FakeRobot:
     control raises ControlException at step ``fail_at`` of its first session."""
 
     def __init__(self, pf, fail_at=200):
-        from mpic.robots.franka import fr3_arm_model
+        from mpic.drivers.franka import fr3_arm_model
 
         q = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
         T = np.eye(4)
@@ -216,8 +216,8 @@ class _FakeRobot:
 def test_control_exception_recovered_or_stopped(max_recoveries):
     import pylibfranka as pf
 
-    from mpic.robots.franka import CircleReference, FrankaDriver
-    from mpic.sim.loop import ConstantReference
+    from mpic.drivers.franka import CircleReference, FrankaDriver
+    from mpic.references import ConstantReference
 
     fake = _FakeRobot(pf)
     said = []
@@ -303,7 +303,7 @@ def _mpic_run(host, *args, timeout=150):
 
 def test_franky_sim_mpic_circle(franky_sim_host, tmp_path):
     """MPIC on a 3 cm circle at 47 mm/s peak with |v_i| <= 40 mm/s for 3.5 s."""
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
 
     out = tmp_path / "fr3.csv"
     r = _mpic_run(franky_sim_host, "--duration", "3.5", "--out", str(out), "--wrench", "estimate")
@@ -333,7 +333,7 @@ def test_franky_sim_mpic_circle(franky_sim_host, tmp_path):
 def test_franky_sim_ic_exceeds_the_limit(franky_sim_host, tmp_path):
     """Same circle under IC (no limits): the speed goes past 40 mm/s, so the bound held
     above is MPIC's doing."""
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
 
     out = tmp_path / "ic.csv"
     r = _mpic_run(franky_sim_host, "--duration", "3.0", "--controller", "ic", "--out", str(out))
@@ -345,7 +345,7 @@ def test_franky_sim_ic_exceeds_the_limit(franky_sim_host, tmp_path):
 def test_franky_sim_task_file(franky_sim_host, tmp_path):
     """The task file that `mpic simulate` runs (examples/fr3_circle.yaml: 4 cm circle,
     |v_i| <= 50 mm/s, MPIC at 1 kHz) drives the FR3 through `mpic run --config`."""
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
 
     task = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "fr3_circle.yaml")
     out = tmp_path / "task.csv"
@@ -365,7 +365,7 @@ def test_franky_sim_impedance_schedule_and_tank(franky_sim_host, tmp_path):
     robot, as `mpic simulate` does: the stiffness is stepped down at 1 s and back up at 2 s
     (a raise that the small tank may limit), and the log carries the impedance columns."""
     import yaml
-    from mpic.sim.log import read_csv
+    from mpic.logs.log import read_csv
 
     src = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "fr3_circle.yaml")
     task = yaml.safe_load(open(src))

@@ -1,9 +1,10 @@
 """A short seeded fuzzing campaign through the binding (the full one is
-``python -m mpic.fuzz``, 1,000,000 inputs) and the CLI's argument checks."""
+``python -m mpic.experiments.fuzz``, 1,000,000 inputs) and the CLI's argument checks."""
 import numpy as np
 import pytest
 
-from mpic import fuzz
+from mpic.cli.fuzz import main as fuzz_main
+from mpic.experiments import fuzz
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,7 @@ def test_seeded_and_reproducible():
 
 
 def test_main_prints_summary(capsys):
-    assert fuzz.main(["-n", "500", "--seed", "3", "--configs", "unconstrained_H5", "--quiet"]) == 0
+    assert fuzz_main(["-n", "500", "--seed", "3", "--configs", "unconstrained_H5", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "mpic fuzz --inputs 500 --seed 3" in out and "result: PASS" in out
     assert "mpic fuzz (arm controller): 500 steps" in out and out.count("result: PASS") == 2
@@ -45,7 +46,7 @@ def test_main_prints_summary(capsys):
 def test_arm_campaign_keeps_the_contract():
     """ArmController.step: never raises, finite torques within the limits, a valid status, on
     seeded random and adversarial inputs (wrong shapes and types included)."""
-    from mpic.fuzz_arm import ARM_CONFIGS, KINDS, run_arm_campaign
+    from mpic.experiments.fuzz_arm import ARM_CONFIGS, KINDS, run_arm_campaign
     r = run_arm_campaign(12_000, seed=2)
     assert r.ok, r.summary()
     assert r.exceptions == r.nonfinite == r.torque_limit_violations == r.bad_status == 0
@@ -70,7 +71,7 @@ def test_arm_campaign_keeps_the_contract():
     (["--arm-inputs", "-3"], "--arm-inputs=-3: must be >= 0"),
 ])
 def test_cli_validation(argv, message, capsys):
-    assert fuzz.main(argv + ["--quiet"]) == 2
+    assert fuzz_main(argv + ["--quiet"]) == 2
     assert message in capsys.readouterr().err
 
 

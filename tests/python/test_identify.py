@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mpic.identify import (identify_axis, identify_log, lowpass, percent_errors,
+from mpic.experiments.identify import (identify_axis, identify_log, lowpass, percent_errors,
                            second_difference)
-from mpic.sim.log import SimLog
+from mpic.logs.log import SimLog
 
 DT = 0.002
 T_END = 12.0

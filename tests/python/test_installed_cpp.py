@@ -33,7 +33,7 @@ def test_arm_example_with_mujoco_runs_a_closed_loop(tmp_path):
     closed loop: MPIC on a circle, the 40 mm/s bound held, no braking, finite torques."""
     import mujoco
 
-    from mpic.models import IIWA14_XML
+    from mpic.assets import IIWA14_XML
 
     prefix = mpic.cmake_prefix()
     cmeel = subprocess.run([sys.executable, "-m", "cmeel", "cmake"], capture_output=True, text=True, check=True)

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from mpic.sim.log import COLUMNS, SimLog, read_csv
+from mpic.logs.log import COLUMNS, SimLog, read_csv
 
 
 def _data_lines(path):

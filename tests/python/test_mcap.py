@@ -15,7 +15,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from mpic.sim.log import (COLUMNS, FAULT_COLUMNS, MCAP_CHANNELS, SimLog, log_format, read_csv,
+from mpic.logs.log import (COLUMNS, FAULT_COLUMNS, MCAP_CHANNELS, SimLog, log_format, read_csv,
                           read_log, read_mcap)
 
 DURATION = 3.0          # [s] simulated
@@ -28,7 +28,8 @@ def run(tmp_path_factory):
     """IC in free space (no table, no obstacle) following a sinusoid in x and y while a
     multi-sine force pushes the tool: rich enough to identify M, D, K.  The MCAP is the
     run's own log; the CSV holds the same rows (written from the returned log)."""
-    from mpic.sim.loop import Simulation, SinusoidReference
+    from mpic.sim import Simulation
+    from mpic.references import SinusoidReference
     from mpic.sim.scene import build_scene
 
     d = tmp_path_factory.mktemp("mcap")
@@ -121,7 +122,7 @@ def test_cli_plot_and_identify_on_mcap(run, tmp_path, capsys):
     import matplotlib.image as mpimg
 
     from mpic.cli import main
-    from mpic.logplot import FIGURES
+    from mpic.logs.figures import FIGURES
 
     d, _ = run
     out = tmp_path / "fig"

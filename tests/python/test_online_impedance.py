@@ -284,7 +284,7 @@ def test_arm_controller_set_impedance_reaches_the_impedance_law(law):
     """After ArmController.set_impedance, out.u is the IC law (eq. 6) of the new impedance on
     out.p, out.v (the MPIC unconstrained), from the next step on."""
     pytest.importorskip("pinocchio")
-    from mpic.models import IIWA14_XML
+    from mpic.assets import IIWA14_XML
 
     rng = np.random.default_rng(10)
     arm = mpic.ArmModel(str(IIWA14_XML), "tip")

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from mpic.sim.log import COLUMNS, read_csv
+from mpic.logs.log import COLUMNS, read_csv
 
 CASES = ("unconstrained", "position", "velocity", "input")
 FIGURES = ("fig2a_trajectories", "fig2b_velocities", "fig2c_accelerations", "fig3_position",
@@ -143,7 +143,7 @@ def test_position_hold_reported(quick_run):
 
 
 def test_case_subset_and_bad_case(tmp_path, capsys):
-    from mpic.reproduce import reproduce_main
+    from mpic.cli.reproduce import main as reproduce_main
     with pytest.raises(SystemExit):
         reproduce_main(["--case", "bogus", "--out", str(tmp_path)])
     assert reproduce_main(["--case", "input", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
@@ -156,7 +156,7 @@ def test_case_subset_and_bad_case(tmp_path, capsys):
 def test_full_velocity_case(tmp_path):
     """The main run's velocity case (full path): IC exceeds v_x, v_y <= 0.02 m/s, MPIC holds
     both within 2 mm/s."""
-    from mpic.reproduce import reproduce
+    from mpic.experiments.reproduce import reproduce
     s = reproduce(tmp_path, cases=("velocity",), progress=False)
     for bound, v in s["cases"]["velocity"]["violation"].items():
         assert v["ic"] > 2e-3 and v["mpic"] <= 2e-3, (bound, v)

@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mpic.models import IIWA14_XML, TORQUE_LIMITS
-from mpic.robot.model import RobotModel, rotation_error
+from mpic.assets import IIWA14_XML, TORQUE_LIMITS
+from mpic.model.robot_model import RobotModel, rotation_error
 from mpic.sim.scene import build_scene
 
 from conftest import SHARED_DIR

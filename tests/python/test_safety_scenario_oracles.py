@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import mpic
-from mpic.bench import _safety_reference
+from mpic.experiments.bench import _safety_reference
 from mpic.safety import reduced_speed_limits
 from oracles import clarabel_qp, kkt_residual, random_spd
 

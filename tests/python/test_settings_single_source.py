@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mpic
-import mpic.config as C
+import mpic.tasks as C
 
 IMP = mpic.Impedance([5.0] * 6, [77.5] * 6, [300.0] * 6)
 # fields the controller resolves when it is built (0 = auto -> a value)

@@ -1,6 +1,6 @@
 """Closed-loop acceptance tests: linearization on the true state, IC response, contact,
-nullspace, sensors, logs, meshes.  The IC used here is the pure-numpy eq. (6) stand-in
-(``use_core=False``) unless stated, so the tests do not depend on the compiled core."""
+nullspace, sensors, logs, meshes.  The IC used here is the numpy eq. (6) of tests/oracles.py,
+run as a custom law of the C++ arm step, unless stated."""
 import csv
 import os
 from pathlib import Path
@@ -10,16 +10,26 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mpic.models import TORQUE_LIMITS
-from mpic.sim import (PAPER_IMPEDANCE, Box, ConstantReference, FunctionReference, SimLog,
-                      Simulation, StepReference, build_scene, read_csv, simulate_main)
-from mpic.sim.loop import PolynomialPathReference, core_module
+from mpic.assets import TORQUE_LIMITS
+from mpic.controllers import PAPER_IMPEDANCE
+from mpic.sim import Box, Simulation, build_scene
+from mpic.references import ConstantReference, FunctionReference, StepReference
+from mpic.logs import SimLog, read_csv
+from mpic.cli.simulate import main as simulate_main
+from mpic.references import PolynomialPathReference
 from mpic.sim.sensors import LowPass
 
+from oracles import NumpyImpedanceController
 from conftest import SHARED_DIR
 
 MENAGERIE = SHARED_DIR / "robots" / "menagerie"
 K_V = PAPER_IMPEDANCE["stiffness"]
+
+
+def numpy_ic():
+    """The numpy eq. 6 (an oracle independent of the core) as the simulation's custom law."""
+    from mpic.controllers import PAPER_IMPEDANCE
+    return NumpyImpedanceController(**PAPER_IMPEDANCE)
 
 
 def true_contact_force(m, d, geom_name="probe_ball"):
@@ -71,7 +81,7 @@ def test_home_keyframe_tip_down_above_table():
 def test_menagerie_meshes_identical_dynamics(monkeypatch):
     """Acceptance 6: MENAGERIE_ROOT -> mesh visuals, same dynamics."""
     monkeypatch.setenv("MENAGERIE_ROOT", str(MENAGERIE))
-    from mpic.models import menagerie_iiwa_dir
+    from mpic.assets import menagerie_iiwa_dir
     root = menagerie_iiwa_dir()
     assert root is not None
     mm = build_scene(meshes=os.environ["MENAGERIE_ROOT"])
@@ -94,7 +104,7 @@ def test_menagerie_meshes_identical_dynamics(monkeypatch):
             mujoco.mj_forward(m, d)
         assert np.allclose(d0.qacc, dm.qacc, atol=1e-10)
     # and it runs closed loop
-    log = Simulation("ic", model=mm, duration=0.2, use_core=False).run()
+    log = Simulation(numpy_ic(), model=mm, duration=0.2).run()
     assert np.all(np.isfinite(log.data))
 
 
@@ -112,7 +122,7 @@ def test_ft_sensor_reads_zero_in_free_space_at_rest():
     """Gravity of the tool compensated at several orientations; noise/bias handled."""
     m = build_scene(obstacle=None, table=False)
     d = mujoco.MjData(m)
-    sim = Simulation("ic", model=m, use_core=False, sensors=dict(ft_noise_std=(0, 0)))
+    sim = Simulation(numpy_ic(), model=m, sensors=dict(ft_noise_std=(0, 0)))
     rng = np.random.default_rng(6)
     for _ in range(5):
         q = rng.uniform(-1.5, 1.5, 7)
@@ -129,7 +139,7 @@ def test_ft_sensor_reads_zero_in_free_space_at_rest():
 
 def test_velocity_is_filtered_derivative_not_truth():
     m = build_scene(obstacle=None, table=False)
-    s = Simulation("ic", model=m, duration=0.3, use_core=False,
+    s = Simulation(numpy_ic(), model=m, duration=0.3,
                    reference=lambda sim: StepReference(sim.p0, sim.p0 + np.r_[0.02, 0, 0, 0, 0, 0], 0.0))
     true_dq = []
     s.callback = lambda sim, k: true_dq.append(sim.data.qvel[:7].copy())
@@ -166,7 +176,7 @@ def test_free_space_realised_acceleration_equals_command():
     sid = m.site("tip").id
     amp = np.array([0.03, 0.04, 0.03, 0.1, 0.1, 0.15])
     freq = np.array([0.6, 0.45, 0.8, 0.7, 0.55, 0.5])
-    sim = Simulation("ic", model=m, duration=5.0, use_core=False)
+    sim = Simulation(numpy_ic(), model=m, duration=5.0)
     sim.controller = _AccelCommand(sim.p0.copy(), amp, freq)
     vel = np.zeros(6)
     v_true = []
@@ -205,7 +215,7 @@ def test_ic_step_response_matches_impedance_ode():
     """Acceptance 2a: reference step in free space -> response of eq. (5) within 3 %."""
     m = build_scene(obstacle=None, table=False)
     step = np.array([0.03, -0.03, 0.03, 0.05, -0.05, 0.05])
-    sim = Simulation("ic", model=m, duration=2.5, use_core=False,
+    sim = Simulation(numpy_ic(), model=m, duration=2.5,
                      reference=lambda s: StepReference(s.p0, s.p0 + step, 0.1))
     log = sim.run()
     t = log.t
@@ -230,7 +240,7 @@ def test_static_deflection_under_external_wrench():
         if t >= 0.2:
             sim.data.xfrc_applied[bid, :3] = F
             sim.data.xfrc_applied[bid, 3:] = T
-    sim = Simulation("ic", model=m, duration=4.0, use_core=False, disturbance=push)
+    sim = Simulation(numpy_ic(), model=m, duration=4.0, disturbance=push)
     log = sim.run()
     d = sim.data
     tip = d.site("tip").xpos
@@ -265,7 +275,7 @@ def test_pressing_on_table_gives_kz_times_depth():
     depth = 0.04
     m = build_scene(obstacle=None)
     forces = []
-    sim = Simulation("ic", _press_reference(depth), model=m, duration=3.0, use_core=False,
+    sim = Simulation(numpy_ic(), _press_reference(depth), model=m, duration=3.0,
                      callback=lambda s, k: forces.append(true_contact_force(s.model, s.data)))
     log = sim.run()
     last = log.t > 2.2
@@ -291,7 +301,7 @@ def test_hitting_obstacle_is_stable():
         a = np.r_[0, 0, -0.01, 0, 0, 0]
         b = np.r_[0, 0.16, -0.01, 0, 0, 0]
         return PolynomialPathReference([p0, a, b], [1.0, 1.0], t0=0.1)
-    sim = Simulation("ic", ref, model=m, duration=6.0, use_core=False)
+    sim = Simulation(numpy_ic(), ref, model=m, duration=6.0)
     log = sim.run()
     fy = log["f_y"]
     t = log.t
@@ -313,7 +323,7 @@ def test_nullspace_posture_moves_elbow_not_ee():
     m = build_scene(obstacle=None, table=False)
     elbow = m.body("link4").id
     tip = m.site("tip").id
-    sim = Simulation("ic", model=m, duration=4.0, use_core=False, posture=(None, 10.0, 4.0))
+    sim = Simulation(numpy_ic(), model=m, duration=4.0, posture=(None, 10.0, 4.0))
     q_target = sim.q_posture.copy()
     traj = []
 
@@ -342,7 +352,7 @@ def test_log_columns_and_incremental_csv(tmp_path):
         if k == 700:                     # 1.4 s: the first second must be on disk already
             with open(out) as fh:
                 seen["rows"] = sum(1 for _ in fh) - 1
-    sim = Simulation("ic", duration=2.0, use_core=False, out=out, callback=peek)
+    sim = Simulation(numpy_ic(), duration=2.0, out=out, callback=peek)
     log = sim.run()
     assert seen["rows"] >= 500
     with open(out) as fh:
@@ -367,7 +377,6 @@ def test_cli_simulate(tmp_path, capsys):
     assert simulate_main(["--controller", "ic", "--timestep", "0.003", "--quiet"]) == 2
 
 
-@pytest.mark.skipif(core_module() is None, reason="mpic._core not built")
 def test_mpic_equals_ic_without_constraints():
     """MPIC without active constraints behaves as IC (section III) in the closed loop."""
     m = build_scene(obstacle=None, table=False)

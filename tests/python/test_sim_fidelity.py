@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpic import reproduce as R
+from mpic.experiments import reproduce as R
 
 M_IMP, D_IMP, K_IMP = 5.0, 77.5, 300.0
 
@@ -75,7 +75,7 @@ def _lowpass(x, hz, dt):
 
 
 def _plain_fit(log, ax, dt=R.DT):
-    """Eq. 5 by least squares, independently of mpic.identify: a = second difference of p, v
+    """Eq. 5 by least squares, independently of mpic.experiments.identify: a = second difference of p, v
     and f as logged, all through the same 5 Hz zero-phase low-pass, no extra regressor, on the
     samples in contact with the table (|f_z| > 0.2 N), edges dropped."""
     p, v, f = log[f"p_{ax}"], log[f"v_{ax}"], log[f"f_{ax}"]
@@ -98,9 +98,9 @@ def test_plain_eq5_fit_identifies_the_imposed_impedance(runs, ax):
 
 
 def test_force_rate_diagnostic_damping(runs):
-    """The force-rate fit (mpic.identify, as in the report) keeps D_v within 2 %. (Its mass is
+    """The force-rate fit (mpic.experiments.identify, as in the report) keeps D_v within 2 %. (Its mass is
     not a target: see the report's notes.)"""
-    from mpic.identify import identify_log
+    from mpic.experiments.identify import identify_log
     est = identify_log(runs["unconstrained"]["ic"], ("x", "y"), force_rate=("x", "y", "z"), lowpass_hz=5.0)
     for ax, e in est.items():
         assert abs(e.D / D_IMP - 1) <= 0.02, (ax, e.D)

@@ -18,8 +18,8 @@ import pytest
 pd = pytest.importorskip("pandas")
 pytest.importorskip("pyarrow")
 
-import mpic.sweep as sweep  # noqa: E402
-from mpic.sweep.metrics import run_metrics  # noqa: E402
+import mpic.experiments.sweep as sweep  # noqa: E402
+from mpic.experiments.sweep.metrics import run_metrics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -81,8 +81,8 @@ def _can_unshare() -> str | None:
 
 CLUSTER_SCRIPT = """\
 import json, sys
-import mpic.sweep as sweep
-from mpic.sweep.executors import open_executor
+import mpic.experiments.sweep as sweep
+from mpic.experiments.sweep.executors import open_executor
 
 if __name__ == "__main__":
     name, task, grid = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
@@ -90,10 +90,10 @@ if __name__ == "__main__":
         addrs = list(info["addresses"])
         df = sweep.run(task, grid=grid, seeds=3, executor=ex, progress=False)
         if name == "ray":
-            from mpic.sweep.executors import ray_addresses
+            from mpic.experiments.sweep.executors import ray_addresses
             addrs += ray_addresses()
         else:
-            from mpic.sweep.executors import dask_addresses
+            from mpic.experiments.sweep.executors import dask_addresses
             addrs += dask_addresses(info["client"])
     print("RESULT" + json.dumps({"addresses": addrs, "rows": df.to_dict(orient="records")}, default=str))
 """
@@ -173,7 +173,7 @@ def test_local_sweep_table(local_rows, tmp_path):
 
 # ------------------------------------------------------------------ (e) reproducible
 def test_row_reproduced_by_a_plain_simulation(local_rows):
-    from mpic.config import load_task
+    from mpic.tasks import load_task
     task, df = local_rows
     row = df.iloc[7]
     ov = {k[3:]: (v.item() if hasattr(v, "item") else v) for k, v in row.items() if k.startswith("ov.")}

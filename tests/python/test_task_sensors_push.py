@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-import mpic.config as C
+import mpic.tasks as C
 
 
 def test_sensors_and_push_reach_the_simulation():

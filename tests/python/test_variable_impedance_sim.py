@@ -14,9 +14,10 @@ import pytest
 import yaml
 
 import mpic
-from mpic.config import ConfigError, load_task, parse_task
-from mpic.sim.log import COLUMNS, IMPEDANCE_COLUMNS, columns, read_csv, read_mcap
-from mpic.sim.loop import HandPush, simulate_main
+from mpic.tasks import ConfigError, load_task, parse_task
+from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, columns, read_csv, read_mcap
+from mpic.sim import HandPush
+from mpic.cli.simulate import main as simulate_main
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "variable_stiffness.yaml"
@@ -178,7 +179,9 @@ def test_no_schedule_no_tank_keeps_the_columns_and_the_run():
 
 
 def test_schedule_needs_the_core_controller():
-    from mpic.sim.loop import NumpyImpedanceController, Simulation, PAPER_IMPEDANCE
+    from oracles import NumpyImpedanceController
+    from mpic.sim import Simulation
+    from mpic.controllers import PAPER_IMPEDANCE
     ctrl = NumpyImpedanceController(**PAPER_IMPEDANCE)
     sched = parse_task({"impedance": {"schedule": {"type": "time", "points": [{"t": 0.1, "stiffness": K_A}]}}})
     with pytest.raises(ValueError, match="impedance_schedule / tank: need the core IC or MPIC"):
@@ -330,7 +333,7 @@ def test_figure_next_to_a_log_file_and_none_without_a_schedule(tmp_path, capsys)
 
 
 def test_variable_impedance_figure_reads_a_log(tmp_path):
-    from mpic import plots
+    from mpic.experiments import figures as plots
     d = copy.deepcopy(CONTACT)
     d["duration"] = 0.3
     log = parse_task(d).make_simulation().run()
@@ -343,7 +346,7 @@ def test_variable_impedance_figure_reads_a_log(tmp_path):
 
 def test_robot_driver_takes_the_schedule_and_tank_of_a_task_file(tmp_path):
     import argparse
-    from mpic.robots.franka import _from_config
+    from mpic.cli.run import _from_config
     p = tmp_path / "task.yaml"
     p.write_text(yaml.safe_dump(CONTACT))
     ap = argparse.ArgumentParser(prog="mpic run")

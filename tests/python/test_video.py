@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("imageio_ffmpeg")
-from mpic.sim.loop import Simulation, default_task_reference, simulate_main  # noqa: E402
+from mpic.sim import Simulation
+from mpic.references import default_task_reference
+from mpic.cli.simulate import main as simulate_main
 from mpic.sim.video import VideoRecorder, check_video_path, offscreen_gl_context, read_video_info  # noqa: E402
 
 

@@ -5,7 +5,7 @@ World frame: origin at the robot base, z up.  The table top is the plane
 top and axes aligned with the world, so the task (x, y) plane is the table top.
 
 The robot is ``mpic/models/iiwa14.xml`` or any arm prepared by
-:class:`mpic.robot.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
+:class:`mpic.model.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
 are added with ``mujoco.MjSpec``.  For another arm than the bundled iiwa 14 the default
 task frame is placed under the end effector's home position and the table top
 ``hover`` (5 cm) below the lowest point of the tool at home (the ee point, or the tool's
@@ -24,7 +24,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from mpic.models import FT_BODY, FT_SITE, IIWA14_XML, PAYLOAD_BODY, menagerie_iiwa_dir
+from mpic.assets import FT_BODY, FT_SITE, IIWA14_XML, PAYLOAD_BODY, menagerie_iiwa_dir
 
 __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_frame",
            "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP", "OBSTACLE_SOLREF"]
@@ -302,7 +302,7 @@ def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     Keyword-only extras: ``table`` (bool, default True), ``task_origin_xy`` (world
     (x, y) of the task-frame origin on the table top, default (0.55, 0)),
     ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``,
-    ``robot`` (a :class:`mpic.robot.arm.Arm`; default: the bundled iiwa 14 file),
+    ``robot`` (a :class:`mpic.model.arm.Arm`; default: the bundled iiwa 14 file),
     ``hover`` [m], ``friction_model``, ``payload`` (``{"mass": kg, "com": [m] in the F/T
     sensor frame}``: an unknown payload on the tool, a payload error; see ``_add_payload``).
     """

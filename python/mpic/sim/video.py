@@ -1,6 +1,6 @@
 """MP4 videos of a closed-loop run, rendered offscreen while it runs.
 
-:class:`VideoRecorder` is a :class:`mpic.sim.loop.Simulation` callback (it can wrap
+:class:`VideoRecorder` is a :class:`mpic.sim.Simulation` callback (it can wrap
 another callback).  Every ``1 / fps`` of *simulated* time (the first frame at
 t = 1/fps, so a run of T s gives ``round(T * fps)`` frames) it renders the MuJoCo scene
 with overlays and streams the frame to an H.264 encoder (the ffmpeg binary of the
@@ -18,7 +18,7 @@ Drawn on top of the model (robot, table, obstacle):
   violated) and a legend.
 
 Bounds are ``(signal, "min"|"max", value)`` triples or objects with these attributes
-(:class:`mpic.reproduce.Bound`).  Signals: ``p_x``, ``v_y``, ``u_z``, ``a_x``, ``f_y``
+(:class:`mpic.experiments.reproduce.Bound`).  Signals: ``p_x``, ``v_y``, ``u_z``, ``a_x``, ``f_y``
 (task frame, SI units; p/v/a/f measured by the loop's sensors, u the applied command)
 and ``speed`` (|v| of the translation [m/s]).
 
@@ -145,7 +145,7 @@ def offscreen_gl_context(width: int, height: int):
 
 # ---------------------------------------------------------------------------- recorder
 class VideoRecorder:
-    """Render a :class:`~mpic.sim.loop.Simulation` to an MP4 while it runs.
+    """Render a :class:`~mpic.sim.Simulation` to an MP4 while it runs.
 
     path: output file, must end in .mp4 (its directory must exist).
     fps: frames per second of simulated time, 0 < fps <= 240 (a frame is taken at the

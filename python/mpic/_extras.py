@@ -1,0 +1,48 @@
+"""Optional extras: which PyPI extra of mpic provides which module, and the one-line hint a
+missing one gives.  ``pip install mpic`` is the controller alone (numpy, and the Pinocchio and
+qpOASES libraries that the compiled core links); the rest comes with an extra:
+
+=========  ==============================================================================
+extra      adds
+=========  ==============================================================================
+sim        the MuJoCo simulation, task files, logs and identification (mujoco, scipy,
+           pyyaml, pydantic, tqdm, mcap, imageio-ffmpeg)
+franka     the Franka driver (pylibfranka), task files and logs
+plots      figures (matplotlib)
+bench      the QP solvers that ``mpic bench`` measures against (daqp, osqp, proxsuite, piqp)
+sweep      ``mpic sweep`` results tables (pandas, pyarrow); ray and dask add the executors
+all        all of the above
+=========  ==============================================================================
+"""
+from __future__ import annotations
+
+import importlib.util
+
+__all__ = ["EXTRAS", "MissingExtra", "missing", "require"]
+
+#: import name -> the extra that installs it (the first of several that do)
+EXTRAS = {
+    "mujoco": "sim", "scipy": "sim", "yaml": "sim", "pydantic": "sim", "tqdm": "sim", "mcap": "sim",
+    "imageio_ffmpeg": "sim", "pylibfranka": "franka", "matplotlib": "plots", "daqp": "bench",
+    "osqp": "bench", "proxsuite": "bench", "piqp": "bench", "pandas": "sweep", "pyarrow": "sweep",
+    "ray": "ray", "dask": "dask", "distributed": "dask",
+}
+
+
+class MissingExtra(ImportError):
+    """A module of an optional extra is not installed; ``str()`` is the one-line hint."""
+
+
+def missing(*modules: str) -> list[str]:
+    """The modules among ``modules`` that cannot be imported."""
+    return [m for m in modules if importlib.util.find_spec(m) is None]
+
+
+def require(what: str, *modules: str) -> None:
+    """Raise :class:`MissingExtra` naming the extra(s) to install when a module is missing."""
+    gone = missing(*modules)
+    if gone:
+        extras = sorted({EXTRAS.get(m, "all") for m in gone})
+        spec = ",".join(extras)
+        raise MissingExtra(f"{what} needs {', '.join(gone)}, which {'is' if len(gone) == 1 else 'are'} "
+                           f"not installed: pip install 'mpic[{spec}]' (or 'mpic[all]')")

@@ -1,0 +1,5 @@
+import sys
+
+from mpic.cli import main
+
+sys.exit(main())

@@ -1,0 +1,58 @@
+"""``mpic reproduce``: the paper's four experiments and Table I (:mod:`mpic.experiments.reproduce`)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mpic.experiments.reproduce import CASES, reproduce
+
+DESCRIPTION = ("The paper's four experiments (section IV) on the "
+                                             "simulated iiwa 14: CSV logs, figures, Table I, summary.")
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--out", default="results", help="output directory (default: results/)")
+    ap.add_argument("--case", nargs="+", choices=list(CASES), default=None,
+                    help="cases to run (default: all)")
+    ap.add_argument("--quick", action="store_true", help="short path, PNG only (for tests)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="cases in parallel processes (default: one per core; 1 = serial)")
+    ap.add_argument("--video", action="store_true",
+                    help="also render the MPIC run of each case to DIR/videos/<case>.mp4 "
+                         "(H.264, 30 fps, 640x480, offscreen)")
+
+
+def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
+    cases = a.case or list(CASES)
+    try:
+        s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video, jobs=a.jobs)
+    except (RuntimeError, ValueError) as e:
+        print(f"mpic reproduce: error: {e}", file=sys.stderr)
+        return 2
+    for name, c in s["cases"].items():
+        d = c["ic_vs_mpic_mm"]
+        line = (f"{name:13s} IC-MPIC mean {d['x']['mean']:+.3f}/{d['y']['mean']:+.3f} mm "
+                f"std {d['x']['std']:.3f}/{d['y']['std']:.3f} mm")
+        for k, v in c["violation"].items():
+            line += f" | {k}: IC {v['ic']:+.4g} MPIC {v['mpic']:+.4g} {v['unit']}"
+        if "nolimits_vs_ic" in c:
+            line += f" | no-limits vs IC {c['nolimits_vs_ic']['max_abs_position_m']:.1e} m"
+        print(line)
+        for meth, label in (("plain_eq5", "plain eq. 5"), ("force_rate", "force-rate diagnostic")):
+            idn = c["identification"]["ic"][meth]
+            print(" " * 14 + f"identified (IC, {label}): " + "; ".join(
+                f"{ax}: M {e['M']:.3f} D {e['D']:.2f} K {e['K']:.2f} "
+                f"({e['err_pct']['M']:+.1f}/{e['err_pct']['D']:+.1f}/{e['err_pct']['K']:+.1f} %)"
+                for ax, e in idn.items()))
+    fails = [f"{n}: {k}" for n, c in s["cases"].items() for k, v in c["acceptance"].items() if not v]
+    print(f"wrote {a.out}/summary.json, {a.out}/report.md ({s['setup']['wall_s']:.1f} s)"
+          + (f"; acceptance checks not met: {fails}" if fails else "; all acceptance checks met"))
+    return 0
+
+
+def main(argv=None) -> int:
+    """``mpic reproduce ARGS``, from Python: the exit code."""
+    from mpic.cli import main as cli_main
+    return cli_main(["reproduce", *(argv or [])])

@@ -1,0 +1,228 @@
+"""``mpic run``: IC / MPIC on a real robot (the Franka FR3 through pylibfranka, or franky-sim)."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import os
+import signal
+import sys
+
+import numpy as np
+
+from mpic import _core
+from mpic.drivers.franka import DEFAULT_CUTOFF, DELTA_T, MAX_CUTOFF, FrankaDriver, default_limits
+from mpic.references import CircleReference
+
+DESCRIPTION = ("IC / MPIC on a real robot (Franka FR3 through pylibfranka, 1 kHz torque "
+                    "loop), or on franky-sim. Default task: a small circle in x-y through the "
+                    "start pose under MPIC with a velocity limit.")
+
+
+def _num(ap, flag, text, lo=None, lo_open=False, hi=None, unit=""):
+    u = f" [{unit}]" if unit else ""
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        ap.error(f"{flag}={text!r}: expected a number{u}")
+    if not math.isfinite(v):
+        ap.error(f"{flag}={text!r}: must be finite{u}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        ap.error(f"{flag}={text!r}: must be {'>' if lo_open else '>='} {lo:g}{u}")
+    if hi is not None and v > hi:
+        ap.error(f"{flag}={text!r}: must be <= {hi:g}{u}")
+    return v
+
+
+def _load_ft_sensor(ap, spec: str):
+    mod, sep, name = spec.partition(":")
+    if not sep or not mod or not name:
+        ap.error(f"--ft-sensor={spec!r}: expected MODULE:FACTORY (a callable returning an "
+                 f"object with read())")
+    try:
+        factory = getattr(importlib.import_module(mod), name)
+    except (ImportError, AttributeError) as e:
+        ap.error(f"--ft-sensor={spec!r}: cannot load: {e}")
+    if not callable(factory):
+        ap.error(f"--ft-sensor={spec!r}: {name} is a {type(factory).__name__}, not a callable")
+    try:
+        sensor = factory()
+    except Exception as e:          # noqa: BLE001 - any failure of the user's factory
+        ap.error(f"--ft-sensor={spec!r}: {name}() failed: {type(e).__name__}: {e}")
+    if not callable(getattr(sensor, "read", None)):
+        ap.error(f"--ft-sensor={spec!r}: {name}() returned {type(sensor).__name__}, which has "
+                 f"no read() method")
+    return sensor
+
+
+def _from_config(ap, path: str, dt: float):
+    """(controller, reference factory, online impedance keywords of FrankaDriver) from
+    mpic.tasks.load_task."""
+    try:
+        config = importlib.import_module("mpic.tasks")
+    except ImportError as e:
+        ap.error(f"--config={path!r}: mpic.tasks is not available ({e})")
+    if not os.path.isfile(path):
+        ap.error(f"--config={path!r}: no such file")
+    try:
+        task = config.load_task(path)
+        c = task.make_controller(dt)
+        if isinstance(c, str):
+            if c != "ic":
+                raise ValueError(f"make_controller returned {c!r}, expected 'ic' or an MPIC")
+            imp = task.make_impedance()
+            core = _core
+            c = imp if hasattr(imp, "update") else core.ImpedanceController(imp)
+        online = {"impedance_schedule": task.make_impedance_schedule(), "tank": task.make_tank(),
+                  "arm_settings": task.arm_controller.overrides()}
+    except (ValueError, TypeError, KeyError, OSError) as e:
+        ap.error(f"--config={path!r}: {e}")
+    return c, task.make_reference, online
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--robot", required=True, help="robot type: franka")
+    ap.add_argument("--host", required=True, help="robot address (franky-sim: 127.0.0.1)")
+    ap.add_argument("--config", default=None, help="task file (mpic.tasks.load_task)")
+    ap.add_argument("--duration", default="5", help="run time [s] of robot time (default 5)")
+    ap.add_argument("--out", default=None, help="CSV log (columns of mpic simulate)")
+    ap.add_argument("--controller", default="mpic", help="mpic or ic (default mpic)")
+    ap.add_argument("--horizon", default="5", help="MPIC horizon H (default 5)")
+    ap.add_argument("--radius", default="0.03", help="circle radius [m] (default 0.03, max 0.1)")
+    ap.add_argument("--period", default="4", help="time per turn [s] (default 4)")
+    ap.add_argument("--velocity-limit", default="0.04",
+                    help="MPIC bound on |v_x|, |v_y|, |v_z| [m/s] (default 0.04, max 0.5)")
+    ap.add_argument("--dynamics", default="pinocchio", help="pinocchio or libfranka")
+    ap.add_argument("--urdf", default=None, help="model for --dynamics pinocchio "
+                                                  "(default: franky_sim's fr3.urdf)")
+    ap.add_argument("--wrench", default="auto", help="auto, estimate, torque or none")
+    ap.add_argument("--ft-sensor", default=None, metavar="MODULE:FACTORY",
+                    help="external F/T sensor: FACTORY() returns an object with read() -> 6 values")
+    ap.add_argument("--cutoff", default=str(DEFAULT_CUTOFF),
+                    help="libfranka torque low-pass cutoff [Hz] (default 100; 1000 = off)")
+    ap.add_argument("--max-recoveries", default="1", help="automatic error recoveries (default 1)")
+    ap.add_argument("--realtime", default="enforce", help="enforce or ignore (franky-sim: ignore)")
+    ap.add_argument("--sim-plant", default="auto",
+                    help="auto, on or off: add franky-sim's joint armature to M and compensate its "
+                         "joint friction, which a real FR3 compensates itself (auto: when "
+                         "franky-sim is detected)")
+
+
+def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
+    """``mpic run --robot franka --host HOST [--config task.yaml] [--duration S] [--out LOG]``."""
+
+    if a.robot != "franka":
+        ap.error(f"--robot={a.robot!r}: unknown robot (supported: franka)")
+    if not a.host.strip() or any(c.isspace() for c in a.host):
+        ap.error(f"--host={a.host!r}: expected a host name or IP address")
+    duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
+    try:
+        horizon = int(a.horizon)
+    except ValueError:
+        ap.error(f"--horizon={a.horizon!r}: expected an integer >= 1")
+    if horizon < 1:
+        ap.error(f"--horizon={a.horizon!r}: must be >= 1")
+    radius = _num(ap, "--radius", a.radius, lo=0.0, hi=0.1, unit="m")
+    period = _num(ap, "--period", a.period, lo=0.0, lo_open=True, unit="s")
+    vlim = _num(ap, "--velocity-limit", a.velocity_limit, lo=0.0, lo_open=True, hi=0.5, unit="m/s")
+    cutoff = _num(ap, "--cutoff", a.cutoff, lo=0.0, lo_open=True, hi=MAX_CUTOFF, unit="Hz")
+    try:
+        max_rec = int(a.max_recoveries)
+    except ValueError:
+        ap.error(f"--max-recoveries={a.max_recoveries!r}: expected an integer >= 0")
+    if max_rec < 0:
+        ap.error(f"--max-recoveries={a.max_recoveries!r}: must be >= 0")
+    for flag, val, choices in (("--controller", a.controller, ("mpic", "ic")),
+                               ("--dynamics", a.dynamics, ("pinocchio", "libfranka")),
+                               ("--wrench", a.wrench, ("auto", "estimate", "torque", "none")),
+                               ("--realtime", a.realtime, ("enforce", "ignore")),
+                               ("--sim-plant", a.sim_plant, ("auto", "on", "off"))):
+        if val not in choices:
+            ap.error(f"{flag}={val!r}: expected one of {', '.join(choices)}")
+    if a.urdf is not None and not os.path.isfile(a.urdf):
+        ap.error(f"--urdf={a.urdf!r}: no such file")
+    if a.urdf is not None and a.dynamics != "pinocchio":
+        ap.error(f"--urdf={a.urdf!r}: only used with --dynamics pinocchio")
+    if a.out is not None:
+        d = os.path.dirname(os.path.abspath(a.out))
+        if os.path.isdir(a.out):
+            ap.error(f"--out={a.out!r}: is a directory, expected a CSV file name")
+        if os.path.exists(d) and not os.access(d, os.W_OK):
+            ap.error(f"--out={a.out!r}: directory {d!r} is not writable")
+    if a.config is not None:
+        given = [f for f, v, dflt in (("--controller", a.controller, "mpic"),
+                                      ("--horizon", a.horizon, "5"), ("--radius", a.radius, "0.03"),
+                                      ("--period", a.period, "4"),
+                                      ("--velocity-limit", a.velocity_limit, "0.04")) if v != dflt]
+        if given:
+            ap.error(f"--config={a.config!r}: the task file sets the controller and reference; "
+                     f"drop {', '.join(given)}")
+    if radius > 0 and 2 * math.pi * radius / period > 0.25:
+        ap.error(f"--radius={a.radius!r} with --period={a.period!r}: reference speed "
+                 f"{2 * math.pi * radius / period:.3f} m/s exceeds 0.25 m/s (ISO 10218 reduced speed)")
+    ft = _load_ft_sensor(ap, a.ft_sensor) if a.ft_sensor is not None else None
+    if a.config is not None:
+        controller, reference, online = _from_config(ap, a.config, DELTA_T)
+        task = f"task {a.config}"
+    if a.config is None:
+        online = {}
+        controller = a.controller
+        reference = (lambda p0: CircleReference(p0, radius, period)) if radius > 0 else None
+        task = (f"circle r={radius * 1e3:g} mm, {period:g} s/turn "
+                f"(peak {2 * math.pi * radius / period * 1e3:.1f} mm/s)"
+                + (f", |v| <= {vlim * 1e3:g} mm/s per axis" if a.controller == "mpic" else ""))
+    try:
+        limits = default_limits(vlim) if (a.config is None and a.controller == "mpic") else None
+        drv = FrankaDriver(a.host, controller=controller, reference=reference, horizon=horizon,
+                           limits=limits, dynamics=a.dynamics, urdf=a.urdf, wrench=a.wrench,
+                           ft_sensor=ft, cutoff=cutoff, max_recoveries=max_rec,
+                           realtime=a.realtime, sim_plant=a.sim_plant, **online)
+    except (ValueError, RuntimeError) as e:
+        print(f"mpic run: error: {e}", file=sys.stderr)
+        return 2
+    q = drv.quirks
+    print(f"connected to {a.host}: {drv.kind}, {task}, dynamics {drv.dynamics}, wrench {drv.wrench}",
+          flush=True)
+    if drv.plant is not None:
+        print("franky-sim plant terms: armature " + np.array2string(drv.plant["armature"], precision=3)
+              + " kg m^2 added to M; friction compensated (viscous + Coulomb, tanh)", flush=True)
+    if drv.sim:
+        print("franky-sim detected: O_ddP_O = 0 (gravity passed explicitly), O_F_ext_hat_K = 0, "
+              "tau_ext_hat_filtered = tau_J (includes gravity); no contact estimate"
+              + (" -> wrench none" if a.wrench == "auto" else ""), flush=True)
+    elif any(q[k] for k in ("o_ddp_o_zero", "wrench_zero", "tau_ext_is_tau_j")):
+        print(f"state checks: {q}", flush=True)
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, drv.request_stop)
+        except ValueError:         # not the main thread
+            pass
+    try:
+        log, st = drv.run(duration, a.out)
+    except Exception as e:        # noqa: BLE001 - report, robot already stopped
+        print(f"mpic run: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+    e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1) if log.n else np.zeros(1)
+    vmax = np.abs(log.block("v")).max() if log.n else 0.0
+    print(f"{st.steps} steps in {st.robot_time:.3f} s robot time ({st.rate:.0f} Hz, {st.missed} "
+          f"ticks missed), {st.wall_time:.2f} s wall ({st.realtime_factor:.2f}x real time); "
+          f"compute per tick median {np.median(st.compute or [0]) * 1e6:.1f} us, p99 "
+          f"{np.percentile(st.compute or [0], 99) * 1e6:.1f} us, max {st.max_compute * 1e6:.1f} us",
+          flush=True)
+    print(f"tracking |p - p_r|: max {e.max() * 1e3:.2f} mm, rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; "
+          f"peak |v_i| {vmax * 1e3:.1f} mm/s" + (f" (limit {vlim * 1e3:g})" if limits is not None else "")
+          + f"; recoveries {st.recoveries}" + (f"; log: {a.out}" if a.out else ""), flush=True)
+    if not st.ok:
+        print(f"mpic run: error: stopped after control exceptions: {st.errors}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    """``mpic run ARGS``, from Python: the exit code."""
+    from mpic.cli import main as cli_main
+    return cli_main(["run", *(argv or [])])

@@ -1,0 +1,34 @@
+"""The controller of a control loop by name: ``"ic"`` (eq. 6 as the state feedback of eq. 14) or
+``"mpic"`` (eq. 15-25), both the C++ core's.  The simulation and the robot drivers build their
+controller here; a task file builds it with :meth:`mpic.tasks.TaskConfig.make_controller`."""
+from __future__ import annotations
+
+from mpic import _core, paper
+from mpic.references import M_TASK
+
+__all__ = ["PAPER_IMPEDANCE", "STATUS_BRAKE", "make_controller"]
+
+#: status logged for a step where the loop applied its braking command (the value of
+#: mpic.Status.STALE_INPUT, the core's status for "stale input: braking command")
+STATUS_BRAKE = int(_core.Status.STALE_INPUT.value)
+
+#: impedance of the paper, section IV-B (defined in mpic.paper)
+PAPER_IMPEDANCE = paper.PAPER_IMPEDANCE
+
+
+def make_controller(kind: str = "ic", impedance: dict | None = None, dt: float = 0.002,
+                    horizon: int = 5, limits=None, weight=None):
+    """Build ``"ic"`` (:class:`mpic.ImpedanceController`) or ``"mpic"`` (:class:`mpic.MPIC`) of
+    the impedance ``{mass, damping, stiffness}`` (default: the paper's) on the 6-D task."""
+    imp = dict(PAPER_IMPEDANCE if impedance is None else impedance)
+    for k in ("mass", "damping", "stiffness"):
+        if k not in imp:
+            raise ValueError(f"impedance: missing {k!r} (need mass, damping, stiffness)")
+    if kind == "ic":
+        return _core.ImpedanceController(_core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]))
+    if kind == "mpic":
+        if limits is None:
+            limits = _core.Limits(M_TASK)
+        return _core.MPIC(_core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]),
+                          dt=dt, horizon=horizon, limits=limits, weight=weight)
+    raise ValueError(f"kind={kind!r}: expected 'ic' or 'mpic'")

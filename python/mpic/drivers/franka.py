@@ -1,0 +1,583 @@
+"""Franka FR3 driver: IC or MPIC in a 1 kHz torque loop through pylibfranka.
+
+The control step is the simulation's, :class:`mpic.ArmController`:
+
+1. state from the robot packet: q, dq, f_ext (see "Wrench"); the step computes
+   p = [position [m]; log(R R_ref^T) [rad]] (base frame, R_ref = start orientation) and
+   p_dot = J dq;
+2. controller: ``mpic.MPIC`` or the impedance controller IC of the core, built by
+   :func:`mpic.controllers.make_controller` (or by ``mpic.tasks`` with ``--config``);
+3. one :class:`mpic.ArmController` step (C++, the simulation's): the impedance law, the
+   task-space linearization tau = M nu + C + J^T f_ext + N^T tau_posture, nu = J^+(u - J'q')
+   (eqs. 1-4).  The robot adds G itself: a Franka torque command is the torque *on top of*
+   its own gravity compensation, so G is not sent (``robot_adds_gravity``);
+4. in the same step: torque limits, libfranka's low-pass filter and torque rate limit on the
+   last command the robot reports (``tau_J_d``), finite check; then ``writeOnce``;
+5. one SimLog row (the columns of :data:`mpic.logs.log.COLUMNS` and ``compute_time``, the
+   driver's compute time per tick [s]; the ``tau*`` columns hold the sent command, without
+   the robot's own gravity term).
+
+pylibfranka 0.21 binds the *active* control interface only (``Robot.start_torque_control()``
+-> ``readOnce()`` / ``writeOnce(Torques)``), not the callback ``Robot::control``.
+``writeOnce`` sends the command unchanged (checked against franky-sim: a 3 Nm step
+appeared in ``tau_J_d`` of the next packet), whereas libfranka's callback loop applies
+``lowpassFilter`` (100 Hz default) and ``limitRate`` (1000 Nm/s per joint).  This driver
+applies the same two steps in the arm controller's output stage (``torque_cutoff``,
+``max_torque_rate``), both on the last command the robot reports, ``tau_J_d``, as libfranka does; always on.
+
+Dynamics (``dynamics=``): ``"pinocchio"`` (default) gives the arm controller the FR3 URDF
+shipped in the installed franky_sim package (``franky_sim/assets/fr3.urdf``, found at run
+time, finger joints locked) with the end-effector frame = flange * ``F_T_EE`` from the robot
+state (:func:`fr3_arm_model`); J'q' is exact.  ``"libfranka"`` passes the terms of
+``Robot.load_model()`` to each step (``mass``, ``coriolis``, ``zero_jacobian``, pose from
+``O_T_EE``; :class:`LibfrankaDynamics`); J'q' is then the finite difference
+(J_k - J_{k-1}) dq / period.  Measured against franky-sim at the start pose: the two
+Jacobians agree to 1e-16, the mass matrices to 6.4e-3 kg m^2 (max |M| 2.78).
+
+Wrench (``wrench=``): ``"estimate"`` feeds libfranka's estimate ``O_F_ext_hat_K``
+(base axes, about the stiffness frame K = EE by default).  Its sign is the wrench the
+robot exerts on the environment, which is mpic's f_ext convention (reported by users
+in frankarobotics/libfranka#26 and franka_ros#254; not checked on hardware here).
+``"torque"`` maps the joint estimate instead, f = (J^T)^+ tau_ext.  ``"none"`` feeds
+zero.  ``"auto"`` = ``"estimate"``, or ``"none"`` when franky-sim is detected (below).
+An external F/T sensor: pass ``ft_sensor=`` an object with ``read() -> (6,)`` (the
+wrench the tool exerts on the environment, base axes, about the EE point [N; Nm]);
+from the CLI ``--ft-sensor MODULE:FACTORY``.
+
+franky-sim 1.0.4 (``franky-sim -s mujoco --hostname 127.0.0.1``), verified here:
+
+* ``O_ddP_O`` is sent as zeros, so ``Model.gravity(state)`` returns zeros (libfranka
+  takes gravity from ``state.O_ddP_O``).  pylibfranka's ``gravity`` has no gravity
+  argument; :func:`gravity` sets ``O_ddP_O = (0, 0, -9.81)`` on the state first.
+  With that, G matches the gravity part of ``tau_J`` at rest to 0.009 Nm.
+* ``tau_ext_hat_filtered`` is ``tau_J`` itself (the applied torque = command + gravity),
+  not an external torque: it includes gravity and the command.  ``"torque"`` therefore
+  subtracts ``tau_J_d + G`` when franky-sim is detected; what is left is only model
+  mismatch, since franky-sim estimates no contact at all.
+* ``O_F_ext_hat_K`` (and ``K_F_ext_hat_K``) is always zero, also during motion.
+* It runs slower than real time on 2 cores: its server loop steps MuJoCo, then sleeps
+  to 1 ms; idle it gave 1787 ticks in 2.0 s of wall time, and the run summary prints
+  ticks per wall second.  The state period (``Duration``) stays 1 ms of *simulated*
+  time, so the driver keeps its clock on the robot's time, not the wall clock.
+* Its MuJoCo plant (``franky_sim/assets/fr3.xml``) has joint armature (0.195 kg m^2 on
+  joints 1-4, 0.074 on 5-7), viscous damping 0.21 Nms/rad and Coulomb friction
+  (``frictionloss`` 1.137 Nm on joints 1-4, 0.763 / 0.44 / 0.248 on 5-7) that neither
+  the URDF nor libfranka's model contain, and franky-sim adds only gravity to a torque
+  command, while a real FR3 also compensates its joint friction itself.  Without these
+  terms the default circle tracked to 56.6 mm max (rms 34.9); ``sim_plant="auto"``
+  (when franky-sim is detected) reads them from fr3.xml, adds the armature to M and the
+  friction dq * damping + frictionloss * tanh(dq / 5 mrad/s) to the command: 9.9 mm.
+  Off on a real robot (``"off"``, or ``"auto"`` without franky-sim).
+* No errors or reflexes are simulated (``automatic_error_recovery`` always succeeds),
+  and ``RealtimeConfig.kEnforce`` fails on a kernel without real-time support: use
+  ``realtime="ignore"`` there.  Detection (:func:`detect_franky_sim`): ``O_ddP_O`` all
+  zero, ``O_F_ext_hat_K`` all zero and ``tau_ext_hat_filtered`` bitwise equal to a
+  nonzero ``tau_J``; a real robot reports gravity in ``O_ddP_O``.
+
+Errors: a ``ControlException`` (reflex, discontinuity, ...) during the loop is reported
+with the robot's ``last_motion_errors``; up to ``max_recoveries`` times the driver calls
+``automatic_error_recovery()`` and resumes with the reference held at the pose reached
+(no jump back onto the path); after that, or on any other error, it calls ``stop()``
+and the run fails (exit code 1 from the CLI).
+
+Python API: :class:`FrankaDriver`; CLI: ``mpic run --robot franka`` (:mod:`mpic.cli.run`).
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from mpic import _core
+from mpic._core import ArmFlag
+from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
+from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
+from mpic.references import CircleReference, ConstantReference, Reference, ReferenceTable
+
+__all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "fr3_arm_model",
+           "LibfrankaDynamics", "CircleReference", "gravity",
+           "detect_franky_sim", "RunStats", "FrankaDriver", "default_limits"]
+
+#: FR3 joint torque limits [Nm] (data sheet; the values franky-sim clips to)
+FR3_TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+#: libfranka's kMaxTorqueRate [Nm/s] (1000 minus its kLimitEps = 1e-3)
+MAX_TORQUE_RATE = 1000.0 - 1e-3
+#: libfranka's kDeltaT [s], the period its rate limiter and filter assume
+DELTA_T = 1e-3
+#: libfranka's kDefaultCutoffFrequency and kMaxCutoffFrequency [Hz] (max = filter off)
+DEFAULT_CUTOFF = 100.0
+MAX_CUTOFF = 1000.0
+GRAVITY = (0.0, 0.0, -9.81)
+M_TASK = 6
+
+
+# ------------------------------------------------------------------------ helpers
+def fr3_urdf_path() -> Path:
+    """``franky_sim/assets/fr3.urdf`` of the installed franky_sim package (located without
+    importing it).  Raises RuntimeError when the package or the file is missing."""
+    spec = importlib.util.find_spec("franky_sim")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the FR3 model file is taken from the franky_sim package, which is "
+                           "not installed (pip install franky-sim), or pass urdf=PATH")
+    for loc in spec.submodule_search_locations:
+        p = Path(loc) / "assets" / "fr3.urdf"
+        if p.is_file():
+            return p
+    raise RuntimeError(f"franky_sim is installed but has no assets/fr3.urdf "
+                       f"(searched {list(spec.submodule_search_locations)})")
+
+
+def sim_plant_parameters(xml: str | os.PathLike | None = None) -> dict:
+    """Joint armature [kg m^2], viscous damping [Nms/rad] and Coulomb friction
+    (MuJoCo ``frictionloss``) [Nm] of franky-sim's MuJoCo plant, read from the installed
+    ``franky_sim/assets/fr3.xml`` (class ``fr3`` defaults, per-joint overrides)."""
+    import xml.etree.ElementTree as ET
+    path = Path(fr3_urdf_path().with_name("fr3.xml") if xml is None else xml)
+    root = ET.parse(path).getroot()
+    base = {"armature": 0.0, "damping": 0.0, "frictionloss": 0.0}
+    for d in root.iter("default"):
+        if d.get("class") == "fr3":
+            j = d.find("joint")
+            if j is not None:
+                base.update({k: float(j.get(k, base[k])) for k in base})
+    out = {k: np.zeros(7) for k in base}
+    found = 0
+    for j in root.iter("joint"):
+        name = j.get("name", "")
+        if name.startswith("fr3_joint") and name[9:].isdigit() and 1 <= int(name[9:]) <= 7:
+            i = int(name[9:]) - 1
+            for k in base:
+                out[k][i] = float(j.get(k, base[k]))
+            found += 1
+    if found != 7:
+        raise ValueError(f"{path}: found {found} of the 7 FR3 arm joints")
+    return out
+
+
+def _mat4(a) -> np.ndarray:
+    """libfranka's column-major 16 values -> 4x4."""
+    return np.asarray(a, float).reshape(4, 4, order="F")
+
+
+def gravity(model, state) -> np.ndarray:
+    """G(q) [Nm] from libfranka's model, with gravity passed explicitly: libfranka reads it
+    from ``state.O_ddP_O``, which franky-sim sends as zeros (the state is modified)."""
+    if not np.any(np.asarray(state.O_ddP_O, float)):
+        state.O_ddP_O = list(GRAVITY)
+    return np.asarray(model.gravity(state), float)
+
+
+def detect_franky_sim(state) -> dict:
+    """Which franky-sim quirks this (idle) state shows; ``"franky_sim"`` is True when all
+    three do.  Keys: o_ddp_o_zero, wrench_zero, tau_ext_is_tau_j, franky_sim."""
+    tau_j = np.asarray(state.tau_J, float)
+    tau_ext = np.asarray(state.tau_ext_hat_filtered, float)
+    out = {
+        "o_ddp_o_zero": not np.any(np.asarray(state.O_ddP_O, float)),
+        "wrench_zero": not np.any(np.asarray(state.O_F_ext_hat_K, float)),
+        "tau_ext_is_tau_j": bool(np.array_equal(tau_ext, tau_j) and np.abs(tau_j).max() > 1.0),
+    }
+    out["franky_sim"] = all(out.values())
+    return out
+
+
+# ------------------------------------------------------------------------ dynamics
+FR3_ARM_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
+
+
+def fr3_arm_model(F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None, flange: str = "fr3_link8",
+                  armature: np.ndarray | None = None):
+    """The FR3 as the arm controller's :class:`mpic.ArmModel` (Pinocchio C++): the URDF
+    (default :func:`fr3_urdf_path`) with every joint beyond the 7 arm joints (the fingers)
+    locked, the end-effector frame ``mpic_ee`` = flange * F_T_EE (4x4), the FR3 torque
+    limits and, optionally, joint armature [kg m^2]."""
+    from mpic import _core
+    path = Path(fr3_urdf_path() if urdf is None else urdf)
+    if not path.is_file():
+        raise ValueError(f"urdf={str(path)!r}: file not found")
+    probe = _core.ArmModel(str(path), "universe")   # the file's joint names
+    missing = [j for j in FR3_ARM_JOINTS if j not in probe.joint_names]
+    if missing:
+        raise ValueError(f"urdf={str(path)!r}: no joints {missing} (not an FR3 model)")
+    lock = [j for j in probe.joint_names if j not in FR3_ARM_JOINTS]
+    if flange not in probe.frame_names:
+        raise ValueError(f"flange={flange!r}: no such frame in {path.name}")
+    arm = _core.ArmModel(str(path), flange, lock)
+    if arm.dof != 7:
+        raise ValueError(f"urdf={str(path)!r}: {arm.dof} joints after locking, expected 7")
+    T = np.asarray(F_T_EE, float).reshape(4, 4)
+    arm.add_frame("mpic_ee", flange, T[:3, :3], T[:3, 3])
+    arm.set_ee_frame("mpic_ee")
+    arm.torque_limits = FR3_TORQUE_LIMITS
+    if armature is not None:
+        arm.armature = np.asarray(armature, float).reshape(7)
+    return arm
+
+
+class LibfrankaDynamics:
+    """FR3 dynamics from libfranka's model (``Robot.load_model()``), as the terms the arm
+    controller takes (``ArmController.step(..., dynamics=)``): M = mass(state) (+ armature),
+    nle = coriolis(state) + G, G = gravity with O_ddP_O set, J = zero_jacobian(state) (EE
+    frame, base axes), J'q' = (J_k - J_{k-1}) dq / period (zero on the first call), and the
+    pose from O_T_EE."""
+
+    def __init__(self, model, armature: np.ndarray | None = None):
+        self.lib = model
+        self.armature = None if armature is None else np.asarray(armature, float).reshape(7)
+        self._J_last = None
+
+    def terms(self, dq: np.ndarray, state, period: float = DELTA_T) -> dict:
+        lib = self.lib
+        M = np.asarray(lib.mass(state), float).reshape(7, 7, order="F").copy()
+        if self.armature is not None:
+            M[np.diag_indices(7)] += self.armature
+        G = gravity(lib, state)
+        J = np.asarray(lib.zero_jacobian(state), float).reshape(6, 7, order="F").copy()
+        if self._J_last is not None and period > 0:
+            Jdq = (J - self._J_last) @ dq / period
+        else:
+            Jdq = np.zeros(6)
+        self._J_last = J
+        T = _mat4(state.O_T_EE)
+        return dict(M=M, Minv=np.linalg.inv(M), nle=np.asarray(lib.coriolis(state), float) + G,
+                    gravity=G, J=J, Jdot_qdot=Jdq, position=T[:3, 3].copy(),
+                    rotation=np.ascontiguousarray(T[:3, :3]))
+
+
+# ------------------------------------------------------------------------ driver
+@dataclass
+class RunStats:
+    """What one run did.  steps: control steps; robot_time: sum of the state periods [s];
+    wall_time [s]; missed: ticks the loop did not see (period > 1 ms); recoveries;
+    quirks: :func:`detect_franky_sim` at start; wrench: the wrench source used;
+    errors: text of every control exception; ok: finished without an unrecovered error."""
+    steps: int = 0
+    robot_time: float = 0.0
+    wall_time: float = 0.0
+    missed: int = 0
+    recoveries: int = 0
+    quirks: dict = field(default_factory=dict)
+    wrench: str = ""
+    errors: list = field(default_factory=list)
+    max_compute: float = 0.0
+    compute: list = field(default_factory=list)   # per-tick compute time [s]
+    ok: bool = False
+
+    @property
+    def rate(self) -> float:
+        """Control steps per second of robot time [Hz] (1000 = every tick)."""
+        return self.steps / self.robot_time if self.robot_time > 0 else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Robot (simulated) time per wall time (1 = real time)."""
+        return self.robot_time / self.wall_time if self.wall_time > 0 else 0.0
+
+
+def default_limits(vmax: float):
+    core = _core
+    lim = core.Limits(M_TASK)
+    lim.velocity_min[:3] = -vmax
+    lim.velocity_max[:3] = vmax
+    return lim
+
+
+class FrankaDriver:
+    """IC / MPIC on a Franka FR3 through pylibfranka's torque interface.
+
+    host: robot (or franky-sim) address; robot: an already connected ``pylibfranka.Robot``
+    (or a stand-in with the same methods) instead of host.
+    controller: "mpic", "ic", or a core controller object; reference: a
+    :class:`mpic.references.Reference`, or ``fn(p0) -> Reference`` (default: hold the start
+    pose); horizon, impedance (dict mass/damping/stiffness), limits (mpic.Limits):
+    as in the simulation.  dynamics: "pinocchio" or "libfranka"; urdf: model file for
+    "pinocchio" (default: franky_sim's fr3.urdf).  wrench: "auto", "estimate", "torque",
+    "none"; ft_sensor: object with ``read()`` (overrides wrench).  posture: (stiffness
+    [Nm/rad], damping [Nms/rad]) of the nullspace pull to the start joint positions.
+    cutoff: libfranka low-pass cutoff [Hz] (1000 = off); max_recoveries: automatic error
+    recoveries before giving up; realtime: "enforce" or "ignore".  arm_settings: fields of
+    mpic.ArmSettings over the driver's own (task files: ``arm_controller``).
+    """
+
+    def __init__(self, host: str | None = None, *, robot=None, controller="mpic",
+                 reference=None, horizon: int = 5, impedance: dict | None = None, limits=None,
+                 dynamics: str = "pinocchio", urdf: str | os.PathLike | None = None,
+                 wrench: str = "auto", ft_sensor=None, posture=(10.0, 2.0),
+                 cutoff: float = DEFAULT_CUTOFF, max_recoveries: int = 1,
+                 realtime: str = "enforce", sim_plant: str = "auto", friction_eps: float = 0.005,
+                 log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None,
+                 arm_settings: dict | None = None):
+        if dynamics not in ("pinocchio", "libfranka"):
+            raise ValueError(f"dynamics={dynamics!r}: expected 'pinocchio' or 'libfranka'")
+        if wrench not in ("auto", "estimate", "torque", "none"):
+            raise ValueError(f"wrench={wrench!r}: expected 'auto', 'estimate', 'torque' or 'none'")
+        if realtime not in ("enforce", "ignore"):
+            raise ValueError(f"realtime={realtime!r}: expected 'enforce' or 'ignore'")
+        if sim_plant not in ("auto", "on", "off"):
+            raise ValueError(f"sim_plant={sim_plant!r}: expected 'auto', 'on' or 'off'")
+        if not float(friction_eps) > 0:
+            raise ValueError(f"friction_eps={friction_eps!r}: must be > 0 [rad/s]")
+        if not (0.0 < float(cutoff) <= MAX_CUTOFF):
+            raise ValueError(f"cutoff={cutoff!r}: must be in (0, {MAX_CUTOFF:g}] Hz")
+        if ft_sensor is not None and not callable(getattr(ft_sensor, "read", None)):
+            raise ValueError(f"ft_sensor={ft_sensor!r}: needs a read() method returning 6 values")
+        self.say = log or (lambda s: print(s, flush=True))
+        import pylibfranka as pf
+        self.pf = pf
+        if robot is None:
+            if not host:
+                raise ValueError("host: give the robot's address (or robot=)")
+            cfg = pf.RealtimeConfig.kEnforce if realtime == "enforce" else pf.RealtimeConfig.kIgnore
+            try:
+                robot = pf.Robot(host, cfg)
+            except pf.RealtimeException as e:
+                raise RuntimeError(f"realtime='enforce': {e} (use realtime='ignore' / "
+                                   f"--realtime ignore on a kernel without real-time support)") from e
+            except pf.NetworkException as e:
+                raise RuntimeError(f"host={host!r}: cannot connect: {e}") from e
+        self.robot, self.host = robot, host
+        self.dt = DELTA_T
+        self.cutoff, self.max_recoveries = float(cutoff), int(max_recoveries)
+        self.kp_posture, self.kd_posture = (float(v) for v in posture)
+        self.ft_sensor = ft_sensor
+
+        state = robot.read_once()
+        self.quirks = detect_franky_sim(state)
+        self.sim = self.quirks["franky_sim"]
+        self.model = robot.load_model()
+        self.plant = None
+        if sim_plant == "on" or (sim_plant == "auto" and self.sim):
+            self.plant = sim_plant_parameters()
+        self.friction_eps = float(friction_eps)
+        self.q0 = np.asarray(state.q, float).copy()
+        T0 = _mat4(state.O_T_EE)
+        armature = None if self.plant is None else self.plant["armature"]
+        if dynamics == "pinocchio":
+            self.arm = fr3_arm_model(_mat4(state.F_T_EE), urdf, armature=armature)
+            R0, x0 = self.arm.frame_placement(self.q0)
+            err = float(np.abs(x0 - T0[:3, 3]).max())
+            if err > 1e-3:
+                raise RuntimeError(f"urdf={str(urdf or fr3_urdf_path())!r}: forward kinematics is {err * 1e3:.1f} "
+                                   f"mm off the robot's O_T_EE (wrong model or F_T_EE)")
+            self.libfranka = None
+        else:
+            from mpic import _core
+            self.arm = _core.ArmModel.external(7)
+            self.arm.torque_limits = FR3_TORQUE_LIMITS
+            self.libfranka = LibfrankaDynamics(self.model, armature)
+        if self.plant is not None:     # what a real FR3 compensates itself (franky-sim does not)
+            self.arm.damping = self.plant["damping"]
+            self.arm.coulomb_friction = self.plant["frictionloss"]
+        self.dynamics = dynamics
+        if ft_sensor is not None:
+            self.wrench = "ft"
+        elif wrench == "auto":
+            self.wrench = "none" if self.sim else "estimate"
+        else:
+            self.wrench = wrench
+        self.R_ref = T0[:3, :3].copy()
+        self.p0 = np.r_[T0[:3, 3], 0.0, 0.0, 0.0]
+        self.last_p = self.p0.copy()
+
+        if isinstance(controller, str):
+            if controller not in ("ic", "mpic"):
+                raise ValueError(f"controller={controller!r}: expected 'ic' or 'mpic'")
+            self.kind = controller
+            controller = make_controller(controller, impedance or PAPER_IMPEDANCE, self.dt,
+                                         horizon, limits if controller == "mpic" else None)
+        else:
+            self.kind = "mpic" if hasattr(controller, "horizon") else "ic"
+        self.controller = controller
+        self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
+        self.arm_settings = dict(arm_settings or {})
+        self.arm_controller = self._arm_controller()
+        # online impedance (task files: impedance.schedule, tank), as in mpic simulate
+        self.variable_impedance = None
+        if impedance_schedule is not None or tank is not None:
+            from mpic.schedules import VariableImpedance
+            self.variable_impedance = VariableImpedance(impedance_schedule, tank,
+                                                        self.controller.impedance, self.dt)
+        if reference is None:
+            reference = ConstantReference(self.p0)
+        elif not isinstance(reference, Reference) and callable(reference):
+            reference = reference(self.p0.copy())
+        if not isinstance(reference, Reference):
+            raise ValueError("reference: expected a mpic.references.Reference or fn(p0) -> Reference")
+        self.reference = reference
+        self._stop = False
+
+    def _arm_controller(self):
+        """The C++ control step: IC / MPIC, eqs. 1-4 without G (the robot adds it), libfranka's
+        low-pass and torque rate limit, posture pull to the start joint positions."""
+        from mpic import _core
+        ctrl = self.controller
+        if isinstance(ctrl, _core.MPIC):
+            imp, inner = ctrl.impedance, ctrl
+        elif isinstance(ctrl, _core.ImpedanceController):
+            imp, inner = ctrl.impedance, None
+        else:
+            raise ValueError(f"controller={ctrl!r}: expected 'mpic', 'ic' or a mpic.MPIC")
+        plant = self.plant is not None
+        kw = dict(robot_adds_gravity=True, torque_cutoff=self.cutoff if self.cutoff < MAX_CUTOFF else 0.0,
+                  max_torque_rate=MAX_TORQUE_RATE, compensate_damping=plant, compensate_coulomb=plant,
+                  friction_velocity=self.friction_eps, max_time_gap=float("inf"))
+        kw.update(self.arm_settings)               # task file: arm_controller
+        arm = _core.ArmController(self.arm, imp, dt=self.dt, controller=inner, **kw)
+        arm.R_ref = self.R_ref
+        if self.kp_posture != 0.0 or self.kd_posture != 0.0:
+            arm.posture = (self.q0, self.kp_posture, self.kd_posture)
+        return arm
+
+    def request_stop(self, *_):
+        """Finish the motion at the next step (signal handler)."""
+        self._stop = True
+
+    # ------------------------------------------------------------------
+    def _wrench(self, state, J):
+        src = self.wrench
+        if src == "none":
+            return np.zeros(6)
+        if src == "ft":
+            f = np.asarray(self.ft_sensor.read(), float).reshape(6)
+            return f
+        if src == "estimate":
+            return np.asarray(state.O_F_ext_hat_K, float)
+        tau_ext = np.asarray(state.tau_ext_hat_filtered, float)
+        if self.sim:     # franky-sim: tau_ext_hat_filtered = applied torque = tau_J_d + G
+            tau_ext = tau_ext - np.asarray(state.tau_J_d, float) - gravity(self.model, state)
+        return np.linalg.lstsq(J.T, tau_ext, rcond=1e-6)[0]   # (J^T)^+ tau_ext
+
+    def run(self, duration: float, out: str | os.PathLike | None = None) -> tuple[SimLog, RunStats]:
+        """Run ``duration`` seconds of robot time; returns (log, stats)."""
+        pf, robot = self.pf, self.robot
+        n_rows = int(math.ceil(duration / self.dt)) + 2
+        vi_cols = [] if self.variable_impedance is None else list(IMPEDANCE_COLUMNS)
+        log = SimLog(n_rows, out, flush_rows=1000, columns=COLUMNS + ["compute_time"] + vi_cols)
+        stats = RunStats(quirks=dict(self.quirks), wrench=self.wrench)
+        self.stats, self.log = stats, log
+        w0 = time.perf_counter()
+        try:
+            while True:
+                try:
+                    self._loop(duration, log, stats)
+                    stats.ok = True
+                    break
+                except pf.ControlException as e:
+                    msg = str(e)
+                    try:
+                        last = str(robot.read_once().last_motion_errors)
+                    except Exception:              # noqa: BLE001 - report what we can
+                        last = "?"
+                    stats.errors.append(f"t={stats.robot_time:.3f} s: {msg} (last_motion_errors: {last})")
+                    self.say(f"control exception at t={stats.robot_time:.3f} s: {msg}; "
+                             f"last_motion_errors: {last}")
+                    if stats.recoveries >= self.max_recoveries:
+                        self.say(f"giving up after {stats.recoveries} recoveries: stopping the robot")
+                        robot.stop()
+                        break
+                    robot.automatic_error_recovery()
+                    stats.recoveries += 1
+                    s = robot.read_once()
+                    q, dq = np.asarray(s.q, float), np.zeros(7)
+                    if self.libfranka is None:        # the pose reached, as the controller sees it
+                        hold, _ = self.arm_controller.task_state(q, dq)
+                    else:
+                        hold = self.last_p.copy()
+                    self.reference = ConstantReference(hold)
+                    self.say(f"automatic error recovery {stats.recoveries}/{self.max_recoveries} "
+                             f"done; holding the pose reached for the rest of the run")
+        except Exception:
+            try:
+                robot.stop()
+            finally:
+                log.close()
+            raise
+        finally:
+            stats.wall_time = time.perf_counter() - w0
+        log.close()
+        return log, stats
+
+    def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
+        LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
+        vi = self.variable_impedance
+        if vi is not None:
+            i0 = log.index[IMPEDANCE_COLUMNS[0]]
+            LVI = slice(i0, i0 + len(IMPEDANCE_COLUMNS))
+        pf, arm = self.pf, self.arm_controller
+        dt, H, mpc = self.dt, self.horizon, self.kind == "mpic"
+        table = ReferenceTable(self.reference, dt, H if mpc else 1)
+        libfranka = self.libfranka
+        need_J = self.wrench == "torque"
+        A_BRAKE = int(ArmFlag.BRAKE)
+        v_last = None
+        nan = float("nan")
+        pc = time.perf_counter
+        active = self.robot.start_torque_control()
+        first = True
+        while True:
+            state, period = active.readOnce()
+            tc = pc()
+            period = period.to_sec()
+            if first:
+                period, first = 0.0, False
+            elif period > 1.5 * dt:
+                stats.missed += int(round(period / dt)) - 1
+            stats.robot_time += period
+            t = stats.robot_time
+            q = np.asarray(state.q, float)
+            dq = np.asarray(state.dq, float)
+            terms = None if libfranka is None else libfranka.terms(dq, state, period if period > 0 else dt)
+            if need_J:      # (J^T)^+ tau_ext needs J at this q before the step
+                J = terms["J"] if terms is not None else self._jacobian(q, dq)
+            else:
+                J = None
+            f = self._wrench(state, J)
+            table.reference = self.reference
+            P, V, A = table.at(int(round(t / dt)))     # robot time is a whole number of ticks
+            if vi is not None:                         # online impedance (+ tank), as in simulation
+                imp_new = vi.update(t, f, arm, q, dq, P[0], V[0])
+                if imp_new is not None:
+                    arm.set_impedance(imp_new)
+            # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
+            # libfranka's low-pass and rate limit on the robot's last command tau_J_d
+            out = arm.step(nan, q, dq, f, P, V, A, tau_last=np.asarray(state.tau_J_d, float),
+                           dynamics=terms)
+            tau = out.tau
+            done = self._stop or t + dt > duration + 1e-9
+            cmd = pf.Torques(tau.tolist())
+            if done:
+                cmd.motion_finished = True
+            compute = pc() - tc                          # measurement in -> command out
+            active.writeOnce(cmd)
+            stats.steps += 1
+            p, v, u = out.p, out.v, out.u
+            self.last_p = p
+            a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
+            v_last = v
+            row = log.next_row()
+            row[0] = t
+            row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
+            row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
+            status = float(STATUS_BRAKE) if out.flags & A_BRAKE else float(out.status.value)
+            row[25], row[26], row[27] = status, out.slack, out.solve_time
+            row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
+            row[LQ], row[LDQ], row[LTAU] = q, dq, tau
+            row[LC] = compute
+            if vi is not None:
+                row[LVI] = vi.row
+            stats.max_compute = max(stats.max_compute, compute)
+            stats.compute.append(compute)
+            if done:
+                return
+
+    def _jacobian(self, q, dq) -> np.ndarray:
+        """J (6x7, base axes) at q from the arm controller's model."""
+        self.arm_controller.task_state(q, dq)
+        return self.arm_controller.last_dynamics()["J"]
