@@ -11,9 +11,10 @@ fi
 python -m pip install -q --upgrade pip
 # build requirements first (the build runs without isolation to reuse them)
 python -m pip install -q -r requirements.txt
+# mpic with every extra and the test tools (pip install . alone is the controller: numpy only)
 if [ "${MPIC_EDITABLE:-0}" = "1" ]; then
-  python -m pip install -q --no-build-isolation --no-deps -e .
+  python -m pip install -q --no-build-isolation -e ".[all,test]"
 else
-  python -m pip install -q --no-build-isolation --no-deps .
+  python -m pip install -q --no-build-isolation ".[all,test]"
 fi
 python -c "import mpic; print('mpic', mpic.__version__, 'installed in', mpic.__file__)"

@@ -1,6 +1,6 @@
 """Optional extras: which PyPI extra of mpic provides which module, and the one-line hint a
 missing one gives.  ``pip install mpic`` is the controller alone (numpy, and the Pinocchio and
-qpOASES libraries that the compiled core links); the rest comes with an extra:
+qpOASES libraries that the compiled core links, no Python binding of them); the rest comes with an extra:
 
 =========  ==============================================================================
 extra      adds
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 
-__all__ = ["EXTRAS", "MissingExtra", "missing", "require"]
+__all__ = ["EXTRAS", "PYPI_NAMES", "MissingExtra", "missing", "require"]
 
 #: import name -> the extra that installs it (the first of several that do)
 EXTRAS = {
@@ -29,20 +29,32 @@ EXTRAS = {
 }
 
 
+#: import name -> PyPI name, where they differ
+PYPI_NAMES = {"yaml": "pyyaml", "imageio_ffmpeg": "imageio-ffmpeg"}
+
+
 class MissingExtra(ImportError):
     """A module of an optional extra is not installed; ``str()`` is the one-line hint."""
 
 
+def _absent(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is None
+    except (ImportError, ValueError):     # a broken or blocked installation counts as absent
+        return True
+
+
 def missing(*modules: str) -> list[str]:
     """The modules among ``modules`` that cannot be imported."""
-    return [m for m in modules if importlib.util.find_spec(m) is None]
+    return [m for m in modules if _absent(m)]
 
 
-def require(what: str, *modules: str) -> None:
-    """Raise :class:`MissingExtra` naming the extra(s) to install when a module is missing."""
+def require(what: str, modules, extras=None) -> None:
+    """Raise :class:`MissingExtra` when one of ``modules`` is missing; the hint names ``extras``
+    (default: the extras that install the missing modules)."""
     gone = missing(*modules)
     if gone:
-        extras = sorted({EXTRAS.get(m, "all") for m in gone})
-        spec = ",".join(extras)
-        raise MissingExtra(f"{what} needs {', '.join(gone)}, which {'is' if len(gone) == 1 else 'are'} "
+        spec = ",".join(extras or sorted({EXTRAS.get(m, "all") for m in gone}))
+        names = ", ".join(PYPI_NAMES.get(m, m) for m in gone)
+        raise MissingExtra(f"{what} needs {names}, which {'is' if len(gone) == 1 else 'are'} "
                            f"not installed: pip install 'mpic[{spec}]' (or 'mpic[all]')")

@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Sequence
+from itertools import combinations
 
 import numpy as np
 
@@ -234,11 +234,21 @@ def _repel(D: np.ndarray, iters: int = 1500) -> np.ndarray:
     return D
 
 
-def _vertices(D: np.ndarray, b: np.ndarray) -> np.ndarray:
-    from scipy.spatial import HalfspaceIntersection
-    # halfspaces in scipy's form [A, -b]: A x - b <= 0; the origin is strictly inside
-    hs = np.hstack([D, -b[:, None]])
-    return HalfspaceIntersection(hs, np.zeros(D.shape[1])).intersections
+def _vertices(D: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Vertices of the bounded polytope {x : D x <= b} (r faces in dim 2 or 3, the origin inside):
+    every dim-subset of faces that meets in one point inside all faces, each point once (numpy
+    only; at most C(16, 3) = 560 small solves)."""
+    r, dim = D.shape
+    out = []
+    for S in combinations(range(r), dim):
+        A = D[list(S)]
+        if abs(np.linalg.det(A)) < 1e-12:
+            continue
+        x = np.linalg.solve(A, b[list(S)])
+        if np.all(D @ x <= b + tol * max(1.0, float(np.abs(b).max()))) and \
+                not any(np.linalg.norm(x - y) <= tol * max(1.0, np.linalg.norm(x)) for y in out):
+            out.append(x)
+    return np.array(out)
 
 
 @lru_cache(maxsize=64)
@@ -297,7 +307,7 @@ class SpeedPolytope:
 def speed_polytope(v_max: float, n_faces: int = 12, dim: int = 3) -> SpeedPolytope:
     """Polytope of ``n_faces`` faces (8-16 in 3-D, 3-16 in 2-D) inscribed in the ball
     ||v|| <= v_max [m/s]: unit normals spread over the sphere (circle), offsets scaled
-    so that the farthest vertex (scipy HalfspaceIntersection) lies on the ball."""
+    so that the farthest vertex lies on the ball."""
     vm = _positive("v_max", v_max)
     dim = _int_in("dim", dim, 2, 3)
     n = _int_in("n_faces", n_faces, 8 if dim == 3 else 3, 16)

@@ -199,3 +199,15 @@ def test_closed_loop_speed_polytope_with_du_box(du):
 def test_validation_messages(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+@pytest.mark.parametrize("n_faces, dim", [(n, 3) for n in range(8, 17)] + [(n, 2) for n in (3, 5, 8, 16)])
+def test_polytope_vertices_match_an_independent_halfspace_intersection(n_faces, dim):
+    """The numpy vertex enumeration against scipy's HalfspaceIntersection (Qhull), as sets."""
+    spatial = pytest.importorskip("scipy.spatial")
+    P = safety.speed_polytope(0.25, n_faces, dim)
+    ref = spatial.HalfspaceIntersection(np.hstack([P.directions, -P.offsets[:, None]]),
+                                        np.zeros(dim)).intersections
+    d = np.linalg.norm(ref[:, None, :] - P.vertices[None, :, :], axis=2)
+    assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9    # each in the other
+    assert len(P.vertices) == len(np.unique(np.round(P.vertices, 9), axis=0))

@@ -21,17 +21,18 @@ from typing import Sequence
 
 from mpic._extras import MissingExtra, require
 
-#: command -> (module under mpic.cli, modules it needs beyond the core)
+_SIM = ("mujoco", "pinocchio", "scipy", "yaml", "pydantic", "tqdm")
+#: command -> (module under mpic.cli, the modules it needs beyond the core, the extras that give them)
 COMMANDS = {
-    "demo": ("demo", ()),
-    "simulate": ("simulate", ("mujoco", "scipy", "yaml", "pydantic", "tqdm")),
-    "reproduce": ("reproduce", ("mujoco", "scipy", "yaml", "pydantic", "tqdm", "matplotlib")),
-    "bench": ("bench", ("scipy",)),
-    "fuzz": ("fuzz", ()),
-    "identify": ("identify", ("scipy",)),
-    "plot": ("plot", ("matplotlib",)),
-    "sweep": ("sweep", ("mujoco", "scipy", "yaml", "pydantic", "pandas", "pyarrow", "matplotlib")),
-    "run": ("run", ("pylibfranka",)),
+    "demo": ("demo", (), ()),
+    "simulate": ("simulate", _SIM, ("sim",)),
+    "reproduce": ("reproduce", _SIM + ("matplotlib",), ("sim", "plots")),
+    "bench": ("bench", ("scipy",), ("bench",)),
+    "fuzz": ("fuzz", (), ()),
+    "identify": ("identify", ("scipy",), ("sim",)),
+    "plot": ("plot", ("matplotlib",), ("plots",)),
+    "sweep": ("sweep", _SIM + ("pandas", "pyarrow", "matplotlib"), ("sweep",)),
+    "run": ("run", ("pylibfranka",), ("franka",)),
 }
 
 _HELP = {line.split()[1]: " ".join(line.split()[2:])
@@ -70,9 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mpic: unknown command '{cmd}' (expected one of: {', '.join(COMMANDS)})", file=sys.stderr)
         return 2
     try:
-        require(f"mpic {cmd}", *COMMANDS[cmd][1])
+        require(f"mpic {cmd}", COMMANDS[cmd][1], COMMANDS[cmd][2])
     except MissingExtra as e:
-        print(f"mpic: {e}", file=sys.stderr)
+        print(e, file=sys.stderr)
         return 2
     args = parser(cmd).parse_args(argv)
     return args._run(args, args._parser)
