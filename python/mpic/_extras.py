@@ -22,7 +22,7 @@ __all__ = ["EXTRAS", "PYPI_NAMES", "MissingExtra", "missing", "require"]
 
 #: import name -> the extra that installs it (the first of several that do)
 EXTRAS = {
-    "mujoco": "sim", "scipy": "sim", "yaml": "sim", "pydantic": "sim", "tqdm": "sim", "mcap": "sim",
+    "mujoco": "sim", "pinocchio": "sim", "scipy": "sim", "yaml": "sim", "pydantic": "sim", "tqdm": "sim", "mcap": "sim",
     "imageio_ffmpeg": "sim", "pylibfranka": "franka", "matplotlib": "plots", "daqp": "bench",
     "osqp": "bench", "proxsuite": "bench", "piqp": "bench", "pandas": "sweep", "pyarrow": "sweep",
     "ray": "ray", "dask": "dask", "distributed": "dask",
@@ -30,7 +30,7 @@ EXTRAS = {
 
 
 #: import name -> PyPI name, where they differ
-PYPI_NAMES = {"yaml": "pyyaml", "imageio_ffmpeg": "imageio-ffmpeg"}
+PYPI_NAMES = {"yaml": "pyyaml", "imageio_ffmpeg": "imageio-ffmpeg", "pinocchio": "pin"}
 
 
 class MissingExtra(ImportError):

@@ -55,7 +55,7 @@ __all__ = [
 #: ISO 10218-1:2011 reduced speed: TCP speed <= 250 mm/s  [m/s]
 ISO10218_REDUCED_SPEED = 0.25
 
-#: moving mass of the KUKA LBR iiwa 14 (links 1-7 of python/mpic/models/iiwa14.xml,
+#: moving mass of the KUKA LBR iiwa 14 (links 1-7 of python/mpic/assets/iiwa14.xml,
 #: 5.76 + 6.35 + 3 x 3.5 + 1.8 + 1.2 kg; the base does not move)  [kg]
 IIWA14_MOVING_MASS = 25.61
 

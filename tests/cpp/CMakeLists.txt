@@ -27,7 +27,7 @@ if(MPIC_WITH_ARM)
   add_executable(mpic_arm_tests test_arm.cpp)
   target_include_directories(mpic_arm_tests PRIVATE "${PROJECT_SOURCE_DIR}/include")
   target_compile_definitions(mpic_arm_tests PRIVATE
-    MPIC_TEST_IIWA_XML="${PROJECT_SOURCE_DIR}/python/mpic/models/iiwa14.xml")
+    MPIC_TEST_IIWA_XML="${PROJECT_SOURCE_DIR}/python/mpic/assets/iiwa14.xml")
   target_compile_options(mpic_arm_tests PRIVATE -UNDEBUG)
   target_link_libraries(mpic_arm_tests PRIVATE mpic_arm pinocchio::pinocchio GTest::gtest GTest::gtest_main)
   set_target_properties(mpic_arm_tests PROPERTIES BUILD_RPATH "${MPIC_PINOCCHIO_LIBDIR};${qpOASES_LIBRARY_DIR}")

@@ -1,5 +1,5 @@
 """A short seeded fuzzing campaign through the binding (the full one is
-``python -m mpic.experiments.fuzz``, 1,000,000 inputs) and the CLI's argument checks."""
+``mpic fuzz``, 1,000,000 inputs) and the CLI's argument checks."""
 import numpy as np
 import pytest
 

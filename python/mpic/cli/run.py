@@ -34,6 +34,16 @@ def _num(ap, flag, text, lo=None, lo_open=False, hi=None, unit=""):
     return v
 
 
+def _int(ap, flag, text, lo: int) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        ap.error(f"{flag}={text!r}: expected an integer >= {lo}")
+    if v < lo:
+        ap.error(f"{flag}={text!r}: must be >= {lo}")
+    return v
+
+
 def _load_ft_sensor(ap, spec: str):
     mod, sep, name = spec.partition(":")
     if not sep or not mod or not name:
@@ -116,22 +126,12 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if not a.host.strip() or any(c.isspace() for c in a.host):
         ap.error(f"--host={a.host!r}: expected a host name or IP address")
     duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
-    try:
-        horizon = int(a.horizon)
-    except ValueError:
-        ap.error(f"--horizon={a.horizon!r}: expected an integer >= 1")
-    if horizon < 1:
-        ap.error(f"--horizon={a.horizon!r}: must be >= 1")
+    horizon = _int(ap, "--horizon", a.horizon, 1)
     radius = _num(ap, "--radius", a.radius, lo=0.0, hi=0.1, unit="m")
     period = _num(ap, "--period", a.period, lo=0.0, lo_open=True, unit="s")
     vlim = _num(ap, "--velocity-limit", a.velocity_limit, lo=0.0, lo_open=True, hi=0.5, unit="m/s")
     cutoff = _num(ap, "--cutoff", a.cutoff, lo=0.0, lo_open=True, hi=MAX_CUTOFF, unit="Hz")
-    try:
-        max_rec = int(a.max_recoveries)
-    except ValueError:
-        ap.error(f"--max-recoveries={a.max_recoveries!r}: expected an integer >= 0")
-    if max_rec < 0:
-        ap.error(f"--max-recoveries={a.max_recoveries!r}: must be >= 0")
+    max_rec = _int(ap, "--max-recoveries", a.max_recoveries, 0)
     for flag, val, choices in (("--controller", a.controller, ("mpic", "ic")),
                                ("--dynamics", a.dynamics, ("pinocchio", "libfranka")),
                                ("--wrench", a.wrench, ("auto", "estimate", "torque", "none")),

@@ -258,15 +258,15 @@ class RunStats:
     wall_time [s]; missed: ticks the loop did not see (period > 1 ms); recoveries;
     quirks: :func:`detect_franky_sim` at start; wrench: the wrench source used;
     errors: text of every control exception; ok: finished without an unrecovered error."""
-    steps: int = 0
-    robot_time: float = 0.0
-    wall_time: float = 0.0
-    missed: int = 0
-    recoveries: int = 0
-    quirks: dict = field(default_factory=dict)
-    wrench: str = ""
-    errors: list = field(default_factory=list)
-    max_compute: float = 0.0
+    steps: int = 0                  # control steps run
+    robot_time: float = 0.0         # [s], the sum of the robot's state periods
+    wall_time: float = 0.0          # [s]
+    missed: int = 0                 # ticks the loop did not see
+    recoveries: int = 0             # automatic error recoveries
+    quirks: dict = field(default_factory=dict)      # detect_franky_sim() at the start
+    wrench: str = ""                # the wrench source in use
+    errors: list = field(default_factory=list)      # text of every control exception
+    max_compute: float = 0.0        # [s], the longest tick
     compute: list = field(default_factory=list)   # per-tick compute time [s]
     ok: bool = False
 

@@ -1,7 +1,7 @@
 """Fuzzing campaigns of the real-time entry points ``mpic.MPIC.update`` and
 ``mpic.ArmController.step`` (the binding; the arm campaign is :mod:`mpic.experiments.fuzz_arm`).
 
-``python -m mpic.experiments.fuzz [-n 1000000] [--seed 0] [--configs a,b] [--arm-inputs N] [--quiet]`` feeds a
+``mpic fuzz [-n 1000000] [--seed 0] [--configs a,b] [--arm-inputs N] [--quiet]`` feeds a
 seeded sequence of inputs, random and adversarial, to several controller
 configurations, and checks the real-time contract of the README:
 
@@ -31,7 +31,7 @@ import numpy as np
 
 from mpic import paper
 
-__all__ = ["CONFIGS", "FuzzResult", "run_campaign"]
+__all__ = ["CONFIGS", "CampaignCounts", "FuzzResult", "run_campaign"]
 
 M = 6
 DT = 0.002
@@ -131,45 +131,71 @@ CONFIGS: dict[str, Callable] = {
 
 
 @dataclass
-class FuzzResult:
-    inputs: int = 0
-    exceptions: int = 0
-    nonfinite: int = 0
-    bad_status: int = 0
-    du_box_violations: int = 0
-    invalid_shape_inputs: int = 0
-    invalid_shape_errors: int = 0
-    wall: float = 0.0
-    kinds: dict = field(default_factory=dict)
-    statuses: dict = field(default_factory=dict)
-    per_config: dict = field(default_factory=dict)
+class CampaignCounts:
+    """What every fuzz campaign counts (the core's here, the arm controller's in fuzz_arm)."""
+    inputs: int = 0                                 # calls made
+    exceptions: int = 0                             # raised for an input of valid shape
+    nonfinite: int = 0                              # outputs with a NaN or an inf
+    bad_status: int = 0                             # statuses outside the enum
+    wall: float = 0.0                               # [s] of the whole campaign
+    kinds: dict = field(default_factory=dict)       # input kind -> calls
+    statuses: dict = field(default_factory=dict)    # status name -> calls
+    per_config: dict = field(default_factory=dict)  # configuration -> its counts and timings
     examples: list = field(default_factory=list)    # first few failures (for the report)
+
+    TITLE, CALLS, RATE = "mpic fuzz", "inputs", "updates/s"
+
+    @property
+    def ok(self) -> bool:
+        raise NotImplementedError
+
+    def _counts(self) -> list:
+        """The failure counters' lines of the summary."""
+        raise NotImplementedError
+
+    def _config_line(self, name: str, c: dict) -> str:
+        raise NotImplementedError
+
+    def _seen(self) -> list:
+        return []
+
+    def summary(self) -> str:
+        thr = self.inputs / self.wall if self.wall > 0 else float("nan")
+        L = [f"{self.TITLE}: {self.inputs:,} {self.CALLS} over {len(self.per_config)} configurations "
+             f"in {self.wall:.1f} s ({thr:,.0f} {self.RATE})"]
+        L += self._counts()
+        L += ["  input kinds: " + ", ".join(f"{k} {v:,}" for k, v in self.kinds.items()),
+              "  statuses:    " + ", ".join(f"{k} {v:,}" for k, v in sorted(self.statuses.items()))]
+        L += self._seen()
+        L += [self._config_line(name, c) for name, c in self.per_config.items()]
+        L += [f"  example failure: {e}" for e in self.examples]
+        L.append("  result: " + ("PASS" if self.ok else "FAIL"))
+        return "\n".join(L)
+
+
+@dataclass
+class FuzzResult(CampaignCounts):
+    du_box_violations: int = 0          # |u - u_prev| beyond the hard delta-u box
+    invalid_shape_inputs: int = 0       # inputs of a wrong shape sent
+    invalid_shape_errors: int = 0       # of those, not rejected with ValueError / TypeError
 
     @property
     def ok(self) -> bool:
         return not (self.exceptions or self.nonfinite or self.bad_status
                     or self.du_box_violations or self.invalid_shape_errors)
 
-    def summary(self) -> str:
-        thr = self.inputs / self.wall if self.wall > 0 else float("nan")
-        L = [f"mpic fuzz: {self.inputs:,} inputs over {len(self.per_config)} configurations "
-             f"in {self.wall:.1f} s ({thr:,.0f} updates/s)",
-             f"  exceptions (valid shapes): {self.exceptions}",
-             f"  non-finite outputs:        {self.nonfinite}",
-             f"  invalid status:            {self.bad_status}",
-             f"  delta-u box violations:    {self.du_box_violations}",
-             f"  invalid shapes: {self.invalid_shape_inputs} sent, "
-             f"{self.invalid_shape_errors} not rejected with ValueError/TypeError",
-             "  input kinds: " + ", ".join(f"{k} {v:,}" for k, v in self.kinds.items()),
-             "  statuses:    " + ", ".join(f"{k} {v:,}" for k, v in sorted(self.statuses.items()))]
-        for name, c in self.per_config.items():
-            L.append(f"  {name:30s} {c['inputs']:>9,} inputs  {c['rate']:>9,.0f} updates/s  "
-                     f"solve median {c['solve_median_us']:.1f} us, p99 {c['solve_p99_us']:.0f} us, "
-                     f"p99.99 {c['solve_p9999_us']:.0f} us, max {c['solve_max_us']:.0f} us")
-        for e in self.examples:
-            L.append(f"  example failure: {e}")
-        L.append("  result: " + ("PASS" if self.ok else "FAIL"))
-        return "\n".join(L)
+    def _counts(self) -> list:
+        return [f"  exceptions (valid shapes): {self.exceptions}",
+                f"  non-finite outputs:        {self.nonfinite}",
+                f"  invalid status:            {self.bad_status}",
+                f"  delta-u box violations:    {self.du_box_violations}",
+                f"  invalid shapes: {self.invalid_shape_inputs} sent, "
+                f"{self.invalid_shape_errors} not rejected with ValueError/TypeError"]
+
+    def _config_line(self, name: str, c: dict) -> str:
+        return (f"  {name:30s} {c['inputs']:>9,} inputs  {c['rate']:>9,.0f} updates/s  "
+                f"solve median {c['solve_median_us']:.1f} us, p99 {c['solve_p99_us']:.0f} us, "
+                f"p99.99 {c['solve_p9999_us']:.0f} us, max {c['solve_max_us']:.0f} us")
 
 
 class _Stream:
@@ -263,19 +289,8 @@ def run_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] | Non
         streams.append(_Stream(name, ctrl, pass_time, rng, lo, hi))
     res = FuzzResult()
     res.kinds = {k: 0 for k in KINDS + ("invalid_shape",)}
-    chunk = 2000
-    w0 = time.perf_counter()
-    done = 0
-    while done < n:
-        for s in streams:
-            if done >= n:
-                break
-            m = min(chunk, n - done)
-            _run_chunk(s, m, res, share, valid_status, status_name)
-            done += m
-            if progress is not None:
-                progress(done, n)
-    res.wall = time.perf_counter() - w0
+    res.wall = round_robin(streams, n, lambda s, m: _run_chunk(s, m, res, share, valid_status, status_name),
+                           progress)
     for s in streams:
         if s.n == 0:
             continue
@@ -287,6 +302,24 @@ def run_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] | Non
                                       solve_max_us=float(st.max()),
                                       status_counts=dict(s.ctrl.status_counts()))
     return res
+
+
+def round_robin(streams, n: int, run_chunk: Callable, progress: Callable | None = None,
+                chunk: int = 2000) -> float:
+    """Feed ``n`` inputs to the streams in turns of ``chunk``: ``run_chunk(stream, m)``; calls
+    ``progress(done, n)`` after each turn.  Returns the wall time [s]."""
+    w0 = time.perf_counter()
+    done = 0
+    while done < n:
+        for s in streams:
+            if done >= n:
+                break
+            m = min(chunk, n - done)
+            run_chunk(s, m)
+            done += m
+            if progress is not None:
+                progress(done, n)
+    return time.perf_counter() - w0
 
 
 def _run_chunk(s: _Stream, m: int, res: FuzzResult, share: float, valid_status, status_name):

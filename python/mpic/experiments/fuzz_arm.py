@@ -1,5 +1,5 @@
 """Fuzzing campaign of the arm controller's real-time entry point ``mpic.ArmController.step``
-(the binding), run by ``python -m mpic.experiments.fuzz`` next to the core campaign.
+(the binding), run by ``mpic fuzz`` next to the core campaign.
 
 Each configuration (an iiwa 14 under IC, under MPIC with the paper's constraints and the
 Franka-style output stage, and an external-dynamics model fed by a second controller) gets a
@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+
+from mpic.experiments.fuzz import CampaignCounts, round_robin
 
 __all__ = ["ARM_CONFIGS", "ArmFuzzResult", "run_arm_campaign"]
 
@@ -80,41 +82,28 @@ ARM_CONFIGS: dict[str, Callable] = {
 
 
 @dataclass
-class ArmFuzzResult:
-    inputs: int = 0
-    exceptions: int = 0
-    nonfinite: int = 0
-    torque_limit_violations: int = 0
-    bad_status: int = 0
-    wall: float = 0.0
-    kinds: dict = field(default_factory=dict)
-    statuses: dict = field(default_factory=dict)
-    flags: dict = field(default_factory=dict)
-    per_config: dict = field(default_factory=dict)
-    examples: list = field(default_factory=list)
+class ArmFuzzResult(CampaignCounts):
+    torque_limit_violations: int = 0            # |tau| beyond the torque limits
+    flags: dict = field(default_factory=dict)   # ArmFlag name -> steps that set it
 
     @property
     def ok(self) -> bool:
         return not (self.exceptions or self.nonfinite or self.torque_limit_violations or self.bad_status)
 
-    def summary(self) -> str:
-        thr = self.inputs / self.wall if self.wall > 0 else float("nan")
-        L = [f"mpic fuzz (arm controller): {self.inputs:,} steps over {len(self.per_config)} configurations "
-             f"in {self.wall:.1f} s ({thr:,.0f} steps/s)",
-             f"  exceptions:                {self.exceptions}",
-             f"  non-finite outputs:        {self.nonfinite}",
-             f"  |tau| beyond the limits:   {self.torque_limit_violations}",
-             f"  invalid status:            {self.bad_status}",
-             "  input kinds: " + ", ".join(f"{k} {v:,}" for k, v in self.kinds.items()),
-             "  statuses:    " + ", ".join(f"{k} {v:,}" for k, v in sorted(self.statuses.items())),
-             "  flags seen:  " + ", ".join(f"{k} {v:,}" for k, v in sorted(self.flags.items()))]
-        for name, c in self.per_config.items():
-            L.append(f"  {name:30s} {c['inputs']:>9,} steps  step median {c['step_median_us']:.1f} us, "
-                     f"p99 {c['step_p99_us']:.0f} us, max {c['step_max_us']:.0f} us (C++ step_time)")
-        for e in self.examples:
-            L.append(f"  example failure: {e}")
-        L.append("  result: " + ("PASS" if self.ok else "FAIL"))
-        return "\n".join(L)
+    TITLE, CALLS, RATE = "mpic fuzz (arm controller)", "steps", "steps/s"
+
+    def _counts(self) -> list:
+        return [f"  exceptions:                {self.exceptions}",
+                f"  non-finite outputs:        {self.nonfinite}",
+                f"  |tau| beyond the limits:   {self.torque_limit_violations}",
+                f"  invalid status:            {self.bad_status}"]
+
+    def _seen(self) -> list:
+        return ["  flags seen:  " + ", ".join(f"{k} {v:,}" for k, v in sorted(self.flags.items()))]
+
+    def _config_line(self, name: str, c: dict) -> str:
+        return (f"  {name:30s} {c['inputs']:>9,} steps  step median {c['step_median_us']:.1f} us, "
+                f"p99 {c['step_p99_us']:.0f} us, max {c['step_max_us']:.0f} us (C++ step_time)")
 
 
 def _special(rng, a):
@@ -158,19 +147,7 @@ def run_arm_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] |
         ctl, source = ARM_CONFIGS[name](mpic)
         streams.append(dict(name=name, ctl=ctl, src=source, rng=np.random.default_rng(root.integers(2 ** 63)),
                             t=0.0, n=0, steps=[], wall=0.0, lim=np.asarray(ctl.torque_limits, float)))
-    chunk = 2000
-    done = 0
-    w0 = time.perf_counter()
-    while done < n:
-        for s in streams:
-            if done >= n:
-                break
-            m = min(chunk, n - done)
-            _run_chunk(s, m, res, valid, sname, fname)
-            done += m
-            if progress is not None:
-                progress(done, n)
-    res.wall = time.perf_counter() - w0
+    res.wall = round_robin(streams, n, lambda s, m: _run_chunk(s, m, res, valid, sname, fname), progress)
     for s in streams:
         if s["n"]:
             st = np.array(s["steps"]) * 1e6

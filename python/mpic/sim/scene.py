@@ -4,7 +4,7 @@ World frame: origin at the robot base, z up.  The table top is the plane
 ``z = table_height``; the task frame (site ``task_frame``) has its origin on the table
 top and axes aligned with the world, so the task (x, y) plane is the table top.
 
-The robot is ``mpic/models/iiwa14.xml`` or any arm prepared by
+The robot is ``mpic/assets/iiwa14.xml`` or any arm prepared by
 :class:`mpic.model.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
 are added with ``mujoco.MjSpec``.  For another arm than the bundled iiwa 14 the default
 task frame is placed under the end effector's home position and the table top

@@ -489,17 +489,17 @@ _LIMIT_VECTORS = ("position_min", "position_max", "velocity_min", "velocity_max"
 class LimitsConfig(_Base):
     """limits (eq. 25), fields of mpic.Limits; units m, m/s, m/s^2, m/s^2 per step (delta_u),
     m/s^3 (jerk, turned into delta_u with the control period), N (force_max)."""
-    position_min: Any = None
+    position_min: Any = None        # [m, rad], eq. 25 on p
     position_max: Any = None
-    velocity_min: Any = None
+    velocity_min: Any = None        # [m/s, rad/s], on p_dot
     velocity_max: Any = None
-    acceleration_min: Any = None
+    acceleration_min: Any = None    # [m/s^2, rad/s^2], on u
     acceleration_max: Any = None
-    delta_u_min: Any = None
+    delta_u_min: Any = None         # [m/s^2 per step], on the input rate
     delta_u_max: Any = None
-    jerk_min: Any = None
+    jerk_min: Any = None            # [m/s^3], becomes the delta_u box with the period
     jerk_max: Any = None
-    force_max: Any = None
+    force_max: Any = None           # [N], on |K_v (p_r - p)| per axis (reference shaping)
     soft_position: bool = True
     soft_velocity: bool = True
     position_frame: Literal["task", "start"] = "task"
