@@ -4,16 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
 import sys
 
 import numpy as np
 
 from mpic.experiments import bench
-from mpic.experiments.bench import (PEERS, SAFETY_FORCE_MAX, SAFETY_PEERS, _bench_exe, _fit_exponent, _stats,
-                                    python_peers, write_polytope)
+from mpic.experiments.bench import PEERS, SAFETY_FORCE_MAX, SAFETY_PEERS
 
 DESCRIPTION = (bench.__doc__.split('\n\n')[0])
 
@@ -53,11 +49,11 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         return v
 
     if a.scenario == "online":  # the C++ driver prints its own table (H = 5, 20, 50)
-        exe = _bench_exe() + "_online"
-        if not os.path.exists(exe):
-            print(f"mpic bench: {exe} is not installed (build with MPIC_BUILD_BENCHMARKS)", file=sys.stderr)
+        try:
+            return bench.run_online(max(5, a.repeat if a.repeat > 3 else 200))
+        except FileNotFoundError as e:
+            print(f"mpic bench: {e}", file=sys.stderr)
             return 2
-        return subprocess.run([exe, "--repeat", str(max(5, a.repeat if a.repeat > 3 else 200))]).returncode
 
     safety = a.scenario == "safety"
     if a.horizons is None:
@@ -90,45 +86,13 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         if p not in PEERS:
             ap.error(f"--peers[{i}]: unknown peer {p!r} (known: {', '.join(PEERS)}, or none)")
 
-    exe = _bench_exe()
-    if not os.path.isfile(exe):
-        print(f"mpic bench: the C++ benchmark {exe} is missing (reinstall the package)", file=sys.stderr)
+    try:
+        doc = bench.run_benchmark(a.scenario, horizons, dts, a.steps, a.repeat, a.budget, peer_h,
+                                  a.peer_steps, peers)
+    except FileNotFoundError as e:
+        print(f"mpic bench: {e}", file=sys.stderr)
         return 2
-    cmd = [exe, "--horizons", ",".join(map(str, horizons)), "--dts", ",".join(map(str, dts)),
-           "--steps", str(a.steps), "--repeat", str(a.repeat)]
-    if a.budget is not None:
-        cmd += ["--budget", repr(a.budget)]
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as tmp:
-        if safety:
-            poly = os.path.join(tmp, "polytope.txt")
-            write_polytope(poly)
-            cmd += ["--scenario", "safety", "--polytope", poly]
-        run = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    lines = [json.loads(l) for l in run.stdout.splitlines() if l.strip()]
-    machine = lines[0]["machine"]
-    machine.update(platform=platform.platform(), processor=platform.processor() or platform.machine(),
-                   cpus=os.cpu_count())
-    cpp = lines[1:]
-    fits = {}
-    for key in sorted({(r["dt"], r["impedance"], r["backend"]) for r in cpp}):
-        rows = sorted((r for r in cpp if (r["dt"], r["impedance"], r["backend"]) == key), key=lambda r: r["H"])
-        fits["%g/%s/%s" % key] = _fit_exponent([r["H"] for r in rows], [r["median_us"] for r in rows])
-    py = []
-    for H in peer_h:
-        res, overhead = python_peers(H, 0.002, a.peer_steps, peers, a.scenario)
-        base = _stats(res["ours"]["times"])
-        for name, r in res.items():
-            if r.get("error") or not r["times"]:
-                py.append({"H": H, "solver": name, "error": r.get("error") or "no timings"})
-                continue
-            st = _stats(r["times"])
-            py.append({"H": H, "solver": name, "median_us": st[0], "p99_us": st[1], "max_us": st[2],
-                       "median_ratio_to_ours": st[0] / base[0], "max_abs_u_vs_ours": r["maxdiff"]})
-        py.append({"H": H, "solver": "binding_overhead", "median_us": overhead})
-    doc = {"machine": machine, "scenario": a.scenario, "budget_us": a.budget, "cpp": cpp,
-           "growth_exponent": fits, "python": py}
+    machine, cpp, fits, py = doc["machine"], doc["cpp"], doc["growth_exponent"], doc["python"]
     if a.json:
         print(json.dumps(doc, indent=1))
         return 0

@@ -285,7 +285,7 @@ def _task_simulation(args):
                   "controller's model is not the simulated arm)", file=sys.stderr if worst > 1e-6 else sys.stdout)
     sim = task.make_simulation(out=args.out)
     limits = task.make_limits(sim.dt) if task.controller.type == "mpic" else None
-    sl = task._speed_limits() if task.limits.speed_limit is not None else None
+    sl = task.make_speed_limits()
     return task, sim, limits, sl
 
 

@@ -19,7 +19,11 @@
 """
 from __future__ import annotations
 
+import json
 import os
+import platform
+import subprocess
+import tempfile
 import time
 from typing import Sequence
 
@@ -226,3 +230,54 @@ def _fit_exponent(H, med):
     if H.size < 2:
         return float("nan")
     return float(np.polyfit(np.log(H), np.log(med), 1)[0])
+
+
+def run_online(repeat: int) -> int:
+    """``mpic bench --scenario online``: the C++ driver bench_online prints its own table."""
+    exe = _bench_exe() + "_online"
+    if not os.path.exists(exe):
+        raise FileNotFoundError(f"{exe} is not installed (build with MPIC_BUILD_BENCHMARKS)")
+    return subprocess.run([exe, "--repeat", str(repeat)]).returncode
+
+
+def run_benchmark(scenario: str, horizons, dts, steps: int, repeat: int, budget, peer_horizons,
+                  peer_steps: int, peers) -> dict:
+    """The C++ closed loop (bench_qp: ours against qpOASES at every H and dt) and the Python peers
+    on the same QPs: the document ``mpic bench --json`` prints (machine, cpp rows, growth
+    exponents, python rows).  budget: max_solve_time [us] or None."""
+    exe = _bench_exe()
+    if not os.path.isfile(exe):
+        raise FileNotFoundError(f"the C++ benchmark {exe} is missing (reinstall the package)")
+    cmd = [exe, "--horizons", ",".join(map(str, horizons)), "--dts", ",".join(map(str, dts)),
+           "--steps", str(steps), "--repeat", str(repeat)]
+    if budget is not None:
+        cmd += ["--budget", repr(budget)]
+    with tempfile.TemporaryDirectory() as tmp:
+        if scenario == "safety":
+            poly = os.path.join(tmp, "polytope.txt")
+            write_polytope(poly)
+            cmd += ["--scenario", "safety", "--polytope", poly]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    lines = [json.loads(line) for line in out.splitlines() if line.strip()]
+    machine = lines[0]["machine"]
+    machine.update(platform=platform.platform(), processor=platform.processor() or platform.machine(),
+                   cpus=os.cpu_count())
+    cpp = lines[1:]
+    fits = {}
+    for key in sorted({(r["dt"], r["impedance"], r["backend"]) for r in cpp}):
+        rows = sorted((r for r in cpp if (r["dt"], r["impedance"], r["backend"]) == key), key=lambda r: r["H"])
+        fits["%g/%s/%s" % key] = _fit_exponent([r["H"] for r in rows], [r["median_us"] for r in rows])
+    py = []
+    for H in peer_horizons:
+        res, overhead = python_peers(H, 0.002, peer_steps, peers, scenario)
+        base = _stats(res["ours"]["times"])
+        for name, r in res.items():
+            if r.get("error") or not r["times"]:
+                py.append({"H": H, "solver": name, "error": r.get("error") or "no timings"})
+                continue
+            st = _stats(r["times"])
+            py.append({"H": H, "solver": name, "median_us": st[0], "p99_us": st[1], "max_us": st[2],
+                       "median_ratio_to_ours": st[0] / base[0], "max_abs_u_vs_ours": r["maxdiff"]})
+        py.append({"H": H, "solver": "binding_overhead", "median_us": overhead})
+    return {"machine": machine, "scenario": scenario, "budget_us": budget, "cpp": cpp,
+            "growth_exponent": fits, "python": py}

@@ -49,7 +49,7 @@ def _spd(rng, diag):
     return Q @ np.diag(diag) @ Q.T
 
 
-def _paper_limits(mpic, soft=True):
+def paper_limits(mpic, soft=True):
     lim = mpic.Limits(M)
     lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
     lim.position_min[0] = -0.006
@@ -60,13 +60,13 @@ def _paper_limits(mpic, soft=True):
 
 
 def _cfg_paper_soft(mpic, rng):
-    lim = _paper_limits(mpic, True)
+    lim = paper_limits(mpic, True)
     return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5,
                      limits=lim), False, lim
 
 
 def _cfg_paper_hard(mpic, rng):
-    lim = _paper_limits(mpic, False)
+    lim = paper_limits(mpic, False)
     return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5,
                      limits=lim), True, lim
 
@@ -103,14 +103,14 @@ def _cfg_unconstrained_h5(mpic, rng):
 
 
 def _cfg_cap1_h5(mpic, rng):
-    lim = _paper_limits(mpic, True)
+    lim = paper_limits(mpic, True)
     c = mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5, limits=lim)
     c.set_max_iterations(1)
     return c, True, lim
 
 
 def _cfg_hard_h20_cap1(mpic, rng):
-    lim = _paper_limits(mpic, False)
+    lim = paper_limits(mpic, False)
     lim.velocity_min[:3] = -0.02
     c = mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=20, limits=lim)
     c.set_max_iterations(1)

@@ -54,9 +54,9 @@ def _cfg_ic(mpic):
 
 
 def _cfg_mpic_franka_stage(mpic):
-    from mpic.experiments.fuzz import _paper_limits
+    from mpic.experiments.fuzz import paper_limits
     imp = _imp(mpic)
-    mp = mpic.MPIC(imp, dt=DT, horizon=5, limits=_paper_limits(mpic))
+    mp = mpic.MPIC(imp, dt=DT, horizon=5, limits=paper_limits(mpic))
     arm = _iiwa(mpic)
     arm.coulomb_friction = 0.3
     ctl = mpic.ArmController(arm, imp, DT, controller=mp, torque_cutoff=100.0, max_torque_rate=1000.0,

@@ -846,11 +846,14 @@ class TaskConfig(_Base):
             lim.force_max = _six(L.force_max, np.inf)
         lim.soft_position, lim.soft_velocity = L.soft_position, L.soft_velocity
         if L.speed_limit is not None:
-            self._speed_limits().apply(lim)
+            self.make_speed_limits().apply(lim)
         return lim
 
-    def _speed_limits(self):
+    def make_speed_limits(self):
+        """``limits.speed_limit`` as an :class:`mpic.safety.SpeedLimits`, or None without one."""
         from mpic import safety
+        if self.limits.speed_limit is None:
+            return None
         s = self.limits.speed_limit
         if s.preset == "reduced":
             return safety.reduced_speed_limits(n_faces=s.n_faces, plane=s.plane)
