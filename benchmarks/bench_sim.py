@@ -18,7 +18,7 @@ from mpic.references import default_task_reference
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--controller", default="mpic" if core_module() is not None else "ic")
+    ap.add_argument("--controller", default="mpic")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--horizon", type=int, default=5)
     ap.add_argument("--repeat", type=int, default=3)

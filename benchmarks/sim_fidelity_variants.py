@@ -15,8 +15,6 @@ import argparse
 import sys
 import time
 
-import numpy as np
-
 
 def run(variant: dict, quick: bool):
     from mpic.experiments import reproduce as R
