@@ -1,17 +1,6 @@
-"""The ``mpic`` command-line tool: one parser, one module per command.
-
-  mpic demo        closed loop on the task-space model: IC vs MPIC under the paper's limits
-  mpic simulate    simulated arm under torque control (IC or MPIC): a YAML task file (any arm) or the iiwa 14 table task
-  mpic reproduce   the paper's four experiments and Table I (see ``mpic reproduce --help``)
-  mpic bench       per-step cost against qpOASES, DAQP, ProxQP and OSQP (``--json`` for a document)
-  mpic fuzz        a seeded fuzz campaign of MPIC.update (non-finite outputs, exceptions, statuses)
-  mpic identify    Table I's least-squares identification of M_v, D_v, K_v on a CSV log
-  mpic plot        the standard figures (path, p, v, u, f against time) of a CSV or MCAP log
-  mpic sweep       a task file over a parameter grid x Monte-Carlo seeds (local, Ray or Dask)
-  mpic run         IC / MPIC on a real robot: --robot franka --host HOST (pylibfranka, 1 kHz torque loop)
-
-A command whose optional extra is not installed prints one line naming it and exits 2.
-"""
+"""The ``mpic`` command-line tool: one parser (:func:`parser`), one module per command, each with
+``DESCRIPTION``, ``add_arguments(ap)`` and ``run(args, ap) -> exit code``.  A command that needs an
+optional extra is checked first (:data:`COMMANDS`), so a missing one gives one line and exit 2."""
 from __future__ import annotations
 
 import argparse
@@ -20,6 +9,20 @@ import sys
 from typing import Sequence
 
 from mpic._extras import MissingExtra, require
+
+USAGE = """usage: mpic COMMAND [ARGS]   (mpic COMMAND --help for its options)
+
+commands:
+  demo        closed loop on the task-space model: IC vs MPIC under the paper's limits
+  simulate    simulated arm under torque control (IC or MPIC): a YAML task file (any arm) or the iiwa 14 table task
+  reproduce   the paper's four experiments and Table I
+  bench       per-step cost against qpOASES, DAQP, ProxQP, OSQP and PIQP (--json for a document)
+  fuzz        a seeded fuzz campaign of MPIC.update and ArmController.step
+  identify    Table I's least-squares identification of M_v, D_v, K_v on a CSV or MCAP log
+  plot        the standard figures (path, p, v, u, f against time) of a CSV or MCAP log
+  sweep       a task file over a parameter grid x Monte-Carlo seeds (local, Ray or Dask)
+  run         IC / MPIC on a real robot: --robot franka --host HOST (pylibfranka, 1 kHz torque loop)
+"""
 
 _SIM = ("mujoco", "pinocchio", "scipy", "yaml", "pydantic", "tqdm")
 #: command -> (module under mpic.cli, the modules it needs beyond the core, the extras that give them)
@@ -35,8 +38,8 @@ COMMANDS = {
     "run": ("run", ("pylibfranka",), ("franka",)),
 }
 
-_HELP = {line.split()[1]: " ".join(line.split()[2:])
-         for line in (__doc__ or "").splitlines() if line.startswith("  mpic ")}
+_HELP = {line.split()[0]: " ".join(line.split()[1:]) for line in USAGE.splitlines()
+         if line.startswith("  ") and not line.startswith("   ")}
 
 
 def _module(name: str):
@@ -46,16 +49,15 @@ def _module(name: str):
 def parser(command: str | None = None) -> argparse.ArgumentParser:
     """The ``mpic`` parser; with ``command``, only that command's subparser is filled in (so that
     building it imports nothing of the other commands)."""
-    ap = argparse.ArgumentParser(prog="mpic", description=(__doc__ or "").split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n".join((__doc__ or "").splitlines()[2:]))
+    ap = argparse.ArgumentParser(prog="mpic", usage=USAGE.splitlines()[0][len("usage: "):],
+                                 description="Model Predictive Impedance Control")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         if command is not None and name != command:
             sub.add_parser(name, help=_HELP.get(name))
             continue
         mod = _module(name)
-        sp = sub.add_parser(name, help=_HELP.get(name), description=mod.DESCRIPTION)
+        sp = sub.add_parser(name, prog=f"mpic {name}", help=_HELP.get(name), description=mod.DESCRIPTION)
         mod.add_arguments(sp)
         sp.set_defaults(_run=mod.run, _parser=sp)
     return ap
@@ -64,7 +66,7 @@ def parser(command: str | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print(__doc__)
+        print(USAGE)
         return 0
     cmd = argv[0]
     if cmd not in COMMANDS:
@@ -76,7 +78,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(e, file=sys.stderr)
         return 2
     args = parser(cmd).parse_args(argv)
-    return args._run(args, args._parser)
+    try:
+        return args._run(args, args._parser)
+    except BrokenPipeError:                  # `mpic ... | head`: the reader left
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
