@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os as _os
 
+from . import _moved
+
 from ._core import (  # noqa: F401
     ArmController,
     ArmFlag,
@@ -39,6 +41,9 @@ from ._core import (  # noqa: F401
     solve_qp,
     status_name,
 )
+
+
+_moved.install()   # the module names before 0.1's layering still import (with a warning)
 
 
 def cmake_prefix() -> str:
