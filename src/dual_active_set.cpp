@@ -284,7 +284,7 @@ bool DualActiveSetSolver::add_constraint(int qa) {
     J_.col(qa) *= -1.0;
     j_rotated_ = true;
   }
-  if (std::abs(d_[qa]) <= 1e-14) return false;  // linearly dependent (cannot happen after a full step)
+  if (std::abs(d_[qa]) <= settings_.zero_tol) return false;  // linearly dependent (cannot happen after a full step)
   R_.col(qa).head(qa + 1) = d_.head(qa + 1);
   rinv_[qa] = 1.0 / d_[qa];
   return true;
@@ -347,89 +347,22 @@ QpResult DualActiveSetSolver::solve_from_unconstrained(const VectorXd& z_unc, co
   return iterate(lb, ub, lbA, ubA, x, y);
 }
 
+// The iterations follow docs/theory.md, section 8.8: a dual-feasible start (the warm start of
+// step 0, or the unconstrained minimizer), then step 1 (pick the most violated constraint) and
+// step 2 (step towards it until it is active, dropping the constraints that block the dual
+// step) until no constraint is violated, the iteration cap or the time budget is reached, or
+// step 2 finds the problem infeasible.
 QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA,
                                       VectorXd& x, VectorXd& y) {
-  QpResult res;
-  int qa = 0;
+  const Bounds b{lb, ub, lbA, ubA, n_};
+  qa_ = 0;
+  iter_ = 0;
   std::fill(is_active_.begin(), is_active_.end(), 0);
-  const double tol = settings_.feasibility_tol;
-  int iter = 0;
-  // Time budget: the clock is read before the first iteration and then every check_every
-  // iterations; no iteration starts after a read at or past the deadline, nor when the time
-  // the last interval between two reads took would end past it (an iteration costs O(n²):
-  // about 60 µs at n = 600, so waiting for the deadline itself would overrun it by that).
-  const bool timed = deadline_.active();
-  const int every = deadline_.check_every > 0 ? deadline_.check_every : 1;
-  int next_check = 0;  // iteration count at which the clock is read next
-  bool expired = false;
-  double last_read = 0.0;
-  bool have_read = false;
-  auto value_of = [&](int c) -> double { return c < n_ ? x[c] : gz_[c - n_]; };
-  auto time_up = [&]() -> bool {
-    if (!timed) return false;
-    if (expired) return true;
-    if (iter < next_check) return false;
-    next_check = iter + every;
-    const double now = deadline_.clock->now();
-    const double interval = have_read ? now - last_read : 0.0;
-    last_read = now;
-    have_read = true;
-    expired = now >= deadline_.at || now + interval > deadline_.at;
-    return expired;
-  };
-  auto bound_of = [&](int c, int side) -> double {
-    if (c < n_) return side > 0 ? lb[c] : ub[c];
-    return side > 0 ? lbA[c - n_] : ubA[c - n_];
-  };
-  // Warm start. P and the constraint normals are fixed, so the factors J, R of the previous
-  // active set are still exact: only the point and the multipliers change with the new q and
-  // bounds. x = minimizer on that face, u = its multipliers; constraints whose multipliers
-  // turn negative are dropped until u ≥ 0, which is a dual-feasible start (G–I, sec. 4).
+  budget_ = Budget{};
+  budget_.timed = deadline_.active();
+  budget_.every = deadline_.check_every > 0 ? deadline_.check_every : 1;
   if (warm_start_ && n_warm_ > 0) {
-    qa = n_warm_;
-    for (int j = 0; j < qa; ++j) is_active_[active_idx_[j]] = active_side_[j];
-    for (int j = qa - 1; j >= 0; --j)
-      if (!std::isfinite(bound_of(active_idx_[j], active_side_[j]))) {
-        drop_constraint(j, qa);
-        --qa;
-      }
-    // the active rows at x_unc: all rows by the O(rows) structure when there are many active,
-    // else one dot product per active row
-    int active_rows = 0;
-    for (int j = 0; j < qa; ++j) active_rows += active_idx_[j] >= n_;
-    const bool all_rows = nc_ > 0 && has_rows_ && active_rows * n_ > 4 * (nc_ + n_);
-    if (all_rows) g_times(x, gz_);
-    for (;;) {
-      if (qa == 0) break;
-      // w = R⁻ᵀ (b − Nᵀ x_unc), u = R⁻¹ w  (x_unc is still in x)
-      for (int j = 0; j < qa; ++j) {
-        const int c = active_idx_[j];
-        const double sg = active_side_[j];
-        const double val = c < n_ ? x[c] : (all_rows ? gz_[c - n_] : dot_normal(c, x));
-        tmp_[j] = sg * (bound_of(c, active_side_[j]) - val);
-      }
-      rt_solve(qa, tmp_);
-      for (int j = 0; j < qa; ++j) r_[j] = tmp_[j];
-      r_solve(qa, r_);
-      int worst = -1;
-      double wv = -1e-12;
-      for (int j = 0; j < qa; ++j)
-        if (r_[j] < wv) { wv = r_[j]; worst = j; }
-      if (worst < 0) {
-        for (int j = 0; j < qa; ++j) u_[j] = r_[j];
-        j_times(0, qa, tmp_, 0, step_);
-        for (int i = 0; i < n_; ++i) x[i] += step_[i];
-        break;
-      }
-      if (time_up()) {
-        res.status = QpStatus::kTimeLimit;
-        res.iterations = iter;
-        goto done;
-      }
-      drop_constraint(worst, qa);
-      --qa;
-      ++iter;
-    }
+    if (!restore_active_set(b, x)) return finish(QpStatus::kTimeLimit, y);
   } else if (j_rotated_) {
     // cold start: back to J0 = L⁻ᵀ (any J with J Jᵀ = P⁻¹ would do for an empty active set,
     // but the reset bounds the round-off drift of the rotations); skipped when J is untouched
@@ -437,131 +370,209 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
     j_rotated_ = false;
   }
   if (nc_ > 0) g_times(x, gz_);
-
   for (;;) {
-    // Step 1: among the constraints violated by more than tol (bounds as they are, rows
-    // normalized), the one with the largest violation in the P⁻¹ metric (sel_*).
-    // lb ≤ ub, so at most one side of a constraint is violated: v = max(lo, hi) is its violation.
-    int p = -1, pside = 0;
-    double worst = 0.0;
-    for (int i = 0; i < n_; ++i) {
-      const double lo = lb[i] - x[i], hi = x[i] - ub[i];
-      const double v = lo > hi ? lo : hi;
-      if (v > tol && !is_active_[i] && v * sel_bound_[i] > worst) {
-        worst = v * sel_bound_[i];
-        p = i;
-        pside = lo > hi ? +1 : -1;
-      }
+    int p = -1, side = 0;
+    most_violated(b, x, p, side);
+    if (p < 0) return finish(QpStatus::kOptimal, y);
+    if (iter_ >= settings_.max_iterations) return finish(QpStatus::kIterationLimit, y);
+    if (time_up()) return finish(QpStatus::kTimeLimit, y);
+    QpStatus stop = QpStatus::kOptimal;
+    if (!add_violated(p, side, b, x, stop)) return finish(stop, y);
+  }
+}
+
+// Time budget: the clock is read before the first iteration and then every check_every
+// iterations; no iteration starts after a read at or past the deadline, nor when the time
+// the last interval between two reads took would end past it (an iteration costs O(n²):
+// about 60 µs at n = 600, so waiting for the deadline itself would overrun it by that).
+bool DualActiveSetSolver::time_up() noexcept {
+  Budget& t = budget_;
+  if (!t.timed) return false;
+  if (t.expired) return true;
+  if (iter_ < t.next_check) return false;
+  t.next_check = iter_ + t.every;
+  const double now = deadline_.clock->now();
+  const double interval = t.have_read ? now - t.last_read : 0.0;
+  t.last_read = now;
+  t.have_read = true;
+  t.expired = now >= deadline_.at || now + interval > deadline_.at;
+  return t.expired;
+}
+
+// Warm start. P and the constraint normals are fixed, so the factors J, R of the previous
+// active set are still exact: only the point and the multipliers change with the new q and
+// bounds. x = minimizer on that face, u = its multipliers; constraints whose multipliers
+// turn negative are dropped until u ≥ 0, which is a dual-feasible start (G–I, sec. 4).
+bool DualActiveSetSolver::restore_active_set(const Bounds& b, VectorXd& x) {
+  int& qa = qa_;
+  qa = n_warm_;
+  for (int j = 0; j < qa; ++j) is_active_[active_idx_[j]] = active_side_[j];
+  for (int j = qa - 1; j >= 0; --j)
+    if (!std::isfinite(b.of(active_idx_[j], active_side_[j]))) {
+      drop_constraint(j, qa);
+      --qa;
     }
-    for (int j = 0; j < nc_; ++j) {
-      const double lo = lbA[j] - gz_[j], hi = gz_[j] - ubA[j];
-      const double v = lo > hi ? lo : hi;
-      if (v > row_tol_[j] && !is_active_[n_ + j] && v * sel_row_[j] > worst) {
-        worst = v * sel_row_[j];
-        p = n_ + j;
-        pside = lo > hi ? +1 : -1;
-      }
+  // the active rows at x_unc: all rows by the O(rows) structure when there are many active,
+  // else one dot product per active row
+  int active_rows = 0;
+  for (int j = 0; j < qa; ++j) active_rows += active_idx_[j] >= n_;
+  const bool all_rows = nc_ > 0 && has_rows_ && active_rows * n_ > 4 * (nc_ + n_);
+  if (all_rows) g_times(x, gz_);
+  while (qa > 0) {
+    // w = R⁻ᵀ (b − Nᵀ x_unc), u = R⁻¹ w  (x_unc is still in x)
+    for (int j = 0; j < qa; ++j) {
+      const int c = active_idx_[j];
+      const double sg = active_side_[j];
+      const double val = c < n_ ? x[c] : (all_rows ? gz_[c - n_] : dot_normal(c, x));
+      tmp_[j] = sg * (b.of(c, active_side_[j]) - val);
     }
-    if (p < 0) {
-      res.status = QpStatus::kOptimal;
-      break;
+    rt_solve(qa, tmp_);
+    for (int j = 0; j < qa; ++j) r_[j] = tmp_[j];
+    r_solve(qa, r_);
+    int worst = -1;
+    double wv = -settings_.dual_tol;
+    for (int j = 0; j < qa; ++j)
+      if (r_[j] < wv) { wv = r_[j]; worst = j; }
+    if (worst < 0) {  // u ≥ 0: x moves onto the face
+      for (int j = 0; j < qa; ++j) u_[j] = r_[j];
+      j_times(0, qa, tmp_, 0, step_);
+      for (int i = 0; i < n_; ++i) x[i] += step_[i];
+      return true;
     }
-    if (iter >= settings_.max_iterations) {
-      res.status = QpStatus::kIterationLimit;
-      break;
-    }
-    if (time_up()) {
-      res.status = QpStatus::kTimeLimit;
-      break;
-    }
-    const double sgn = static_cast<double>(pside);
-    const double bnd = bound_of(p, pside);
-    double uplus = 0.0;
-    bool added = false;
-    bool d_ready = false;  // d = Jᵀ n⁺ is current (drops rotate it along with J)
-    while (!added) {
-      // Step 2a: primal direction step = J₂ J₂ᵀ n⁺, dual direction r = R⁻¹ J₁ᵀ n⁺.
-      if (!d_ready) jt_times_normal(p, sgn, d_);
-      d_ready = true;
-      j_times(qa, n_ - qa, d_, qa, step_);
-      if (qa > 0) {
-        for (int j = 0; j < qa; ++j) r_[j] = d_[j];
-        r_solve(qa, r_);
-      }
-      // Step 2b: partial (dual) step t1, full (primal) step t2.
-      double t1 = kInfD;
-      int k = -1;
-      for (int j = 0; j < qa; ++j) {
-        if (r_[j] > 1e-14) {
-          const double ratio = u_[j] / r_[j];
-          if (ratio < t1) { t1 = ratio; k = j; }
-        }
-      }
-      const double nz = sgn * dot_normal(p, step_);  // n⁺ᵀ step ≥ 0
-      const double s = sgn * (value_of(p) - bnd);    // < 0 while violated
-      const double t2 = (nz > 1e-14 * (1.0 + d_.squaredNorm())) ? -s / nz : kInfD;
-      const double t = std::min(t1, t2);
-      if (t == kInfD) {
-        res.status = QpStatus::kInfeasible;
-        res.iterations = iter;
-        goto done;
-      }
-      ++iter;
-      if (t2 == kInfD) {
-        // dual step only, then drop the blocking constraint
-        for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];
-        uplus += t;
-        drop_constraint(k, qa, true);
-        --qa;
-      } else {
-        x.noalias() += t * step_;
-        if (nc_ > 0) {
-          g_times(step_, gstep_);
-          gz_.noalias() += t * gstep_;
-        }
-        for (int j = 0; j < qa; ++j) u_[j] -= t * r_[j];
-        uplus += t;
-        if (t2 <= t1) {
-          if (!add_constraint(qa)) {
-            res.status = QpStatus::kInfeasible;
-            res.iterations = iter;
-            goto done;
-          }
-          active_idx_[qa] = p;
-          active_side_[qa] = static_cast<signed char>(pside);
-          u_[qa] = uplus;
-          is_active_[p] = static_cast<signed char>(pside);
-          ++qa;
-          added = true;
-        } else {
-          drop_constraint(k, qa, true);
-          --qa;
-        }
-      }
-      if (iter >= settings_.max_iterations && !added) {
-        res.status = QpStatus::kIterationLimit;
-        res.iterations = iter;
-        goto done;
-      }
-      if (!added && time_up()) {
-        res.status = QpStatus::kTimeLimit;
-        res.iterations = iter;
-        goto done;
-      }
+    if (time_up()) return false;
+    drop_constraint(worst, qa);
+    --qa;
+    ++iter_;
+  }
+  return true;
+}
+
+// Step 1: among the constraints violated by more than the tolerance (bounds as they are, rows
+// normalized), the one with the largest violation in the P⁻¹ metric (sel_*). lb ≤ ub, so at
+// most one side of a constraint is violated: v = max(lo, hi) is its violation.
+void DualActiveSetSolver::most_violated(const Bounds& b, const VectorXd& x, int& p, int& side) const {
+  const double tol = settings_.feasibility_tol;
+  p = -1;
+  side = 0;
+  double worst = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    const double lo = b.lb[i] - x[i], hi = x[i] - b.ub[i];
+    const double v = lo > hi ? lo : hi;
+    if (v > tol && !is_active_[i] && v * sel_bound_[i] > worst) {
+      worst = v * sel_bound_[i];
+      p = i;
+      side = lo > hi ? +1 : -1;
     }
   }
-  res.iterations = iter;
-done:
-  res.n_active = qa;
+  for (int j = 0; j < nc_; ++j) {
+    const double lo = b.lbA[j] - gz_[j], hi = gz_[j] - b.ubA[j];
+    const double v = lo > hi ? lo : hi;
+    if (v > row_tol_[j] && !is_active_[n_ + j] && v * sel_row_[j] > worst) {
+      worst = v * sel_row_[j];
+      p = n_ + j;
+      side = lo > hi ? +1 : -1;
+    }
+  }
+}
+
+void DualActiveSetSolver::directions(int p, double sign, bool d_ready) {
+  const int qa = qa_;
+  if (!d_ready) jt_times_normal(p, sign, d_);
+  j_times(qa, n_ - qa, d_, qa, step_);
+  if (qa > 0) {
+    for (int j = 0; j < qa; ++j) r_[j] = d_[j];
+    r_solve(qa, r_);
+  }
+}
+
+double DualActiveSetSolver::dual_step_length(int& k) const {
+  // t₁ = min { u_j / r_j : r_j > 0 }, the largest dual step that keeps u ≥ 0
+  double t1 = kInfD;
+  k = -1;
+  for (int j = 0; j < qa_; ++j) {
+    if (r_[j] > settings_.zero_tol) {
+      const double ratio = u_[j] / r_[j];
+      if (ratio < t1) { t1 = ratio; k = j; }
+    }
+  }
+  return t1;
+}
+
+double DualActiveSetSolver::primal_step_length(int p, double sign, double bound, const VectorXd& x) const {
+  // t₂ = −s / (n⁺ᵀ step), the step that makes constraint p active
+  const double nz = sign * dot_normal(p, step_);                            // n⁺ᵀ step ≥ 0
+  const double s = sign * ((p < n_ ? x[p] : gz_[p - n_]) - bound);           // < 0 while violated
+  return (nz > settings_.zero_tol * (1.0 + d_.squaredNorm())) ? -s / nz : kInfD;
+}
+
+// Step 2: the dual step t (u ← u − t r, u⁺ ← u⁺ + t) along with the primal one (x ← x + t step)
+// when there is a primal direction; a partial step (t = t₁ < t₂) drops the blocking constraint
+// k, a full step (t = t₂) adds p. No step at all (t₁ = t₂ = ∞): the problem is infeasible.
+bool DualActiveSetSolver::add_violated(int p, int side, const Bounds& b, VectorXd& x, QpStatus& stop) {
+  const double sgn = static_cast<double>(side);
+  const double bnd = b.of(p, side);
+  double uplus = 0.0;
+  bool d_ready = false;  // d = Jᵀ n⁺ is current (drops rotate it along with J)
+  for (;;) {
+    directions(p, sgn, d_ready);
+    d_ready = true;
+    int k = -1;
+    const double t1 = dual_step_length(k);
+    const double t2 = primal_step_length(p, sgn, bnd, x);
+    const double t = std::min(t1, t2);
+    if (t == kInfD) {
+      stop = QpStatus::kInfeasible;
+      return false;
+    }
+    ++iter_;
+    if (t2 != kInfD) {
+      x.noalias() += t * step_;
+      if (nc_ > 0) {
+        g_times(step_, gstep_);
+        gz_.noalias() += t * gstep_;
+      }
+    }
+    for (int j = 0; j < qa_; ++j) u_[j] -= t * r_[j];
+    uplus += t;
+    if (t2 != kInfD && t2 <= t1) {  // full step: p joins the active set
+      if (!add_constraint(qa_)) {
+        stop = QpStatus::kInfeasible;
+        return false;
+      }
+      active_idx_[qa_] = p;
+      active_side_[qa_] = static_cast<signed char>(side);
+      u_[qa_] = uplus;
+      is_active_[p] = static_cast<signed char>(side);
+      ++qa_;
+      return true;
+    }
+    drop_constraint(k, qa_, true);  // partial step: the blocking constraint leaves
+    --qa_;
+    if (iter_ >= settings_.max_iterations) {
+      stop = QpStatus::kIterationLimit;
+      return false;
+    }
+    if (time_up()) {
+      stop = QpStatus::kTimeLimit;
+      return false;
+    }
+  }
+}
+
+QpResult DualActiveSetSolver::finish(QpStatus status, VectorXd& y) {
+  QpResult res;
+  res.status = status;
+  res.iterations = iter_;
+  res.n_active = qa_;
   // keep the factors for the next warm start; a periodic cold start bounds round-off drift in J
   // (a solve cut by the deadline keeps its active set too: it is dual feasible, and the next
   // solve, which starts from it, would otherwise redo the iterations that this one managed)
-  n_warm_ = ((res.status == QpStatus::kOptimal || res.status == QpStatus::kTimeLimit) &&
-             ++warm_solves_ < kColdEvery) ? qa : 0;
+  n_warm_ = ((status == QpStatus::kOptimal || status == QpStatus::kTimeLimit) && ++warm_solves_ < kColdEvery)
+                ? qa_ : 0;
   if (n_warm_ == 0) warm_solves_ = 0;
   if (y.size() == n_ + nc_) {
     y.setZero();
-    for (int j = 0; j < qa; ++j) y[active_idx_[j]] = active_side_[j] * u_[j];
+    for (int j = 0; j < qa_; ++j) y[active_idx_[j]] = active_side_[j] * u_[j];
   }
   return res;
 }

@@ -61,9 +61,42 @@ class DualActiveSetSolver final : public QpSolver {
   bool add_constraint(int qa);
   bool sizes_ok(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                 const Eigen::VectorXd& ubA) const;
-  // the active-set iterations from the unconstrained minimizer held in x
+  // The bounds of one solve, constraint c = bounds first, then rows; side +1 lower, −1 upper.
+  struct Bounds {
+    const Eigen::VectorXd &lb, &ub, &lbA, &ubA;
+    int n;
+    double of(int c, int side) const {
+      if (c < n) return side > 0 ? lb[c] : ub[c];
+      return side > 0 ? lbA[c - n] : ubA[c - n];
+    }
+  };
+  // The clock of a solve with a Deadline: read before the first iteration and then every
+  // check_every iterations (see iterate()).
+  struct Budget {
+    bool timed = false, expired = false, have_read = false;
+    int every = 1, next_check = 0;
+    double last_read = 0.0;
+  };
+  // the active-set iterations from the unconstrained minimizer held in x (docs/theory.md, 8.8)
   QpResult iterate(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                    const Eigen::VectorXd& ubA, Eigen::VectorXd& x, Eigen::VectorXd& y);
+  // Step 0 (warm start): the kept active set at the new data, with the constraints whose
+  // multipliers are negative dropped; false when the time budget ran out meanwhile
+  bool restore_active_set(const Bounds& b, Eigen::VectorXd& x);
+  // Step 1: the violated inactive constraint that adding alone would cost the most (p < 0: none)
+  void most_violated(const Bounds& b, const Eigen::VectorXd& x, int& p, int& side) const;
+  // Step 2: primal and dual steps until constraint p is active (true), or the solve stops with
+  // `stop` (infeasible, iteration limit, time limit)
+  bool add_violated(int p, int side, const Bounds& b, Eigen::VectorXd& x, QpStatus& stop);
+  // Step 2a: the primal direction step_ = J₂J₂ᵀn⁺ and the dual direction r_ = R⁻¹J₁ᵀn⁺ (d_ = Jᵀn⁺)
+  void directions(int p, double sign, bool d_ready);
+  // Step 2b: the partial (dual) step length t₁ with its blocking constraint k, and the full
+  // (primal) step length t₂ (infinity where there is none)
+  double dual_step_length(int& k) const;
+  double primal_step_length(int p, double sign, double bound, const Eigen::VectorXd& x) const;
+  // the solution's active set kept as the next warm start, and the multipliers y
+  QpResult finish(QpStatus status, Eigen::VectorXd& y);
+  bool time_up() noexcept;
   void drop_constraint(int k, int qa, bool rotate_d = false);
   // J = J0, then the kept active set (active_idx_/side_[0..n_warm_)) re-added: the warm start
   void reimpose_active_set() noexcept;
@@ -94,6 +127,10 @@ class DualActiveSetSolver final : public QpSolver {
   static constexpr int kColdEvery = 100000;
   bool warm_start_ = true;
   Deadline deadline_;
+  // the state of the solve in progress (iterate())
+  int qa_ = 0;      // size of the active set
+  int iter_ = 0;    // active-set changes so far
+  Budget budget_;
 };
 
 }  // namespace mpic

@@ -29,9 +29,25 @@ enum class QpBackend : int {
 
 enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError, kTimeLimit };
 
+/// Settings of a QP backend. The built-in solver uses every field; qpOASES only max_iterations
+/// (its tolerances are those of its MPC options).
 struct QpSettings {
-  int max_iterations = 200;        ///< active-set changes per solve (cap)
-  double feasibility_tol = 1e-10;  ///< primal tolerance on (row-normalized) constraints
+  /// Iteration limit: active-set changes (adds and drops) per solve; the solve then stops with
+  /// QpStatus::kIterationLimit. A count, no unit.
+  int max_iterations = 200;
+  /// Primal tolerance: a bound lb ≤ z ≤ ub counts as violated when it is exceeded by more than
+  /// this, in the units of z; a row lbA ≤ G z ≤ ubA when it is exceeded by more than
+  /// feasibility_tol·‖g_j‖, i.e. by feasibility_tol on the row normalized to ‖g_j‖ = 1.
+  double feasibility_tol = 1e-10;
+  /// Dual tolerance: on a warm start, a constraint of the previous active set stays active
+  /// while its multiplier at the new data is ≥ −dual_tol (multiplier units: cost per unit of
+  /// the constraint); below that it is dropped, most negative first.
+  double dual_tol = 1e-12;
+  /// Zero tolerance (dimensionless, on quantities of order one in the P metric): entries of
+  /// the dual direction R⁻¹J₁ᵀn⁺ at or below it do not block a step; a primal curvature
+  /// n⁺ᵀ(J₂J₂ᵀn⁺) at or below zero_tol·(1 + ‖Jᵀn⁺‖²) means no primal step; a new diagonal entry
+  /// of R at or below it means that the constraint is linearly dependent on the active ones.
+  double zero_tol = 1e-14;
 };
 
 struct QpResult {
