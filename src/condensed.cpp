@@ -177,6 +177,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
       // an unavoidable violation (no wind-up), while w₁ above the multiplier keeps it exact.
       const double coef = cr.scale * cr.slack_unit;
       Gc_(r, nu + cr.slack) = cr.side > 0 ? coef : -coef;  // y + σ s₁ ≥ lb,  y − σ s₁ ≤ ub
+      rows_.back().slack_coef = Gc_(r, nu + cr.slack);
     }
     row_x0_.row(r) = pend[r].ox.transpose();
     row_u_.row(r) = pend[r].ou.transpose();
@@ -220,19 +221,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     }
   }
   // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
-  std::vector<RowStructure::Row> srows;
-  for (int r = 0; r < nr; ++r) {
-    const ConstraintRow& cr = rows_[r];
-    RowStructure::Kind k = RowStructure::Kind::kVelocity;
-    switch (cr.kind) {
-      case RowKind::kVelocity: k = RowStructure::Kind::kVelocity; break;
-      case RowKind::kPosition: k = RowStructure::Kind::kPosition; break;
-      case RowKind::kAcceleration: k = RowStructure::Kind::kAcceleration; break;
-      case RowKind::kVelocityDirection: k = RowStructure::Kind::kVelocityDirection; break;
-    }
-    srows.push_back({k, cr.axis, cr.step, cr.slack, cr.scale, cr.slack >= 0 ? Gc_(r, nu + cr.slack) : 0.0});
-  }
-  structure_ = RowStructure(m, H, L, dt, nu, std::move(srows), lim.velocity_directions);
+  structure_ = RowStructure(m, H, L, dt, nu, rows_, lim.velocity_directions);
   P_ = MatrixXd::Zero(nv, nv);
   P_.topLeftCorner(nu, nu) = Hc_;
   if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);

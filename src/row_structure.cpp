@@ -4,7 +4,7 @@
 
 namespace mpic {
 
-RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<Row> rows,
+RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<ConstraintRow> rows,
                            Eigen::MatrixXd directions)
     : m_(m), H_(horizon), Hc_(horizon + lookahead), nu_(n_du), dt_(dt), rows_(std::move(rows)),
       D_(std::move(directions)) {
@@ -32,13 +32,13 @@ void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool wit
     }
   const int nr = rows();
   for (int r = 0; r < nr; ++r) {
-    const Row& R = rows_[r];
+    const ConstraintRow& R = rows_[r];
     double val = 0.0;
     switch (R.kind) {
-      case Kind::kVelocity: val = v_(R.step, R.axis); break;
-      case Kind::kPosition: val = p_(R.step, R.axis); break;
-      case Kind::kAcceleration: val = w_(R.step, R.axis); break;
-      case Kind::kVelocityDirection: val = D_.row(R.axis).dot(v_.row(R.step)); break;
+      case RowKind::kVelocity: val = v_(R.step, R.axis); break;
+      case RowKind::kPosition: val = p_(R.step, R.axis); break;
+      case RowKind::kAcceleration: val = w_(R.step, R.axis); break;
+      case RowKind::kVelocityDirection: val = D_.row(R.axis).dot(v_.row(R.step)); break;
     }
     gz[r] = R.scale * val + (with_slack && R.slack >= 0 ? R.slack_coef * z[nu_ + R.slack] : 0.0);
   }

@@ -10,20 +10,6 @@
 
 namespace mpic {
 
-/// What a constraint row bounds.
-enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2, kVelocityDirection = 3 };
-
-/// One general constraint row of the QP (eq. 25), in physical units before normalization.
-struct ConstraintRow {
-  RowKind kind;
-  int axis;        ///< task axis 0..m-1 (direction index for kVelocityDirection)
-  int step;        ///< predicted x_step (1..H+L) for velocity/position, u_step (0..H-1) for acceleration
-  int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
-  int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
-  double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
-  double slack_unit;  ///< s₁: physical relaxation per unit of slack
-};
-
 /// The condensed problem of eq. 19–23 with the decision vector Δu = [Δu_0; …; Δu_{H−1}].
 ///
 /// Prediction (eq. 13, 20), stacked for k = 0..H:

@@ -13,20 +13,25 @@
 
 namespace mpic {
 
+/// What a constraint row bounds.
+enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2, kVelocityDirection = 3 };
+
+/// One general constraint row of the QP (eq. 25), in physical units before normalization.
+struct ConstraintRow {
+  RowKind kind;
+  int axis;        ///< task axis 0..m-1 (direction index for kVelocityDirection)
+  int step;        ///< predicted x_step (1..H+L) for velocity/position, u_step (0..H-1) for acceleration
+  int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
+  int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
+  double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
+  double slack_unit;  ///< s₁: physical relaxation per unit of slack
+  double slack_coef = 0.0;  ///< coefficient of σ in the QP row (±scale·s₁; 0 for a hard row)
+};
+
 class RowStructure {
  public:
-  enum class Kind : int { kVelocity, kPosition, kAcceleration, kVelocityDirection };
-  struct Row {
-    Kind kind;
-    int axis;      // task axis, or direction index for kVelocityDirection
-    int step;      // stage of the state (1..H+L) or of the input (0..H−1)
-    int slack;     // slack index (−1: none)
-    double scale;  // QP row = scale × physical row
-    double slack_coef;  // coefficient of σ in the QP row
-  };
-
   RowStructure() = default;
-  RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<Row> rows,
+  RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<ConstraintRow> rows,
                Eigen::MatrixXd directions);
   int rows() const { return static_cast<int>(rows_.size()); }
   /// gz = G z, without allocation (workspace inside: not thread-safe); with_slack = false
@@ -36,7 +41,7 @@ class RowStructure {
  private:
   int m_ = 0, H_ = 0, Hc_ = 0, nu_ = 0;
   double dt_ = 0.0;
-  std::vector<Row> rows_;
+  std::vector<ConstraintRow> rows_;
   Eigen::MatrixXd D_;
   mutable Eigen::MatrixXd w_, v_, p_;  // (Hc) × m, (Hc + 1) × m, (Hc + 1) × m
 };
