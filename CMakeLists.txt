@@ -49,6 +49,7 @@ set(MPIC_SOURCES
   src/condensed.cpp
   src/row_structure.cpp
   src/dual_active_set.cpp
+  src/hard_first.cpp
   src/qp_solver.cpp
   src/controller.cpp
   src/energy_tank.cpp)

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "dense_kernels.hpp"
+#include "hard_first.hpp"
 #include "validate.hpp"
 
 namespace mpic {
@@ -116,8 +117,8 @@ static int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
 }
 
-// The same QP with the soft flags of the position/velocity families set to `soft` (the hard-first
-// and the relaxed problems of solve_core), and a built-in solver set up on it.
+// The same QP with the soft flags of the position/velocity families set to `soft` (the relaxed
+// problem of solve_core), and a built-in solver set up on it.
 static std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, const Limits& limits,
                                                          const MpicSettings& s, bool soft) {
   Limits l = limits;
@@ -126,8 +127,8 @@ static std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, c
                                             s.soft_penalty_quadratic, resolve_lookahead(s, limits));
 }
 
-static std::unique_ptr<DualActiveSetSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
-  auto solver = std::make_unique<DualActiveSetSolver>();
+static std::unique_ptr<QpSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
+  auto solver = make_qp_solver(QpBackend::kDualActiveSet);
   solver->setup(p.P(), p.G(), qs);
   solver->set_row_structure(p.row_structure());
   return solver;
@@ -197,8 +198,7 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
     if (!user_cap) settings_.max_iterations = axes_[0]->settings().max_iterations;
     // spread the axes' periodic cold starts over different steps
     for (int i = 0; i < m; ++i)
-      if (auto* das = dynamic_cast<DualActiveSetSolver*>(axes_[i]->solver_.get()))
-        das->set_cold_start_phase(i * DualActiveSetSolver::cold_start_period() / m);
+      axes_[i]->solver_->set_cold_start_phase(i * DualActiveSetSolver::cold_start_period() / m);
     // the parent computes every axis' unconstrained point when all of them take one
     axes_take_zu_ = true;
     for (auto& a : axes_) axes_take_zu_ = axes_take_zu_ && (a->solver_from_unconstrained_ || !a->problem_.has_constraints());
@@ -207,37 +207,15 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   } else {
     if (!user_cap) settings_.max_iterations = std::max(100, 3 * (nv + nr));
     solver_ = make_qp_solver(settings_.backend);
+    if (problem_.n_slack() > 0 && settings_.backend == QpBackend::kDualActiveSet)
+      // soft rows held hard first (docs/theory.md 8.1): the QP without slacks, solved first
+      solver_ = std::make_unique<HardFirstSolver>(std::move(solver_), make_qp_solver(QpBackend::kDualActiveSet),
+                                                  problem_.row_structure(), settings_.soft_penalty_linear);
     QpSettings qs;
     qs.max_iterations = settings_.max_iterations;
     solver_->setup(problem_.P(), problem_.G(), qs);
     solver_->set_row_structure(problem_.row_structure());
     solver_from_unconstrained_ = solver_->accepts_unconstrained_point();
-    if (problem_.n_slack() > 0 && settings_.backend == QpBackend::kDualActiveSet) {
-      // The same rows with the soft families held hard (no slack variables, a two-sided soft
-      // family is one two-sided row): solved first in solve_core.
-      hard_ = with_soft_flags(imp, limits, settings, false);
-      hard_solver_ = solver_for(*hard_, qs);
-      const int hn = hard_->n_var(), hr = hard_->n_rows();
-      hlb_.setZero(hn);
-      hub_.setZero(hn);
-      hlbA_.setZero(hr);
-      hubA_.setZero(hr);
-      hz_.setZero(hn);
-      hzu_.setZero(hn);
-      hy_.setZero(hn + hr);  // the hard solver's multipliers are used
-      hacc_.setZero(problem_.n_slack());
-      hard_slack_.assign(hr, -1);
-      hard_coef_.assign(hr, 0.0);
-      const auto& srows = problem_.rows();
-      const auto& hrows = hard_->rows();
-      for (int r = 0; r < hr; ++r)
-        for (int q = 0; q < nr; ++q)
-          if (srows[q].slack >= 0 && srows[q].kind == hrows[r].kind && srows[q].axis == hrows[r].axis &&
-              srows[q].step == hrows[r].step) {
-            hard_slack_[r] = srows[q].slack;
-            hard_coef_[r] = std::abs(problem_.G()(q, nu + srows[q].slack));
-          }
-    }
   }
   // Hard state rows (position, velocity, direction) can turn infeasible (a push, a jump of the
   // state): then the same QP with those rows soft is solved, which keeps them as closely as the
@@ -317,9 +295,7 @@ void MPIC::reset(const VectorXd& u_prev) {
   detail::check_size("u_prev", u_prev.size(), problem_.m());
   detail::check_finite("u_prev", u_prev);
   if (solver_) solver_->reset();
-  if (hard_solver_) hard_solver_->reset();
   if (relaxed_solver_) relaxed_solver_->reset();
-  soft_last_ = false;
   plan_ok_ = false;
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     Eigen::VectorXd ui(1);
@@ -337,7 +313,6 @@ void MPIC::set_clock(Clock* clock) {
 
 void MPIC::set_deadline(const Deadline& d) {
   if (solver_) solver_->set_deadline(d);
-  if (hard_solver_) hard_solver_->set_deadline(d);
   if (relaxed_solver_) relaxed_solver_->set_deadline(d);
   for (auto& a : axes_) a->set_deadline(d);
 }
@@ -346,7 +321,6 @@ void MPIC::set_max_iterations(int n) {
   if (n < 1) detail::fail("max_iterations: must be >= 1, got " + std::to_string(n));
   settings_.max_iterations = n;
   if (solver_) solver_->set_max_iterations(n);
-  if (hard_solver_) hard_solver_->set_max_iterations(n);
   if (relaxed_solver_) relaxed_solver_->set_max_iterations(n);
   for (auto& a : axes_) a->set_max_iterations(n);
 }
@@ -380,8 +354,7 @@ bool MPIC::rebuild_impedance() noexcept {
       solver_->setup(problem_.P(), problem_.G(), qs);
       solver_->set_row_structure(problem_.row_structure());
     }
-    // the hard-first and relaxed variants share every impedance term (same Δu part, R, dt)
-    if (hard_) ok = hard_->copy_impedance_terms(problem_) && hard_solver_->update_hessian(hard_->P()) && ok;
+    // the relaxed variant shares every impedance term (same Δu part, R, dt)
     if (relaxed_) ok = relaxed_->copy_impedance_terms(problem_) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
   }
   // K_v⁻¹ of the force limit, by Cholesky in place (K_v is SPD)
@@ -445,10 +418,8 @@ void MPIC::set_limits(const Limits& lim) {
     MPIC& ax = *axes_[i];
     const int a = static_cast<int>(i);
     ok = ax.problem_.set_limit_values(lim, a) && ok;
-    if (ax.hard_) ok = ax.hard_->set_limit_values(lim, a) && ok;
     if (ax.relaxed_) ok = ax.relaxed_->set_limit_values(lim, a) && ok;
   }
-  if (hard_) ok = hard_->set_limit_values(lim) && ok;
   if (relaxed_) ok = relaxed_->set_limit_values(lim) && ok;
   force_limit_ = lim.has_force();
   if (!ok) detail::fail("limits: internal: the rows of a sub-problem differ");
@@ -517,7 +488,6 @@ void MPIC::swap_in(MPIC& n) noexcept {
   n.fs_ = fs_;
   n.counts_ = counts_;
   n.clock_ = clock_;
-  n.soft_last_ = soft_last_;
   if (same) {
     n.plan_ = plan_;
     n.plan_ok_ = plan_ok_;  // shifted_plan() checks the hard rows at the new state anyway
@@ -527,16 +497,13 @@ void MPIC::swap_in(MPIC& n) noexcept {
     if (to && from) to->copy_warm_start(*from);
   };
   warm(n.solver_.get(), solver_.get());
-  warm(n.hard_solver_.get(), hard_solver_.get());
   warm(n.relaxed_solver_.get(), relaxed_solver_.get());
   if (n.axes_.size() == axes_.size())
     for (std::size_t i = 0; i < axes_.size(); ++i) {
       MPIC& a = *axes_[i];
       MPIC& b = *n.axes_[i];
       warm(b.solver_.get(), a.solver_.get());
-      warm(b.hard_solver_.get(), a.hard_solver_.get());
       warm(b.relaxed_solver_.get(), a.relaxed_solver_.get());
-      b.soft_last_ = a.soft_last_;
       b.last_u_ = a.last_u_;
       b.last_x0_ = a.last_x0_;
       b.last_xr_ = a.last_xr_;
@@ -897,7 +864,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     else
       problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, z_);
   } else {
-    if (!hard_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
+    problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
     bool inside = false;
     if (zu_ready && problem_.n_rows() == 0) {
@@ -915,52 +882,7 @@ Status MPIC::solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready) noe
     } else if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) problem_.unconstrained_point(xw_, in.u_prev, in.x_ref, in.u_ref, zu_);
-      bool hard_ok = false;
-      int hard_iterations = 0;
-      if (hard_ && !soft_last_) {
-        // Soft rows held hard first: a smaller QP (no slacks; a two-sided soft family is one
-        // row). Its solution Δu with σ = 0 solves the soft QP exactly when it satisfies the
-        // soft QP's KKT conditions, i.e. when each slack's multiplier
-        //   λ_j = w₁ − Σ_{rows r of family j} |y_r| s_r   (stationarity in σ_j at σ_j = 0)
-        // is ≥ 0 (y_r: the hard row multipliers, s_r: σ_j's coefficient in row r); the soft
-        // QP is strictly convex, so that is its unique solution. Otherwise (or when the hard
-        // QP is infeasible) the soft QP is solved.
-        hard_->bounds(xw_, in.u_prev, hlb_, hub_, hlbA_, hubA_);
-        hzu_ = zu_.head(nu);
-        const QpResult rh = hard_solver_->solve_from_unconstrained(hzu_, hlb_, hub_, hlbA_, hubA_, hz_, hy_);
-        if (rh.status == QpStatus::kOptimal) {
-          const int hn = static_cast<int>(hz_.size());
-          hacc_.setZero();
-          for (int q = 0; q < static_cast<int>(hard_slack_.size()); ++q)
-            if (hard_slack_[q] >= 0) hacc_[hard_slack_[q]] += std::abs(hy_[hn + q]) * hard_coef_[q];
-          hard_ok = true;
-          for (int j = 0; j < ns; ++j) hard_ok = hard_ok && hacc_[j] <= settings_.soft_penalty_linear;
-        }
-        if (hard_ok) {
-          z_.head(nu) = hz_;
-          z_.tail(ns).setZero();
-          r = rh;
-          r.n_active += ns;  // the slack bounds σ ≥ 0
-        }
-        hard_iterations = rh.iterations;
-        if (rh.status == QpStatus::kTimeLimit) r = rh;  // out of time: no soft solve after it
-      }
-      if (r.status == QpStatus::kTimeLimit) {
-        soft_last_ = false;
-      } else if (!hard_ok) {
-        if (hard_) problem_.bounds(xw_, in.u_prev, lb_, ub_, lbA_, ubA_);  // not needed until here
-        r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
-        r.iterations += hard_iterations;
-        // While the bounds stay relaxed, solve the soft QP directly (no hard attempt first);
-        // back to hard first after a soft solution with σ = 0.
-        if (hard_) {
-          bool any = false;
-          for (int j = 0; j < ns; ++j) any |= z_[nu + j] > 0.0;
-          soft_last_ = r.status == QpStatus::kOptimal && any;
-        }
-      } else {
-        soft_last_ = false;
-      }
+      r = solver_->solve_from_unconstrained(zu_, lb_, ub_, lbA_, ubA_, z_, y_);
     } else {
       problem_.residual_offset(xw_, in.u_prev, in.x_ref, in.u_ref, c_);
       problem_.linear_term(c_, q_);

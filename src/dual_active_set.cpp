@@ -116,15 +116,27 @@ bool DualActiveSetSolver::update_hessian(const MatrixXd& P) noexcept {
   return true;
 }
 
-bool DualActiveSetSolver::copy_warm_start(const QpSolver& from) noexcept {
-  const auto* o = dynamic_cast<const DualActiveSetSolver*>(&from);
-  if (!o || o->n_ != n_ || o->nc_ != nc_) return false;
-  for (int j = 0; j < o->n_warm_; ++j) {
-    active_idx_[j] = o->active_idx_[j];
-    active_side_[j] = o->active_side_[j];
+QpWarmStart DualActiveSetSolver::warm_start(int part) const noexcept {
+  QpWarmStart w;
+  if (part != 0) return w;
+  w.n_var = n_;
+  w.n_con = nc_;
+  w.size = n_warm_;
+  w.index = active_idx_.data();
+  w.side = active_side_.data();
+  w.solves = warm_solves_;
+  return w;
+}
+
+bool DualActiveSetSolver::copy_warm_start(const QpSolver& from, int part) noexcept {
+  const QpWarmStart w = from.warm_start(part);
+  if (w.n_var != n_ || w.n_con != nc_ || w.size < 0 || w.size > n_) return false;
+  for (int j = 0; j < w.size; ++j) {
+    active_idx_[j] = w.index[j];
+    active_side_[j] = w.side[j];
   }
-  n_warm_ = o->n_warm_;
-  warm_solves_ = o->warm_solves_;
+  n_warm_ = w.size;
+  warm_solves_ = w.solves;
   reimpose_active_set();
   return true;
 }

@@ -13,6 +13,30 @@ RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_d
   p_.setZero(Hc_ + 1, m_);
 }
 
+RowStructure RowStructure::held_hard(std::vector<int>& lower, std::vector<int>& upper) const {
+  std::vector<ConstraintRow> hard;
+  lower.clear();
+  upper.clear();
+  const int nr = rows();
+  for (int r = 0; r < nr; ++r) {
+    ConstraintRow row = rows_[r];
+    int lo = row.side >= 0 ? r : -1, hi = row.side <= 0 ? r : -1;
+    if (row.side > 0 && r + 1 < nr) {
+      const ConstraintRow& next = rows_[r + 1];
+      if (next.side < 0 && next.slack == row.slack && next.kind == row.kind && next.axis == row.axis &&
+          next.step == row.step)
+        hi = ++r;  // the upper side of the same bound
+    }
+    row.slack = -1;
+    row.side = 0;
+    row.slack_coef = 0.0;
+    hard.push_back(row);
+    lower.push_back(lo);
+    upper.push_back(hi);
+  }
+  return RowStructure(m_, H_, Hc_ - H_, dt_, nu_, std::move(hard), D_);
+}
+
 void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack) const {
   const int m = m_;
   const double h2 = 0.5 * dt_ * dt_;

@@ -105,7 +105,7 @@ class CondensedProblem {
   /// bounds, other direction rows.
   bool set_limit_values(const Limits& lim, int axis = -1) noexcept;
   /// The impedance-dependent terms of another problem with the same m, H, R and dt (the same
-  /// rows need not match: the hard-first and relaxed variants), copied in place.
+  /// rows need not match: the relaxed variant of the controller), copied in place.
   bool copy_impedance_terms(const CondensedProblem& from) noexcept;
   /// Whether set_limit_values(lim, axis) would succeed.
   bool same_rows(const Limits& lim, int axis = -1) const noexcept;

@@ -210,15 +210,6 @@ class MPIC {
   bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
   bool axes_take_zu_ = false;   // split path: every axis starts from the point the parent computes
   bool solver_active_ = false;  // the backend's last solution had active constraints
-  // Soft rows held hard first (see solve_core): the problem without slacks, its solver and
-  // workspace, and per hard row the slack of its soft family (−1: none) and that slack's
-  // coefficient in the soft row (scale · s₁).
-  std::unique_ptr<CondensedProblem> hard_;
-  std::unique_ptr<DualActiveSetSolver> hard_solver_;
-  Eigen::VectorXd hlb_, hub_, hlbA_, hubA_, hz_, hzu_, hy_, hacc_;
-  std::vector<int> hard_slack_;
-  std::vector<double> hard_coef_;
-  bool soft_last_ = false;  // the last soft solution relaxed a bound: solve the soft QP directly
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;
@@ -236,7 +227,7 @@ class MPIC {
   // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
   // soft (built at setup when there are such rows), solved before the clamped IC fallback.
   std::unique_ptr<CondensedProblem> relaxed_;
-  std::unique_ptr<DualActiveSetSolver> relaxed_solver_;
+  std::unique_ptr<QpSolver> relaxed_solver_;
   Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
   bool relaxed_used_ = false;
   // decoupled path: one 1-D controller per axis with its own input/output

@@ -39,7 +39,7 @@ class DualActiveSetSolver final : public QpSolver {
   /// Solves to skip before the first periodic cold start (which bounds round-off drift every
   /// 100,000 warm solves, 100 s at 1 kHz); solvers that run side by side get different phases
   /// so that their cold starts fall on different control steps.
-  void set_cold_start_phase(int solves);
+  void set_cold_start_phase(int solves) override;
   static constexpr int cold_start_period() { return kColdEvery; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
@@ -49,7 +49,8 @@ class DualActiveSetSolver final : public QpSolver {
   /// re-adds the last active set one constraint at a time (its multipliers are recomputed by the
   /// next solve's warm start).
   bool update_hessian(const Eigen::MatrixXd& P) noexcept override;
-  bool copy_warm_start(const QpSolver& from) noexcept override;
+  QpWarmStart warm_start(int part = 0) const noexcept override;
+  bool copy_warm_start(const QpSolver& from, int part = 0) noexcept override;
 
  private:
   // constraint normal of constraint c (bounds first, then rows), times side sign

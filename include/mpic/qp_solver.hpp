@@ -56,6 +56,18 @@ struct QpResult {
   int n_active = -1;  ///< size of the final active set (−1 if the backend does not tell)
 };
 
+/// The warm start a solver keeps from one solve to the next, as copy_warm_start() reads it:
+/// the last active set of a QP with n_var variables and n_con rows. Valid until the solver's
+/// next call; n_var = −1 when the solver (or the part asked for) keeps none.
+struct QpWarmStart {
+  int n_var = -1, n_con = -1;
+  int size = 0;                       ///< constraints in the active set
+  const int* index = nullptr;         ///< their indices: bounds 0..n_var−1, then rows
+  const signed char* side = nullptr;  ///< +1 lower bound active, −1 upper
+  int solves = 0;                     ///< warm solves since the last periodic cold start
+  bool relaxed = false;               ///< hard-first solvers: the last solution relaxed a soft row
+};
+
 class QpSolver {
  public:
   virtual ~QpSolver() = default;
@@ -95,12 +107,22 @@ class QpSolver {
     (void)P;
     return false;
   }
-  /// Optional: take the last active set of `from` (same sizes and rows) as the next warm
-  /// start, re-imposed under this solver's P, without allocation. False when not supported.
-  virtual bool copy_warm_start(const QpSolver& from) noexcept {
-    (void)from;
+  /// Optional: the warm start this solver keeps (part > 0: that of a nested solver, for
+  /// solvers built from several; see copy_warm_start).
+  virtual QpWarmStart warm_start(int part = 0) const noexcept {
+    (void)part;
+    return {};
+  }
+  /// Optional: take from.warm_start(part) (same sizes and rows) as the next warm start,
+  /// re-imposed under this solver's P, without allocation. False when not supported or the
+  /// sizes differ.
+  virtual bool copy_warm_start(const QpSolver& from, int part = 0) noexcept {
+    (void)from, (void)part;
     return false;
   }
+  /// Optional: solves to skip before the first periodic cold start, so that solvers running
+  /// side by side cold-start on different steps (see DualActiveSetSolver). Others ignore it.
+  virtual void set_cold_start_phase(int solves) { (void)solves; }
   /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
   /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
   virtual void set_row_structure(const RowStructure& s) { (void)s; }

@@ -34,6 +34,13 @@ class RowStructure {
   RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<ConstraintRow> rows,
                Eigen::MatrixXd directions);
   int rows() const { return static_cast<int>(rows_.size()); }
+  int n_du() const { return nu_; }  ///< Δu variables (the slack variables follow them)
+  const std::vector<ConstraintRow>& row_list() const { return rows_; }
+  /// The same rows with the slack variables taken out (σ = 0, no slack columns): the two
+  /// one-sided rows of a soft bound (adjacent, same kind, axis and step) are one two-sided row
+  /// again. lower[r] / upper[r] receive the row of this structure that carries the lower /
+  /// upper bound of row r of the result (−1: that side is unbounded). Setup time; allocates.
+  RowStructure held_hard(std::vector<int>& lower, std::vector<int>& upper) const;
   /// gz = G z, without allocation (workspace inside: not thread-safe); with_slack = false
   /// leaves out the slack terms (the rows' Δu part only).
   void apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack = true) const;

@@ -1,0 +1,78 @@
+// mpic: the hard-first decorator of a soft QP (docs/theory.md, section 8.1). Internal header.
+#pragma once
+
+#include "mpic/qp_solver.hpp"
+#include "mpic/row_structure.hpp"
+
+#include <memory>
+#include <vector>
+
+namespace mpic {
+
+/// A QpSolver for a soft QP, z = [Δu; σ] with slack variables σ ≥ 0 (linear cost w₁) that
+/// relax the soft rows of `rows`, which first solves the same QP with the soft rows held hard:
+/// no slack variables, and the two one-sided rows of a soft bound as one two-sided row
+/// (RowStructure::held_hard). Its plan Δu with σ = 0 is the soft QP's solution when the soft
+/// QP's KKT conditions hold, i.e. when every slack's bound multiplier
+///   λ_j = w₁ − Σ_{rows r of family j} |y_r| s_r      (stationarity in σ_j at σ_j = 0)
+/// is ≥ 0 (y_r: the multipliers of the held rows, s_r: σ_j's coefficient in row r); the soft QP
+/// is strictly convex, so that solution is unique. Otherwise (or when the held QP is
+/// infeasible or hits its iteration cap) the soft QP is solved by `soft`, and while its
+/// solutions relax a bound, the next solves go to it directly, back to hard first after a soft
+/// solution with σ = 0. The held QP's P, G and bounds are the Δu parts of the soft QP's (the
+/// rows have the same normalization), selected at setup and at each solve without allocation.
+class HardFirstSolver final : public QpSolver {
+ public:
+  /// soft: the soft QP's solver; rows: the soft QP's rows (its G has rows.rows() rows and
+  /// rows.n_du() Δu columns before the slack columns); soft_linear: w₁.
+  HardFirstSolver(std::unique_ptr<QpSolver> soft, std::unique_ptr<QpSolver> hard, const RowStructure& rows,
+                  double soft_linear);
+  void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
+  QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+                 const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                 Eigen::VectorXd& y) override;
+  QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
+                                    const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                                    const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
+  bool accepts_unconstrained_point() const override {
+    return soft_->accepts_unconstrained_point() && hard_->accepts_unconstrained_point();
+  }
+  void reset() override;
+  const char* name() const override { return soft_->name(); }
+  void set_max_iterations(int n) override;
+  void set_deadline(const Deadline& d) override;
+  bool update_hessian(const Eigen::MatrixXd& P) noexcept override;
+  /// part 0: the soft solver's (with `relaxed`), part 1: the held QP's solver's.
+  QpWarmStart warm_start(int part = 0) const noexcept override;
+  bool copy_warm_start(const QpSolver& from, int part = 0) noexcept override;
+  /// The soft solver's phase (the held QP's solver keeps its own).
+  void set_cold_start_phase(int solves) override { soft_->set_cold_start_phase(solves); }
+  void set_row_structure(const RowStructure& s) override { soft_->set_row_structure(s); }
+
+ private:
+  // the held QP's bounds from the soft QP's (no allocation)
+  void select_bounds(const Eigen::VectorXd& lb, const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                     const Eigen::VectorXd& ubA);
+  // the held QP's solution solves the soft QP (λ_j ≥ 0 for every slack j)
+  bool keeps_kkt();
+  // the multipliers of the soft QP from the held QP's (y of size n_var + rows)
+  void soft_multipliers(Eigen::VectorXd& y) const;
+  // one solve; q == nullptr: from the unconstrained point z_unc
+  QpResult run(const Eigen::VectorXd* q, const Eigen::VectorXd* z_unc, const Eigen::VectorXd& lb,
+               const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA,
+               Eigen::VectorXd& z, Eigen::VectorXd& y);
+
+  std::unique_ptr<QpSolver> soft_, hard_;
+  RowStructure rows_, held_;
+  std::vector<int> lower_, upper_;  // per held row: the soft row of its lower / upper bound (−1: none)
+  std::vector<int> slack_of_;       // per held row: the slack of its soft family (−1: none)
+  std::vector<double> coef_;        // per held row: that slack's |coefficient| in the soft rows
+  double w1_;
+  int nu_ = 0, nv_ = 0, nr_ = 0;
+  Eigen::MatrixXd Ph_;                                    // P's Δu block (update_hessian)
+  Eigen::VectorXd hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_;  // the held QP's data and solution
+  Eigen::VectorXd acc_;  // Σ |y_r| s_r per slack
+  bool soft_last_ = false;  // the last soft solution relaxed a bound: solve the soft QP directly
+};
+
+}  // namespace mpic
