@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "condensed_caches.hpp"
 #include "dense_kernels.hpp"
 #include "validate.hpp"
 
@@ -15,7 +16,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
                                    const MatrixXd& weight, double soft_linear, double soft_quadratic,
                                    int lookahead)
     : m_(imp.dim()), H_(horizon), model_(imp.dim(), dt), lim_(lim), soft_linear_(soft_linear),
-      soft_quadratic_(soft_quadratic) {
+      soft_quadratic_(soft_quadratic), cache_(std::make_unique<detail::CondensedCaches>()) {
   if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
   if (horizon > 1000) detail::fail("horizon: must be <= 1000, got " + std::to_string(horizon));
   lim.validate(m_);
@@ -64,7 +65,7 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   gain24_.setZero(m, nth);
   hc_l_.setZero(nu, nu);
   x24_.setZero(nu, m);
-  kdiag_.setZero(3 * m);
+  cache_->rollout.kdiag.setZero(3 * m);
   K_old_ = K_;
   if (!build_gain_terms()) detail::fail("internal: condensed Hessian is not positive definite");
 
@@ -184,40 +185,41 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     row_lo_[r] = pend[r].lo;
     row_hi_[r] = pend[r].hi;
   }
-  row_work_.setZero(nr);
-  roll_x_.setZero(n + m);
-  roll_u_.setZero(m);
+  cache_->row_work.setZero(nr);
+  cache_->roll_x.setZero(n + m);
+  cache_->roll_u.setZero(m);
   row_lo_s_.assign(nr, -kInf);
   row_hi_s_.assign(nr, kInf);
   row_sc_.assign(nr, 0.0);
   build_row_bounds();
-  off_ptr_.assign(1, 0);
-  off_idx_.clear();
-  off_val_.clear();
+  detail::OffsetCache& o = cache_->offsets;
+  o.off_ptr.assign(1, 0);
+  o.off_idx.clear();
+  o.off_val.clear();
   for (int r = 0; r < nr; ++r) {
     for (int j = 0; j < n; ++j)
-      if (row_x0_(r, j) != 0.0) off_idx_.push_back(j), off_val_.push_back(row_x0_(r, j));
+      if (row_x0_(r, j) != 0.0) o.off_idx.push_back(j), o.off_val.push_back(row_x0_(r, j));
     for (int j = 0; j < m; ++j)
-      if (row_u_(r, j) != 0.0) off_idx_.push_back(n + j), off_val_.push_back(row_u_(r, j));
-    off_ptr_.push_back(static_cast<int>(off_idx_.size()));
+      if (row_u_(r, j) != 0.0) o.off_idx.push_back(n + j), o.off_val.push_back(row_u_(r, j));
+    o.off_ptr.push_back(static_cast<int>(o.off_idx.size()));
   }
-  off3_ = true;
-  for (int r = 0; r < nr; ++r) off3_ = off3_ && off_ptr_[r + 1] - off_ptr_[r] <= 3;
-  off3_idx_.assign(3 * nr, 0);
-  off3_val_.assign(3 * nr, 0.0);
-  if (off3_)
+  o.off3 = true;
+  for (int r = 0; r < nr; ++r) o.off3 = o.off3 && o.off_ptr[r + 1] - o.off_ptr[r] <= 3;
+  o.off3_idx.assign(3 * nr, 0);
+  o.off3_val.assign(3 * nr, 0.0);
+  if (o.off3)
     for (int r = 0; r < nr; ++r)
-      for (int e = off_ptr_[r], j = 0; e < off_ptr_[r + 1]; ++e, ++j) {
-        off3_idx_[3 * r + j] = off_idx_[e];
-        off3_val_[3 * r + j] = off_val_[e];
+      for (int e = o.off_ptr[r], j = 0; e < o.off_ptr[r + 1]; ++e, ++j) {
+        o.off3_idx[3 * r + j] = o.off_idx[e];
+        o.off3_val[3 * r + j] = o.off_val[e];
       }
   // one axis (the split path): the scaled offsets as a dense nr × 4 matrix over [v; p; f; u_{−1}],
   // so that bounds() is four vectorized passes over the rows instead of gathers
   if (m == 1) {
-    off_one_.resize(nr, 4);
+    o.off_one.resize(nr, 4);
     for (int r = 0; r < nr; ++r) {
-      for (int j = 0; j < 3; ++j) off_one_(r, j) = row_sc_[r] * row_x0_(r, j);
-      off_one_(r, 3) = row_sc_[r] * row_u_(r, 0);
+      for (int j = 0; j < 3; ++j) o.off_one(r, j) = row_sc_[r] * row_x0_(r, j);
+      o.off_one(r, 3) = row_sc_[r] * row_u_(r, 0);
     }
   }
   // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
@@ -227,30 +229,35 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
 }
 
+CondensedProblem::~CondensedProblem() = default;
+CondensedProblem::CondensedProblem(CondensedProblem&&) noexcept = default;
+CondensedProblem& CondensedProblem::operator=(CondensedProblem&&) noexcept = default;
+
 void CondensedProblem::build_rollout_caches() noexcept {
   const int m = m_;
+  detail::RolloutCache& rc = cache_->rollout;
   // a diagonal gain K = [diag(k_v) diag(k_p) diag(k_f)] (diagonal M_v, D_v, K_v)
-  k_diag_ = m > 1;
-  kdiag_.setZero();
+  rc.k_diag = m > 1;
+  rc.kdiag.setZero();
   for (int i = 0; i < m; ++i)
     for (int j = 0; j < 3 * m; ++j) {
-      if (j % m == i) kdiag_[(j / m) * m + i] = K_(i, j);
-      else if (K_(i, j) != 0.0) k_diag_ = false;
+      if (j % m == i) rc.kdiag[(j / m) * m + i] = K_(i, j);
+      else if (K_(i, j) != 0.0) rc.k_diag = false;
     }
   if (m == 1) {
     const double dt = model_.dt;
     const double kv = K_(0, 0), kp = K_(0, 1), h2 = 0.5 * dt * dt;
     const double a11 = 1.0 - dt * kv, a12 = -dt * kp, a21 = dt - h2 * kv, a22 = 1.0 - h2 * kp;
-    acl_[0] = a11;  // A_cl: (v, p) under u = c − k_v v − k_p p on eq. 13
-    acl_[1] = a12;
-    acl_[2] = a21;
-    acl_[3] = a22;
-    b11_ = a11 * a11 + a12 * a21;  // A_cl²
-    b12_ = a11 * a12 + a12 * a22;
-    b21_ = a21 * a11 + a22 * a21;
-    b22_ = a21 * a12 + a22 * a22;
-    e1_ = a11 * dt + a12 * h2;     // A_cl b
-    e2_ = a21 * dt + a22 * h2;
+    rc.acl[0] = a11;  // A_cl: (v, p) under u = c − k_v v − k_p p on eq. 13
+    rc.acl[1] = a12;
+    rc.acl[2] = a21;
+    rc.acl[3] = a22;
+    rc.b11 = a11 * a11 + a12 * a21;  // A_cl²
+    rc.b12 = a11 * a12 + a12 * a22;
+    rc.b21 = a21 * a11 + a22 * a21;
+    rc.b22 = a21 * a12 + a22 * a22;
+    rc.e1 = a11 * dt + a12 * h2;     // A_cl b
+    rc.e2 = a21 * dt + a22 * h2;
   }
 }
 
@@ -326,10 +333,7 @@ bool CondensedProblem::copy_impedance_terms(const CondensedProblem& from) noexce
   if (from.m_ != m_ || from.H_ != H_ || from.R_ != R_ || from.model_.dt != model_.dt) return false;
   if (from.stale_) const_cast<CondensedProblem&>(from).refresh();
   K_ = from.K_;
-  k_diag_ = from.k_diag_;
-  kdiag_ = from.kdiag_;
-  for (int i = 0; i < 4; ++i) acl_[i] = from.acl_[i];
-  b11_ = from.b11_, b12_ = from.b12_, b21_ = from.b21_, b22_ = from.b22_, e1_ = from.e1_, e2_ = from.e2_;
+  cache_->rollout = from.cache_->rollout;  // the same sizes: no allocation
   Gamma_ = from.Gamma_;
   Ex_ = from.Ex_;
   Eu_ = from.Eu_;
@@ -432,7 +436,9 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
     // sequential, and it advances two stages per step, (v, p)_{k+2} = A_cl² (v, p)_k +
     // A_cl b c_k + b c_{k+1} (A_cl², A_cl b from setup), which halves its dependency chain.
     const double kv = K_(0, 0), kp = K_(0, 1), kf = K_(0, 2), f = x0[2];
-    const double a11 = acl_[0], a12 = acl_[1], a21 = acl_[2], a22 = acl_[3];
+    const detail::RolloutCache& rc = cache_->rollout;
+    const double a11 = rc.acl[0], a12 = rc.acl[1], a21 = rc.acl[2], a22 = rc.acl[3];
+    const double b11 = rc.b11, b12 = rc.b12, b21 = rc.b21, b22 = rc.b22, e1 = rc.e1, e2 = rc.e2;
     double* du = z.data();
     for (int k = 0; k < H_; ++k)  // c_k, kept in du for now
       du[k] = u_ref(k, 0) + kv * x_ref(k, 0) + kp * x_ref(k, 1) + kf * (x_ref(k, 2) - f);
@@ -444,8 +450,8 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
       // stage k+1 from stage k (one step) for u_{k+1}; stage k+2 from stage k (two steps)
       const double v1 = (a11 * v + a12 * p) + dt * c0, p1 = (a21 * v + a22 * p) + h2 * c0;
       const double u1 = c1 - kv * v1 - kp * p1;
-      const double v2 = (b11_ * v + b12_ * p) + (e1_ * c0 + dt * c1);  // the input terms off the chain
-      const double p2 = (b21_ * v + b22_ * p) + (e2_ * c0 + h2 * c1);
+      const double v2 = (b11 * v + b12 * p) + (e1 * c0 + dt * c1);  // the input terms off the chain
+      const double p2 = (b21 * v + b22 * p) + (e2 * c0 + h2 * c1);
       du[k] = u0 - u_last;
       du[k + 1] = u1 - u0;
       u_last = u1;
@@ -456,13 +462,13 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
       const double u0 = du[k] - kv * v - kp * p;
       du[k] = u0 - u_last;
     }
-  } else if (k_diag_) {
+  } else if (cache_->rollout.k_diag) {
     // diagonal gain (per-axis impedance): the axes' recursions side by side, so that the
     // independent chains overlap (and the inner loop runs over contiguous per-axis arrays)
-    double* v = roll_x_.data();
+    double* v = cache_->roll_x.data();
     double* p = v + m;
-    double* ul = roll_u_.data();
-    const double* kv = kdiag_.data();
+    double* ul = cache_->roll_u.data();
+    const double* kv = cache_->rollout.kdiag.data();
     const double* kp = kv + m;
     const double* kf = kv + 2 * m;
     const double* f = x0.data() + 2 * m;
@@ -484,18 +490,20 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
       }
     }
   } else {
-    for (int j = 0; j < n; ++j) roll_x_[j] = x0[j];
-    for (int i = 0; i < m; ++i) roll_u_[i] = u_prev[i];
+    Eigen::VectorXd& rx = cache_->roll_x;
+    Eigen::VectorXd& ru = cache_->roll_u;
+    for (int j = 0; j < n; ++j) rx[j] = x0[j];
+    for (int i = 0; i < m; ++i) ru[i] = u_prev[i];
     for (int k = 0; k < H_; ++k) {
       for (int i = 0; i < m; ++i) {
         double u = u_ref(k, i);
-        for (int j = 0; j < n; ++j) u += K_(i, j) * (x_ref(k, j) - roll_x_[j]);
-        z[k * m + i] = u - roll_u_[i];
-        roll_u_[i] = u;
+        for (int j = 0; j < n; ++j) u += K_(i, j) * (x_ref(k, j) - rx[j]);
+        z[k * m + i] = u - ru[i];
+        ru[i] = u;
       }
       for (int i = 0; i < m; ++i) {
-        roll_x_[m + i] += dt * roll_x_[i] + h2 * roll_u_[i];
-        roll_x_[i] += dt * roll_u_[i];
+        rx[m + i] += dt * rx[i] + h2 * ru[i];
+        rx[i] += dt * ru[i];
       }
     }
   }
@@ -525,13 +533,14 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
     ub[nu + j] = kInf;
   }
   const int nr = n_rows();
-  double* xu = roll_x_.data();  // [x0; u_{−1}] contiguous (roll_x_ has 4m entries)
+  const detail::OffsetCache& of = cache_->offsets;
+  double* xu = cache_->roll_x.data();  // [x0; u_{−1}] contiguous (roll_x has 4m entries)
   for (int j = 0; j < n; ++j) xu[j] = x0[j];
   for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
   // free response off = Ω[x0; u_{−1}] of each row (eq. 25) from its nonzeros, then
   // lbA = scale·(lo − off) in the branch-free form scale·lo − scale·off (−inf − finite = −inf)
   if (m_ == 1) {
-    const double* o = off_one_.data();
+    const double* o = of.off_one.data();
     const double a0 = xu[0], a1 = xu[1], a2 = xu[2], a3 = xu[3];
     const double* lo = row_lo_s_.data();
     const double* hi = row_hi_s_.data();
@@ -544,11 +553,11 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
     }
     return;
   }
-  if (off3_) {
+  if (of.off3) {
     // every row has ≤ 3 nonzeros (no direction rows): fixed width
     for (int r = 0; r < nr; ++r) {
-      const int* ix = &off3_idx_[3 * r];
-      const double* v = &off3_val_[3 * r];
+      const int* ix = &of.off3_idx[3 * r];
+      const double* v = &of.off3_val[3 * r];
       const double off = v[0] * xu[ix[0]] + v[1] * xu[ix[1]] + v[2] * xu[ix[2]];
       lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
       ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
@@ -557,7 +566,7 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
   }
   for (int r = 0; r < nr; ++r) {
     double off = 0.0;
-    for (int e = off_ptr_[r]; e < off_ptr_[r + 1]; ++e) off += off_val_[e] * xu[off_idx_[e]];
+    for (int e = of.off_ptr[r]; e < of.off_ptr[r + 1]; ++e) off += of.off_val[e] * xu[of.off_idx[e]];
     lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
     ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
   }
@@ -566,12 +575,12 @@ void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, Vector
 double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev,
                                        const VectorXd& z, bool soft_only) const {
   // all rows at once (the Δu part of G z by the trajectory recursion), then the offsets
-  structure_.apply(z, row_work_, false);
+  structure_.apply(z, cache_->row_work, false);
   double worst = 0.0;
   for (int r = 0; r < n_rows(); ++r) {
     const ConstraintRow& cr = rows_[r];
     if (soft_only && cr.slack < 0) continue;
-    double v = row_work_[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
+    double v = cache_->row_work[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
     worst = std::max(worst, std::max(row_lo_[r] - v, v - row_hi_[r]));
   }
   return worst;

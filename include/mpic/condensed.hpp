@@ -6,9 +6,13 @@
 #include "mpic/prediction.hpp"
 #include "mpic/qp_solver.hpp"
 
+#include <memory>
 #include <vector>
 
 namespace mpic {
+namespace detail {
+struct CondensedCaches;
+}
 
 /// The condensed problem of eq. 19–23 with the decision vector Δu = [Δu_0; …; Δu_{H−1}].
 ///
@@ -29,6 +33,9 @@ class CondensedProblem {
  public:
   CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
                    const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic, int lookahead = 0);
+  ~CondensedProblem();
+  CondensedProblem(CondensedProblem&&) noexcept;
+  CondensedProblem& operator=(CondensedProblem&&) noexcept;
 
   int m() const { return m_; }
   int horizon() const { return H_; }
@@ -113,7 +120,7 @@ class CondensedProblem {
  private:
   // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
   bool build_gain_terms() noexcept;
-  void build_rollout_caches() noexcept;  // kdiag_, acl_ … from K_ (O(m²))
+  void build_rollout_caches() noexcept;  // the rollout cache from K_ (O(m²))
   // the deferred terms of set_impedance(imp, true), built on first use (no allocation)
   const Eigen::MatrixXd& refreshed(const Eigen::MatrixXd& a) const {
     if (stale_) const_cast<CondensedProblem*>(this)->refresh();
@@ -137,22 +144,11 @@ class CondensedProblem {
   Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
-  mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
-  mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
-  bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
-  bool k_diag_ = false;               // m > 1 and K has diagonal blocks: kdiag_ = [k_v; k_p; k_f]
-  Eigen::VectorXd kdiag_;
-  double acl_[4] = {0, 0, 0, 0};     // m = 1: A_cl (row-major)
-  double b11_ = 0, b12_ = 0, b21_ = 0, b22_ = 0, e1_ = 0, e2_ = 0;  // m = 1: A_cl², A_cl b
-  Eigen::MatrixXd off_one_;           // m = 1: scale × [row_x0_ row_u_] (nr × 4)
-  std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)
-  std::vector<double> off3_val_;
-  // the free-response offsets of the rows (row_x0_, row_u_) as sparse rows over [x0; u_{−1}]
-  std::vector<int> off_ptr_, off_idx_;
-  std::vector<double> off_val_;
   RowStructure structure_;            // G z by recursion (row_structure.hpp)
   double soft_linear_, soft_quadratic_;
+  // the speed caches of the rollout and the bounds, and workspace (src/condensed_caches.hpp)
+  std::unique_ptr<detail::CondensedCaches> cache_;
   bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)
 };
 

@@ -1,0 +1,40 @@
+// mpic: the speed caches and workspace of CondensedProblem (private; built at setup, no
+// allocation afterwards). Internal header.
+#pragma once
+
+#include <Eigen/Dense>
+#include <vector>
+
+namespace mpic {
+namespace detail {
+
+/// The closed-loop rollout of CondensedProblem::unconstrained_point (eq. 13 under eq. 14), from
+/// K (build_rollout_caches; set_impedance rebuilds it in place).
+struct RolloutCache {
+  bool k_diag = false;    // m > 1 and K has diagonal blocks: kdiag = [k_v; k_p; k_f]
+  Eigen::VectorXd kdiag;  // 3m
+  double acl[4] = {0, 0, 0, 0};  // m = 1: A_cl (row-major)
+  double b11 = 0, b12 = 0, b21 = 0, b22 = 0, e1 = 0, e2 = 0;  // m = 1: A_cl², A_cl b
+};
+
+/// The free-response offsets Ω[x0; u_{−1}] of the rows (eq. 25) for CondensedProblem::bounds.
+struct OffsetCache {
+  // as sparse rows over [x0; u_{−1}]
+  std::vector<int> off_ptr, off_idx;
+  std::vector<double> off_val;
+  bool off3 = false;            // every row has ≤ 3 nonzeros: the fixed-width form below
+  std::vector<int> off3_idx;    // 3 per row (padded with index 0, value 0)
+  std::vector<double> off3_val;
+  Eigen::MatrixXd off_one;      // m = 1: scale × [row_x0 row_u] (nr × 4)
+};
+
+struct CondensedCaches {
+  RolloutCache rollout;
+  OffsetCache offsets;
+  // workspace of the const members (not thread-safe)
+  Eigen::VectorXd roll_x, roll_u;  // unconstrained_point and bounds (4m, m)
+  Eigen::VectorXd row_work;        // max_violation (rows)
+};
+
+}  // namespace detail
+}  // namespace mpic
