@@ -50,6 +50,7 @@ set(MPIC_SOURCES
   src/row_structure.cpp
   src/dual_active_set.cpp
   src/hard_first.cpp
+  src/qp_strategy.cpp
   src/qp_solver.cpp
   src/controller.cpp
   src/energy_tank.cpp)

@@ -3,7 +3,6 @@
 
 #include "mpic/clock.hpp"
 #include "mpic/condensed.hpp"
-#include "mpic/dual_active_set.hpp"
 #include "mpic/impedance.hpp"
 #include "mpic/limits.hpp"
 #include "mpic/qp_solver.hpp"
@@ -16,6 +15,11 @@
 #include <vector>
 
 namespace mpic {
+
+namespace detail {
+class QpStrategy;  // how the QP of a valid step is solved (src/qp_strategy.hpp)
+class ClampedIc;   // the clamped IC fallback
+}  // namespace detail
 
 /// Classical impedance control, eq. 6 in the state-feedback form of eq. 8 / 14:
 ///   u = u^r + K (x^r − x),  x = [ṗ; p; f_ext],  x^r = [ṗ_r; p_r; 0],  u^r = p̈_r.
@@ -161,7 +165,7 @@ class MPIC {
   const CondensedProblem& problem() const { return problem_; }
   const MpicSettings& settings() const { return settings_; }
   /// True when update() solves m independent per-axis QPs (see MpicSettings::decouple).
-  bool decoupled() const { return !axes_.empty(); }
+  bool decoupled() const;
   const Impedance& impedance() const { return imp_; }
   const Limits& limits() const { return problem_.limits(); }
   /// How often each Status was returned since construction (index = int(Status)).
@@ -184,58 +188,30 @@ class MPIC {
   void remember(const Impedance* imp, const Limits* lim);
   void stage(std::unique_ptr<MPIC> next);
   bool input_valid(const MpicInput& in, unsigned& flags) const;
-  Status update_decoupled(const MpicInput& in, MpicOutput& out) noexcept;
-  // zu_ready: zu_ already holds the unconstrained point (set by the parent of a split path)
-  Status solve_core(const MpicInput& in, MpicOutput& out, bool zu_ready = false) noexcept;
-  void fallback(const MpicInput& in, bool sanitize, bool brake, MpicOutput& out);
-  // the previous plan shifted by one stage, if it keeps the hard rows at the current state
-  bool shifted_plan(const MpicInput& in, MpicOutput& out);
-  // infeasible hard position/velocity rows: the soft version of the same QP
-  bool relaxed_solve(const MpicInput& in, MpicOutput& out);
-  void set_deadline(const Deadline& d);
-  void speed_clamp(const Eigen::VectorXd& x, Eigen::VectorXd& u) const;
+  // the clamped IC law on the last valid data (invalid or stale input; brake: stale)
+  void fallback(const MpicInput& in, bool brake, MpicOutput& out);
   bool shape_reference(const MpicInput& in);
 
   Impedance imp_;
   MpicSettings settings_;
-  CondensedProblem problem_;
-  std::unique_ptr<QpSolver> solver_;
-  // workspace
-  Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
-  Eigen::VectorXd x_s_, u_s_, xr_s_, ur_s_, uic_, xw_;
+  CondensedProblem problem_;  // the full problem (eq. 15–25)
+  // the QP of a valid step on problem_: coupled or split per axis (src/qp_strategy.hpp)
+  std::unique_ptr<detail::QpStrategy> strategy_;
+  std::unique_ptr<detail::ClampedIc> ic_;  // the fallback's data
+  // the checked input: the state (force jumps rejected) and the last valid data
+  Eigen::VectorXd xw_;
   Eigen::VectorXi force_rejects_;
+  double last_t_ = std::numeric_limits<double>::quiet_NaN();
+  bool have_force_ = false;
+  Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
   // force limit (Limits::force_max): the shaped copy of the input and K_v⁻¹
   bool force_limit_ = false;
-  bool predict_in_core_ = true;            // false for the per-axis controllers (the parent predicts)
-  bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
-  bool axes_take_zu_ = false;   // split path: every axis starts from the point the parent computes
-  bool solver_active_ = false;  // the backend's last solution had active constraints
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;
-  double last_t_ = std::numeric_limits<double>::quiet_NaN();
-  bool have_force_ = false;
-  // last valid data for the fallback
-  Eigen::VectorXd last_x0_, last_u_, last_xr_, last_ur_;
-  std::array<std::uint64_t, kStatusCount> counts_{};
-  // time budget: the clock, the last solved (or shifted) plan, and whether the last step used it
-  Clock* clock_ = nullptr;
-  Eigen::VectorXd plan_, gz_;
-  bool plan_ok_ = false;
-  bool shifted_ = false;    // part of the last command is a shifted plan (kFlagShiftedPlan)
-  bool fell_back_ = false;  // split path: some axis used its fallback
-  // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
-  // soft (built at setup when there are such rows), solved before the clamped IC fallback.
-  std::unique_ptr<CondensedProblem> relaxed_;
-  std::unique_ptr<QpSolver> relaxed_solver_;
-  Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
-  bool relaxed_used_ = false;
-  // decoupled path: one 1-D controller per axis with its own input/output
-  std::vector<std::unique_ptr<MPIC>> axes_;
-  std::vector<MpicInput> axis_in_;
-  std::vector<MpicOutput> axis_out_;
-  std::vector<std::vector<int>> slack_map_;
   Eigen::MatrixXd Kv_llt_;  // workspace of rebuild_impedance (K_v⁻¹)
+  std::array<std::uint64_t, kStatusCount> counts_{};
+  Clock* clock_ = nullptr;  // of max_solve_time and solve_time
   // The request channel stays with its controller: a move constructor takes it, a move
   // assignment leaves it as it is, so that adopt_pending() swaps everything else without
   // writing the pointer a requesting thread reads.

@@ -1,0 +1,176 @@
+// mpic: how MPIC solves its QP (internal header). MPIC (controller.cpp) is the safety shell:
+// input checks, reference shaping and the fallback of invalid or stale data. Below it, one
+// QpStrategy solves the QP of a valid step: CoupledQp the QP of eq. 23 as one problem,
+// SplitQp the m per-axis QPs of a problem that separates (docs/theory.md 8.5), each a CoupledQp.
+#pragma once
+
+#include "mpic/condensed.hpp"
+#include "mpic/controller.hpp"
+#include "mpic/qp_solver.hpp"
+
+#include <memory>
+#include <vector>
+
+namespace mpic {
+namespace detail {
+
+/// Every |a_i| finite (short vectors: a plain loop, long ones: a vectorized sum).
+bool all_finite(const double* a, Eigen::Index size);
+
+/// The clamped IC fallback (docs/theory.md 8.6): the IC law (eq. 6) on x, u, xr, ur (the caller
+/// fills them), clamped to the speed, acceleration and Δu bounds; with `brake` the damping term
+/// alone. Workspace sized at construction.
+class ClampedIc {
+ public:
+  explicit ClampedIc(int m);
+  Eigen::VectorXd x, u, xr, ur;  ///< state, u_{−1}, stage-0 reference
+  /// x, u, xr, ur from the step's data as they are.
+  void load(const Eigen::VectorXd& x0, const MpicInput& in);
+  /// The command into out (u, du, x_pred; no slack), for the problem p.
+  void command(const CondensedProblem& p, double dt, bool brake, MpicOutput& out);
+
+ private:
+  Eigen::VectorXd uic_;
+};
+
+/// What the last solve used besides the QP's own solution.
+struct StepReport {
+  bool shifted = false;    ///< (part of) the command is the shifted previous plan (kFlagShiftedPlan)
+  bool relaxed = false;    ///< the relaxed QP of infeasible hard rows (kFlagRelaxedHard)
+  bool fell_back = false;  ///< split: some axis used the clamped IC fallback
+};
+
+class SplitQp;
+class CoupledQp;
+
+/// One QP strategy for the full problem p, which MPIC owns (so that MPIC::problem() stays one
+/// object) and passes to every call. Built (allocating) at setup; solve() and the online
+/// changes allocate nothing.
+class QpStrategy {
+ public:
+  virtual ~QpStrategy() = default;
+  /// The QP of a checked, valid step (x0: the checked state): its solution, or the shifted
+  /// plan, the relaxed QP or the clamped IC fallback, into out. Never throws.
+  virtual Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
+                       StepReport& rep) noexcept = 0;
+  /// New impedance values in place, p's too (same dimension); false when a Hessian was not SPD.
+  virtual bool set_impedance(CondensedProblem& p, const Impedance& imp) noexcept = 0;
+  /// New limit values with the same rows in place, p's too; false when the rows differ.
+  virtual bool set_limit_values(CondensedProblem& p, const Limits& lim) noexcept = 0;
+  /// Forgets the warm starts and plans.
+  virtual void reset() = 0;
+  virtual void set_deadline(const Deadline& d) = 0;
+  virtual void set_max_iterations(int n) = 0;
+  /// No plan to shift after this step (axes too: the per-axis plans as well).
+  virtual void invalidate_plan(bool axes) noexcept = 0;
+  /// The warm starts and plans of `from` (request swaps), where the sizes match.
+  virtual void take_run_state(const QpStrategy& from) noexcept = 0;
+  /// This strategy as a split one (nullptr when coupled), and as a coupled one.
+  virtual const SplitQp* split() const noexcept { return nullptr; }
+  virtual const CoupledQp* coupled() const noexcept { return nullptr; }
+};
+
+/// The QP of eq. 23 as one problem, with the hard-first solver for soft rows, the relaxed QP
+/// for infeasible hard state rows, the shifted plan for a step cut by the time budget and the
+/// clamped IC fallback.
+class CoupledQp final : public QpStrategy {
+ public:
+  /// p: the problem (imp and limits built it); s: validated settings, s.max_iterations the
+  /// cap (0: auto, resolved here).
+  CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limits& limits, const MpicSettings& s,
+            bool predict);
+  Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
+               StepReport& rep) noexcept override {
+    return solve_from(p, x0, in, out, nullptr, rep);
+  }
+  /// solve() when zu (not null) already holds the unconstrained point (the split path's).
+  Status solve_from(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
+                    const Eigen::VectorXd* zu, StepReport& rep) noexcept;
+  bool set_impedance(CondensedProblem& p, const Impedance& imp) noexcept override;
+  bool set_limit_values(CondensedProblem& p, const Limits& lim) noexcept override {
+    return set_limit_values(p, lim, -1);
+  }
+  /// axis ≥ 0: entry `axis` of every bound of lim (a per-axis problem).
+  bool set_limit_values(CondensedProblem& p, const Limits& lim, int axis) noexcept;
+  void reset() override;
+  void set_deadline(const Deadline& d) override;
+  void set_max_iterations(int n) override;
+  void invalidate_plan(bool) noexcept override { plan_ok_ = false; }
+  void take_run_state(const QpStrategy& from) noexcept override;
+  const CoupledQp* coupled() const noexcept override { return this; }
+  int max_iterations() const { return max_iterations_; }
+  /// The solver takes the unconstrained point, or the problem has no constraints.
+  bool takes_unconstrained_point() const { return solver_from_unconstrained_ || !has_constraints_; }
+  void set_cold_start_phase(int solves) { solver_->set_cold_start_phase(solves); }
+
+ private:
+  // the previous plan shifted by one stage, if it keeps the hard rows at the current state
+  bool shifted_plan(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out);
+  // infeasible hard position/velocity rows: the soft version of the same QP
+  bool relaxed_solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in,
+                     const Eigen::VectorXd& zu, MpicOutput& out);
+
+  MpicSettings settings_;
+  bool has_constraints_;
+  int max_iterations_ = 0;
+  bool predict_;                            // false for the per-axis problems (SplitQp predicts)
+  std::unique_ptr<QpSolver> solver_;
+  bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
+  bool solver_active_ = false;              // the backend's last solution had active constraints
+  // workspace
+  Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
+  // the last solved (or shifted) plan, for a step cut by the time budget
+  Eigen::VectorXd plan_, gz_;
+  bool plan_ok_ = false;
+  // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
+  // soft (built at setup when there are such rows), solved before the clamped IC fallback.
+  std::unique_ptr<CondensedProblem> relaxed_;
+  std::unique_ptr<QpSolver> relaxed_solver_;
+  Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
+  ClampedIc ic_;
+};
+
+/// With diagonal M_v, D_v, K_v, R and per-axis bounds, 𝓗 and 𝓕 have no cross-axis terms: the
+/// QP of eq. 23 is m independent QPs of H variables, one CoupledQp per task axis.
+class SplitQp final : public QpStrategy {
+ public:
+  SplitQp(const CondensedProblem& full, const Impedance& imp, const Limits& limits, const MpicSettings& s);
+  Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
+               StepReport& rep) noexcept override;
+  bool set_impedance(CondensedProblem& p, const Impedance& imp) noexcept override;
+  bool set_limit_values(CondensedProblem& p, const Limits& lim) noexcept override;
+  void reset() override;
+  void set_deadline(const Deadline& d) override;
+  void set_max_iterations(int n) override;
+  void invalidate_plan(bool axes) noexcept override;
+  void take_run_state(const QpStrategy& from) noexcept override;
+  const SplitQp* split() const noexcept override { return this; }
+  int max_iterations() const { return axes_[0]->max_iterations(); }
+
+ private:
+  // one 1-D problem and its strategy per axis (the full problem does the joint rollout and prediction)
+  std::vector<std::unique_ptr<CondensedProblem>> axis_problem_;
+  std::vector<std::unique_ptr<CoupledQp>> axes_;
+  std::vector<Impedance> axis_imp_;            // set_impedance's 1-D impedances
+  std::vector<MpicInput> axis_in_;
+  std::vector<MpicOutput> axis_out_;
+  std::vector<Eigen::VectorXd> axis_zu_;       // the axes' unconstrained points
+  std::vector<std::vector<int>> slack_map_;    // axis slack → slack of the full problem
+  bool take_zu_ = false;  // every axis starts from the point computed here for all axes at once
+  Eigen::VectorXd zu_;
+};
+
+/// The lookahead L of MpicSettings::lookahead_steps (−1: auto) for these limits.
+int resolve_lookahead(const MpicSettings& s, const Limits& lim);
+
+/// The full problem of these settings.
+CondensedProblem make_problem(const Impedance& imp, const Limits& limits, const MpicSettings& s);
+
+/// The strategy for the problem p of these settings (split when it separates and s.decouple
+/// allows), with s.max_iterations set to the resolved cap. Throws std::invalid_argument for
+/// decouple = 1 on a problem that does not separate.
+std::unique_ptr<QpStrategy> make_qp_strategy(const CondensedProblem& p, const Impedance& imp, const Limits& limits,
+                                             MpicSettings& s);
+
+}  // namespace detail
+}  // namespace mpic
