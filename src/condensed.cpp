@@ -12,91 +12,51 @@ namespace mpic {
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
-CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
-                                   const MatrixXd& weight, double soft_linear, double soft_quadratic,
-                                   int lookahead)
-    : m_(imp.dim()), H_(horizon), model_(imp.dim(), dt), lim_(lim), soft_linear_(soft_linear),
-      soft_quadratic_(soft_quadratic), cache_(std::make_unique<detail::CondensedCaches>()) {
-  if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
-  if (horizon > 1000) detail::fail("horizon: must be <= 1000, got " + std::to_string(horizon));
-  lim.validate(m_);
-  const int m = m_, H = H_, n = 3 * m, nu = m * H;
-  if (weight.size() == 0) {
-    R_ = MatrixXd::Identity(m, m);
-  } else {
-    if (weight.rows() != m || weight.cols() != m)
-      detail::fail("weight: wrong size, expected " + std::to_string(m) + "x" + std::to_string(m) + ", got " +
-                   std::to_string(weight.rows()) + "x" + std::to_string(weight.cols()));
-    detail::check_spd("weight", weight);
-    R_ = 0.5 * (weight + weight.transpose());
-  }
-  K_ = imp.gain();
-  const MatrixXd& A = model_.A;
-  const MatrixXd& B = model_.B;
-  const MatrixXd I = MatrixXd::Identity(m, m);
+namespace {
 
-  // T: u_k = u_{−1} + Σ_{i≤k} Δu_i  (𝓣 of eq. 20 without its leading zero block row)
-  T_ = MatrixXd::Zero(nu, nu);
-  for (int k = 0; k < H; ++k)
-    for (int i = 0; i <= k; ++i) T_.block(k * m, i * m, m, m) = I;
+// The prediction of eq. 13 extended by L look-ahead stages H+1..H+L with the last planned input
+// held (Δu_k = 0 for k ≥ H), and the stages whose states are bounded.
+struct ExtendedPrediction {
+  MatrixXd Sx, Su, Sdu;          // 3m(H+L+1) × (3m, m, mH)
+  std::vector<int> state_steps;  // 1..H, then every stride-th look-ahead stage
+};
 
-  // Prediction by recursion of eq. 13: x_{k+1} = A x_k + B u_k  (𝓐, 𝓒𝓘, 𝓒𝓣 of eq. 20–21)
-  Sx_ = MatrixXd::Zero(n * (H + 1), n);
-  Su_ = MatrixXd::Zero(n * (H + 1), m);
-  Sdu_ = MatrixXd::Zero(n * (H + 1), nu);
-  Sx_.topRows(n) = MatrixXd::Identity(n, n);
-  for (int k = 0; k < H; ++k) {
-    Sx_.middleRows((k + 1) * n, n) = A * Sx_.middleRows(k * n, n);
-    Su_.middleRows((k + 1) * n, n) = A * Su_.middleRows(k * n, n) + B;
-    Sdu_.middleRows((k + 1) * n, n) = A * Sdu_.middleRows(k * n, n) + B * T_.middleRows(k * m, m);
-  }
-
-  // Stage residuals of eq. 15 and the cost of eq. 22–24 (build_gain_terms)
-  const int nth = theta_dim();
-  Gamma_.setZero(nu, nu);
-  Ex_.setZero(nu, n);
-  Eu_.setZero(nu, m);
-  Rbar_ = MatrixXd::Zero(nu, nu);
-  for (int k = 0; k < H; ++k) Rbar_.block(k * m, k * m, m, m) = R_;
-  W_.setZero(nu, nu);
-  Wt_.setZero(nu, nu);
-  Hc_.setZero(nu, nu);
-  Fc_.setZero(nu, nth);
-  gain24_.setZero(m, nth);
-  hc_l_.setZero(nu, nu);
-  x24_.setZero(nu, m);
-  cache_->rollout.kdiag.setZero(3 * m);
-  K_old_ = K_;
-  if (!build_gain_terms()) detail::fail("internal: condensed Hessian is not positive definite");
-
-  // ---------------------------------------------------------------- constraint rows (eq. 25)
-  has_du_box_ = lim.has_delta_u();
-  // Look-ahead stages H+1..H+L with the last planned input held (Δu_k = 0 for k ≥ H), on which
-  // the state bounds are imposed too (every `stride`-th stage): they let a short horizon see
-  // that, under a Δu (jerk) box, braking must start early, which keeps the closed loop stable
-  // near position bounds instead of hitting them too fast and winding up the slack.
-  const int L = std::max(0, lookahead), Hc = H + L;
-  MatrixXd Sx_e = MatrixXd::Zero(n * (Hc + 1), n), Su_e = MatrixXd::Zero(n * (Hc + 1), m),
-           Sdu_e = MatrixXd::Zero(n * (Hc + 1), nu);
-  Sx_e.topRows(n * (H + 1)) = Sx_;
-  Su_e.topRows(n * (H + 1)) = Su_;
-  Sdu_e.topRows(n * (H + 1)) = Sdu_;
+ExtendedPrediction extend_prediction(const DiscreteModel& model, const MatrixXd& Sx, const MatrixXd& Su,
+                                     const MatrixXd& Sdu, const MatrixXd& T, int m, int H, int L) {
+  const MatrixXd& A = model.A;
+  const MatrixXd& B = model.B;
+  const int n = 3 * m, nu = m * H, Hc = H + L;
+  ExtendedPrediction e;
+  e.Sx = MatrixXd::Zero(n * (Hc + 1), n);
+  e.Su = MatrixXd::Zero(n * (Hc + 1), m);
+  e.Sdu = MatrixXd::Zero(n * (Hc + 1), nu);
+  e.Sx.topRows(n * (H + 1)) = Sx;
+  e.Su.topRows(n * (H + 1)) = Su;
+  e.Sdu.topRows(n * (H + 1)) = Sdu;
   for (int k = H; k < Hc; ++k) {
-    Sx_e.middleRows((k + 1) * n, n) = A * Sx_e.middleRows(k * n, n);
-    Su_e.middleRows((k + 1) * n, n) = A * Su_e.middleRows(k * n, n) + B;
-    Sdu_e.middleRows((k + 1) * n, n) = A * Sdu_e.middleRows(k * n, n) + B * T_.middleRows((H - 1) * m, m);
+    e.Sx.middleRows((k + 1) * n, n) = A * e.Sx.middleRows(k * n, n);
+    e.Su.middleRows((k + 1) * n, n) = A * e.Su.middleRows(k * n, n) + B;
+    e.Sdu.middleRows((k + 1) * n, n) = A * e.Sdu.middleRows(k * n, n) + B * T.middleRows((H - 1) * m, m);
   }
   const int stride = std::max(1, (L + 7) / 8);  // at most ~8 look-ahead rows per bound
-  std::vector<int> state_steps;
-  for (int k = 1; k <= H; ++k) state_steps.push_back(k);
-  for (int k = H + stride; k <= Hc; k += stride) state_steps.push_back(k);
+  for (int k = 1; k <= H; ++k) e.state_steps.push_back(k);
+  for (int k = H + stride; k <= Hc; k += stride) e.state_steps.push_back(k);
+  return e;
+}
 
-  struct Pending {
-    ConstraintRow row;
-    VectorXd a, ox, ou;
-    double lo, hi;
-  };
-  std::vector<Pending> pend;
+// One physical row y = a·Δu + ox·x0 + ou·u_{−1}, bounded by lo/hi.
+struct PendingRow {
+  ConstraintRow row;
+  VectorXd a, ox, ou;
+  double lo, hi;
+};
+
+// The rows of eq. 25 in their order: velocity and position bounds per axis (soft families: one
+// slack each, numbered in ns), the input bounds, the direction-speed rows.
+std::vector<PendingRow> collect_rows(const Limits& lim, const ExtendedPrediction& e, const MatrixXd& T, int m, int H,
+                                     double dt, int& ns) {
+  const int n = 3 * m;
+  std::vector<PendingRow> pend;
   const VectorXd zero_n = VectorXd::Zero(n);
   // One physical row y = a·Δu + ox·x0 + ou·u_{−1}, bounded by lo/hi;
   // s1 = ∂y_1/∂Δu_0 of the family is the slack unit (see below).
@@ -131,10 +91,10 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     for (int i = 0; i < m; ++i) {
       const double lo = (*f.lo)[i], hi = (*f.hi)[i];
       if (!std::isfinite(lo) && !std::isfinite(hi)) continue;
-      const int slack = f.soft ? ns_++ : -1;
-      for (int k : state_steps) {
+      const int slack = f.soft ? ns++ : -1;
+      for (int k : e.state_steps) {
         const int r = k * n + f.offset + i;
-        add(f.kind, i, k, slack, Sdu_e.row(r).transpose(), Sx_e.row(r).transpose(), Su_e.row(r).transpose(), lo, hi,
+        add(f.kind, i, k, slack, e.Sdu.row(r).transpose(), e.Sx.row(r).transpose(), e.Su.row(r).transpose(), lo, hi,
             f.s1);
       }
     }
@@ -143,23 +103,114 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
     const double lo = lim.acceleration_min[i], hi = lim.acceleration_max[i];
     if (!std::isfinite(lo) && !std::isfinite(hi)) continue;
     for (int k = 0; k < H; ++k)
-      add(RowKind::kAcceleration, i, k, -1, T_.row(k * m + i).transpose(), zero_n, VectorXd::Unit(m, i), lo, hi,
+      add(RowKind::kAcceleration, i, k, -1, T.row(k * m + i).transpose(), zero_n, VectorXd::Unit(m, i), lo, hi,
           0.0);
   }
   // speed along directions: dᵀ ṗ_k ≤ v_max (a general row of eq. 25; one slack for the family)
   const int nd = static_cast<int>(lim.velocity_directions.rows());
   if (nd > 0) {
-    const int slack = lim.soft_velocity ? ns_++ : -1;
+    const int slack = lim.soft_velocity ? ns++ : -1;
     for (int j = 0; j < nd; ++j) {
       const VectorXd d = lim.velocity_directions.row(j).transpose();
-      for (int k : state_steps) {
+      for (int k : e.state_steps) {
         const auto rows = Eigen::seqN(k * n, m);
-        add(RowKind::kVelocityDirection, j, k, slack, Sdu_e(rows, Eigen::all).transpose() * d,
-            Sx_e(rows, Eigen::all).transpose() * d, Su_e(rows, Eigen::all).transpose() * d, -kInf,
+        add(RowKind::kVelocityDirection, j, k, slack, e.Sdu(rows, Eigen::all).transpose() * d,
+            e.Sx(rows, Eigen::all).transpose() * d, e.Su(rows, Eigen::all).transpose() * d, -kInf,
             lim.velocity_direction_max[j], dt * d.norm());
       }
     }
   }
+  return pend;
+}
+
+}  // namespace
+
+CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
+                                   const MatrixXd& weight, double soft_linear, double soft_quadratic,
+                                   int lookahead)
+    : m_(imp.dim()), H_(horizon), model_(imp.dim(), dt), lim_(lim), soft_linear_(soft_linear),
+      soft_quadratic_(soft_quadratic), cache_(std::make_unique<detail::CondensedCaches>()) {
+  if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
+  if (horizon > 1000) detail::fail("horizon: must be <= 1000, got " + std::to_string(horizon));
+  lim.validate(m_);
+  set_weight(weight);
+  K_ = imp.gain();
+  build_prediction();
+  allocate_gain_terms();
+  if (!build_gain_terms()) detail::fail("internal: condensed Hessian is not positive definite");
+  build_rows(lim, std::max(0, lookahead));
+  build_offsets();
+  const int nu = n_du(), nv = n_var();
+  P_ = MatrixXd::Zero(nv, nv);  // P = blkdiag(𝓗, w₂ I)
+  P_.topLeftCorner(nu, nu) = Hc_;
+  if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
+}
+
+void CondensedProblem::set_weight(const MatrixXd& weight) {
+  const int m = m_;
+  if (weight.size() == 0) {
+    R_ = MatrixXd::Identity(m, m);
+    return;
+  }
+  if (weight.rows() != m || weight.cols() != m)
+    detail::fail("weight: wrong size, expected " + std::to_string(m) + "x" + std::to_string(m) + ", got " +
+                 std::to_string(weight.rows()) + "x" + std::to_string(weight.cols()));
+  detail::check_spd("weight", weight);
+  R_ = 0.5 * (weight + weight.transpose());
+}
+
+void CondensedProblem::build_prediction() {
+  const int m = m_, H = H_, n = 3 * m, nu = m * H;
+  const MatrixXd& A = model_.A;
+  const MatrixXd& B = model_.B;
+  const MatrixXd I = MatrixXd::Identity(m, m);
+  // T: u_k = u_{−1} + Σ_{i≤k} Δu_i  (𝓣 of eq. 20 without its leading zero block row)
+  T_ = MatrixXd::Zero(nu, nu);
+  for (int k = 0; k < H; ++k)
+    for (int i = 0; i <= k; ++i) T_.block(k * m, i * m, m, m) = I;
+  // Prediction by recursion of eq. 13: x_{k+1} = A x_k + B u_k  (𝓐, 𝓒𝓘, 𝓒𝓣 of eq. 20–21)
+  Sx_ = MatrixXd::Zero(n * (H + 1), n);
+  Su_ = MatrixXd::Zero(n * (H + 1), m);
+  Sdu_ = MatrixXd::Zero(n * (H + 1), nu);
+  Sx_.topRows(n) = MatrixXd::Identity(n, n);
+  for (int k = 0; k < H; ++k) {
+    Sx_.middleRows((k + 1) * n, n) = A * Sx_.middleRows(k * n, n);
+    Su_.middleRows((k + 1) * n, n) = A * Su_.middleRows(k * n, n) + B;
+    Sdu_.middleRows((k + 1) * n, n) = A * Sdu_.middleRows(k * n, n) + B * T_.middleRows(k * m, m);
+  }
+}
+
+void CondensedProblem::allocate_gain_terms() {
+  // the stage residuals of eq. 15 and the cost of eq. 22–24 (filled by build_gain_terms)
+  const int m = m_, H = H_, n = 3 * m, nu = m * H, nth = theta_dim();
+  Gamma_.setZero(nu, nu);
+  Ex_.setZero(nu, n);
+  Eu_.setZero(nu, m);
+  Rbar_ = MatrixXd::Zero(nu, nu);
+  for (int k = 0; k < H; ++k) Rbar_.block(k * m, k * m, m, m) = R_;
+  W_.setZero(nu, nu);
+  Wt_.setZero(nu, nu);
+  Hc_.setZero(nu, nu);
+  Fc_.setZero(nu, nth);
+  gain24_.setZero(m, nth);
+  hc_l_.setZero(nu, nu);
+  x24_.setZero(nu, m);
+  cache_->rollout.kdiag.setZero(3 * m);
+  K_old_ = K_;
+}
+
+// The constraint rows of eq. 25 (with L look-ahead stages): G, the physical offsets and bounds,
+// and the same rows as a trajectory recursion (row_structure.hpp).
+void CondensedProblem::build_rows(const Limits& lim, int L) {
+  const int m = m_, H = H_, n = 3 * m, nu = m * H;
+  const double dt = model_.dt;
+  has_du_box_ = lim.has_delta_u();
+  // Look-ahead stages H+1..H+L with the last planned input held (Δu_k = 0 for k ≥ H), on which
+  // the state bounds are imposed too (every `stride`-th stage): they let a short horizon see
+  // that, under a Δu (jerk) box, braking must start early, which keeps the closed loop stable
+  // near position bounds instead of hitting them too fast and winding up the slack.
+  const ExtendedPrediction e = extend_prediction(model_, Sx_, Su_, Sdu_, T_, m, H, L);
+  const std::vector<PendingRow> pend = collect_rows(lim, e, T_, m, H, dt, ns_);
   const int nr = static_cast<int>(pend.size()), nv = nu + ns_;
   rows_.clear();
   Gc_ = MatrixXd::Zero(nr, nv);
@@ -192,6 +243,13 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
   row_hi_s_.assign(nr, kInf);
   row_sc_.assign(nr, 0.0);
   build_row_bounds();
+  // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
+  structure_ = RowStructure(m, H, L, dt, nu, rows_, lim.velocity_directions);
+}
+
+// The free-response offsets of the rows in the forms bounds() uses (condensed_caches.hpp).
+void CondensedProblem::build_offsets() {
+  const int m = m_, n = 3 * m, nr = n_rows();
   detail::OffsetCache& o = cache_->offsets;
   o.off_ptr.assign(1, 0);
   o.off_idx.clear();
@@ -222,11 +280,6 @@ CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, doub
       o.off_one(r, 3) = row_sc_[r] * row_u_(r, 0);
     }
   }
-  // the same rows, evaluated through the trajectory recursion (see row_structure.hpp)
-  structure_ = RowStructure(m, H, L, dt, nu, rows_, lim.velocity_directions);
-  P_ = MatrixXd::Zero(nv, nv);
-  P_.topLeftCorner(nu, nu) = Hc_;
-  if (ns_ > 0) P_.bottomRightCorner(ns_, ns_) = soft_quadratic_ * MatrixXd::Identity(ns_, ns_);
 }
 
 CondensedProblem::~CondensedProblem() = default;

@@ -118,6 +118,12 @@ class CondensedProblem {
   bool same_rows(const Limits& lim, int axis = -1) const noexcept;
 
  private:
+  // the steps of the constructor
+  void set_weight(const Eigen::MatrixXd& weight);  // R (eq. 15), validated
+  void build_prediction();                         // T, Sx, Su, Sdu (eq. 20–21)
+  void allocate_gain_terms();                      // sizes of the eq. 22–24 terms
+  void build_rows(const Limits& lim, int lookahead);  // the rows of eq. 25: G, offsets, bounds
+  void build_offsets();                            // the offset forms of bounds()
   // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
   bool build_gain_terms() noexcept;
   void build_rollout_caches() noexcept;  // the rollout cache from K_ (O(m²))
