@@ -436,19 +436,11 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   }
   xw_ = in.x0;
   // timestamps: stale (not after the previous one) or a gap in the stream
-  bool stale = false;
-  if (std::isfinite(in.t)) {
-    if (std::isfinite(last_t_) && !(in.t > last_t_)) {
-      flags |= kFlagTimeBackwards;
-      stale = true;
-    } else {
-      if (std::isfinite(last_t_) && in.t - last_t_ > settings_.max_time_gap) {
-        flags |= kFlagTimeGap;
-        stale = true;
-      }
-      last_t_ = in.t;
-    }
-  }
+  const detail::TimeOrder order = detail::time_order(in.t, last_t_, settings_.max_time_gap);
+  const bool stale = order != detail::TimeOrder::kInOrder;
+  if (order == detail::TimeOrder::kBackwards) flags |= kFlagTimeBackwards;
+  if (order == detail::TimeOrder::kGap) flags |= kFlagTimeGap;
+  if (order != detail::TimeOrder::kBackwards && std::isfinite(in.t)) last_t_ = in.t;
   // force plausibility: reject single-sample jumps of f_ext (held for at most force_jump_hold)
   if (std::isfinite(settings_.max_force_jump)) {
     for (int i = 0; i < m; ++i) {

@@ -11,6 +11,16 @@ namespace mpic::detail {
 
 [[noreturn]] inline void fail(const std::string& msg) { throw std::invalid_argument(msg); }
 
+/// The order of a measurement time t after the last accepted one (NaN t or last: not checked).
+enum class TimeOrder { kInOrder, kBackwards, kGap };
+/// kBackwards when t is not after `last` (stale or reordered data), kGap when it is more than
+/// max_gap [s] after it (a gap in the stream), else kInOrder.
+inline TimeOrder time_order(double t, double last, double max_gap) noexcept {
+  if (!std::isfinite(t) || !std::isfinite(last)) return TimeOrder::kInOrder;
+  if (!(t > last)) return TimeOrder::kBackwards;
+  return t - last > max_gap ? TimeOrder::kGap : TimeOrder::kInOrder;
+}
+
 inline std::string num(double v) {
   std::ostringstream os;
   os.precision(6);

@@ -233,13 +233,12 @@ bool ArmController::inputs_valid(const ArmInput& in, unsigned& flags) noexcept {
     return false;
   }
   bool ok = true;
-  if (std::isfinite(in.t)) {
-    if (std::isfinite(last_t_) && !(in.t > last_t_)) {
-      flags |= kArmFlagStale;
-      ok = false;
-    } else {
-      if (std::isfinite(last_t_) && in.t - last_t_ > settings_.max_time_gap) flags |= kArmFlagTimeGap;
-    }
+  const detail::TimeOrder order = detail::time_order(in.t, last_t_, settings_.max_time_gap);
+  if (order == detail::TimeOrder::kBackwards) {
+    flags |= kArmFlagStale;
+    ok = false;
+  } else if (order == detail::TimeOrder::kGap) {
+    flags |= kArmFlagTimeGap;
   }
   if (!all_finite(in.q, bound) || (settings_.velocity_cutoff <= 0.0 && !all_finite(in.dq, bound))) {
     flags |= kArmFlagJointInvalid;

@@ -198,26 +198,27 @@ Eigen::VectorXd joint_range(const ArmModel::Impl& m, bool upper) {
 Eigen::VectorXd ArmModel::position_lower() const { return joint_range(*impl_, false); }
 Eigen::VectorXd ArmModel::position_upper() const { return joint_range(*impl_, true); }
 
-void ArmModel::set_armature(const Eigen::VectorXd& v) {
-  check_vector("armature", v, impl_->n, false);
-  impl_->armature = v;
-  if (impl_->kinematic) impl_->model.armature = v;
+namespace {
+enum class JointVector { kArmature, kDamping, kCoulomb, kTorqueLimits };
+
+// v checked (n entries, ≥ 0; torque limits > 0) into the model's copy and, on a kinematic
+// model, into Pinocchio's
+void set_joint_vector(ArmModel::Impl& d, JointVector which, const Eigen::VectorXd& v) {
+  static const char* const names[] = {"armature", "damping", "coulomb_friction", "torque_limits"};
+  check_vector(names[static_cast<int>(which)], v, d.n, which == JointVector::kTorqueLimits);
+  switch (which) {
+    case JointVector::kArmature: d.armature = v; if (d.kinematic) d.model.armature = v; break;
+    case JointVector::kDamping: d.damping = v; if (d.kinematic) d.model.damping = v; break;
+    case JointVector::kCoulomb: d.coulomb = v; if (d.kinematic) d.model.friction = v; break;
+    case JointVector::kTorqueLimits: d.tau_max = v; if (d.kinematic) d.model.effortLimit = v; break;
+  }
 }
-void ArmModel::set_damping(const Eigen::VectorXd& v) {
-  check_vector("damping", v, impl_->n, false);
-  impl_->damping = v;
-  if (impl_->kinematic) impl_->model.damping = v;
-}
-void ArmModel::set_coulomb_friction(const Eigen::VectorXd& v) {
-  check_vector("coulomb_friction", v, impl_->n, false);
-  impl_->coulomb = v;
-  if (impl_->kinematic) impl_->model.friction = v;
-}
-void ArmModel::set_torque_limits(const Eigen::VectorXd& v) {
-  check_vector("torque_limits", v, impl_->n, true);
-  impl_->tau_max = v;
-  if (impl_->kinematic) impl_->model.effortLimit = v;
-}
+}  // namespace
+
+void ArmModel::set_armature(const Eigen::VectorXd& v) { set_joint_vector(*impl_, JointVector::kArmature, v); }
+void ArmModel::set_damping(const Eigen::VectorXd& v) { set_joint_vector(*impl_, JointVector::kDamping, v); }
+void ArmModel::set_coulomb_friction(const Eigen::VectorXd& v) { set_joint_vector(*impl_, JointVector::kCoulomb, v); }
+void ArmModel::set_torque_limits(const Eigen::VectorXd& v) { set_joint_vector(*impl_, JointVector::kTorqueLimits, v); }
 
 void ArmModel::remove_payload(double mass, const Eigen::Vector3d& com, const Eigen::Matrix3d& inertia,
                               const std::string& frame) {
