@@ -27,25 +27,38 @@ void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettin
   const int nh = held_.rows();
   const auto& soft_rows = rows_.row_list();
   MatrixXd Gh(nh, nu_);
-  slack_of_.assign(nh, -1);
-  coef_.assign(nh, 0.0);
+  kkt_row_.clear();
+  kkt_slack_.clear();
+  kkt_coef_.clear();
   for (int r = 0; r < nh; ++r) {
     const int q = upper_[r] >= 0 ? upper_[r] : lower_[r];
     Gh.row(r) = G.row(q).head(nu_);
     const int s = soft_rows[q].slack;
     if (s >= 0) {
-      slack_of_[r] = s;
-      coef_[r] = std::abs(G(q, nu_ + s));
+      kkt_row_.push_back(r);
+      kkt_slack_.push_back(s);
+      kkt_coef_.push_back(std::abs(G(q, nu_ + s)));
     }
   }
+  // the bounds of the held rows: gathers from the sides that exist, ∓inf (set here) elsewhere
+  lo_dst_.clear();
+  lo_src_.clear();
+  hi_dst_.clear();
+  hi_src_.clear();
+  for (int r = 0; r < nh; ++r) {
+    if (lower_[r] >= 0) lo_dst_.push_back(r), lo_src_.push_back(lower_[r]);
+    if (upper_[r] >= 0) hi_dst_.push_back(r), hi_src_.push_back(upper_[r]);
+  }
+  // no bound pair merged: held row r is soft row r, whose bounds at σ = 0 it takes as they are
+  same_rows_ = nh == nr_;
   Ph_ = P.topLeftCorner(nu_, nu_);
   hard_->setup(Ph_, Gh, settings);
   hard_->set_row_structure(held_);
   hq_.setZero(nu_);
   hlb_.setZero(nu_);
   hub_.setZero(nu_);
-  hlbA_.setZero(nh);
-  hubA_.setZero(nh);
+  hlbA_.setConstant(nh, -std::numeric_limits<double>::infinity());
+  hubA_.setConstant(nh, std::numeric_limits<double>::infinity());
   hz_.setZero(nu_);
   hy_.setZero(nu_ + nh);  // the held QP's multipliers are used
   acc_.setZero(nv_ - nu_);
@@ -53,24 +66,33 @@ void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettin
 }
 
 void HardFirstSolver::select_bounds(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA) {
-  constexpr double inf = std::numeric_limits<double>::infinity();
-  hlb_ = lb.head(nu_);
-  hub_ = ub.head(nu_);
-  const int nh = static_cast<int>(hlbA_.size());
-  for (int r = 0; r < nh; ++r) {
-    hlbA_[r] = lower_[r] >= 0 ? lbA[lower_[r]] : -inf;
-    hubA_[r] = upper_[r] >= 0 ? ubA[upper_[r]] : inf;
+  const double* l = lb.data();
+  const double* u = ub.data();
+  double* hl = hlb_.data();
+  double* hu = hub_.data();
+  for (int i = 0; i < nu_; ++i) {
+    hl[i] = l[i];
+    hu[i] = u[i];
   }
+  if (same_rows_) return;  // the rows' bounds are passed as they are
+  const double* la = lbA.data();
+  const double* ua = ubA.data();
+  double* hla = hlbA_.data();
+  double* hua = hubA_.data();
+  const int nlo = static_cast<int>(lo_dst_.size()), nhi = static_cast<int>(hi_dst_.size());
+  for (int k = 0; k < nlo; ++k) hla[lo_dst_[k]] = la[lo_src_[k]];
+  for (int k = 0; k < nhi; ++k) hua[hi_dst_[k]] = ua[hi_src_[k]];
 }
 
 bool HardFirstSolver::keeps_kkt() {
   // λ_j = w₁ − Σ_r |y_r| s_r ≥ 0 for every slack j
-  acc_.setZero();
-  const int nh = static_cast<int>(slack_of_.size());
-  for (int r = 0; r < nh; ++r)
-    if (slack_of_[r] >= 0) acc_[slack_of_[r]] += std::abs(hy_[nu_ + r]) * coef_[r];
+  double* acc = acc_.data();
+  const int ns = static_cast<int>(acc_.size()), nk = static_cast<int>(kkt_row_.size());
+  for (int j = 0; j < ns; ++j) acc[j] = 0.0;
+  const double* y = hy_.data() + nu_;  // the held rows' multipliers
+  for (int k = 0; k < nk; ++k) acc[kkt_slack_[k]] += std::abs(y[kkt_row_[k]]) * kkt_coef_[k];
   bool ok = true;
-  for (int j = 0; j < acc_.size(); ++j) ok = ok && acc_[j] <= w1_;
+  for (int j = 0; j < ns; ++j) ok = ok && acc[j] <= w1_;
   return ok;
 }
 
@@ -99,9 +121,11 @@ QpResult HardFirstSolver::run(const VectorXd* q, const VectorXd* z_unc, const Ve
   int hard_iterations = 0;
   if (!soft_last_) {
     select_bounds(lb, ub, lbA, ubA);
+    const VectorXd& hlbA = same_rows_ ? lbA : hlbA_;
+    const VectorXd& hubA = same_rows_ ? ubA : hubA_;
     hq_ = point.head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
-    const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_)
-                          : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_);
+    const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
+                          : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
     if (rh.status == QpStatus::kOptimal) hard_ok = keeps_kkt();
     if (hard_ok) {
       z.head(nu_) = hz_;

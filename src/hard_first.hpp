@@ -65,14 +65,17 @@ class HardFirstSolver final : public QpSolver {
   std::unique_ptr<QpSolver> soft_, hard_;
   RowStructure rows_, held_;
   std::vector<int> lower_, upper_;  // per held row: the soft row of its lower / upper bound (−1: none)
-  std::vector<int> slack_of_;       // per held row: the slack of its soft family (−1: none)
-  std::vector<double> coef_;        // per held row: that slack's |coefficient| in the soft rows
+  std::vector<int> lo_dst_, lo_src_, hi_dst_, hi_src_;  // held row ← soft row of each existing side
+  // per held row of a soft family: its index, its slack, the slack's |coefficient| in the soft rows
+  std::vector<int> kkt_row_, kkt_slack_;
+  std::vector<double> kkt_coef_;
   double w1_;
   int nu_ = 0, nv_ = 0, nr_ = 0;
   Eigen::MatrixXd Ph_;                                    // P's Δu block (update_hessian)
   Eigen::VectorXd hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_;  // the held QP's data and solution
   Eigen::VectorXd acc_;  // Σ |y_r| s_r per slack
   bool soft_last_ = false;  // the last soft solution relaxed a bound: solve the soft QP directly
+  bool same_rows_ = false;  // no bound pair merged: the held rows are the soft rows
 };
 
 }  // namespace mpic
