@@ -4,13 +4,37 @@
 
 namespace mpic {
 
-RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<Row> rows,
+RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<ConstraintRow> rows,
                            Eigen::MatrixXd directions)
     : m_(m), H_(horizon), Hc_(horizon + lookahead), nu_(n_du), dt_(dt), rows_(std::move(rows)),
       D_(std::move(directions)) {
   w_.setZero(Hc_, m_);
   v_.setZero(Hc_ + 1, m_);
   p_.setZero(Hc_ + 1, m_);
+}
+
+RowStructure RowStructure::held_hard(std::vector<int>& lower, std::vector<int>& upper) const {
+  std::vector<ConstraintRow> hard;
+  lower.clear();
+  upper.clear();
+  const int nr = rows();
+  for (int r = 0; r < nr; ++r) {
+    ConstraintRow row = rows_[r];
+    int lo = row.side >= 0 ? r : -1, hi = row.side <= 0 ? r : -1;
+    if (row.side > 0 && r + 1 < nr) {
+      const ConstraintRow& next = rows_[r + 1];
+      if (next.side < 0 && next.slack == row.slack && next.kind == row.kind && next.axis == row.axis &&
+          next.step == row.step)
+        hi = ++r;  // the upper side of the same bound
+    }
+    row.slack = -1;
+    row.side = 0;
+    row.slack_coef = 0.0;
+    hard.push_back(row);
+    lower.push_back(lo);
+    upper.push_back(hi);
+  }
+  return RowStructure(m_, H_, Hc_ - H_, dt_, nu_, std::move(hard), D_);
 }
 
 void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack) const {
@@ -32,13 +56,13 @@ void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool wit
     }
   const int nr = rows();
   for (int r = 0; r < nr; ++r) {
-    const Row& R = rows_[r];
+    const ConstraintRow& R = rows_[r];
     double val = 0.0;
     switch (R.kind) {
-      case Kind::kVelocity: val = v_(R.step, R.axis); break;
-      case Kind::kPosition: val = p_(R.step, R.axis); break;
-      case Kind::kAcceleration: val = w_(R.step, R.axis); break;
-      case Kind::kVelocityDirection: val = D_.row(R.axis).dot(v_.row(R.step)); break;
+      case RowKind::kVelocity: val = v_(R.step, R.axis); break;
+      case RowKind::kPosition: val = p_(R.step, R.axis); break;
+      case RowKind::kAcceleration: val = w_(R.step, R.axis); break;
+      case RowKind::kVelocityDirection: val = D_.row(R.axis).dot(v_.row(R.step)); break;
     }
     gz[r] = R.scale * val + (with_slack && R.slack >= 0 ? R.slack_coef * z[nu_ + R.slack] : 0.0);
   }

@@ -6,23 +6,13 @@
 #include "mpic/prediction.hpp"
 #include "mpic/qp_solver.hpp"
 
+#include <memory>
 #include <vector>
 
 namespace mpic {
-
-/// What a constraint row bounds.
-enum class RowKind : int { kVelocity = 0, kPosition = 1, kAcceleration = 2, kVelocityDirection = 3 };
-
-/// One general constraint row of the QP (eq. 25), in physical units before normalization.
-struct ConstraintRow {
-  RowKind kind;
-  int axis;        ///< task axis 0..m-1 (direction index for kVelocityDirection)
-  int step;        ///< predicted x_step (1..H+L) for velocity/position, u_step (0..H-1) for acceleration
-  int slack;       ///< slack variable index (0..ns-1), or −1 for a hard row
-  int side;        ///< soft rows: +1 lower only, −1 upper only; hard rows: 0 (two-sided)
-  double scale;    ///< 1/‖Γ row‖: the QP row is scale × (physical row)
-  double slack_unit;  ///< s₁: physical relaxation per unit of slack
-};
+namespace detail {
+struct CondensedCaches;
+}
 
 /// The condensed problem of eq. 19–23 with the decision vector Δu = [Δu_0; …; Δu_{H−1}].
 ///
@@ -43,6 +33,9 @@ class CondensedProblem {
  public:
   CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
                    const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic, int lookahead = 0);
+  ~CondensedProblem();
+  CondensedProblem(CondensedProblem&&) noexcept;
+  CondensedProblem& operator=(CondensedProblem&&) noexcept;
 
   int m() const { return m_; }
   int horizon() const { return H_; }
@@ -119,15 +112,21 @@ class CondensedProblem {
   /// bounds, other direction rows.
   bool set_limit_values(const Limits& lim, int axis = -1) noexcept;
   /// The impedance-dependent terms of another problem with the same m, H, R and dt (the same
-  /// rows need not match: the hard-first and relaxed variants), copied in place.
+  /// rows need not match: the relaxed variant of the controller), copied in place.
   bool copy_impedance_terms(const CondensedProblem& from) noexcept;
   /// Whether set_limit_values(lim, axis) would succeed.
   bool same_rows(const Limits& lim, int axis = -1) const noexcept;
 
  private:
+  // the steps of the constructor
+  void set_weight(const Eigen::MatrixXd& weight);  // R (eq. 15), validated
+  void build_prediction();                         // T, Sx, Su, Sdu (eq. 20–21)
+  void allocate_gain_terms();                      // sizes of the eq. 22–24 terms
+  void build_rows(const Limits& lim, int lookahead);  // the rows of eq. 25: G, offsets, bounds
+  void build_offsets();                            // the offset forms of bounds()
   // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
   bool build_gain_terms() noexcept;
-  void build_rollout_caches() noexcept;  // kdiag_, acl_ … from K_ (O(m²))
+  void build_rollout_caches() noexcept;  // the rollout cache from K_ (O(m²))
   // the deferred terms of set_impedance(imp, true), built on first use (no allocation)
   const Eigen::MatrixXd& refreshed(const Eigen::MatrixXd& a) const {
     if (stale_) const_cast<CondensedProblem*>(this)->refresh();
@@ -151,22 +150,11 @@ class CondensedProblem {
   Eigen::MatrixXd row_x0_, row_u_;   // physical row offsets: value = phys_row·Δu + row_x0 x0 + row_u u_{−1}
   std::vector<ConstraintRow> rows_;
   Eigen::VectorXd row_lo_, row_hi_;  // physical bounds of each row
-  mutable Eigen::VectorXd row_work_;  // workspace of max_violation (not thread-safe)
-  mutable Eigen::VectorXd roll_x_, roll_u_;  // workspace of unconstrained_point and bounds
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
-  bool off3_ = false;                 // every row offset has ≤ 3 nonzeros: the fixed-width form below
-  bool k_diag_ = false;               // m > 1 and K has diagonal blocks: kdiag_ = [k_v; k_p; k_f]
-  Eigen::VectorXd kdiag_;
-  double acl_[4] = {0, 0, 0, 0};     // m = 1: A_cl (row-major)
-  double b11_ = 0, b12_ = 0, b21_ = 0, b22_ = 0, e1_ = 0, e2_ = 0;  // m = 1: A_cl², A_cl b
-  Eigen::MatrixXd off_one_;           // m = 1: scale × [row_x0_ row_u_] (nr × 4)
-  std::vector<int> off3_idx_;         // 3 per row (padded with index 0, value 0)
-  std::vector<double> off3_val_;
-  // the free-response offsets of the rows (row_x0_, row_u_) as sparse rows over [x0; u_{−1}]
-  std::vector<int> off_ptr_, off_idx_;
-  std::vector<double> off_val_;
   RowStructure structure_;            // G z by recursion (row_structure.hpp)
   double soft_linear_, soft_quadratic_;
+  // the speed caches of the rollout and the bounds, and workspace (src/condensed_caches.hpp)
+  std::unique_ptr<detail::CondensedCaches> cache_;
   bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)
 };
 

@@ -29,15 +29,43 @@ enum class QpBackend : int {
 
 enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError, kTimeLimit };
 
+/// Settings of a QP backend. The built-in solver uses every field; qpOASES only max_iterations
+/// (its tolerances are those of its MPC options).
 struct QpSettings {
-  int max_iterations = 200;        ///< active-set changes per solve (cap)
-  double feasibility_tol = 1e-10;  ///< primal tolerance on (row-normalized) constraints
+  /// Iteration limit: active-set changes (adds and drops) per solve; the solve then stops with
+  /// QpStatus::kIterationLimit. A count, no unit.
+  int max_iterations = 200;
+  /// Primal tolerance: a bound lb ≤ z ≤ ub counts as violated when it is exceeded by more than
+  /// this, in the units of z; a row lbA ≤ G z ≤ ubA when it is exceeded by more than
+  /// feasibility_tol·‖g_j‖, i.e. by feasibility_tol on the row normalized to ‖g_j‖ = 1.
+  double feasibility_tol = 1e-10;
+  /// Dual tolerance: on a warm start, a constraint of the previous active set stays active
+  /// while its multiplier at the new data is ≥ −dual_tol (multiplier units: cost per unit of
+  /// the constraint); below that it is dropped, most negative first.
+  double dual_tol = 1e-12;
+  /// Zero tolerance (dimensionless, on quantities of order one in the P metric): entries of
+  /// the dual direction R⁻¹J₁ᵀn⁺ at or below it do not block a step; a primal curvature
+  /// n⁺ᵀ(J₂J₂ᵀn⁺) at or below zero_tol·(1 + ‖Jᵀn⁺‖²) means no primal step; a new diagonal entry
+  /// of R at or below it means that the constraint is linearly dependent on the active ones.
+  double zero_tol = 1e-14;
 };
 
 struct QpResult {
   QpStatus status = QpStatus::kError;
   int iterations = 0;
   int n_active = -1;  ///< size of the final active set (−1 if the backend does not tell)
+};
+
+/// The warm start a solver keeps from one solve to the next, as copy_warm_start() reads it:
+/// the last active set of a QP with n_var variables and n_con rows. Valid until the solver's
+/// next call; n_var = −1 when the solver (or the part asked for) keeps none.
+struct QpWarmStart {
+  int n_var = -1, n_con = -1;
+  int size = 0;                       ///< constraints in the active set
+  const int* index = nullptr;         ///< their indices: bounds 0..n_var−1, then rows
+  const signed char* side = nullptr;  ///< +1 lower bound active, −1 upper
+  int solves = 0;                     ///< warm solves since the last periodic cold start
+  bool relaxed = false;               ///< hard-first solvers: the last solution relaxed a soft row
 };
 
 class QpSolver {
@@ -79,12 +107,22 @@ class QpSolver {
     (void)P;
     return false;
   }
-  /// Optional: take the last active set of `from` (same sizes and rows) as the next warm
-  /// start, re-imposed under this solver's P, without allocation. False when not supported.
-  virtual bool copy_warm_start(const QpSolver& from) noexcept {
-    (void)from;
+  /// Optional: the warm start this solver keeps (part > 0: that of a nested solver, for
+  /// solvers built from several; see copy_warm_start).
+  virtual QpWarmStart warm_start(int part = 0) const noexcept {
+    (void)part;
+    return {};
+  }
+  /// Optional: take from.warm_start(part) (same sizes and rows) as the next warm start,
+  /// re-imposed under this solver's P, without allocation. False when not supported or the
+  /// sizes differ.
+  virtual bool copy_warm_start(const QpSolver& from, int part = 0) noexcept {
+    (void)from, (void)part;
     return false;
   }
+  /// Optional: solves to skip before the first periodic cold start, so that solvers running
+  /// side by side cold-start on different steps (see DualActiveSetSolver). Others ignore it.
+  virtual void set_cold_start_phase(int solves) { (void)solves; }
   /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
   /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
   virtual void set_row_structure(const RowStructure& s) { (void)s; }
