@@ -342,9 +342,10 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
     if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
     if (ns > 0) {
-      out.slack_variables = z_.tail(ns);
+      // an output made before a change of the soft families keeps its size (no allocation)
+      if (out.slack_variables.size() == ns) out.slack_variables = z_.tail(ns);
       bool relaxed = false;
-      for (int j = 0; j < ns; ++j) relaxed |= out.slack_variables[j] > 1e-9;
+      for (int j = 0; j < ns; ++j) relaxed |= z_[nu + j] > 1e-9;
       if (relaxed) {
         st = Status::kSoftConstraintsRelaxed;
         out.slack = std::max(0.0, p.max_violation(x0, in.u_prev, z_, true));
@@ -592,7 +593,9 @@ Status SplitQp::solve(const CondensedProblem& p, const VectorXd& x0, const MpicI
     double* du = out.du.data();
     for (int k = 0; k < H; ++k) du[k * m + i] = adu[k];
     const std::vector<int>& map = slack_map_[i];
-    for (size_t j = 0; j < map.size(); ++j) out.slack_variables[map[j]] = ao.slack_variables[j];
+    const int nsv = static_cast<int>(out.slack_variables.size());  // an older output may be shorter
+    for (size_t j = 0; j < map.size(); ++j)
+      if (map[j] < nsv) out.slack_variables[map[j]] = ao.slack_variables[j];
   }
   // x_pred once for all axes (the axes skip theirs): the per-axis rollouts of predict() are
   // independent, so this is the axes' own prediction, also where an axis fell back

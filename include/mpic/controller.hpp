@@ -95,7 +95,10 @@ struct MpicOutput {
   Eigen::VectorXd u;        ///< command u_0 = u_{−1} + Δu_0 (m) [m/s²]
   Eigen::VectorXd du;       ///< planned Δu_0..Δu_{H−1} (mH)
   RowMatrixXd x_pred;       ///< predicted x_1..x_H (H × 3m)
-  Eigen::VectorXd slack_variables;  ///< QP slack variables (normalized units)
+  /// QP slack variables (normalized units). Sized by make_output(); after a change of the soft
+  /// families (set_limits that rebuilt the problem, a requested controller) make a new output:
+  /// update() never resizes it, and fills only the entries it has.
+  Eigen::VectorXd slack_variables;
   Status status = Status::kOptimal;
   unsigned flags = 0;       ///< bitwise OR of mpic::Flag
   int iterations = 0;       ///< QP active-set iterations (summed over the axes on the split path)

@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <thread>
 #include <vector>
@@ -287,4 +288,39 @@ TEST(Online, StructureChangesBuildTheProblemAnewAndMatchAFreshController) {
   per_axis.decouple = 1;
   mpic::MPIC strict(mpic_test::paper_impedance(), mpic_test::paper_limits(true), per_axis);
   EXPECT_THROW(strict.set_impedance(full), std::invalid_argument);
+}
+
+// An output made before set_limits added soft families is shorter than the new slack vector:
+// update() fills what it has, allocates nothing and writes nowhere else (split and coupled).
+TEST(NoAlloc, OutputMadeBeforeNewSoftFamilies) {
+  for (const bool coupled : {false, true}) {
+    mpic::MpicSettings s;
+    s.decouple = coupled ? 0 : 1;
+    mpic::Limits few = mpic_test::paper_limits(true);
+    few.position_min[0] = -std::numeric_limits<double>::infinity();   // one soft family fewer
+    mpic::MPIC ctrl(mpic_test::paper_impedance(), few, s);
+    mpic::MpicInput in = ctrl.make_input();
+    mpic::MpicOutput out = ctrl.make_output();
+    const long before = out.slack_variables.size();
+    ctrl.set_limits(mpic_test::paper_limits(true));                    // rebuilt: more slacks
+    ASSERT_GT(ctrl.problem().n_slack(), before);
+    Eigen::VectorXd xr = Eigen::VectorXd::Zero(18);
+    xr[6] = -0.05;                                                      // beyond p_x >= -6 mm
+    in.set_constant_reference(xr, Eigen::VectorXd::Zero(6));
+    in.x0[6] = -0.0059;
+    in.x0[0] = -0.05;                                                   // moving into the bound
+    mpic::MpicOutput fresh = ctrl.make_output();
+    long n = 0;
+    {
+      Tracker t;
+      ctrl.update(in, out);
+      n = t.count();
+    }
+    EXPECT_EQ(n, 0) << coupled;
+    EXPECT_EQ(out.slack_variables.size(), before) << coupled;
+    EXPECT_TRUE(out.u.allFinite()) << coupled;
+    mpic::MPIC twin(mpic_test::paper_impedance(), mpic_test::paper_limits(true), s);
+    twin.update(in, fresh);
+    EXPECT_LT((out.u - fresh.u).cwiseAbs().maxCoeff(), 1e-12) << coupled;
+  }
 }
