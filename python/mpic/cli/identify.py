@@ -5,7 +5,7 @@ import argparse
 import sys
 
 DESCRIPTION = ("least-squares identification of the realised impedance "
-                                             "(eq. 5, paper Table I) from a CSV or MCAP log of mpic simulate / reproduce")
+               "(eq. 5, paper Table I) from a CSV or MCAP log of mpic simulate / reproduce")
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:

@@ -4,11 +4,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-FORMATS = ("png", "svg", "pdf")  # those of mpic.logs.figures.plot_log (a test checks)
+from mpic.logs.figures import FORMATS  # numpy only: matplotlib is imported when a figure is drawn
 
 DESCRIPTION = ("standard figures of a CSV or MCAP log: path in the table "
-                                             "plane, p, v, u (with measured a) and f against time with the "
-                                             "reference, controller update time and status")
+               "plane, p, v, u (with measured a) and f against time with the "
+               "reference, controller update time and status")
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 from mpic.experiments.reproduce import CASES, reproduce
 
 DESCRIPTION = ("The paper's four experiments (section IV) on the "
-                                             "simulated iiwa 14: CSV logs, figures, Table I, summary.")
+               "simulated iiwa 14: CSV logs, figures, Table I, summary.")
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:

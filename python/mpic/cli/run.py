@@ -15,8 +15,8 @@ from mpic.drivers.franka import DEFAULT_CUTOFF, DELTA_T, MAX_CUTOFF, FrankaDrive
 from mpic.references import CircleReference
 
 DESCRIPTION = ("IC / MPIC on a real robot (Franka FR3 through pylibfranka, 1 kHz torque "
-                    "loop), or on franky-sim. Default task: a small circle in x-y through the "
-                    "start pose under MPIC with a velocity limit.")
+               "loop), or on franky-sim. Default task: a small circle in x-y through the "
+               "start pose under MPIC with a velocity limit.")
 
 
 def _num(ap, flag, text, lo=None, lo_open=False, hi=None, unit=""):

@@ -13,8 +13,8 @@ from mpic._checks import check_number
 from mpic.references import M_TASK, default_task_reference
 
 DESCRIPTION = ("Closed-loop simulation under IC or MPIC: a task "
-                                             "file (mpic.tasks, any arm) or the iiwa 14 table "
-                                             "task (paper Fig. 1).")
+               "file (mpic.tasks, any arm) or the iiwa 14 table "
+               "task (paper Fig. 1).")
 
 
 def _parse_fault(i: int, spec: str):

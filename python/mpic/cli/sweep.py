@@ -14,8 +14,8 @@ import argparse
 import sys
 
 DESCRIPTION = ("Run a task file over a parameter grid and Monte-Carlo seeds; one row per run in "
-                    "DIR/results.parquet (+ results.csv), DIR/report.md with figures.  Resumable: rerun "
-                    "the same command to finish an interrupted sweep.")
+               "DIR/results.parquet (+ results.csv), DIR/report.md with figures.  Resumable: rerun "
+               "the same command to finish an interrupted sweep.")
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
