@@ -247,18 +247,21 @@ void CondensedProblem::build_rows(const Limits& lim, int L) {
   structure_ = RowStructure(m, H, L, dt, nu, rows_, lim.velocity_directions);
 }
 
-// The free-response offsets of the rows in the forms bounds() uses (condensed_caches.hpp).
-void CondensedProblem::build_offsets() {
-  const int m = m_, n = 3 * m, nr = n_rows();
-  detail::OffsetCache& o = cache_->offsets;
+namespace {
+
+// The free-response offsets of the rows src[0..] (row i of the result: row src[i] of row_x0,
+// row_u, scaled by sc) in the forms fill_row_bounds() uses (condensed_caches.hpp).
+void build_offset_cache(const MatrixXd& row_x0, const MatrixXd& row_u, const std::vector<double>& sc,
+                        const std::vector<int>& src, int m, detail::OffsetCache& o) {
+  const int n = 3 * m, nr = static_cast<int>(src.size());
   o.off_ptr.assign(1, 0);
   o.off_idx.clear();
   o.off_val.clear();
-  for (int r = 0; r < nr; ++r) {
+  for (const int r : src) {
     for (int j = 0; j < n; ++j)
-      if (row_x0_(r, j) != 0.0) o.off_idx.push_back(j), o.off_val.push_back(row_x0_(r, j));
+      if (row_x0(r, j) != 0.0) o.off_idx.push_back(j), o.off_val.push_back(row_x0(r, j));
     for (int j = 0; j < m; ++j)
-      if (row_u_(r, j) != 0.0) o.off_idx.push_back(n + j), o.off_val.push_back(row_u_(r, j));
+      if (row_u(r, j) != 0.0) o.off_idx.push_back(n + j), o.off_val.push_back(row_u(r, j));
     o.off_ptr.push_back(static_cast<int>(o.off_idx.size()));
   }
   o.off3 = true;
@@ -272,13 +275,89 @@ void CondensedProblem::build_offsets() {
         o.off3_val[3 * r + j] = o.off_val[e];
       }
   // one axis (the split path): the scaled offsets as a dense nr × 4 matrix over [v; p; f; u_{−1}],
-  // so that bounds() is four vectorized passes over the rows instead of gathers
+  // so that the bounds are four vectorized passes over the rows instead of gathers
   if (m == 1) {
     o.off_one.resize(nr, 4);
-    for (int r = 0; r < nr; ++r) {
-      for (int j = 0; j < 3; ++j) o.off_one(r, j) = row_sc_[r] * row_x0_(r, j);
-      o.off_one(r, 3) = row_sc_[r] * row_u_(r, 0);
+    for (int i = 0; i < nr; ++i) {
+      const int r = src[i];
+      for (int j = 0; j < 3; ++j) o.off_one(i, j) = sc[r] * row_x0(r, j);
+      o.off_one(i, 3) = sc[r] * row_u(r, 0);
     }
+  }
+}
+
+// The bounds of nr rows at xu = [x0; u_{−1}]: the free response off = Ω[x0; u_{−1}] of each
+// row (eq. 25) from its nonzeros, then lbA = scale·(lo − off) in the branch-free form
+// scale·lo − scale·off (−inf − finite = −inf). No allocation.
+void fill_row_bounds(const detail::OffsetCache& of, int m, int nr, const double* xu, const double* lo_s,
+                     const double* hi_s, const double* sc, double* l, double* h) {
+  if (m == 1) {
+    const double* o = of.off_one.data();
+    const double a0 = xu[0], a1 = xu[1], a2 = xu[2], a3 = xu[3];
+    for (int r = 0; r < nr; ++r) {
+      const double off = o[r] * a0 + o[nr + r] * a1 + o[2 * nr + r] * a2 + o[3 * nr + r] * a3;
+      l[r] = lo_s[r] - off;
+      h[r] = hi_s[r] - off;
+    }
+    return;
+  }
+  if (of.off3) {
+    // every row has ≤ 3 nonzeros (no direction rows): fixed width
+    for (int r = 0; r < nr; ++r) {
+      const int* ix = &of.off3_idx[3 * r];
+      const double* v = &of.off3_val[3 * r];
+      const double off = v[0] * xu[ix[0]] + v[1] * xu[ix[1]] + v[2] * xu[ix[2]];
+      l[r] = lo_s[r] - sc[r] * off;
+      h[r] = hi_s[r] - sc[r] * off;
+    }
+    return;
+  }
+  for (int r = 0; r < nr; ++r) {
+    double off = 0.0;
+    for (int e = of.off_ptr[r]; e < of.off_ptr[r + 1]; ++e) off += of.off_val[e] * xu[of.off_idx[e]];
+    l[r] = lo_s[r] - sc[r] * off;
+    h[r] = hi_s[r] - sc[r] * off;
+  }
+}
+
+}  // namespace
+
+// The free-response offsets of the rows, and of the rows held hard (held_bounds).
+void CondensedProblem::build_offsets() {
+  const int nr = n_rows();
+  std::vector<int> all(nr);
+  for (int r = 0; r < nr; ++r) all[r] = r;
+  build_offset_cache(row_x0_, row_u_, row_sc_, all, m_, cache_->offsets);
+  detail::HeldRows& h = cache_->held;
+  h = detail::HeldRows{};
+  if (ns_ == 0) return;
+  structure_.held_hard(h.lo, h.hi);
+  const int nh = static_cast<int>(h.lo.size());
+  std::vector<int> src(nh);
+  h.ok = true;
+  for (int r = 0; r < nh; ++r) {
+    const int lo = h.lo[r], hi = h.hi[r];
+    src[r] = hi >= 0 ? hi : lo;
+    // a merged pair bounds one quantity: the same offset and scale on both sides
+    if (lo >= 0 && hi >= 0 && lo != hi)
+      h.ok = h.ok && row_sc_[lo] == row_sc_[hi] && row_x0_.row(lo) == row_x0_.row(hi) &&
+             row_u_.row(lo) == row_u_.row(hi);
+  }
+  if (!h.ok) return;  // held_bounds() declines; the held QP takes the soft QP's bounds then
+  build_offset_cache(row_x0_, row_u_, row_sc_, src, m_, h.offsets);
+  h.lo_s.assign(nh, -kInf);
+  h.hi_s.assign(nh, kInf);
+  h.sc.assign(nh, 0.0);
+  for (int r = 0; r < nh; ++r) h.sc[r] = row_sc_[src[r]];
+  build_held_bounds();
+}
+
+void CondensedProblem::build_held_bounds() noexcept {
+  detail::HeldRows& h = cache_->held;
+  if (!h.ok) return;
+  for (std::size_t r = 0; r < h.lo.size(); ++r) {
+    h.lo_s[r] = h.lo[r] >= 0 ? row_lo_s_[h.lo[r]] : -kInf;
+    h.hi_s[r] = h.hi[r] >= 0 ? row_hi_s_[h.hi[r]] : kInf;
   }
 }
 
@@ -417,6 +496,7 @@ void CondensedProblem::build_row_bounds() noexcept {
     row_lo_s_[r] = (cr.side >= 0 && std::isfinite(row_lo_[r])) ? cr.scale * row_lo_[r] : -kInf;
     row_hi_s_[r] = (cr.side <= 0 && std::isfinite(row_hi_[r])) ? cr.scale * row_hi_[r] : kInf;
   }
+  build_held_bounds();
 }
 
 bool CondensedProblem::same_rows(const Limits& lim, int axis) const noexcept {
@@ -573,56 +653,40 @@ void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
   if (ns_ > 0) q.tail(ns_).setConstant(soft_linear_);
 }
 
-void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb,
-                              VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
-  const int nu = n_du(), n = 3 * m_;
+void CondensedProblem::box_and_point(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub) const {
+  // the Δu box of every stage, and [x0; u_{−1}] contiguous in roll_x (4m entries)
   for (int k = 0; k < H_; ++k)
     for (int i = 0; i < m_; ++i) {
       lb[k * m_ + i] = lim_.delta_u_min[i];
       ub[k * m_ + i] = lim_.delta_u_max[i];
     }
+  const int n = 3 * m_;
+  double* xu = cache_->roll_x.data();
+  for (int j = 0; j < n; ++j) xu[j] = x0[j];
+  for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
+}
+
+void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb,
+                              VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
+  box_and_point(x0, u_prev, lb, ub);
+  const int nu = n_du();
   for (int j = 0; j < ns_; ++j) {
     lb[nu + j] = 0.0;
     ub[nu + j] = kInf;
   }
-  const int nr = n_rows();
-  const detail::OffsetCache& of = cache_->offsets;
-  double* xu = cache_->roll_x.data();  // [x0; u_{−1}] contiguous (roll_x has 4m entries)
-  for (int j = 0; j < n; ++j) xu[j] = x0[j];
-  for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
-  // free response off = Ω[x0; u_{−1}] of each row (eq. 25) from its nonzeros, then
-  // lbA = scale·(lo − off) in the branch-free form scale·lo − scale·off (−inf − finite = −inf)
-  if (m_ == 1) {
-    const double* o = of.off_one.data();
-    const double a0 = xu[0], a1 = xu[1], a2 = xu[2], a3 = xu[3];
-    const double* lo = row_lo_s_.data();
-    const double* hi = row_hi_s_.data();
-    double* l = lbA.data();
-    double* h = ubA.data();
-    for (int r = 0; r < nr; ++r) {
-      const double off = o[r] * a0 + o[nr + r] * a1 + o[2 * nr + r] * a2 + o[3 * nr + r] * a3;
-      l[r] = lo[r] - off;
-      h[r] = hi[r] - off;
-    }
-    return;
-  }
-  if (of.off3) {
-    // every row has ≤ 3 nonzeros (no direction rows): fixed width
-    for (int r = 0; r < nr; ++r) {
-      const int* ix = &of.off3_idx[3 * r];
-      const double* v = &of.off3_val[3 * r];
-      const double off = v[0] * xu[ix[0]] + v[1] * xu[ix[1]] + v[2] * xu[ix[2]];
-      lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
-      ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
-    }
-    return;
-  }
-  for (int r = 0; r < nr; ++r) {
-    double off = 0.0;
-    for (int e = of.off_ptr[r]; e < of.off_ptr[r + 1]; ++e) off += of.off_val[e] * xu[of.off_idx[e]];
-    lbA[r] = row_lo_s_[r] - row_sc_[r] * off;
-    ubA[r] = row_hi_s_[r] - row_sc_[r] * off;
-  }
+  fill_row_bounds(cache_->offsets, m_, n_rows(), cache_->roll_x.data(), row_lo_s_.data(), row_hi_s_.data(),
+                  row_sc_.data(), lbA.data(), ubA.data());
+}
+
+bool CondensedProblem::held_bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub,
+                                   VectorXd& lbA, VectorXd& ubA) const {
+  const detail::HeldRows& h = cache_->held;
+  const auto nh = static_cast<Eigen::Index>(h.lo_s.size());
+  if (!h.ok || lb.size() != n_du() || ub.size() != n_du() || lbA.size() != nh || ubA.size() != nh) return false;
+  box_and_point(x0, u_prev, lb, ub);
+  fill_row_bounds(h.offsets, m_, static_cast<int>(nh), cache_->roll_x.data(), h.lo_s.data(), h.hi_s.data(),
+                  h.sc.data(), lbA.data(), ubA.data());
+  return true;
 }
 
 double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev,

@@ -28,9 +28,19 @@ struct OffsetCache {
   Eigen::MatrixXd off_one;      // m = 1: scale × [row_x0 row_u] (nr × 4)
 };
 
+/// The rows of the same QP with its soft rows held hard (RowStructure::held_hard), for
+/// CondensedProblem::held_bounds: the offsets of the held rows and their scaled bounds.
+struct HeldRows {
+  bool ok = false;          // built, and the two sides of every merged pair share one offset
+  std::vector<int> lo, hi;  // per held row: the row of its lower / upper side (−1: none)
+  OffsetCache offsets;      // per held row: that of the row of its upper side, else its lower
+  std::vector<double> lo_s, hi_s, sc;  // scale·lo of the lower side (−inf: none), scale·hi, scale
+};
+
 struct CondensedCaches {
   RolloutCache rollout;
   OffsetCache offsets;
+  HeldRows held;
   // workspace of the const members (not thread-safe)
   Eigen::VectorXd roll_x, roll_u;  // unconstrained_point and bounds (4m, m)
   Eigen::VectorXd row_work;        // max_violation (rows)

@@ -27,18 +27,26 @@ void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettin
   const int nh = held_.rows();
   const auto& soft_rows = rows_.row_list();
   MatrixXd Gh(nh, nu_);
-  kkt_row_.clear();
-  kkt_slack_.clear();
-  kkt_coef_.clear();
+  std::vector<int> slack_of(nh, -1);
+  std::vector<double> coef_of(nh, 0.0);
   for (int r = 0; r < nh; ++r) {
     const int q = upper_[r] >= 0 ? upper_[r] : lower_[r];
     Gh.row(r) = G.row(q).head(nu_);
     const int s = soft_rows[q].slack;
     if (s >= 0) {
-      kkt_row_.push_back(r);
-      kkt_slack_.push_back(s);
-      kkt_coef_.push_back(std::abs(G(q, nu_ + s)));
+      slack_of[r] = s;
+      coef_of[r] = std::abs(G(q, nu_ + s));
     }
+  }
+  // the held rows of each soft family, in row order
+  const int ns = nv_ - nu_;
+  fam_ptr_.assign(1, 0);
+  fam_row_.clear();
+  fam_coef_.clear();
+  for (int j = 0; j < ns; ++j) {
+    for (int r = 0; r < nh; ++r)
+      if (slack_of[r] == j) fam_row_.push_back(r), fam_coef_.push_back(coef_of[r]);
+    fam_ptr_.push_back(static_cast<int>(fam_row_.size()));
   }
   // the bounds of the held rows: gathers from the sides that exist, ∓inf (set here) elsewhere
   lo_dst_.clear();
@@ -85,14 +93,16 @@ void HardFirstSolver::select_bounds(const VectorXd& lb, const VectorXd& ub, cons
 }
 
 bool HardFirstSolver::keeps_kkt() {
-  // λ_j = w₁ − Σ_r |y_r| s_r ≥ 0 for every slack j
-  double* acc = acc_.data();
-  const int ns = static_cast<int>(acc_.size()), nk = static_cast<int>(kkt_row_.size());
-  for (int j = 0; j < ns; ++j) acc[j] = 0.0;
+  // λ_j = w₁ − Σ_r |y_r| s_r ≥ 0 for every slack j, each sum over its family's held rows in row order
   const double* y = hy_.data() + nu_;  // the held rows' multipliers
-  for (int k = 0; k < nk; ++k) acc[kkt_slack_[k]] += std::abs(y[kkt_row_[k]]) * kkt_coef_[k];
+  const int ns = static_cast<int>(fam_ptr_.size()) - 1;
   bool ok = true;
-  for (int j = 0; j < ns; ++j) ok = ok && acc[j] <= w1_;
+  for (int j = 0; j < ns; ++j) {
+    double acc = 0.0;
+    for (int k = fam_ptr_[j]; k < fam_ptr_[j + 1]; ++k) acc += std::abs(y[fam_row_[k]]) * fam_coef_[k];
+    acc_[j] = acc;
+    ok = ok && acc <= w1_;
+  }
   return ok;
 }
 
@@ -109,47 +119,53 @@ void HardFirstSolver::soft_multipliers(VectorXd& y) const {
   }
 }
 
+bool HardFirstSolver::sized(const VectorXd& point, const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
+                            const VectorXd& ubA, const VectorXd& z) const {
+  return point.size() == nv_ && z.size() == nv_ && lb.size() == nv_ && ub.size() == nv_ && lbA.size() == nr_ &&
+         ubA.size() == nr_;
+}
+
+QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, const VectorXd& hlbA,
+                                     const VectorXd& hubA, VectorXd& z, VectorXd& y, bool& held_ok) {
+  hq_ = (q ? *q : *z_unc).head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
+  const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
+                        : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
+  held_ok = rh.status == QpStatus::kOptimal && keeps_kkt();
+  if (!held_ok) return rh;
+  const int ns = nv_ - nu_;
+  z.head(nu_) = hz_;
+  z.tail(ns).setZero();
+  soft_multipliers(y);
+  QpResult r = rh;
+  r.n_active += ns;  // the slack bounds σ ≥ 0
+  return r;
+}
+
+QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, const VectorXd& lb,
+                                     const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA, VectorXd& z,
+                                     VectorXd& y, int held_iterations) {
+  QpResult r = q ? soft_->solve(*q, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*z_unc, lb, ub, lbA, ubA, z, y);
+  r.iterations += held_iterations;
+  // while the bounds stay relaxed, the soft QP directly; hard first again after σ = 0
+  bool any = false;
+  for (int j = nu_; j < nv_; ++j) any |= z[j] > 0.0;
+  soft_last_ = r.status == QpStatus::kOptimal && any;
+  return r;
+}
+
 QpResult HardFirstSolver::run(const VectorXd* q, const VectorXd* z_unc, const VectorXd& lb, const VectorXd& ub,
                               const VectorXd& lbA, const VectorXd& ubA, VectorXd& z, VectorXd& y) {
-  const VectorXd& point = q ? *q : *z_unc;
-  if (point.size() != nv_ || z.size() != nv_ || lb.size() != nv_ || ub.size() != nv_ || lbA.size() != nr_ ||
-      ubA.size() != nr_)
-    return QpResult{};  // kError, nothing touched
-  const int ns = nv_ - nu_;
-  QpResult r;
-  bool hard_ok = false;
-  int hard_iterations = 0;
+  if (!sized(q ? *q : *z_unc, lb, ub, lbA, ubA, z)) return QpResult{};  // kError, nothing touched
+  int held_iterations = 0;
   if (!soft_last_) {
     select_bounds(lb, ub, lbA, ubA);
-    const VectorXd& hlbA = same_rows_ ? lbA : hlbA_;
-    const VectorXd& hubA = same_rows_ ? ubA : hubA_;
-    hq_ = point.head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
-    const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
-                          : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
-    if (rh.status == QpStatus::kOptimal) hard_ok = keeps_kkt();
-    if (hard_ok) {
-      z.head(nu_) = hz_;
-      z.tail(ns).setZero();
-      r = rh;
-      r.n_active += ns;  // the slack bounds σ ≥ 0
-      soft_multipliers(y);
-    }
-    hard_iterations = rh.iterations;
-    if (rh.status == QpStatus::kTimeLimit) r = rh;  // out of time: no soft solve after it
+    bool held_ok = false;
+    const QpResult rh = held_solve(q, z_unc, same_rows_ ? lbA : hlbA_, same_rows_ ? ubA : hubA_, z, y, held_ok);
+    // solved, or out of time: no soft solve after it
+    if (held_ok || rh.status == QpStatus::kTimeLimit) return rh;
+    held_iterations = rh.iterations;
   }
-  if (r.status == QpStatus::kTimeLimit) {
-    soft_last_ = false;
-  } else if (!hard_ok) {
-    r = q ? soft_->solve(*q, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*z_unc, lb, ub, lbA, ubA, z, y);
-    r.iterations += hard_iterations;
-    // while the bounds stay relaxed, the soft QP directly; hard first again after σ = 0
-    bool any = false;
-    for (int j = 0; j < ns; ++j) any |= z[nu_ + j] > 0.0;
-    soft_last_ = r.status == QpStatus::kOptimal && any;
-  } else {
-    soft_last_ = false;
-  }
-  return r;
+  return soft_solve(q, z_unc, lb, ub, lbA, ubA, z, y, held_iterations);
 }
 
 QpResult HardFirstSolver::solve(const VectorXd& q, const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA,
@@ -161,6 +177,22 @@ QpResult HardFirstSolver::solve_from_unconstrained(const VectorXd& z_unc, const 
                                                    const VectorXd& lbA, const VectorXd& ubA, VectorXd& z,
                                                    VectorXd& y) {
   return run(nullptr, &z_unc, lb, ub, lbA, ubA, z, y);
+}
+
+QpResult HardFirstSolver::solve_from_unconstrained_lazy(const VectorXd& z_unc, const QpBoundsSource& source,
+                                                        VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA,
+                                                        VectorXd& z, VectorXd& y) {
+  if (!sized(z_unc, lb, ub, lbA, ubA, z)) return QpResult{};
+  // the held QP's bounds straight from the source: the soft QP's are computed only if it is solved
+  if (soft_last_ || !source.held_bounds(hlb_, hub_, hlbA_, hubA_)) {
+    source.bounds(lb, ub, lbA, ubA);
+    return run(nullptr, &z_unc, lb, ub, lbA, ubA, z, y);
+  }
+  bool held_ok = false;
+  const QpResult rh = held_solve(nullptr, &z_unc, hlbA_, hubA_, z, y, held_ok);
+  if (held_ok || rh.status == QpStatus::kTimeLimit) return rh;
+  source.bounds(lb, ub, lbA, ubA);
+  return soft_solve(nullptr, &z_unc, lb, ub, lbA, ubA, z, y, rh.iterations);
 }
 
 void HardFirstSolver::reset() {

@@ -34,6 +34,10 @@ class HardFirstSolver final : public QpSolver {
   QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
                                     const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                                     const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
+  /// From the held QP's bounds of `source` when it has them; the soft QP's only if that is solved.
+  QpResult solve_from_unconstrained_lazy(const Eigen::VectorXd& z_unc, const QpBoundsSource& source,
+                                         Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
+                                         Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
   bool accepts_unconstrained_point() const override {
     return soft_->accepts_unconstrained_point() && hard_->accepts_unconstrained_point();
   }
@@ -57,18 +61,30 @@ class HardFirstSolver final : public QpSolver {
   bool keeps_kkt();
   // the multipliers of the soft QP from the held QP's (y of size n_var + rows)
   void soft_multipliers(Eigen::VectorXd& y) const;
-  // one solve; q == nullptr: from the unconstrained point z_unc
+  // whether the arguments have the QP's sizes
+  bool sized(const Eigen::VectorXd& point, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+             const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, const Eigen::VectorXd& z) const;
+  // one solve from the soft QP's bounds; q == nullptr: from the unconstrained point z_unc
   QpResult run(const Eigen::VectorXd* q, const Eigen::VectorXd* z_unc, const Eigen::VectorXd& lb,
                const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA,
                Eigen::VectorXd& z, Eigen::VectorXd& y);
+  // the held QP on hlb_, hub_ and the row bounds hlbA, hubA; its solution is taken into z, y
+  // when it keeps the soft QP's KKT conditions (held_ok)
+  QpResult held_solve(const Eigen::VectorXd* q, const Eigen::VectorXd* z_unc, const Eigen::VectorXd& hlbA,
+                      const Eigen::VectorXd& hubA, Eigen::VectorXd& z, Eigen::VectorXd& y, bool& held_ok);
+  // the soft QP, after a held solve of `held_iterations` that did not solve it
+  QpResult soft_solve(const Eigen::VectorXd* q, const Eigen::VectorXd* z_unc, const Eigen::VectorXd& lb,
+                      const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA,
+                      Eigen::VectorXd& z, Eigen::VectorXd& y, int held_iterations);
 
   std::unique_ptr<QpSolver> soft_, hard_;
   RowStructure rows_, held_;
   std::vector<int> lower_, upper_;  // per held row: the soft row of its lower / upper bound (−1: none)
   std::vector<int> lo_dst_, lo_src_, hi_dst_, hi_src_;  // held row ← soft row of each existing side
-  // per held row of a soft family: its index, its slack, the slack's |coefficient| in the soft rows
-  std::vector<int> kkt_row_, kkt_slack_;
-  std::vector<double> kkt_coef_;
+  // per slack j: its family's held rows fam_row_[fam_ptr_[j] .. fam_ptr_[j+1]) and the slack's
+  // |coefficient| in their soft rows
+  std::vector<int> fam_ptr_, fam_row_;
+  std::vector<double> fam_coef_;
   double w1_;
   int nu_ = 0, nv_ = 0, nr_ = 0;
   Eigen::MatrixXd Ph_;                                    // P's Δu block (update_hessian)

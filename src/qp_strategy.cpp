@@ -46,6 +46,24 @@ std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, const Li
 }
 
 
+// The bounds of p at (x0, u_{−1}), computed when the solver asks (QpSolver::solve_from_unconstrained_lazy).
+class ProblemBounds final : public QpBoundsSource {
+ public:
+  ProblemBounds(const CondensedProblem& p, const VectorXd& x0, const VectorXd& u_prev)
+      : p_(p), x0_(x0), u_prev_(u_prev) {}
+  void bounds(VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const override {
+    p_.bounds(x0_, u_prev_, lb, ub, lbA, ubA);
+  }
+  bool held_bounds(VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const override {
+    return p_.held_bounds(x0_, u_prev_, lb, ub, lbA, ubA);
+  }
+
+ private:
+  const CondensedProblem& p_;
+  const VectorXd& x0_;
+  const VectorXd& u_prev_;
+};
+
 // a built-in solver set up on p
 std::unique_ptr<QpSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
   auto solver = make_qp_solver(QpBackend::kDualActiveSet);
@@ -302,13 +320,13 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     else
       p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, z_);
   } else {
-    p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
     QpResult r;
-    bool inside = false;
+    bool inside = false, have_bounds = false;
     if (zu_ready && p.n_rows() == 0) {
       // bounds only (an axis with just the Δu box): an unconstrained point inside them is the
       // solution, with no active set
-      inside = true;
+      p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      have_bounds = inside = true;
       for (int j = 0; j < zu.size(); ++j) inside &= zu[j] >= lb_[j] && zu[j] <= ub_[j];
     }
     if (inside) {
@@ -320,8 +338,15 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     } else if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_);
-      r = solver_->solve_from_unconstrained(zu, lb_, ub_, lbA_, ubA_, z_, y_);
+      if (have_bounds) {
+        r = solver_->solve_from_unconstrained(zu, lb_, ub_, lbA_, ubA_, z_, y_);
+      } else {
+        // the bounds as the solver asks for them (hard first: the held QP's, the soft QP's if needed)
+        const ProblemBounds source(p, x0, in.u_prev);
+        r = solver_->solve_from_unconstrained_lazy(zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
+      }
     } else {
+      if (!have_bounds) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
       p.residual_offset(x0, in.u_prev, in.x_ref, in.u_ref, c_);
       p.linear_term(c_, q_);
       r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);

@@ -84,6 +84,13 @@ class CondensedProblem {
   /// QP bounds for the current x0, u_{−1}, without allocation.
   void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
               Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
+  /// The bounds of the same QP with its soft rows held hard (no slack variables; the rows of
+  /// row_structure().held_hard(), whose merged pairs take the lower side's lower bound and the
+  /// upper side's upper bound): lb, ub of size n_du(), lbA, ubA one entry per held row; the same
+  /// values as bounds() gives those sides. Without allocation. False, with nothing written,
+  /// when there are no soft rows or the sizes do not match.
+  bool held_bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
+                   Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
   /// Largest violation of the physical soft/hard state rows by a plan z, in physical units.
   double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z,
                        bool soft_only) const;
@@ -123,7 +130,11 @@ class CondensedProblem {
   void build_prediction();                         // T, Sx, Su, Sdu (eq. 20–21)
   void allocate_gain_terms();                      // sizes of the eq. 22–24 terms
   void build_rows(const Limits& lim, int lookahead);  // the rows of eq. 25: G, offsets, bounds
-  void build_offsets();                            // the offset forms of bounds()
+  void build_offsets();                            // the offset forms of bounds() and held_bounds()
+  void build_held_bounds() noexcept;               // the held rows' scaled bounds (no allocation)
+  // the Δu box into lb, ub (first n_du() entries) and [x0; u_{−1}] into the workspace
+  void box_and_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
+                     Eigen::VectorXd& ub) const;
   // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
   bool build_gain_terms() noexcept;
   void build_rollout_caches() noexcept;  // the rollout cache from K_ (O(m²))

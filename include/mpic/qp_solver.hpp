@@ -68,6 +68,24 @@ struct QpWarmStart {
   bool relaxed = false;               ///< hard-first solvers: the last solution relaxed a soft row
 };
 
+/// The bounds of a QP, computed when a solver asks for them (QpSolver::solve_from_unconstrained_lazy):
+/// a solver that first solves a smaller QP (HardFirstSolver) needs the full bounds only when
+/// that one fails.
+class QpBoundsSource {
+ public:
+  virtual ~QpBoundsSource() = default;
+  /// The QP's bounds: lb, ub (one per variable), lbA, ubA (one per row of G).
+  virtual void bounds(Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
+                      Eigen::VectorXd& ubA) const = 0;
+  /// Optional: the bounds of the same QP with its soft rows held hard (RowStructure::held_hard:
+  /// Δu variables only, one row per held row). False, with nothing written, when not available.
+  virtual bool held_bounds(Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
+                           Eigen::VectorXd& ubA) const {
+    (void)lb, (void)ub, (void)lbA, (void)ubA;
+    return false;
+  }
+};
+
 class QpSolver {
  public:
   virtual ~QpSolver() = default;
@@ -88,6 +106,16 @@ class QpSolver {
                                             const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) {
     (void)z_unc, (void)lb, (void)ub, (void)lbA, (void)ubA, (void)z, (void)y;
     return QpResult{};
+  }
+  /// solve_from_unconstrained() with the bounds asked from `source` when needed, into lb, ub,
+  /// lbA, ubA (the caller's storage, sized as for solve(); on return they hold the bounds the
+  /// solve used, or are unchanged if it used only the held ones). This default asks for all of
+  /// them first.
+  virtual QpResult solve_from_unconstrained_lazy(const Eigen::VectorXd& z_unc, const QpBoundsSource& source,
+                                                 Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
+                                                 Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) {
+    source.bounds(lb, ub, lbA, ubA);
+    return solve_from_unconstrained(z_unc, lb, ub, lbA, ubA, z, y);
   }
   /// True when solve_from_unconstrained() is implemented.
   virtual bool accepts_unconstrained_point() const { return false; }

@@ -160,6 +160,82 @@ TEST(RowStructure, EqualsDenseG) {
 
 namespace {
 
+TEST(CondensedProblem, HeldBoundsAreTheSoftRowsSides) {
+  // held_bounds() (the QP with its soft rows held hard, as HardFirstSolver solves it first)
+  // against the soft QP's bounds() gathered by RowStructure::held_hard: every held row takes the
+  // lower bound of its lower side and the upper bound of its upper side, exactly; random
+  // problems with every row family, one- and two-sided soft bounds, look-ahead, direction rows,
+  // m = 1..4, and again after set_limit_values.
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+  int merged = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const int m = 1 + trial % 4, H = 1 + static_cast<int>(U(rng) * 10);
+    Eigen::VectorXd M = Eigen::VectorXd::Constant(m, 2.0), D = Eigen::VectorXd::Constant(m, 40.0),
+                    K = Eigen::VectorXd::Constant(m, 200.0);
+    mpic::Limits L(m);
+    auto draw = [&](mpic::Limits& l) {
+      for (int i = 0; i < m; ++i) {
+        l.position_min[i] = U(rng) < 0.6 ? -0.01 * U(rng) - 0.001 : -mpic::kInf;
+        l.position_max[i] = U(rng) < 0.5 ? 0.01 * U(rng) + 0.001 : mpic::kInf;
+        l.velocity_max[i] = U(rng) < 0.6 ? 0.05 * U(rng) + 0.01 : mpic::kInf;
+        l.velocity_min[i] = U(rng) < 0.5 ? -0.05 * U(rng) - 0.01 : -mpic::kInf;
+        l.acceleration_min[i] = U(rng) < 0.5 ? -U(rng) - 0.1 : -mpic::kInf;
+        l.delta_u_min[i] = -0.1 - U(rng);
+        l.delta_u_max[i] = 0.1 + U(rng);
+      }
+    };
+    draw(L);
+    L.soft_position = true;
+    L.soft_velocity = trial % 2 == 0;
+    if (trial % 3 == 0 && m > 1) {
+      Eigen::MatrixXd dirs(3, m);
+      for (int j = 0; j < 3; ++j)
+        for (int i = 0; i < m; ++i) dirs(j, i) = N(rng);
+      L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(3, 0.1));
+    }
+    const int lookahead = static_cast<int>(U(rng) * 20);
+    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, 0.002, H, Eigen::MatrixXd(), 1e3, 1.0, lookahead);
+    std::vector<int> lower, upper;
+    const mpic::RowStructure held = p.row_structure().held_hard(lower, upper);
+    const int nu = p.n_du(), nv = p.n_var(), nr = p.n_rows(), nh = held.rows();
+    Eigen::VectorXd lb(nv), ub(nv), lbA(nr), ubA(nr), hlb(nu), hub(nu), hlbA(nh), hubA(nh);
+    for (int pass = 0; pass < 2; ++pass) {
+      if (pass == 1) {  // new values, the same finite pattern
+        mpic::Limits L2 = L;
+        for (int i = 0; i < m; ++i) {
+          auto scale = [&](double& v) { v *= 0.5 + U(rng); };
+          scale(L2.position_min[i]), scale(L2.position_max[i]), scale(L2.velocity_min[i]);
+          scale(L2.velocity_max[i]), scale(L2.acceleration_min[i]), scale(L2.delta_u_max[i]);
+        }
+        ASSERT_TRUE(p.set_limit_values(L2)) << "trial " << trial;
+      }
+      Eigen::VectorXd x0(3 * m), up(m);
+      for (int i = 0; i < 3 * m; ++i) x0[i] = 0.05 * N(rng);
+      for (int i = 0; i < m; ++i) up[i] = N(rng);
+      p.bounds(x0, up, lb, ub, lbA, ubA);
+      if (p.n_slack() == 0) {
+        EXPECT_FALSE(p.held_bounds(x0, up, hlb, hub, hlbA, hubA)) << "trial " << trial;
+        continue;
+      }
+      ASSERT_TRUE(p.held_bounds(x0, up, hlb, hub, hlbA, hubA)) << "trial " << trial;
+      for (int j = 0; j < nu; ++j) {
+        EXPECT_EQ(hlb[j], lb[j]);
+        EXPECT_EQ(hub[j], ub[j]);
+      }
+      for (int r = 0; r < nh; ++r) {
+        EXPECT_EQ(hlbA[r], lower[r] >= 0 ? lbA[lower[r]] : -mpic::kInf) << "trial " << trial << " row " << r;
+        EXPECT_EQ(hubA[r], upper[r] >= 0 ? ubA[upper[r]] : mpic::kInf) << "trial " << trial << " row " << r;
+        merged += lower[r] >= 0 && upper[r] >= 0 && lower[r] != upper[r];
+      }
+      Eigen::VectorXd short_lbA(nh + 1);
+      EXPECT_FALSE(p.held_bounds(x0, up, hlb, hub, short_lbA, hubA));  // wrong size: nothing written
+    }
+  }
+  EXPECT_GT(merged, 100);  // two-sided soft bounds were merged
+}
+
 TEST(CondensedProblem, UnconstrainedPointEqualsDenseSolve) {
   // The rollout −Γ⁻¹c of unconstrained_point() against −P⁻¹q from the dense P, 𝓕 and θ of
   // eq. 22 (Cholesky solve here), for diagonal and full impedances, random weights R, slacks.
