@@ -270,6 +270,7 @@ bool CoupledQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcep
 
 bool CoupledQp::set_limit_values(CondensedProblem& p, const Limits& lim, int axis) noexcept {
   bool ok = p.set_limit_values(lim, axis);
+  box_ready_ = false;
   if (relaxed_) ok = relaxed_->set_limit_values(lim, axis) && ok;
   return ok;
 }
@@ -324,9 +325,10 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     bool inside = false, have_bounds = false;
     if (zu_ready && p.n_rows() == 0) {
       // bounds only (an axis with just the Δu box): an unconstrained point inside them is the
-      // solution, with no active set
-      p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
-      have_bounds = inside = true;
+      // solution, with no active set. The box does not depend on the state: computed once, and
+      // again after set_limit_values (every other write of lb_, ub_ writes the same box)
+      if (!box_ready_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      box_ready_ = have_bounds = inside = true;
       for (int j = 0; j < zu.size(); ++j) inside &= zu[j] >= lb_[j] && zu[j] <= ub_[j];
     }
     if (inside) {

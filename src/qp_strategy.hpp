@@ -117,6 +117,7 @@ class CoupledQp final : public QpStrategy {
   std::unique_ptr<QpSolver> solver_;
   bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
   bool solver_active_ = false;              // the backend's last solution had active constraints
+  bool box_ready_ = false;  // lb_, ub_ hold the Δu box of a problem without rows (split axes)
   // workspace
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
   // the last solved (or shifted) plan, for a step cut by the time budget

@@ -192,6 +192,47 @@ TEST(Online, SetImpedanceEqualsFreshControllerUnderConstraints) {
   }
 }
 
+TEST(Online, SetLimitsEqualsFreshControllerOnTheSplitPath) {
+  // New limit values in place (same pattern: no rebuild) on the per-axis split, whose axes
+  // without rows keep their Δu box between steps: the command equals that of a controller built
+  // with the new limits, on a reference that drives every axis against the Δu box, also on the
+  // axes with the box alone (z and the rotations of the paper's limits).
+  const std::vector<mpic::Limits> limits = scaled_limits(mpic_test::paper_limits(true));
+  mpic::MpicSettings s;
+  s.horizon = 5;
+  mpic::MPIC ctrl(mpic_test::paper_impedance(), limits[0], s);
+  ASSERT_TRUE(ctrl.decoupled());
+  mpic::MpicInput in = ctrl.make_input();
+  mpic::MpicOutput out = ctrl.make_output(), ref_out = ctrl.make_output();
+  const int m = 6;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * m), u = Eigen::VectorXd::Zero(m), xr = Eigen::VectorXd::Zero(3 * m);
+  const auto& A = ctrl.problem().model().A;
+  const auto& B = ctrl.problem().model().B;
+  double worst = 0.0;
+  int binding = 0, current = 0;
+  for (int k = 0; k < 600; ++k) {
+    if (k % 60 == 30) {
+      current = (current + 1) % static_cast<int>(limits.size());
+      ctrl.set_limits(limits[current]);
+    }
+    for (int i = 0; i < m; ++i) xr[m + i] = (k / 40 % 2 ? 0.02 : -0.02) * (1 + i % 3);  // steps
+    in.x0 = x;
+    in.u_prev = u;
+    in.set_constant_reference(xr, Eigen::VectorXd::Zero(m));
+    ctrl.update(in, out);
+    mpic::MPIC fresh(ctrl.impedance(), limits[current], s);
+    fresh.update(in, ref_out);
+    worst = std::max(worst, (out.u - ref_out.u).cwiseAbs().maxCoeff());
+    for (int i = 2; i < m; ++i)  // a box-only axis at its Δu bound
+      binding += std::abs(out.u[i] - u[i]) > limits[current].delta_u_max[i] - 1e-12;
+    u = out.u;
+    Eigen::VectorXd xn = A * x + B * u;
+    x = xn;
+  }
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_GT(binding, 100);
+}
+
 TEST(Online, RequestsFromAnotherThreadAreNeverTorn) {
   // 10,000 requests alternate between two impedances while the control thread updates. Every
   // command must be that of one of the two controllers built fresh (never a mix), and every
