@@ -88,7 +88,8 @@ class CondensedProblem {
   /// row_structure().held_hard(), whose merged pairs take the lower side's lower bound and the
   /// upper side's upper bound): lb, ub of size n_du(), lbA, ubA one entry per held row; the same
   /// values as bounds() gives those sides. Without allocation. False, with nothing written,
-  /// when there are no soft rows or the sizes do not match.
+  /// when there are no soft rows, the sizes do not match, or a merged pair's two sides do not
+  /// share one offset (not the case for the rows this class builds; checked at setup).
   bool held_bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
                    Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
   /// Largest violation of the physical soft/hard state rows by a plan z, in physical units.
