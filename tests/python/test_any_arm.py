@@ -154,7 +154,8 @@ def test_urdf_controller_model_for_the_simulated_iiwa(tmp_path):
 def test_arm_errors(tmp_path):
     with pytest.raises(ValueError, match="ee_frame='nope': no such site or body"):
         Arm("iiwa14", "nope")
-    with pytest.raises(ValueError, match="ee_frame: required"):
+    # without an ee_frame the message lists the names the file offers
+    with pytest.raises(ValueError, match=r"ee_frame: required .*\(its bodies and sites: .*link7"):
         Arm(IIWA14_XML.parent / "iiwa14.xml")
     with pytest.raises(ValueError, match="no such file"):
         Arm("/nonexistent/arm.xml", "tip")

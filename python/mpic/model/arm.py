@@ -196,9 +196,6 @@ class Arm:
                 raise ValueError(f"collision={collision!r}: expected 'mesh' or 'none'")
         self.collision = collision
         ee_frame = ee_def if ee_frame is None else ee_frame
-        if ee_frame is None:
-            raise ValueError(f"ee_frame: required for the model file {path.name} "
-                             "(a site or body name of the file)")
         if ee_offset is None:
             ee_offset = off_def if ee_frame == ee_def else (0.0, 0.0, 0.0)
         off = np.asarray(ee_offset, float).reshape(-1)
@@ -211,6 +208,9 @@ class Arm:
             raise ValueError(f"min_armature={min_armature!r}: must be >= 0 [kg m^2]")
         self.ee_frame, self.ee_offset = ee_frame, off
         spec = _load_spec(self.urdf.path if self.is_urdf else path)
+        if ee_frame is None:
+            raise ValueError(f"ee_frame: required for the model file {path.name} "
+                             f"({self._frame_candidates(spec)})")
         if collision == "none" and not self.is_urdf:
             for g in spec.geoms:
                 g.contype = g.conaffinity = 0
@@ -252,18 +252,22 @@ class Arm:
                                  else np.inf for j in self.joint_names])
 
     # ------------------------------------------------------------------ preparation
+    def _frame_candidates(self, spec) -> str:
+        """The names an ee_frame may take in this file, for an error message."""
+        names = [b.name for b in spec.bodies if b.name and b.name != "world"]
+        if not self.is_urdf:
+            names += [s.name for s in spec.sites if s.name]
+        shown = ", ".join(names[:40]) + (" ..." if len(names) > 40 else "")
+        return f"its {'links' if self.is_urdf else 'bodies and sites'}: {shown}"
+
     def _prepare(self, spec, home, torque_limits, min_armature, visuals):
         ee = self.ee_frame
         site = spec.site(ee)
         body = site.parent if site is not None else spec.body(ee)
         if body is None:
-            names = [b.name for b in spec.bodies if b.name and b.name != "world"]
-            if not self.is_urdf:
-                names += [s.name for s in spec.sites if s.name]
             kind = "link" if self.is_urdf else "site or body"
-            shown = ", ".join(names[:40]) + (" ..." if len(names) > 40 else "")
-            raise ValueError(f"ee_frame={ee!r}: no such {kind} in {self.path.name} (its "
-                             f"{'links' if self.is_urdf else 'bodies and sites'}: {shown})")
+            raise ValueError(f"ee_frame={ee!r}: no such {kind} in {self.path.name} "
+                             f"({self._frame_candidates(spec)})")
         chain = []          # bodies world -> ee body
         b = body
         while b is not None and b.name != "world" and b != spec.worldbody:

@@ -305,7 +305,8 @@ class Simulation:
         bar = None
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True)
+            bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True,   # n: 0.1 s steps
+                       bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}, {rate_fmt}]")
             bar_every = max(1, int(round(0.1 / dt)))
         ctime = self.controller_time
         stale_timeout, ft_timeout = self.stale_timeout, self.ft_timeout
@@ -322,6 +323,7 @@ class Simulation:
             LVI = slice(i0, i0 + len(IMPEDANCE_COLUMNS))
         # the reference is a function of time only: sampled for a block of steps at once
         table = ReferenceTable(self.reference, dt, H if mpc else 1, block=max(1, int(round(1.0 / dt))))
+        k0 = self.k
         try:
             for k in range(n):
                 t = self.t
@@ -432,6 +434,8 @@ class Simulation:
         finally:
             log.close()
             if bar is not None:
+                bar.n = min(bar.total, round((self.k - k0) * dt, 3))   # the time simulated, exactly
+                bar.refresh()
                 bar.close()
         return log
 
