@@ -92,7 +92,9 @@ NB_MODULE(_core, mod) {
       .value("FALLBACK", mpic::kFlagFallback)
       .value("FORCE_LIMIT", mpic::kFlagForceLimit)
       .value("SHIFTED_PLAN", mpic::kFlagShiftedPlan)
-      .value("RELAXED_HARD", mpic::kFlagRelaxedHard);
+      .value("RELAXED_HARD", mpic::kFlagRelaxedHard)
+      .value("FORCE_FEEDTHROUGH", mpic::kFlagForceFeedthrough)
+      .value("FEEDTHROUGH_WITHHELD", mpic::kFlagFeedthroughWithheld);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")
@@ -406,6 +408,9 @@ NB_MODULE(_core, mod) {
         .def_rw("max_time_gap", &S::max_time_gap, "largest timestamp gap before braking [s]; 0 = auto (5 dt)")
         .def_rw("max_solve_time", &S::max_solve_time, "time budget of one update [s]; inf = none")
         .def_rw("time_check_interval", &S::time_check_interval, "solver iterations between clock reads (with max_solve_time)")
+        .def_rw("force_feedthrough", &S::force_feedthrough,
+                "the Delta-u box bounds du_0 + M_v^-1 (f_0 - f_-1): the impedance law's answer to a force change "
+                "(eq. 6) passes it; False = the paper's box on du_0 alone")
         .def_prop_rw(
             "weight",
             [](const S& st) -> nb::object {
@@ -433,7 +438,7 @@ NB_MODULE(_core, mod) {
     cls.attr("FIELDS") = nb::make_tuple("dt", "horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
                                         "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
-                                        "time_check_interval");
+                                        "time_check_interval", "force_feedthrough");
   }
 
   nb::class_<PyMPIC>(mod, "MPIC", "Model predictive impedance controller (eq. 15-25).")

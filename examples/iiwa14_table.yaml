@@ -9,6 +9,8 @@ controller:
   type: mpic
   horizon: 5
   rate: 500
+  force_feedthrough: true        # the delta_u box passes the answer to a force change (eq. 6):
+                                 # without it the tool hits the table with 279 N, not 67 N
 limits:
   delta_u_min: [-0.1, -0.1, -0.1, -0.1, -0.1, -0.1]     # m/s^2 per step (paper)
   delta_u_max: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]

@@ -135,6 +135,9 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   shaped_ = make_input();
   Kv_inv_ = imp.stiffness().inverse();
   Kv_llt_.setZero(m, m);
+  Mv_inv_ = imp.mass().inverse();
+  df_.setZero(m);
+  fed_ = make_input();
   exchange_.p = std::make_unique<Exchange>(imp, limits, settings, m);
 }
 
@@ -165,6 +168,7 @@ void MPIC::reset(const VectorXd& u_prev) {
   detail::check_finite("u_prev", u_prev);
   strategy_->reset();
   last_u_ = u_prev;
+  have_fed_force_ = false;
 }
 
 void MPIC::set_clock(Clock* clock) {
@@ -192,6 +196,10 @@ bool MPIC::rebuild_impedance() noexcept {
   const int m = dim();
   Kv_inv_.setIdentity();
   for (int c = 0; c < m; ++c) detail::cholesky_solve_upper(Kv_llt_, Kv_inv_.col(c));  // K_v X = I
+  // M_v⁻¹ of the force feedthrough, likewise (M_v is SPD)
+  if (!detail::cholesky_upper(Kv_llt_, imp_.mass())) return false;
+  Mv_inv_.setIdentity();
+  for (int c = 0; c < m; ++c) detail::cholesky_solve_upper(Kv_llt_, Mv_inv_.col(c));  // M_v X = I
   return ok;
 }
 
@@ -307,6 +315,7 @@ void MPIC::swap_in(MPIC& n) noexcept {
   n.last_u_ = last_u_;
   n.last_xr_ = last_xr_;
   n.last_ur_ = last_ur_;
+  n.have_fed_force_ = have_fed_force_;
   n.fs_ = fs_;
   n.counts_ = counts_;
   n.clock_ = clock_;
@@ -380,6 +389,35 @@ void MPIC::fallback(const MpicInput& in, bool brake, MpicOutput& out) {
   }
   ic.command(problem_, settings_.dt, brake, out);
   strategy_->invalidate_plan(true);  // the fallback moves one step only: no plan to shift after it
+}
+
+// Force feedthrough (MpicSettings::force_feedthrough): the impedance law's answer to the
+// change of the measured force since the last valid update, −M_v⁻¹ (f₀ − f₋₁) (eq. 6), passes
+// the Δu box: the QP gets u₋₁ − M_v⁻¹ Δf as its last input, so that the box of eq. 25 bounds
+// Δu₀ + M_v⁻¹ Δf. fed_ is `use` with that u₋₁; false (fed_ unused) when Δf = 0.
+// The shift stops where the box would no longer meet the acceleration bounds on u₀
+// (a_min − Δu_max ≤ u₋₁ ≤ a_max − Δu_min): the answer passes up to those hard bounds, and a u₋₁
+// already outside that range is not moved further out.
+bool MPIC::feed_force(const MpicInput& use) {
+  const int m = dim();
+  df_ = xw_.segment(2 * m, m) - last_x0_.segment(2 * m, m);
+  if (!(df_.cwiseAbs().maxCoeff() > 0.0)) return false;
+  fed_.x_ref = use.x_ref;  // same sizes: copies without allocation
+  fed_.u_ref = use.u_ref;
+  fed_.t = use.t;
+  fed_.u_prev = use.u_prev;
+  fed_.u_prev.noalias() -= Mv_inv_ * df_;
+  const Limits& L = limits();
+  for (int i = 0; i < m; ++i) {
+    double& u = fed_.u_prev[i];
+    const double u0 = use.u_prev[i];
+    // finite or ±inf, never NaN; lo ≤ hi since a_min ≤ a_max and Δu_min ≤ Δu_max
+    const double lo = std::min(L.acceleration_min[i] - L.delta_u_max[i], u0);
+    const double hi = std::max(L.acceleration_max[i] - L.delta_u_min[i], u0);
+    if (u < lo) u = lo;
+    if (u > hi) u = hi;
+  }
+  return true;
 }
 
 // Force limit (Limits::force_max): the spring force of stage k's reference on the measured
@@ -466,12 +504,24 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   } else {
     const bool shaped = force_limit_ && shape_reference(in);
     if (shaped) flags |= kFlagForceLimit;
-    const MpicInput& use = shaped ? shaped_ : in;
+    const MpicInput* base = shaped ? &shaped_ : &in;
+    const bool fed = settings_.force_feedthrough && have_fed_force_ && feed_force(*base);
     last_x0_ = xw_;
     have_force_ = true;
-    last_xr_ = use.x_ref.row(0).transpose();
-    last_ur_ = use.u_ref.row(0).transpose();
-    st = strategy_->solve(problem_, xw_, use, out, rep);
+    have_fed_force_ = true;
+    last_xr_ = base->x_ref.row(0).transpose();
+    last_ur_ = base->u_ref.row(0).transpose();
+    st = strategy_->solve(problem_, xw_, fed ? fed_ : *base, out, rep);
+    if (fed) {
+      flags |= kFlagForceFeedthrough;
+      if (!is_solved(st) || rep.relaxed) {
+        // the force's answer would break a hard row: the paper's box on Δu₀ alone, so that the
+        // hard rows keep priority over the compliance
+        rep = detail::StepReport{};
+        st = strategy_->solve(problem_, xw_, *base, out, rep);
+        flags |= kFlagFeedthroughWithheld;
+      }
+    }
   }
   if (!all_finite(out.u.data(), out.u.size()) || !all_finite(out.x_pred.data(), out.x_pred.size())) {  // last line of defence
     st = Status::kInvalidInput;

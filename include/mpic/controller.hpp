@@ -75,6 +75,16 @@ struct MpicSettings {
   /// time_check_interval solver iterations and the O(rows + H m²) check and prediction.
   double max_solve_time = std::numeric_limits<double>::infinity();  // [s]
   int time_check_interval = 1;  ///< solver iterations between clock reads (with max_solve_time)
+  /// Force feedthrough of the Δu box. The impedance law answers a change Δf of the measured
+  /// force with Δu = −M_v⁻¹ Δf at once (eq. 6); a hard Δu box (eq. 25) that also rate-limits that
+  /// answer lets the linearized arm (eqs. 1–4 cancel the contact force) press on a stiff
+  /// obstacle until u catches up: impacts several times harder than IC's and a sustained
+  /// bouncing against the obstacle (docs/theory.md §8.9). true: the box
+  /// bounds Δu₀ + M_v⁻¹ (f₀ − f₋₁), i.e. u₋₁ is taken as u₋₁ − M_v⁻¹ (f₀ − f₋₁), f₋₁ the force
+  /// of the last valid update (none after construction or reset()); the QP, its cost and the
+  /// other rows are unchanged, and with a constant force the step is the paper's. false: the
+  /// paper's box on Δu₀ alone (the default: eq. 25 as written).
+  bool force_feedthrough = false;
   void validate() const;               ///< throws std::invalid_argument
 };
 
@@ -194,6 +204,7 @@ class MPIC {
   // the clamped IC law on the last valid data (invalid or stale input; brake: stale)
   void fallback(const MpicInput& in, bool brake, MpicOutput& out);
   bool shape_reference(const MpicInput& in);
+  bool feed_force(const MpicInput& use);
 
   Impedance imp_;
   MpicSettings settings_;
@@ -212,7 +223,13 @@ class MPIC {
   MpicInput shaped_;
   Eigen::MatrixXd Kv_inv_;
   Eigen::VectorXd fs_, es_;
-  Eigen::MatrixXd Kv_llt_;  // workspace of rebuild_impedance (K_v⁻¹)
+  Eigen::MatrixXd Kv_llt_;  // workspace of rebuild_impedance (K_v⁻¹, M_v⁻¹)
+  // force feedthrough (MpicSettings::force_feedthrough): M_v⁻¹, the force change, the input with
+  // u₋₁ − M_v⁻¹ Δf, and whether a last valid force exists
+  Eigen::MatrixXd Mv_inv_;
+  Eigen::VectorXd df_;
+  MpicInput fed_;
+  bool have_fed_force_ = false;
   std::array<std::uint64_t, kStatusCount> counts_{};
   Clock* clock_ = nullptr;  // of max_solve_time and solve_time
   // The request channel stays with its controller: a move constructor takes it, a move

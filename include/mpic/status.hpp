@@ -36,6 +36,8 @@ enum Flag : unsigned {
   kFlagForceLimit = 1u << 6,     ///< the reference was shaped by Limits::force_max
   kFlagShiftedPlan = 1u << 7,    ///< the command is the previous plan shifted by one stage (kTimeLimit)
   kFlagRelaxedHard = 1u << 8,    ///< kInfeasible: the command solves the QP with the hard state rows soft
+  kFlagForceFeedthrough = 1u << 9,  ///< the Δu box passed the answer to a force change (MpicSettings::force_feedthrough)
+  kFlagFeedthroughWithheld = 1u << 10,  ///< ... but that made the hard rows infeasible: the paper's box was used
 };
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).

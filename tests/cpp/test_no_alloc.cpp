@@ -107,7 +107,7 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   mpic::MpicInput in = ctrl.make_input();
   mpic::MpicOutput out = ctrl.make_output();
   ctrl.update(in, out);
-  long allocs = 0, shaped = 0;
+  long allocs = 0, shaped = 0, fed = 0, withheld = 0;
   for (int k = 0; k < 500; ++k) {
     in.t = (k % 37 == 5) ? (k - 3) * 0.002 : k * 0.002;  // now and then a stale stamp
     in.x0[12] = (k % 13 == 0) ? 500.0 : 2.0;             // force spikes
@@ -116,10 +116,36 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
     ctrl.update(in, out);
     allocs += t.count();
     if (out.flags & mpic::kFlagForceLimit) ++shaped;
+    if (out.flags & mpic::kFlagForceFeedthrough) ++fed;
     in.u_prev = out.u;
   }
   EXPECT_EQ(allocs, 0);
   EXPECT_GT(shaped, 0);
+  EXPECT_GT(fed, 0);  // the force feedthrough's path (its input copy) ran inside the tracked region
+  // its second solve (the paper's box) when the shift breaks a hard row: hard velocity bounds
+  // at their limit and force steps of 400 N
+  mpic::Limits H(6);
+  H.delta_u_min.setConstant(-0.1);
+  H.delta_u_max.setConstant(0.1);
+  H.velocity_max.setConstant(0.02);
+  H.velocity_min.setConstant(-0.02);
+  H.soft_velocity = false;
+  mpic::MPIC hard(mpic_test::paper_impedance(), H, mpic::MpicSettings{});  // no force-jump rejection
+  mpic::MpicInput hi = hard.make_input();
+  mpic::MpicOutput ho = hard.make_output();
+  hi.x0.head(6).setConstant(0.0199);
+  hard.update(hi, ho);
+  for (int k = 0; k < 200; ++k) {
+    hi.t = k * 0.002;
+    hi.x0.segment(12, 6).setConstant(k % 2 ? -400.0 : 0.0);
+    hi.u_prev = ho.u;
+    Tracker t;
+    hard.update(hi, ho);
+    allocs += t.count();
+    if (ho.flags & mpic::kFlagFeedthroughWithheld) ++withheld;
+  }
+  EXPECT_EQ(allocs, 0);
+  EXPECT_GT(withheld, 0);
   EXPECT_GT(ctrl.status_counts()[static_cast<int>(mpic::Status::kStaleInput)], 0u);
 }
 

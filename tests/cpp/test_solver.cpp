@@ -299,6 +299,7 @@ TEST(DualActiveSet, WarmStartDoesNotDrift) {
   L.velocity_min[0] = L.velocity_min[1] = -0.02;
   mpic::MpicSettings s;
   s.horizon = 20;
+  s.force_feedthrough = false;  // the QP of the caller's u_prev (the feedthrough: test_feedthrough.cpp)
   const mpic::Impedance imp = mpic_test::paper_impedance();
   mpic::MPIC warm(imp, L, s), cold(imp, L, s);
   mpic::MpicInput iw = warm.make_input(), ic = cold.make_input();
@@ -464,6 +465,7 @@ TEST(MPIC, HardFirstEqualsTheSoftQp) {
       s.horizon = 5;
       s.soft_penalty_linear = w1;
       s.decouple = decouple;
+      s.force_feedthrough = false;  // compared with the QP of the caller's u_prev
       mpic::MPIC c(imp, L, s);
       ASSERT_EQ(c.decoupled(), decouple != 0);
       const mpic::CondensedProblem& P = c.problem();

@@ -23,6 +23,8 @@ def _other_value(key, default):
         return "qpoases" if default == mpic.QpBackend.DUAL_ACTIVE_SET else "dual_active_set"
     if key in ("decouple", "lookahead_steps"):
         return 0 if default != 0 else 1
+    if isinstance(default, bool):
+        return not default
     if isinstance(default, int):
         return default + 3
     if math.isinf(default):

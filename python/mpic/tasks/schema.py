@@ -376,7 +376,7 @@ class TankConfig(_Base):
 MPIC_SETTINGS_FIELDS = ("horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
                         "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
-                        "time_check_interval")
+                        "time_check_interval", "force_feedthrough")
 
 
 class ControllerConfig(_Base):
@@ -400,6 +400,7 @@ class ControllerConfig(_Base):
     max_time_gap: Optional[float] = None         # [s]; 0 = auto
     max_solve_time: Optional[float] = None       # time budget of one update [s]; .inf = none
     time_check_interval: Optional[int] = None
+    force_feedthrough: Optional[bool] = None     # the Δu box passes the answer to a force change (eq. 6)
 
     @field_validator("weight")
     @classmethod
