@@ -98,6 +98,13 @@ def _cfg_coupled_h20_safety_budget(mpic, rng):
     return mpic.MPIC(imp, dt=DT, horizon=20, limits=lim, max_solve_time=200e-6), stamp, lim
 
 
+def _cfg_feedthrough_h5(mpic, rng):
+    """The paper's soft limits with force_feedthrough (the Δu box moved by -M_v^-1 Δf)."""
+    lim = paper_limits(mpic, True)
+    return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5, limits=lim,
+                     force_feedthrough=True), True, lim
+
+
 def _cfg_unconstrained_h5(mpic, rng):
     return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=5), True, None
 
@@ -125,6 +132,7 @@ CONFIGS: dict[str, Callable] = {
     "coupled_spd_H20_speed_force": _cfg_coupled_h20_safety,
     "coupled_spd_H20_speed_force_budget200": _cfg_coupled_h20_safety_budget,
     "unconstrained_H5": _cfg_unconstrained_h5,
+    "paper_soft_H5_feedthrough": _cfg_feedthrough_h5,
     "paper_soft_H5_cap1": _cfg_cap1_h5,
     "paper_hard_H20_cap1": _cfg_hard_h20_cap1,
 }
@@ -323,7 +331,9 @@ def round_robin(streams, n: int, run_chunk: Callable, progress: Callable | None 
 
 
 def _run_chunk(s: _Stream, m: int, res: FuzzResult, share: float, valid_status, status_name):
+    import mpic
     rng, ctrl, H = s.rng, s.ctrl, s.H
+    FEEDTHROUGH, WITHHELD = int(mpic.Flag.FORCE_FEEDTHROUGH), int(mpic.Flag.FEEDTHROUGH_WITHHELD)
     kinds = rng.choice(len(KINDS), size=m, p=KIND_P)
     invalid = rng.random(m) < share
     isfinite = np.isfinite
@@ -393,9 +403,11 @@ def _run_chunk(s: _Stream, m: int, res: FuzzResult, share: float, valid_status, 
         name = status_name.get(st, str(st))
         res.statuses[name] = res.statuses.get(name, 0) + 1
         s.solve.append(out.solve_time)
-        # hard delta-u box, when u_prev was a valid input
+        # hard delta-u box, when u_prev was a valid input (around u_prev - M_v^-1 Δf, which the
+        # campaign does not know, when the force feedthrough moved it)
         up = np.asarray(u_prev, float)
-        if s.du_lo is not None and isfinite(up).all() and np.abs(up).max() <= 1e6:
+        moved = (int(out.flags) & FEEDTHROUGH) and not (int(out.flags) & WITHHELD)
+        if s.du_lo is not None and not moved and isfinite(up).all() and np.abs(up).max() <= 1e6:
             du = u - up
             tol = 1e-9 * (1.0 + np.abs(up))
             if np.any(du < s.du_lo - tol) or np.any(du > s.du_hi + tol):
