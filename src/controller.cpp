@@ -514,7 +514,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     st = strategy_->solve(problem_, xw_, fed ? fed_ : *base, out, rep);
     if (fed) {
       flags |= kFlagForceFeedthrough;
-      if (!is_solved(st) || rep.relaxed) {
+      if (st == Status::kInfeasible || rep.relaxed) {
         // the force's answer would break a hard row: the paper's box on Δu₀ alone, so that the
         // hard rows keep priority over the compliance
         rep = detail::StepReport{};

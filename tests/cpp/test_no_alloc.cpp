@@ -103,6 +103,7 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   L.force_max.setConstant(20.0);
   mpic::MpicSettings s;
   s.max_force_jump = 50.0;
+  s.force_feedthrough = true;
   mpic::MPIC ctrl(mpic_test::paper_impedance(), L, s);
   mpic::MpicInput in = ctrl.make_input();
   mpic::MpicOutput out = ctrl.make_output();
@@ -130,7 +131,9 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   H.velocity_max.setConstant(0.02);
   H.velocity_min.setConstant(-0.02);
   H.soft_velocity = false;
-  mpic::MPIC hard(mpic_test::paper_impedance(), H, mpic::MpicSettings{});  // no force-jump rejection
+  mpic::MpicSettings hs;  // no force-jump rejection
+  hs.force_feedthrough = true;
+  mpic::MPIC hard(mpic_test::paper_impedance(), H, hs);
   mpic::MpicInput hi = hard.make_input();
   mpic::MpicOutput ho = hard.make_output();
   hi.x0.head(6).setConstant(0.0199);

@@ -36,3 +36,17 @@ def test_the_table_impact_is_the_impedance_laws():
     t = log["t"]
     late = t > 1.8
     assert np.all(np.abs(log["f_z"][late]) < 5.0), log["f_z"][late].min()
+
+
+def test_sweep_metric_measures_the_moved_box():
+    """mpic sweep's viol_delta_u_*: with force_feedthrough the box is Δu + M_v^-1 Δf, which
+    the command keeps, while its plain Δu leaves ±0.1 at the bar impact."""
+    from mpic.experiments.sweep.metrics import run_metrics
+    task = load_task(TASK.parent / "sweep_horizon.yaml",
+                     {"duration": 10.0, "controller.force_feedthrough": True})
+    sim = task.make_simulation()
+    log = sim.run()
+    m = run_metrics(task, sim, log)
+    du = np.abs(np.diff(np.c_[log["u_x"], log["u_y"], log["u_z"]], axis=0)).max()
+    assert du > 0.5, du                               # the force's answer passed the box
+    assert m["viol_max"] <= 1e-9, m["viol_max"]       # the moved box held

@@ -3,7 +3,8 @@
 * ``track_err_max``, ``track_err_rms`` [m]: |p - p_r| over x y z;
 * ``viol_<bound>_<axis>`` for every finite entry of the task's limits (``mpic.Limits`` of
   :meth:`TaskConfig.make_limits`): position / velocity / acceleration (the commanded u) min
-  and max, delta_u (the change of u per step), force_max (the spring force |K (p_r - p)|)
+  and max, delta_u (the change of u per step, plus M_v^-1 times that of f with
+  ``force_feedthrough``), force_max (the spring force |K (p_r - p)|)
   and the speed polytope (``viol_speed``, rows of velocity_directions); > 0 = violated, in
   the bound's SI unit; ``viol_max`` = the largest of them (NaN for IC or a task without bounds);
 * ``slide_position_<min|max>_<axis>`` [m]: for each position bound, the largest distance from
@@ -102,6 +103,14 @@ def bound_violations(task, sim, log) -> dict:
                                                              else r["max_distance_mm"] * 1e-3)
     U = np.column_stack([log[c] for c in _COLS["u"]])
     dU = np.diff(np.vstack([np.zeros((1, 6)), U]), axis=0)
+    if getattr(task.controller, "force_feedthrough", None):
+        # the box bounds du + M_v^-1 df there (MpicSettings.force_feedthrough; its stop at the
+        # acceleration bounds and its withheld steps are not modelled here)
+        F = np.column_stack([log[c] for c in ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")])
+        dF = np.diff(F, axis=0, prepend=F[:1])
+        Mv = np.asarray(task.impedance_dict()["mass"], float)
+        Mv = Mv if Mv.ndim == 2 else np.diag(Mv)
+        dU = dU + np.linalg.solve(Mv, dF.T).T
     for side in ("min", "max"):
         b = np.asarray(getattr(lim, f"delta_u_{side}"), float)
         for i in range(6):
