@@ -43,3 +43,14 @@ def test_ab_bench_compares_two_builds(tmp_path):
     assert len(rows) == 4, r.stdout
     assert all("+100.0 %" in line for line in rows), r.stdout
     assert any(line.split()[0] == "coupled" and " 20 " in line and "20.00 ->    40.00" in line for line in rows), r.stdout
+
+
+def test_contact_feedthrough_wall_table():
+    r = subprocess.run([sys.executable, str(BENCH / "contact_feedthrough.py"), "--no-sim"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = {line[:44].strip(): line[44:].split() for line in r.stdout.splitlines() if line.startswith(("IC", "MPIC"))}
+    ic_peak = float(rows["IC"][0])
+    fed = float(rows["MPIC, box ±0.1, force_feedthrough"][0])
+    boxed = float(rows["MPIC, box ±0.1, the paper's box"][0])
+    assert fed < 1.05 * ic_peak < boxed, (fed, ic_peak, boxed)
