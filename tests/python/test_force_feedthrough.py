@@ -18,17 +18,23 @@ from mpic.tasks import load_task  # noqa: E402
 TASK = Path(__file__).resolve().parents[2] / "examples" / "iiwa14_table.yaml"
 
 
-def _peak_force(overrides):
+def _peak_force(overrides, hint=False):
     sim = load_task(TASK, {"duration": 2.0, **overrides}).make_simulation()
     log = sim.run()
     F = np.c_[log["f_x"], log["f_y"], log["f_z"]]
-    return float(np.linalg.norm(F, axis=1).max()), log
+    peak = float(np.linalg.norm(F, axis=1).max())
+    if hint:
+        from mpic.cli.simulate import feedthrough_hint
+        return peak, log, feedthrough_hint(sim, log)
+    return peak, log
 
 
 def test_the_table_impact_is_the_impedance_laws():
     ic, _ = _peak_force({"controller.type": "ic"})
-    fed, log = _peak_force({})                       # the file: force_feedthrough: true
-    paper, _ = _peak_force({"controller.force_feedthrough": False})
+    fed, log, hint_fed = _peak_force({}, hint=True)  # the file: force_feedthrough: true
+    paper, _, hint_paper = _peak_force({"controller.force_feedthrough": False}, hint=True)
+    # mpic simulate's note points at the setting when the box rate-limited the force's answer
+    assert hint_fed is None and "force_feedthrough: true" in hint_paper, hint_paper
     assert 20.0 < ic < 150.0, ic                     # the impact happens within the 2 s
     assert fed < 1.1 * ic, (fed, ic)
     assert paper > 2.5 * ic, (paper, ic)             # the paper's box: several times IC's impact

@@ -203,12 +203,39 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
               f"rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; max |v| x y z = "
               f"{' '.join(f'{x * 1e3:.1f}' for x in v)} mm/s"
               + (f" (bounds {' '.join(f'{x * 1e3:.1f}' for x in vb)} mm/s)" if vb is not None else ""))
+    hint = feedthrough_hint(sim, log)
+    if hint:
+        print(hint)
     if faults:
         h = sim.status_history()
         print(f"faults: {h['loop']}; controller: {h['controller']}")
     if task is not None and task.variable_impedance and log.n:
         _report_variable_impedance(task, sim, log, out_dir)
     return 0
+
+
+def feedthrough_hint(sim, log) -> str | None:
+    """A one-line hint when MPIC's Δu box, without force_feedthrough, rate-limited the impedance
+    law's answer to the measured force (eq. 6: Δu = -M_v^-1 Δf): the steps in which that answer
+    exceeded twice the box on some axis (sensor noise stays far below it), when there are at
+    least 10. None otherwise."""
+    c = sim.controller
+    settings = getattr(c, "settings", None)
+    if settings is None or settings.force_feedthrough or not log.n:
+        return None
+    lim = c.limits
+    box = np.minimum(-np.asarray(lim.delta_u_min, float), np.asarray(lim.delta_u_max, float))
+    if not np.any(np.isfinite(box)):
+        return None
+    F = np.column_stack([log[k] for k in ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")])
+    answer = np.abs(np.linalg.solve(np.asarray(c.impedance.mass, float), np.diff(F, axis=0).T).T)
+    n = int(np.count_nonzero((answer > 2.0 * box).any(axis=1)))
+    if n < 10:   # a light touch: 20 ms of rate-limited answers at 500 Hz is the least reported
+        return None
+    return (f"note: in {n} steps the impedance law's answer to a force change (M_v^-1 df) exceeded "
+            f"twice the delta_u box, which rate-limits it: contacts are hit harder than under IC "
+            f"and may be bounced on. For tasks with contact set controller.force_feedthrough: true "
+            f"(README, Constraints: 'Contact and the delta-u box').")
 
 
 def _report_variable_impedance(task, sim, log, out_dir) -> None:
