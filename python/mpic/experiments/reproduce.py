@@ -663,6 +663,13 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "- At the first touch-down (before the analysed windows) MPIC presses harder than IC: the du "
           "box lets it change u by 0.1 m/s^2 per step only, while IC reacts to the force at once; the "
           "descent therefore rests 1 mm above the table and goes in slowly.",
+          "- MPIC and the du box in contact. The box also rate-limits MPIC's answer to the bar's force "
+          "(eq. 6: -M_v^-1 df), which is why, in case 1, MPIC's identified mass is far above IC's and its "
+          "bar impact is harder (41.7 N against IC's 24.0 N, measured 2026-12-18). "
+          "`MpicSettings.force_feedthrough` (off here: eq. 25 as the paper writes it) lets the box pass "
+          "that answer: case 1's MPIC then equals IC to 0.002 mm in position and 2e-8 m/s^2 rms in "
+          "acceleration, identifies M_v = 4.59 / 4.76 kg and peaks at 24.0 N on the bar, and every "
+          "acceptance check keeps its result (README, Constraints: 'Contact and the du box').",
           "- The obstacle contact is frictionless (the table keeps friction 0.1): with friction, the tool "
           "sliding along the bar under 10-15 N stick-slips and the identification degrades.", ""]
     p = out / "report.md"
