@@ -55,6 +55,8 @@ int main(int argc, char** argv) {
   mpic::MpicSettings ms;
   ms.dt = 0.002;  // [s], 500 Hz
   ms.horizon = 5;
+  // free space here; with contact also set ms.force_feedthrough = true, so that the Δu box does not
+  // rate-limit the impedance law's answer to a force change (docs/theory.md §8.9)
   mpic::MPIC mpic_ctrl(imp, lim, ms);
   mpic::ArmSettings s;
   s.dt = ms.dt;
