@@ -227,8 +227,8 @@ def feedthrough_hint(sim, log) -> str | None:
     box = np.minimum(-np.asarray(lim.delta_u_min, float), np.asarray(lim.delta_u_max, float))
     if not np.any(np.isfinite(box)):
         return None
-    F = np.column_stack([log[k] for k in ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")])
-    answer = np.abs(np.linalg.solve(np.asarray(c.impedance.mass, float), np.diff(F, axis=0).T).T)
+    from mpic.experiments.sweep.metrics import force_answer
+    answer = np.abs(force_answer(log, c.impedance.mass))
     n = int(np.count_nonzero((answer > 2.0 * box).any(axis=1)))
     if n < 10:   # a light touch: 20 ms of rate-limited answers at 500 Hz is the least reported
         return None

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STATUS_NAMES", "run_metrics", "METRIC_PREFIXES"]
+__all__ = ["STATUS_NAMES", "run_metrics", "METRIC_PREFIXES", "force_answer"]
 
 _AX = ("x", "y", "z", "rx", "ry", "rz")
 #: log columns of the 6 task axes, per signal
@@ -65,6 +65,15 @@ def run_metrics(task, sim, log, identify_axes=()) -> dict:
     return out
 
 
+def force_answer(log, mass) -> np.ndarray:
+    """(n, 6): per step, the impedance law's answer to the change of the logged wrench,
+    -M_v^-1 (f_k - f_{k-1}) (eq. 6; 0 at the first step). mass: M_v, 6 values or 6 x 6."""
+    F = np.column_stack([log[c] for c in ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")])
+    dF = np.diff(F, axis=0, prepend=F[:1])
+    M = np.asarray(mass, float)
+    return -np.linalg.solve(M if M.ndim == 2 else np.diag(M), dF.T).T
+
+
 def bound_violations(task, sim, log) -> dict:
     """``viol_*`` of every finite bound of the task's limits, and ``viol_max``."""
     out = {}
@@ -106,11 +115,7 @@ def bound_violations(task, sim, log) -> dict:
     if getattr(task.controller, "force_feedthrough", None):
         # the box bounds du + M_v^-1 df there (MpicSettings.force_feedthrough; its stop at the
         # acceleration bounds and its withheld steps are not modelled here)
-        F = np.column_stack([log[c] for c in ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")])
-        dF = np.diff(F, axis=0, prepend=F[:1])
-        Mv = np.asarray(task.impedance_dict()["mass"], float)
-        Mv = Mv if Mv.ndim == 2 else np.diag(Mv)
-        dU = dU + np.linalg.solve(Mv, dF.T).T
+        dU = dU - force_answer(log, task.impedance_dict()["mass"])
     for side in ("min", "max"):
         b = np.asarray(getattr(lim, f"delta_u_{side}"), float)
         for i in range(6):
