@@ -17,6 +17,7 @@ option(MPIC_BUILD_TESTS "Build the C++ tests (GoogleTest)" OFF)
 option(MPIC_BUILD_BENCHMARKS "Build the C++ benchmark driver" ${SKBUILD})
 option(MPIC_WITH_QPOASES "Build the qpOASES backend" ON)
 option(MPIC_WITH_ARM "Build the arm controller mpic::arm (needs Pinocchio)" ON)
+option(MPIC_WITH_MUJOCO "Build the compiled simulation tick of mpic.sim (needs the mujoco package's headers)" ON)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 
@@ -137,7 +138,31 @@ if(MPIC_BUILD_PYTHON)
   if(MPIC_WITH_ARM)
     list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
   endif()
+  # The compiled simulation tick (src/sim, mpic._core.sim): MuJoCo's headers from the `mujoco`
+  # wheel (a build requirement); its functions are resolved at run time from the library that
+  # the `mujoco` package loads, so _core links no MuJoCo library (a core-only install works).
+  set(MPIC_SIM OFF)
+  if(MPIC_WITH_ARM AND MPIC_WITH_MUJOCO)
+    execute_process(COMMAND "${Python_EXECUTABLE}" -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
+                    OUTPUT_VARIABLE MPIC_MUJOCO_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+    if(MPIC_MUJOCO_DIR AND EXISTS "${MPIC_MUJOCO_DIR}/include/mujoco/mujoco.h")
+      set(MPIC_SIM ON)
+      message(STATUS "mpic: MuJoCo headers in ${MPIC_MUJOCO_DIR}/include (the simulation tick)")
+    else()
+      message(WARNING "mpic: no `mujoco` package with headers for ${Python_EXECUTABLE}: mpic.sim will not run "
+                      "(pip install mujoco==4.0.1 before building, or -DMPIC_WITH_MUJOCO=OFF)")
+    endif()
+  endif()
+  if(MPIC_SIM)
+    list(APPEND MPIC_BINDING_SOURCES bindings/sim.cpp src/sim/mujoco_api.cpp src/sim/coulomb_friction.cpp
+         src/sim/sim_sensors.cpp src/sim/sim_loop.cpp)
+  endif()
   nanobind_add_module(_core NB_STATIC ${MPIC_BINDING_SOURCES})
+  if(MPIC_SIM)
+    target_include_directories(_core PRIVATE "${MPIC_MUJOCO_DIR}/include")
+    target_compile_definitions(_core PRIVATE MPIC_WITH_MUJOCO=1)
+    target_link_libraries(_core PRIVATE ${CMAKE_DL_LIBS})
+  endif()
   target_link_libraries(_core PRIVATE mpic)
   if(MPIC_WITH_ARM)
     target_link_libraries(_core PRIVATE mpic_arm)

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "common.hpp"
+#include "py_arm.hpp"
 
 namespace mpic_py {
 
@@ -73,20 +74,6 @@ Eigen::VectorXd per_joint(nb::handle h, Eigen::Index n, const char* name) {
   if (nb::try_cast(h, s, true)) return Eigen::VectorXd::Constant(n, s);
   return vector(h, n, name);
 }
-
-/// Python-side arm controller: the controller, its preallocated input/output, and the Python
-/// MPIC it uses (kept alive).
-struct PyArmController {
-  nb::object mpic_obj;  // keeps the MPIC alive
-  mpic::ArmController ctrl;
-  mpic::ArmInput in;
-  mpic::ArmOutput out;
-  Eigen::VectorXd qbuf;  // sensor_wrench's joint angles
-  PyArmController(const mpic::ArmModel& arm, const mpic::Impedance& imp, const mpic::ArmSettings& s, nb::object mp,
-                  mpic::MPIC* m)
-      : mpic_obj(std::move(mp)), ctrl(arm, imp, s, m), in(ctrl.make_input()), out(ctrl.make_output()),
-        qbuf(Eigen::VectorXd::Zero(arm.dof())) {}
-};
 
 void fill_dynamics(nb::handle d, mpic::TaskDynamics& dyn, int n, bool& ok) {
   auto get = [&](const char* key) -> nb::object {

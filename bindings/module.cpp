@@ -581,5 +581,8 @@ NB_MODULE(_core, mod) {
       "P z + q = y[:n] + G' y[n:].");
 #ifdef MPIC_WITH_ARM
   bind_arm(mod);  // bindings/arm.cpp
+#ifdef MPIC_WITH_MUJOCO
+  bind_sim(mod);  // bindings/sim.cpp
+#endif
 #endif
 }

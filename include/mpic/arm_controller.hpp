@@ -140,6 +140,10 @@ class ArmController {
   /// [R_sᵀ m g; c × R_sᵀ m g]. False (outputs untouched) without set_ft_sensor or for a
   /// non-finite q. No allocation.
   bool sensor_wrench(const Eigen::VectorXd& q, const Vector6d& w_s, Vector6d& f_ext, Vector6d& f_ff) noexcept;
+  /// What the F/T sensor reads at joint angles q with the tool at rest in free space: minus the
+  /// tool's weight in the sensor frame, −[R_sᵀ m g; c × R_sᵀ m g] (so that sensor_wrench gives
+  /// f_ext = 0). False (w_s untouched) without set_ft_sensor or for a non-finite q. No allocation.
+  bool sensor_rest_reading(const Eigen::VectorXd& q, Vector6d& w_s) noexcept;
   /// Task state p, ṗ at joint state (q, q̇) (step 3 alone, e.g. for a caller's own impedance law
   /// that then passes ArmInput::u_command). False, p and v untouched, for invalid input or an
   /// external model. No allocation.

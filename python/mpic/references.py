@@ -59,6 +59,14 @@ class ReferenceTable:
         i = k - self._k0
         return self._P[i], self._V[i], self._A[i]
 
+    def span(self, k: int, count: int):
+        """(P, V, A) of steps k .. k + c - 1, each (c, H, 6) C-contiguous, c = min(count, the
+        steps left in k's block) >= 1."""
+        self.at(k)
+        i = k - self._k0
+        j = min(i + max(1, int(count)), self.block)
+        return self._P[i:j], self._V[i:j], self._A[i:j]
+
 
 def pose6(p, name="p"):
     p = np.asarray(p, float).reshape(-1)

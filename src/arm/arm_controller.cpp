@@ -464,6 +464,20 @@ bool ArmController::sensor_wrench(const Eigen::VectorXd& q, const Vector6d& w_s,
   return true;
 }
 
+bool ArmController::sensor_rest_reading(const Eigen::VectorXd& q, Vector6d& w_s) noexcept {
+  if (ft_frame_ < 0 || q.size() != n_ || !all_finite(q, settings_.max_abs_input)) return false;
+  const auto& m = kin_->arm.model;
+  auto& data = kin_->data;
+  kin_->arm.configuration(q, kin_->qpin);
+  pinocchio::forwardKinematics(m, data, kin_->qpin);
+  const auto& Xs = pinocchio::updateFramePlacement(m, data, static_cast<pinocchio::FrameIndex>(ft_frame_));
+  const Eigen::Vector3d g_s = Xs.rotation().transpose() *
+                              (ft_tool_mass_ * Eigen::Vector3d(kGravity[0], kGravity[1], kGravity[2]));
+  w_s.head<3>() = -g_s;
+  w_s.tail<3>() = -ft_tool_com_.cross(g_s);
+  return true;
+}
+
 bool ArmController::task_state(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, Vector6d& p, Vector6d& v) noexcept {
   if (!kin_ || q.size() != n_ || dq.size() != n_ || !all_finite(q, settings_.max_abs_input) ||
       !all_finite(dq, settings_.max_abs_input))

@@ -417,6 +417,18 @@ class SimLog:
             self.flush(upto=self.n - 1)   # the new row is not filled yet
         return row
 
+    def reserve(self, count: int) -> np.ndarray:
+        """View (count, columns) of the next ``count`` rows to fill (advances ``n``; flushes the
+        rows filled before them when due)."""
+        if count < 0 or self.n + count > len(self.data):
+            raise ValueError(f"SimLog: {count} rows asked, {len(self.data) - self.n} left")
+        rows = self.data[self.n:self.n + count]
+        n0 = self.n
+        self.n += count
+        if self._sink is not None and self.n - self._written > self.flush_rows:
+            self.flush(upto=n0)
+        return rows
+
     def flush(self, upto: int | None = None) -> None:
         """Write filled rows [written, upto) to the file and flush it."""
         if self._sink is None:

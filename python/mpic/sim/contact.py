@@ -31,7 +31,8 @@ to it.
 from __future__ import annotations
 
 import mujoco
-import numpy as np
+
+from mpic.sim.native import mujoco_library, sim_core
 
 __all__ = ["CoulombFriction", "EXPLICIT_FRICTION_KEY", "DEFAULT_SLIP_SPEED"]
 
@@ -44,7 +45,8 @@ DEFAULT_SLIP_SPEED = 1e-3
 class CoulombFriction:
     """The explicit friction of the frictionless (condim 1) contacts between the environment
     (geoms with contype 0, conaffinity 1: table, obstacles) and the robot's geoms (see the
-    module docstring); each contact's force acts on the robot body of its geom.
+    module docstring); each contact's force acts on the robot body of its geom. The per-step
+    work is C++ (src/sim/coulomb_friction.cpp, no allocation).
 
     model: the compiled scene; slip_speed: v_s [m/s] (default: the model's
     ``mpic_explicit_friction`` numeric). :meth:`apply` once per control tick, before the tick's
@@ -58,91 +60,27 @@ class CoulombFriction:
         if not slip_speed > 0:
             raise ValueError(f"slip_speed={slip_speed!r}: must be > 0 [m/s]")
         self.slip_speed = float(slip_speed)
-        # environment geoms (the scene's convention: contype 0, conaffinity 1)
-        self.env = ((m.geom_contype == 0) & (m.geom_conaffinity != 0)).tolist()
-        self._prev: dict = {}            # body -> the friction wrench in xfrc_applied now
-        self._prio = m.geom_priority.tolist()
-        self._fric = m.geom_friction[:, 0].tolist()
-        self._body = m.geom_bodyid.tolist()
-        self._root = m.body_rootid.tolist()
-        self._f6 = np.zeros(6)
-        self.last_force = [0.0, 0.0, 0.0]  # total friction force of the last apply() [N] (world)
+        self.model = m
+        self.core = sim_core().CoulombFriction(mujoco_library(), m, self.slip_speed)
 
     def reset(self, d: mujoco.MjData) -> None:
-        for b, w in self._prev.items():
-            d.xfrc_applied[b] -= w
-        self._prev = {}
-        self.last_force = [0.0, 0.0, 0.0]
+        """Takes the friction wrenches of the last :meth:`apply` out of ``xfrc_applied``."""
+        self.core.reset(d)
 
     def apply(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Replaces the friction wrenches on the robot bodies by those of the current
         contacts (other users of xfrc_applied, such as a hand push, are kept). For a
         frictionless (condim 1) contact the solver's only row is the normal force, read from
-        efc_force; plain float arithmetic (this runs before every physics step)."""
-        ncon = d.ncon
-        prev = self._prev
-        if ncon == 0 and not prev:
-            return
-        new = {}
-        total = [0.0, 0.0, 0.0]
-        if ncon:
-            con = d.contact
-            geoms = con.geom.tolist()
-            dims = con.dim.tolist()
-            adrs = con.efc_address.tolist()
-            frames, poss = con.frame, con.pos
-            efc = d.efc_force
-            env, prio, fric, body = self.env, self._prio, self._fric, self._body
-            vs2 = self.slip_speed ** 2
-            for i in range(ncon):
-                g1, g2 = geoms[i]
-                e1 = env[g1]
-                if dims[i] != 1 or e1 == env[g2] or adrs[i] < 0:
-                    continue
-                fn = float(efc[adrs[i]])
-                if not fn > 0.0:
-                    continue
-                # MuJoCo's pair rule: the higher-priority geom's friction, else the larger one
-                p1, p2 = prio[g1], prio[g2]
-                mu = (fric[g1] if p1 > p2 else fric[g2]) if p1 != p2 else max(fric[g1], fric[g2])
-                if mu <= 0.0:
-                    continue
-                b = body[g2] if e1 else body[g1]
-                nx, ny, nz = frames[i, :3].tolist()
-                px, py, pz = poss[i].tolist()
-                # the body's velocity at the contact point from its com-based velocity cvel
-                # ([w; v] at the subtree com of its tree's root, world axes), as mj_objectVelocity
-                wx, wy, wz, vx, vy, vz = d.cvel[b].tolist()
-                ox, oy, oz = d.subtree_com[self._root[b]].tolist()
-                rx, ry, rz = px - ox, py - oy, pz - oz
-                vx += wy * rz - wz * ry            # v at the contact point: v + w x r
-                vy += wz * rx - wx * rz
-                vz += wx * ry - wy * rx
-                vn = vx * nx + vy * ny + vz * nz
-                tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
-                k = -mu * fn / (tx * tx + ty * ty + tz * tz + vs2) ** 0.5
-                fx, fy, fz = k * tx, k * ty, k * tz
-                cx, cy, cz = d.xipos[b].tolist()   # xfrc_applied acts at the body's com
-                qx, qy, qz = px - cx, py - cy, pz - cz
-                w = new.setdefault(b, [0.0] * 6)
-                w[0] += fx
-                w[1] += fy
-                w[2] += fz
-                w[3] += qy * fz - qz * fy
-                w[4] += qz * fx - qx * fz
-                w[5] += qx * fy - qy * fx
-                total[0] += fx
-                total[1] += fy
-                total[2] += fz
-        xfrc = d.xfrc_applied                  # replace the previous friction wrenches
-        for b, w in new.items():
-            old = prev.get(b)
-            xfrc[b] += w if old is None else [a - c for a, c in zip(w, old)]
-        for b, old in prev.items():
-            if b not in new:
-                xfrc[b] -= old
-        self._prev = new
-        self.last_force = total
+        efc_force."""
+        if m is not self.model:
+            raise ValueError("m: not the model this CoulombFriction was made for")
+        self.core.apply(d)
+
+    @property
+    def last_force(self) -> list:
+        """Total friction force of the last apply() [N] (world)."""
+        return list(self.core.last_force)
+
 
 def explicit_friction(model: mujoco.MjModel) -> CoulombFriction | None:
     """The model's CoulombFriction when the scene was built with explicit friction, else None."""

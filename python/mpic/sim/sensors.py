@@ -41,43 +41,43 @@ tool's own inertial forces are not compensated, as on the real setup.)
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import mujoco
 import numpy as np
 
+from mpic import _core
 from mpic.assets import FT_BODY, FT_SITE, JOINT_NAMES
 from mpic.model.robot_model import RobotModel
 from mpic.model.tool import payload_inertia, subtree_mass_com_in_site  # noqa: F401 - payload_inertia: re-export
+from mpic.sim.native import mujoco_library, sim_core
 
 __all__ = ["LowPass", "JointSensor", "FTSensor", "Measurement", "RobotSensors", "Packet",
            "FaultFlag", "SensorFault", "FTDropout", "FTSpike", "SensorFreeze", "EncoderDropout"]
 
 
+_SF = getattr(getattr(_core, "sim", None), "SimFlag", None)   # the C++ bits (src/sim/sim_sensors.hpp)
+
+
 class FaultFlag(enum.IntFlag):
-    """Bits of ``Measurement.flags`` and of the log column ``flags`` (several at once)."""
+    """Bits of ``Measurement.flags`` and of the log column ``flags`` (several at once); the
+    values are the C++ ``mpic::sim::SimFlag``'s."""
     NONE = 0
-    FT_NONFINITE = 1 << 0     # F/T reading had NaN/Inf: last accepted value held
-    FT_JUMP = 1 << 1          # F/T sample failed the jump plausibility bound: held
-    STALE = 1 << 2            # packet did not advance (sequence / time stamp): not used
-    Q_INVALID = 1 << 3        # encoder values non-finite: packet not used
-    TIME_GAP = 1 << 4         # fresh packet after a gap: velocity filter restarted
-    FT_TIMEOUT = 1 << 5       # no valid F/T sample for longer than the loop's ft_timeout
-    BRAKE = 1 << 6            # the loop applied its braking command
-    CMD_NONFINITE = 1 << 7    # the controller returned a non-finite command (replaced)
-    TAU_NONFINITE = 1 << 8    # the torque law gave a non-finite torque (replaced)
-    TAU_SATURATED = 1 << 9    # at least one joint torque was clipped at its limit
+    FT_NONFINITE = int(_SF.FT_NONFINITE) if _SF else 1 << 0    # F/T reading had NaN/Inf: last accepted value held
+    FT_JUMP = int(_SF.FT_JUMP) if _SF else 1 << 1              # F/T sample failed the jump plausibility bound: held
+    STALE = int(_SF.STALE) if _SF else 1 << 2                  # packet did not advance (sequence / time stamp): not used
+    Q_INVALID = int(_SF.Q_INVALID) if _SF else 1 << 3          # encoder values non-finite: packet not used
+    TIME_GAP = int(_SF.TIME_GAP) if _SF else 1 << 4            # fresh packet after a gap: velocity filter restarted
+    FT_TIMEOUT = int(_SF.FT_TIMEOUT) if _SF else 1 << 5        # no valid F/T sample for longer than the loop's ft_timeout
+    BRAKE = int(_SF.BRAKE) if _SF else 1 << 6                  # the loop applied its braking command
+    CMD_NONFINITE = int(_SF.CMD_NONFINITE) if _SF else 1 << 7  # the controller returned a non-finite command (replaced)
+    TAU_NONFINITE = int(_SF.TAU_NONFINITE) if _SF else 1 << 8  # the torque law gave a non-finite torque (replaced)
+    TAU_SATURATED = int(_SF.TAU_SATURATED) if _SF else 1 << 9  # at least one joint torque was clipped at its limit
 
     @classmethod
     def names(cls, bits: int) -> list:
         return [f.name for f in cls if f.value and int(bits) & f.value]
-
-
-# the bits as plain ints for the per-step code (IntFlag arithmetic costs microseconds)
-_FT_NONFINITE, _FT_JUMP, _STALE = int(FaultFlag.FT_NONFINITE), int(FaultFlag.FT_JUMP), int(FaultFlag.STALE)
-_Q_INVALID, _TIME_GAP = int(FaultFlag.Q_INVALID), int(FaultFlag.TIME_GAP)
 
 
 @dataclass
@@ -208,44 +208,32 @@ class LowPass:
 
 
 class JointSensor:
-    """Encoders + filtered finite-difference velocity at the control rate.
+    """Encoder and velocity-filter parameters of :class:`RobotSensors`: the per-packet estimator
+    (quantized encoders, filtered finite-difference velocity at the control rate, its restart
+    after a gap) is C++ (``mpic._core.sim.SimSensors``, src/sim/sim_sensors.cpp).
 
     dt: control period [s]; cutoff_hz: velocity filter cut-off [Hz] (paper: 50);
     resolution: encoder quantum [rad] (None = no quantization).
     """
 
     def __init__(self, n: int, dt: float, cutoff_hz: float = 50.0,
-                 resolution: float | None = None, q0=None):
+                 resolution: float | None = None):
         if resolution is not None and not resolution > 0:
             raise ValueError(f"resolution={resolution!r}: must be > 0 [rad] or None")
         self.n, self.dt, self.resolution = int(n), float(dt), resolution
-        self.q = np.zeros(n)
-        self._q_prev = np.zeros(n)
-        self.filter = LowPass(cutoff_hz, dt, np.zeros(n))
-        self.reset(np.zeros(n) if q0 is None else q0)
+        self.filter = LowPass(cutoff_hz, dt, np.zeros(n))   # its alpha is the estimator's
 
     def quantize(self, q):
+        """The encoder reading of q at the start (the C++ estimator quantizes every packet alike)."""
         r = self.resolution
-        return q if r is None else np.round(q / r) * r
-
-    def reset(self, q0) -> None:
-        """Start at rest at q0 (velocity estimate 0)."""
-        self.q[:] = self.quantize(np.asarray(q0, float))
-        self._q_prev[:] = self.q
-        self.filter.reset(0.0)
-
-    def measure(self, q_true: np.ndarray):
-        """(q [rad], dq [rad/s]) measured at this control step (arrays owned by the sensor)."""
-        self.q[:] = self.quantize(q_true)
-        dq = self.filter((self.q - self._q_prev) / self.dt)   # filtered derivative
-        self._q_prev[:] = self.q
-        return self.q, dq
+        return np.array(q, float) if r is None else np.round(np.asarray(q, float) / r) * r
 
 
 class FTSensor:
     """6-axis F/T sensor model: raw wrench + constant bias + white Gaussian noise,
     minus the tare offset (the tool's weight is compensated by the arm controller,
-    ``ArmController.sensor_wrench``; :meth:`gravity_wrench` is what the tool adds to the reading).
+    ``ArmController.sensor_wrench``). This class holds the calibration and the noise stream; the
+    reading of each packet is C++ (``mpic._core.sim.SimSensors``).
 
     tool_mass [kg], tool_com [m] (tool centre of mass in the sensor frame),
     noise_std = (force [N], torque [Nm]) standard deviations (ATI Mini40 class:
@@ -271,39 +259,16 @@ class FTSensor:
             bias = self.rng.normal(0.0, np.repeat(np.asarray(bias_std, float), 3))
         self.bias = np.asarray(bias, float).reshape(6)
         self.gravity = np.asarray(gravity, float).reshape(3)
-        c = self.tool_com
-        self._com_skew = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-        self._weight = self.tool_mass * self.gravity
         if tare_samples < 0:
             raise ValueError(f"tare_samples={tare_samples!r}: must be >= 0")
         self.offset = np.zeros(6)
         if tare_samples:
             self.offset = self.bias + self.rng.normal(0.0, self.noise_std / np.sqrt(tare_samples))
-        self._noise_buf = np.zeros((0, 6))
-        self._noise_i = 0
 
-    def _noise(self) -> np.ndarray:
-        # draw noise in blocks (one rng call per 4096 readings)
-        if self._noise_i >= len(self._noise_buf):
-            self._noise_buf = self.rng.standard_normal((4096, 6)) * self.noise_std
-            self._noise_i = 0
-        e = self._noise_buf[self._noise_i]
-        self._noise_i += 1
-        return e
-
-    def reading(self, raw: np.ndarray) -> np.ndarray:
-        """Sensor output (6,) in the sensor frame: raw + bias + noise - tare offset."""
-        return raw + self.bias + self._noise() - self.offset
-
-    def gravity_wrench(self, R_sensor: np.ndarray) -> np.ndarray:
-        """The tool's gravity wrench in the sensor frame, about the sensor origin:
-        [g_s; c x g_s], g_s = R_sensor^T m g.  R_sensor: sensor orientation in the world (from
-        forward kinematics of the measured q).  The reading at rest in free space is its
-        negative."""
-        w = np.empty(6)
-        w[:3] = R_sensor.T @ self._weight                    # tool weight g_s, sensor axes [N]
-        w[3:] = self._com_skew @ w[:3]                       # c x g_s
-        return w
+    def noise_rows(self) -> np.ndarray:
+        """The next 4096 noise samples (4096, 6) of the reading [N, Nm], one row per packet, from
+        the seeded generator (the C++ sensor model consumes them in order)."""
+        return self.rng.standard_normal((4096, 6)) * self.noise_std
 
 
 
@@ -405,142 +370,86 @@ class RobotSensors:
         self.ft = FTSensor(mass, com_s, noise_std=ft_noise_std, bias=ft_bias,
                            tare_samples=ft_tare_samples, seed=seed)
         self.force_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
-        self.ff_filter = None if force_cutoff_hz is None else LowPass(force_cutoff_hz, dt, np.zeros(6))
         #: the loop's estimate of the task acceleration (logging only): filtered difference of v
         self.acc_filter = LowPass(accel_cutoff_hz, dt, np.zeros(6))
         if robot.X_ee_sensor is None:
             raise ValueError("robot: RobotModel needs sensor_frame (e.g. 'ft_site')")
-        self._R_es = robot.X_ee_sensor.rotation.copy()
-        self._to_ee = None                      # ArmController.sensor_wrench, set by attach()
-        self._reset_stream(0.0)
+        self.core = None                         # mpic._core.sim.SimSensors, made by attach()
+        self._prev_packet = None                 # the last packet delivered (after fault injection)
+        self.q = self.joints.quantize(np.zeros(len(jids)))   # joint angles at the reset [rad]
+        self._t0 = 0.0
 
     def attach(self, arm_controller) -> None:
         """Express the wrench as the controller needs it, with the controller's own kinematics:
         the sensor frame and the tool it carries are declared to ``arm_controller``
         (``mpic.ArmController.set_ft_sensor``), whose ``sensor_wrench`` then turns each reading
-        into f_ext and f_ff at the ee point, world axes.  Needed before :meth:`measure`."""
+        into f_ext and f_ff at the ee point, world axes. Makes the C++ sensor model
+        (``self.core``); needed before :meth:`measure`."""
         ft = self.ft
         arm_controller.set_ft_sensor(self.robot.sensor_frame, ft.tool_mass, ft.tool_com)
-        self._to_ee = arm_controller.sensor_wrench
-        self._init_force_filters()
-
-    def _init_force_filters(self) -> None:
-        if self.force_filter is None or self._to_ee is None:
-            return
-        self.force_filter.reset(0.0)
-        # the raw reading at rest is minus the tool weight: f_ff = -(T g_w) = -f_ext(0)
-        f_weight, _ = self._to_ee(self.joints.q, np.zeros(6))
-        self.ff_filter.reset(-f_weight)
+        sim = sim_core()
+        st = sim.SensorSettings()
+        st.qpos_address = [int(a) for a in self.qadr]
+        st.sensordata_address = int(self.sadr.start)
+        st.dt = self.dt
+        st.velocity_alpha = float(self.joints.filter.alpha)
+        st.resolution = 0.0 if self.joints.resolution is None else float(self.joints.resolution)
+        st.force_alpha = 0.0 if self.force_filter is None else float(self.force_filter.alpha)
+        st.bias, st.offset, st.max_jump = ft.bias, ft.offset, self.ft_max_jump
+        st.jump_hold = self.ft_jump_hold
+        st.ft_fresh = self.ft_fresh
+        self.core = sim.SimSensors(mujoco_library(), self._mj_model, arm_controller, st)
+        self.arm_controller = arm_controller
+        self.core.reset(self._q_raw, self._t0)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Start the estimators at the current (resting) state."""
-        q = data.qpos[self.qadr]
-        self.joints.reset(q)
-        self.robot.update(self.joints.q, np.zeros(len(q)))
-        self._reset_stream(float(data.time))
-        self.acc_filter.reset(0.0)
-        self._init_force_filters()
+        self._q_raw = np.array(data.qpos[self.qadr], float)
+        self._t0 = float(data.time)
+        self.q = self.joints.quantize(self._q_raw)
+        self.robot.update(self.q, np.zeros(len(self.q)))
+        self._prev_packet = None
+        if self.core is not None:
+            self.core.reset(self._q_raw, self._t0)
 
-    def _reset_stream(self, t: float) -> None:
-        self._seq = 0
-        self._prev_packet = None       # last packet delivered (after fault injection)
-        self._last_fresh = None        # last packet used (stamp, seq)
-        self._w_ok = None              # last accepted F/T reading (6,)
-        self._w_ok_stamp = t
-        self._w_rejected = None        # last rejected F/T reading (for confirmation)
-        self._n_rejected = 0
-        self._last_meas = None
-
-    def read_joints(self, data: mujoco.MjData):
-        q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
-        return self.joints.measure(q_true)
+    def feed_noise(self, rows: int) -> None:
+        """Make sure the C++ sensor model holds the noise of the next ``rows`` packets (the
+        generator's stream is drawn in blocks of 4096 rows, in order)."""
+        core = self.core
+        if rows > core.noise_capacity - 4096:
+            raise ValueError(f"rows={rows!r}: at most {core.noise_capacity - 4096} packets at once")
+        while core.noise_available < rows:
+            core.push_noise(self.ft.noise_rows())
 
     def read_packet(self, data: mujoco.MjData) -> Packet:
         """The packet the interface delivers now (before fault injection). The F/T sample is
         that of the last physics step (age one step), or with ``ft_fresh`` that of the current
         state (one more mj_forward per tick; a diagnostic of the sample age)."""
-        if self.ft_fresh:
-            mujoco.mj_forward(self._mj_model, data)
-        q_true = data.qpos[self.qadr[0]:self.qadr[-1] + 1] if self._contiguous else data.qpos[self.qadr]
-        self._seq += 1
-        return Packet(self._seq, float(data.time), np.array(q_true, float),
-                      self.ft.reading(data.sensordata[self.sadr]))
-
-    def _check_wrench(self, w: np.ndarray) -> tuple:
-        """F/T plausibility: (accepted reading (6,), flags)."""
-        flags = 0
-        if not math.isfinite(w.sum()):            # a NaN or Inf entry (cheaper than isfinite().all())
-            flags |= _FT_NONFINITE
-        elif self._w_ok is not None and (np.abs(w - self._w_ok) > self.ft_max_jump).any():
-            confirmed = (self._w_rejected is not None
-                         and (np.abs(w - self._w_rejected) <= self.ft_max_jump).all())
-            if confirmed or self._n_rejected >= self.ft_jump_hold:
-                self._n_rejected = 0          # a real step (or too many rejections): accept
-                self._w_rejected = None
-                return w, flags
-            self._n_rejected += 1
-            self._w_rejected = w.copy()
-            flags |= _FT_JUMP
-        else:
-            self._n_rejected = 0
-            self._w_rejected = None
-            return w, flags
-        if self._w_ok is None:   # nothing accepted yet: the reading at rest (tool weight)
-            self.robot.kinematics(self.joints.q)
-            return -self.ft.gravity_wrench(self.robot.R @ self._R_es), flags
-        return self._w_ok, flags
+        self.feed_noise(1)
+        seq, stamp, q, w = self.core.read_packet(data)
+        return Packet(int(seq), float(stamp), q, w)
 
     def measure(self, data: mujoco.MjData) -> Measurement:
         """One control step of sensing: packet (+ faults), checks, encoders, velocity
-        filter, FK, F/T sensor.  Never returns NaN/Inf in q, dq, f, f_ff."""
+        filter, FK, F/T sensor (C++).  Never returns NaN/Inf in q, dq, f, f_ff."""
+        if self.core is None:
+            raise RuntimeError("RobotSensors.measure: call attach(arm_controller) first")
+        if not self.faults:
+            self.feed_noise(1)
+            return self._measurement(self.core.measure(data))
         pk = self.read_packet(data)
         for f in self.faults:                                 # fault injection
             pk = f.apply(pk, self._prev_packet, pk.stamp)
         self._prev_packet = pk
-        last = self._last_fresh
-        flags = 0
-        if last is not None and (pk.seq <= last[1] or not pk.stamp > last[0]):
-            flags |= _STALE
-        if not math.isfinite(pk.q.sum()):
-            flags |= _Q_INVALID
-        if flags & _Q_INVALID and self._last_meas is None:
-            pk.q = self.joints.q.copy()       # nothing measured yet: the reset position
-        elif flags and self._last_meas is not None:
-            # no new information: the last fresh values, flagged
-            m = self._last_meas
-            return Measurement(q=m.q.copy(), dq=m.dq.copy(), f=m.f.copy(), f_ff=m.f_ff.copy(),
-                               wrench_raw=m.wrench_raw.copy(), stamp=m.stamp, seq=m.seq,
-                               stale=True, age=float(data.time) - m.stamp,
-                               ft_age=float(data.time) - self._w_ok_stamp, flags=int(flags))
-        gap = 0.0 if last is None else pk.stamp - last[0]
-        self._last_fresh = (pk.stamp, pk.seq)
-        j = self.joints
-        if gap > 1.5 * self.dt:
-            # fresh data after a gap: finite difference over the real elapsed time and
-            # restart the filter there (the robot moved meanwhile)
-            j.q[:] = j.quantize(pk.q)
-            dq = (j.q - j._q_prev) / gap
-            j.filter.reset(dq)
-            j._q_prev[:] = j.q
-            q, dq = j.q, j.filter.y
-            flags |= _TIME_GAP
-        else:
-            q, dq = j.measure(pk.q)
-        if self._to_ee is None:
-            raise RuntimeError("RobotSensors.measure: call attach(arm_controller) first")
-        raw, wflags = self._check_wrench(pk.wrench)
-        flags |= wflags
-        if not wflags:
-            self._w_ok = raw.copy()
-            self._w_ok_stamp = pk.stamp
-        # f_ff: the reading at the ee point, task axes; f: plus the tool weight (C++, the
-        # controller's kinematics of the measured q)
-        f, f_ff = self._to_ee(q, raw)
-        if self.force_filter is not None:
-            f = self.force_filter(f).copy()
-            f_ff = self.ff_filter(f_ff).copy()
-        m = Measurement(q=q, dq=dq, f=f, f_ff=f_ff, wrench_raw=raw,
-                        stamp=pk.stamp, seq=pk.seq, stale=False, age=0.0,
-                        ft_age=pk.stamp - self._w_ok_stamp, flags=int(flags))
-        self._last_meas = m
-        return m
+        return self._measurement(self.core.measure_packet(pk.seq, pk.stamp, pk.q, pk.wrench,
+                                                          float(data.time)))
+
+    def last(self) -> Measurement:
+        """The last measurement (C++ state) as a :class:`Measurement`."""
+        return self._measurement(self.core.last())
+
+    @staticmethod
+    def _measurement(t) -> Measurement:
+        q, dq, f, f_ff, raw, stamp, seq, stale, age, ft_age, flags = t
+        return Measurement(q=q, dq=dq, f=f, f_ff=f_ff, wrench_raw=raw, stamp=stamp, seq=seq,
+                           stale=stale, age=age, ft_age=ft_age, flags=int(flags))

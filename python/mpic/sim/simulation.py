@@ -35,7 +35,6 @@ import numpy as np
 
 from mpic import _core
 from mpic._checks import check_number
-from mpic._core import ArmFlag
 from mpic.assets import IIWA14_XML
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
 from mpic.logs.log import FAULT_COLUMNS, IMPEDANCE_COLUMNS, SimLog, columns
@@ -44,7 +43,8 @@ from mpic.model.robot_model import RobotModel
 from mpic.references import M_TASK, ConstantReference, Reference, ReferenceTable
 from mpic.sim.scene import build_scene, task_frame
 from mpic.model.tool import payload_inertia
-from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault
+from mpic.sim.native import sim_core
+from mpic.sim.sensors import RobotSensors, SensorFault
 
 __all__ = ["Simulation", "StepTimes", "run_closed_loop"]
 
@@ -201,7 +201,7 @@ class Simulation:
         # hold period: friction compensation looks ahead by this much
         a = self.sensors.joints.filter.alpha
         self.robot.velocity_lead = self.dt * (1.0 + (1.0 - a) / a)
-        self.q0 = self.sensors.joints.q.copy()
+        self.q0 = self.sensors.q.copy()
         # reference orientation: initial orientation from FK of the measured q
         self.robot.R_ref = self.robot.R.copy() if R_ref is None else RobotModel._check_rot("R_ref", R_ref)
         self.p0 = self.robot.task_pose()
@@ -274,7 +274,12 @@ class Simulation:
 
     # ------------------------------------------------------------------
     def run(self, duration: float | None = None, progress: bool = False) -> SimLog:
-        """Run ``duration`` seconds (default: the constructor's) and return the log."""
+        """Run ``duration`` seconds (default: the constructor's) and return the log.
+
+        The tick is C++ (``mpic._core.sim.SimLoop``: sensing, the arm step, the loop's flags,
+        physics, the log row). Without Python hooks (disturbance, callback, faults, a custom
+        law, online impedance, profiling) whole blocks of ticks run in one call; with them, the
+        tick's phases are called one by one and the hooks run between them."""
         duration = self.duration if duration is None else float(duration)
         n = int(round(duration / self.dt))
         vi = self.variable_impedance
@@ -284,153 +289,43 @@ class Simulation:
         self.log = log
         self.flags = np.zeros(n, dtype=np.int64)       # FaultFlag bits per step
         self.ctrl_flags = np.zeros(n, dtype=np.int64)  # MpicOutput.flags per step
-        log_flags = self.log_flags
-        prof = self.profile
-        if prof:
+        if self.profile:
             self.times = StepTimes(*(np.zeros(n) for _ in range(5)))
-            T = self.times
-        m, d = self.model, self.data
-        sensors, ctrl = self.sensors, self.controller
-        arm = self.arm_controller
-        nsub, dt, H, mpc = self.nsub, self.dt, self.horizon, self.mpc
-        friction = self.contact_friction
-        friction_every_step = self.friction_every_step
-        custom, custom_mpc = self.custom_law, self.custom_law and mpc
-        feed_raw = self.robot.payload_removed     # eq. 1 gets the raw sensor wrench (tool removed)
-        disturbance, callback = self.disturbance, self.callback
-        x0 = np.zeros(3 * M_TASK)
-        xr = np.zeros((H, 3 * M_TASK))
-        u_prev = self.u_prev
-        pc = time.perf_counter
+        loop = self._make_loop(log)
+        dt, H = self.dt, self.horizon if self.mpc else 1
         bar = None
+        bar_every = n
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=round(duration, 3), unit="sim s", dynamic_ncols=True,   # n: 0.1 s steps
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}, {rate_fmt}]")
             bar_every = max(1, int(round(0.1 / dt)))
-        ctime = self.controller_time
-        stale_timeout, ft_timeout = self.stale_timeout, self.ft_timeout
-        acc, v_prev = sensors.acc_filter, np.zeros(M_TASK)
-        nan = float("nan")
-        F_BRAKE, F_CMD, F_TAU = int(FaultFlag.BRAKE), int(FaultFlag.CMD_NONFINITE), int(FaultFlag.TAU_NONFINITE)
-        F_SAT, F_GAP, F_TIMEOUT = int(FaultFlag.TAU_SATURATED), int(FaultFlag.TIME_GAP), int(FaultFlag.FT_TIMEOUT)
-        A_BRAKE, A_CMD = int(ArmFlag.BRAKE), int(ArmFlag.COMMAND_NONFINITE)
-        A_TAU, A_SAT = int(ArmFlag.TORQUE_NONFINITE), int(ArmFlag.SATURATED)
-        nj = self.n
-        LQ, LDQ, LTAU, LF, LCF = log.Q, log.DQ, log.TAU, log.FLAGS, log.CTRL_FLAGS
-        if vi is not None:
-            i0 = log.index[IMPEDANCE_COLUMNS[0]]
-            LVI = slice(i0, i0 + len(IMPEDANCE_COLUMNS))
         # the reference is a function of time only: sampled for a block of steps at once
-        table = ReferenceTable(self.reference, dt, H if mpc else 1, block=max(1, int(round(1.0 / dt))))
+        table = ReferenceTable(self.reference, dt, H, block=max(1, int(round(1.0 / dt))))
+        hooks = (self.disturbance is not None or self.callback is not None or self.custom_law
+                 or vi is not None or self.profile or bool(self.sensors.faults))
         k0 = self.k
         try:
-            for k in range(n):
-                t = self.t
-                t0 = pc()
-                table.reference = self.reference
-                meas = sensors.measure(d)                              # 1. sensing
-                self.last = meas
-                t1 = pc()
-                flags = meas.flags
-                if meas.ft_age > ft_timeout:
-                    flags |= F_TIMEOUT
-                brake = (meas.stale and meas.age >= stale_timeout) or bool(flags & F_TIMEOUT)
-                P, V, A = table.at(self.k)                             # references over the horizon
-                if vi is not None:                                     # online impedance (+ tank)
-                    imp_new = vi.update(t, meas.f, arm, meas.q, meas.dq, P[0], V[0])
-                    if imp_new is not None:
-                        arm.set_impedance(imp_new)
-                u_cmd = None
-                if custom and not brake:                               # the caller's own law
-                    p_c, v_c = arm.task_state(meas.q, meas.dq)
-                    x0[0:6], x0[6:12], x0[12:18] = v_c, p_c, meas.f    # x = [p_dot, p, f]
-                    xr[:, 0:6], xr[:, 6:12] = V, P
-                    if custom_mpc:
-                        u_cmd = np.asarray(ctrl.update(x0, u_prev, xr, A).u, float)
-                    else:
-                        u_cmd = np.asarray(ctrl.update(x0, xr[0], A[0]), float)
-                out = arm.step(meas.stamp if ctime else nan, meas.q, meas.dq, meas.f, P, V, A,
-                               wrench_ff=meas.f_ff if feed_raw else None, brake=brake, u=u_cmd)
-                t2 = pc()                                              # 2.-3. C++ step: IC / MPIC, eqs. 1-4
-                af = out.flags
-                if af & A_BRAKE:
-                    flags |= F_BRAKE
-                if af & A_CMD:
-                    flags |= F_CMD
-                if af & A_TAU:
-                    flags |= F_TAU
-                if af & A_SAT:
-                    flags |= F_SAT
-                tau, u = out.tau, out.u
-                status = float(STATUS_BRAKE) if af & A_BRAKE else float(out.status.value)
-                slack, solve_time = out.slack, out.solve_time
-                ctrl_flags = out.mpic_flags
-                p, v = out.p, out.v
-                if flags & F_GAP:
-                    acc.reset(0.0)
-                    v_prev[:] = v
-                a = acc((v - v_prev) / dt).copy()                      # estimated acceleration (log)
-                v_prev[:] = v
-                meas.p, meas.v, meas.a = p, v, a
-                t3 = pc()
-                d.ctrl[:nj] = tau
-                if disturbance is not None:
-                    disturbance(self, t)
-                if friction is not None:                               # explicit tool friction
-                    if friction_every_step:
-                        for _ in range(nsub):
-                            friction.apply(m, d)
-                            mujoco.mj_step(m, d)
-                    else:
-                        friction.apply(m, d)
-                        mujoco.mj_step(m, d, nsub)                     # 4. physics
-                else:
-                    mujoco.mj_step(m, d, nsub)                         # 4. physics
-                t4 = pc()
-                u_prev[:] = u
-                row = log.next_row()                                   # 5. log
-                f = meas.f
-                pr, vr, ar = P[0], V[0], A[0]
-                row[0] = t
-                row[1:4] = p[:3]
-                row[4:7] = v[:3]
-                row[7:10] = a[:3]
-                row[10:13] = u[:3]
-                row[13:16] = f[:3]
-                row[16:19] = pr[:3]
-                row[19:22] = vr[:3]
-                row[22:25] = ar[:3]
-                row[25] = status
-                row[26] = slack
-                row[27] = solve_time
-                row[28:31] = p[3:]
-                row[31:34] = v[3:]
-                row[34:37] = u[3:]
-                row[37:40] = f[3:]
-                row[LQ] = meas.q                                # q1..qn, dq1..dqn, tau1..taun
-                row[LDQ] = meas.dq
-                row[LTAU] = tau
-                self.flags[k] = flags
-                self.ctrl_flags[k] = ctrl_flags
-                if log_flags:
-                    row[LF] = flags
-                    row[LCF] = ctrl_flags
-                if vi is not None:
-                    row[LVI] = vi.row
-                self.k += 1
-                self.t = self.k * dt
-                if callback is not None:
-                    callback(self, k)
-                if prof:
-                    t5 = pc()
-                    T.sensing[k] = t1 - t0
-                    T.controller[k] = t2 - t1
-                    T.torque[k] = t3 - t2
-                    T.physics[k] = t4 - t3
-                    T.logging[k] = t5 - t4
-                if bar is not None and (k + 1) % bar_every == 0:
-                    bar.update(round(bar_every * dt, 6))
+            if hooks:
+                for k in range(n):
+                    self._tick(k, loop, table, log)
+                    if bar is not None and (k + 1) % bar_every == 0:
+                        bar.update(round(bar_every * dt, 6))
+            else:
+                sensors, k = self.sensors, 0
+                chunk = min(log.flush_rows, bar_every, sensors.core.noise_capacity - 4096)
+                while k < n:
+                    P, V, A = table.span(self.k, min(n - k, chunk - k % chunk))
+                    c = len(P)
+                    sensors.feed_noise(c)
+                    loop.run(self.k, P, V, A, log.reserve(c), self.flags[k:k + c], self.ctrl_flags[k:k + c])
+                    k += c
+                    self.k += c
+                    self.t = self.k * dt
+                    if bar is not None and k % bar_every == 0:
+                        bar.update(round(bar_every * dt, 6))
+                if n:
+                    self._finish_tick(loop)
         finally:
             log.close()
             if bar is not None:
@@ -438,6 +333,92 @@ class Simulation:
                 bar.refresh()
                 bar.close()
         return log
+
+    def _make_loop(self, log: SimLog):
+        """The C++ tick for this run's log layout (``mpic._core.sim.SimLoop``)."""
+        sim = sim_core()
+        st = sim.LoopSettings()
+        st.dt, st.nsub = self.dt, self.nsub
+        st.ft_timeout, st.stale_timeout = self.ft_timeout, self.stale_timeout
+        st.controller_time = self.controller_time
+        st.feed_raw = bool(self.robot.payload_removed)   # eq. 1 gets the raw sensor wrench (tool removed)
+        st.friction_every_step = bool(self.friction_every_step)
+        st.accel_alpha = float(self.sensors.acc_filter.alpha)
+        st.status_brake = float(STATUS_BRAKE)
+        st.columns = len(log.columns)
+        st.col_q, st.col_dq, st.col_tau = log.Q.start, log.DQ.start, log.TAU.start
+        st.col_flags = -1 if log.FLAGS is None else log.FLAGS
+        st.col_ctrl_flags = -1 if log.CTRL_FLAGS is None else log.CTRL_FLAGS
+        fr = None if self.contact_friction is None else self.contact_friction.core
+        return sim.SimLoop(st, self.arm_controller, self.sensors.core, fr, self.model, self.data)
+
+    def _finish_tick(self, loop) -> None:
+        """sim.last and u_prev after a tick (the measurement with the step's p, v, a)."""
+        meas = self.sensors.last()
+        out = loop.output
+        meas.p, meas.v, meas.a = out.p, out.v, loop.acceleration
+        self.last = meas
+        self.u_prev[:] = out.u
+
+    def _tick(self, k: int, loop, table: ReferenceTable, log: SimLog) -> None:
+        """One tick with the Python hooks between the C++ phases."""
+        pc = time.perf_counter
+        t = self.t
+        t0 = pc()
+        table.reference = self.reference
+        meas = self.sensors.measure(self.data)                 # 1. sensing (+ faults)
+        self.last = meas
+        t1 = pc()
+        P, V, A = table.at(self.k)                             # references over the horizon
+        vi = self.variable_impedance
+        arm = self.arm_controller
+        if vi is not None:                                     # online impedance (+ tank)
+            imp_new = vi.update(t, meas.f, arm, meas.q, meas.dq, P[0], V[0])
+            if imp_new is not None:
+                arm.set_impedance(imp_new)
+        u_cmd = None
+        if self.custom_law and not loop.brake_due:             # the caller's own law
+            x0 = np.zeros(3 * M_TASK)
+            p_c, v_c = arm.task_state(meas.q, meas.dq)
+            x0[0:6], x0[6:12], x0[12:18] = v_c, p_c, meas.f    # x = [p_dot, p, f]
+            if self.mpc:
+                xr = np.zeros((self.horizon, 3 * M_TASK))
+                xr[:, 0:6], xr[:, 6:12] = V, P
+                u_cmd = np.asarray(self.controller.update(x0, self.u_prev, xr, A).u, float)
+            else:
+                xr0 = np.zeros(3 * M_TASK)
+                xr0[0:6], xr0[6:12] = V[0], P[0]
+                u_cmd = np.asarray(self.controller.update(x0, xr0, A[0]), float)
+        loop.control(P, V, A, u_cmd)                           # 2.-3. C++ step: IC / MPIC, eqs. 1-4
+        t2 = pc()
+        loop.post()                                            # the loop's flags, a (log)
+        out = loop.output
+        meas.p, meas.v, meas.a = out.p, out.v, loop.acceleration
+        t3 = pc()
+        if self.disturbance is not None:
+            self.disturbance(self, t)
+        loop.physics()                                         # 4. physics
+        t4 = pc()
+        self.u_prev[:] = out.u
+        row = log.next_row()                                   # 5. log
+        loop.log(self.k, row.reshape(1, -1), P, V, A)
+        self.flags[k] = loop.flags
+        self.ctrl_flags[k] = out.mpic_flags
+        if vi is not None:
+            i0 = log.index[IMPEDANCE_COLUMNS[0]]
+            row[i0:i0 + len(IMPEDANCE_COLUMNS)] = vi.row
+        self.k += 1
+        self.t = self.k * self.dt
+        if self.callback is not None:
+            self.callback(self, k)
+        if self.profile:
+            T = self.times
+            t5 = pc()
+            T.sensing[k] = t1 - t0
+            T.controller[k] = t2 - t1
+            T.torque[k] = t3 - t2
+            T.physics[k] = t4 - t3
+            T.logging[k] = t5 - t4
 
 
     # ------------------------------------------------------------------

@@ -1,0 +1,141 @@
+#include "sim_loop.hpp"
+
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace mpic::sim {
+
+SimLoop::SimLoop(const LoopSettings& s, ArmController* arm, ArmInput* in, ArmOutput* out, SimSensors* sensors,
+                 CoulombFriction* friction, const MujocoApi* api, const mjModel* m, mjData* d)
+    : s_(s), arm_(arm), in_(in), out_(out), sensors_(sensors), friction_(friction), api_(api), m_(m), d_(d),
+      n_(arm->dof()), H_(arm->horizon()) {
+  if (!(s.dt > 0.0)) throw std::invalid_argument("dt: must be > 0 [s]");
+  if (s.nsub < 1) throw std::invalid_argument("nsub: must be >= 1");
+  if (m->nu < n_) throw std::invalid_argument("the MuJoCo model has " + std::to_string(m->nu) +
+                                              " actuators, the arm " + std::to_string(n_) + " joints");
+  if (sensors->dof() != n_) throw std::invalid_argument("sensors: joint count differs from the arm's");
+  const int need = std::max({40, s.col_q + n_, s.col_dq + n_, s.col_tau + n_, s.col_flags + 1, s.col_ctrl_flags + 1});
+  if (s.col_q < 40 || s.col_dq < 40 || s.col_tau < 40 || s.columns < need)
+    throw std::invalid_argument("columns: the log layout does not hold the task and joint columns");
+  if (in->p_ref.rows() != H_ || out->tau.size() != n_) throw std::invalid_argument("in/out: not the arm's");
+}
+
+void SimLoop::reset() noexcept {
+  a_.setZero();
+  a_filt_.setZero();
+  v_prev_.setZero();
+}
+
+bool SimLoop::brake_due() const noexcept {
+  const Measurement& me = sensors_->last();
+  return (me.stale && me.age >= s_.stale_timeout) || me.ft_age > s_.ft_timeout;
+}
+
+void SimLoop::control(const double* p_ref, const double* v_ref, const double* a_ref, const Vector6d* u) noexcept {
+  const Measurement& me = sensors_->last();
+  unsigned flags = me.flags;
+  if (me.ft_age > s_.ft_timeout) flags |= kSimFlagFtTimeout;
+  const bool brake = brake_due();
+  ArmInput& in = *in_;
+  in.t = s_.controller_time ? me.stamp : std::numeric_limits<double>::quiet_NaN();
+  in.q = me.q;
+  in.dq = me.dq;
+  in.wrench = me.f;
+  in.use_wrench_ff = s_.feed_raw;
+  if (s_.feed_raw) in.wrench_ff = me.f_ff;
+  const std::size_t bytes = sizeof(double) * 6 * static_cast<std::size_t>(H_);
+  std::memcpy(in.p_ref.data(), p_ref, bytes);
+  std::memcpy(in.v_ref.data(), v_ref, bytes);
+  std::memcpy(in.a_ref.data(), a_ref, bytes);
+  in.brake = brake;
+  in.use_u_command = u != nullptr;
+  if (u) in.u_command = *u;
+  in.use_tau_last = false;
+  in.use_dynamics = false;
+  in.malformed = false;
+  arm_->step(in, *out_);
+  flags_ = flags;
+}
+
+void SimLoop::post() noexcept {
+  const unsigned af = out_->flags;
+  if (af & kArmFlagBrake) flags_ |= kSimFlagBrake;
+  if (af & kArmFlagCommandNonFinite) flags_ |= kSimFlagCmdNonFinite;
+  if (af & kArmFlagTorqueNonFinite) flags_ |= kSimFlagTauNonFinite;
+  if (af & kArmFlagSaturated) flags_ |= kSimFlagTauSaturated;
+  status_ = (af & kArmFlagBrake) ? s_.status_brake : static_cast<double>(static_cast<int>(out_->status));
+  const Vector6d& v = out_->v;
+  if (flags_ & kSimFlagTimeGap) {
+    a_filt_.setZero();
+    v_prev_ = v;
+  }
+  // the logged acceleration: a first-order low-pass of the difference of v
+  a_filt_ += s_.accel_alpha * ((v - v_prev_) / s_.dt - a_filt_);
+  a_ = a_filt_;
+  v_prev_ = v;
+}
+
+void SimLoop::physics() noexcept {
+  for (int i = 0; i < n_; ++i) d_->ctrl[i] = out_->tau[i];
+  if (friction_ != nullptr && s_.friction_every_step) {
+    for (int k = 0; k < s_.nsub; ++k) {
+      friction_->apply(m_, d_);
+      api_->step(m_, d_);
+    }
+    return;
+  }
+  if (friction_ != nullptr) friction_->apply(m_, d_);
+  for (int k = 0; k < s_.nsub; ++k) api_->step(m_, d_);
+}
+
+void SimLoop::log(long k, double* row, const double* pr, const double* vr, const double* ar) const noexcept {
+  const ArmOutput& o = *out_;
+  const Measurement& me = sensors_->last();
+  row[0] = static_cast<double>(k) * s_.dt;
+  for (int j = 0; j < 3; ++j) {
+    row[1 + j] = o.p[j];
+    row[4 + j] = o.v[j];
+    row[7 + j] = a_[j];
+    row[10 + j] = o.u[j];
+    row[13 + j] = me.f[j];
+    row[16 + j] = pr[j];
+    row[19 + j] = vr[j];
+    row[22 + j] = ar[j];
+    row[28 + j] = o.p[3 + j];
+    row[31 + j] = o.v[3 + j];
+    row[34 + j] = o.u[3 + j];
+    row[37 + j] = me.f[3 + j];
+  }
+  row[25] = status_;
+  row[26] = o.slack;
+  row[27] = o.solve_time;
+  for (int i = 0; i < n_; ++i) {
+    row[s_.col_q + i] = me.q[i];
+    row[s_.col_dq + i] = me.dq[i];
+    row[s_.col_tau + i] = o.tau[i];
+  }
+  if (s_.col_flags >= 0) row[s_.col_flags] = static_cast<double>(flags_);
+  if (s_.col_ctrl_flags >= 0) row[s_.col_ctrl_flags] = static_cast<double>(o.mpic_flags);
+}
+
+long SimLoop::run(long k0, long count, const double* p_ref, const double* v_ref, const double* a_ref, double* rows,
+                  std::int64_t* flags, std::int64_t* ctrl_flags) noexcept {
+  const long stride = 6L * H_;
+  for (long i = 0; i < count; ++i) {
+    const double* P = p_ref + i * stride;
+    const double* V = v_ref + i * stride;
+    const double* A = a_ref + i * stride;
+    sense();
+    control(P, V, A, nullptr);
+    post();
+    physics();
+    log(k0 + i, rows + i * s_.columns, P, V, A);
+    flags[i] = flags_;
+    ctrl_flags[i] = out_->mpic_flags;
+  }
+  return count;
+}
+
+}  // namespace mpic::sim
