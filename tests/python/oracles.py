@@ -163,3 +163,115 @@ class NumpyImpedanceController:
 
     def update(self, x0, x_ref, u_ref):
         return u_ref + self.K @ (x_ref - x0)                     # eqs. 8-10
+
+
+# ---------------------------------------------------------------- sensor model (former Python)
+class JointSensorOracle:
+    """Encoders + filtered finite-difference velocity at the control rate, as the sensor model
+    was written in Python before its C++ port (src/sim/sim_sensors.cpp)."""
+
+    def __init__(self, n, dt, cutoff_hz=50.0, resolution=None, q0=None):
+        self.n, self.dt, self.resolution = int(n), float(dt), resolution
+        self.alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt)
+        self.q = np.zeros(n)
+        self.q_prev = np.zeros(n)
+        self.y = np.zeros(n)
+        self.reset(np.zeros(n) if q0 is None else q0)
+
+    def quantize(self, q):
+        r = self.resolution
+        return q if r is None else np.round(q / r) * r
+
+    def reset(self, q0):
+        self.q[:] = self.quantize(np.asarray(q0, float))
+        self.q_prev[:] = self.q
+        self.y[:] = 0.0
+
+    def measure(self, q_true):
+        self.q[:] = self.quantize(q_true)
+        self.y += self.alpha * ((self.q - self.q_prev) / self.dt - self.y)
+        self.q_prev[:] = self.q
+        return self.q, self.y
+
+
+class SensorOracle:
+    """RobotSensors.measure on delivered packets, the former Python implementation: stale and
+    invalid packets, the gap restart, the F/T plausibility check and hold, the optional force
+    low-pass. to_ee(q, w) -> (f_ext, f_ff); rest(q) -> the reading at rest (sensor frame)."""
+
+    def __init__(self, n, dt, to_ee, rest, cutoff_hz=50.0, resolution=None, force_alpha=None,
+                 max_jump=(200.0, 20.0), jump_hold=2):
+        self.joints = JointSensorOracle(n, dt, cutoff_hz, resolution)
+        self.dt, self.to_ee, self.rest = float(dt), to_ee, rest
+        self.max_jump = np.repeat(np.asarray(max_jump, float), 3)
+        self.jump_hold = int(jump_hold)
+        self.force_alpha = force_alpha
+
+    def reset(self, q, t):
+        self.joints.reset(q)
+        self.last_fresh = None
+        self.w_ok, self.w_ok_stamp, self.w_rej, self.n_rej, self.last = None, t, None, 0, None
+        if self.force_alpha:
+            self.ff_y = np.zeros(6)
+            self.f_y = np.zeros(6)
+            f_w, _ = self.to_ee(self.joints.q, np.zeros(6))
+            self.ff_y = -f_w
+
+    def _check(self, w):
+        flags = 0
+        if not np.isfinite(w.sum()):
+            flags |= 1
+        elif self.w_ok is not None and (np.abs(w - self.w_ok) > self.max_jump).any():
+            confirmed = self.w_rej is not None and (np.abs(w - self.w_rej) <= self.max_jump).all()
+            if confirmed or self.n_rej >= self.jump_hold:
+                self.n_rej, self.w_rej = 0, None
+                return w, flags
+            self.n_rej += 1
+            self.w_rej = w.copy()
+            flags |= 2
+        else:
+            self.n_rej, self.w_rej = 0, None
+            return w, flags
+        if self.w_ok is None:
+            return self.rest(self.joints.q), flags
+        return self.w_ok, flags
+
+    def measure(self, seq, stamp, q, w, now):
+        """dict(q, dq, f, f_ff, wrench_raw, stamp, seq, stale, age, ft_age, flags)."""
+        q = np.array(q, float)
+        last = self.last_fresh
+        flags = 0
+        if last is not None and (seq <= last[1] or not stamp > last[0]):
+            flags |= 4
+        if not np.isfinite(q.sum()):
+            flags |= 8
+        if flags & 8 and self.last is None:
+            q = self.joints.q.copy()
+        elif flags and self.last is not None:
+            m = dict(self.last)
+            m.update(stale=True, age=now - m["stamp"], ft_age=now - self.w_ok_stamp, flags=flags)
+            return m
+        gap = 0.0 if last is None else stamp - last[0]
+        self.last_fresh = (stamp, seq)
+        j = self.joints
+        if gap > 1.5 * self.dt:
+            j.q[:] = j.quantize(q)
+            j.y[:] = (j.q - j.q_prev) / gap
+            j.q_prev[:] = j.q
+            flags |= 16
+        else:
+            j.measure(q)
+        raw, wflags = self._check(np.array(w, float))
+        flags |= wflags
+        if not wflags:
+            self.w_ok = raw.copy()
+            self.w_ok_stamp = stamp
+        f, f_ff = self.to_ee(j.q, raw)
+        if self.force_alpha:
+            self.f_y = self.f_y + self.force_alpha * (f - self.f_y)
+            self.ff_y = self.ff_y + self.force_alpha * (f_ff - self.ff_y)
+            f, f_ff = self.f_y.copy(), self.ff_y.copy()
+        m = dict(q=j.q.copy(), dq=j.y.copy(), f=np.array(f), f_ff=np.array(f_ff), wrench_raw=raw.copy(),
+                 stamp=stamp, seq=seq, stale=False, age=0.0, ft_age=stamp - self.w_ok_stamp, flags=flags)
+        self.last = m
+        return m

@@ -211,8 +211,8 @@ def test_gravity_by_robot_leaves_g_out():
 # ------------------------------------------------------------------ velocity estimate, output stage
 def test_velocity_estimate_equals_the_sensor_filter():
     """velocity_cutoff = 50 Hz: q' from q by the first-order filtered derivative of the sensor
-    model (mpic.sim.sensors.JointSensor, the paper's KUKA path)."""
-    from mpic.sim.sensors import JointSensor
+    model (oracles.JointSensorOracle, the paper's KUKA path)."""
+    from oracles import JointSensorOracle as JointSensor
     rm = _model("iiwa14_mjcf")
     dt = 0.002
     ctl = mpic.ArmController(rm.arm_model(), IMP, dt, velocity_cutoff=50.0)

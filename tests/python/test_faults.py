@@ -133,12 +133,12 @@ def test_ft_spikes_500N(nominal):
 def test_ft_jump_check_accepts_a_real_step():
     """A persistent step passes one sample late; a single spike never passes."""
     sim = Simulation(numpy_ic(), duration=0.0)
-    s = sim.sensors
+    core = sim.sensors.core
     out = []
-    for w in [0, 0, 300, 300, 300, 900, 300, 0, 0]:
-        acc, fl = s._check_wrench(np.r_[0.0, 0.0, w, 0.0, 0.0, 0.0])
-        if not fl:
-            s._w_ok = acc.copy()
+    for k, w in enumerate([0, 0, 300, 300, 300, 900, 300, 0, 0]):
+        t = (k + 1) * sim.dt
+        m = core.measure_packet(k + 1, t, sim.q0, np.r_[0.0, 0.0, w, 0.0, 0.0, 0.0], t)
+        acc, fl = m[4], m[-1]          # the accepted reading (sensor frame), the flags
         out.append((acc[2], bool(fl & FaultFlag.FT_JUMP)))
     assert out == [(0, False), (0, False), (0, True), (300, False), (300, False),
                    (300, True), (300, False), (300, True), (0, False)]

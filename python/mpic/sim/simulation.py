@@ -44,7 +44,7 @@ from mpic.references import M_TASK, ConstantReference, Reference, ReferenceTable
 from mpic.sim.scene import build_scene, task_frame
 from mpic.model.tool import payload_inertia
 from mpic.sim.native import sim_core
-from mpic.sim.sensors import RobotSensors, SensorFault
+from mpic.sim.sensors import FaultFlag, RobotSensors, SensorFault
 
 __all__ = ["Simulation", "StepTimes", "run_closed_loop"]
 
@@ -335,7 +335,12 @@ class Simulation:
         return log
 
     def _make_loop(self, log: SimLog):
-        """The C++ tick for this run's log layout (``mpic._core.sim.SimLoop``)."""
+        """The C++ tick for this run's log layout (``mpic._core.sim.SimLoop``); a later run with
+        the same layout and settings continues the same loop (its acceleration estimate)."""
+        key = (tuple(log.columns), bool(self.friction_every_step), self.ft_timeout, self.stale_timeout,
+               self.controller_time)
+        if getattr(self, "_loop", None) is not None and self._loop[0] == key:
+            return self._loop[1]
         sim = sim_core()
         st = sim.LoopSettings()
         st.dt, st.nsub = self.dt, self.nsub
@@ -350,7 +355,9 @@ class Simulation:
         st.col_flags = -1 if log.FLAGS is None else log.FLAGS
         st.col_ctrl_flags = -1 if log.CTRL_FLAGS is None else log.CTRL_FLAGS
         fr = None if self.contact_friction is None else self.contact_friction.core
-        return sim.SimLoop(st, self.arm_controller, self.sensors.core, fr, self.model, self.data)
+        loop = sim.SimLoop(st, self.arm_controller, self.sensors.core, fr, self.model, self.data)
+        self._loop = (key, loop)
+        return loop
 
     def _finish_tick(self, loop) -> None:
         """sim.last and u_prev after a tick (the measurement with the step's p, v, a)."""
