@@ -24,6 +24,29 @@ enum class Shape { kVector, kMatrix, kRows };
 /// such an array. kVector: 1-D of length rows; kMatrix: (rows, cols); kRows: (rows, cols) or (cols,)
 /// broadcast to every row. Fast path: a C-contiguous float64 ndarray.
 bool fill(nb::handle h, double* dst, std::size_t rows, std::size_t cols, Shape shape) {
+  // a flat list or tuple of numbers (e.g. a robot state's std::array): read without numpy
+  if (PyList_Check(h.ptr()) || PyTuple_Check(h.ptr())) {
+    PyObject* seq = h.ptr();
+    const std::size_t len = static_cast<std::size_t>(PySequence_Fast_GET_SIZE(seq));
+    const bool flat = len == 0 || PyFloat_Check(PySequence_Fast_GET_ITEM(seq, 0)) ||
+                      PyLong_Check(PySequence_Fast_GET_ITEM(seq, 0));
+    if (flat) {
+      const std::size_t n = shape == Shape::kVector ? rows : cols;
+      if (len != n || (shape == Shape::kMatrix)) return false;
+      PyObject** items = PySequence_Fast_ITEMS(seq);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double x = PyFloat_AsDouble(items[i]);
+        if (x == -1.0 && PyErr_Occurred()) {
+          PyErr_Clear();
+          return false;
+        }
+        dst[i] = x;
+      }
+      if (shape == Shape::kRows)
+        for (std::size_t k = 1; k < rows; ++k) std::memcpy(dst + k * cols, dst, sizeof(double) * cols);
+      return true;
+    }
+  }
   Arr a;
   nb::object keep;
   if (!nb::try_cast(h, a, false)) {

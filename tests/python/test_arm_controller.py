@@ -324,6 +324,37 @@ def test_bad_input_in_the_loop_gives_a_safe_command():
     assert counts["stale_input"] >= 51 and counts["invalid_input"] > 20
 
 
+def test_lists_are_read_as_the_arrays_they_hold():
+    """Flat lists and tuples (a robot state's std::array, as pylibfranka gives them) are read
+    without numpy: the same torques as from arrays; a wrong length or a non-number in a list is a
+    malformed input (braking, a status), never an exception."""
+    rm, a = _paper_arm()
+    _, b = _paper_arm()
+    rng = np.random.default_rng(21)
+    q0 = np.array([0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0])
+    a.R_ref = b.R_ref = rm.frame_pose(q0)[1]
+    for k in range(60):
+        q = q0 + rng.normal(0, 0.05, 7)
+        dq = rng.normal(0, 0.2, 7)
+        f = rng.normal(0, 3, 6)
+        P = rng.normal(0, 0.01, 6)
+        oa = a.step(0.002 * k, q, dq, f, P, np.zeros(6), np.zeros(6), tau_last=np.zeros(7))
+        ob = b.step(0.002 * k, q.tolist(), tuple(dq), f.tolist(), P.tolist(), [0] * 6, (0.0,) * 6,
+                    tau_last=[0.0] * 7)
+        np.testing.assert_array_equal(oa.tau, ob.tau)
+        assert oa.flags == ob.flags
+    F = mpic.ArmFlag
+    for args in (dict(qq=[0.0] * 6), dict(qq=[0.0] * 6 + ["x"]), dict(f=[0.0] * 7), dict(P=[1.0, 2.0]),
+                 dict(tau_last=[0.0] * 8), dict(qq=[None] * 7)):
+        qq = args.pop("qq", q0.tolist())
+        f = args.pop("f", [0.0] * 6)
+        P = args.pop("P", [0.0] * 6)
+        out = b.step(1.0, qq, [0.0] * 7, f, P, [0.0] * 6, [0.0] * 6, **args)
+        _safe(rm, out)
+        # (None reads as NaN, as numpy reads it: an invalid joint value)
+        assert out.flags & int(F.MALFORMED | F.JOINT_INVALID) and out.flags & int(F.BRAKE)
+
+
 def test_no_valid_sample_yet_gives_zero_torque():
     rm, ctl = _paper_arm()
     z = np.zeros(6)

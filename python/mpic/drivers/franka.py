@@ -101,6 +101,9 @@ from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
 from mpic.references import CircleReference, ConstantReference, Reference, ReferenceTable
 
+_ZERO6 = np.zeros(6)          # the wrench 'none' (read-only)
+_ZERO6.flags.writeable = False
+
 __all__ = ["FR3_TORQUE_LIMITS", "MAX_TORQUE_RATE", "fr3_urdf_path", "fr3_arm_model",
            "LibfrankaDynamics", "CircleReference", "gravity",
            "detect_franky_sim", "RunStats", "FrankaDriver", "default_limits"]
@@ -443,7 +446,7 @@ class FrankaDriver:
     def _wrench(self, state, J):
         src = self.wrench
         if src == "none":
-            return np.zeros(6)
+            return _ZERO6
         if src == "ft":
             f = np.asarray(self.ft_sensor.read(), float).reshape(6)
             return f
@@ -515,6 +518,7 @@ class FrankaDriver:
         table = ReferenceTable(self.reference, dt, H if mpc else 1)
         libfranka = self.libfranka
         need_J = self.wrench == "torque"
+        arrays = libfranka is not None or need_J or vi is not None   # q, dq as arrays before the step
         A_BRAKE = int(ArmFlag.BRAKE)
         v_last = None
         nan = float("nan")
@@ -531,8 +535,9 @@ class FrankaDriver:
                 stats.missed += int(round(period / dt)) - 1
             stats.robot_time += period
             t = stats.robot_time
-            q = np.asarray(state.q, float)
-            dq = np.asarray(state.dq, float)
+            q, dq = state.q, state.dq                  # lists: the step reads them without numpy
+            if arrays:
+                q, dq = np.asarray(q, float), np.asarray(dq, float)
             terms = None if libfranka is None else libfranka.terms(dq, state, period if period > 0 else dt)
             if need_J:      # (J^T)^+ tau_ext needs J at this q before the step
                 J = terms["J"] if terms is not None else self._jacobian(q, dq)
@@ -547,11 +552,10 @@ class FrankaDriver:
                     arm.set_impedance(imp_new)
             # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
             # libfranka's low-pass and rate limit on the robot's last command tau_J_d
-            out = arm.step(nan, q, dq, f, P, V, A, tau_last=np.asarray(state.tau_J_d, float),
-                           dynamics=terms)
+            out = arm.step(nan, q, dq, f, P, V, A, tau_last=state.tau_J_d, dynamics=terms)
             tau = out.tau
             done = self._stop or t + dt > duration + 1e-9
-            cmd = pf.Torques(tau.tolist())
+            cmd = pf.Torques(tau)
             if done:
                 cmd.motion_finished = True
             compute = pc() - tc                          # measurement in -> command out
