@@ -43,6 +43,25 @@ if(MPIC_WITH_ARM)
   get_filename_component(MPIC_PINOCCHIO_LIBDIR "${pinocchio_DIR}/../.." ABSOLUTE)
 endif()
 
+# The compiled simulation tick (src/sim, mpic._core.sim): MuJoCo's headers from the `mujoco`
+# wheel (a build requirement); its functions are resolved at run time from the library that
+# the `mujoco` package loads, so nothing links a MuJoCo library (a core-only install works).
+set(MPIC_SIM OFF)
+if(MPIC_WITH_ARM AND MPIC_WITH_MUJOCO AND Python_Interpreter_FOUND)
+  execute_process(COMMAND "${Python_EXECUTABLE}" -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
+                  OUTPUT_VARIABLE MPIC_MUJOCO_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(MPIC_MUJOCO_DIR AND EXISTS "${MPIC_MUJOCO_DIR}/include/mujoco/mujoco.h")
+    set(MPIC_SIM ON)
+    file(GLOB MPIC_MUJOCO_LIB "${MPIC_MUJOCO_DIR}/libmujoco.so*")
+    message(STATUS "mpic: MuJoCo headers in ${MPIC_MUJOCO_DIR}/include (the simulation tick)")
+  else()
+    message(WARNING "mpic: no `mujoco` package with headers for ${Python_EXECUTABLE}: mpic.sim will not run "
+                    "(pip install mujoco==4.0.1 before building, or -DMPIC_WITH_MUJOCO=OFF)")
+  endif()
+endif()
+set(MPIC_SIM_BUILT ${MPIC_SIM} CACHE INTERNAL "the simulation tick is built (scripts/test.sh)")
+set(MPIC_SIM_SOURCES src/sim/mujoco_api.cpp src/sim/coulomb_friction.cpp src/sim/sim_sensors.cpp src/sim/sim_loop.cpp)
+
 set(MPIC_SOURCES
   src/impedance.cpp
   src/limits.cpp
@@ -138,24 +157,8 @@ if(MPIC_BUILD_PYTHON)
   if(MPIC_WITH_ARM)
     list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
   endif()
-  # The compiled simulation tick (src/sim, mpic._core.sim): MuJoCo's headers from the `mujoco`
-  # wheel (a build requirement); its functions are resolved at run time from the library that
-  # the `mujoco` package loads, so _core links no MuJoCo library (a core-only install works).
-  set(MPIC_SIM OFF)
-  if(MPIC_WITH_ARM AND MPIC_WITH_MUJOCO)
-    execute_process(COMMAND "${Python_EXECUTABLE}" -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
-                    OUTPUT_VARIABLE MPIC_MUJOCO_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-    if(MPIC_MUJOCO_DIR AND EXISTS "${MPIC_MUJOCO_DIR}/include/mujoco/mujoco.h")
-      set(MPIC_SIM ON)
-      message(STATUS "mpic: MuJoCo headers in ${MPIC_MUJOCO_DIR}/include (the simulation tick)")
-    else()
-      message(WARNING "mpic: no `mujoco` package with headers for ${Python_EXECUTABLE}: mpic.sim will not run "
-                      "(pip install mujoco==4.0.1 before building, or -DMPIC_WITH_MUJOCO=OFF)")
-    endif()
-  endif()
   if(MPIC_SIM)
-    list(APPEND MPIC_BINDING_SOURCES bindings/sim.cpp src/sim/mujoco_api.cpp src/sim/coulomb_friction.cpp
-         src/sim/sim_sensors.cpp src/sim/sim_loop.cpp)
+    list(APPEND MPIC_BINDING_SOURCES bindings/sim.cpp ${MPIC_SIM_SOURCES})
   endif()
   nanobind_add_module(_core NB_STATIC ${MPIC_BINDING_SOURCES})
   if(MPIC_SIM)

@@ -33,3 +33,22 @@ if(MPIC_WITH_ARM)
   set_target_properties(mpic_arm_tests PROPERTIES BUILD_RPATH "${MPIC_PINOCCHIO_LIBDIR};${qpOASES_LIBRARY_DIR}")
   gtest_discover_tests(mpic_arm_tests)
 endif()
+
+# The simulation tick (src/sim) on a MuJoCo closed loop: the mujoco wheel's headers, its library
+# at run time (as in the package).
+if(MPIC_WITH_ARM AND MPIC_SIM)
+  list(GET MPIC_MUJOCO_LIB 0 _mujoco_lib)
+  set(_sim_sources)
+  foreach(src ${MPIC_SIM_SOURCES})
+    list(APPEND _sim_sources "${PROJECT_SOURCE_DIR}/${src}")
+  endforeach()
+  add_executable(mpic_sim_tests test_sim.cpp ${_sim_sources})
+  target_include_directories(mpic_sim_tests PRIVATE "${PROJECT_SOURCE_DIR}/include" "${PROJECT_SOURCE_DIR}/src"
+                             "${MPIC_MUJOCO_DIR}/include")
+  target_compile_definitions(mpic_sim_tests PRIVATE
+    MPIC_TEST_IIWA_XML="${PROJECT_SOURCE_DIR}/python/mpic/assets/iiwa14.xml" MPIC_TEST_MUJOCO_LIB="${_mujoco_lib}")
+  target_compile_options(mpic_sim_tests PRIVATE -UNDEBUG)
+  target_link_libraries(mpic_sim_tests PRIVATE mpic_arm pinocchio::pinocchio GTest::gtest GTest::gtest_main ${CMAKE_DL_LIBS})
+  set_target_properties(mpic_sim_tests PROPERTIES BUILD_RPATH "${MPIC_PINOCCHIO_LIBDIR};${qpOASES_LIBRARY_DIR}")
+  gtest_discover_tests(mpic_sim_tests)
+endif()
