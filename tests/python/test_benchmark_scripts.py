@@ -54,3 +54,12 @@ def test_contact_feedthrough_wall_table():
     fed = float(rows["MPIC, box ±0.1, force_feedthrough"][0])
     boxed = float(rows["MPIC, box ±0.1, the paper's box"][0])
     assert fed < 1.05 * ic_peak < boxed, (fed, ic_peak, boxed)
+
+
+def test_bench_franka_tick_runs_on_the_stand_in():
+    pytest.importorskip("pylibfranka")
+    r = subprocess.run([sys.executable, str(BENCH / "bench_franka_tick.py"), "--duration", "0.2", "--repeat", "1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    row = r.stdout.splitlines()[-1].split()
+    assert row[0] == "1" and int(row[1]) == 201 and 0 < float(row[2]) <= float(row[3]), r.stdout
