@@ -1,6 +1,7 @@
 #include "sim_sensors.hpp"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -117,9 +118,9 @@ const Measurement& SimSensors::measure(const mjModel* m, mjData* d) noexcept {
 const Measurement& SimSensors::measure(const Packet& pk, double now) noexcept {
   unsigned flags = 0;
   if (have_fresh_ && (pk.seq <= fresh_seq_ || !(pk.stamp > fresh_stamp_))) flags |= kSimFlagStale;
-  double qsum = 0.0;
-  for (int i = 0; i < n_; ++i) qsum += pk.q[i];
-  if (!std::isfinite(qsum) || pk.q.size() != n_) flags |= kSimFlagQInvalid;
+  double qsum = pk.q.size() == n_ ? 0.0 : std::numeric_limits<double>::quiet_NaN();
+  for (int i = 0; i < n_ && i < pk.q.size(); ++i) qsum += pk.q[i];
+  if (!std::isfinite(qsum)) flags |= kSimFlagQInvalid;
   const Eigen::VectorXd* q_in = &pk.q;
   if ((flags & kSimFlagQInvalid) && !have_meas_) {
     qtmp_ = q_;  // nothing measured yet: the reset position

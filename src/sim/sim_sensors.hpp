@@ -89,7 +89,8 @@ class SimSensors {
   const Measurement& measure(const Packet& pk, double now) noexcept;
   /// read_packet then measure (no fault injection).
   const Measurement& measure(const mjModel* m, mjData* d) noexcept;
-  /// Append noise rows (count × 6, row-major, already scaled); false when they do not fit.
+  /// Append noise rows (count × 6, row-major, already scaled); false when they do not fit. A
+  /// packet read while the ring is empty gets no noise.
   bool push_noise(const double* rows, long count) noexcept;
   long noise_available() const { return noise_count_; }
   const Measurement& last() const { return meas_; }
