@@ -245,7 +245,7 @@ class FTSensor:
 
     def __init__(self, tool_mass: float, tool_com, *, noise_std=(0.01, 2.5e-4),
                  bias=None, bias_std=(0.2, 5e-3), tare_samples: int = 500,
-                 gravity=(0.0, 0.0, -9.81), seed: int | None = 0):
+                 seed: int | None = 0):
         if not tool_mass >= 0:
             raise ValueError(f"tool_mass={tool_mass!r}: must be >= 0 [kg]")
         self.rng = np.random.default_rng(seed)
@@ -258,7 +258,6 @@ class FTSensor:
         if bias is None:
             bias = self.rng.normal(0.0, np.repeat(np.asarray(bias_std, float), 3))
         self.bias = np.asarray(bias, float).reshape(6)
-        self.gravity = np.asarray(gravity, float).reshape(3)
         if tare_samples < 0:
             raise ValueError(f"tare_samples={tare_samples!r}: must be >= 0")
         self.offset = np.zeros(6)
