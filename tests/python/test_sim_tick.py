@@ -137,3 +137,26 @@ def test_a_second_run_continues_the_first():
     l2 = _untimed(a.run(0.3))
     b = Simulation("ic", lambda s: default_task_reference(s.p0), duration=0.6)
     np.testing.assert_array_equal(np.vstack([l1, l2]), _untimed(b.run()))
+
+
+def test_a_push_keeps_the_tools_friction():
+    """A hand push and the explicit friction act on the same tool body: each replaces only its own
+    wrench in xfrc_applied, so after the push the body carries exactly the friction again (before
+    the fix, the push overwrote the friction's part and left a lasting offset)."""
+    from mpic.sim import HandPush
+
+    seen = {}
+
+    def check(sim, k):
+        t = sim.t
+        if 2.2 < t < 2.6 or 3.6 < t < 4.0:       # while the tool slides on the table
+            push = sim.disturbance
+            b = push._bid
+            fr = np.array(sim.contact_friction.last_force)
+            np.testing.assert_allclose(sim.data.xfrc_applied[b, :3], fr + push._applied[:3], atol=1e-9)
+            seen[round(t, 1)] = np.linalg.norm(fr)
+
+    sim = Simulation("ic", lambda s: default_task_reference(s.p0), duration=4.0,
+                     disturbance=HandPush(2.0, duration=1.0, force=15.0, direction=(0, 1, 0)), callback=check)
+    sim.run()
+    assert len(seen) > 5 and max(seen.values()) > 0.05, seen     # friction acted during the checks

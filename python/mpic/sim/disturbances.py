@@ -11,7 +11,8 @@ __all__ = ["HandPush"]
 
 class HandPush:
     """A simulated hand pushing the tool: a spring-damper between the tool tip and an
-    anchor (the hand), applied with ``data.xfrc_applied`` on the tool body.
+    anchor (the hand), applied with ``data.xfrc_applied`` on the tool body (its own part of
+    it: the tool's explicit friction on the same body is kept).
 
     The hand wants to push with ``force`` [N] along ``direction`` from t0 for
     ``duration`` [s] (smooth rise and fall over ``ramp`` [s]): its anchor moves towards
@@ -39,6 +40,7 @@ class HandPush:
         self.anchor = None
         self.history = []
         self._bid = self._sid = None
+        self._applied = np.zeros(6)       # its wrench now in xfrc_applied
 
     def target(self, t: float) -> float:
         """Force the hand aims at [N] at time t."""
@@ -56,7 +58,8 @@ class HandPush:
         x = d.site_xpos[self._sid].copy()
         if not (self.t0 <= t <= self.t0 + self.duration):
             if self.anchor is not None:
-                d.xfrc_applied[self._bid] = 0.0
+                d.xfrc_applied[self._bid] -= self._applied   # take out its own wrench only
+                self._applied[:] = 0.0
                 self.anchor = None
             return
         vel = np.zeros(6)
@@ -71,6 +74,8 @@ class HandPush:
             step *= self.vmax * sim.dt / n
         self.anchor += step
         F = self.k * (self.anchor - x) + self.c * (step / sim.dt - v)   # on the tool [N]
-        d.xfrc_applied[self._bid, :3] = F
-        d.xfrc_applied[self._bid, 3:] = np.cross(x - d.xipos[self._bid], F)  # at the tip
+        w = np.r_[F, np.cross(x - d.xipos[self._bid], F)]             # at the tip, about the com
+        # replace its own wrench of the last tick; others on the body (the tool's friction) stay
+        d.xfrc_applied[self._bid] += w - self._applied
+        self._applied[:] = w
         self.history.append((t, F.copy()))
