@@ -75,7 +75,8 @@ class Simulation:
     posture: (q_target, stiffness [Nm/rad], damping [Nms/rad]) of the nullspace term;
         q_target None = q0; set stiffness = damping = 0 to disable.
     disturbance: ``fn(sim, t)`` called before the physics of every control step
-        (e.g. to set ``sim.data.xfrc_applied``).
+        (e.g. to change ``sim.data.xfrc_applied``: replace only your own part of it, as
+        :class:`mpic.sim.HandPush` does, since the tool's explicit friction writes its part there).
     callback: ``fn(sim, k)`` called after every control step k (truth logging in tests).
     scene: keyword arguments for :func:`mpic.sim.scene.build_scene`, or ``model`` a
         compiled MjModel to use instead.
