@@ -2,10 +2,13 @@
 
     python benchmarks/bench_sim.py [--controller mpic|ic] [--duration 10] [--horizon 5]
 
-Prints median / p99 per control step of: physics (mj_step x nsub), sensing (encoders,
-filters, forward kinematics of the measured q, F/T wrench), step (reference rows + the C++
-``ArmController.step``: dynamics, IC / MPIC, eqs. 1-4, output stage), post-step (flags and the
-acceleration estimate for the log), logging; and the wall time of the whole run.
+Prints the wall time of the whole run (best of --repeat) as ``mpic simulate`` runs it: blocks of
+C++ ticks (mpic._core.sim.SimLoop.run). Then, from a profiled run that calls the tick's phases one
+by one from Python (the hook path), median / p99 per control step of: physics (the explicit
+friction and mj_step x nsub), sensing (encoders, filtered derivative, F/T reading and checks,
+the wrench at the ee), step (reference rows + the C++ ``ArmController`` step: dynamics, IC /
+MPIC, eqs. 1-4, output stage), post-step (flags and the acceleration estimate for the log),
+logging.
 """
 import argparse
 import time
