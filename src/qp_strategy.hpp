@@ -131,11 +131,16 @@ class CoupledQp final : public QpStrategy {
   ClampedIc ic_;
 };
 
-/// With diagonal M_v, D_v, K_v, R and per-axis bounds, 𝓗 and 𝓕 have no cross-axis terms: the
-/// QP of eq. 23 is m independent QPs of H variables, one CoupledQp per task axis.
+/// With diagonal M_v, D_v, K_v, R, 𝓗 and 𝓕 have no cross-axis terms: the QP of eq. 23 separates
+/// into independent QPs, one CoupledQp per group of axes that rows couple. Per-axis bounds couple
+/// nothing (a group per axis, H variables each); the direction-speed rows (speed polytopes) couple
+/// the axes they touch, which form one group with the family's one slack (e.g. x, y, z with 3H
+/// variables, and rx, ry, rz alone).
 class SplitQp final : public QpStrategy {
  public:
-  SplitQp(const CondensedProblem& full, const Impedance& imp, const Limits& limits, const MpicSettings& s);
+  /// groups: the axes of each group, ascending (group_axes()).
+  SplitQp(const CondensedProblem& full, const Impedance& imp, const Limits& limits, const MpicSettings& s,
+          std::vector<std::vector<int>> groups);
   Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
                StepReport& rep) noexcept override;
   bool set_impedance(CondensedProblem& p, const Impedance& imp) noexcept override;
@@ -146,10 +151,18 @@ class SplitQp final : public QpStrategy {
   void invalidate_plan(bool axes) noexcept override;
   void take_run_state(const QpStrategy& from) noexcept override;
   const SplitQp* split() const noexcept override { return this; }
-  int max_iterations() const { return axes_[0]->max_iterations(); }
+  int max_iterations() const;
+  const std::vector<std::vector<int>>& groups() const { return groups_; }
 
  private:
-  // one 1-D problem and its strategy per axis (the full problem does the joint rollout and prediction)
+  // the group's limits taken from lim (in place: sizes fixed at setup)
+  void group_limits(const Limits& lim, std::size_t g, Limits& out) const noexcept;
+  std::vector<std::vector<int>> groups_;
+  std::vector<int> group_size_;                // groups_[g].size()
+  std::vector<char> has_dirs_;                 // the group holds the direction rows
+  std::vector<Limits> group_lim_;              // set_limit_values' workspace per group
+  std::vector<Eigen::MatrixXd> gM_, gD_, gK_;  // set_impedance's workspace per group
+  // one problem and its strategy per group (the full problem does the joint rollout and prediction)
   std::vector<std::unique_ptr<CondensedProblem>> axis_problem_;
   std::vector<std::unique_ptr<CoupledQp>> axes_;
   std::vector<Impedance> axis_imp_;            // set_impedance's 1-D impedances
@@ -160,6 +173,10 @@ class SplitQp final : public QpStrategy {
   bool take_zu_ = false;  // every axis starts from the point computed here for all axes at once
   Eigen::VectorXd zu_;
 };
+
+/// The groups of axes the QP separates into (see SplitQp): one group of every axis a direction
+/// row touches, every other axis alone. A single group when M_v, D_v, K_v or R is not diagonal.
+std::vector<std::vector<int>> group_axes(const Impedance& imp, const Limits& limits, const Eigen::MatrixXd& R);
 
 /// The lookahead L of MpicSettings::lookahead_steps (−1: auto) for these limits.
 int resolve_lookahead(const MpicSettings& s, const Limits& lim);

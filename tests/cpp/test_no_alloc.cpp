@@ -105,10 +105,22 @@ TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   s.max_force_jump = 50.0;
   s.force_feedthrough = true;
   mpic::MPIC ctrl(mpic_test::paper_impedance(), L, s);
+  EXPECT_TRUE(ctrl.decoupled());  // the grouped split: {x, y} with the directions, the others alone
   mpic::MpicInput in = ctrl.make_input();
   mpic::MpicOutput out = ctrl.make_output();
   ctrl.update(in, out);
   long allocs = 0, shaped = 0, fed = 0, withheld = 0;
+  {  // a new diagonal impedance in place, on the grouped path
+    Eigen::VectorXd M(6), D(6), K(6);
+    M << 6, 6, 5, 2, 2, 2;
+    D << 80, 80, 31.6, 63.2, 63.2, 63.2;
+    K << 320, 320, 50, 500, 500, 500;
+    const mpic::Impedance imp2 = mpic::Impedance::diagonal(M, D, K);
+    Tracker t;
+    ctrl.set_impedance(imp2);
+    allocs += t.count();
+    EXPECT_TRUE(ctrl.decoupled());
+  }
   for (int k = 0; k < 500; ++k) {
     in.t = (k % 37 == 5) ? (k - 3) * 0.002 : k * 0.002;  // now and then a stale stamp
     in.x0[12] = (k % 13 == 0) ? 500.0 : 2.0;             // force spikes
