@@ -56,8 +56,10 @@ struct MpicSettings {
   /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms. 0 = the
   /// paper's formulation.
   int lookahead_steps = -1;
-  /// Per-axis split: with diagonal M_v, D_v, K_v, R and per-axis bounds the QP separates into
-  /// m QPs of H variables, solved one after the other. −1 = auto, 0 = off, 1 = required.
+  /// Split into axis groups: with diagonal M_v, D_v, K_v, R the QP separates into one QP per
+  /// axis, except that the axes a direction row touches form one group (a speed polytope on
+  /// x, y, z: one QP of 3H variables, and H each for rx, ry, rz), solved one after the other.
+  /// −1 = auto, 0 = off, 1 = required.
   int decouple = -1;
   /// Force plausibility: a force entry that jumps by more than this from the last accepted
   /// sample is rejected (last value kept, kFlagForceJump) for at most force_jump_hold samples.
@@ -177,7 +179,7 @@ class MPIC {
 
   const CondensedProblem& problem() const { return problem_; }
   const MpicSettings& settings() const { return settings_; }
-  /// True when update() solves m independent per-axis QPs (see MpicSettings::decouple).
+  /// True when update() solves independent axis-group QPs (see MpicSettings::decouple).
   bool decoupled() const;
   const Impedance& impedance() const { return imp_; }
   const Limits& limits() const { return problem_.limits(); }
