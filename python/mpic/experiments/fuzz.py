@@ -98,6 +98,14 @@ def _cfg_coupled_h20_safety_budget(mpic, rng):
     return mpic.MPIC(imp, dt=DT, horizon=20, limits=lim, max_solve_time=200e-6), stamp, lim
 
 
+def _cfg_diagonal_h20_safety_budget(mpic, rng):
+    """The paper's (diagonal) impedance under the same safety limits and budget: the QP split
+    into axis groups ({x, y, z} with the polytope, rx, ry, rz alone)."""
+    _, stamp, lim = _cfg_coupled_h20_safety(mpic, rng)
+    return mpic.MPIC(mpic.Impedance(PAPER_M, PAPER_D, PAPER_K), dt=DT, horizon=20, limits=lim,
+                     max_solve_time=200e-6), stamp, lim
+
+
 def _cfg_feedthrough_h5(mpic, rng):
     """The paper's soft limits with force_feedthrough (the Δu box moved by -M_v^-1 Δf)."""
     lim = paper_limits(mpic, True)
@@ -131,6 +139,7 @@ CONFIGS: dict[str, Callable] = {
     "coupled_spd_H1": _cfg_coupled_h1,
     "coupled_spd_H20_speed_force": _cfg_coupled_h20_safety,
     "coupled_spd_H20_speed_force_budget200": _cfg_coupled_h20_safety_budget,
+    "diagonal_H20_speed_force_budget200": _cfg_diagonal_h20_safety_budget,
     "unconstrained_H5": _cfg_unconstrained_h5,
     "paper_soft_H5_feedthrough": _cfg_feedthrough_h5,
     "paper_soft_H5_cap1": _cfg_cap1_h5,
