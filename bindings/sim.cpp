@@ -280,7 +280,6 @@ void bind_sim(nb::module_& mod) {
           },
           "k0"_a, "p_ref"_a, "v_ref"_a, "a_ref"_a, "rows"_a, "flags"_a, "ctrl_flags"_a,
           "Steps k0 .. k0 + len(rows) - 1, each 1.-5.; returns the number of steps.")
-      .def("reset", [](PyLoop& l) { l.loop.reset(); })
       .def_prop_ro("flags", [](const PyLoop& l) { return l.loop.flags(); })
       .def_prop_ro("status", [](const PyLoop& l) { return l.loop.status(); })
       .def_prop_ro("acceleration", [](const PyLoop& l) { return Eigen::VectorXd(l.loop.acceleration()); })

@@ -505,7 +505,7 @@ void SplitQp::group_limits(const Limits& lim, std::size_t g, Limits& out) const 
   }
   out.soft_position = lim.soft_position;
   out.soft_velocity = lim.soft_velocity;
-  if (has_dirs_[g] && out.velocity_directions.rows() == lim.velocity_directions.rows()) {
+  if (has_dirs_[g]) {  // (the same number of rows: checked by the callers)
     for (Eigen::Index j = 0; j < lim.velocity_directions.rows(); ++j)
       for (std::size_t a = 0; a < A.size(); ++a) out.velocity_directions(j, static_cast<Eigen::Index>(a)) =
           lim.velocity_directions(j, A[a]);
@@ -620,8 +620,8 @@ bool SplitQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcept 
 bool SplitQp::set_limit_values(CondensedProblem& p, const Limits& lim) noexcept {
   bool ok = p.set_limit_values(lim);
   for (std::size_t g = 0; g < axes_.size(); ++g) {
-    if (lim.velocity_directions.rows() != (has_dirs_[g] ? group_lim_[g].velocity_directions.rows() : lim.velocity_directions.rows())) {
-      ok = false;
+    if (has_dirs_[g] && lim.velocity_directions.rows() != group_lim_[g].velocity_directions.rows()) {
+      ok = false;  // other direction rows: not an in-place change
       continue;
     }
     group_limits(lim, g, group_lim_[g]);

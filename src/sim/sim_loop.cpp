@@ -22,12 +22,6 @@ SimLoop::SimLoop(const LoopSettings& s, ArmController* arm, ArmInput* in, ArmOut
   if (in->p_ref.rows() != H_ || out->tau.size() != n_) throw std::invalid_argument("in/out: not the arm's");
 }
 
-void SimLoop::reset() noexcept {
-  a_.setZero();
-  a_filt_.setZero();
-  v_prev_.setZero();
-}
-
 bool SimLoop::brake_due() const noexcept {
   const Measurement& me = sensors_->last();
   return (me.stale && me.age >= s_.stale_timeout) || me.ft_age > s_.ft_timeout;

@@ -54,8 +54,6 @@ class SimLoop {
   /// flag columns (count) as int64. Returns the number of steps done (count).
   long run(long k0, long count, const double* p_ref, const double* v_ref, const double* a_ref, double* rows,
            std::int64_t* flags, std::int64_t* ctrl_flags) noexcept;
-  /// Forget the acceleration estimate (at a reset of the sensors).
-  void reset() noexcept;
 
   const Measurement& measurement() const { return sensors_->last(); }
   const ArmOutput& output() const { return *out_; }
