@@ -22,6 +22,7 @@
 //   mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N]
 //              [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--repeat 3]
 //              [--no-qpoases] [--split-only] [--trace US] [--budget US]
+//              [--factorization null_space|range_space]   (our solver's QpFactorization)
 #include <mpic/mpic.hpp>
 
 #include <algorithm>
@@ -180,6 +181,7 @@ int main(int argc, char** argv) {
   Scenario sc;
   const char* polytope = nullptr;
   std::string scenario = "box";
+  mpic::QpFactorization factorization = mpic::QpFactorization::kNullSpace;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
@@ -191,10 +193,19 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) scenario = argv[++i];
     else if (!std::strcmp(argv[i], "--polytope") && i + 1 < argc) polytope = argv[++i];
     else if (!std::strcmp(argv[i], "--force-max") && i + 1 < argc) sc.force_max = std::atof(argv[++i]);
-    else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
+    else if (!std::strcmp(argv[i], "--factorization") && i + 1 < argc) {
+      const std::string f = argv[++i];
+      if (f == "null_space") factorization = mpic::QpFactorization::kNullSpace;
+      else if (f == "range_space") factorization = mpic::QpFactorization::kRangeSpace;
+      else {
+        std::fprintf(stderr, "mpic_bench: --factorization must be null_space or range_space, got %s\n", f.c_str());
+        return 2;
+      }
+    } else if (!std::strcmp(argv[i], "--split-only")) split_only = with_qpoases = true, with_qpoases = false;
     else {
       std::fprintf(stderr, "usage: mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N] [--horizons 5,10,...] "
-                           "[--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US] [--budget US]\n");
+                           "[--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US] [--budget US] "
+                           "[--factorization null_space|range_space]\n");
       return 2;
     }
   }
@@ -241,12 +252,14 @@ int main(int argc, char** argv) {
         base.dt = dt;
         base.horizon = H;
         mpic::MpicSettings ours = base;
+        ours.factorization = factorization;
         if (budget_us > 0) ours.max_solve_time = budget_us * 1e-6;
         // the polytope rows couple the axes: no per-axis split in the safety scenario
         runs.push_back({coupled || sc.safety ? "dual_active_set" : "dual_active_set_split", ours});
         if (!coupled && !split_only && !sc.safety) {
           mpic::MpicSettings c = base;
           c.decouple = 0;
+          c.factorization = factorization;
           runs.push_back({"dual_active_set", c});
         }
 #ifdef MPIC_WITH_QPOASES

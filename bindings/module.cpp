@@ -100,6 +100,10 @@ NB_MODULE(_core, mod) {
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")
       .value("DUAL_ACTIVE_SET", mpic::QpBackend::kDualActiveSet)
       .value("QPOASES", mpic::QpBackend::kQpOases);
+  nb::enum_<mpic::QpFactorization>(mod, "QpFactorization",
+                                   "Active-set representation of the built-in QP solver (same iterations either way).")
+      .value("NULL_SPACE", mpic::QpFactorization::kNullSpace, "J = L^-T Q updated per iteration: O(n^2)")
+      .value("RANGE_SPACE", mpic::QpFactorization::kRangeSpace, "tables L^-1 N, P^-1 N of setup: O(n q + rows)");
   nb::enum_<mpic::QpStatus>(mod, "QpStatus")
       .value("OPTIMAL", mpic::QpStatus::kOptimal)
       .value("INFEASIBLE", mpic::QpStatus::kInfeasible)
@@ -402,6 +406,8 @@ NB_MODULE(_core, mod) {
         .def_rw("max_abs_input", &S::max_abs_input, "plausibility bound on every input entry")
         .def_rw("lookahead_steps", &S::lookahead_steps,
                 "look-ahead stages after the horizon for position/velocity/direction bounds; -1 = auto, 0 = the paper's")
+        .def_rw("factorization", &S::factorization,
+                "the built-in QP solver's factorization (QpFactorization: NULL_SPACE, the default, or RANGE_SPACE)")
         .def_rw("decouple", &S::decouple, "per-axis split: -1 = auto, 0 = off, 1 = required")
         .def_rw("max_force_jump", &S::max_force_jump, "force plausibility: largest accepted jump per sample [N] (inf = off)")
         .def_rw("force_jump_hold", &S::force_jump_hold, "samples a rejected force jump is held at most")
@@ -437,7 +443,7 @@ NB_MODULE(_core, mod) {
         });
     cls.attr("FIELDS") = nb::make_tuple("dt", "horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
-                                        "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
+                                        "factorization", "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
                                         "time_check_interval", "force_feedthrough");
   }
 
@@ -562,10 +568,12 @@ NB_MODULE(_core, mod) {
   mod.def(
       "solve_qp",
       [](const MatrixXd& P, const VectorXd& q, const MatrixXd& G, const VectorXd& lb, const VectorXd& ub,
-         const VectorXd& lbA, const VectorXd& ubA, nb::handle backend, int max_iterations) {
+         const VectorXd& lbA, const VectorXd& ubA, nb::handle backend, int max_iterations,
+         mpic::QpFactorization factorization) {
         auto solver = mpic::make_qp_solver(parse_backend(backend));
         mpic::QpSettings s;
         s.max_iterations = max_iterations;
+        s.factorization = factorization;
         const Eigen::Index n = P.rows();
         if (q.size() != n || lb.size() != n || ub.size() != n || (G.rows() > 0 && G.cols() != n) ||
             lbA.size() != G.rows() || ubA.size() != G.rows())
@@ -576,9 +584,9 @@ NB_MODULE(_core, mod) {
         return nb::make_tuple(r.status, z, y, r.iterations);
       },
       "P"_a, "q"_a, "G"_a, "lb"_a, "ub"_a, "lbA"_a, "ubA"_a, "backend"_a = "dual_active_set",
-      "max_iterations"_a = 1000,
+      "max_iterations"_a = 1000, "factorization"_a = mpic::QpFactorization::kNullSpace,
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
-      "P z + q = y[:n] + G' y[n:].");
+      "P z + q = y[:n] + G' y[n:]. factorization: the built-in solver's QpFactorization.");
 #ifdef MPIC_WITH_ARM
   bind_arm(mod);  // bindings/arm.cpp
 #ifdef MPIC_WITH_MUJOCO

@@ -86,6 +86,9 @@ void MpicSettings::validate() const {
     detail::fail("soft_penalty_linear: must be >= 0 and finite, got " + detail::num(soft_penalty_linear));
   if (!(soft_penalty_quadratic > 0.0) || !std::isfinite(soft_penalty_quadratic))
     detail::fail("soft_penalty_quadratic: must be > 0 and finite, got " + detail::num(soft_penalty_quadratic));
+  if (static_cast<int>(factorization) < 0 || static_cast<int>(factorization) > 1)
+    detail::fail("factorization: must be QpFactorization kNullSpace (0) or kRangeSpace (1), got " +
+                 std::to_string(static_cast<int>(factorization)));
   if (decouple < -1 || decouple > 1) detail::fail("decouple: must be -1 (auto), 0 (off) or 1 (required), got " + std::to_string(decouple));
   if (lookahead_steps < -1 || lookahead_steps > 10000)
     detail::fail("lookahead_steps: must be -1 (auto) or in 0..10000, got " + std::to_string(lookahead_steps));

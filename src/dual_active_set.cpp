@@ -17,6 +17,8 @@ using Eigen::VectorXd;
 
 namespace {
 constexpr double kInfD = std::numeric_limits<double>::infinity();
+// the largest tables of the range-space form
+constexpr double kRangeSpaceMaxBytes = 64.0 * 1024 * 1024;
 
 inline void givens(double a, double b, double& c, double& s, double& h) {
   h = std::sqrt(a * a + b * b);  // the entries are O(1) here; hypot only when that over/underflows
@@ -40,10 +42,28 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   // J0 = L⁻ᵀ so that J0ᵀ P J0 = I
   MatrixXd Linv = llt.matrixL().solve(MatrixXd::Identity(n_, n_));
   J0_ = Linv.transpose();
-  J_ = J0_;
-  j_rotated_ = false;
   Pinv_ = llt.solve(MatrixXd::Identity(n_, n_));
   Pinv_ = 0.5 * (Pinv_ + Pinv_.transpose()).eval();
+  const double table_bytes = 2.0 * 8.0 * n_ * static_cast<double>(n_ + nc_);
+  rs_ = settings_.factorization == QpFactorization::kRangeSpace;
+  if (rs_ && table_bytes > kRangeSpaceMaxBytes)
+    detail::fail("qp: factorization = range space needs " + std::to_string(table_bytes / (1024.0 * 1024.0)) +
+                 " MB of tables (2 n (n + rows) doubles), more than the " +
+                 std::to_string(kRangeSpaceMaxBytes / (1024.0 * 1024.0)) + " MB allowed: use the null space");
+  if (rs_) {
+    J_.resize(0, 0);
+    W_.resize(n_, n_ + nc_);
+    V_.resize(n_, n_ + nc_);
+    wnorm2_.resize(n_ + nc_);
+    a_.resize(n_);
+    res_.resize(n_);
+    xunc_.resize(n_);
+  } else {
+    J_ = J0_;
+    W_.resize(0, 0);
+    V_.resize(0, 0);
+  }
+  j_rotated_ = false;
   // Selection scale of each constraint: 1/‖n‖_{P⁻¹}. A violation v of constraint n then measures
   // the dual step, and the cost increase (½v²/‖n‖²_{P⁻¹}), that adding it alone would take.
   // Picking the largest of these instead of the largest Euclidean violation roughly halves
@@ -63,6 +83,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
       sel_row_[j] = nn > 0 ? 1.0 / nn : 0.0;
     }
   }
+  if (rs_) build_range_tables();
   R_ = MatrixXd::Zero(n_, n_);
   rinv_.setZero(n_);
   d_.resize(n_);
@@ -102,6 +123,11 @@ bool DualActiveSetSolver::update_hessian(const MatrixXd& P) noexcept {
   for (int b = 0; b < n_; ++b)
     for (int a = 0; a <= b; ++a) Pinv_(a, b) = Pinv_(b, a) = U_.col(a).tail(n_ - b).dot(U_.col(b).tail(n_ - b));
   for (int i = 0; i < n_; ++i) sel_bound_[i] = 1.0 / std::sqrt(Pinv_(i, i));
+  if (rs_) {
+    build_range_tables();  // the selection scales too
+    reimpose_active_set();
+    return true;
+  }
   for (int j = 0; j < nc_; ++j) {  // 1/‖L⁻¹ g_j‖ (see setup); (L⁻¹ g)_i = Σ_{k ≤ i} J0(k, i) g_k
     const auto g = Gr_.row(j);
     double nn = 0.0;
@@ -141,14 +167,86 @@ bool DualActiveSetSolver::copy_warm_start(const QpSolver& from, int part) noexce
   return true;
 }
 
+void DualActiveSetSolver::build_range_tables() noexcept {
+  // bounds: L⁻¹e_i = row i of J0 = L⁻ᵀ, P⁻¹e_i = column i of P⁻¹
+  for (int i = 0; i < n_; ++i) {
+    W_.col(i) = J0_.row(i).transpose();
+    V_.col(i) = Pinv_.col(i);
+  }
+  for (int j = 0; j < nc_; ++j) {  // rows: L⁻¹g_j = J0ᵀg_j, P⁻¹g_j
+    W_.col(n_ + j).noalias() = J0_.transpose() * Gr_.row(j).transpose();
+    V_.col(n_ + j).noalias() = Pinv_ * Gr_.row(j).transpose();
+  }
+  for (int c = 0; c < n_ + nc_; ++c) wnorm2_[c] = W_.col(c).squaredNorm();
+  for (int j = 0; j < nc_; ++j) {
+    const double nn = std::sqrt(wnorm2_[n_ + j]);
+    sel_row_[j] = nn > 0 ? 1.0 / nn : 0.0;
+  }
+}
+
+void DualActiveSetSolver::rs_directions(int p, double sgn, bool a_ready, bool want_step) {
+  const int qa = qa_;
+  const auto wp = W_.col(p);
+  if (!a_ready)
+    for (int j = 0; j < qa; ++j) a_[j] = (sgn * active_side_[j]) * W_.col(active_idx_[j]).dot(wp);
+  for (int j = 0; j < qa; ++j) d_[j] = a_[j];
+  rt_solve(qa, d_);  // d₁ = R⁻ᵀa (= J₁ᵀn⁺ of the null-space form)
+  for (int j = 0; j < qa; ++j) r_[j] = d_[j];
+  r_solve(qa, r_);  // r = R⁻¹d₁
+  res_ = sgn * wp;
+  for (int j = 0; j < qa; ++j) res_.noalias() -= (r_[j] * active_side_[j]) * W_.col(active_idx_[j]);
+  dn2_ = res_.squaredNorm();
+  if (qa > 0 && dn2_ < 1e-2 * wnorm2_[p]) {
+    // the projection cancelled more than a digit: project the residual once more (classical
+    // Gram–Schmidt twice, which is as accurate as an orthogonal factorization)
+    for (int j = 0; j < qa; ++j) tmp_[j] = active_side_[j] * W_.col(active_idx_[j]).dot(res_);
+    rt_solve(qa, tmp_);
+    for (int j = 0; j < qa; ++j) d_[j] += tmp_[j];
+    r_solve(qa, tmp_);
+    for (int j = 0; j < qa; ++j) {
+      r_[j] += tmp_[j];
+      res_.noalias() -= (tmp_[j] * active_side_[j]) * W_.col(active_idx_[j]);
+    }
+    dn2_ = res_.squaredNorm();
+  }
+  if (!want_step) return;
+  step_ = sgn * V_.col(p);  // P⁻¹n⁺ − Vₐr = J₂J₂ᵀn⁺
+  for (int j = 0; j < qa; ++j) step_.noalias() -= (r_[j] * active_side_[j]) * V_.col(active_idx_[j]);
+}
+
+void DualActiveSetSolver::polish(const Bounds& b, VectorXd& x) {
+  // x = x_unc + Vₐu with RᵀR u = b − Nₐᵀx_unc, then one correction from the new residual (the
+  // corrected seminormal equations: as accurate as the orthogonal form, O(n·q))
+  const int qa = qa_;
+  x = xunc_;
+  for (int j = 0; j < qa; ++j) u_[j] = 0.0;
+  for (int round = 0; round < 2; ++round) {
+    for (int j = 0; j < qa; ++j) {
+      const int c = active_idx_[j];
+      tmp_[j] = active_side_[j] * (b.of(c, active_side_[j]) - dot_normal(c, x));
+    }
+    rt_solve(qa, tmp_);
+    r_solve(qa, tmp_);
+    for (int j = 0; j < qa; ++j) {
+      u_[j] += tmp_[j];
+      x.noalias() += (tmp_[j] * active_side_[j]) * V_.col(active_idx_[j]);
+    }
+  }
+}
+
 void DualActiveSetSolver::reimpose_active_set() noexcept {
-  J_ = J0_;
+  if (!rs_) J_ = J0_;
   j_rotated_ = false;
   int qa = 0;
   for (int j = 0; j < n_warm_; ++j) {
     const int c = active_idx_[j];
     const signed char side = active_side_[j];
-    jt_times_normal(c, side, d_);
+    if (rs_) {
+      qa_ = qa;
+      rs_directions(c, side, false, false);
+    } else {
+      jt_times_normal(c, side, d_);
+    }
     if (!add_constraint(qa)) continue;  // dependent under round-off: left out
     active_idx_[qa] = c;
     active_side_[qa] = side;
@@ -268,6 +366,14 @@ bool DualActiveSetSolver::add_constraint(int qa) {
   // Householder reflection, I − τ v vᵀ: a product and a rank-one update, 4n(n−qa) flops.
   const int m2 = n_ - qa;
   if (m2 <= 0) return false;
+  if (rs_) {  // R's new column [d₁; ‖d₂‖] (rs_directions): RᵀR gains the row and column of n⁺
+    const double rd = std::sqrt(dn2_);
+    if (!(rd > settings_.zero_tol)) return false;  // linearly dependent
+    R_.col(qa).head(qa) = d_.head(qa);
+    R_(qa, qa) = rd;
+    rinv_[qa] = 1.0 / rd;
+    return true;
+  }
   const double alpha = d_[qa];
   const double sigma = m2 > 1 ? d_.tail(m2 - 1).squaredNorm() : 0.0;
   if (sigma > 0.0) {
@@ -310,6 +416,7 @@ void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
     const double* src = dst + n_;
     for (int i = 0; i <= col + 1; ++i) dst[i] = src[i];
     u_[col] = u_[col + 1];
+    if (rs_) a_[col] = a_[col + 1];  // a = NₐᵀP⁻¹n⁺ loses entry k with its column
     active_idx_[col] = active_idx_[col + 1];
     active_side_[col] = active_side_[col + 1];
   }
@@ -325,6 +432,7 @@ void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
       R_(col + 1, cc) = -s * r1 + c * r2;
     }
     R_(col + 1, col) = 0.0;
+    if (rs_) continue;  // the range-space form keeps R alone
     j_rotated_ = true;
     // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
     J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
@@ -373,6 +481,7 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   budget_ = Budget{};
   budget_.timed = deadline_.active();
   budget_.every = deadline_.check_every > 0 ? deadline_.check_every : 1;
+  if (rs_) xunc_ = x;
   if (warm_start_ && n_warm_ > 0) {
     if (!restore_active_set(b, x)) return finish(QpStatus::kTimeLimit, y);
   } else if (j_rotated_) {
@@ -385,7 +494,10 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   for (;;) {
     int p = -1, side = 0;
     most_violated(b, x, p, side);
-    if (p < 0) return finish(QpStatus::kOptimal, y);
+    if (p < 0) {
+      if (rs_ && qa_ > 0) polish(b, x);
+      return finish(QpStatus::kOptimal, y);
+    }
     if (iter_ >= settings_.max_iterations) return finish(QpStatus::kIterationLimit, y);
     if (time_up()) return finish(QpStatus::kTimeLimit, y);
     QpStatus stop = QpStatus::kOptimal;
@@ -447,6 +559,10 @@ bool DualActiveSetSolver::restore_active_set(const Bounds& b, VectorXd& x) {
       if (r_[j] < wv) { wv = r_[j]; worst = j; }
     if (worst < 0) {  // u ≥ 0: x moves onto the face
       for (int j = 0; j < qa; ++j) u_[j] = r_[j];
+      if (rs_) {  // J₁w = P⁻¹Nₐ R⁻¹w = Vₐu
+        for (int j = 0; j < qa; ++j) x.noalias() += (u_[j] * active_side_[j]) * V_.col(active_idx_[j]);
+        return true;
+      }
       j_times(0, qa, tmp_, 0, step_);
       for (int i = 0; i < n_; ++i) x[i] += step_[i];
       return true;
@@ -488,6 +604,10 @@ void DualActiveSetSolver::most_violated(const Bounds& b, const VectorXd& x, int&
 }
 
 void DualActiveSetSolver::directions(int p, double sign, bool d_ready) {
+  if (rs_) {
+    rs_directions(p, sign, d_ready, true);
+    return;
+  }
   const int qa = qa_;
   if (!d_ready) jt_times_normal(p, sign, d_);
   j_times(qa, n_ - qa, d_, qa, step_);
@@ -512,9 +632,11 @@ double DualActiveSetSolver::dual_step_length(int& k) const {
 
 double DualActiveSetSolver::primal_step_length(int p, double sign, double bound, const VectorXd& x) const {
   // t₂ = −s / (n⁺ᵀ step), the step that makes constraint p active
-  const double nz = sign * dot_normal(p, step_);                            // n⁺ᵀ step ≥ 0
+  // n⁺ᵀ step = ‖d₂‖² ≥ 0, against ‖d‖² = n⁺ᵀP⁻¹n⁺
+  const double nz = rs_ ? dn2_ : sign * dot_normal(p, step_);
+  const double dd = rs_ ? wnorm2_[p] : d_.squaredNorm();
   const double s = sign * ((p < n_ ? x[p] : gz_[p - n_]) - bound);           // < 0 while violated
-  return (nz > settings_.zero_tol * (1.0 + d_.squaredNorm())) ? -s / nz : kInfD;
+  return (nz > settings_.zero_tol * (1.0 + dd)) ? -s / nz : kInfD;
 }
 
 // Step 2: the dual step t (u ← u − t r, u⁺ ← u⁺ + t) along with the primal one (x ← x + t step)

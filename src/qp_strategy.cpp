@@ -218,6 +218,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
                                                 p.row_structure(), s.soft_penalty_linear);
   QpSettings qs;
   qs.max_iterations = max_iterations_;
+  qs.factorization = s.factorization;
   solver_->setup(p.P(), p.G(), qs);
   solver_->set_row_structure(p.row_structure());
   solver_from_unconstrained_ = solver_->accepts_unconstrained_point();
@@ -231,6 +232,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   if (hard_state_rows && nr > 0 && s.backend == QpBackend::kDualActiveSet) {
     relaxed_ = with_soft_flags(imp, limits, s, true);
     QpSettings rqs;
+    rqs.factorization = s.factorization;
     rqs.max_iterations = std::max(max_iterations_, std::max(100, 3 * (relaxed_->n_var() + relaxed_->n_rows())));
     relaxed_solver_ = solver_for(*relaxed_, rqs);
     const int rn = relaxed_->n_var(), rr = relaxed_->n_rows();
@@ -260,6 +262,7 @@ bool CoupledQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcep
     // a backend that cannot refactor in place (qpOASES): set up again (allocates)
     QpSettings qs;
     qs.max_iterations = max_iterations_;
+    qs.factorization = settings_.factorization;
     solver_->setup(p.P(), p.G(), qs);
     solver_->set_row_structure(p.row_structure());
   }

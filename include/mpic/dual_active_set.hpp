@@ -12,10 +12,12 @@ namespace mpic {
 /// unconstrained minimizer −P⁻¹q and adds the most violated constraint (row-normalized)
 /// until the iterate is primal feasible, keeping dual feasibility throughout. With warm start
 /// (default) it first re-imposes the previous active set and drops the constraints whose
-/// multipliers turn negative, which starts from the previous face when it is still right. The active
-/// set is represented by J (columns orthonormal in the P metric) and an upper-triangular R,
-/// updated by a Householder reflection (add) and Givens rotations (drop): O(n²) per
-/// iteration, no allocation after setup(). With a Deadline (set_deadline) it reads the clock
+/// multipliers turn negative, which starts from the previous face when it is still right. Two
+/// representations of the active set (QpSettings::factorization): the null-space form keeps J
+/// (columns orthonormal in the P metric) and an upper-triangular R, updated by a Householder
+/// reflection (add) and Givens rotations (drop), O(n²) per iteration; the range-space form
+/// keeps R alone (RᵀR = NₐᵀP⁻¹Nₐ) and reads the tables L⁻¹N, P⁻¹N of setup(), O(n·q + rows)
+/// per iteration with q active constraints. No allocation after setup(). With a Deadline (set_deadline) it reads the clock
 /// before its first iteration and then every Deadline::check_every iterations, and starts no
 /// iteration after a read at or past the deadline, or after a read from which the last interval
 /// between two reads would end past it (QpStatus::kTimeLimit; the active set reached so far is
@@ -41,6 +43,8 @@ class DualActiveSetSolver final : public QpSolver {
   /// so that their cold starts fall on different control steps.
   void set_cold_start_phase(int solves) override;
   static constexpr int cold_start_period() { return kColdEvery; }
+  /// The factorization of the last setup() (QpSettings::factorization).
+  QpFactorization factorization() const { return rs_ ? QpFactorization::kRangeSpace : QpFactorization::kNullSpace; }
   const char* name() const override { return "dual_active_set"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_row_structure(const RowStructure& s) override;
@@ -101,6 +105,23 @@ class DualActiveSetSolver final : public QpSolver {
   void drop_constraint(int k, int qa, bool rotate_d = false);
   // J = J0, then the kept active set (active_idx_/side_[0..n_warm_)) re-added: the warm start
   void reimpose_active_set() noexcept;
+  // Range space. The tables W = L⁻¹N and V = P⁻¹N of every normal (bounds, then rows) from
+  // J0_ = L⁻ᵀ and Pinv_, with wnorm2_ = ‖W_c‖² and the selection scales
+  void build_range_tables() noexcept;
+  // Step 2a in range space, for the normal n⁺ = sgn·N_p against the qa_ active ones (signed
+  // columns Nₐ): a = NₐᵀP⁻¹n⁺ (in a_ already when a_ready), d₁ = R⁻ᵀa (d_[0..qa)), r = R⁻¹d₁
+  // (r_), res = L⁻¹n⁺ − Wₐr with dn2_ = ‖res‖² = ‖d₂‖² (re-projected once when the
+  // projection cancelled more than a digit), and, with want_step, step = P⁻¹n⁺ − Vₐr
+  void rs_directions(int p, double sgn, bool a_ready, bool want_step);
+  // the solution recomputed on the final active set from x_unc (no drift of the iterations)
+  void polish(const Bounds& b, Eigen::VectorXd& x);
+
+  bool rs_ = false;            // range-space form (QpSettings::factorization)
+  Eigen::MatrixXd W_, V_;      // n × (n + nc): L⁻¹N_c and P⁻¹N_c, column c = constraint c
+  Eigen::VectorXd wnorm2_;     // ‖W_c‖² = N_cᵀP⁻¹N_c
+  Eigen::VectorXd a_, res_;    // range-space directions (rs_directions)
+  Eigen::VectorXd xunc_;       // the solve's unconstrained minimizer (polish)
+  double dn2_ = 0.0;
 
   int n_ = 0, nc_ = 0;
   QpSettings settings_;

@@ -29,6 +29,19 @@ enum class QpBackend : int {
 
 enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError, kTimeLimit };
 
+/// How the built-in dual active-set solver represents its active set (docs/theory.md, 8.10).
+/// Both take the same iterations (the same constraint added or dropped at every step) and
+/// differ in round-off only; which one is faster depends on the active set's size q.
+enum class QpFactorization : int {
+  /// J = L⁻ᵀQ (n × n) updated by a Householder reflection per add and Givens rotations per
+  /// drop (Goldfarb–Idnani's form): O(n²) per iteration, less when q is close to n. The default.
+  kNullSpace = 0,
+  /// the tables L⁻¹N and P⁻¹N of every constraint normal N, computed at setup (2n(n + rows)
+  /// doubles, at most 64 MB) and R alone (q × q, RᵀR = NₐᵀP⁻¹Nₐ): O(n·q + rows) per
+  /// iteration, and the solution recomputed on the final active set (2 passes of O(n·q))
+  kRangeSpace = 1,
+};
+
 /// Settings of a QP backend. The built-in solver uses every field; qpOASES only max_iterations
 /// (its tolerances are those of its MPC options).
 struct QpSettings {
@@ -48,6 +61,8 @@ struct QpSettings {
   /// n⁺ᵀ(J₂J₂ᵀn⁺) at or below zero_tol·(1 + ‖Jᵀn⁺‖²) means no primal step; a new diagonal entry
   /// of R at or below it means that the constraint is linearly dependent on the active ones.
   double zero_tol = 1e-14;
+  /// The factorization of the built-in solver (no effect on qpOASES).
+  QpFactorization factorization = QpFactorization::kNullSpace;
 };
 
 struct QpResult {

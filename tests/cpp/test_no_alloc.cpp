@@ -92,6 +92,36 @@ TEST(NoAlloc, CoupledImpedanceAndIterationCap) {
   EXPECT_EQ(allocations_in_loop(ctrl, 500, 5, true), 0);
 }
 
+TEST(NoAlloc, RangeSpaceSafetyRowsBudgetAndNewImpedance) {
+  // the range-space form on the coupled path: speed directions, hard rows (and so the relaxed
+  // second QP), a time budget that cuts some solves, and a new impedance in place
+  std::mt19937 rng(9);
+  mpic::Limits L = mpic_test::paper_limits(false);
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
+  for (int j = 0; j < 8; ++j) {
+    dirs(j, 0) = std::cos(j * M_PI / 4);
+    dirs(j, 1) = std::sin(j * M_PI / 4);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  mpic::MpicSettings s;
+  s.horizon = 12;
+  s.factorization = mpic::QpFactorization::kRangeSpace;
+  s.max_solve_time = 20e-6;
+  mpic::MPIC ctrl(mpic::Impedance(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                                  mpic_test::random_spd(6, rng, 50, 500)),
+                  L, s);
+  EXPECT_FALSE(ctrl.decoupled());
+  EXPECT_EQ(allocations_in_loop(ctrl, 400, 6, true), 0);
+  const mpic::Impedance imp2(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                             mpic_test::random_spd(6, rng, 50, 500));
+  {
+    Tracker t;
+    ctrl.set_impedance(imp2);
+    EXPECT_EQ(t.count(), 0);
+  }
+  EXPECT_EQ(allocations_in_loop(ctrl, 400, 7, true), 0);
+}
+
 TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   mpic::Limits L = mpic_test::paper_limits(true);
   Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);

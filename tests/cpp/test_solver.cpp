@@ -59,14 +59,18 @@ double kkt_residual(const RandomQp& p, const Eigen::VectorXd& z, const Eigen::Ve
 
 }  // namespace
 
+constexpr mpic::QpFactorization kFactorizations[] = {mpic::QpFactorization::kNullSpace,
+                                                     mpic::QpFactorization::kRangeSpace};
+
 TEST(DualActiveSet, KktOnRandomFeasibleQps) {
   std::mt19937 rng(42);
-  for (int trial = 0; trial < 300; ++trial) {
+  for (int trial = 0; trial < 600; ++trial) {
     const int n = 2 + trial % 25, nc = trial % 40;
     RandomQp p = make_qp(n, nc, rng);
     mpic::DualActiveSetSolver s;
     mpic::QpSettings qs;
     qs.max_iterations = 1000;
+    qs.factorization = kFactorizations[trial % 2];
     s.setup(p.P, p.G, qs);
     Eigen::VectorXd z(n), y(n + nc);
     auto r = s.solve(p.q, p.lb, p.ub, p.lbA, p.ubA, z, y);
@@ -98,6 +102,7 @@ TEST(DualActiveSet, AgreesWithQpOases) {
     auto b = mpic::make_qp_solver(mpic::QpBackend::kQpOases);
     mpic::QpSettings qs;
     qs.max_iterations = 1000;
+    qs.factorization = kFactorizations[trial % 2];
     a->setup(p.P, p.G, qs);
     b->setup(p.P, p.G, qs);
     Eigen::VectorXd za(n), zb(n), ya(n + nc), yb(n + nc);
@@ -581,7 +586,9 @@ TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
   mpic::QpSettings qs;
   qs.max_iterations = 100000;
   int cut = 0, whole = 0;
+  for (mpic::QpFactorization f : kFactorizations)
   for (int every : {1, 3, 4}) {
+    qs.factorization = f;
     for (int D = 1; D <= 6; ++D) {
       for (size_t k = 0; k < rec.x.size(); k += 7) {
         mpic::MpicInput in = ctrl.make_input();
@@ -620,4 +627,129 @@ TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
   }
   EXPECT_GT(cut, 50);
   EXPECT_GT(whole, 5);
+}
+
+namespace {
+// The QP of recorded step k of a controller's closed loop.
+struct StepQp {
+  Eigen::VectorXd q, lb, ub, lbA, ubA;
+};
+StepQp step_qp(const mpic::MPIC& ctrl, const Recorded& rec, size_t k) {
+  const auto& pb = ctrl.problem();
+  mpic::MpicInput in = const_cast<mpic::MPIC&>(ctrl).make_input();
+  StepQp s;
+  s.lb.resize(pb.n_var()); s.ub.resize(pb.n_var()); s.lbA.resize(pb.n_rows()); s.ubA.resize(pb.n_rows());
+  s.q.resize(pb.n_var());
+  Eigen::VectorXd c(pb.n_du());
+  pb.bounds(rec.x[k], rec.u[k], s.lb, s.ub, s.lbA, s.ubA);
+  pb.residual_offset(rec.x[k], rec.u[k], in.x_ref, in.u_ref, c);
+  pb.linear_term(c, s.q);
+  return s;
+}
+double kkt_of(const mpic::CondensedProblem& pb, const StepQp& s, const Eigen::VectorXd& z, const Eigen::VectorXd& y) {
+  RandomQp p{pb.P(), pb.G(), s.q, s.lb, s.ub, s.lbA, s.ubA};
+  return kkt_residual(p, z, y);
+}
+}  // namespace
+
+TEST(DualActiveSet, RangeSpaceTakesTheNullSpacesIterations) {
+  // The two factorizations of the same method, warm-started along the same recorded closed loops
+  // of the safety scenario (speed polytope, Δu box, acceleration rows; coupled SPD and diagonal
+  // impedance): the same status, iterations and active set at every step, the same solution to
+  // 1e-9, and each solution satisfies the KKT conditions to 1e-9. Then a new impedance in place
+  // (update_hessian) against solvers set up afresh on it.
+  std::mt19937 rng(5);
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.acceleration_min.setConstant(-2.0);
+  L.acceleration_max.setConstant(2.0);
+  L.soft_velocity = false;
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(12, 6);
+  for (int j = 0; j < 12; ++j) {
+    const double a = j * M_PI / 6, b = (j % 3 - 1) * 0.6;
+    dirs(j, 0) = std::cos(a) * std::cos(b);
+    dirs(j, 1) = std::sin(a) * std::cos(b);
+    dirs(j, 2) = std::sin(b);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(12, 0.2));
+  int changes = 0, infeasible = 0, compared = 0;
+  for (bool coupled : {true, false})
+    for (int H : {5, 20}) {
+      const mpic::Impedance imp =
+          coupled ? mpic::Impedance(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                                    mpic_test::random_spd(6, rng, 50, 500))
+                  : mpic_test::paper_impedance();
+      const mpic::Impedance imp2(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                                 mpic_test::random_spd(6, rng, 50, 500));
+      mpic::MpicSettings s;
+      s.horizon = H;
+      s.decouple = 0;
+      mpic::MPIC ctrl(imp, L, s), ctrl2(imp2, L, s);
+      const Recorded rec = record_loop(ctrl, 250, 7 + H);
+      const auto& pb = ctrl.problem();
+      mpic::QpSettings qs;
+      qs.max_iterations = 100000;
+      mpic::DualActiveSetSolver ns, rs, ns2, rs2;
+      ns.setup(pb.P(), pb.G(), qs);
+      ns2.setup(ctrl2.problem().P(), ctrl2.problem().G(), qs);
+      qs.factorization = mpic::QpFactorization::kRangeSpace;
+      rs.setup(pb.P(), pb.G(), qs);
+      rs2.setup(ctrl2.problem().P(), ctrl2.problem().G(), qs);
+      ASSERT_EQ(rs.factorization(), mpic::QpFactorization::kRangeSpace);
+      ASSERT_EQ(ns.factorization(), mpic::QpFactorization::kNullSpace);
+      for (auto* solver : {&ns, &rs, &ns2, &rs2}) solver->set_row_structure(pb.row_structure());
+      const int nv = pb.n_var(), nr = pb.n_rows();
+      Eigen::VectorXd z0(nv), z1(nv), y0(nv + nr), y1(nv + nr);
+      double worst = 0.0, worst_kkt = 0.0;
+      for (size_t k = 0; k < rec.x.size(); ++k) {
+        if (k == rec.x.size() / 2) {  // the second impedance in place, from here on
+          ASSERT_TRUE(ns.update_hessian(ctrl2.problem().P()));
+          ASSERT_TRUE(rs.update_hessian(ctrl2.problem().P()));
+        }
+        const bool second = k >= rec.x.size() / 2;
+        const mpic::MPIC& c = second ? ctrl2 : ctrl;
+        const StepQp qp = step_qp(c, rec, k);
+        const mpic::QpResult r0 = ns.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z0, y0);
+        const mpic::QpResult r1 = rs.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y1);
+        ASSERT_EQ(r1.status, r0.status) << "coupled " << coupled << " H " << H << " step " << k;
+        ASSERT_EQ(r1.iterations, r0.iterations) << "coupled " << coupled << " H " << H << " step " << k;
+        ASSERT_EQ(r1.n_active, r0.n_active) << "step " << k;
+        changes += r0.iterations;
+        if (r0.status != mpic::QpStatus::kOptimal) {  // a push beyond the hard rows' reach
+          ++infeasible;
+          continue;
+        }
+        worst = std::max(worst, (z1 - z0).cwiseAbs().maxCoeff());
+        worst_kkt = std::max(worst_kkt, kkt_of(c.problem(), qp, z1, y1));
+        if (second) {  // set up afresh on the second impedance (cold, then warm along the tail)
+          Eigen::VectorXd z2(nv), y2(nv + nr);
+          ASSERT_EQ(rs2.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z2, y2).status, mpic::QpStatus::kOptimal);
+          ++compared;
+          worst = std::max(worst, (z2 - z1).cwiseAbs().maxCoeff());
+          ASSERT_EQ(ns2.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z2, y2).status, mpic::QpStatus::kOptimal);
+          worst = std::max(worst, (z2 - z0).cwiseAbs().maxCoeff());
+        }
+      }
+      EXPECT_LE(worst, 1e-9) << "coupled " << coupled << " H " << H;
+      EXPECT_LE(worst_kkt, 1e-9) << "coupled " << coupled << " H " << H;
+    }
+  EXPECT_GT(changes, 1000);  // the active sets really change along the loops
+  EXPECT_LT(infeasible, 100);
+  EXPECT_GT(compared, 300);
+}
+
+TEST(DualActiveSet, RangeSpaceTablesHaveABoundedSize) {
+  // 2 n (n + rows) doubles at most 64 MB: beyond, setup names the limit and the alternative
+  const int n = 1200, nc = 2400;
+  mpic::QpSettings qs;
+  qs.factorization = mpic::QpFactorization::kRangeSpace;
+  mpic::DualActiveSetSolver s;
+  try {
+    s.setup(Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Zero(nc, n), qs);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("range space"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("null space"), std::string::npos) << e.what();
+  }
 }

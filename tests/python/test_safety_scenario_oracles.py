@@ -13,7 +13,7 @@ from oracles import clarabel_qp, kkt_residual, random_spd
 M_IMP = ([5.0, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2], [300.0, 300, 50, 500, 500, 500])
 
 
-def _controller(coupled, H, dt=0.002):
+def _controller(coupled, H, dt=0.002, factorization=mpic.QpFactorization.NULL_SPACE):
     rng = np.random.default_rng(7)
     if coupled:
         imp = mpic.Impedance(random_spd(rng, 6, 2, 5), random_spd(rng, 6, 30, 80), random_spd(rng, 6, 50, 500))
@@ -22,7 +22,7 @@ def _controller(coupled, H, dt=0.002):
     lim = mpic.Limits(6)
     lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
     reduced_speed_limits().apply(lim, use_polytope=True)
-    return mpic.MPIC(imp, dt=dt, horizon=H, limits=lim)
+    return mpic.MPIC(imp, dt=dt, horizon=H, limits=lim, factorization=factorization)
 
 
 def _as_inequalities(qp):
@@ -38,12 +38,16 @@ def _as_inequalities(qp):
     return np.array(rows), np.array(rhs)
 
 
+FACTORIZATIONS = [mpic.QpFactorization.NULL_SPACE, mpic.QpFactorization.RANGE_SPACE]
+
+
+@pytest.mark.parametrize("factorization", FACTORIZATIONS, ids=["null_space", "range_space"])
 @pytest.mark.parametrize("coupled,H,steps", [
     (False, 20, 60), (True, 20, 60),
     pytest.param(False, 50, 25, marks=pytest.mark.slow), pytest.param(True, 50, 25, marks=pytest.mark.slow)])
-def test_safety_sequence_matches_clarabel_and_kkt(coupled, H, steps):
+def test_safety_sequence_matches_clarabel_and_kkt(coupled, H, steps, factorization):
     dt = 0.002
-    ctrl = _controller(coupled, H, dt)
+    ctrl = _controller(coupled, H, dt, factorization)
     A, B = ctrl.problem.A, ctrl.problem.B
     x, u = np.zeros(18), np.zeros(6)
     worst_u = worst_kkt = 0.0
@@ -60,7 +64,8 @@ def test_safety_sequence_matches_clarabel_and_kkt(coupled, H, steps):
         assert st == "Solved", st
         worst_u = max(worst_u, float(np.abs((u + z[:6]) - out.u).max()))
         # KKT of the built-in solver on the same QP: stationarity, feasibility, complementarity
-        st2, z2, y, _ = mpic.solve_qp(qp["P"], qp["q"], qp["G"], qp["lb"], qp["ub"], qp["lbA"], qp["ubA"])
+        st2, z2, y, _ = mpic.solve_qp(qp["P"], qp["q"], qp["G"], qp["lb"], qp["ub"], qp["lbA"], qp["ubA"],
+                                      factorization=factorization)
         assert st2 == mpic.QpStatus.OPTIMAL
         worst_kkt = max(worst_kkt, kkt_residual(qp, z2, y))
         active += int(np.any(np.abs(y[z2.size:]) > 0))

@@ -372,10 +372,19 @@ class TankConfig(_Base):
         return math.inf if self.energy_max is None else float(self.energy_max)
 
 
+def _cpp_value(key, v):
+    """A task file's value of MpicSettings field `key` as the binding takes it (the factorization's
+    name as its enum value)."""
+    if key == "factorization" and isinstance(v, str):
+        from mpic import _core
+        return getattr(_core.QpFactorization, v.upper())
+    return v
+
+
 #: the mpic.MpicSettings fields a task file sets under ``controller`` (dt is 1 / rate)
 MPIC_SETTINGS_FIELDS = ("horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
-                        "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
+                        "factorization", "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
                         "time_check_interval", "force_feedthrough")
 
 
@@ -395,6 +404,7 @@ class ControllerConfig(_Base):
     max_abs_input: Optional[float] = None
     lookahead_steps: Optional[int] = None        # -1 = auto
     decouple: Optional[int] = None               # -1 = auto, 0 = off, 1 = required
+    factorization: Optional[Literal["null_space", "range_space"]] = None  # the QP solver's (same solution)
     max_force_jump: Optional[float] = None       # [N]; .inf = off
     force_jump_hold: Optional[int] = None
     max_time_gap: Optional[float] = None         # [s]; 0 = auto
@@ -422,7 +432,7 @@ class ControllerConfig(_Base):
         from mpic import _core
         s, key = _core.MpicSettings(), info.field_name
         try:
-            setattr(s, key, v)
+            setattr(s, key, _cpp_value(key, v))
             s.validate()
         except (TypeError, ValueError) as e:
             msg = str(e)
@@ -438,7 +448,7 @@ class ControllerConfig(_Base):
         for k in MPIC_SETTINGS_FIELDS:
             if getattr(self, k) is None and k != "weight":
                 v = getattr(d, k)
-                setattr(self, k, v.name.lower() if k == "backend" else v)
+                setattr(self, k, v.name.lower() if k in ("backend", "factorization") else v)
         try:
             self.settings(1.0 / self.rate).validate()
         except ValueError as e:
@@ -457,7 +467,7 @@ class ControllerConfig(_Base):
             if k == "weight":
                 s.weight = None if v is None else _matrix_or_vector("weight", v)[0]
             elif v is not None:
-                setattr(s, k, v)
+                setattr(s, k, _cpp_value(k, v))
         return s
 
 
