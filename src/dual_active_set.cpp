@@ -101,6 +101,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
   n_warm_ = 0;
   warm_solves_ = cold_phase_;
   has_rows_ = false;
+  interval_avg_ = 0.0;
   U_.setZero(n_, n_);
 }
 
@@ -483,6 +484,11 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   budget_.every = deadline_.check_every > 0 ? deadline_.check_every : 1;
   if (rs_) xunc_ = x;
   if (warm_start_ && n_warm_ > 0) {
+    // the first clock read before the restore (O(n·q + rows)), which counts as iteration 0's
+    if (time_up()) {
+      qa_ = n_warm_;  // kept as it is for the next solve
+      return finish(QpStatus::kTimeLimit, y);
+    }
     if (!restore_active_set(b, x)) return finish(QpStatus::kTimeLimit, y);
   } else if (j_rotated_) {
     // cold start: back to J0 = L⁻ᵀ (any J with J Jᵀ = P⁻¹ would do for an empty active set,
@@ -505,10 +511,15 @@ QpResult DualActiveSetSolver::iterate(const VectorXd& lb, const VectorXd& ub, co
   }
 }
 
-// Time budget: the clock is read before the first iteration and then every check_every
-// iterations; no iteration starts after a read at or past the deadline, nor when the time
-// the last interval between two reads took would end past it (an iteration costs O(n²):
-// about 60 µs at n = 600, so waiting for the deadline itself would overrun it by that).
+// Time budget: the clock is read before the first iteration (before the warm start's restore)
+// and then every check_every iterations; no iteration starts after a read at or past the
+// deadline, nor when the interval between two reads, as estimated, would end past it. An
+// iteration costs O(n²), about 300 µs at n = 600 on a 2-core x86_64, so waiting for the
+// deadline itself would overrun it by that. The estimate is kIntervalMargin × a running average
+// of the measured intervals (gain kIntervalGain), kept across solves so that the first read of
+// a solve knows it too; a single stall moves the average by a tenth of its length. An
+// iteration dearer than the whole budget is then not started: the step takes the shifted plan
+// or the fallback within the budget (and, once in some 200 steps, tries one iteration again).
 bool DualActiveSetSolver::time_up() noexcept {
   Budget& t = budget_;
   if (!t.timed) return false;
@@ -516,10 +527,17 @@ bool DualActiveSetSolver::time_up() noexcept {
   if (iter_ < t.next_check) return false;
   t.next_check = iter_ + t.every;
   const double now = deadline_.clock->now();
-  const double interval = t.have_read ? now - t.last_read : 0.0;
+  if (t.have_read) {
+    const double measured = now - t.last_read;
+    interval_avg_ = interval_avg_ > 0.0 ? interval_avg_ + kIntervalGain * (measured - interval_avg_) : measured;
+  } else {
+    // a solve's first read: a solve cut there measures nothing, so the average decays here
+    // (an interval that stays dearer than the budget is tried again after some 200 solves)
+    interval_avg_ *= kIntervalDecay;
+  }
   t.last_read = now;
   t.have_read = true;
-  t.expired = now >= deadline_.at || now + interval > deadline_.at;
+  t.expired = now >= deadline_.at || now + kIntervalMargin * interval_avg_ > deadline_.at;
   return t.expired;
 }
 

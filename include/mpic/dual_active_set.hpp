@@ -19,8 +19,9 @@ namespace mpic {
 /// keeps R alone (RᵀR = NₐᵀP⁻¹Nₐ) and reads the tables L⁻¹N, P⁻¹N of setup(), O(n·q + rows)
 /// per iteration with q active constraints. No allocation after setup(). With a Deadline (set_deadline) it reads the clock
 /// before its first iteration and then every Deadline::check_every iterations, and starts no
-/// iteration after a read at or past the deadline, or after a read from which the last interval
-/// between two reads would end past it (QpStatus::kTimeLimit; the active set reached so far is
+/// iteration after a read at or past the deadline, or after a read from which the interval
+/// between two reads, as estimated from this and earlier solves (1.5 × a running average of
+/// the measured ones), would end past it (QpStatus::kTimeLimit; the active set reached so far is
 /// kept as the next warm start, since it is dual feasible).
 class DualActiveSetSolver final : public QpSolver {
  public:
@@ -153,6 +154,10 @@ class DualActiveSetSolver final : public QpSolver {
   int qa_ = 0;      // size of the active set
   int iter_ = 0;    // active-set changes so far
   Budget budget_;
+  // the running average of the time between two clock reads of timed solves [clock units]
+  // (time_up(): the next interval is taken as kIntervalMargin × it)
+  double interval_avg_ = 0.0;
+  static constexpr double kIntervalGain = 0.1, kIntervalMargin = 1.5, kIntervalDecay = 0.995;
 };
 
 }  // namespace mpic

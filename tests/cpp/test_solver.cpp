@@ -557,10 +557,12 @@ Recorded record_loop(mpic::MPIC& ctrl, int steps, unsigned seed) {
 
 TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
   // With a deadline the solver reads the clock before iteration 0, check_every, 2·check_every, …
-  // and starts no iteration after a read at or past the deadline. A StepClock whose j-th read
-  // returns j makes that exact: with the deadline at D, a solve that needs more than
-  // (D − 1)·check_every iterations stops after exactly that many, having read the clock D times;
-  // one that needs fewer returns the very same solution as without a deadline.
+  // and starts no iteration after a read at or past the deadline, nor after a read t from which
+  // the next interval, estimated as 1.5 × the average of the measured ones, would end past it.
+  // A StepClock whose j-th read returns j makes that exact: the intervals are 1, so a fresh
+  // solver stops at read j = 1 if D ≤ 1 and else at the first j ≥ 2 with j + 1.5 > D, i.e. at
+  // read max(2, D − 1), after (that read − 1)·check_every iterations. A solve that needs fewer
+  // returns the very same solution as without a deadline.
   std::mt19937 rng(11);
   mpic::Limits L(6);
   L.delta_u_min.setConstant(-0.1);
@@ -610,12 +612,13 @@ TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
         d.check_every = every;
         timed.set_deadline(d);
         const mpic::QpResult r1 = timed.solve(q, lb, ub, lbA, ubA, z1, y);
-        const int allowed = (D - 1) * every;
+        const int stop_read = D <= 1 ? 1 : std::max(2, D - 1);
+        const int allowed = (stop_read - 1) * every;
         if (r0.iterations > allowed) {
           ++cut;
           EXPECT_EQ(r1.status, mpic::QpStatus::kTimeLimit);
           EXPECT_EQ(r1.iterations, allowed) << "every " << every << " D " << D;
-          EXPECT_EQ(clock.reads(), static_cast<std::uint64_t>(D));
+          EXPECT_EQ(clock.reads(), static_cast<std::uint64_t>(stop_read));
         } else {
           ++whole;
           EXPECT_EQ(r1.status, mpic::QpStatus::kOptimal);
@@ -752,4 +755,95 @@ TEST(DualActiveSet, RangeSpaceTablesHaveABoundedSize) {
     EXPECT_NE(std::string(e.what()).find("range space"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("null space"), std::string::npos) << e.what();
   }
+}
+
+TEST(DualActiveSet, DeadlineKnowsTheIntervalOfEarlierSolves) {
+  // The estimate of the time between two clock reads carries over from one solve to the next,
+  // so that the first read of a solve already stops it when the next interval would end past
+  // the deadline; a fresh solver, which has measured nothing yet, starts one interval of
+  // iterations and stops at the next read. Then the warm start: its read comes before the
+  // restore, and a cut there keeps the active set for the next solve.
+  std::mt19937 rng(13);
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.acceleration_min.setConstant(-2.0);
+  L.acceleration_max.setConstant(2.0);
+  L.soft_velocity = false;
+  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
+  for (int j = 0; j < 8; ++j) {
+    dirs(j, 0) = std::cos(j * M_PI / 4);
+    dirs(j, 1) = std::sin(j * M_PI / 4);
+  }
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.2));
+  mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
+                      mpic_test::random_spd(6, rng, 50, 500));
+  mpic::MpicSettings s;
+  s.horizon = 10;
+  mpic::MPIC ctrl(imp, L, s);
+  const Recorded rec = record_loop(ctrl, 200, 5);
+  const auto& pb = ctrl.problem();
+  int tested = 0;
+  for (mpic::QpFactorization f : kFactorizations)
+    for (int every : {1, 2}) {
+      mpic::QpSettings qs;
+      qs.max_iterations = 100000;
+      qs.factorization = f;
+      for (size_t k = 0; k < rec.x.size(); k += 5) {
+        const StepQp qp = step_qp(ctrl, rec, k);
+        mpic::DualActiveSetSolver ref;
+        ref.setup(pb.P(), pb.G(), qs);
+        const int nv = pb.n_var();
+        Eigen::VectorXd z0(nv), z1(nv), z2(nv), y;
+        const mpic::QpResult r0 = ref.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z0, y);
+        if (r0.status != mpic::QpStatus::kOptimal || r0.iterations < 2 * every) continue;
+        ++tested;
+        mpic::StepClock clock(1.0, 1.0);  // reads 1, 2, 3, …: one unit per interval
+        mpic::Deadline d;
+        d.clock = &clock;
+        d.check_every = every;
+        mpic::DualActiveSetSolver seasoned, fresh;
+        seasoned.setup(pb.P(), pb.G(), qs);
+        fresh.setup(pb.P(), pb.G(), qs);
+        // 1. a whole solve measures the interval (1 per read)
+        d.at = 1e12;
+        seasoned.set_deadline(d);
+        ASSERT_EQ(seasoned.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y).status, mpic::QpStatus::kOptimal);
+        seasoned.reset();  // cold again: the same solve from the start
+        // 2. half an interval left at the first read: the seasoned solver starts nothing
+        d.at = clock.value() + 0.5;
+        seasoned.set_deadline(d);
+        std::uint64_t before = clock.reads();
+        mpic::QpResult r1 = seasoned.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y);
+        EXPECT_EQ(r1.status, mpic::QpStatus::kTimeLimit);
+        EXPECT_EQ(r1.iterations, 0);
+        EXPECT_EQ(clock.reads() - before, 1u);
+        //    the fresh one runs one interval's iterations and stops at its second read
+        d.at = clock.value() + 0.5;
+        fresh.set_deadline(d);
+        before = clock.reads();
+        const mpic::QpResult r2 = fresh.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z2, y);
+        EXPECT_EQ(r2.status, mpic::QpStatus::kTimeLimit);
+        EXPECT_EQ(r2.iterations, every);
+        EXPECT_EQ(clock.reads() - before, 2u);
+        // 3. warm: solved whole, then cut at the read before the restore, then whole again from
+        //    the kept active set, which is the solution's: no iteration
+        d.at = std::numeric_limits<double>::infinity();
+        seasoned.set_deadline(d);
+        ASSERT_EQ(seasoned.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y).status, mpic::QpStatus::kOptimal);
+        const int kept = seasoned.warm_start().size;
+        d.at = clock.value() + 0.5;
+        seasoned.set_deadline(d);
+        r1 = seasoned.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y);
+        EXPECT_EQ(r1.status, mpic::QpStatus::kTimeLimit);
+        EXPECT_EQ(r1.iterations, 0);
+        EXPECT_EQ(seasoned.warm_start().size, kept);
+        seasoned.set_deadline(mpic::Deadline{});
+        r1 = seasoned.solve(qp.q, qp.lb, qp.ub, qp.lbA, qp.ubA, z1, y);
+        EXPECT_EQ(r1.status, mpic::QpStatus::kOptimal);
+        EXPECT_EQ(r1.iterations, 0);
+        EXPECT_LE((z1 - z0).cwiseAbs().maxCoeff(), 1e-9);
+      }
+    }
+  EXPECT_GT(tested, 20);
 }
