@@ -32,6 +32,18 @@ mpic::QpBackend parse_backend(nb::handle h) {
   throw nb::value_error("backend: must be a QpBackend or a string");
 }
 
+mpic::QpFactorization parse_factorization(nb::handle h) {
+  mpic::QpFactorization f;
+  if (nb::try_cast(h, f, false)) return f;
+  std::string s;
+  if (nb::try_cast(h, s)) {
+    if (s == "null_space") return mpic::QpFactorization::kNullSpace;
+    if (s == "range_space") return mpic::QpFactorization::kRangeSpace;
+    throw nb::value_error(("factorization: unknown factorization '" + s + "' (expected 'null_space' or 'range_space')").c_str());
+  }
+  throw nb::value_error("factorization: must be a QpFactorization or a string");
+}
+
 
 // A Limits vector attribute as a writable numpy view, with a size-checked setter.
 template <VectorXd mpic::Limits::*Member>
@@ -406,8 +418,10 @@ NB_MODULE(_core, mod) {
         .def_rw("max_abs_input", &S::max_abs_input, "plausibility bound on every input entry")
         .def_rw("lookahead_steps", &S::lookahead_steps,
                 "look-ahead stages after the horizon for position/velocity/direction bounds; -1 = auto, 0 = the paper's")
-        .def_rw("factorization", &S::factorization,
-                "the built-in QP solver's factorization (QpFactorization: NULL_SPACE, the default, or RANGE_SPACE)")
+        .def_prop_rw(
+            "factorization", [](const S& st) { return st.factorization; },
+            [](S& st, nb::handle f) { st.factorization = parse_factorization(f); },
+            "the built-in QP solver's factorization: QpFactorization or 'null_space' (default) / 'range_space'")
         .def_rw("decouple", &S::decouple, "per-axis split: -1 = auto, 0 = off, 1 = required")
         .def_rw("max_force_jump", &S::max_force_jump, "force plausibility: largest accepted jump per sample [N] (inf = off)")
         .def_rw("force_jump_hold", &S::force_jump_hold, "samples a rejected force jump is held at most")
@@ -569,11 +583,11 @@ NB_MODULE(_core, mod) {
       "solve_qp",
       [](const MatrixXd& P, const VectorXd& q, const MatrixXd& G, const VectorXd& lb, const VectorXd& ub,
          const VectorXd& lbA, const VectorXd& ubA, nb::handle backend, int max_iterations,
-         mpic::QpFactorization factorization) {
+         nb::handle factorization) {
         auto solver = mpic::make_qp_solver(parse_backend(backend));
         mpic::QpSettings s;
         s.max_iterations = max_iterations;
-        s.factorization = factorization;
+        s.factorization = parse_factorization(factorization);
         const Eigen::Index n = P.rows();
         if (q.size() != n || lb.size() != n || ub.size() != n || (G.rows() > 0 && G.cols() != n) ||
             lbA.size() != G.rows() || ubA.size() != G.rows())
@@ -584,7 +598,7 @@ NB_MODULE(_core, mod) {
         return nb::make_tuple(r.status, z, y, r.iterations);
       },
       "P"_a, "q"_a, "G"_a, "lb"_a, "ub"_a, "lbA"_a, "ubA"_a, "backend"_a = "dual_active_set",
-      "max_iterations"_a = 1000, "factorization"_a = mpic::QpFactorization::kNullSpace,
+      "max_iterations"_a = 1000, "factorization"_a = "null_space",
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
       "P z + q = y[:n] + G' y[n:]. factorization: the built-in solver's QpFactorization.");
 #ifdef MPIC_WITH_ARM

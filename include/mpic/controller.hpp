@@ -73,11 +73,14 @@ struct MpicSettings {
   double max_time_gap = 0.0;  // [s]
   /// Time budget of one update() [s] (inf = none). The solver reads the clock (MPIC::set_clock)
   /// before its first iteration and every time_check_interval iterations, and starts no
-  /// iteration after a read past t_start + max_solve_time; the cut step returns
+  /// iteration after a read past t_start + max_solve_time, nor after a read from which the next
+  /// interval between reads (1.5 × the running average of the measured ones, kept across
+  /// updates) would end past it; the cut step returns
   /// Status::kTimeLimit with the previous plan shifted by one stage when that plan still keeps
   /// the hard rows (Δu box, acceleration, hard position/velocity) at the new state, else the
-  /// clamped IC fallback. update() then returns within the budget plus a margin of at most
-  /// time_check_interval solver iterations and the O(rows + H m²) check and prediction.
+  /// clamped IC fallback. update() then returns within the budget plus the error of that
+  /// estimate (at most time_check_interval solver iterations) and the O(rows + H m²) check and
+  /// prediction; an iteration dearer than the whole budget is tried once in some 200 updates.
   double max_solve_time = std::numeric_limits<double>::infinity();  // [s]
   int time_check_interval = 1;  ///< solver iterations between clock reads (with max_solve_time)
   /// Force feedthrough of the Δu box. The impedance law answers a change Δf of the measured

@@ -21,6 +21,8 @@ def _other_value(key, default):
         return [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
     if key == "backend":
         return "qpoases" if default == mpic.QpBackend.DUAL_ACTIVE_SET else "dual_active_set"
+    if key == "factorization":
+        return "range_space" if default == mpic.QpFactorization.NULL_SPACE else "null_space"
     if key in ("decouple", "lookahead_steps"):
         return 0 if default != 0 else 1
     if isinstance(default, bool):
@@ -37,6 +39,8 @@ def _same(key, got, want):
         return np.allclose(got, np.diag(want))
     if key == "backend":
         return got == (mpic.QpBackend.QPOASES if want == "qpoases" else mpic.QpBackend.DUAL_ACTIVE_SET)
+    if key == "factorization":
+        return got == getattr(mpic.QpFactorization, want.upper()) if isinstance(want, str) else got == want
     return got == pytest.approx(want)
 
 
@@ -53,7 +57,7 @@ def test_defaults_come_from_the_cpp_object():
         want = getattr(d, k)
         if k not in ("dt", "weight"):
             got = getattr(ctl, k)
-            assert (got == want.name.lower()) if k == "backend" else (got == want), k
+            assert (got == want.name.lower()) if k in ("backend", "factorization") else (got == want), k
         if k not in RESOLVED:
             b = getattr(built, k)
             assert (b is None and want is None) if k == "weight" else b == want, k
