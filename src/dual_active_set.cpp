@@ -19,6 +19,13 @@ namespace {
 constexpr double kInfD = std::numeric_limits<double>::infinity();
 // the largest tables of the range-space form
 constexpr double kRangeSpaceMaxBytes = 64.0 * 1024 * 1024;
+// The range-space functions stay out of line, so that the null-space form's hot functions
+// compile as they did before it existed.
+#if defined(__GNUC__)
+#define MPIC_OUT_OF_LINE __attribute__((noinline))
+#else
+#define MPIC_OUT_OF_LINE
+#endif
 
 inline void givens(double a, double b, double& c, double& s, double& h) {
   h = std::sqrt(a * a + b * b);  // the entries are O(1) here; hypot only when that over/underflows
@@ -168,7 +175,7 @@ bool DualActiveSetSolver::copy_warm_start(const QpSolver& from, int part) noexce
   return true;
 }
 
-void DualActiveSetSolver::build_range_tables() noexcept {
+MPIC_OUT_OF_LINE void DualActiveSetSolver::build_range_tables() noexcept {
   // bounds: L⁻¹e_i = row i of J0 = L⁻ᵀ, P⁻¹e_i = column i of P⁻¹
   for (int i = 0; i < n_; ++i) {
     W_.col(i) = J0_.row(i).transpose();
@@ -185,7 +192,7 @@ void DualActiveSetSolver::build_range_tables() noexcept {
   }
 }
 
-void DualActiveSetSolver::rs_directions(int p, double sgn, bool a_ready, bool want_step) {
+MPIC_OUT_OF_LINE void DualActiveSetSolver::rs_directions(int p, double sgn, bool a_ready, bool want_step) {
   const int qa = qa_;
   const auto wp = W_.col(p);
   if (!a_ready)
@@ -215,7 +222,7 @@ void DualActiveSetSolver::rs_directions(int p, double sgn, bool a_ready, bool wa
   for (int j = 0; j < qa; ++j) step_.noalias() -= (r_[j] * active_side_[j]) * V_.col(active_idx_[j]);
 }
 
-void DualActiveSetSolver::polish(const Bounds& b, VectorXd& x) {
+MPIC_OUT_OF_LINE void DualActiveSetSolver::polish(const Bounds& b, VectorXd& x) {
   // x = x_unc + Vₐu with RᵀR u = b − Nₐᵀx_unc, then one correction from the new residual (the
   // corrected seminormal equations: as accurate as the orthogonal form, O(n·q))
   const int qa = qa_;
@@ -361,20 +368,23 @@ void DualActiveSetSolver::rt_solve(int qa, VectorXd& v) const {
   }
 }
 
+MPIC_OUT_OF_LINE bool DualActiveSetSolver::rs_add_constraint(int qa) {
+  // R's new column [d₁; ‖d₂‖] (rs_directions): RᵀR gains the row and column of n⁺
+  const double rd = std::sqrt(dn2_);
+  if (!(rd > settings_.zero_tol)) return false;  // linearly dependent
+  R_.col(qa).head(qa) = d_.head(qa);
+  R_(qa, qa) = rd;
+  rinv_[qa] = 1.0 / rd;
+  return true;
+}
+
 bool DualActiveSetSolver::add_constraint(int qa) {
   // An orthogonal Q with Qᵀ d₂ = ‖d₂‖ e₁ (d = Jᵀ n⁺, d₂ = d[qa:]), applied to the columns of
   // J₂ = J[:, qa:]: J₂ ← J₂ Q keeps J Jᵀ = P⁻¹ and makes d[qa+1:] = 0 (G–I, sec. 3). Q is one
   // Householder reflection, I − τ v vᵀ: a product and a rank-one update, 4n(n−qa) flops.
   const int m2 = n_ - qa;
   if (m2 <= 0) return false;
-  if (rs_) {  // R's new column [d₁; ‖d₂‖] (rs_directions): RᵀR gains the row and column of n⁺
-    const double rd = std::sqrt(dn2_);
-    if (!(rd > settings_.zero_tol)) return false;  // linearly dependent
-    R_.col(qa).head(qa) = d_.head(qa);
-    R_(qa, qa) = rd;
-    rinv_[qa] = 1.0 / rd;
-    return true;
-  }
+  if (rs_) return rs_add_constraint(qa);
   const double alpha = d_[qa];
   const double sigma = m2 > 1 ? d_.tail(m2 - 1).squaredNorm() : 0.0;
   if (sigma > 0.0) {
@@ -409,6 +419,30 @@ bool DualActiveSetSolver::add_constraint(int qa) {
   return true;
 }
 
+// Rows col, col+1 of R (columns col..qa−2) rotated so that R(col+1, col) = 0; false when it
+// already is (no rotation).
+inline bool DualActiveSetSolver::rotate_r_rows(int col, int qa, double& c, double& s) {
+  const double a = R_(col, col), b = R_(col + 1, col);
+  if (b == 0.0) return false;
+  double h;
+  givens(a, b, c, s, h);
+  for (int cc = col; cc < qa - 1; ++cc) {
+    const double r1 = R_(col, cc), r2 = R_(col + 1, cc);
+    R_(col, cc) = c * r1 + s * r2;
+    R_(col + 1, cc) = -s * r1 + c * r2;
+  }
+  R_(col + 1, col) = 0.0;
+  return true;
+}
+
+MPIC_OUT_OF_LINE void DualActiveSetSolver::rs_drop_rotations(int k, int qa) {
+  for (int col = k; col < qa - 1; ++col) a_[col] = a_[col + 1];
+  double c, s;
+  for (int col = k; col < qa - 1; ++col) rotate_r_rows(col, qa, c, s);
+  R_.col(qa - 1).setZero();
+  for (int col = k; col < qa - 1; ++col) rinv_[col] = 1.0 / R_(col, col);
+}
+
 void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
   is_active_[active_idx_[k]] = 0;
   for (int col = k; col < qa - 1; ++col) {
@@ -417,23 +451,17 @@ void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
     const double* src = dst + n_;
     for (int i = 0; i <= col + 1; ++i) dst[i] = src[i];
     u_[col] = u_[col + 1];
-    if (rs_) a_[col] = a_[col + 1];  // a = NₐᵀP⁻¹n⁺ loses entry k with its column
     active_idx_[col] = active_idx_[col + 1];
     active_side_[col] = active_side_[col + 1];
   }
+  if (rs_) {  // the range-space form keeps R alone; a = NₐᵀP⁻¹n⁺ loses entry k
+    rs_drop_rotations(k, qa);
+    return;
+  }
   // R is now upper Hessenberg from column k: restore the triangle by row rotations.
   for (int col = k; col < qa - 1; ++col) {
-    const double a = R_(col, col), b = R_(col + 1, col);
-    if (b == 0.0) continue;
-    double c, s, h;
-    givens(a, b, c, s, h);
-    for (int cc = col; cc < qa - 1; ++cc) {
-      const double r1 = R_(col, cc), r2 = R_(col + 1, cc);
-      R_(col, cc) = c * r1 + s * r2;
-      R_(col + 1, cc) = -s * r1 + c * r2;
-    }
-    R_(col + 1, col) = 0.0;
-    if (rs_) continue;  // the range-space form keeps R alone
+    double c, s;
+    if (!rotate_r_rows(col, qa, c, s)) continue;
     j_rotated_ = true;
     // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
     J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));

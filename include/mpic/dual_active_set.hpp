@@ -114,6 +114,9 @@ class DualActiveSetSolver final : public QpSolver {
   // (r_), res = L⁻¹n⁺ − Wₐr with dn2_ = ‖res‖² = ‖d₂‖² (re-projected once when the
   // projection cancelled more than a digit), and, with want_step, step = P⁻¹n⁺ − Vₐr
   void rs_directions(int p, double sgn, bool a_ready, bool want_step);
+  bool rs_add_constraint(int qa);            // add_constraint in range space
+  void rs_drop_rotations(int k, int qa);     // drop_constraint's rotations in range space
+  bool rotate_r_rows(int col, int qa, double& c, double& s);
   // the solution recomputed on the final active set from x_unc (no drift of the iterations)
   void polish(const Bounds& b, Eigen::VectorXd& x);
 
