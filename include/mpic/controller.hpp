@@ -48,7 +48,7 @@ struct MpicSettings {
   Eigen::MatrixXd weight;              ///< R (m×m SPD), empty = identity
   QpBackend backend = QpBackend::kDualActiveSet;
   /// The built-in solver's factorization (QpFactorization): the same iterations either way, a
-  /// choice of speed, not of solution (docs/theory.md 8.10 has the measured trade-off).
+  /// choice of speed, not of solution (docs/theory.md 8.8 has the measured trade-off).
   QpFactorization factorization = QpFactorization::kNullSpace;
   int max_iterations = 0;              ///< QP iteration cap per QP (per axis on the split path); 0 = auto, 3·(variables + rows), ≥ 100
   double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)

@@ -29,7 +29,7 @@ enum class QpBackend : int {
 
 enum class QpStatus : int { kOptimal = 0, kInfeasible, kIterationLimit, kError, kTimeLimit };
 
-/// How the built-in dual active-set solver represents its active set (docs/theory.md, 8.10).
+/// How the built-in dual active-set solver represents its active set (docs/theory.md, 8.8).
 /// Both take the same iterations (the same constraint added or dropped at every step) and
 /// differ in round-off only; which one is faster depends on the active set's size q.
 enum class QpFactorization : int {
