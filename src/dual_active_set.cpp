@@ -83,7 +83,7 @@ void DualActiveSetSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSe
     const double nrm = G_.row(j).norm();
     row_tol_[j] = nrm > 0 ? settings_.feasibility_tol * nrm : kInfD;
   }
-  if (nc_ > 0) {
+  if (nc_ > 0 && !rs_) {  // (the range-space tables give these below)
     const MatrixXd GJ = G_ * J0_;  // row j: (L⁻¹ g_j)ᵀ, ‖·‖² = g_jᵀ P⁻¹ g_j
     for (int j = 0; j < nc_; ++j) {
       const double nn = GJ.row(j).norm();
@@ -439,8 +439,6 @@ MPIC_OUT_OF_LINE void DualActiveSetSolver::rs_drop_rotations(int k, int qa) {
   for (int col = k; col < qa - 1; ++col) a_[col] = a_[col + 1];
   double c, s;
   for (int col = k; col < qa - 1; ++col) rotate_r_rows(col, qa, c, s);
-  R_.col(qa - 1).setZero();
-  for (int col = k; col < qa - 1; ++col) rinv_[col] = 1.0 / R_(col, col);
 }
 
 void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
@@ -454,21 +452,21 @@ void DualActiveSetSolver::drop_constraint(int k, int qa, bool rotate_d) {
     active_idx_[col] = active_idx_[col + 1];
     active_side_[col] = active_side_[col + 1];
   }
+  // R is now upper Hessenberg from column k: restore the triangle by row rotations.
   if (rs_) {  // the range-space form keeps R alone; a = NₐᵀP⁻¹n⁺ loses entry k
     rs_drop_rotations(k, qa);
-    return;
-  }
-  // R is now upper Hessenberg from column k: restore the triangle by row rotations.
-  for (int col = k; col < qa - 1; ++col) {
-    double c, s;
-    if (!rotate_r_rows(col, qa, c, s)) continue;
-    j_rotated_ = true;
-    // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
-    J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
-    if (rotate_d) {  // d = Jᵀ n⁺ follows J: the same rotation of its entries (col, col+1)
-      const double d1 = d_[col], d2 = d_[col + 1];
-      d_[col] = c * d1 + s * d2;
-      d_[col + 1] = -s * d1 + c * d2;
+  } else {
+    for (int col = k; col < qa - 1; ++col) {
+      double c, s;
+      if (!rotate_r_rows(col, qa, c, s)) continue;
+      j_rotated_ = true;
+      // columns (col, col+1) of J: x₁ ← c x₁ + s x₂, x₂ ← −s x₁ + c x₂ (vectorized by Eigen)
+      J_.applyOnTheRight(col, col + 1, Eigen::JacobiRotation<double>(c, -s));
+      if (rotate_d) {  // d = Jᵀ n⁺ follows J: the same rotation of its entries (col, col+1)
+        const double d1 = d_[col], d2 = d_[col + 1];
+        d_[col] = c * d1 + s * d2;
+        d_[col + 1] = -s * d1 + c * d2;
+      }
     }
   }
   R_.col(qa - 1).setZero();

@@ -3,6 +3,7 @@
 
 #include <mpic/mpic.hpp>
 
+#include <cmath>
 #include <random>
 
 namespace mpic_test {
@@ -38,6 +39,41 @@ inline mpic::Limits paper_limits(bool soft) {
   L.acceleration_min[1] = -0.4;
   L.soft_position = soft;
   L.soft_velocity = soft;
+  return L;
+}
+
+/// n speed directions in the x-y plane, 360°/n apart (rows of 6 entries).
+inline Eigen::MatrixXd planar_directions(int n) {
+  Eigen::MatrixXd d = Eigen::MatrixXd::Zero(n, 6);
+  for (int j = 0; j < n; ++j) {
+    d(j, 0) = std::cos(j * 2.0 * M_PI / n);
+    d(j, 1) = std::sin(j * 2.0 * M_PI / n);
+  }
+  return d;
+}
+
+/// 12 speed directions in x, y, z: 30° apart in azimuth, at elevations −0.6, 0, 0.6 rad.
+inline Eigen::MatrixXd spatial_directions() {
+  Eigen::MatrixXd d = Eigen::MatrixXd::Zero(12, 6);
+  for (int j = 0; j < 12; ++j) {
+    const double a = j * M_PI / 6, b = (j % 3 - 1) * 0.6;
+    d(j, 0) = std::cos(a) * std::cos(b);
+    d(j, 1) = std::sin(a) * std::cos(b);
+    d(j, 2) = std::sin(b);
+  }
+  return d;
+}
+
+/// Safety rows of the solver tests: Δu box ±0.1, acceleration ±2, hard speed bound vmax along
+/// each row of dirs.
+inline mpic::Limits hard_speed_limits(const Eigen::MatrixXd& dirs, double vmax) {
+  mpic::Limits L(6);
+  L.delta_u_min.setConstant(-0.1);
+  L.delta_u_max.setConstant(0.1);
+  L.acceleration_min.setConstant(-2.0);
+  L.acceleration_max.setConstant(2.0);
+  L.soft_velocity = false;
+  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(dirs.rows(), vmax));
   return L;
 }
 

@@ -97,12 +97,7 @@ TEST(NoAlloc, RangeSpaceSafetyRowsBudgetAndNewImpedance) {
   // second QP), a time budget that cuts some solves, and a new impedance in place
   std::mt19937 rng(9);
   mpic::Limits L = mpic_test::paper_limits(false);
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
-  for (int j = 0; j < 8; ++j) {
-    dirs(j, 0) = std::cos(j * M_PI / 4);
-    dirs(j, 1) = std::sin(j * M_PI / 4);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  L.set_velocity_directions(mpic_test::planar_directions(8), Eigen::VectorXd::Constant(8, 0.05));
   mpic::MpicSettings s;
   s.horizon = 12;
   s.factorization = mpic::QpFactorization::kRangeSpace;
@@ -124,12 +119,7 @@ TEST(NoAlloc, RangeSpaceSafetyRowsBudgetAndNewImpedance) {
 
 TEST(NoAlloc, SafetyRowsTimestampsAndForceJumps) {
   mpic::Limits L = mpic_test::paper_limits(true);
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
-  for (int j = 0; j < 8; ++j) {
-    dirs(j, 0) = std::cos(j * M_PI / 4);
-    dirs(j, 1) = std::sin(j * M_PI / 4);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  L.set_velocity_directions(mpic_test::planar_directions(8), Eigen::VectorXd::Constant(8, 0.05));
   L.force_max.setConstant(20.0);
   mpic::MpicSettings s;
   s.max_force_jump = 50.0;
@@ -230,12 +220,7 @@ TEST(NoAlloc, TimeBudgetCutAndShiftedPlan) {
   // The cut path (kTimeLimit: shifted plan or fallback) allocates nothing either; a StepClock
   // makes every solve run out of time after a few clock reads.
   mpic::Limits L = mpic_test::paper_limits(false);
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
-  for (int j = 0; j < 8; ++j) {
-    dirs(j, 0) = std::cos(j * M_PI / 4);
-    dirs(j, 1) = std::sin(j * M_PI / 4);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.05));
+  L.set_velocity_directions(mpic_test::planar_directions(8), Eigen::VectorXd::Constant(8, 0.05));
   for (int decouple : {0, -1}) {
     mpic::MpicSettings s;
     s.horizon = 20;

@@ -564,20 +564,7 @@ TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
   // read max(2, D − 1), after (that read − 1)·check_every iterations. A solve that needs fewer
   // returns the very same solution as without a deadline.
   std::mt19937 rng(11);
-  mpic::Limits L(6);
-  L.delta_u_min.setConstant(-0.1);
-  L.delta_u_max.setConstant(0.1);
-  L.acceleration_min.setConstant(-2.0);
-  L.acceleration_max.setConstant(2.0);
-  L.soft_velocity = false;
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(12, 6);
-  for (int j = 0; j < 12; ++j) {
-    const double a = j * M_PI / 6, b = (j % 3 - 1) * 0.6;
-    dirs(j, 0) = std::cos(a) * std::cos(b);
-    dirs(j, 1) = std::sin(a) * std::cos(b);
-    dirs(j, 2) = std::sin(b);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(12, 0.2));
+  const mpic::Limits L = mpic_test::hard_speed_limits(mpic_test::spatial_directions(), 0.2);
   mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
                       mpic_test::random_spd(6, rng, 50, 500));
   mpic::MpicSettings s;
@@ -662,20 +649,7 @@ TEST(DualActiveSet, RangeSpaceTakesTheNullSpacesIterations) {
   // 1e-9, and each solution satisfies the KKT conditions to 1e-9. Then a new impedance in place
   // (update_hessian) against solvers set up afresh on it.
   std::mt19937 rng(5);
-  mpic::Limits L(6);
-  L.delta_u_min.setConstant(-0.1);
-  L.delta_u_max.setConstant(0.1);
-  L.acceleration_min.setConstant(-2.0);
-  L.acceleration_max.setConstant(2.0);
-  L.soft_velocity = false;
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(12, 6);
-  for (int j = 0; j < 12; ++j) {
-    const double a = j * M_PI / 6, b = (j % 3 - 1) * 0.6;
-    dirs(j, 0) = std::cos(a) * std::cos(b);
-    dirs(j, 1) = std::sin(a) * std::cos(b);
-    dirs(j, 2) = std::sin(b);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(12, 0.2));
+  const mpic::Limits L = mpic_test::hard_speed_limits(mpic_test::spatial_directions(), 0.2);
   int changes = 0, infeasible = 0, compared = 0;
   for (bool coupled : {true, false})
     for (int H : {5, 20}) {
@@ -764,18 +738,7 @@ TEST(DualActiveSet, DeadlineKnowsTheIntervalOfEarlierSolves) {
   // iterations and stops at the next read. Then the warm start: its read comes before the
   // restore, and a cut there keeps the active set for the next solve.
   std::mt19937 rng(13);
-  mpic::Limits L(6);
-  L.delta_u_min.setConstant(-0.1);
-  L.delta_u_max.setConstant(0.1);
-  L.acceleration_min.setConstant(-2.0);
-  L.acceleration_max.setConstant(2.0);
-  L.soft_velocity = false;
-  Eigen::MatrixXd dirs = Eigen::MatrixXd::Zero(8, 6);
-  for (int j = 0; j < 8; ++j) {
-    dirs(j, 0) = std::cos(j * M_PI / 4);
-    dirs(j, 1) = std::sin(j * M_PI / 4);
-  }
-  L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(8, 0.2));
+  const mpic::Limits L = mpic_test::hard_speed_limits(mpic_test::planar_directions(8), 0.2);
   mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
                       mpic_test::random_spd(6, rng, 50, 500));
   mpic::MpicSettings s;
