@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <random>
@@ -53,6 +54,22 @@ inline mpic::Impedance impedance(bool coupled) {
   Eigen::MatrixXd Mf = Q * M.asDiagonal() * Q.transpose(), Df = Q * D.asDiagonal() * Q.transpose(),
                   Kf = Q * K.asDiagonal() * Q.transpose();
   return mpic::Impedance(Mf, Df, Kf);
+}
+
+// The reference of the safety scenario at stage j of an update at time t: p_r,i = a sin(ω (t + j dt)
+// + 2 i) on x, y, z (a = 0.15 m, a ω = 0.94 m/s peak per axis); x_ref rows are [ṗ_r; p_r; 0] of
+// dimension 3m, u_ref rows p̈_r of dimension m.
+inline void safety_reference(int m, double t, double dt, mpic::RowMatrixXd& x_ref, mpic::RowMatrixXd& u_ref) {
+  x_ref.setZero();
+  u_ref.setZero();
+  const double a = 0.15, w = 0.94 / a;
+  for (int j = 0; j < x_ref.rows(); ++j)
+    for (int i = 0; i < 3; ++i) {
+      const double ph = w * (t + j * dt) + 2.0 * i;
+      x_ref(j, i) = a * w * std::cos(ph);        // ṗ_r [m/s]
+      x_ref(j, m + i) = a * std::sin(ph);        // p_r [m]
+      u_ref(j, i) = -a * w * w * std::sin(ph);   // p̈_r [m/s²]
+    }
 }
 
 // The speed polytope file of `mpic bench --scenario safety`: one row per face, six direction

@@ -73,21 +73,14 @@ mpic::Limits limits(const Scenario& sc) {
 }
 
 // Reference of stage j at time t: box scenario, rest at the origin; safety scenario,
-// p_r,i = a sin(ω t + φ_i) on x, y, z (a = 0.15 m, a ω = 0.94 m/s).
+// bench::safety_reference.
 void reference(const Scenario& sc, double t, double dt, mpic::MpicInput& in) {
-  in.x_ref.setZero();
-  in.u_ref.setZero();
-  if (!sc.safety) return;
-  const double a = 0.15, w = 0.94 / a;
-  for (int j = 0; j < in.x_ref.rows(); ++j) {
-    const double tj = t + j * dt;
-    for (int i = 0; i < 3; ++i) {
-      const double ph = w * tj + 2.0 * i;
-      in.x_ref(j, i) = a * w * std::cos(ph);        // ṗ_r [m/s]
-      in.x_ref(j, 6 + i) = a * std::sin(ph);        // p_r [m]
-      in.u_ref(j, i) = -a * w * w * std::sin(ph);   // p̈_r [m/s²]
-    }
+  if (!sc.safety) {
+    in.x_ref.setZero();
+    in.u_ref.setZero();
+    return;
   }
+  bench::safety_reference(6, t, dt, in.x_ref, in.u_ref);
 }
 
 // f_ext at step k (k < 0: warm-up).

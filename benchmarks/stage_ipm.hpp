@@ -163,8 +163,6 @@ class StageIpm {
     for (int k = 0; k <= H_; ++k) n_ineq_ += static_cast<int>(G_[k].rows());
   }
 
-  int horizon() const { return H_; }
-  int inequalities() const { return n_ineq_; }
   StageIpmSettings& settings() { return set_; }
   double slack() const { return z_[0][NX - 1]; }  ///< σ of the last solve
 

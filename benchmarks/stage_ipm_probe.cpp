@@ -41,20 +41,6 @@ struct Case {
   bool trace = false;          // print the iterations of the steps that did not converge
 };
 
-// p_r,i = a sin(ω t + 2 i) on x, y, z (a = 0.15 m, a ω = 0.94 m/s), as mpic_bench
-void reference(int m, double t, double dt, mpic::MpicInput& in) {
-  in.x_ref.setZero();
-  in.u_ref.setZero();
-  const double a = 0.15, w = 0.94 / a;
-  for (int j = 0; j < in.x_ref.rows(); ++j)
-    for (int i = 0; i < 3; ++i) {
-      const double ph = w * (t + j * dt) + 2.0 * i;
-      in.x_ref(j, i) = a * w * std::cos(ph);        // ṗ_r [m/s]
-      in.x_ref(j, m + i) = a * std::sin(ph);        // p_r [m]
-      in.u_ref(j, i) = -a * w * w * std::sin(ph);   // p̈_r [m/s²]
-    }
-}
-
 template <int M>
 int run(const Case& c) {
   const mpic::Impedance imp6 = bench::impedance(M == 6);
@@ -86,7 +72,7 @@ int run(const Case& c) {
   for (int k = -100; k < c.steps; ++k) {
     const double t = std::max(k, 0) * c.dt;
     x[2 * M] = (t >= 1.0 && t < 1.5) ? 40.0 : 0.0;  // f_x [N]
-    reference(M, t, c.dt, in);
+    bench::safety_reference(M, t, c.dt, in.x_ref, in.u_ref);
     in.x0 = x;
     in.u_prev = u;
     ctrl.update(in, out);

@@ -28,6 +28,15 @@ inline Eigen::MatrixXd random_spd(int m, std::mt19937& rng, double lo, double hi
   return Q * ev.asDiagonal() * Q.transpose();
 }
 
+/// A random coupled impedance of dimension m: SPD M_v, D_v, K_v with eigenvalues in [2, 5] kg,
+/// [30, 80] N s/m and [50, 500] N/m, drawn in that order.
+inline mpic::Impedance random_impedance(int m, std::mt19937& rng) {
+  const Eigen::MatrixXd M = random_spd(m, rng, 2, 5);
+  const Eigen::MatrixXd D = random_spd(m, rng, 30, 80);
+  const Eigen::MatrixXd K = random_spd(m, rng, 50, 500);
+  return mpic::Impedance(M, D, K);
+}
+
 /// The paper's limits: Δu box, p_x ≥ −0.006, v_x, v_y ≤ 0.02, a_y ≥ −0.4.
 inline mpic::Limits paper_limits(bool soft) {
   mpic::Limits L(6);

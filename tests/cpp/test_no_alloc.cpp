@@ -102,13 +102,10 @@ TEST(NoAlloc, RangeSpaceSafetyRowsBudgetAndNewImpedance) {
   s.horizon = 12;
   s.factorization = mpic::QpFactorization::kRangeSpace;
   s.max_solve_time = 20e-6;
-  mpic::MPIC ctrl(mpic::Impedance(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                                  mpic_test::random_spd(6, rng, 50, 500)),
-                  L, s);
+  mpic::MPIC ctrl(mpic_test::random_impedance(6, rng), L, s);
   EXPECT_FALSE(ctrl.decoupled());
   EXPECT_EQ(allocations_in_loop(ctrl, 400, 6, true), 0);
-  const mpic::Impedance imp2(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                             mpic_test::random_spd(6, rng, 50, 500));
+  const mpic::Impedance imp2 = mpic_test::random_impedance(6, rng);
   {
     Tracker t;
     ctrl.set_impedance(imp2);

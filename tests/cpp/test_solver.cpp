@@ -565,8 +565,7 @@ TEST(DualActiveSet, DeadlineStopsAtTheFirstExpiredClockRead) {
   // returns the very same solution as without a deadline.
   std::mt19937 rng(11);
   const mpic::Limits L = mpic_test::hard_speed_limits(mpic_test::spatial_directions(), 0.2);
-  mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                      mpic_test::random_spd(6, rng, 50, 500));
+  mpic::Impedance imp = mpic_test::random_impedance(6, rng);
   mpic::MpicSettings s;
   s.horizon = 10;
   mpic::MPIC ctrl(imp, L, s);
@@ -654,11 +653,9 @@ TEST(DualActiveSet, RangeSpaceTakesTheNullSpacesIterations) {
   for (bool coupled : {true, false})
     for (int H : {5, 20}) {
       const mpic::Impedance imp =
-          coupled ? mpic::Impedance(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                                    mpic_test::random_spd(6, rng, 50, 500))
+          coupled ? mpic_test::random_impedance(6, rng)
                   : mpic_test::paper_impedance();
-      const mpic::Impedance imp2(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                                 mpic_test::random_spd(6, rng, 50, 500));
+      const mpic::Impedance imp2 = mpic_test::random_impedance(6, rng);
       mpic::MpicSettings s;
       s.horizon = H;
       s.decouple = 0;
@@ -739,8 +736,7 @@ TEST(DualActiveSet, DeadlineKnowsTheIntervalOfEarlierSolves) {
   // restore, and a cut there keeps the active set for the next solve.
   std::mt19937 rng(13);
   const mpic::Limits L = mpic_test::hard_speed_limits(mpic_test::planar_directions(8), 0.2);
-  mpic::Impedance imp(mpic_test::random_spd(6, rng, 2, 5), mpic_test::random_spd(6, rng, 30, 80),
-                      mpic_test::random_spd(6, rng, 50, 500));
+  mpic::Impedance imp = mpic_test::random_impedance(6, rng);
   mpic::MpicSettings s;
   s.horizon = 10;
   mpic::MPIC ctrl(imp, L, s);

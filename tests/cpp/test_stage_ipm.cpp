@@ -21,8 +21,7 @@ void check_against_dual_active_set(bool coupled, double dt, int H, unsigned seed
                       K = Eigen::VectorXd::Constant(M, 300.0);
       return mpic::Impedance::diagonal(Mv, D, K);
     }
-    return mpic::Impedance(mpic_test::random_spd(M, rng, 2, 5), mpic_test::random_spd(M, rng, 30, 80),
-                           mpic_test::random_spd(M, rng, 50, 500));
+    return mpic_test::random_impedance(M, rng);
   }();
   mpic::Limits lim(M);
   lim.delta_u_min.setConstant(-0.1);
