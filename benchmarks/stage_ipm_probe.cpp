@@ -25,6 +25,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <string>
 #include <vector>
 #ifdef __linux__
@@ -184,8 +185,13 @@ int main(int argc, char** argv) {
       for (double Hd : horizons) {
         c.dt = dt;
         c.H = static_cast<int>(Hd);
-        const int rc = M == 3 ? run<3>(c) : run<6>(c);
-        if (rc) return rc;
+        try {
+          const int rc = M == 3 ? run<3>(c) : run<6>(c);
+          if (rc) return rc;
+        } catch (const std::exception& e) {  // a setup the library rejects (e.g. H < 1)
+          std::fprintf(stderr, "mpic_stage_ipm_probe: dt = %g, H = %d: %s\n", dt, c.H, e.what());
+          return 2;
+        }
       }
   return 0;
 }
