@@ -215,3 +215,20 @@ if(MPIC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests/cpp)
 endif()
+
+# ---------------------------------------------------------------------------
+# KUKA FRI (src/fri): the wire codec and client session; no dependency beyond the C++ library.
+# Bound as mpic._core.fri (bindings/fri.cpp).
+# ---------------------------------------------------------------------------
+set(MPIC_FRI_SOURCES src/fri/codec.cpp src/fri/client.cpp)
+add_library(mpic_fri STATIC ${MPIC_FRI_SOURCES})
+target_include_directories(mpic_fri PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${MPIC_INSTALL_PREFIX}/include>)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(mpic_fri PRIVATE -Wall -Wextra -Wpedantic)
+endif()
+if(MPIC_BUILD_PYTHON)
+  target_sources(_core PRIVATE bindings/fri.cpp)
+  target_link_libraries(_core PRIVATE mpic_fri)
+endif()

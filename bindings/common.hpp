@@ -136,5 +136,6 @@ struct PyMPIC {
 /// The arm controller (bindings/arm.cpp).
 void bind_arm(nb::module_& mod);
 void bind_sim(nb::module_& mod);
+void bind_fri(nb::module_& mod);
 
 }  // namespace mpic_py

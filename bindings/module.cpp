@@ -601,6 +601,7 @@ NB_MODULE(_core, mod) {
       "max_iterations"_a = 1000, "factorization"_a = "null_space",
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
       "P z + q = y[:n] + G' y[n:]. factorization: the built-in solver's QpFactorization.");
+  bind_fri(mod);  // bindings/fri.cpp
 #ifdef MPIC_WITH_ARM
   bind_arm(mod);  // bindings/arm.cpp
 #ifdef MPIC_WITH_MUJOCO

@@ -11,7 +11,7 @@ echo "== C++ tests"
 B=$(ls -td build/cp*/ 2>/dev/null | head -1 || true)
 if [ -n "$B" ] && [ -f "$B/CMakeCache.txt" ]; then
   cmake -S . -B "$B" -DMPIC_BUILD_TESTS=ON > build-cpp-tests.log 2>&1 || { cat build-cpp-tests.log; exit 1; }
-  TARGETS="--target mpic_tests"
+  TARGETS="--target mpic_tests --target mpic_fri_tests"
   grep -q "^MPIC_WITH_ARM:BOOL=ON" "$B/CMakeCache.txt" && TARGETS="$TARGETS --target mpic_arm_tests"
   grep -q "^MPIC_SIM_BUILT:INTERNAL=ON" "$B/CMakeCache.txt" && TARGETS="$TARGETS --target mpic_sim_tests"
   cmake --build "$B" -j2 $TARGETS >> build-cpp-tests.log 2>&1 || { tail -50 build-cpp-tests.log; exit 1; }

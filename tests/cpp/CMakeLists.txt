@@ -52,3 +52,9 @@ if(MPIC_WITH_ARM AND MPIC_SIM)
   set_target_properties(mpic_sim_tests PROPERTIES BUILD_RPATH "${MPIC_PINOCCHIO_LIBDIR};${qpOASES_LIBRARY_DIR}")
   gtest_discover_tests(mpic_sim_tests)
 endif()
+
+# The FRI codec and client session (src/fri): no dependency but the library itself.
+add_executable(mpic_fri_tests test_fri.cpp)
+target_link_libraries(mpic_fri_tests PRIVATE mpic_fri Eigen3::Eigen GTest::gtest GTest::gtest_main)
+target_compile_options(mpic_fri_tests PRIVATE -UNDEBUG)
+gtest_discover_tests(mpic_fri_tests)
