@@ -8,10 +8,14 @@
 #include <mpic/fri/client.hpp>
 #include <mpic/fri/codec.hpp>
 
+#include <cmath>
 #include <cstring>
 #include <string>
 
 #include "common.hpp"
+#ifdef MPIC_WITH_ARM
+#include "py_arm.hpp"
+#endif
 
 namespace mpic_py {
 namespace {
@@ -463,6 +467,36 @@ void bind_fri(nb::module_& mod) {
           return nb::make_tuple(fri::to_string(a), fri::to_string(b));
         },
         "data"_a, "version"_a);
+
+#ifdef MPIC_WITH_ARM
+  m.def(
+      "wrench_from_joint_torque",
+      [](PyArmController& c, In7 tau_ext, nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> out) {
+        // f = -(J J^T + 1e-9 I)^-1 J tau_ext with J of the controller's last step: the damped
+        // (J^T)^+ of a joint torque from the environment; no allocation (fixed-size Eigen)
+        if (tau_ext.shape(0) != 7 || out.shape(0) != 6 || c.ctrl.dof() != 7)
+          throw nb::value_error("wrench_from_joint_torque: tau_ext (7,), out (6,), a 7-joint controller");
+        const mpic::Matrix6Xd& J = c.ctrl.dynamics().J;
+        Eigen::Map<const Eigen::Matrix<double, 7, 1>> t(tau_ext.data());
+        Eigen::Map<Eigen::Matrix<double, 6, 1>> f(out.data());
+        bool finite = true;
+        for (int i = 0; i < 7; ++i) finite = finite && std::isfinite(t[i]);
+        if (J.cols() != 7 || !finite || !J.allFinite()) {
+          f.setZero();
+          return false;
+        }
+        Eigen::Matrix<double, 6, 6> A = J * J.transpose();
+        A.diagonal().array() += 1e-9;
+        Eigen::Matrix<double, 6, 1> b = J * t;
+        f = -A.ldlt().solve(b);
+        if (!f.allFinite()) f.setZero();
+        return true;
+      },
+      "arm_controller"_a, "tau_ext"_a, "out"_a,
+      "The FRI fallback wrench: out = -(J^T)^+ tau_ext (the wrench the ee exerts on the environment when "
+      "tau_ext = J^T F is the environment's torque on the joints), J of the arm controller's last step. "
+      "False (out = 0) for non-finite input or no step yet. No allocation.");
+#endif
 
   nb::class_<PyClient>(m, "FriClient",
                        "The client session: receive(datagram) -> 'ok' or the error; answer(tau, q) -> the "

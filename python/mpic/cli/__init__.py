@@ -22,6 +22,7 @@ commands:
   plot        the standard figures (path, p, v, u, f against time) of a CSV or MCAP log
   sweep       a task file over a parameter grid x Monte-Carlo seeds (local, Ray or Dask)
   run         IC / MPIC on a real robot: --robot franka --host HOST (pylibfranka, 1 kHz torque loop)
+  fri-sim     the robot side of KUKA FRI (MuJoCo iiwa 14) for mpic run --robot iiwa
 """
 
 _SIM = ("mujoco", "pinocchio", "scipy", "yaml", "pydantic", "tqdm")
@@ -35,7 +36,8 @@ COMMANDS = {
     "identify": ("identify", ("scipy",), ("sim",)),
     "plot": ("plot", ("matplotlib",), ("plots",)),
     "sweep": ("sweep", _SIM + ("pandas", "pyarrow", "matplotlib"), ("sweep",)),
-    "run": ("run", ("pylibfranka",), ("franka",)),
+    "run": ("run", (), ()),   # the driver checks its own (franka: pylibfranka)
+    "fri-sim": ("fri_sim", ("mujoco",), ("sim",)),
 }
 
 _HELP = {line.split()[0]: " ".join(line.split()[1:]) for line in USAGE.splitlines()

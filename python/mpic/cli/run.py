@@ -1,4 +1,6 @@
-"""``mpic run``: IC / MPIC on a real robot (the Franka FR3 through pylibfranka, or franky-sim)."""
+"""``mpic run``: IC / MPIC on a real robot: the Franka FR3 through pylibfranka (or franky-sim),
+or a KUKA LBR iiwa over FRI (or ``mpic fri-sim``); the driver comes from the registry
+:data:`mpic.drivers.base.DRIVERS`."""
 from __future__ import annotations
 
 import argparse
@@ -11,12 +13,15 @@ import sys
 import numpy as np
 
 from mpic import _core
+from mpic._extras import MissingExtra, require
+from mpic.drivers.base import DRIVERS
 from mpic.drivers.franka import DEFAULT_CUTOFF, DELTA_T, MAX_CUTOFF, FrankaDriver, default_limits
 from mpic.references import CircleReference
 
-DESCRIPTION = ("IC / MPIC on a real robot (Franka FR3 through pylibfranka, 1 kHz torque "
-               "loop), or on franky-sim. Default task: a small circle in x-y through the "
-               "start pose under MPIC with a velocity limit.")
+DESCRIPTION = ("IC / MPIC on a real robot: Franka FR3 through pylibfranka (1 kHz torque "
+               "loop) or franky-sim (--robot franka --host HOST), or a KUKA LBR iiwa over FRI in "
+               "torque mode or mpic fri-sim (--robot iiwa [--fri-port 30200]). Default task: a small "
+               "circle in x-y through the start pose under MPIC with a velocity limit.")
 
 
 def _num(ap, flag, text, lo=None, lo_open=False, hi=None, unit=""):
@@ -91,8 +96,22 @@ def _from_config(ap, path: str, dt: float):
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--robot", required=True, help="robot type: franka")
-    ap.add_argument("--host", required=True, help="robot address (franky-sim: 127.0.0.1)")
+    ap.add_argument("--robot", required=True, help=f"robot type: {' or '.join(DRIVERS)}")
+    ap.add_argument("--host", default=None, help="franka: robot address (franky-sim: 127.0.0.1)")
+    ap.add_argument("--fri-port", default="30200", help="iiwa: FRI UDP port to bind (default 30200)")
+    ap.add_argument("--fri-host", default=None, metavar="ADDR",
+                    help="iiwa: the robot controller's address; datagrams from any other source are "
+                         "dropped (default: lock onto the source of the first session datagram)")
+    ap.add_argument("--fri-version", default="auto", help="iiwa: auto, 1, 2.5 or 2.7 (default auto: "
+                                                          "detected from the first datagrams)")
+    ap.add_argument("--fri-timeout", default="10", help="iiwa: wait for the robot's first datagram [s]")
+    ap.add_argument("--rt-priority", default="0", help="iiwa: SCHED_FIFO priority 1..99 of the control "
+                                                       "process (0 = off, the default)")
+    ap.add_argument("--ft-host", default=None, metavar="ADDR", help="iiwa: ATI Net F/T box (RDT over UDP)")
+    ap.add_argument("--ft-port", default="49152", help="iiwa: RDT port of the F/T box (default 49152)")
+    ap.add_argument("--ft-counts", default=None, metavar="CPF,CPT",
+                    help="iiwa: counts per force and per torque unit of the F/T calibration (required "
+                         "with --ft-host; the box's netftapi2.xml cfgcpf, cfgcpt)")
     ap.add_argument("--config", default=None, help="task file (mpic.tasks.load_task)")
     ap.add_argument("--duration", default="5", help="run time [s] of robot time (default 5)")
     ap.add_argument("--out", default=None, help="CSV log (columns of mpic simulate)")
@@ -119,10 +138,20 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
-    """``mpic run --robot franka --host HOST [--config task.yaml] [--duration S] [--out LOG]``."""
+    """``mpic run --robot franka --host HOST [--config task.yaml] [--duration S] [--out LOG]``, or
+    ``mpic run --robot iiwa [--fri-port 30200] [--fri-host ADDR] ...``."""
 
-    if a.robot != "franka":
-        ap.error(f"--robot={a.robot!r}: unknown robot (supported: franka)")
+    if a.robot not in DRIVERS:
+        ap.error(f"--robot={a.robot!r}: unknown robot (supported: {', '.join(DRIVERS)})")
+    if a.robot == "iiwa":
+        return _run_iiwa(a, ap)
+    try:
+        require("mpic run --robot franka", ("pylibfranka",), ("franka",))
+    except MissingExtra as e:
+        print(e, file=sys.stderr)
+        return 2
+    if a.host is None:
+        ap.error("--robot franka needs --host HOST (franky-sim: 127.0.0.1)")
     if not a.host.strip() or any(c.isspace() for c in a.host):
         ap.error(f"--host={a.host!r}: expected a host name or IP address")
     duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
@@ -220,6 +249,120 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         print(f"mpic run: error: stopped after control exceptions: {st.errors}", file=sys.stderr)
         return 1
     return 0
+
+
+def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
+    """``mpic run --robot iiwa``: IC / MPIC on a KUKA LBR iiwa over FRI (or ``mpic fri-sim``)."""
+    from mpic.drivers.iiwa import IiwaDriver
+
+    if a.host is not None:
+        ap.error(f"--host={a.host!r}: a franka option; the iiwa is reached with --fri-port / --fri-host")
+    port = _int(ap, "--fri-port", a.fri_port, 1)
+    if port > 65535:
+        ap.error(f"--fri-port={a.fri_port!r}: must be <= 65535")
+    if a.fri_version not in ("auto", "1", "2.5", "2.7"):
+        ap.error(f"--fri-version={a.fri_version!r}: expected one of auto, 1, 2.5, 2.7")
+    rt = _int(ap, "--rt-priority", a.rt_priority, 0)
+    if rt > 99:
+        ap.error(f"--rt-priority={a.rt_priority!r}: must be <= 99")
+    timeout = _num(ap, "--fri-timeout", a.fri_timeout, lo=0.0, lo_open=True, unit="s")
+    duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
+    horizon = _int(ap, "--horizon", a.horizon, 1)
+    radius = _num(ap, "--radius", a.radius, lo=0.0, hi=0.1, unit="m")
+    period = _num(ap, "--period", a.period, lo=0.0, lo_open=True, unit="s")
+    vlim = _num(ap, "--velocity-limit", a.velocity_limit, lo=0.0, lo_open=True, hi=0.5, unit="m/s")
+    if a.controller not in ("mpic", "ic"):
+        ap.error(f"--controller={a.controller!r}: expected one of mpic, ic")
+    if a.wrench not in ("auto", "torque", "none"):
+        ap.error(f"--wrench={a.wrench!r}: expected auto, torque or none for the iiwa")
+    if radius > 0 and 2 * math.pi * radius / period > 0.25:
+        ap.error(f"--radius={a.radius!r} with --period={a.period!r}: reference speed "
+                 f"{2 * math.pi * radius / period:.3f} m/s exceeds 0.25 m/s (ISO 10218 reduced speed)")
+    ft = None
+    if a.ft_host is not None:
+        ft_port = _int(ap, "--ft-port", a.ft_port, 1)
+        if a.ft_counts is None:
+            ap.error("--ft-host needs --ft-counts CPF,CPT (counts per N and per N m of the F/T calibration)")
+        try:
+            cpf, cpt = (float(x) for x in a.ft_counts.split(","))
+        except ValueError:
+            ap.error(f"--ft-counts={a.ft_counts!r}: expected two numbers CPF,CPT")
+        if not (cpf > 0 and cpt > 0 and math.isfinite(cpf) and math.isfinite(cpt)):
+            ap.error(f"--ft-counts={a.ft_counts!r}: both must be finite and > 0")
+        from mpic.drivers.rdt import RdtClient
+        try:
+            ft = RdtClient(a.ft_host, ft_port, counts_per_force=cpf, counts_per_torque=cpt)
+        except (ValueError, OSError) as e:
+            print(f"mpic run: error: --ft-host={a.ft_host!r}: {e}", file=sys.stderr)
+            return 2
+    elif a.ft_counts is not None:
+        ap.error("--ft-counts: only with --ft-host")
+    if a.config is not None:
+        given = [f for f, v, dflt in (("--controller", a.controller, "mpic"), ("--horizon", a.horizon, "5"),
+                                      ("--radius", a.radius, "0.03"), ("--period", a.period, "4"),
+                                      ("--velocity-limit", a.velocity_limit, "0.04")) if v != dflt]
+        if given:
+            ap.error(f"--config={a.config!r}: the task file sets the controller and reference; "
+                     f"drop {', '.join(given)}")
+        _, reference, online = _from_config(ap, a.config, 0.002)      # checks the file now
+        controller = lambda dt: _from_config(ap, a.config, dt)[0]      # noqa: E731 - dt from the robot
+        task = f"task {a.config}"
+        limits = None
+    else:
+        online = {}
+        controller = a.controller
+        reference = (lambda p0: CircleReference(p0, radius, period)) if radius > 0 else None
+        limits = default_limits(vlim) if a.controller == "mpic" else None
+        task = (f"circle r={radius * 1e3:g} mm, {period:g} s/turn"
+                + (f", |v| <= {vlim * 1e3:g} mm/s per axis" if a.controller == "mpic" else ""))
+    if a.out is not None:
+        from mpic.logs.log import SimLog
+        try:
+            SimLog.check_path(a.out)
+        except ValueError as e:
+            ap.error(f"--out={a.out!r}: {e}")
+    try:
+        drv = IiwaDriver(port, a.fri_host, version=a.fri_version, controller=controller, reference=reference,
+                         horizon=horizon, limits=limits, ft=ft, wrench=a.wrench, timeout=timeout, rt_priority=rt, **online)
+    except (ValueError, RuntimeError) as e:
+        print(f"mpic run: error: {e}", file=sys.stderr)
+        return 2
+    print(f"waiting for the robot's FRI datagrams on UDP port {port}"
+          + (f" from {a.fri_host}" if a.fri_host else "") + f" ({task}, FRI version {a.fri_version})", flush=True)
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, drv.request_stop)
+        except ValueError:
+            pass
+    try:
+        log, st = drv.run(duration, a.out)
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+        if ft is not None:
+            ft.close()
+    q = st.quirks
+    if st.steps:
+        e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
+        vmax = np.abs(log.block("v")).max()
+        print(f"{st.steps} steps in {st.robot_time:.3f} s robot time ({st.rate:.0f} Hz), {st.wall_time:.2f} s "
+              f"wall; compute per tick median {np.median(st.compute) * 1e6:.1f} us, p99 "
+              f"{np.percentile(st.compute, 99) * 1e6:.1f} us, max {st.max_compute * 1e6:.1f} us", flush=True)
+        print(f"tracking |p - p_r|: max {e.max() * 1e3:.2f} mm, rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; "
+              f"peak |v_i| {vmax * 1e3:.1f} mm/s" + (f" (limit {vlim * 1e3:g})" if limits is not None else "")
+              + f"; wrench {st.wrench}" + (f"; log: {a.out}" if a.out else ""), flush=True)
+    fri = q.get("fri", {})
+    if fri:
+        print(f"FRI {q.get('version')}: {fri['accepted']} datagrams accepted, {fri['malformed']} malformed "
+              + (f"{fri['errors']} " if fri["errors"] else "") + f"{fri['answered']} answered; "
+              f"{q['foreign']} from other sources dropped"
+              + (f" ({', '.join(q['foreign_sources'])})" if q["foreign"] else ""), flush=True)
+    if ft is not None:
+        print(f"F/T: {ft.summary()}", flush=True)
+    line = f"mpic run: {st.end}" + (f" (exit {st.exit_code})" if st.exit_code else "")
+    print(line, file=sys.stderr if st.exit_code else sys.stdout, flush=True)
+    return st.exit_code
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,111 @@
+"""The driver lifecycle and the registry of ``mpic run --robot``.
+
+Every robot driver has the same five phases, whatever its transport:
+
+1. ``connect()``: open the robot's interface (pylibfranka's torque control; the FRI UDP port)
+   and wait for the first state;
+2. ``read_state()``: the next measured state (blocking on the robot's clock), or None when
+   the robot has ended the run;
+3. ``step(state)``: the control math, one :class:`mpic.ArmController` step (C++), nothing of
+   the transport;
+4. ``write(command)``: send the command of that state;
+5. ``stop()``: leave the robot in a safe state and close the interface.
+
+:meth:`Driver.run` is the loop over them for a duration, with the log (CSV or MCAP, the
+columns of ``mpic simulate`` plus the driver's own) and a :class:`RunStats`.  The math stays
+apart from the plumbing: ``step`` sees arrays only.
+
+:data:`DRIVERS` maps ``--robot`` names to ``module:class``; :func:`driver_class` imports one.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+
+__all__ = ["DRIVERS", "driver_class", "Driver", "RunStats", "set_realtime_priority"]
+
+#: ``mpic run --robot NAME`` -> the driver class (imported on demand: a driver's own
+#: dependencies, e.g. pylibfranka, are needed only when it is picked)
+DRIVERS = {
+    "franka": "mpic.drivers.franka:FrankaDriver",
+    "iiwa": "mpic.drivers.iiwa:IiwaDriver",
+}
+
+
+def driver_class(name: str):
+    """The driver class registered as ``name`` (ValueError naming the known ones)."""
+    if name not in DRIVERS:
+        raise ValueError(f"robot={name!r}: unknown robot (supported: {', '.join(DRIVERS)})")
+    mod, _, cls = DRIVERS[name].partition(":")
+    return getattr(importlib.import_module(mod), cls)
+
+
+@dataclass
+class RunStats:
+    """What one run did.  steps: control steps; robot_time: sum of the state periods [s];
+    wall_time [s]; missed: ticks the loop did not see; recoveries; quirks: robot-specific
+    checks at start; wrench: the wrench source used; errors: text of every error; ok:
+    finished without an unrecovered error; end: why the run ended (one line)."""
+    steps: int = 0                  # control steps run
+    robot_time: float = 0.0         # [s], the sum of the robot's state periods
+    wall_time: float = 0.0          # [s]
+    missed: int = 0                 # ticks the loop did not see
+    recoveries: int = 0             # automatic error recoveries
+    quirks: dict = field(default_factory=dict)
+    wrench: str = ""                # the wrench source in use
+    errors: list = field(default_factory=list)
+    max_compute: float = 0.0        # [s], the longest tick
+    compute: list = field(default_factory=list)   # per-tick compute time [s]
+    ok: bool = False
+    end: str = ""                   # why the run ended
+    exit_code: int = 0              # what the CLI returns
+
+    @property
+    def rate(self) -> float:
+        """Control steps per second of robot time [Hz]."""
+        return self.steps / self.robot_time if self.robot_time > 0 else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Robot time per wall time (1 = real time)."""
+        return self.robot_time / self.wall_time if self.wall_time > 0 else 0.0
+
+
+def set_realtime_priority(priority: int, say=print) -> bool:
+    """SCHED_FIFO at ``priority`` (1..99) for this process, as a robot loop should run; 0 = leave
+    the scheduler alone.  Prints one line and returns False when the system refuses it."""
+    if not priority:
+        return False
+    import os
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        return True
+    except (AttributeError, OSError, ValueError) as e:
+        say(f"warning: real-time priority {priority} (SCHED_FIFO) refused: {e}; running without it")
+        return False
+
+
+class Driver:
+    """The lifecycle every driver implements (see the module docstring)."""
+
+    #: the ``--robot`` name
+    name = ""
+
+    def connect(self) -> None:
+        raise NotImplementedError
+
+    def read_state(self):
+        raise NotImplementedError
+
+    def step(self, state):
+        raise NotImplementedError
+
+    def write(self, command) -> None:
+        raise NotImplementedError
+
+    def stop(self) -> None:
+        raise NotImplementedError
+
+    def request_stop(self, *_):
+        """Finish at the next step (signal handler)."""
+        self._stop = True

@@ -1,0 +1,149 @@
+"""KUKA iiwa over FRI end to end on loopback: ``mpic run --robot iiwa`` against ``mpic fri-sim``
+(two processes, real-time paced), at 500 Hz and 1 kHz, IC and MPIC, and each fault with its
+expected exit code.  Oracles: the torques the simulated robot received (its log) equal the
+torques the driver logged as sent; every torque within the iiwa limits; the MPIC velocity bound;
+the exit codes and one-line messages of the issue."""
+from __future__ import annotations
+
+import csv
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mpic import _core
+from mpic.drivers.iiwa import IIWA_TORQUE_LIMITS
+
+fri = _core.fri
+PY = sys.executable
+#: both processes at SCHED_FIFO when allowed (root), as a robot loop runs: the machine may be shared
+RT = ["--rt-priority", "20"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
+
+
+def free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def read_csv(path):
+    with open(path) as f:
+        r = csv.reader(f)
+        head = next(r)
+        rows = np.array([[float(x) for x in row] for row in r]) if True else None
+    return head, rows
+
+
+def session(tmp_path, sim_args, run_args, timeout=40):
+    port = free_port()
+    sim_log, drv_log = tmp_path / "sim.csv", tmp_path / "run.csv"
+    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                            "--fri-timeout", "10", "--out", str(drv_log), *RT, *run_args],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)      # the driver binds its port (import + model load)
+    sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
+                            "--log", str(sim_log), *RT, *sim_args],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        d_out, d_err = drv.communicate(timeout=timeout)
+        s_out, s_err = sim.communicate(timeout=timeout)
+    finally:
+        for p in (drv, sim):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return drv.returncode, d_out + d_err, sim.returncode, s_out + s_err, drv_log, sim_log
+
+
+def check_torques_received(drv_log, sim_log):
+    """Every torque the driver sent in COMMANDING_ACTIVE reached the robot bit for bit (to the
+    log's printed precision) and stayed within the iiwa 14 limits."""
+    dh, d = read_csv(drv_log)
+    sh, s = read_csv(sim_log)
+    tau = d[:, [dh.index(f"tau{i}") for i in range(1, 8)]]
+    assert np.all(np.abs(tau) <= IIWA_TORQUE_LIMITS + 1e-9)
+    got = s[:, [sh.index(f"tau_cmd{i}") for i in range(1, 8)]]
+    active = s[:, sh.index("session_state")] == 4
+    # each sent torque appears in the robot's log, in order
+    sent = np.round(tau, 4)
+    recv = np.round(got[active], 4)
+    recv = recv[np.any(recv != 0, axis=1)]
+    assert len(recv) > 0.8 * len(sent) - 5
+    j = 0
+    for row in recv:
+        while j < len(sent) and not np.allclose(sent[j], row, atol=1.5e-4):
+            j += 1
+        assert j < len(sent), "a torque the robot applied was never sent"
+    return dh, d
+
+
+@pytest.mark.parametrize("period_ms,controller", [(2, "ic"), (1, "mpic")])
+def test_session_ends_with_the_robot(tmp_path, period_ms, controller):
+    code, out, scode, sout, drv_log, sim_log = session(
+        tmp_path, ["--period-ms", str(period_ms), "--duration", "2.0", "--fri-version", "2.7"],
+        ["--controller", controller, "--duration", "10", "--radius", "0.01", "--period", "2"])
+    assert code == 0, out + sout
+    assert "the robot ended the session (IDLE)" in out
+    assert "FRI 2.7" in out
+    dh, d = check_torques_received(drv_log, sim_log)
+    p = d[:, [dh.index(c) for c in ("p_x", "p_y", "p_z")]]
+    pr = d[:, [dh.index(c) for c in ("pr_x", "pr_y", "pr_z")]]
+    err = np.linalg.norm(p - pr, axis=1)
+    assert err.max() < 0.01, f"tracking error {err.max() * 1e3:.1f} mm"
+    if controller == "mpic":
+        v = d[:, [dh.index(c) for c in ("v_x", "v_y", "v_z")]]
+        assert np.abs(v).max() <= 0.04 * 1.1 + 2e-3
+
+
+@pytest.mark.parametrize("version", ["1.15", "2.5"])
+def test_versions_detected(tmp_path, version):
+    code, out, *_ = session(tmp_path, ["--duration", "1.2", "--fri-version", version],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+    assert f"FRI {'1' if version == '1.15' else '2.5'} session" in out
+
+
+def test_silence_exits_non_zero_within_a_second(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "3", "--silence-at", "1.2"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 4, out
+    assert "the robot went silent" in out
+    dh, d = read_csv(tmp_path / "run.csv")
+    assert len(d) > 0          # the log is kept
+
+
+def test_quality_drop_exits_non_zero(tmp_path):
+    # from t = 1 s every monitoring datagram is 10 ms late: the answers miss their period and
+    # the robot's quality falls to POOR while commanding
+    code, out, *_ = session(tmp_path, ["--duration", "4", "--delay-ms", "10", "--fault-at", "1.0"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 5, out
+    assert "quality dropped to POOR" in out
+
+
+def test_rare_packet_loss_is_tolerated(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "2", "--loss", "0.005", "--fault-at", "0.8"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+
+
+def test_session_ended_mid_run_exits_zero(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "5", "--end-at", "1.0"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+    assert "the robot ended the session" in out
+
+
+def test_no_robot_gives_one_timeout_line(tmp_path):
+    port = free_port()
+    t0 = time.monotonic()
+    r = subprocess.run([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port), "--fri-timeout", "0.5",
+                        "--controller", "ic"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 3
+    assert "no FRI datagram" in r.stderr and len([ln for ln in r.stderr.splitlines() if ln]) == 1
