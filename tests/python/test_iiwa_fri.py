@@ -147,3 +147,94 @@ def test_no_robot_gives_one_timeout_line(tmp_path):
                         "--controller", "ic"], capture_output=True, text=True, timeout=30)
     assert r.returncode == 3
     assert "no FRI datagram" in r.stderr and len([ln for ln in r.stderr.splitlines() if ln]) == 1
+
+
+def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
+    """--fri-host 127.0.0.2 (loopback has all of 127/8: the robot gets an address of its own):
+    the robot's datagrams are accepted, a third party on 127.0.0.3 sending valid monitoring
+    datagrams is dropped, counted and never answered; the F/T sensor is read over RDT."""
+    port, ft_port = free_port(), free_port()
+    drv_log, sim_log = tmp_path / "run.csv", tmp_path / "sim.csv"
+    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                            "--fri-host", "127.0.0.2", "--fri-timeout", "10", "--out", str(drv_log), *RT,
+                            "--controller", "ic", "--duration", "10", "--ft-host", "127.0.0.2",
+                            "--ft-port", str(ft_port), "--ft-counts", "1000000,1000000"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
+                            "--bind", "127.0.0.2", "--duration", "2", "--log", str(sim_log),
+                            "--ft-port", str(ft_port), *RT],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.bind(("127.0.0.3", 0))
+    intruder.settimeout(0.01)
+    msg = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": 1,
+                      "reflectedSequenceCounter": 0},
+           "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1}}
+    answers = 0
+    try:
+        t_end = time.monotonic() + 2.5
+        time.sleep(0.8)
+        while time.monotonic() < t_end:
+            intruder.sendto(fri.encode_monitoring(msg, "2.7"), ("127.0.0.1", port))
+            try:
+                intruder.recvfrom(2048)
+                answers += 1
+            except socket.timeout:
+                pass
+        d_out, d_err = drv.communicate(timeout=40)
+        s_out, s_err = sim.communicate(timeout=40)
+    finally:
+        intruder.close()
+        for p in (drv, sim):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    out = d_out + d_err
+    assert drv.returncode == 0, out + s_out + s_err
+    assert answers == 0
+    line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
+    dropped = int(line.split(";")[1].split()[0])
+    assert dropped > 10 and "127.0.0.3" in line
+    ft_line = [ln for ln in out.splitlines() if ln.startswith("F/T:")][0]
+    assert int(ft_line.split()[1]) > 100, ft_line           # RDT records read
+    dh, d = read_csv(drv_log)
+    f = d[:, [dh.index(c) for c in ("f_x", "f_y", "f_z")]]
+    assert np.abs(f).max() < 2.0        # free space: the tared sensor reads ~0 once the tool weight is modelled
+
+
+def test_rdt_client_flags():
+    """Status word, sequence gaps, stale records and a foreign sender, against a fake box."""
+    from mpic.drivers.rdt import GAP, STALE, STATUS, RdtClient, parse_record, request
+    box = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    box.bind(("127.0.0.2", 0))
+    box.settimeout(2)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.3", 0))
+    c = RdtClient("127.0.0.2", box.getsockname()[1], counts_per_force=1e6, counts_per_torque=2e6, stale_ticks=3)
+    try:
+        req, host = box.recvfrom(64)
+        assert req == request(2, 0)
+        rec = lambda seq, status, counts: __import__("struct").pack(">III6i", seq, seq * 4, status, *counts)  # noqa: E731
+        box.sendto(rec(1, 0, [1000000, -2000000, 500000, 2000000, 0, -1000000]), host)
+        time.sleep(0.02)
+        w = c.read()
+        assert np.allclose(w, [1.0, -2.0, 0.5, 1.0, 0.0, -0.5]) and c.flags == 0
+        box.sendto(rec(3, 0, [0] * 6), host)                        # rdt_sequence 1 -> 3: a gap
+        time.sleep(0.02)
+        c.read()
+        assert c.flags & GAP and c.gaps == 1
+        box.sendto(rec(4, 0x80000000, [9] * 6), host)               # nonzero status: wrench held
+        time.sleep(0.02)
+        w = c.read()
+        assert c.flags & STATUS and np.allclose(w, 0.0)
+        other.sendto(rec(5, 0, [7000000] * 6), ("127.0.0.1", c.sock.getsockname()[1]))
+        time.sleep(0.02)
+        for _ in range(3):
+            w = c.read()
+        assert c.foreign == 1 and c.flags & STALE and np.allclose(w, 0.0)
+        assert parse_record(rec(9, 0, [1, 2, 3, 4, 5, 6]))[3] == (1, 2, 3, 4, 5, 6)
+    finally:
+        c.close()
+        box.close()
+        other.close()
