@@ -167,6 +167,7 @@ class IiwaDriver(Driver):
         self.peer = None            # the locked robot address (ip, port)
         self.foreign = 0            # datagrams from other sources, dropped
         self.foreign_sources = set()
+        self.t_rx = 0.0             # when the last datagram was seen (perf_counter)
         self.dt = None
         self._stop = False
         self._state = _State()
@@ -229,6 +230,7 @@ class IiwaDriver(Driver):
             r, _, _ = select.select((s,), (), (), max(0.0, timeout))
             if not r:
                 return None, None
+            self.t_rx = time.perf_counter()       # a datagram is there: the tick's compute starts
             try:
                 data, src = s.recvfrom(2048)
             except (BlockingIOError, InterruptedError):
@@ -445,7 +447,7 @@ class IiwaDriver(Driver):
                 wait = self.silence if commanding else self.timeout
                 left = wait - (mono() - last_rx)
                 result = self.read_state(max(0.0, left)) if left > 0 else None
-                tc = pc()
+                tc = self.t_rx            # receive -> decode -> step -> encode -> send
                 if result is None:
                     if mono() - last_rx >= wait:
                         if commanding:
