@@ -89,7 +89,6 @@ import importlib.util
 import math
 import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -98,6 +97,7 @@ import numpy as np
 from mpic import _core
 from mpic._core import ArmFlag
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
+from mpic.drivers.base import Driver, RunStats
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
 from mpic.references import CircleReference, ConstantReference, Reference, ReferenceTable
 
@@ -255,35 +255,6 @@ class LibfrankaDynamics:
 
 
 # ------------------------------------------------------------------------ driver
-@dataclass
-class RunStats:
-    """What one run did.  steps: control steps; robot_time: sum of the state periods [s];
-    wall_time [s]; missed: ticks the loop did not see (period > 1 ms); recoveries;
-    quirks: :func:`detect_franky_sim` at start; wrench: the wrench source used;
-    errors: text of every control exception; ok: finished without an unrecovered error."""
-    steps: int = 0                  # control steps run
-    robot_time: float = 0.0         # [s], the sum of the robot's state periods
-    wall_time: float = 0.0          # [s]
-    missed: int = 0                 # ticks the loop did not see
-    recoveries: int = 0             # automatic error recoveries
-    quirks: dict = field(default_factory=dict)      # detect_franky_sim() at the start
-    wrench: str = ""                # the wrench source in use
-    errors: list = field(default_factory=list)      # text of every control exception
-    max_compute: float = 0.0        # [s], the longest tick
-    compute: list = field(default_factory=list)   # per-tick compute time [s]
-    ok: bool = False
-
-    @property
-    def rate(self) -> float:
-        """Control steps per second of robot time [Hz] (1000 = every tick)."""
-        return self.steps / self.robot_time if self.robot_time > 0 else 0.0
-
-    @property
-    def realtime_factor(self) -> float:
-        """Robot (simulated) time per wall time (1 = real time)."""
-        return self.robot_time / self.wall_time if self.wall_time > 0 else 0.0
-
-
 def default_limits(vmax: float):
     core = _core
     lim = core.Limits(M_TASK)
@@ -292,8 +263,12 @@ def default_limits(vmax: float):
     return lim
 
 
-class FrankaDriver:
+class FrankaDriver(Driver):
     """IC / MPIC on a Franka FR3 through pylibfranka's torque interface.
+
+    Lifecycle (:class:`mpic.drivers.base.Driver`): ``connect()`` starts the torque control,
+    ``read_state()`` is ``readOnce()``, ``step(state, t, period)`` the arm controller step,
+    ``write(cmd)`` is ``writeOnce()``, ``stop()`` stops the robot; ``run()`` loops over them.
 
     host: robot (or franky-sim) address; robot: an already connected ``pylibfranka.Robot``
     (or a stand-in with the same methods) instead of host.
@@ -438,9 +413,23 @@ class FrankaDriver:
             arm.posture = (self.q0, self.kp_posture, self.kd_posture)
         return arm
 
-    def request_stop(self, *_):
-        """Finish the motion at the next step (signal handler)."""
-        self._stop = True
+    name = "franka"
+
+    # ------------------------------------------------------------------ lifecycle
+    def connect(self) -> None:
+        """Start pylibfranka's torque control (the active control interface)."""
+        self._active = self.robot.start_torque_control()
+
+    def read_state(self):
+        """(state, period [s]) of the next robot packet (blocks on the robot's 1 kHz clock)."""
+        state, period = self._active.readOnce()
+        return state, period.to_sec()
+
+    def write(self, command) -> None:
+        self._active.writeOnce(command)
+
+    def stop(self) -> None:
+        self.robot.stop()
 
     # ------------------------------------------------------------------
     def _wrench(self, state, J):
@@ -483,7 +472,7 @@ class FrankaDriver:
                              f"last_motion_errors: {last}")
                     if stats.recoveries >= self.max_recoveries:
                         self.say(f"giving up after {stats.recoveries} recoveries: stopping the robot")
-                        robot.stop()
+                        self.stop()
                         break
                     robot.automatic_error_recovery()
                     stats.recoveries += 1
@@ -498,7 +487,7 @@ class FrankaDriver:
                              f"done; holding the pose reached for the rest of the run")
         except Exception:
             try:
-                robot.stop()
+                self.stop()
             finally:
                 log.close()
             raise
@@ -523,12 +512,11 @@ class FrankaDriver:
         v_last = None
         nan = float("nan")
         pc = time.perf_counter
-        active = self.robot.start_torque_control()
+        self.connect()
         first = True
         while True:
-            state, period = active.readOnce()
+            state, period = self.read_state()
             tc = pc()
-            period = period.to_sec()
             if first:
                 period, first = 0.0, False
             elif period > 1.5 * dt:
@@ -538,28 +526,15 @@ class FrankaDriver:
             q, dq = state.q, state.dq                  # lists: the step reads them without numpy
             if arrays:
                 q, dq = np.asarray(q, float), np.asarray(dq, float)
-            terms = None if libfranka is None else libfranka.terms(dq, state, period if period > 0 else dt)
-            if need_J:      # (J^T)^+ tau_ext needs J at this q before the step
-                J = terms["J"] if terms is not None else self._jacobian(q, dq)
-            else:
-                J = None
-            f = self._wrench(state, J)
             table.reference = self.reference
-            P, V, A = table.at(int(round(t / dt)))     # robot time is a whole number of ticks
-            if vi is not None:                         # online impedance (+ tank), as in simulation
-                imp_new = vi.update(t, f, arm, q, dq, P[0], V[0])
-                if imp_new is not None:
-                    arm.set_impedance(imp_new)
-            # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
-            # libfranka's low-pass and rate limit on the robot's last command tau_J_d
-            out = arm.step(nan, q, dq, f, P, V, A, tau_last=state.tau_J_d, dynamics=terms)
+            out, f, P, V, A = self.step(state, t, period, q, dq, table)
             tau = out.tau
             done = self._stop or t + dt > duration + 1e-9
             cmd = pf.Torques(tau)
             if done:
                 cmd.motion_finished = True
             compute = pc() - tc                          # measurement in -> command out
-            active.writeOnce(cmd)
+            self.write(cmd)
             stats.steps += 1
             p, v, u = out.p, out.v, out.u
             self.last_p = p
@@ -580,6 +555,27 @@ class FrankaDriver:
             stats.compute.append(compute)
             if done:
                 return
+
+    def step(self, state, t: float, period: float, q, dq, table):
+        """The control math of one packet: (ArmOutput, f_ext, P, V, A).  q, dq: the packet's
+        joint state (lists, or arrays when a term needs them); table: the reference rows."""
+        libfranka, arm, dt = self.libfranka, self.arm_controller, self.dt
+        terms = None if libfranka is None else libfranka.terms(dq, state, period if period > 0 else dt)
+        if self.wrench == "torque":      # (J^T)^+ tau_ext needs J at this q before the step
+            J = terms["J"] if terms is not None else self._jacobian(q, dq)
+        else:
+            J = None
+        f = self._wrench(state, J)
+        P, V, A = table.at(int(round(t / dt)))     # robot time is a whole number of ticks
+        vi = self.variable_impedance
+        if vi is not None:                         # online impedance (+ tank), as in simulation
+            imp_new = vi.update(t, f, arm, q, dq, P[0], V[0])
+            if imp_new is not None:
+                arm.set_impedance(imp_new)
+        # the C++ step: IC / MPIC, eqs. 1-4 (no G: the robot adds it), torque limits,
+        # libfranka's low-pass and rate limit on the robot's last command tau_J_d
+        out = arm.step(float("nan"), q, dq, f, P, V, A, tau_last=state.tau_J_d, dynamics=terms)
+        return out, f, P, V, A
 
     def _jacobian(self, q, dq) -> np.ndarray:
         """J (6x7, base axes) at q from the arm controller's model."""
