@@ -1,0 +1,96 @@
+"""``mpic fri-sim``'s stops, against a minimal FRI client written on the codec alone: a joint
+torque beyond the iiwa 14 limit, and commanded joint positions far from the measured ones, end
+commanding with a safety stop; the receive multiplier sets the answer rate."""
+from __future__ import annotations
+
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mpic import _core
+
+fri = _core.fri
+RT = ["--rt-priority", "20"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
+
+
+def run_client(sim_args, tau=None, dq_cmd=None, seconds=6.0):
+    """A bare client: answers as the vendor client would, with ``tau`` / q + ``dq_cmd`` in
+    COMMANDING_ACTIVE.  Returns (states seen, safety states seen, answers, sim output)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    if RT:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        except OSError:
+            pass
+    sim = subprocess.Popen([sys.executable, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
+                            *RT, *sim_args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    c = fri.FriClient("auto", "ipo")
+    states, safety, answers = [], [], 0
+    t_end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < t_end:
+            r, _, _ = select.select((s,), (), (), 0.5)
+            if not r:
+                if sim.poll() is not None:
+                    break
+                continue
+            data, src = s.recvfrom(2048)
+            if c.receive(data) != "ok":
+                continue
+            states.append(c.session_state)
+            safety.append(c.message.get("robotInfo", {}).get("safetyState", 0))
+            if c.session_state == 0:
+                break
+            if c.answer_due:
+                q = None
+                if c.session_state == 4 and dq_cmd is not None:
+                    q = np.array(c.measured_position) + dq_cmd
+                s.sendto(c.answer(tau if c.session_state == 4 else None, q), src)
+                answers += 1
+        out, _ = sim.communicate(timeout=30)
+    finally:
+        if RT:
+            try:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+        s.close()
+    return np.array(states), np.array(safety), answers, out
+
+
+def test_torque_limit_stop():
+    tau = np.zeros(7)
+    tau[5] = 39.9 + 10.0          # joint 6: 40 N m limit, gravity ~0 at home
+    states, safety, _, out = run_client(["--duration", "2"], tau=tau)
+    assert 4 in states, out
+    k = int(np.argmax(states == 4))
+    after = states[k:]
+    assert 2 in after and np.any(safety[k:] == 1), out
+    assert "torque" in out and "beyond the limit" in out
+
+
+def test_position_check_stop():
+    states, safety, _, out = run_client(["--duration", "2", "--position-tolerance", "0.05"],
+                                        tau=np.zeros(7), dq_cmd=np.r_[0.0, 0.0, 0.0, 0.2, 0, 0, 0])
+    assert 4 in states and np.any(safety == 1), out
+    assert "commanded joint position 4" in out
+
+
+@pytest.mark.parametrize("mult", [2, 3])
+def test_receive_multiplier_sets_the_answer_rate(mult):
+    states, safety, answers, out = run_client(["--duration", "1.5", "--receive-multiplier", str(mult)],
+                                              tau=np.zeros(7))
+    n = int(np.sum(states != 0))
+    assert abs(answers - n // mult) <= 1, (answers, n)
+    assert 4 in states, out               # the robot reached commanding with 1/N answers
