@@ -238,3 +238,40 @@ def test_rdt_client_flags():
         c.close()
         box.close()
         other.close()
+
+
+def test_position_constraint_over_fri(tmp_path):
+    """The paper's case 2 in kind, over FRI: a reference 20 mm behind the start in x; IC follows
+    it, MPIC with p_x >= p0_x - 6 mm holds the bound (its tolerance in mpic reproduce: 0.5 mm)."""
+    import mpic
+    from mpic import paper
+    from mpic.drivers.iiwa import IiwaDriver, iiwa_arm_model
+    from mpic.references import ConstantReference
+    from mpic.experiments.bench_drivers import HOME
+    _, x0 = iiwa_arm_model().frame_placement(HOME)
+    bound = x0[0] - 0.006
+    out = {}
+    for kind in ("ic", "mpic"):
+        port = free_port()
+        sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}", "--duration",
+                                "3.5", *RT], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            def controller(dt, kind=kind):
+                if kind == "ic":
+                    return "ic"
+                L = mpic.Limits(6)
+                L.position_min[0] = bound
+                L.delta_u_min, L.delta_u_max = -0.5, 0.5
+                return mpic.MPIC(paper.impedance(), dt=dt, horizon=5, limits=L)
+            spec = "ic" if kind == "ic" else controller
+            drv = IiwaDriver(port, controller=spec, log=lambda s: None,
+                             reference=lambda p0: ConstantReference(p0 - np.r_[0.02, 0, 0, 0, 0, 0]),
+                             rt_priority=20 if RT else 0)
+            log, st = drv.run(10.0, tmp_path / f"{kind}.csv")
+        finally:
+            sim.communicate(timeout=30)
+        assert st.exit_code == 0, st.end
+        out[kind] = float(log["p_x"][: log.n].min())
+    print(f"min p_x - p0_x: IC {1e3 * (out['ic'] - x0[0]):.2f} mm, MPIC {1e3 * (out['mpic'] - x0[0]):.2f} mm")
+    assert out["ic"] < bound - 0.008, out            # without the constraint the arm goes past it
+    assert out["mpic"] >= bound - 0.5e-3, out

@@ -71,18 +71,26 @@ class RunStats:
         return self.robot_time / self.wall_time if self.wall_time > 0 else 0.0
 
 
-def set_realtime_priority(priority: int, say=print) -> bool:
+def set_realtime_priority(priority: int, say=print):
     """SCHED_FIFO at ``priority`` (1..99) for this process, as a robot loop should run; 0 = leave
-    the scheduler alone.  Prints one line and returns False when the system refuses it."""
+    the scheduler alone.  Returns a function that restores the previous policy (a no-op when
+    nothing changed); prints one line when the system refuses it."""
     if not priority:
-        return False
+        return lambda: None
     import os
     try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
-        return True
     except (AttributeError, OSError, ValueError) as e:
         say(f"warning: real-time priority {priority} (SCHED_FIFO) refused: {e}; running without it")
-        return False
+        return lambda: None
+
+    def restore():
+        try:
+            os.sched_setscheduler(0, old[0], old[1])
+        except OSError:
+            pass
+    return restore
 
 
 class Driver:

@@ -382,7 +382,7 @@ class IiwaDriver(Driver):
         self.send_errors, self.last_send_error = 0, ""
         w0 = time.perf_counter()
         log = None
-        set_realtime_priority(self.rt_priority, self.say)
+        restore = set_realtime_priority(self.rt_priority, self.say)
         try:
             try:
                 self.connect()
@@ -402,6 +402,7 @@ class IiwaDriver(Driver):
             stats.end, stats.exit_code = f"error: {type(e).__name__}: {e}", EXIT_CODES["error"]
         finally:
             self.stop()
+            restore()
             stats.wall_time = time.perf_counter() - w0
             if log is not None:
                 log.close()

@@ -140,10 +140,13 @@ def bench_franka(controller: str, seconds: float, rt: int):
         def stop(self):
             pass
 
-    set_realtime_priority(rt, lambda s: None)
     drv = FrankaDriver(robot=Robot(), controller=controller, log=lambda s: None,
                        reference=lambda p0: CircleReference(p0, 0.01, 2.0))
-    log, st = drv.run(seconds)
+    restore = set_realtime_priority(rt, lambda s: None)
+    try:
+        log, st = drv.run(seconds)
+    finally:
+        restore()
     return np.asarray(st.compute), st
 
 
