@@ -275,3 +275,15 @@ def test_position_constraint_over_fri(tmp_path):
     print(f"min p_x - p0_x: IC {1e3 * (out['ic'] - x0[0]):.2f} mm, MPIC {1e3 * (out['mpic'] - x0[0]):.2f} mm")
     assert out["ic"] < bound - 0.008, out            # without the constraint the arm goes past it
     assert out["mpic"] >= bound - 0.5e-3, out
+
+
+def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
+    """One flipped bit in 2 % of the robot's datagrams (2.7: the CRC catches it): counted by kind,
+    never answered, the run goes on and ends with the robot."""
+    code, out, scode, sout, drv_log, sim_log = session(
+        tmp_path, ["--duration", "2.5", "--corrupt", "0.02", "--fault-at", "0.8", "--late-tolerance", "2"],
+        ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out + sout
+    line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
+    malformed = int(line.split(",")[1].split()[0])
+    assert malformed > 5 and "CRC-32 mismatch" in line, line

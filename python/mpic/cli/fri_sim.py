@@ -28,6 +28,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                                                           "on time (quality policy; default 1)")
     ap.add_argument("--loss", default="0", help="fault: probability of dropping each datagram (both ways)")
     ap.add_argument("--delay-ms", default="0", help="fault: extra latency of every monitoring datagram [ms]")
+    ap.add_argument("--corrupt", default="0", help="fault: probability of one flipped bit per monitoring datagram")
     ap.add_argument("--fault-at", default="0", help="[s] when --loss and --delay-ms start (default 0)")
     ap.add_argument("--end-at", default=None, help="fault: end the session (IDLE) at this time [s]")
     ap.add_argument("--silence-at", default=None, help="fault: send nothing from this time on [s]")
@@ -85,7 +86,8 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                      position_tolerance=num("--position-tolerance", a.position_tolerance, 0.0),
                      seed=integer("--seed", a.seed, 0), fault_at=num("--fault-at", a.fault_at, 0.0),
                      late_tolerance=integer("--late-tolerance", a.late_tolerance, 1),
-                     rt_priority=integer("--rt-priority", a.rt_priority, 0, 99))
+                     rt_priority=integer("--rt-priority", a.rt_priority, 0, 99),
+                     corrupt=num("--corrupt", a.corrupt, 0.0))
     except (ValueError, OSError) as e:
         print(f"mpic fri-sim: error: {e}", file=sys.stderr)
         return 2

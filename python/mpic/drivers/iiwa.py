@@ -40,6 +40,10 @@ End of a run (``RunStats.end``, ``exit_code``):
 * 4: the robot went silent while commanding (no valid datagram for ``silence``);
 * 5: the connection quality dropped to POOR while commanding.
 
+A malformed datagram (short, wrong id, bad protobuf, CRC mismatch, NaN, ...) is never answered:
+it is counted by kind (``RunStats.quirks["fri"]["errors"]``) and the next steps brake for
+``MALFORMED_BRAKE`` (the arm controller's braking command).
+
 The log (CSV or MCAP) has the columns of ``mpic simulate``, ``compute_time`` (receive ->
 decode -> step -> encode -> send, [s]), ``fri_state`` and ``fri_quality``; it is kept on every
 exit.  Python API: :class:`IiwaDriver`; CLI: ``mpic run --robot iiwa``.
@@ -76,6 +80,8 @@ QUALITIES = ("POOR", "FAIR", "GOOD", "EXCELLENT")
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
 EXIT_CODES = {"ended": 0, "duration": 0, "safety": 1, "error": 1, "timeout": 3, "silence": 4, "quality": 5}
 FRI_COLUMNS = ["fri_state", "fri_quality"]
+#: [s] the steps brake this long after a malformed datagram (which is never answered)
+MALFORMED_BRAKE = 0.02
 
 
 def iiwa_arm_model(model: str | os.PathLike | None = None, ee_frame: str = TIP_SITE):
@@ -191,6 +197,12 @@ class IiwaDriver(Driver):
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
+                k = self.client.counters
+                if k["received"]:
+                    raise TimeoutError(
+                        f"no valid FRI session datagram within {self.timeout:g} s on UDP port {self.port}: "
+                        f"{k['received']} received, {k['malformed']} malformed (last: {self.client.last_error}), "
+                        f"{k['received'] - k['malformed']} IDLE (check --fri-version, now {self.version})")
                 raise TimeoutError(f"no FRI datagram from {self.host or 'the robot'} on UDP port {self.port} "
                                    f"within {self.timeout:g} s (is the Sunrise application's FRI session "
                                    f"opened towards this PC's address and port?)")
@@ -435,6 +447,7 @@ class IiwaDriver(Driver):
         commanding = False          # reached COMMANDING_WAIT / ACTIVE at least once
         active_ticks = 0
         t_end_brake = None
+        brake_until = 0             # braking after a malformed datagram, up to this tick
         v_last = q_last = None
         dt = self.dt
         last_rx = mono()
@@ -460,8 +473,10 @@ class IiwaDriver(Driver):
                             stats.exit_code = EXIT_CODES["timeout"]
                         return
                     continue
-                if result != "ok":
-                    stats.errors.append(f"malformed datagram: {result}") if len(stats.errors) < 20 else None
+                if result != "ok":       # counted by the client; never answered; the steps brake
+                    if len(stats.errors) < 20:
+                        stats.errors.append(f"malformed datagram: {result}")
+                    brake_until = active_ticks + max(1, int(round(MALFORMED_BRAKE / dt)))
                     continue
                 last_rx = mono()
             s, qual = client.session_state, client.quality
@@ -502,7 +517,7 @@ class IiwaDriver(Driver):
             # ---- COMMANDING_ACTIVE: receive -> decode (done) -> step -> encode -> send
             t = active_ticks * dt
             st.t = t
-            braking = t_end_brake is not None
+            braking = t_end_brake is not None or active_ticks < brake_until
             out, f = self.step(st, brake=braking)
             tau = out.tau
             self.write(client.answer(tau, None))
@@ -530,9 +545,9 @@ class IiwaDriver(Driver):
                 row[LVI] = vi.row
             stats.max_compute = max(stats.max_compute, compute)
             stats.compute.append(compute)
-            if not braking and (self._stop or t + dt > duration + 1e-9):
+            if t_end_brake is None and (self._stop or t + dt > duration + 1e-9):
                 t_end_brake = t + self.stop_time
-            if braking and t >= t_end_brake:
+            if t_end_brake is not None and t >= t_end_brake:
                 stats.end = (f"{'stopped' if self._stop else 'duration'} reached: braked {self.stop_time:g} s, "
                              f"stopped answering (end the FRI motion in the Sunrise application)")
                 stats.exit_code = EXIT_CODES["duration"]

@@ -31,7 +31,8 @@ What it models (the robot controller is closed; these are the simulator's docume
   the robot exerts on the tool, sensor frame) in counts (``ft_counts`` per N and per N m), one
   record per cycle to the address that sent the start request.
 * **Faults**: ``loss`` (probability of dropping each datagram, both directions), ``delay_ms``
-  (extra latency of every monitoring datagram), both from ``fault_at`` s on; ``end_at`` (IDLE
+  (extra latency of every monitoring datagram), ``corrupt`` (probability of one flipped bit in a
+  monitoring datagram), all from ``fault_at`` s on; ``end_at`` (IDLE
   at that time), ``silence_at`` (nothing sent from then on).
 
 Log (``log``, CSV): ``t, session_state, quality, q1..q7, tau_cmd1..tau_cmd7`` (the torques
@@ -113,7 +114,7 @@ class FriSim:
                  ft_port: int | None = None, ft_counts=(1e6, 1e6), loss: float = 0.0, delay_ms: float = 0.0,
                  end_at: float | None = None, silence_at: float | None = None, command_after: float = 0.2,
                  wait_answers: int = 10, position_tolerance: float = 0.1, seed: int = 0, q0=None,
-                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, say=None):
+                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -139,6 +140,9 @@ class FriSim:
             raise ValueError(f"late_tolerance={late_tolerance!r}: expected an integer >= 1 (answer periods)")
         self.late_tolerance = late_tolerance
         self.rt_priority = int(rt_priority)
+        if not 0.0 <= corrupt < 1.0:
+            raise ValueError(f"corrupt={corrupt!r}: expected a probability in [0, 1)")
+        self.corrupt = float(corrupt)
         self.command_after, self.wait_answers = float(command_after), int(wait_answers)
         self.tol = float(position_tolerance)
         self.rng = random.Random(seed)
@@ -337,6 +341,11 @@ class FriSim:
                     idle_sent += 1
                 msg = self._message(seq, state, quality, safety, tau_cmd)
                 payload = fri.encode_monitoring(msg, version)
+                if self.corrupt and t >= self.fault_at and self.rng.random() < self.corrupt:
+                    b = bytearray(payload)           # one flipped bit: a malformed datagram
+                    i = self.rng.randrange(len(b))
+                    b[i] ^= 1 << self.rng.randrange(8)
+                    payload = bytes(b)
                 if state != IDLE:
                     nonidle += 1
                     if nonidle % self.mult == 0:
