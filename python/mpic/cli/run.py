@@ -354,8 +354,8 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
               + f"; wrench {st.wrench}" + (f"; log: {a.out}" if a.out else ""), flush=True)
     fri = q.get("fri", {})
     if fri:
-        print(f"FRI {q.get('version')}: {fri['accepted']} datagrams accepted, {fri['malformed']} malformed "
-              + (f"{fri['errors']} " if fri["errors"] else "") + f"{fri['answered']} answered; "
+        print(f"FRI {q.get('version')}: {fri['accepted']} datagrams accepted, {fri['malformed']} malformed"
+              + (f" {fri['errors']}" if fri["errors"] else "") + f", {fri['answered']} answered; "
               f"{q['foreign']} from other sources dropped"
               + (f" ({', '.join(q['foreign_sources'])})" if q["foreign"] else ""), flush=True)
     if ft is not None:
