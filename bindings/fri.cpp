@@ -8,8 +8,10 @@
 #include <mpic/fri/client.hpp>
 #include <mpic/fri/codec.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <iterator>
 #include <string>
 
 #include "common.hpp"
@@ -380,8 +382,19 @@ nb::object arr7(const double* v, nb::handle owner) {
 struct PyClient {
   fri::Client c;
   std::uint8_t buf[fri::kMaxDatagram];
+  double tau_sent[7] = {0, 0, 0, 0, 0, 0, 0};  // the last torques active_step sent (rate limit)
   PyClient(fri::VersionMode m, fri::PositionCommand p) : c(m, p) {}
 };
+
+using Rows = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+// (H, 6) reference rows into m; false (m untouched) for another shape
+bool copy_rows(nb::handle h, mpic::RowMatrixXd& m) {
+  Rows r;
+  if (!nb::try_cast(h, r, false) || r.shape(0) != static_cast<size_t>(m.rows()) || r.shape(1) != 6) return false;
+  std::memcpy(m.data(), r.data(), sizeof(double) * 6 * m.rows());
+  return true;
+}
 
 }  // namespace
 
@@ -496,6 +509,55 @@ void bind_fri(nb::module_& mod) {
       "The FRI fallback wrench: out = -(J^T)^+ tau_ext (the wrench the ee exerts on the environment when "
       "tau_ext = J^T F is the environment's torque on the joints), J of the arm controller's last step. "
       "False (out = 0) for non-finite input or no step yet. No allocation.");
+  m.def(
+      "active_step",
+      [](PyClient& c, PyArmController& a, double t, nb::handle p_ref, nb::handle v_ref, nb::handle a_ref,
+         bool brake, nb::handle wrench, nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> f_out) {
+        // One COMMANDING_ACTIVE tick in C++ after FriClient.receive: the measured q, the wrench
+        // (None: -(J^T)^+ externalTorque with J of the last step; else the 6 values given), the
+        // ArmController step (q' estimated by the controller's filter), the answer with its
+        // torques. Returns (datagram, ArmOutput); f_out receives the wrench used.
+        if (c.c.session_state() != fri::COMMANDING_ACTIVE || !c.c.answer_due() || a.ctrl.dof() != 7 ||
+            f_out.shape(0) != 6)
+          throw nb::value_error("active_step: needs an answer due in COMMANDING_ACTIVE, a 7-joint controller, f_out (6,)");
+        mpic::ArmInput& in = a.in;
+        in.t = t;
+        std::memcpy(in.q.data(), c.c.measured_position(), sizeof(double) * 7);
+        in.dq.setZero();
+        Eigen::Map<Eigen::Matrix<double, 6, 1>> f(f_out.data());
+        bool ok = true;
+        if (wrench.is_none()) {
+          const mpic::Matrix6Xd& J = a.ctrl.dynamics().J;
+          Eigen::Map<const Eigen::Matrix<double, 7, 1>> te(c.c.external_torque());
+          if (J.cols() == 7 && J.allFinite()) {
+            Eigen::Matrix<double, 6, 6> M = J * J.transpose();
+            M.diagonal().array() += 1e-9;
+            f = -M.ldlt().solve(J * te);
+            if (!f.allFinite()) f.setZero();
+          } else {
+            f.setZero();
+          }
+        } else {
+          In7 w;
+          ok = nb::try_cast(wrench, w, false) && w.shape(0) == 6;
+          if (ok) std::memcpy(f.data(), w.data(), sizeof(double) * 6); else f.setZero();
+        }
+        in.wrench = f;
+        in.use_wrench_ff = false;
+        ok = copy_rows(p_ref, in.p_ref) && copy_rows(v_ref, in.v_ref) && copy_rows(a_ref, in.a_ref) && ok;
+        in.use_tau_last = true;
+        std::memcpy(in.tau_last.data(), c.tau_sent, sizeof c.tau_sent);
+        in.use_dynamics = false;
+        in.use_u_command = false;
+        in.brake = brake;
+        in.malformed = !ok;
+        a.ctrl.step(in, a.out);
+        std::size_t n = c.c.answer(a.out.tau.data(), nullptr, c.buf, sizeof c.buf);
+        std::memcpy(c.tau_sent, a.out.tau.data(), sizeof c.tau_sent);
+        return nb::make_tuple(nb::bytes(reinterpret_cast<const char*>(c.buf), n), a.out);
+      },
+      "client"_a, "arm_controller"_a, "t"_a, "p_ref"_a, "v_ref"_a, "a_ref"_a, "brake"_a, "wrench"_a.none(),
+      "f_out"_a);
 #endif
 
   nb::class_<PyClient>(m, "FriClient",
@@ -513,7 +575,10 @@ void bind_fri(nb::module_& mod) {
             new (self) PyClient(vm, pc);
           },
           "version"_a = "auto", "position"_a = "ipo")
-      .def("reset", [](PyClient& s) { s.c.reset(); })
+      .def("reset", [](PyClient& s) {
+        s.c.reset();
+        std::fill(std::begin(s.tau_sent), std::end(s.tau_sent), 0.0);
+      })
       .def("receive",
            [](PyClient& s, nb::handle data) {
              View v = view(data);

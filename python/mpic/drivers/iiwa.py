@@ -439,6 +439,10 @@ class IiwaDriver(Driver):
         self._zero6, self._zero7 = np.zeros(6), np.zeros(7)
         self._zero6.flags.writeable = False
         self._f = np.zeros(6)
+        # the C++ tick (fri.active_step) unless the wrench or the impedance needs Python per tick
+        fast = self.wrench in ("torque", "none") and vi is None
+        active_step = _core.fri.active_step
+        w_given = None if self.wrench == "torque" else self._zero6
         A_BRAKE = int(ArmFlag.BRAKE)
         st.q, st.tau_ext = client.measured_position, client.external_torque
         tau_cmd = np.zeros(7)
@@ -518,9 +522,15 @@ class IiwaDriver(Driver):
             t = active_ticks * dt
             st.t = t
             braking = t_end_brake is not None or active_ticks < brake_until
-            out, f = self.step(st, brake=braking)
+            if fast:     # the whole tick in one C++ call: wrench, ArmController step, answer
+                P, V, A = self._table.at(active_ticks)
+                datagram, out = active_step(client, self.arm_controller, t, P, V, A, braking, w_given, self._f)
+                f = self._f
+                self.write(datagram)
+            else:
+                out, f = self.step(st, brake=braking)
+                self.write(client.answer(out.tau, None))
             tau = out.tau
-            self.write(client.answer(tau, None))
             compute = pc() - tc
             tau_cmd[:] = tau
             active_ticks += 1

@@ -6,8 +6,10 @@ robot), same controller, same machine, same run.
     python -m mpic.experiments.bench_drivers [--seconds 4] [--controller ic|mpic] [--fri-sim]
 
 The stand-in FRI robot is a separate process that sends pre-encoded 2.7 monitoring datagrams
-(MONITORING_READY, COMMANDING_WAIT, then COMMANDING_ACTIVE, IDLE at the end) every period and
-drains the answers: what is measured is the driver alone.  Prints median, p99 and max [us].
+(MONITORING_READY, COMMANDING_WAIT, then COMMANDING_ACTIVE, IDLE at the end) and drains the
+answers: what is measured is the driver alone.  Paced every 2 ms (the driver sleeps between
+datagrams, as on a robot), or back to back (the next datagram when the answer is there), which
+is how the in-process Franka stand-in runs.  Prints median, p99 and max [us].
 """
 from __future__ import annotations
 
@@ -26,8 +28,9 @@ from mpic import _core
 HOME = np.array([0.0, 0.859548, 0.0, -1.663838, 0.0, 0.618207, 0.0])   # the bundled iiwa's home key
 
 
-def standin(port: int, period_ms: int, seconds: float, rt: int) -> None:
-    """The stand-in FRI robot (2.7): the arm at rest at HOME."""
+def standin(port: int, period_ms: int, seconds: float, rt: int, pingpong: bool = False) -> None:
+    """The stand-in FRI robot (2.7): the arm at rest at HOME; paced every period, or (pingpong)
+    the next datagram as soon as the answer has arrived."""
     fri = _core.fri
     if rt:
         try:
@@ -53,17 +56,25 @@ def standin(port: int, period_ms: int, seconds: float, rt: int) -> None:
         frames.append(fri.encode_monitoring(m, "2.7"))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
     period = period_ms * 1e-3
+    if pingpong:       # the next datagram as soon as the answer is there (as the Franka stand-in)
+        sock.settimeout(period)
+        time.sleep(0.05)
+        for f in frames:
+            sock.sendto(f, ("127.0.0.1", port))
+            try:
+                sock.recvfrom(2048)
+            except (socket.timeout, OSError):
+                pass
+        sock.close()
+        return
+    sock.setblocking(False)
     t0 = time.perf_counter() + 0.05
     for k, f in enumerate(frames):
         target = t0 + k * period
-        while True:
-            now = time.perf_counter()
-            if now >= target:
-                break
-            if target - now > 4e-4:
-                time.sleep(target - now - 3e-4)
+        now = time.perf_counter()
+        if target > now:         # sleep only: a spinning stand-in would share the driver's core
+            time.sleep(target - now)
         sock.sendto(f, ("127.0.0.1", port))
         while True:
             try:
@@ -81,7 +92,8 @@ def _free_port() -> int:
     return p
 
 
-def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, period_ms: int = 2):
+def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, period_ms: int = 2,
+               pingpong: bool = False):
     from mpic.drivers.iiwa import IiwaDriver
     from mpic.references import CircleReference
     port = _free_port()
@@ -92,7 +104,8 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
                str(seconds + 1.0), "--period-ms", str(period_ms)] + (["--rt-priority", str(rt)] if rt else [])
     else:
         cmd = [sys.executable, "-m", "mpic.experiments.bench_drivers", "--standin", str(port),
-               "--period-ms", str(period_ms), "--seconds", str(seconds), "--rt", str(rt)]
+               "--period-ms", str(period_ms), "--seconds", str(seconds), "--rt", str(rt)] \
+            + (["--pingpong"] if pingpong else [])
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         log, st = drv.run(seconds + 10.0)
@@ -165,15 +178,18 @@ def main(argv=None) -> int:
                     help="SCHED_FIFO priority of the processes (default 20 as root, else 0)")
     ap.add_argument("--standin", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--period-ms", type=int, default=2)
+    ap.add_argument("--pingpong", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.standin is not None:
-        standin(a.standin, a.period_ms, a.seconds, a.rt)
+        standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
     print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each, SCHED_FIFO {a.rt or 'off'}")
     print(f"{'driver / robot / controller':<44} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
         x, st = bench_iiwa(c, a.seconds, a.rt)
         print(_row(f"iiwa FRI 2.7, stand-in robot 500 Hz, {c}", x), flush=True)
+        x, st = bench_iiwa(c, a.seconds, a.rt, pingpong=True)
+        print(_row(f"iiwa FRI 2.7, stand-in robot back-to-back, {c}", x), flush=True)
         if a.fri_sim:
             x, st = bench_iiwa(c, a.seconds, a.rt, fri_sim=True)
             print(_row(f"iiwa FRI 2.7, mpic fri-sim 500 Hz, {c}", x), flush=True)
