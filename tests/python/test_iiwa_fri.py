@@ -287,3 +287,51 @@ def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
     line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
     malformed = int(line.split(",")[1].split()[0])
     assert malformed > 5 and "CRC-32 mismatch" in line, line
+
+
+def test_cpp_tick_equals_the_python_step():
+    """fri.active_step (one C++ call) sends the torques of the Python path (wrench from
+    externalTorque through J, ArmController step, answer), datagram for datagram."""
+    from mpic.drivers.iiwa import IiwaDriver, _State
+    from mpic.experiments.bench_drivers import HOME
+    rng = np.random.default_rng(3)
+    drivers = [IiwaDriver(free_port(), controller="mpic", log=lambda s: None) for _ in range(2)]
+    datagrams = []
+    q = HOME.copy()
+    for k in range(60):
+        q = q + rng.normal(0, 2e-4, 7)
+        m = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": k,
+                        "reflectedSequenceCounter": 0},
+             "monitorData": {"measuredJointPosition": {"value": list(q)},
+                             "externalTorque": {"value": list(rng.normal(0, 2.0, 7))}},
+             "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1},
+             "ipoData": {"jointPosition": {"value": list(q)}, "clientCommandMode": 3}}
+        datagrams.append(fri.encode_monitoring(m, "2.7"))
+    sent = []
+    for i, d in enumerate(drivers):
+        assert d.client.receive(datagrams[0]) == "ok"
+        d.dt = 0.002
+        d._setup_controller()
+        d._warm_up()
+        d._start_commanding()
+        d._zero6, d._zero7, d._f = np.zeros(6), np.zeros(7), np.zeros(6)
+        st = _State()
+        st.q, st.tau_ext, st.tau_cmd = d.client.measured_position, d.client.external_torque, np.zeros(7)
+        out_d = []
+        for k, g in enumerate(datagrams):
+            if k:
+                assert d.client.receive(g) == "ok"
+            t = k * d.dt
+            if i == 0:
+                P, V, A = d._table.at(k)
+                b, out = fri.active_step(d.client, d.arm_controller, t, P, V, A, False, None, d._f)
+            else:
+                st.t = t
+                out, f = d.step(st)
+                b = d.client.answer(out.tau, None)
+                st.tau_cmd[:] = out.tau
+            out_d.append(b)
+        sent.append(out_d)
+    assert sent[0] == sent[1]
+    err, c = fri.decode_command(sent[0][-1], "2.7")
+    assert err == "ok" and np.any(np.abs(c["commandData"]["jointTorque"]["value"]) > 1e-3)
