@@ -325,3 +325,39 @@ def test_version_detection():
                     assert got[1] is False
             else:
                 assert got[0] == "2.5"
+
+
+def test_fuzzed_datagrams_through_the_binding():
+    """1e5 random and mutated datagrams through the Python entry points (the C++ test
+    tests/cpp/test_fri.cpp checks the same with an allocation counter): never an exception, the
+    client's arrays always finite, every answer a valid command."""
+    import numpy as np
+    rng = random.Random(12345)
+    seeds = [wire(v, random_message(v, "monitoring", rng).SerializeToString()) for v in VERSIONS for _ in range(20)]
+    clients = [fri.FriClient(v) for v in ("auto", "1", "2.5", "2.7")]
+    ok = 0
+    for i in range(100_000):
+        b = bytearray(rng.choice(seeds))
+        kind = i % 5
+        if kind == 0:
+            b = bytearray(rng.getrandbits(8) for _ in range(rng.randrange(0, 64)))
+        elif kind == 1:
+            for _ in range(rng.randint(1, 3)):
+                b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+        elif kind == 2:
+            b = b[:rng.randrange(len(b) + 1)]
+        elif kind == 3:
+            at = rng.randrange(len(b))
+            b[at:at + 8] = b"\xff" * 8          # a NaN pattern where a double may be
+        data = bytes(b)
+        a, c = fri.fuzz_decode(data, VERSIONS[i % 3])
+        assert a in fri.ERRORS and c in fri.ERRORS
+        if i % 7 == 0:               # every kind of mutation reaches the clients
+            for cl in clients:
+                if cl.receive(data) == "ok":
+                    ok += 1
+                    assert np.isfinite(cl.measured_position).all() and np.isfinite(cl.external_torque).all()
+                    if cl.answer_due:
+                        ans = cl.answer(np.ones(7), None)
+                        assert fri.decode_command(ans, cl.version)[0] == "ok"
+    assert ok > 100
