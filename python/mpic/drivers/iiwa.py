@@ -558,8 +558,8 @@ class IiwaDriver(Driver):
             if t_end_brake is None and (self._stop or t + dt > duration + 1e-9):
                 t_end_brake = t + self.stop_time
             if t_end_brake is not None and t >= t_end_brake:
-                stats.end = (f"{'stopped' if self._stop else 'duration'} reached: braked {self.stop_time:g} s, "
-                             f"stopped answering (end the FRI motion in the Sunrise application)")
+                stats.end = (f"{'stop requested' if self._stop else f'duration {duration:g} s reached'}: braked "
+                             f"{self.stop_time:g} s, stopped answering (end the FRI motion in the Sunrise application)")
                 stats.exit_code = EXIT_CODES["duration"]
                 return
             if log.n >= len(log.data):
