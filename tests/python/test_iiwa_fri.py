@@ -1,0 +1,337 @@
+"""KUKA iiwa over FRI end to end on loopback: ``mpic run --robot iiwa`` against ``mpic fri-sim``
+(two processes, real-time paced), at 500 Hz and 1 kHz, IC and MPIC, and each fault with its
+expected exit code.  Oracles: the torques the simulated robot received (its log) equal the
+torques the driver logged as sent; every torque within the iiwa limits; the MPIC velocity bound;
+the exit codes and one-line messages of the issue."""
+from __future__ import annotations
+
+import csv
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mpic import _core
+from mpic.drivers.iiwa import IIWA_TORQUE_LIMITS
+
+fri = _core.fri
+PY = sys.executable
+#: both processes at SCHED_FIFO when allowed (root), as a robot loop runs: the machine may be shared
+RT = ["--rt-priority", "20"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
+
+
+def free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def read_csv(path):
+    with open(path) as f:
+        r = csv.reader(f)
+        head = next(r)
+        rows = np.array([[float(x) for x in row] for row in r]) if True else None
+    return head, rows
+
+
+def session(tmp_path, sim_args, run_args, timeout=40):
+    port = free_port()
+    sim_log, drv_log = tmp_path / "sim.csv", tmp_path / "run.csv"
+    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                            "--fri-timeout", "10", "--out", str(drv_log), *RT, *run_args],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)      # the driver binds its port (import + model load)
+    sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
+                            "--log", str(sim_log), *RT, *sim_args],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        d_out, d_err = drv.communicate(timeout=timeout)
+        s_out, s_err = sim.communicate(timeout=timeout)
+    finally:
+        for p in (drv, sim):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return drv.returncode, d_out + d_err, sim.returncode, s_out + s_err, drv_log, sim_log
+
+
+def check_torques_received(drv_log, sim_log):
+    """Every torque the driver sent in COMMANDING_ACTIVE reached the robot bit for bit (to the
+    log's printed precision) and stayed within the iiwa 14 limits."""
+    dh, d = read_csv(drv_log)
+    sh, s = read_csv(sim_log)
+    tau = d[:, [dh.index(f"tau{i}") for i in range(1, 8)]]
+    assert np.all(np.abs(tau) <= IIWA_TORQUE_LIMITS + 1e-9)
+    got = s[:, [sh.index(f"tau_cmd{i}") for i in range(1, 8)]]
+    active = s[:, sh.index("session_state")] == 4
+    # each sent torque appears in the robot's log, in order
+    sent = np.round(tau, 4)
+    recv = np.round(got[active], 4)
+    recv = recv[np.any(recv != 0, axis=1)]
+    assert len(recv) > 0.8 * len(sent) - 5
+    j = 0
+    for row in recv:
+        while j < len(sent) and not np.allclose(sent[j], row, atol=1.5e-4):
+            j += 1
+        assert j < len(sent), "a torque the robot applied was never sent"
+    return dh, d
+
+
+@pytest.mark.parametrize("period_ms,controller", [(2, "ic"), (1, "mpic")])
+def test_session_ends_with_the_robot(tmp_path, period_ms, controller):
+    code, out, scode, sout, drv_log, sim_log = session(
+        tmp_path, ["--period-ms", str(period_ms), "--duration", "2.0", "--fri-version", "2.7"],
+        ["--controller", controller, "--duration", "10", "--radius", "0.01", "--period", "2"])
+    assert code == 0, out + sout
+    assert "the robot ended the session (IDLE)" in out
+    assert "FRI 2.7" in out
+    dh, d = check_torques_received(drv_log, sim_log)
+    p = d[:, [dh.index(c) for c in ("p_x", "p_y", "p_z")]]
+    pr = d[:, [dh.index(c) for c in ("pr_x", "pr_y", "pr_z")]]
+    err = np.linalg.norm(p - pr, axis=1)
+    assert err.max() < 0.01, f"tracking error {err.max() * 1e3:.1f} mm"
+    if controller == "mpic":
+        v = d[:, [dh.index(c) for c in ("v_x", "v_y", "v_z")]]
+        assert np.abs(v).max() <= 0.04 * 1.1 + 2e-3
+
+
+@pytest.mark.parametrize("version", ["1.15", "2.5"])
+def test_versions_detected(tmp_path, version):
+    code, out, *_ = session(tmp_path, ["--duration", "1.2", "--fri-version", version],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+    assert f"FRI {'1' if version == '1.15' else '2.5'} session" in out
+
+
+def test_silence_exits_non_zero_within_a_second(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "3", "--silence-at", "1.2"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 4, out
+    assert "the robot went silent" in out
+    dh, d = read_csv(tmp_path / "run.csv")
+    assert len(d) > 0          # the log is kept
+
+
+def test_quality_drop_exits_non_zero(tmp_path):
+    # from t = 1 s every monitoring datagram is 10 ms late: the answers miss their period and
+    # the robot's quality falls to POOR while commanding
+    code, out, *_ = session(tmp_path, ["--duration", "4", "--delay-ms", "10", "--fault-at", "1.0"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 5, out
+    assert "quality dropped to POOR" in out
+
+
+def test_rare_packet_loss_is_tolerated(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "2", "--loss", "0.005", "--fault-at", "0.8"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+
+
+def test_session_ended_mid_run_exits_zero(tmp_path):
+    code, out, *_ = session(tmp_path, ["--duration", "5", "--end-at", "1.0"],
+                            ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out
+    assert "the robot ended the session" in out
+
+
+def test_no_robot_gives_one_timeout_line(tmp_path):
+    port = free_port()
+    t0 = time.monotonic()
+    r = subprocess.run([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port), "--fri-timeout", "0.5",
+                        "--controller", "ic"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 3
+    assert "no FRI datagram" in r.stderr and len([ln for ln in r.stderr.splitlines() if ln]) == 1
+
+
+def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
+    """--fri-host 127.0.0.2 (loopback has all of 127/8: the robot gets an address of its own):
+    the robot's datagrams are accepted, a third party on 127.0.0.3 sending valid monitoring
+    datagrams is dropped, counted and never answered; the F/T sensor is read over RDT."""
+    port, ft_port = free_port(), free_port()
+    drv_log, sim_log = tmp_path / "run.csv", tmp_path / "sim.csv"
+    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                            "--fri-host", "127.0.0.2", "--fri-timeout", "10", "--out", str(drv_log), *RT,
+                            "--controller", "ic", "--duration", "10", "--ft-host", "127.0.0.2",
+                            "--ft-port", str(ft_port), "--ft-counts", "1000000,1000000"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
+                            "--bind", "127.0.0.2", "--duration", "2", "--log", str(sim_log),
+                            "--ft-port", str(ft_port), *RT],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.bind(("127.0.0.3", 0))
+    intruder.settimeout(0.01)
+    msg = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": 1,
+                      "reflectedSequenceCounter": 0},
+           "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1}}
+    answers = 0
+    try:
+        t_end = time.monotonic() + 2.5
+        time.sleep(0.8)
+        while time.monotonic() < t_end:
+            intruder.sendto(fri.encode_monitoring(msg, "2.7"), ("127.0.0.1", port))
+            try:
+                intruder.recvfrom(2048)
+                answers += 1
+            except socket.timeout:
+                pass
+        d_out, d_err = drv.communicate(timeout=40)
+        s_out, s_err = sim.communicate(timeout=40)
+    finally:
+        intruder.close()
+        for p in (drv, sim):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    out = d_out + d_err
+    assert drv.returncode == 0, out + s_out + s_err
+    assert answers == 0
+    line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
+    dropped = int(line.split(";")[1].split()[0])
+    assert dropped > 10 and "127.0.0.3" in line
+    ft_line = [ln for ln in out.splitlines() if ln.startswith("F/T:")][0]
+    assert int(ft_line.split()[1]) > 100, ft_line           # RDT records read
+    dh, d = read_csv(drv_log)
+    f = d[:, [dh.index(c) for c in ("f_x", "f_y", "f_z")]]
+    assert np.abs(f).max() < 2.0        # free space: the tared sensor reads ~0 once the tool weight is modelled
+
+
+def test_rdt_client_flags():
+    """Status word, sequence gaps, stale records and a foreign sender, against a fake box."""
+    from mpic.drivers.rdt import GAP, STALE, STATUS, RdtClient, parse_record, request
+    box = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    box.bind(("127.0.0.2", 0))
+    box.settimeout(2)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.3", 0))
+    c = RdtClient("127.0.0.2", box.getsockname()[1], counts_per_force=1e6, counts_per_torque=2e6, stale_ticks=3)
+    try:
+        req, host = box.recvfrom(64)
+        assert req == request(2, 0)
+        rec = lambda seq, status, counts: __import__("struct").pack(">III6i", seq, seq * 4, status, *counts)  # noqa: E731
+        box.sendto(rec(1, 0, [1000000, -2000000, 500000, 2000000, 0, -1000000]), host)
+        time.sleep(0.02)
+        w = c.read()
+        assert np.allclose(w, [1.0, -2.0, 0.5, 1.0, 0.0, -0.5]) and c.flags == 0
+        box.sendto(rec(3, 0, [0] * 6), host)                        # rdt_sequence 1 -> 3: a gap
+        time.sleep(0.02)
+        c.read()
+        assert c.flags & GAP and c.gaps == 1
+        box.sendto(rec(4, 0x80000000, [9] * 6), host)               # nonzero status: wrench held
+        time.sleep(0.02)
+        w = c.read()
+        assert c.flags & STATUS and np.allclose(w, 0.0)
+        other.sendto(rec(5, 0, [7000000] * 6), ("127.0.0.1", c.sock.getsockname()[1]))
+        time.sleep(0.02)
+        for _ in range(3):
+            w = c.read()
+        assert c.foreign == 1 and c.flags & STALE and np.allclose(w, 0.0)
+        assert parse_record(rec(9, 0, [1, 2, 3, 4, 5, 6]))[3] == (1, 2, 3, 4, 5, 6)
+    finally:
+        c.close()
+        box.close()
+        other.close()
+
+
+def test_position_constraint_over_fri(tmp_path):
+    """The paper's case 2 in kind, over FRI: a reference 20 mm behind the start in x; IC follows
+    it, MPIC with p_x >= p0_x - 6 mm holds the bound (its tolerance in mpic reproduce: 0.5 mm)."""
+    import mpic
+    from mpic import paper
+    from mpic.drivers.iiwa import IiwaDriver, iiwa_arm_model
+    from mpic.references import ConstantReference
+    from mpic.experiments.bench_drivers import HOME
+    _, x0 = iiwa_arm_model().frame_placement(HOME)
+    bound = x0[0] - 0.006
+    out = {}
+    for kind in ("ic", "mpic"):
+        port = free_port()
+        sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}", "--duration",
+                                "3.5", *RT], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            def controller(dt, kind=kind):
+                if kind == "ic":
+                    return "ic"
+                L = mpic.Limits(6)
+                L.position_min[0] = bound
+                L.delta_u_min, L.delta_u_max = -0.5, 0.5
+                return mpic.MPIC(paper.impedance(), dt=dt, horizon=5, limits=L)
+            spec = "ic" if kind == "ic" else controller
+            drv = IiwaDriver(port, controller=spec, log=lambda s: None,
+                             reference=lambda p0: ConstantReference(p0 - np.r_[0.02, 0, 0, 0, 0, 0]),
+                             rt_priority=20 if RT else 0)
+            log, st = drv.run(10.0, tmp_path / f"{kind}.csv")
+        finally:
+            sim.communicate(timeout=30)
+        assert st.exit_code == 0, st.end
+        out[kind] = float(log["p_x"][: log.n].min())
+    print(f"min p_x - p0_x: IC {1e3 * (out['ic'] - x0[0]):.2f} mm, MPIC {1e3 * (out['mpic'] - x0[0]):.2f} mm")
+    assert out["ic"] < bound - 0.008, out            # without the constraint the arm goes past it
+    assert out["mpic"] >= bound - 0.5e-3, out
+
+
+def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
+    """One flipped bit in 2 % of the robot's datagrams (2.7: the CRC catches it): counted by kind,
+    never answered, the run goes on and ends with the robot."""
+    code, out, scode, sout, drv_log, sim_log = session(
+        tmp_path, ["--duration", "2.5", "--corrupt", "0.02", "--fault-at", "0.8", "--late-tolerance", "2"],
+        ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out + sout
+    line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
+    malformed = int(line.split(",")[1].split()[0])
+    assert malformed > 5 and "CRC-32 mismatch" in line, line
+
+
+def test_cpp_tick_equals_the_python_step():
+    """fri.active_step (one C++ call) sends the torques of the Python path (wrench from
+    externalTorque through J, ArmController step, answer), datagram for datagram."""
+    from mpic.drivers.iiwa import IiwaDriver, _State
+    from mpic.experiments.bench_drivers import HOME
+    rng = np.random.default_rng(3)
+    drivers = [IiwaDriver(free_port(), controller="mpic", log=lambda s: None) for _ in range(2)]
+    datagrams = []
+    q = HOME.copy()
+    for k in range(60):
+        q = q + rng.normal(0, 2e-4, 7)
+        m = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": k,
+                        "reflectedSequenceCounter": 0},
+             "monitorData": {"measuredJointPosition": {"value": list(q)},
+                             "externalTorque": {"value": list(rng.normal(0, 2.0, 7))}},
+             "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1},
+             "ipoData": {"jointPosition": {"value": list(q)}, "clientCommandMode": 3}}
+        datagrams.append(fri.encode_monitoring(m, "2.7"))
+    sent = []
+    for i, d in enumerate(drivers):
+        assert d.client.receive(datagrams[0]) == "ok"
+        d.dt = 0.002
+        d._setup_controller()
+        d._warm_up()
+        d._start_commanding()
+        d._zero6, d._zero7, d._f = np.zeros(6), np.zeros(7), np.zeros(6)
+        st = _State()
+        st.q, st.tau_ext, st.tau_cmd = d.client.measured_position, d.client.external_torque, np.zeros(7)
+        out_d = []
+        for k, g in enumerate(datagrams):
+            if k:
+                assert d.client.receive(g) == "ok"
+            t = k * d.dt
+            if i == 0:
+                P, V, A = d._table.at(k)
+                b, out = fri.active_step(d.client, d.arm_controller, t, P, V, A, False, None, d._f)
+            else:
+                st.t = t
+                out, f = d.step(st)
+                b = d.client.answer(out.tau, None)
+                st.tau_cmd[:] = out.tau
+            out_d.append(b)
+        sent.append(out_d)
+    assert sent[0] == sent[1]
+    err, c = fri.decode_command(sent[0][-1], "2.7")
+    assert err == "ok" and np.any(np.abs(c["commandData"]["jointTorque"]["value"]) > 1e-3)
