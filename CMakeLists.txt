@@ -71,6 +71,7 @@ set(MPIC_SOURCES
   src/dual_active_set.cpp
   src/hard_first.cpp
   src/qp_strategy.cpp
+  src/safe_cut.cpp
   src/qp_solver.cpp
   src/controller.cpp
   src/energy_tank.cpp)

@@ -106,7 +106,10 @@ NB_MODULE(_core, mod) {
       .value("SHIFTED_PLAN", mpic::kFlagShiftedPlan)
       .value("RELAXED_HARD", mpic::kFlagRelaxedHard)
       .value("FORCE_FEEDTHROUGH", mpic::kFlagForceFeedthrough)
-      .value("FEEDTHROUGH_WITHHELD", mpic::kFlagFeedthroughWithheld);
+      .value("FEEDTHROUGH_WITHHELD", mpic::kFlagFeedthroughWithheld)
+      .value("SAFE_CUT", mpic::kFlagSafeCut)
+      .value("CUT_RELAXED", mpic::kFlagCutRelaxed)
+      .value("BAD_SIZE", mpic::kFlagBadSize);
   mod.def("status_name", [](mpic::Status s) { return std::string(mpic::to_string(s)); });
 
   nb::enum_<mpic::QpBackend>(mod, "QpBackend")

@@ -459,10 +459,45 @@ bool MPIC::shape_reference(const MpicInput& in) {
   return any;
 }
 
+// Wrong sizes (a caller's bug, e.g. an input made for another controller): status
+// kInvalidInput with kFlagBadSize. With a rightly sized output the command is the braking one on
+// the last valid state and u_{−1} (the input cannot be read); otherwise only status, flags and
+// solve_time are written. No vector is resized, so nothing allocates.
+Status MPIC::bad_size(const MpicInput& in, MpicOutput& out, double t0) noexcept {
+  (void)in;
+  const int m = dim(), H = horizon();
+  const bool out_ok = out.u.size() == m && out.du.size() == m * H && out.x_pred.rows() == H &&
+                      out.x_pred.cols() == 3 * m;
+  if (out_ok) {
+    detail::ClampedIc& ic = *ic_;
+    ic.x = last_x0_;
+    ic.u = last_u_;
+    ic.xr = last_xr_;
+    ic.ur = last_ur_;
+    ic.command(problem_, settings_.dt, true, out);  // (zeroes the slacks, whatever their size)
+    strategy_->invalidate_plan(true);
+    last_u_ = out.u;
+  }
+  out.iterations = 0;
+  out.active_constraints = 0;
+  out.flags = kFlagBadSize | kFlagFallback;
+  out.status = Status::kInvalidInput;
+  counts_[static_cast<int>(Status::kInvalidInput)]++;
+  out.solve_time = clock_->now() - t0;
+  return Status::kInvalidInput;
+}
+
 Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   if (exchange_) adopt_pending();  // a requested impedance or limits, at the tick boundary
   const double t0 = clock_->now();
   const int m = dim();
+  {
+    const int H = horizon();
+    if (in.x0.size() != 3 * m || in.u_prev.size() != m || in.x_ref.rows() != H || in.x_ref.cols() != 3 * m ||
+        in.u_ref.rows() != H || in.u_ref.cols() != m || out.u.size() != m || out.du.size() != m * H ||
+        out.x_pred.rows() != H || out.x_pred.cols() != 3 * m)
+      return bad_size(in, out, t0);
+  }
   Status st = Status::kOptimal;
   unsigned flags = 0;
   out.iterations = 0;
@@ -531,13 +566,15 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
     out.du.setZero();
     for (int i = 0; i < m; ++i) out.u[i] = std::isfinite(last_u_[i]) ? last_u_[i] : 0.0;
     out.x_pred.setZero();
-    rep.shifted = rep.relaxed = false;
+    rep.shifted = rep.relaxed = rep.safe_cut = false;
     strategy_->invalidate_plan(false);
   }
   last_u_ = out.u;
   if (rep.shifted) flags |= kFlagShiftedPlan;
   if (rep.relaxed) flags |= kFlagRelaxedHard;
-  if (!is_solved(st) && (!(rep.shifted || rep.relaxed) || rep.fell_back)) flags |= kFlagFallback;
+  if (rep.safe_cut) flags |= kFlagSafeCut;
+  if (rep.safe_cut && rep.cut_phase >= 2) flags |= kFlagCutRelaxed;
+  if (!is_solved(st) && (!(rep.shifted || rep.relaxed || rep.safe_cut) || rep.fell_back)) flags |= kFlagFallback;
   out.flags = flags;
   out.status = st;
   counts_[static_cast<int>(st)]++;

@@ -254,6 +254,10 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   y_.resize(0);  // multipliers are not used by the controller: the backends skip them
   plan_.setZero(nu);
   gz_.setZero(nr);
+  if (has_constraints_) {
+    cut_ = std::make_unique<SafeCut>(p, s);
+    cut_du0_.setZero(p.m());
+  }
 }
 
 bool CoupledQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcept {
@@ -315,7 +319,8 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   Status st = Status::kOptimal;
   out.iterations = 0;
   out.active_constraints = 0;
-  rep.shifted = rep.relaxed = false;
+  rep.shifted = rep.relaxed = rep.safe_cut = false;
+  rep.cut_phase = 0;
   const VectorXd& zu = zu_ready ? *zu_ready : zu_;
   if (!p.has_constraints()) {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
@@ -391,6 +396,8 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     if (is_solved(st)) st = Status::kSolverError;
     if (st == Status::kTimeLimit && shifted_plan(p, x0, in, out)) {
       rep.shifted = true;
+    } else if (st == Status::kTimeLimit && safe_cut(p, x0, in, out, rep)) {
+      rep.safe_cut = true;
     } else if (st == Status::kInfeasible && relaxed_solve(p, x0, in, zu, out)) {
       rep.relaxed = true;
     } else {
@@ -403,14 +410,16 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
 }
 
 
-// The command of a step cut by the time budget: the last plan (Δu_0..Δu_{H−1}) shifted by one
-// stage, Δu'_k = Δu_{k+1}, Δu'_{H−1} = 0, so that from u_{−1} = u_0 it applies the same inputs
-// u_1..u_{H−1} and then holds the last one. It is used only if it keeps, at the current state
-// and u_{−1}, the Δu box and every hard row (acceleration, hard position/velocity/direction
-// rows) to 1e-9 in the rows' normalized units; soft rows may be violated (reported in
-// out.slack), as the QP would allow with slack.
+// The command of a step cut by the time budget, first choice: the last step's solution
+// (Δu_0..Δu_{H−1}) shifted by one stage, Δu'_k = Δu_{k+1}, Δu'_{H−1} = 0, so that from
+// u_{−1} = u_0 it applies the same inputs u_1..u_{H−1} and then holds the last one. It is used
+// only if it keeps, at the current state and u_{−1}, the Δu box and every row of the QP, hard
+// and soft (with zero slack), to 1e-9 in the rows' normalized units: then it keeps every row
+// the full QP keeps, at every stage. A plan is shifted once at most (a chain of shifts would
+// end in a held input that no longer answers the state); the next cut goes to safe_cut().
 bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, MpicOutput& out) {
   if (!plan_ok_) return false;
+  plan_ok_ = false;
   const int m = p.m(), nu = p.n_du(), ns = p.n_slack();
   p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
   z_.head(nu - m) = plan_.tail(nu - m);
@@ -422,18 +431,43 @@ bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, cons
   const int nr = p.n_rows();
   if (nr > 0) {
     p.row_structure().apply(z_, gz_, false);
-    const auto& rows = p.rows();
-    for (int r = 0; r < nr; ++r)
-      if (rows[r].slack < 0 && !(gz_[r] >= lbA_[r] - tol * (1.0 + std::abs(lbA_[r])) &&
-                                 gz_[r] <= ubA_[r] + tol * (1.0 + std::abs(ubA_[r]))))
+    for (int r = 0; r < nr; ++r)  // with σ = 0 a soft row's bounds are its physical bounds
+      if (!(gz_[r] >= lbA_[r] - tol * (1.0 + std::abs(lbA_[r])) &&
+            gz_[r] <= ubA_[r] + tol * (1.0 + std::abs(ubA_[r]))))
         return false;
   }
   out.du = z_.head(nu);
   out.u = in.u_prev + out.du.head(m);
   if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
   out.slack_variables.setZero();
-  out.slack = ns > 0 ? std::max(0.0, p.max_violation(x0, in.u_prev, z_, true)) : 0.0;
+  out.slack = 0.0;
   plan_ = out.du;
+  return true;
+}
+
+// The command of a step cut by the time budget when the shifted plan does not keep every row:
+// the first-stage safety QP (SafeCut, docs/theory.md 8.10), Δu₀ with u₀ held after it.
+bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, MpicOutput& out,
+                         StepReport& rep) {
+  if (!cut_) return false;
+  const int phase = cut_->command(p, x0, in, cut_du0_);
+  out.iterations += cut_->iterations();
+  if (phase == 0) return false;
+  const int m = p.m(), nu = p.n_du(), ns = p.n_slack();
+  out.du.setZero();
+  out.du.head(m) = cut_du0_;
+  out.u = in.u_prev + cut_du0_;
+  if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
+  out.slack_variables.setZero();
+  if (ns > 0) {
+    z_.head(nu) = out.du;
+    z_.tail(ns).setZero();
+    out.slack = std::max(0.0, p.max_violation(x0, in.u_prev, z_, true));
+  } else {
+    out.slack = 0.0;
+  }
+  rep.cut_phase = std::max(rep.cut_phase, phase);
+  plan_ok_ = false;  // the held input is no plan to shift
   return true;
 }
 
@@ -722,7 +756,9 @@ Status SplitQp::solve(const CondensedProblem& p, const VectorXd& x0, const MpicI
     if (severity(si) > severity(st) || (si == Status::kTimeLimit && st == Status::kIterationLimit)) st = si;
     rep.shifted = rep.shifted || ar.shifted;
     rep.relaxed = rep.relaxed || ar.relaxed;
-    rep.fell_back = rep.fell_back || (!is_solved(si) && !ar.shifted && !ar.relaxed);
+    rep.safe_cut = rep.safe_cut || ar.safe_cut;
+    rep.cut_phase = std::max(rep.cut_phase, ar.cut_phase);
+    rep.fell_back = rep.fell_back || (!is_solved(si) && !ar.shifted && !ar.relaxed && !ar.safe_cut);
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)
                                  ? -1 : out.active_constraints + ao.active_constraints;

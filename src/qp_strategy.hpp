@@ -7,6 +7,7 @@
 #include "mpic/condensed.hpp"
 #include "mpic/controller.hpp"
 #include "mpic/qp_solver.hpp"
+#include "safe_cut.hpp"
 
 #include <memory>
 #include <vector>
@@ -38,6 +39,8 @@ struct StepReport {
   bool shifted = false;    ///< (part of) the command is the shifted previous plan (kFlagShiftedPlan)
   bool relaxed = false;    ///< the relaxed QP of infeasible hard rows (kFlagRelaxedHard)
   bool fell_back = false;  ///< split: some axis used the clamped IC fallback
+  bool safe_cut = false;   ///< (part of) the command is the first-stage safety QP's (kFlagSafeCut)
+  int cut_phase = 0;       ///< its largest phase (SafeCut::command): 2, 3 = first-stage rows not all met
 };
 
 class SplitQp;
@@ -104,7 +107,7 @@ class CoupledQp final : public QpStrategy {
   void set_cold_start_phase(int solves) { solver_->set_cold_start_phase(solves); }
 
  private:
-  // the previous plan shifted by one stage, if it keeps the hard rows at the current state
+  // the previous plan shifted by one stage, if it keeps every row at the current state
   bool shifted_plan(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out);
   // infeasible hard position/velocity rows: the soft version of the same QP
   bool relaxed_solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in,
@@ -122,7 +125,13 @@ class CoupledQp final : public QpStrategy {
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
   // the last solved (or shifted) plan, for a step cut by the time budget
   Eigen::VectorXd plan_, gz_;
-  bool plan_ok_ = false;
+  bool plan_ok_ = false;  // plan_ is the solution of the last step (shifted once at most)
+  // the first-stage safety QP of a cut step (docs/theory.md 8.10)
+  std::unique_ptr<SafeCut> cut_;
+  Eigen::VectorXd cut_du0_;
+  // the cut's command from SafeCut into out (false: none)
+  bool safe_cut(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
+                StepReport& rep);
   // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
   // soft (built at setup when there are such rows), solved before the clamped IC fallback.
   std::unique_ptr<CondensedProblem> relaxed_;

@@ -45,13 +45,31 @@ QpResult QpOasesSolver::solve(const Eigen::VectorXd& q, const Eigen::VectorXd& l
   }
   qpOASES::int_t nwsr = settings_.max_iterations;
   qpOASES::returnValue rv;
+  // the deadline as qpOASES's own time limit [s] (nullptr: none)
+  qpOASES::real_t cputime = 0.0;
+  qpOASES::real_t* limit = nullptr;
+  if (deadline_.active()) {
+    cputime = deadline_.at - deadline_.clock->now();
+    if (!(cputime > 0.0)) {
+      QpResult res;
+      res.iterations = 0;
+      res.status = QpStatus::kTimeLimit;
+      return res;
+    }
+    limit = &cputime;
+  }
   if (!initialized_) {
-    rv = qp_->init(P_.data(), q.data(), G_.data(), lb_.data(), ub_.data(), lbA_.data(), ubA_.data(), nwsr);
+    rv = qp_->init(P_.data(), q.data(), G_.data(), lb_.data(), ub_.data(), lbA_.data(), ubA_.data(), nwsr, limit);
   } else {
-    rv = qp_->hotstart(q.data(), lb_.data(), ub_.data(), lbA_.data(), ubA_.data(), nwsr);
+    rv = qp_->hotstart(q.data(), lb_.data(), ub_.data(), lbA_.data(), ubA_.data(), nwsr, limit);
   }
   QpResult res;
   res.iterations = static_cast<int>(nwsr);
+  if (rv == qpOASES::RET_MAX_NWSR_REACHED && limit && nwsr < settings_.max_iterations) {
+    // stopped by the time limit: the homotopy point reached is a valid hot start
+    res.status = QpStatus::kTimeLimit;
+    return res;
+  }
   if (rv == qpOASES::SUCCESSFUL_RETURN) {
     initialized_ = true;
     qp_->getPrimalSolution(z.data());

@@ -13,6 +13,9 @@ namespace mpic {
 
 /// qpOASES QProblem with MPC options, initialized on the first solve and hot-started from
 /// the previous active set afterwards. After a failed solve the next one re-initializes.
+/// With a Deadline (set_deadline) qpOASES gets the time left as its own limit (the cputime
+/// argument of init/hotstart, measured by qpOASES); a solve it stops there returns
+/// QpStatus::kTimeLimit, and the next one hot-starts from the homotopy point it reached.
 class QpOasesSolver final : public QpSolver {
  public:
   QpOasesSolver();
@@ -24,8 +27,10 @@ class QpOasesSolver final : public QpSolver {
   void reset() override { initialized_ = false; }
   const char* name() const override { return "qpoases"; }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
+  void set_deadline(const Deadline& d) override { deadline_ = d; }
 
  private:
+  Deadline deadline_;
   int n_ = 0, nc_ = 0;
   QpSettings settings_;
   RowMatrixXd P_, G_;

@@ -209,6 +209,9 @@ class MPIC {
   void remember(const Impedance* imp, const Limits* lim);
   void stage(std::unique_ptr<MPIC> next);
   bool input_valid(const MpicInput& in, unsigned& flags) const;
+  // update() with wrongly sized input or output (kFlagBadSize): no allocation, no indexing past
+  // a vector's end
+  Status bad_size(const MpicInput& in, MpicOutput& out, double t0) noexcept;
   // the clamped IC law on the last valid data (invalid or stale input; brake: stale)
   void fallback(const MpicInput& in, bool brake, MpicOutput& out);
   bool shape_reference(const MpicInput& in);

@@ -13,12 +13,17 @@ enum class Status : int {
   kInfeasible,              ///< hard bounds cannot all hold: the QP with the hard position/velocity
                             ///< rows made soft (kFlagRelaxedHard), else the clamped IC command.
   kIterationLimit,          ///< the solver hit its iteration cap: clamped IC command applied.
-  kInvalidInput,            ///< non-finite or out-of-range input: clamped IC on the last valid data.
+  kInvalidInput,            ///< non-finite or out-of-range input: clamped IC on the last valid data;
+                            ///< wrongly sized input (kFlagBadSize): the braking command on the last
+                            ///< valid state (nothing written when the output is wrongly sized).
   kSolverError,             ///< the backend reported an error: clamped IC command applied.
   kStaleInput,              ///< timestamp went backwards, repeated or jumped: braking command applied.
-  kTimeLimit,               ///< MpicSettings::max_solve_time cut the solver short: the previous plan
-                            ///< shifted by one stage (kFlagShiftedPlan) if it keeps the hard rows, else
-                            ///< the clamped IC command (kFlagFallback).
+  kTimeLimit,               ///< MpicSettings::max_solve_time cut the solver short: the last step's
+                            ///< solution shifted by one stage (kFlagShiftedPlan) if it keeps every row
+                            ///< of the QP, else the first-stage safety QP's command (kFlagSafeCut),
+                            ///< which keeps every first-stage row the full QP keeps (docs/theory.md
+                            ///< 8.10); the clamped IC command (kFlagFallback) only when the Δu box and
+                            ///< the acceleration bounds leave no command.
 };
 
 /// Number of distinct statuses (for counters).
@@ -38,6 +43,9 @@ enum Flag : unsigned {
   kFlagRelaxedHard = 1u << 8,    ///< kInfeasible: the command solves the QP with the hard state rows soft
   kFlagForceFeedthrough = 1u << 9,  ///< the Δu box passed the answer to a force change (MpicSettings::force_feedthrough)
   kFlagFeedthroughWithheld = 1u << 10,  ///< ... but that made the hard rows infeasible: the paper's box was used
+  kFlagSafeCut = 1u << 11,       ///< kTimeLimit: the command is the first-stage safety QP's (docs/theory.md 8.10)
+  kFlagCutRelaxed = 1u << 12,    ///< ... whose first-stage rows cannot all hold: their largest violation is minimal
+  kFlagBadSize = 1u << 13,       ///< kInvalidInput: an input or output of update() has the wrong size
 };
 
 /// Short, stable name of a status ("optimal", "infeasible", ...).

@@ -37,8 +37,9 @@ def _reference(t, H, dt):
     return xr, ur
 
 
-def _hard_rows_hold(ctrl, x0, u_prev, xr, ur, du, tol=1e-8):
-    """The delta-u box and every row without slack of the QP at (x0, u_prev), dense G."""
+def _hard_rows_hold(ctrl, x0, u_prev, xr, ur, du, tol=1e-8, soft_too=False):
+    """The delta-u box and every row without slack of the QP at (x0, u_prev), dense G (with
+    soft_too, the soft rows with zero slack as well)."""
     qp = ctrl.problem.qp(x0, u_prev, xr, ur)
     nu = ctrl.problem.n_du
     z = np.zeros(ctrl.problem.n_var)
@@ -46,7 +47,7 @@ def _hard_rows_hold(ctrl, x0, u_prev, xr, ur, du, tol=1e-8):
     if np.any(du < qp["lb"][:nu] - tol) or np.any(du > qp["ub"][:nu] + tol):
         return False
     g = qp["G"] @ z
-    hard = np.array([r.slack < 0 for r in ctrl.problem.rows], bool)
+    hard = np.array([r.slack < 0 or soft_too for r in ctrl.problem.rows], bool)
     if not hard.any():
         return True
     lo, hi = qp["lbA"][hard], qp["ubA"][hard]
@@ -83,21 +84,27 @@ def test_cut_commands_keep_the_hard_bounds(seed, coupled, hard_speed, budget_rea
             n_cut += 1
             assert np.all(out.u >= -3.0 - 1e-9) and np.all(out.u <= 3.0 + 1e-9)
             shifted = bool(out.flags & int(mpic.Flag.SHIFTED_PLAN))
-            assert shifted != bool(out.flags & int(mpic.Flag.FALLBACK))
+            cut = bool(out.flags & int(mpic.Flag.SAFE_CUT))
+            # one command source: the shifted plan, the safety QP or the fallback
+            assert shifted + cut + bool(out.flags & int(mpic.Flag.FALLBACK)) == 1
             if shifted:
                 n_shift += 1
                 assert prev_du is not None
                 # exactly the previous plan moved by one stage, the last stage held
                 np.testing.assert_array_equal(out.du[:-M], prev_du[M:])
                 np.testing.assert_array_equal(out.du[-M:], 0.0)
-                assert _hard_rows_hold(ctrl, x, u, xr, ur, out.du)
+                # ... and it keeps every row, the soft ones too
+                assert _hard_rows_hold(ctrl, x, u, xr, ur, out.du, soft_too=True)
+            if cut:
+                # the safety QP's plan: du_0, then u_0 held
+                np.testing.assert_array_equal(out.du[M:], 0.0)
         prev_du = out.du.copy() if mpic.status_name(out.status) in (
-            "optimal", "soft_constraints_relaxed") or out.flags & int(mpic.Flag.SHIFTED_PLAN) else None
+            "optimal", "soft_constraints_relaxed") else None  # (a plan is shifted once at most)
         u = out.u.copy()
         x = A @ x + B @ u
     counts = ctrl.status_counts()
     assert counts["time_limit"] == n_cut
-    assert n_cut > 20 and n_shift > 5, (n_cut, n_shift)
+    assert n_cut > 20 and n_shift > 0, (n_cut, n_shift)
 
 
 def test_no_budget_no_cut_and_same_commands():

@@ -1,0 +1,231 @@
+// mpic: the first-stage safety QP of a step cut by the time budget (docs/theory.md 8.10).
+#include "safe_cut.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace mpic {
+namespace detail {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+constexpr double kInfD = std::numeric_limits<double>::infinity();
+// phases 2, 3: the bound on the excess of the minimized largest violation [Δu units]
+constexpr double kExcessTarget = 1e-7;
+}  // namespace
+
+SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
+  const Limits& L = p.limits();
+  m_ = p.m();
+  dt_ = s.dt;
+  w1_ = s.soft_penalty_linear;
+  R_ = p.R();
+  dirs_ = L.velocity_directions;
+  // the full problem's last predicted stage H + L (the look-ahead of eq. 25's rows)
+  int last = p.horizon();
+  for (const auto& r : p.rows())
+    if (r.kind != RowKind::kAcceleration) last = std::max(last, r.step);
+  std::vector<int> stages = {1};
+  for (int k = 2; k < last; k *= 2) stages.push_back(k);
+  if (last >= 2) stages.push_back(last);
+  const bool soft_v = L.soft_velocity, soft_p = L.soft_position;
+  for (int k : stages) {
+    for (int i = 0; i < m_; ++i) {
+      if (std::isfinite(L.velocity_min[i])) rows_.push_back({kVel, i, k, +1, !soft_v, 1.0});
+      if (std::isfinite(L.velocity_max[i])) rows_.push_back({kVel, i, k, -1, !soft_v, 1.0});
+    }
+    for (int i = 0; i < m_; ++i) {
+      if (std::isfinite(L.position_min[i])) rows_.push_back({kPos, i, k, +1, !soft_p, 1.0});
+      if (std::isfinite(L.position_max[i])) rows_.push_back({kPos, i, k, -1, !soft_p, 1.0});
+    }
+    for (Eigen::Index j = 0; j < dirs_.rows(); ++j) {
+      const double nrm = dirs_.row(j).norm();
+      if (nrm > 0.0 && std::isfinite(L.velocity_direction_max[j]))
+        rows_.push_back({kDir, static_cast<int>(j), k, -1, !soft_v, nrm});
+    }
+    if (k == 1) n1_ = static_cast<int>(rows_.size());
+  }
+  const int nr = static_cast<int>(rows_.size()), m = m_;
+  // each row's Δu₀ part has unit norm: e_i, or d_j/‖d_j‖
+  auto coef = [&](const Row& r, MatrixXd& G, int row) {
+    if (r.kind == kDir)
+      G.row(row).head(m) = dirs_.row(r.index) / r.dnorm;
+    else
+      G(row, r.index) = 1.0;
+  };
+  // phase 1: [Δu₀; σ_L], σ_L relaxes the held stages (lower rows + σ, upper rows − σ)
+  MatrixXd Ga = MatrixXd::Zero(nr, m + 1);
+  for (int r = 0; r < nr; ++r) {
+    coef(rows_[r], Ga, r);
+    if (r >= n1_) Ga(r, m) = rows_[r].side > 0 ? 1.0 : -1.0;
+  }
+  // phases 2, 3: [Δu₀; σ_s; σ_h] on the first-stage rows
+  MatrixXd Gb = MatrixXd::Zero(n1_, m + 2);
+  for (int r = 0; r < n1_; ++r) {
+    coef(rows_[r], Gb, r);
+    Gb(r, rows_[r].hard ? m + 1 : m) = rows_[r].side > 0 ? 1.0 : -1.0;
+  }
+  // W: the penalty on the largest violation of phases 2, 3, large enough that the cost's pull
+  // to the target moves it by at most kExcessTarget (excess_bound())
+  double D2 = 0.0;
+  for (int i = 0; i < m; ++i) {
+    const double w = L.delta_u_max[i] - L.delta_u_min[i];
+    D2 += w * w;
+  }
+  const double lmax = Eigen::SelfAdjointEigenSolver<MatrixXd>(R_).eigenvalues().maxCoeff();
+  const bool bounded = std::isfinite(D2);
+  big_ = bounded ? std::min(1e10, std::max(1e3, lmax * D2 / (2.0 * kExcessTarget))) : 1e8;
+  excess_bound_ = bounded ? lmax * D2 / (2.0 * big_) : kInfD;
+  MatrixXd Pa = MatrixXd::Zero(m + 1, m + 1), Pb = MatrixXd::Zero(m + 2, m + 2);
+  Pa.topLeftCorner(m, m) = R_;
+  Pa(m, m) = s.soft_penalty_quadratic;
+  Pb.topLeftCorner(m, m) = R_;
+  Pb(m, m) = Pb(m + 1, m + 1) = big_;
+  QpSettings qs;
+  qs.max_iterations = std::max(100, 10 * (m + 2 + nr));
+  keep_.setup(Pa, Ga, qs);
+  least_.setup(Pb, Gb, qs);
+  target_.setZero(m);
+  qa_.setZero(m + 1);
+  lba_.setZero(m + 1);
+  uba_.setZero(m + 1);
+  za_.setZero(m + 1);
+  qb_.setZero(m + 2);
+  lbb_.setZero(m + 2);
+  ubb_.setZero(m + 2);
+  zb_.setZero(m + 2);
+  rla_.setZero(nr);
+  rua_.setZero(nr);
+  rlb_.setZero(n1_);
+  rub_.setZero(n1_);
+  y_.resize(0);
+}
+
+// The held-input trajectory from x₀ = [v₀; p₀; f] with u_k = u₀ = u₋₁ + Δu₀ (eq. 13, exact ZOH of
+// the double integrator): v_k = v₀ + k T_s u₀, p_k = p₀ + k T_s v₀ + ½ (k T_s)² u₀. A row's bound b
+// on v_k, p_k or d_jᵀ v_k, divided by its sensitivity to Δu₀, is a bound on the row's Δu-unit value.
+double SafeCut::rhs(const Row& r, const Limits& L, const VectorXd& x0, const VectorXd& u_prev,
+                    double dt) const noexcept {
+  const int m = m_, i = r.index;
+  const double tk = r.stage * dt;
+  switch (r.kind) {
+    case kVel: {
+      const double b = r.side > 0 ? L.velocity_min[i] : L.velocity_max[i];
+      return (b - x0[i]) / tk - u_prev[i];
+    }
+    case kPos: {
+      const double b = r.side > 0 ? L.position_min[i] : L.position_max[i];
+      return (b - x0[m + i] - tk * x0[i]) / (0.5 * tk * tk) - u_prev[i];
+    }
+    default: {
+      double dv = 0.0, du = 0.0;
+      for (int a = 0; a < m; ++a) {
+        dv += dirs_(i, a) * x0[a];
+        du += dirs_(i, a) * u_prev[a];
+      }
+      return (L.velocity_direction_max[i] - dv) / (tk * r.dnorm) - du / r.dnorm;
+    }
+  }
+}
+
+int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, VectorXd& du0) noexcept {
+  const int m = m_, nr = static_cast<int>(rows_.size());
+  const Limits& L = p.limits();
+  iterations_ = 0;
+  // the Δu box on Δu₀ and the acceleration bounds on u₀ = u₋₁ + Δu₀: the variable bounds
+  for (int i = 0; i < m; ++i) {
+    const double lo = std::max(L.delta_u_min[i], L.acceleration_min[i] - in.u_prev[i]);
+    const double hi = std::min(L.delta_u_max[i], L.acceleration_max[i] - in.u_prev[i]);
+    if (!(lo <= hi)) return 0;  // no Δu₀ at all: the full QP has none either
+    lba_[i] = lbb_[i] = lo;
+    uba_[i] = ubb_[i] = hi;
+  }
+  // the target: the IC law (eq. 6) on the step's data, u_IC = u^r₀ + K (x^r₀ − x₀), as Δu₀
+  const MatrixXd& K = p.K();
+  const int n = 3 * m;
+  for (int i = 0; i < m; ++i) {
+    double t = in.u_ref(0, i);
+    for (int j = 0; j < n; ++j) t += K(i, j) * (in.x_ref(0, j) - x0[j]);
+    target_[i] = t - in.u_prev[i];
+  }
+  for (int i = 0; i < m; ++i) {
+    double g = 0.0;
+    for (int j = 0; j < m; ++j) g -= R_(i, j) * target_[j];
+    qa_[i] = g;
+  }
+  qa_[m] = w1_;
+  lba_[m] = 0.0;
+  uba_[m] = kInfD;
+  for (int r = 0; r < nr; ++r) {
+    const double b = rhs(rows_[r], L, x0, in.u_prev, dt_);
+    rla_[r] = rows_[r].side > 0 ? b : -kInfD;
+    rua_[r] = rows_[r].side > 0 ? kInfD : b;
+  }
+  // phase 1: every first-stage row hard
+  QpResult res = keep_.solve(qa_, lba_, uba_, rla_, rua_, za_, y_);
+  iterations_ += res.iterations;
+  auto take = [&](const VectorXd& z) {
+    bool ok = true;
+    for (int i = 0; i < m; ++i) {
+      du0[i] = std::min(std::max(z[i], lba_[i]), uba_[i]);  // exactly in the box
+      ok &= std::isfinite(du0[i]);
+    }
+    return ok;
+  };
+  if (res.status == QpStatus::kOptimal) return take(za_) ? 1 : 0;
+  if (res.status != QpStatus::kInfeasible) return 0;
+  // phase 2: the largest soft violation minimized with the hard rows held (σ_h = 0); the pull
+  // of the cost is to the target clamped to the box (which bounds the excess, excess_bound())
+  for (int i = 0; i < m; ++i) target_[i] = std::min(std::max(target_[i], lbb_[i]), ubb_[i]);
+  for (int i = 0; i < m; ++i) {
+    double g = 0.0;
+    for (int j = 0; j < m; ++j) g -= R_(i, j) * target_[j];
+    qb_[i] = g;
+  }
+  qb_[m] = qb_[m + 1] = big_;
+  lbb_[m] = lbb_[m + 1] = 0.0;
+  ubb_[m] = kInfD;
+  ubb_[m + 1] = 0.0;
+  for (int r = 0; r < n1_; ++r) {
+    rlb_[r] = rla_[r];
+    rub_[r] = rua_[r];
+  }
+  res = least_.solve(qb_, lbb_, ubb_, rlb_, rub_, zb_, y_);
+  iterations_ += res.iterations;
+  int phase = 2;
+  if (res.status == QpStatus::kInfeasible) {
+    // phase 3: the hard first-stage rows cannot hold either: both largest violations minimized
+    ubb_[m + 1] = kInfD;
+    res = least_.solve(qb_, lbb_, ubb_, rlb_, rub_, zb_, y_);
+    iterations_ += res.iterations;
+    phase = 3;
+  }
+  if (res.status != QpStatus::kOptimal || !take(zb_)) return 0;
+  // Then phase 1 again with the first-stage rows widened by the violations just reached
+  // (σ_s on the soft rows, σ_h on the hard ones, plus round-off): the same largest violations,
+  // and among those commands the one that sees the braking of the held stages (phase 2 alone
+  // lets the state slide along a violated face). Its command is taken when it solves.
+  const double ss = std::max(0.0, zb_[m]), sh = std::max(0.0, zb_[m + 1]);
+  for (int r = 0; r < n1_; ++r) {
+    const double w = rows_[r].hard ? sh : ss;
+    const double e = w + 1e-9 * (1.0 + w);
+    if (rows_[r].side > 0)
+      rla_[r] -= e;
+    else
+      rua_[r] += e;
+  }
+  res = keep_.solve(qa_, lba_, uba_, rla_, rua_, za_, y_);
+  iterations_ += res.iterations;
+  if (res.status == QpStatus::kOptimal) {
+    bool ok = true;
+    for (int i = 0; i < m; ++i) ok &= std::isfinite(za_[i]);
+    if (ok) take(za_);
+  }
+  return phase;
+}
+
+}  // namespace detail
+}  // namespace mpic

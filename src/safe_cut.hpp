@@ -1,0 +1,79 @@
+// mpic: the command of a step whose QP the time budget cut (internal header; docs/theory.md 8.10).
+#pragma once
+
+#include "mpic/condensed.hpp"
+#include "mpic/controller.hpp"
+#include "mpic/dual_active_set.hpp"
+
+#include <vector>
+
+namespace mpic {
+namespace detail {
+
+/// The first-stage safety QP of a cut step. Its variable is Δu₀ alone (m entries, and slacks);
+/// the plan it stands for holds u₀ after stage 0 (Δu_k = 0 for k ≥ 1). Its rows are
+///   * the first-stage rows of the full QP of eq. 23, i.e. the rows that Δu₀ alone decides: the
+///     Δu box on Δu₀ and the acceleration bounds on u₀ (as variable bounds), the velocity,
+///     position and direction-speed rows of x₁ (eq. 13: v₁ = v₀ + T_s u₀, p₁ = p₀ + T_s v₀ +
+///     ½T_s² u₀), hard and soft alike;
+///   * the same state bounds on the held-input trajectory at stages 2, 4, 8, … and H + L
+///     (the full problem's last predicted stage), soft with one slack: the braking the full
+///     horizon sees, which a first-stage-only command would not.
+/// Its cost is the MPIC cost with H = 1 (eq. 15 at k = 0): ‖u₀ − u_IC‖²_R with u_IC the IC law
+/// (eq. 6) on the step's data, plus the slack penalty of the full QP on the held stages.
+///
+/// Phases (each an exact solve of a strictly convex QP with m + 1 or m + 2 variables by the
+/// dual active-set method, which terminates finitely and certifies infeasibility):
+///   1. every first-stage row hard: if feasible, the command keeps every first-stage row, a
+///      superset of those the full QP keeps;
+///   2. otherwise (no Δu₀ in the box keeps them all, so the full QP cannot either) the largest
+///      violation of a soft first-stage row, in the full QP's slack units (Δu units: the
+///      violation over ∂row/∂Δu₀), is minimized with the hard ones held; no Δu₀ of the box
+///      that keeps the hard rows, the full QP's included, violates less (to
+///      excess_bound());
+///   3. the hard first-stage rows infeasible as well: the largest violation of the hard rows
+///      and that of the soft rows, both minimized (the full QP then relaxes its hard rows).
+/// Setup allocates; command() does not.
+class SafeCut {
+ public:
+  SafeCut(const CondensedProblem& p, const MpicSettings& s);
+  /// Δu₀ of the cut step into du0 (size m); returns the phase (1, 2, 3), or 0 when there is no
+  /// command (the box and the acceleration bounds on u₀ leave no Δu₀, or a solver failed).
+  int command(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in,
+              Eigen::VectorXd& du0) noexcept;
+  /// Active-set iterations of the last command() (all phases).
+  int iterations() const { return iterations_; }
+  /// The bound on phase 2's (and 3's) excess over the minimal largest violation [Δu units]:
+  /// λ_max(R)·D²/(2W), D the diameter of the Δu box (1 when it is unbounded).
+  double excess_bound() const { return excess_bound_; }
+  int rows() const { return static_cast<int>(rows_.size()); }
+
+ private:
+  enum Kind : int { kVel = 0, kPos = 1, kDir = 2 };
+  struct Row {
+    Kind kind;
+    int index;      // axis (kVel, kPos) or direction row (kDir)
+    int stage;      // k of the held-input trajectory (1 = the first stage)
+    int side;       // +1 lower bound, −1 upper bound
+    bool hard;      // the family is hard in the full QP
+    double dnorm;   // ‖d_j‖ (kDir), else 1
+  };
+  // the row's bound on its Δu-unit value (a_r·Δu₀, ‖a_r‖ = 1) at this step
+  double rhs(const Row& r, const Limits& L, const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev,
+             double dt) const noexcept;
+
+  int m_ = 0;
+  double dt_ = 0.0;
+  std::vector<Row> rows_;  // the first-stage rows first (n1_ of them), then the held stages
+  int n1_ = 0;
+  double w1_ = 0.0, big_ = 0.0, excess_bound_ = 0.0;
+  Eigen::MatrixXd dirs_;   // the direction rows (r × m)
+  DualActiveSetSolver keep_;   // phase 1: [Δu₀; σ_L], first-stage rows hard, held stages soft
+  DualActiveSetSolver least_;  // phases 2, 3: [Δu₀; σ_s; σ_h], first-stage rows only
+  Eigen::MatrixXd R_;
+  Eigen::VectorXd target_, qa_, qb_, lba_, uba_, lbb_, ubb_, rla_, rua_, rlb_, rub_, za_, zb_, y_;
+  int iterations_ = 0;
+};
+
+}  // namespace detail
+}  // namespace mpic
