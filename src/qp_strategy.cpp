@@ -257,6 +257,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   if (has_constraints_) {
     cut_ = std::make_unique<SafeCut>(p, s);
     cut_du0_.setZero(p.m());
+    solution_.setZero(nu);
   }
 }
 
@@ -285,7 +286,7 @@ bool CoupledQp::set_limit_values(CondensedProblem& p, const Limits& lim, int axi
 void CoupledQp::reset() {
   solver_->reset();
   if (relaxed_solver_) relaxed_solver_->reset();
-  plan_ok_ = false;
+  plan_ok_ = solution_ok_ = false;
 }
 
 void CoupledQp::set_deadline(const Deadline& d) {
@@ -309,6 +310,11 @@ void CoupledQp::take_run_state(const QpStrategy& from) noexcept {
     plan_ = o->plan_;
     plan_ok_ = o->plan_ok_;  // shifted_plan() checks the hard rows at the new state anyway
   }
+  if (solution_.size() == o->solution_.size()) {
+    solution_ = o->solution_;
+    solution_age_ = o->solution_age_;
+    solution_ok_ = o->solution_ok_;
+  }
 }
 
 // The QP of a checked, valid input: eq. 23 solved, or eq. 24 without constraints; the shifted
@@ -321,6 +327,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   out.active_constraints = 0;
   rep.shifted = rep.relaxed = rep.safe_cut = false;
   rep.cut_phase = 0;
+  ++solution_age_;
   const VectorXd& zu = zu_ready ? *zu_ready : zu_;
   if (!p.has_constraints()) {
     // eq. 24: Δu = −𝓗⁻¹ 𝓕 θ, evaluated as the rollout −Γ⁻¹c (see unconstrained_point)
@@ -392,6 +399,11 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     }
     plan_ = out.du;
     plan_ok_ = true;
+    if (solution_.size() == out.du.size()) {
+      solution_ = out.du;
+      solution_age_ = 0;
+      solution_ok_ = true;
+    }
   } else {
     if (is_solved(st)) st = Status::kSolverError;
     if (st == Status::kTimeLimit && shifted_plan(p, x0, in, out)) {
@@ -403,7 +415,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     } else {
       ic_.load(x0, in);
       ic_.command(p, settings_.dt, false, out);
-      plan_ok_ = false;  // the fallback moves one step only: no plan to shift after it
+      plan_ok_ = solution_ok_ = false;  // the fallback moves one step only: no plan after it
     }
   }
   return st;
@@ -450,7 +462,8 @@ bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, cons
 bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, MpicOutput& out,
                          StepReport& rep) {
   if (!cut_) return false;
-  const int phase = cut_->command(p, x0, in, cut_du0_);
+  // the last solution's tail, while it lasts (its age: the steps since it was solved)
+  const int phase = cut_->command(p, x0, in, solution_ok_ ? &solution_ : nullptr, solution_age_, cut_du0_);
   out.iterations += cut_->iterations();
   if (phase == 0) return false;
   const int m = p.m(), nu = p.n_du(), ns = p.n_slack();
@@ -493,6 +506,11 @@ bool CoupledQp::relaxed_solve(const CondensedProblem& p, const VectorXd& x0, con
   out.iterations += r.iterations;
   plan_ = out.du;
   plan_ok_ = true;
+  if (solution_.size() == out.du.size()) {
+    solution_ = out.du;
+    solution_age_ = 0;
+    solution_ok_ = true;
+  }
   return true;
 }
 

@@ -98,7 +98,7 @@ class CoupledQp final : public QpStrategy {
   void reset() override;
   void set_deadline(const Deadline& d) override;
   void set_max_iterations(int n) override;
-  void invalidate_plan(bool) noexcept override { plan_ok_ = false; }
+  void invalidate_plan(bool) noexcept override { plan_ok_ = solution_ok_ = false; }
   void take_run_state(const QpStrategy& from) noexcept override;
   const CoupledQp* coupled() const noexcept override { return this; }
   int max_iterations() const { return max_iterations_; }
@@ -129,6 +129,10 @@ class CoupledQp final : public QpStrategy {
   // the first-stage safety QP of a cut step (docs/theory.md 8.10)
   std::unique_ptr<SafeCut> cut_;
   Eigen::VectorXd cut_du0_;
+  // the last solution (solved or relaxed QP) and the steps since, the safety QP's tail
+  Eigen::VectorXd solution_;
+  int solution_age_ = 0;
+  bool solution_ok_ = false;
   // the cut's command from SafeCut into out (false: none)
   bool safe_cut(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
                 StepReport& rep);

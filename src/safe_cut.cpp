@@ -28,26 +28,33 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
   int last = p.horizon();
   for (const auto& r : p.rows())
     if (r.kind != RowKind::kAcceleration) last = std::max(last, r.step);
-  std::vector<int> stages = {1};
-  for (int k = 2; k < last; k *= 2) stages.push_back(k);
-  if (last >= 2) stages.push_back(last);
+  horizon_ = p.horizon();
+  stages_ = {1};
+  for (int k = 2; k < last; k *= 2) stages_.push_back(k);
+  if (last >= 2) stages_.push_back(last);
   const bool soft_v = L.soft_velocity, soft_p = L.soft_position;
-  for (int k : stages) {
+  for (int si = 0; si < static_cast<int>(stages_.size()); ++si) {
+    const int k = stages_[si];
     for (int i = 0; i < m_; ++i) {
-      if (std::isfinite(L.velocity_min[i])) rows_.push_back({kVel, i, k, +1, !soft_v, 1.0});
-      if (std::isfinite(L.velocity_max[i])) rows_.push_back({kVel, i, k, -1, !soft_v, 1.0});
+      if (std::isfinite(L.velocity_min[i])) rows_.push_back({kVel, i, k, +1, !soft_v, 1.0, si});
+      if (std::isfinite(L.velocity_max[i])) rows_.push_back({kVel, i, k, -1, !soft_v, 1.0, si});
     }
     for (int i = 0; i < m_; ++i) {
-      if (std::isfinite(L.position_min[i])) rows_.push_back({kPos, i, k, +1, !soft_p, 1.0});
-      if (std::isfinite(L.position_max[i])) rows_.push_back({kPos, i, k, -1, !soft_p, 1.0});
+      if (std::isfinite(L.position_min[i])) rows_.push_back({kPos, i, k, +1, !soft_p, 1.0, si});
+      if (std::isfinite(L.position_max[i])) rows_.push_back({kPos, i, k, -1, !soft_p, 1.0, si});
     }
     for (Eigen::Index j = 0; j < dirs_.rows(); ++j) {
       const double nrm = dirs_.row(j).norm();
       if (nrm > 0.0 && std::isfinite(L.velocity_direction_max[j]))
-        rows_.push_back({kDir, static_cast<int>(j), k, -1, !soft_v, nrm});
+        rows_.push_back({kDir, static_cast<int>(j), k, -1, !soft_v, nrm, si});
     }
     if (k == 1) n1_ = static_cast<int>(rows_.size());
   }
+  st1_.setZero(stages_.size(), m_);
+  st2_.setZero(stages_.size(), m_);
+  tj_.setZero(m_);
+  a1_.setZero(m_);
+  a2_.setZero(m_);
   const int nr = static_cast<int>(rows_.size()), m = m_;
   // each row's Δu₀ part has unit norm: e_i, or d_j/‖d_j‖
   auto coef = [&](const Row& r, MatrixXd& G, int row) {
@@ -56,12 +63,24 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
     else
       G(row, r.index) = 1.0;
   };
-  // phase 1: [Δu₀; σ_L], σ_L relaxes the held stages (lower rows + σ, upper rows − σ)
-  MatrixXd Ga = MatrixXd::Zero(nr, m + 1);
+  // phase 1: [Δu₀; σ_1..σ_F]: one slack per bound (face j, or axis, kind and side) relaxes that
+  // bound on the later stages (lower rows + σ, upper rows − σ), so that a bound the tail cannot
+  // keep does not free the others (one slack for all of them would)
+  nf_ = 0;
+  for (int r = n1_; r < nr; ++r) {
+    Row& row = rows_[r];
+    row.member = -1;
+    for (int q = n1_; q < r; ++q)
+      if (rows_[q].kind == row.kind && rows_[q].index == row.index && rows_[q].side == row.side)
+        row.member = rows_[q].member;
+    if (row.member < 0) row.member = nf_++;
+  }
+  MatrixXd Ga = MatrixXd::Zero(nr, m + std::max(nf_, 1));
   for (int r = 0; r < nr; ++r) {
     coef(rows_[r], Ga, r);
-    if (r >= n1_) Ga(r, m) = rows_[r].side > 0 ? 1.0 : -1.0;
+    if (r >= n1_) Ga(r, m + rows_[r].member) = rows_[r].side > 0 ? 1.0 : -1.0;
   }
+  const int na = m + std::max(nf_, 1);
   // phases 2, 3: [Δu₀; σ_s; σ_h] on the first-stage rows
   MatrixXd Gb = MatrixXd::Zero(n1_, m + 2);
   for (int r = 0; r < n1_; ++r) {
@@ -79,20 +98,20 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
   const bool bounded = std::isfinite(D2);
   big_ = bounded ? std::min(1e10, std::max(1e3, lmax * D2 / (2.0 * kExcessTarget))) : 1e8;
   excess_bound_ = bounded ? lmax * D2 / (2.0 * big_) : kInfD;
-  MatrixXd Pa = MatrixXd::Zero(m + 1, m + 1), Pb = MatrixXd::Zero(m + 2, m + 2);
+  MatrixXd Pa = MatrixXd::Zero(na, na), Pb = MatrixXd::Zero(m + 2, m + 2);
   Pa.topLeftCorner(m, m) = R_;
-  Pa(m, m) = s.soft_penalty_quadratic;
+  for (int f = m; f < na; ++f) Pa(f, f) = s.soft_penalty_quadratic;
   Pb.topLeftCorner(m, m) = R_;
   Pb(m, m) = Pb(m + 1, m + 1) = big_;
   QpSettings qs;
-  qs.max_iterations = std::max(100, 10 * (m + 2 + nr));
+  qs.max_iterations = std::max(100, 10 * (na + nr));
   keep_.setup(Pa, Ga, qs);
   least_.setup(Pb, Gb, qs);
   target_.setZero(m);
-  qa_.setZero(m + 1);
-  lba_.setZero(m + 1);
-  uba_.setZero(m + 1);
-  za_.setZero(m + 1);
+  qa_.setZero(na);
+  lba_.setZero(na);
+  uba_.setZero(na);
+  za_.setZero(na);
   qb_.setZero(m + 2);
   lbb_.setZero(m + 2);
   ubb_.setZero(m + 2);
@@ -104,26 +123,27 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
   y_.resize(0);
 }
 
-// The held-input trajectory from x₀ = [v₀; p₀; f] with u_k = u₀ = u₋₁ + Δu₀ (eq. 13, exact ZOH of
-// the double integrator): v_k = v₀ + k T_s u₀, p_k = p₀ + k T_s v₀ + ½ (k T_s)² u₀. A row's bound b
-// on v_k, p_k or d_jᵀ v_k, divided by its sensitivity to Δu₀, is a bound on the row's Δu-unit value.
-double SafeCut::rhs(const Row& r, const Limits& L, const VectorXd& x0, const VectorXd& u_prev,
+// The trajectory from x₀ = [v₀; p₀; f] with u_j = u₀ + T_j, u₀ = u₋₁ + Δu₀ (eq. 13, exact ZOH of
+// the double integrator): v_k = v₀ + k T_s u₀ + T_s Σ_{j<k} T_j and
+// p_k = p₀ + k T_s v₀ + ½ (k T_s)² u₀ + T_s² Σ_{j<k} (k − j − ½) T_j. A row's bound b on v_k, p_k or
+// d_jᵀ v_k, divided by its sensitivity to Δu₀, is a bound on the row's Δu-unit value.
+double SafeCut::rhs(const Row& r, int s, const Limits& L, const VectorXd& x0, const VectorXd& u_prev,
                     double dt) const noexcept {
   const int m = m_, i = r.index;
   const double tk = r.stage * dt;
   switch (r.kind) {
     case kVel: {
       const double b = r.side > 0 ? L.velocity_min[i] : L.velocity_max[i];
-      return (b - x0[i]) / tk - u_prev[i];
+      return (b - x0[i] - dt * st1_(s, i)) / tk - u_prev[i];
     }
     case kPos: {
       const double b = r.side > 0 ? L.position_min[i] : L.position_max[i];
-      return (b - x0[m + i] - tk * x0[i]) / (0.5 * tk * tk) - u_prev[i];
+      return (b - x0[m + i] - tk * x0[i] - dt * dt * st2_(s, i)) / (0.5 * tk * tk) - u_prev[i];
     }
     default: {
       double dv = 0.0, du = 0.0;
       for (int a = 0; a < m; ++a) {
-        dv += dirs_(i, a) * x0[a];
+        dv += dirs_(i, a) * (x0[a] + dt * st1_(s, a));
         du += dirs_(i, a) * u_prev[a];
       }
       return (L.velocity_direction_max[i] - dv) / (tk * r.dnorm) - du / r.dnorm;
@@ -131,8 +151,11 @@ double SafeCut::rhs(const Row& r, const Limits& L, const VectorXd& x0, const Vec
   }
 }
 
-int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, VectorXd& du0) noexcept {
+int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicInput& in, const VectorXd* plan,
+                     int age, VectorXd& du0) noexcept {
   const int m = m_, nr = static_cast<int>(rows_.size());
+  const int H = horizon_;
+  if (plan && (plan->size() != m * H || age < 1 || age >= H || !plan->allFinite())) plan = nullptr;
   const Limits& L = p.limits();
   iterations_ = 0;
   // the Δu box on Δu₀ and the acceleration bounds on u₀ = u₋₁ + Δu₀: the variable bounds
@@ -143,24 +166,44 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     lba_[i] = lbb_[i] = lo;
     uba_[i] = ubb_[i] = hi;
   }
-  // the target: the IC law (eq. 6) on the step's data, u_IC = u^r₀ + K (x^r₀ − x₀), as Δu₀
-  const MatrixXd& K = p.K();
-  const int n = 3 * m;
-  for (int i = 0; i < m; ++i) {
-    double t = in.u_ref(0, i);
-    for (int j = 0; j < n; ++j) t += K(i, j) * (in.x_ref(0, j) - x0[j]);
-    target_[i] = t - in.u_prev[i];
+  // the tail's sums at the stages of the rows: T_j = Σ_{1≤i≤j} Δu_{age+i} of the plan (zero past
+  // its end), A1 = Σ_{j<k} T_j, A2 = Σ_{j<k} (j + ½) T_j, so Σ_{j<k} (k − j − ½) T_j = k A1 − A2
+  tj_.setZero();
+  a1_.setZero();
+  a2_.setZero();
+  for (int s = 0, j = 0; s < static_cast<int>(stages_.size()); ++s) {
+    const int k = stages_[s];
+    for (; j < k; ++j) {
+      if (plan && j >= 1 && age + j < H) tj_ += plan->segment((age + j) * m, m);
+      a1_ += tj_;
+      a2_ += (j + 0.5) * tj_;
+    }
+    st1_.row(s) = a1_.transpose();
+    st2_.row(s) = (k * a1_ - a2_).transpose();
+  }
+  if (plan) {  // the target: the plan's own move at this step, Δu_age
+    for (int i = 0; i < m; ++i) target_[i] = (*plan)[age * m + i];
+  } else {     // the IC law (eq. 6) on the step's data, u_IC = u^r₀ + K (x^r₀ − x₀), as Δu₀
+    const MatrixXd& K = p.K();
+    const int n = 3 * m;
+    for (int i = 0; i < m; ++i) {
+      double t = in.u_ref(0, i);
+      for (int j = 0; j < n; ++j) t += K(i, j) * (in.x_ref(0, j) - x0[j]);
+      target_[i] = t - in.u_prev[i];
+    }
   }
   for (int i = 0; i < m; ++i) {
     double g = 0.0;
     for (int j = 0; j < m; ++j) g -= R_(i, j) * target_[j];
     qa_[i] = g;
   }
-  qa_[m] = w1_;
-  lba_[m] = 0.0;
-  uba_[m] = kInfD;
+  for (int f = m; f < qa_.size(); ++f) {
+    qa_[f] = w1_;
+    lba_[f] = 0.0;
+    uba_[f] = kInfD;
+  }
   for (int r = 0; r < nr; ++r) {
-    const double b = rhs(rows_[r], L, x0, in.u_prev, dt_);
+    const double b = rhs(rows_[r], rows_[r].si, L, x0, in.u_prev, dt_);
     rla_[r] = rows_[r].side > 0 ? b : -kInfD;
     rua_[r] = rows_[r].side > 0 ? kInfD : b;
   }

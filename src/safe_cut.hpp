@@ -11,16 +11,19 @@ namespace mpic {
 namespace detail {
 
 /// The first-stage safety QP of a cut step. Its variable is Δu₀ alone (m entries, and slacks);
-/// the plan it stands for holds u₀ after stage 0 (Δu_k = 0 for k ≥ 1). Its rows are
+/// the plan it stands for continues with a given tail Δu_k, k ≥ 1 (the last solution's, where
+/// there is one: the cut carries on with its braking; zero otherwise: u₀ held). Its rows are
 ///   * the first-stage rows of the full QP of eq. 23, i.e. the rows that Δu₀ alone decides: the
 ///     Δu box on Δu₀ and the acceleration bounds on u₀ (as variable bounds), the velocity,
 ///     position and direction-speed rows of x₁ (eq. 13: v₁ = v₀ + T_s u₀, p₁ = p₀ + T_s v₀ +
 ///     ½T_s² u₀), hard and soft alike;
-///   * the same state bounds on the held-input trajectory at stages 2, 4, 8, … and H + L
-///     (the full problem's last predicted stage), soft with one slack: the braking the full
-///     horizon sees, which a first-stage-only command would not.
-/// Its cost is the MPIC cost with H = 1 (eq. 15 at k = 0): ‖u₀ − u_IC‖²_R with u_IC the IC law
-/// (eq. 6) on the step's data, plus the slack penalty of the full QP on the held stages.
+///   * the same state bounds on that trajectory at stages 2, 4, 8, … and H + L (the full
+///     problem's last predicted stage), soft with one slack: the braking the full horizon
+///     sees, which a first-stage-only command would not; one slack per bound (face, or axis and
+///     side) over those stages, with the full QP's penalty.
+/// Its cost is ‖Δu₀ − t‖²_R, t the tail's own first move (continuing the last solution) or,
+/// without a tail, the MPIC cost with H = 1 (eq. 15 at k = 0): t = u_IC − u₋₁ with u_IC the IC
+/// law (eq. 6) on the step's data; plus the slack penalty of the full QP on the later stages.
 ///
 /// Phases (each an exact solve of a strictly convex QP with m + 1 or m + 2 variables by the
 /// dual active-set method, which terminates finitely and certifies infeasibility):
@@ -40,7 +43,13 @@ class SafeCut {
   /// Δu₀ of the cut step into du0 (size m); returns the phase (1, 2, 3), or 0 when there is no
   /// command (the box and the acceleration bounds on u₀ leave no Δu₀, or a solver failed).
   int command(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in,
-              Eigen::VectorXd& du0) noexcept;
+              Eigen::VectorXd& du0) noexcept {
+    return command(p, x0, in, nullptr, 0, du0);
+  }
+  /// With the last solution `plan` (Δu₀..Δu_{H−1} of a step `age` ≥ 1 steps ago; nullptr: none):
+  /// the target Δu_age and the tail Δu_{age+k} (zero past the plan's end).
+  int command(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in,
+              const Eigen::VectorXd* plan, int age, Eigen::VectorXd& du0) noexcept;
   /// Active-set iterations of the last command() (all phases).
   int iterations() const { return iterations_; }
   /// The bound on phase 2's (and 3's) excess over the minimal largest violation [Δu units]:
@@ -57,10 +66,19 @@ class SafeCut {
     int side;       // +1 lower bound, −1 upper bound
     bool hard;      // the family is hard in the full QP
     double dnorm;   // ‖d_j‖ (kDir), else 1
+    int si;         // index of its stage in stages_
+    int member = -1;  // later stages: the slack of its bound (phase 1)
   };
+  int nf_ = 0;      // phase 1's slacks
+  std::vector<int> stages_;  // 1, 2, 4, …, H + L
+  // the tail's sums at each stage k of stages_ (row s): Σ_{j<k} T_j and Σ_{j<k} (k − j − ½) T_j,
+  // T_j = Σ_{1≤i≤j} Δu_i^tail (the tail's shift of u_j)
+  Eigen::MatrixXd st1_, st2_;
+  Eigen::VectorXd tj_, a1_, a2_;
+  int horizon_ = 1;
   // the row's bound on its Δu-unit value (a_r·Δu₀, ‖a_r‖ = 1) at this step
-  double rhs(const Row& r, const Limits& L, const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev,
-             double dt) const noexcept;
+  double rhs(const Row& r, int stage_index, const Limits& L, const Eigen::VectorXd& x0,
+             const Eigen::VectorXd& u_prev, double dt) const noexcept;
 
   int m_ = 0;
   double dt_ = 0.0;
