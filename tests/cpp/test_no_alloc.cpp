@@ -273,3 +273,55 @@ TEST(NoAlloc, InfeasibleHardRowsRelaxedQp) {
     EXPECT_GT(relaxed, 10) << "decouple " << decouple;
   }
 }
+
+TEST(NoAlloc, WrongSizesGiveInvalidInputWithoutAllocation) {
+  // MPIC::update validates the sizes of its input and output: a wrong one gives kInvalidInput
+  // with kFlagBadSize and (with a rightly sized output) the finite braking command on the last
+  // valid state, without allocating and without reading past a vector's end.
+  for (int decouple : {0, -1}) {
+    mpic::MpicSettings s;
+    s.horizon = 8;
+    s.decouple = decouple;
+    mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(false), s);
+    const int m = ctrl.dim(), H = ctrl.horizon();
+    mpic::MpicInput good = ctrl.make_input();
+    mpic::MpicOutput out = ctrl.make_output();
+    good.x0[0] = 0.01;  // moving: the braking command is not zero
+    ASSERT_TRUE(mpic::is_solved(ctrl.update(good, out)));
+    std::vector<mpic::MpicInput> bad(5, good);
+    bad[0].x0 = Eigen::VectorXd::Zero(3 * m + 1);
+    bad[1].u_prev = Eigen::VectorXd::Zero(m - 1);
+    bad[2].x_ref = mpic::RowMatrixXd::Zero(H + 1, 3 * m);
+    bad[3].u_ref = mpic::RowMatrixXd::Zero(H, m + 2);
+    bad[4].x0.resize(0);
+    for (size_t b = 0; b < bad.size(); ++b) {
+      long allocs;
+      mpic::Status st;
+      {
+        Tracker t;
+        st = ctrl.update(bad[b], out);
+        allocs = t.count();
+      }
+      EXPECT_EQ(allocs, 0) << "case " << b;
+      EXPECT_EQ(st, mpic::Status::kInvalidInput) << "case " << b;
+      EXPECT_TRUE(out.flags & mpic::kFlagBadSize) << "case " << b;
+      EXPECT_TRUE(out.u.allFinite());
+      EXPECT_EQ(out.u.size(), m);
+      // braking on the last valid state: the command opposes the speed (x-axis)
+      EXPECT_LT(out.u[0], 0.0) << "case " << b;
+    }
+    // a wrongly sized output: status and flags only, nothing resized
+    mpic::MpicOutput small = ctrl.make_output();
+    small.du.resize(m);
+    {
+      Tracker t;
+      EXPECT_EQ(ctrl.update(good, small), mpic::Status::kInvalidInput);
+      EXPECT_EQ(t.count(), 0);
+    }
+    EXPECT_TRUE(small.flags & mpic::kFlagBadSize);
+    EXPECT_EQ(small.du.size(), m);
+    // and the next valid update is solved again
+    EXPECT_TRUE(mpic::is_solved(ctrl.update(good, out)));
+    EXPECT_EQ(ctrl.status_counts()[static_cast<int>(mpic::Status::kInvalidInput)], 6u);
+  }
+}
