@@ -11,6 +11,7 @@ franka     the Franka driver (pylibfranka), task files and logs
 plots      figures (matplotlib)
 bench      the QP solvers that ``mpic bench`` measures against (daqp, osqp, proxsuite, piqp)
 sweep      ``mpic sweep`` results tables (pandas, pyarrow); ray and dask add the executors
+viz        Foxglove MCAP files and live streams (foxglove-sdk), Rerun .rrd files (rerun-sdk)
 all        all of the above
 =========  ==============================================================================
 """
@@ -26,11 +27,13 @@ EXTRAS = {
     "imageio_ffmpeg": "sim", "pylibfranka": "franka", "matplotlib": "plots", "daqp": "bench",
     "osqp": "bench", "proxsuite": "bench", "piqp": "bench", "pandas": "sweep", "pyarrow": "sweep",
     "ray": "ray", "dask": "dask", "distributed": "dask",
+    "foxglove": "viz", "rerun": "viz",
 }
 
 
 #: import name -> PyPI name, where they differ
-PYPI_NAMES = {"yaml": "pyyaml", "imageio_ffmpeg": "imageio-ffmpeg", "pinocchio": "pin"}
+PYPI_NAMES = {"yaml": "pyyaml", "imageio_ffmpeg": "imageio-ffmpeg", "pinocchio": "pin",
+              "foxglove": "foxglove-sdk", "rerun": "rerun-sdk"}
 
 
 class MissingExtra(ImportError):

@@ -91,6 +91,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="render an MP4 (H.264, 30 fps of simulated time, 640x480) offscreen "
                          "with the reference path and the bounds (PATH default: --out with "
                          ".mp4, else simulate.mp4)")
+    from mpic.viz.cli import add_simulate_arguments   # --export, --live (mpic.viz)
+    add_simulate_arguments(ap)
 
 
 def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
@@ -172,6 +174,8 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                                 bounds=[("speed", "max", sl.v_max)] if limits is not None else ())
             rec.open(sim)
             sim.callback = rec
+        from mpic.viz.cli import start as viz_start   # --export / --live (mpic.viz)
+        viz = viz_start(args, sim)
     except (ValueError, RuntimeError) as e:
         print(f"mpic simulate: error: {e}", file=sys.stderr)
         return 2
@@ -182,6 +186,8 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         if rec is not None:
             rec.close()
     wall = time.perf_counter() - w0
+    from mpic.viz.cli import finish as viz_finish
+    viz_finish(args, sim, log, viz)
     if rec is not None:
         print(f"video: {rec.path} ({rec.frames} frames at {rec.fps:g} fps; rendering and "
               f"encoding {rec.render_time:.1f} s of the {wall:.1f} s)")

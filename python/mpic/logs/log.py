@@ -598,3 +598,11 @@ def read_log(path: str | os.PathLike) -> SimLog:
     if not Path(path).is_file():
         raise FileNotFoundError(f"path={str(path)!r}: no such file")
     return read_mcap(path) if fmt == "mcap" else read_csv(path)
+
+
+def mcap_channels(columns) -> list:
+    """The MCAP channels that :class:`SimLog` writes for a log with these columns, for other
+    writers of the same messages (mpic.viz: Foxglove files and live streams).  Each has
+    ``topic``, ``schema_name``, ``schema`` (JSON Schema, bytes; units in the field
+    descriptions), ``columns`` and ``encode(block) -> [JSON bytes per row]``."""
+    return _mcap_channels(list(columns))
