@@ -256,7 +256,9 @@ class FoxglovePublisher:
         return out
 
     def publish_rows(self, block: np.ndarray, tf_every: int = 1) -> None:
-        """Publish rows (n, columns) of the log; the moving frames of every ``tf_every``-th row."""
+        """Publish rows (n, columns) of the log: the time series (the log's topics, ``/bounds``,
+        ``/command/delta_u``) of every row, the 3D topics (``/tf`` moving frames,
+        ``/joint_states``, ``/ee/pose_in_frame``, ``/markers``) of every ``tf_every``-th row."""
         from foxglove.messages import (JointState, JointStates, PoseInFrame, SceneEntity,
                                        SceneUpdate, SpherePrimitive, Vector3)
         block = np.atleast_2d(np.asarray(block, float))
@@ -272,28 +274,30 @@ class FoxglovePublisher:
             ts = _ts(ns)
             for fch, msgs in enc:
                 fch.log(msgs[j], log_time=ns)
-            q = row[self._q]
-            if (self.published + j) % tf_every == 0:
-                tree.set_q(q)
+            if (self.published + j) % tf_every:
+                pass                      # the 3D topics at the frame rate only
+            else:
+                tree.set_q(row[self._q])
                 self.tf.log(self._frame_transforms(ns, tree.transforms("moving")), log_time=ns)
-            self.joints.log(JointStates(timestamp=ts, joints=[
-                JointState(name=nm, position=_num(row[a]),
-                           velocity=_num(row[b]) if self._dq else None,
-                           effort=_num(row[c]) if self._tau else None)
-                for nm, a, b, c in zip(self._names, self._q, self._dq or self._q, self._tau or self._q)]),
-                log_time=ns)
-            if has["p_x"]:
-                p = [row[self.index[c]] for c in ("p_x", "p_y", "p_z")]
-                if np.all(np.isfinite(p)):
-                    self.pose.log(PoseInFrame(timestamp=ts, frame_id="task", pose=self._pose(p)),
-                                  log_time=ns)
-            if has["pr_x"]:
-                pr = [row[self.index[c]] for c in ("pr_x", "pr_y", "pr_z")]
-                if np.all(np.isfinite(pr)):
-                    self.markers.log(SceneUpdate(entities=[SceneEntity(
-                        timestamp=ts, frame_id="task", id="reference_point", frame_locked=True,
-                        spheres=[SpherePrimitive(pose=self._pose(pr), size=Vector3(x=0.018, y=0.018, z=0.018),
-                                                 color=self._color(_GREEN))])]), log_time=ns)
+                self.joints.log(JointStates(timestamp=ts, joints=[
+                    JointState(name=nm, position=_num(row[a]),
+                               velocity=_num(row[b]) if self._dq else None,
+                               effort=_num(row[c]) if self._tau else None)
+                    for nm, a, b, c in zip(self._names, self._q, self._dq or self._q,
+                                           self._tau or self._q)]), log_time=ns)
+                if has["p_x"]:
+                    p = [row[self.index[c]] for c in ("p_x", "p_y", "p_z")]
+                    if np.all(np.isfinite(p)):
+                        self.pose.log(PoseInFrame(timestamp=ts, frame_id="task", pose=self._pose(p)),
+                                      log_time=ns)
+                if has["pr_x"]:
+                    pr = [row[self.index[c]] for c in ("pr_x", "pr_y", "pr_z")]
+                    if np.all(np.isfinite(pr)):
+                        self.markers.log(SceneUpdate(entities=[SceneEntity(
+                            timestamp=ts, frame_id="task", id="reference_point", frame_locked=True,
+                            spheres=[SpherePrimitive(pose=self._pose(pr),
+                                                     size=Vector3(x=0.018, y=0.018, z=0.018),
+                                                     color=self._color(_GREEN))])]), log_time=ns)
             if self.bounds:
                 vals = self.bound_values(row)
                 self.bounds_ch.log(json.dumps({"bounds": [

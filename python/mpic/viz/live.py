@@ -4,8 +4,10 @@ A :class:`LiveStream` starts a Foxglove WebSocket server (``foxglove-sdk``) and 
 thread.  The control loop does nothing for it: the loop fills its preallocated log rows as it
 always does, and the thread reads the rows completed since its last pass (every 1/``rate`` s of
 wall time), publishes them with :class:`mpic.viz.foxglove_stream.FoxglovePublisher` (the same
-topics as a Foxglove MCAP of the run), and sends the moving frames at most ``tf_rate`` times a
-second.  Connect with Foxglove (open connection, Foxglove WebSocket, ``ws://127.0.0.1:8765``).
+topics as a Foxglove MCAP of the run): the time series of every row, the 3D topics (moving
+frames, joint states, markers) at most ``tf_rate`` times a simulated second.  The thread
+publishes in slices of 10 rows and, while the stream runs, the interpreter's switch interval is
+0.5 ms, so the control thread waits at most that long for the interpreter.  Connect with Foxglove (open connection, Foxglove WebSocket, ``ws://127.0.0.1:8765``).
 
 Why Foxglove (not Rerun) by default: the stream and the MCAP file are one code path with the
 same well-known schemas, so a layout made on a file works live and back; the server is inside a
@@ -121,6 +123,8 @@ class LiveStream:
         self._thread = None
         self._stop = threading.Event()
         self.error = None
+        self.slice_rows = 10
+        self._switch = None
         self.realtime = bool(realtime)
         self.speed = 1.0               # simulated seconds per wall second when realtime
         self._inner = None
@@ -154,6 +158,10 @@ class LiveStream:
             print(f"live: Foxglove WebSocket on ws://{self.host}:{self.port} (Foxglove: Open "
                   "connection > Foxglove WebSocket; 3D panel fixed frame 'world')")
         self.attach()
+        # the publisher is Python too: while it runs, the control thread gets the interpreter
+        # back within 0.5 ms (the default switch interval, 5 ms, would be a 5 ms stall)
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, 5e-4))
         self._thread = threading.Thread(target=self._loop, name="mpic-live", daemon=True)
         self._thread.start()
         return self
@@ -190,10 +198,14 @@ class LiveStream:
         if log is not self._log_seen:             # a new run: from its first row
             self._log_seen, sent = log, 0
         done = min(done, log.n)
-        if done > sent:
-            self.publisher.publish_rows(log.data[sent:done], tf_every=self.tf_every)
-            self.published += done - sent
-        return max(sent, done)
+        # in slices, letting the control thread take the interpreter between them
+        while done > sent:
+            k = min(done, sent + self.slice_rows)
+            self.publisher.publish_rows(log.data[sent:k], tf_every=self.tf_every)
+            self.published += k - sent
+            sent = k
+            time.sleep(0)
+        return sent
 
     # ------------------------------------------------------------------ the loop's side
     def attach(self) -> None:
@@ -224,6 +236,9 @@ class LiveStream:
         if self.server is not None:
             self.server.stop()
             self.server = None
+        if self._switch is not None:
+            sys.setswitchinterval(self._switch)
+            self._switch = None
 
     def __enter__(self):
         return self.start() if self.server is None else self

@@ -1,0 +1,102 @@
+"""Per-tick cost of the control loop with the live stream off and on, side by side:
+``python -m mpic.viz.bench_live [--duration 4] [--repeats 2]``.
+
+The same simulation (the iiwa 14 table task under MPIC, not paced to real time, so that the
+ticks run back to back) is run with a no-op callback (stream off: the same tick path) and with
+a :class:`mpic.viz.live.LiveStream` to which a Foxglove-protocol client in another process
+subscribes to every topic (stream on).  The tick time is the wall time between two calls of the
+loop's callback: sensing, the controller, physics and the log row.  Printed: median, p99 and
+worst case [us] of each, and what the client received."""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+
+_CLIENT = textwrap.dedent("""
+    import json, sys, time
+    from websockets.sync.client import connect
+    n = 0
+    with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"], open_timeout=20) as ws:
+        chans = {}
+        t_end = time.time() + 20
+        while time.time() < t_end:
+            m = ws.recv(timeout=20)
+            if isinstance(m, str) and json.loads(m).get("op") == "advertise":
+                chans.update({c["topic"]: c["id"] for c in json.loads(m)["channels"]})
+                if "/tf" in chans and "/wrench/measured" in chans:
+                    break
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": i, "channelId": c} for i, c in enumerate(chans.values())]}))
+        print("subscribed", flush=True)
+        while True:
+            try:
+                m = ws.recv(timeout=float(sys.argv[2]))
+            except Exception:
+                break
+            n += isinstance(m, bytes)
+    print(n, flush=True)
+""")
+
+
+def _sim(duration):
+    from mpic.references import default_task_reference
+    from mpic.sim.simulation import Simulation
+    return Simulation("mpic", lambda s: default_task_reference(s.p0, 0.02), duration=duration, seed=0)
+
+
+def _ticks(sim, stream=None):
+    stamps = np.zeros(int(round(sim.duration / sim.dt)) + 1)
+    pc = time.perf_counter
+
+    def mark(s, k):
+        stamps[k + 1] = pc()
+    if stream is None:
+        sim.callback = mark
+    else:
+        sim.callback = mark
+        stream.attach()               # the stream's tick wraps the marker
+    stamps[0] = pc()
+    sim.run()
+    return np.diff(stamps)[1:] * 1e6  # [us], the first tick dropped (setup)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mpic.viz.bench_live", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated time per run [s]")
+    ap.add_argument("--repeats", type=int, default=2, help="runs of each, interleaved")
+    a = ap.parse_args(argv)
+    from mpic.viz.live import LiveStream
+    res = {"off": [], "on": []}
+    received = []
+    for _ in range(a.repeats):
+        res["off"].append(_ticks(_sim(a.duration)))
+        sim = _sim(a.duration)
+        st = LiveStream(sim, port=0, realtime=False, quiet=True)
+        st.start()
+        sim.callback = None           # _ticks installs the marker under the stream's tick
+        st._inner = None
+        cl = subprocess.Popen([sys.executable, "-c", _CLIENT, f"ws://127.0.0.1:{st.port}", "2"],
+                              stdout=subprocess.PIPE, text=True)
+        assert cl.stdout.readline().strip() == "subscribed"
+        time.sleep(0.3)
+        res["on"].append(_ticks(sim, st))
+        st.close()
+        received.append(int(cl.communicate(timeout=60)[0].strip() or 0))
+        print(st.stats())
+    print(f"per-tick wall time [us], {a.repeats} x {a.duration:g} s simulated "
+          f"({int(round(a.duration / 0.002))} ticks at 500 Hz), MPIC H=5, not paced:")
+    print(f"  {'stream':8s} {'median':>8s} {'p99':>8s} {'worst':>8s}")
+    for k, label in (("off", "off"), ("on", "on")):
+        x = np.concatenate(res[k])
+        print(f"  {label:8s} {np.median(x):8.1f} {np.percentile(x, 99):8.1f} {x.max():8.1f}")
+    print(f"client messages received per run: {received}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
