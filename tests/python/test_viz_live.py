@@ -126,7 +126,7 @@ def test_every_row_arrives_with_its_values_and_time(streamed):
     st = [json.loads(p) for _, p in by["/controller/status"]]
     np.testing.assert_array_equal([s["solve_time"] for s in st], log["solve_time"])
     np.testing.assert_array_equal([s["status"] for s in st], log["status"])
-    assert len(by["/joint_states"]) == log.n
+    assert len(by["/joint_states"]) == -(-log.n // stream.tf_every)   # at the frame rate
     # paced to real time: a 0.3 s run takes about 0.3 s of wall time
     assert wall >= 0.9 * DURATION
 
