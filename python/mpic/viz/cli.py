@@ -21,6 +21,14 @@ def add_simulate_arguments(ap: argparse.ArgumentParser) -> None:
                         "about; publish only)")
     g.add_argument("--live-fast", action="store_true",
                    help="with --live: do not pace the simulation to real time")
+    g.add_argument("--viewer", action="store_true",
+                   help="interactive 3D window (MuJoCo's viewer) paced to real time until the "
+                        "window is closed or --duration is reached: Ctrl + right-drag pushes a "
+                        "body (the tool: the F/T sensor measures it); keys: space pause, -/= "
+                        "slow motion, backspace reset, enter IC/MPIC; without a display a page "
+                        "on 127.0.0.1 (--viewer-port)")
+    g.add_argument("--viewer-port", type=int, default=8780, metavar="PORT",
+                   help="port of the page when there is no display (default 8780; 0: any free)")
 
 
 def start(args, sim):
@@ -45,11 +53,90 @@ def start(args, sim):
                 if on), needs, ("viz",))
         except MissingExtra as e:
             raise RuntimeError(str(e)) from None
+    if args.viewer:
+        if args.video is not None:
+            raise ValueError("--viewer: not with --video (the viewer is interactive)")
+        state["viewer"] = _viewer_session(args, sim)
     if args.live is not None:
         from mpic.viz.live import LiveStream, parse_address
         host, port = parse_address(args.live)
         state["live"] = LiveStream(sim, host, port, realtime=not args.live_fast).start()
     return state
+
+
+def _make_sim_factory(args, sim):
+    """kind -> a Simulation of the same task under "ic" or "mpic" (the one made is reused)."""
+    def make(kind):
+        if kind == sim.kind:
+            return sim
+        if args.task is not None:
+            from mpic.tasks import load_task
+            ov = {"controller.type": kind}
+            for flag, key in (("duration", "duration"), ("rate", "controller.rate"),
+                              ("timestep", "scene.timestep"), ("horizon", "controller.horizon"),
+                              ("seed", "seed"), ("robot", "robot.model"), ("ee_frame", "robot.ee_frame")):
+                if getattr(args, flag, None) is not None:
+                    ov[key] = getattr(args, flag)
+            if getattr(args, "no_obstacle", False):
+                ov["scene.obstacle"] = None
+            return load_task(args.task, ov).make_simulation()
+        from mpic.references import default_task_reference
+        from mpic.sim.scene import DEFAULT_OBSTACLE
+        from mpic.sim.simulation import Simulation
+        scene = dict(timestep=args.timestep, obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
+                     meshes=args.meshes)
+        limits = sim.controller.limits if sim.kind == "mpic" else None
+        return Simulation(kind, lambda s: default_task_reference(s.p0, args.depth),
+                          duration=args.duration, control_rate=args.rate, horizon=args.horizon,
+                          scene=scene, seed=args.seed, limits=limits if kind == "mpic" else None)
+    return make
+
+
+def _viewer_session(args, sim):
+    """The viewer replaces sim.run: the window (or the page) runs the interactive session and
+    returns its log, so the command's summary describes what was run."""
+    from mpic.viz.interactive import InteractiveRun
+    from mpic.viz.viewer import NoDisplay, WindowViewer, has_display
+    ir = InteractiveRun(_make_sim_factory(args, sim), sim.kind)
+    for s in ir.sims.values():
+        s.out = None                       # the session's log is written once, at the end
+    front = None
+    if has_display():
+        try:
+            front = WindowViewer(ir).open()
+        except NoDisplay as e:
+            reason = str(e)
+        else:
+            reason = None
+    else:
+        reason = "no display"
+    if front is None:
+        from mpic.viz.page import NoPage, PageViewer
+        try:
+            front = PageViewer(ir, port=args.viewer_port).open()
+        except NoPage as e:
+            raise RuntimeError(f"--viewer: {reason}, and no page either ({e})") from None
+        print(f"viewer: {reason}: open http://127.0.0.1:{front.port}/ in a browser "
+              "(Ctrl-C to stop)")
+    out = args.out
+
+    def run(progress=False):
+        try:
+            front.run(duration=args.duration)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            front.close()
+        log = ir.log()
+        if out:
+            from mpic.logs.log import SimLog
+            with SimLog(log.n, out, columns=log.columns) as f:
+                f.reserve(log.n)[:] = log.data[:log.n]
+        print(f"viewer: {front.frames} frames, {len(ir.controllers)} controller period(s) "
+              f"({', '.join(f'{k.upper()} from row {r}' for r, k in ir.controllers)})")
+        return log
+    sim.run = run
+    return front
 
 
 def finish(args, sim, log, state) -> None:
