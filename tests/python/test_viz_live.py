@@ -58,7 +58,7 @@ def _session(ws, topics, meddle=False):
     return info, chans
 
 
-def _collect(ws, quiet_for=1.5):
+def _collect(ws, quiet_for=3.0):
     out = []
     while True:
         try:
@@ -81,6 +81,9 @@ def streamed():
         with connect(f"ws://127.0.0.1:{stream.port}", subprotocols=[SUBPROTOCOL],
                      open_timeout=10) as ws:
             info, chans = _session(ws, topics, meddle=True)
+            deadline = time.time() + 20            # the server has taken every subscription
+            while stream.listener.subscriptions < len(topics) and time.time() < deadline:
+                time.sleep(0.01)
             w0 = time.perf_counter()
             th = threading.Thread(target=sim.run)
             th.start()

@@ -22,9 +22,14 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--video", action="store_true",
                     help="also render the MPIC run of each case to DIR/videos/<case>.mp4 "
                          "(H.264, 30 fps, 640x480, offscreen)")
+    from mpic.viz.cli import add_reproduce_arguments   # --viewer CASE (mpic.viz)
+    add_reproduce_arguments(ap)
 
 
 def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
+    if a.viewer is not None:
+        from mpic.viz.cli import reproduce_viewer
+        return reproduce_viewer(a)
     cases = a.case or list(CASES)
     try:
         s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video, jobs=a.jobs)

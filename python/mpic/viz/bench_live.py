@@ -4,9 +4,10 @@
 The same simulation (the iiwa 14 table task under MPIC, not paced to real time, so that the
 ticks run back to back) is run with a no-op callback (stream off: the same tick path) and with
 a :class:`mpic.viz.live.LiveStream` to which a Foxglove-protocol client in another process
-subscribes to every topic (stream on).  The tick time is the wall time between two calls of the
-loop's callback: sensing, the controller, physics and the log row.  Printed: median, p99 and
-worst case [us] of each, and what the client received."""
+subscribes to every topic (stream on).  The tick time is the wall time from the end of one call
+of the loop's callback to the start of the next: sensing, the controller, physics and the log
+row.  ``--paced``: both runs paced to real time, as ``--live`` runs (the sleep is not counted).
+Printed: median, p99 and worst case [us] of each, and what the client received."""
 from __future__ import annotations
 
 import argparse
@@ -49,51 +50,60 @@ def _sim(duration):
     return Simulation("mpic", lambda s: default_task_reference(s.p0, 0.02), duration=duration, seed=0)
 
 
-def _ticks(sim, stream=None):
-    stamps = np.zeros(int(round(sim.duration / sim.dt)) + 1)
+def _ticks(sim, stream=None, paced=False):
+    """Per-tick compute time [us]: from the end of one callback to the start of the next (the
+    sensing, controller, physics and log row of a tick; a paced run's sleep is not in it)."""
+    n = int(round(sim.duration / sim.dt))
+    entry, leave = np.zeros(n), np.zeros(n)
     pc = time.perf_counter
+    w0 = [0.0]
 
     def mark(s, k):
-        stamps[k + 1] = pc()
-    if stream is None:
-        sim.callback = mark
-    else:
-        sim.callback = mark
-        stream.attach()               # the stream's tick wraps the marker
-    stamps[0] = pc()
+        entry[k] = pc()
+        if k == 0:
+            w0[0] = entry[0] - s.dt
+        if stream is not None:                # what LiveStream.tick does on the loop's side
+            stream._log = s.log
+            stream._done = k + 1
+        if paced:
+            ahead = (k + 1) * s.dt - (pc() - w0[0])
+            if ahead > 2e-3:
+                time.sleep(ahead)
+        leave[k] = pc()
+    sim.callback = mark
     sim.run()
-    return np.diff(stamps)[1:] * 1e6  # [us], the first tick dropped (setup)
+    return (entry[1:] - leave[:-1]) * 1e6
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mpic.viz.bench_live", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=4.0, help="simulated time per run [s]")
     ap.add_argument("--repeats", type=int, default=2, help="runs of each, interleaved")
+    ap.add_argument("--paced", action="store_true", help="pace both runs to real time (as --live)")
     a = ap.parse_args(argv)
     from mpic.viz.live import LiveStream
     res = {"off": [], "on": []}
     received = []
     for _ in range(a.repeats):
-        res["off"].append(_ticks(_sim(a.duration)))
+        res["off"].append(_ticks(_sim(a.duration), paced=a.paced))
         sim = _sim(a.duration)
         st = LiveStream(sim, port=0, realtime=False, quiet=True)
         st.start()
-        sim.callback = None           # _ticks installs the marker under the stream's tick
-        st._inner = None
         cl = subprocess.Popen([sys.executable, "-c", _CLIENT, f"ws://127.0.0.1:{st.port}", "2"],
                               stdout=subprocess.PIPE, text=True)
         assert cl.stdout.readline().strip() == "subscribed"
         time.sleep(0.3)
-        res["on"].append(_ticks(sim, st))
+        res["on"].append(_ticks(sim, st, paced=a.paced))
         st.close()
         received.append(int(cl.communicate(timeout=60)[0].strip() or 0))
         print(st.stats())
-    print(f"per-tick wall time [us], {a.repeats} x {a.duration:g} s simulated "
-          f"({int(round(a.duration / 0.002))} ticks at 500 Hz), MPIC H=5, not paced:")
+    print(f"per-tick compute time [us], {a.repeats} x {a.duration:g} s simulated "
+          f"({int(round(a.duration / 0.002))} ticks at 500 Hz), MPIC H=5, "
+          f"{'paced to real time' if a.paced else 'not paced (ticks back to back)'}:")
     print(f"  {'stream':8s} {'median':>8s} {'p99':>8s} {'worst':>8s}")
-    for k, label in (("off", "off"), ("on", "on")):
+    for k in ("off", "on"):
         x = np.concatenate(res[k])
-        print(f"  {label:8s} {np.median(x):8.1f} {np.percentile(x, 99):8.1f} {x.max():8.1f}")
+        print(f"  {k:8s} {np.median(x):8.1f} {np.percentile(x, 99):8.1f} {x.max():8.1f}")
     print(f"client messages received per run: {received}")
     return 0
 

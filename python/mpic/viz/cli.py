@@ -92,12 +92,11 @@ def _make_sim_factory(args, sim):
     return make
 
 
-def _viewer_session(args, sim):
-    """The viewer replaces sim.run: the window (or the page) runs the interactive session and
-    returns its log, so the command's summary describes what was run."""
+def _front(make, sim, args, bounds=None):
+    """(window or page, InteractiveRun) of the session; RuntimeError when neither can open."""
     from mpic.viz.interactive import InteractiveRun
     from mpic.viz.viewer import NoDisplay, WindowViewer, has_display
-    ir = InteractiveRun(_make_sim_factory(args, sim), sim.kind)
+    ir = InteractiveRun(make, sim.kind, bounds=bounds)
     for s in ir.sims.values():
         s.out = None                       # the session's log is written once, at the end
     front = None
@@ -117,25 +116,34 @@ def _viewer_session(args, sim):
         except NoPage as e:
             raise RuntimeError(f"--viewer: {reason}, and no page either ({e})") from None
         print(f"viewer: {reason}: open http://127.0.0.1:{front.port}/ in a browser "
-              "(Ctrl-C to stop)")
-    out = args.out
+              "(Ctrl-C to stop)", flush=True)
+    return front, ir
 
-    def run(progress=False):
-        try:
-            front.run(duration=args.duration)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            front.close()
-        log = ir.log()
-        if out:
-            from mpic.logs.log import SimLog
-            with SimLog(log.n, out, columns=log.columns) as f:
-                f.reserve(log.n)[:] = log.data[:log.n]
-        print(f"viewer: {front.frames} frames, {len(ir.controllers)} controller period(s) "
-              f"({', '.join(f'{k.upper()} from row {r}' for r, k in ir.controllers)})")
-        return log
-    sim.run = run
+
+def _session_run(front, ir, args):
+    """Run the session until the window closes / Ctrl-C / the duration; its log (written to
+    args.out when given)."""
+    try:
+        front.run(duration=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        front.close()
+    log = ir.log()
+    if args.out:
+        from mpic.logs.log import SimLog
+        with SimLog(log.n, args.out, columns=log.columns) as f:
+            f.reserve(log.n)[:] = log.data[:log.n]
+    print(f"viewer: {front.frames} frames, {len(ir.controllers)} controller period(s) "
+          f"({', '.join(f'{k.upper()} from row {r}' for r, k in ir.controllers)})")
+    return log
+
+
+def _viewer_session(args, sim):
+    """The viewer replaces sim.run: the window (or the page) runs the interactive session and
+    returns its log, so the command's summary describes what was run."""
+    front, ir = _front(_make_sim_factory(args, sim), sim, args)
+    sim.run = lambda progress=False: _session_run(front, ir, args)
     return front
 
 
@@ -152,3 +160,40 @@ def finish(args, sim, log, state) -> None:
             out = export_run(p, log, tree, bounds=bounds)
             kind = "Foxglove MCAP" if str(out).lower().endswith(".mcap") else "Rerun recording"
             print(f"export: {out} ({kind}, {log.n} rows)")
+
+
+def add_reproduce_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--viewer", default=None, metavar="CASE",
+                    help="instead of the experiments: the interactive viewer on one case (IC and "
+                         "MPIC with the case's bounds; keys and mouse as mpic simulate --viewer)")
+    ap.add_argument("--viewer-port", type=int, default=8780, metavar="PORT",
+                    help="with --viewer: port of the page when there is no display")
+
+
+def reproduce_viewer(a) -> int:
+    """``mpic reproduce --viewer CASE``: the exit code."""
+    import sys
+    from mpic.experiments import reproduce as rp
+    from mpic.sim.simulation import Simulation
+    if a.viewer not in rp.CASES:
+        print(f"mpic reproduce: error: --viewer={a.viewer!r}: unknown case (expected one of "
+              f"{', '.join(rp.CASES)})", file=sys.stderr)
+        return 2
+    case = rp.CASES[a.viewer]
+    path = rp.PATH
+
+    def make(kind):
+        ctrl = rp.make_mpic(rp.make_limits(case)) if kind == "mpic" else "ic"
+        return Simulation(ctrl, lambda s: rp.make_reference(s.p0, path), model=rp.build_model(),
+                          duration=path.duration, control_rate=1.0 / rp.DT, horizon=rp.HORIZON)
+    ns = argparse.Namespace(duration=path.duration, out=None, viewer_port=a.viewer_port)
+    sim = make("mpic")
+    sim.kind = "mpic"
+    try:
+        front, ir = _front(make, sim, ns, bounds=[(b.signal, b.kind, b.value) for b in case.bounds])
+    except RuntimeError as e:
+        print(f"mpic reproduce: error: {e}", file=sys.stderr)
+        return 2
+    log = _session_run(front, ir, ns)
+    print(f"{case.name}: {log.n} steps, {log.n * rp.DT:.2f} s simulated")
+    return 0

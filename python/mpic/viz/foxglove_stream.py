@@ -266,7 +266,10 @@ class FoxglovePublisher:
             return
         it = self.index["t"]
         ns_all = self.offset + np.rint(block[:, it] * 1e9).astype(np.int64)
-        enc = [(fch, ch.encode(block)) for ch, fch in self.log_channels]
+        # only what some sink takes (a live client subscribes to a few topics; a file takes all)
+        enc = [(fch, ch.encode(block)) for ch, fch in self.log_channels if fch.has_sinks()]
+        want = {c: c.has_sinks() for c in (self.tf, self.joints, self.pose, self.markers,
+                                           self.bounds_ch, self.du_ch)}
         tree = self.tree
         has = {c: c in self.index for c in ("p_x", "pr_x")}
         for j, row in enumerate(block):
@@ -277,20 +280,22 @@ class FoxglovePublisher:
             if (self.published + j) % tf_every:
                 pass                      # the 3D topics at the frame rate only
             else:
-                tree.set_q(row[self._q])
-                self.tf.log(self._frame_transforms(ns, tree.transforms("moving")), log_time=ns)
-                self.joints.log(JointStates(timestamp=ts, joints=[
+                if want[self.tf]:
+                    tree.set_q(row[self._q])
+                    self.tf.log(self._frame_transforms(ns, tree.transforms("moving")), log_time=ns)
+                if want[self.joints]:
+                    self.joints.log(JointStates(timestamp=ts, joints=[
                     JointState(name=nm, position=_num(row[a]),
                                velocity=_num(row[b]) if self._dq else None,
                                effort=_num(row[c]) if self._tau else None)
                     for nm, a, b, c in zip(self._names, self._q, self._dq or self._q,
                                            self._tau or self._q)]), log_time=ns)
-                if has["p_x"]:
+                if has["p_x"] and want[self.pose]:
                     p = [row[self.index[c]] for c in ("p_x", "p_y", "p_z")]
                     if np.all(np.isfinite(p)):
                         self.pose.log(PoseInFrame(timestamp=ts, frame_id="task", pose=self._pose(p)),
                                       log_time=ns)
-                if has["pr_x"]:
+                if has["pr_x"] and want[self.markers]:
                     pr = [row[self.index[c]] for c in ("pr_x", "pr_y", "pr_z")]
                     if np.all(np.isfinite(pr)):
                         self.markers.log(SceneUpdate(entities=[SceneEntity(
@@ -298,7 +303,7 @@ class FoxglovePublisher:
                             spheres=[SpherePrimitive(pose=self._pose(pr),
                                                      size=Vector3(x=0.018, y=0.018, z=0.018),
                                                      color=self._color(_GREEN))])]), log_time=ns)
-            if self.bounds:
+            if self.bounds and want[self.bounds_ch]:
                 vals = self.bound_values(row)
                 self.bounds_ch.log(json.dumps({"bounds": [
                     {"signal": s, "kind": k, "value": v, "live": _num(x), "margin": _num(m), "violated": bad}
@@ -306,6 +311,9 @@ class FoxglovePublisher:
                     log_time=ns)
             if self._u:
                 u = row[self._u]
+                if not want[self.du_ch]:
+                    self._u_prev = u.copy()
+                    continue
                 du = np.zeros(len(u)) if self._u_prev is None else u - self._u_prev
                 self._u_prev = u.copy()
                 lin = {a: _num(x) for a, x in zip("xyz", du[:3])}
