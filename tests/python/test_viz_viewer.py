@@ -296,3 +296,20 @@ def test_no_display_and_no_rendering_is_one_line_and_exit_2(monkeypatch, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and "--viewer: no display, and no page either" in err[0]
+
+
+def test_reproduce_viewer_case_checks(monkeypatch, capsys):
+    import mpic.viz.page as page
+    import mpic.viz.viewer as viewer
+    from mpic.cli import main
+    assert main(["reproduce", "--viewer", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown case" in err[0] and "position" in err[0]
+    monkeypatch.setattr(viewer, "has_display", lambda: False)
+
+    def no_gl(self):
+        raise page.NoPage("no offscreen OpenGL context")
+    monkeypatch.setattr(page.PageViewer, "open", no_gl)
+    assert main(["reproduce", "--viewer", "position"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no page either" in err[0]
