@@ -35,7 +35,7 @@ def _quat_mat(x, y, z, w):
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-def _session(ws, topics, meddle=False):
+def _handshake(ws, topics, meddle=False):
     """Read serverInfo and the advertisement, subscribe to topics; returns (info, channels by
     topic)."""
     info = json.loads(ws.recv(timeout=10))
@@ -80,7 +80,7 @@ def streamed():
     try:
         with connect(f"ws://127.0.0.1:{stream.port}", subprotocols=[SUBPROTOCOL],
                      open_timeout=10) as ws:
-            info, chans = _session(ws, topics, meddle=True)
+            info, chans = _handshake(ws, topics, meddle=True)
             deadline = time.time() + 20            # the server has taken every subscription
             while stream.listener.subscriptions < len(topics) and time.time() < deadline:
                 time.sleep(0.01)

@@ -56,7 +56,7 @@ def start(args, sim):
     if args.viewer:
         if args.video is not None:
             raise ValueError("--viewer: not with --video (the viewer is interactive)")
-        state["viewer"] = _viewer_session(args, sim)
+        state["viewer"] = _viewer_run(args, sim)
     if args.live is not None:
         from mpic.viz.live import LiveStream, parse_address
         host, port = parse_address(args.live)
@@ -93,12 +93,12 @@ def _make_sim_factory(args, sim):
 
 
 def _front(make, sim, args, bounds=None):
-    """(window or page, InteractiveRun) of the session; RuntimeError when neither can open."""
+    """(window or page, InteractiveRun) of the interactive run; RuntimeError when neither can open."""
     from mpic.viz.interactive import InteractiveRun
     from mpic.viz.viewer import NoDisplay, WindowViewer, has_display
     ir = InteractiveRun(make, sim.kind, bounds=bounds)
     for s in ir.sims.values():
-        s.out = None                       # the session's log is written once, at the end
+        s.out = None                       # the interactive run is written once, at the end
     front = None
     if has_display():
         try:
@@ -120,8 +120,8 @@ def _front(make, sim, args, bounds=None):
     return front, ir
 
 
-def _session_run(front, ir, args):
-    """Run the session until the window closes / Ctrl-C / the duration; its log (written to
+def _run_front(front, ir, args):
+    """Run the viewer until the window closes / Ctrl-C / the duration; its log (written to
     args.out when given)."""
     try:
         front.run(duration=args.duration)
@@ -139,11 +139,11 @@ def _session_run(front, ir, args):
     return log
 
 
-def _viewer_session(args, sim):
-    """The viewer replaces sim.run: the window (or the page) runs the interactive session and
+def _viewer_run(args, sim):
+    """The viewer replaces sim.run: the window (or the page) runs the interactive run and
     returns its log, so the command's summary describes what was run."""
     front, ir = _front(_make_sim_factory(args, sim), sim, args)
-    sim.run = lambda progress=False: _session_run(front, ir, args)
+    sim.run = lambda progress=False: _run_front(front, ir, args)
     return front
 
 
@@ -194,6 +194,6 @@ def reproduce_viewer(a) -> int:
     except RuntimeError as e:
         print(f"mpic reproduce: error: {e}", file=sys.stderr)
         return 2
-    log = _session_run(front, ir, ns)
+    log = _run_front(front, ir, ns)
     print(f"{case.name}: {log.n} steps, {log.n * rp.DT:.2f} s simulated")
     return 0
