@@ -134,15 +134,16 @@ def test_cli_plot_and_identify_on_mcap(run, tmp_path, capsys):
         assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 500, name
         assert np.ptp(img[..., :3]) > 0.5, name                    # not blank
         assert svg.read_text().lstrip().startswith("<?xml"), name
+    # the force-rate fit (the plain eq. 5 default lets the mass absorb the force-feed delay)
     assert main(["identify", str(d / "run.mcap"), "--imposed", ",".join(map(str, IMPOSED)),
-                 "--json"]) == 0
+                 "--force-rate", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res) == {"x", "y"}
     for ax, r in res.items():
         assert all(math.isfinite(r[k]) for k in ("M", "D", "K", "r2")), ax
         assert r["r2"] > 0.99 and r["samples"] > 1000, ax
         assert all(abs(e) < 5.0 for e in r["err_pct"].values()), (ax, r)   # percent
-    assert main(["identify", str(d / "run.csv"), "--json"]) == 0        # same numbers from CSV
+    assert main(["identify", str(d / "run.csv"), "--force-rate", "--json"]) == 0   # same from CSV
     res_csv = json.loads(capsys.readouterr().out)
     assert res_csv["x"]["K"] == pytest.approx(res["x"]["K"], rel=1e-6)
 

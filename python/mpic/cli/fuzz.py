@@ -60,8 +60,14 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             print(f"  {done:,} / {total:,}", file=sys.stderr, flush=True)
 
     res = run_campaign(n, seed, cfgs, share, progress=prog)
+    names = cfgs or list(CONFIGS)
     print(f"mpic fuzz --inputs {n} --seed {seed}")
     print(res.summary())
+    covered = [c for c in names if res.per_config.get(c, {}).get("inputs", 0) > 0]
+    skipped = [c for c in names if c not in covered]
+    print(f"configurations covered: {len(covered)} of {len(names)}"
+          + (f"; skipped (too few inputs, -n {n} < {len(names)} configurations, or every input of "
+             f"the share had an invalid shape): {', '.join(skipped)}" if skipped else ""))
     ok = res.ok
     if arm_n:
         from mpic.experiments.fuzz_arm import run_arm_campaign

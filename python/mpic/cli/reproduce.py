@@ -31,6 +31,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     except (RuntimeError, ValueError) as e:
         print(f"mpic reproduce: error: {e}", file=sys.stderr)
         return 2
+    first = next(iter(s["cases"]), None)
     for name, c in s["cases"].items():
         d = c["ic_vs_mpic_mm"]
         line = (f"{name:13s} IC-MPIC mean {d['x']['mean']:+.3f}/{d['y']['mean']:+.3f} mm "
@@ -40,15 +41,32 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         if "nolimits_vs_ic" in c:
             line += f" | no-limits vs IC {c['nolimits_vs_ic']['max_abs_position_m']:.1e} m"
         print(line)
+        if name != first:      # the IC run is the same in every case: its Table I once
+            continue
+        if a.quick:
+            print(" " * 14 + "identification: the --quick path is too short to identify the "
+                  "impedance (not checked); run without --quick for Table I")
+            continue
         for meth, label in (("plain_eq5", "plain eq. 5"), ("force_rate", "force-rate diagnostic")):
             idn = c["identification"]["ic"][meth]
             print(" " * 14 + f"identified (IC, {label}): " + "; ".join(
                 f"{ax}: M {e['M']:.3f} D {e['D']:.2f} K {e['K']:.2f} "
                 f"({e['err_pct']['M']:+.1f}/{e['err_pct']['D']:+.1f}/{e['err_pct']['K']:+.1f} %)"
                 for ax, e in idn.items()))
+    for n, c in s["cases"].items():
+        for k, d in c.get("diagnostics", {}).items():
+            print(f"diagnostic (reported, not checked): {n}: {k}: " + "; ".join(
+                f"{ax} M {e['M']:+.1f} % D {e['D']:+.1f} %" for ax, e in d["err_pct"].items())
+                + f" (former target {d['target']}; report.md, Diagnostics)")
     fails = [f"{n}: {k}" for n, c in s["cases"].items() for k, v in c["acceptance"].items() if not v]
+    n_acc = sum(len(c["acceptance"]) for c in s["cases"].values())
     print(f"wrote {a.out}/summary.json, {a.out}/report.md ({s['setup']['wall_s']:.1f} s)"
-          + (f"; acceptance checks not met: {fails}" if fails else "; all acceptance checks met"))
+          + (f"; {len(fails)} of {n_acc} acceptance checks not met: {fails}" if fails
+             else f"; all {n_acc} acceptance checks met"))
+    if fails:
+        print("mpic reproduce: error: acceptance checks not met (report.md, Acceptance checks)",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -86,6 +86,18 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="MPIC only: bound the tool speed with the ISO 10218 reduced speed "
                          "(0.25 m/s) or the ISO/TS 15066 transient limit of a body region "
                          "(e.g. hand, chest), as a 12-face polytope")
+    ap.add_argument("--camera", nargs="+", default=None, metavar="NAME|KEY=VALUE",
+                    help="--video camera: a model camera name, or any of lookat=X,Y,Z "
+                         "distance=M azimuth=DEG elevation=DEG (default: framed on the path)")
+    ap.add_argument("--compare", choices=("ic",), default=None,
+                    help="also run the same task under IC and print every bound for both, "
+                         "side by side (largest value, held or violated)")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="task file only: override any field, a dotted path as in mpic sweep "
+                         "--grid (e.g. --set limits.velocity_max[0]=0.1 --set "
+                         "controller.horizon=8); repeatable, applied after the other flags")
+    ap.add_argument("--no-limits", action="store_true",
+                    help="built-in task only: no velocity bound (MPIC then equals IC)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--video", nargs="?", const="", default=None, metavar="PATH",
                     help="render an MP4 (H.264, 30 fps of simulated time, 640x480) offscreen "
@@ -126,9 +138,9 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                 "horizon": task.controller.horizon, "seed": task.seed}.get(k, v))
     try:
         if task is None and (args.robot is not None or args.ee_frame is not None
-                             or args.package_dirs is not None):
-            raise ValueError("--robot/--ee-frame/--package-dirs: need a task file (mpic simulate "
-                             "TASK.yaml --robot fr3)")
+                             or args.package_dirs is not None or args.set):
+            raise ValueError("--robot/--ee-frame/--package-dirs/--set: need a task file (mpic "
+                             "simulate TASK.yaml --robot fr3)")
         for flag, v, lo, lo_open, unit in (("--duration", args.duration, 0.0, False, "s"),
                                            ("--rate", args.rate, 0.0, True, "Hz"),
                                            ("--timestep", args.timestep, 0.0, True, "s"),
@@ -136,40 +148,54 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             check_number(flag, v, lo=lo, lo_open=lo_open, unit=unit)
         if args.horizon < 1:
             raise ValueError(f"--horizon={args.horizon}: must be >= 1")
+        if args.camera is not None and args.video is None:
+            raise ValueError("--camera: needs --video")
         faults = [_parse_fault(i, f) for i, f in enumerate(args.fault)]
         if task is not None:
             sim.faults = faults
             if faults:
                 sim.sensors.faults += faults
                 sim.log_flags = True
-        elif args.speed_limit is not None:
-            if args.controller != "mpic":
-                raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
-            from mpic import safety
-            core = _core
-            sl = (safety.reduced_speed_limits() if args.speed_limit == "reduced"
-                  else safety.speed_limits_for(args.speed_limit))
-            limits = sl.apply(core.Limits(M_TASK))
         else:
-            limits = None
+            if args.speed_limit is not None and args.controller != "mpic":
+                raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
+            limits = builtin_limits(args)
+            if args.speed_limit is not None:
+                from mpic import safety
+                sl = (safety.reduced_speed_limits() if args.speed_limit == "reduced"
+                      else safety.speed_limits_for(args.speed_limit))
+                limits = sl.apply(limits if limits is not None else _core.Limits(M_TASK))
+            if args.no_limits and args.speed_limit is None:
+                limits = None
         if sl is not None and limits is not None:
             print(f"speed limit: {sl.v_max:.3f} m/s ({sl.source}); set: {sl.applied}")
         if task is None:
-            scene = dict(timestep=args.timestep,
-                         obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
-                         meshes=args.meshes)
-            sim = Simulation(args.controller, lambda s: default_task_reference(s.p0, args.depth),
-                             duration=args.duration, control_rate=args.rate,
-                             horizon=args.horizon, scene=scene, out=args.out, seed=args.seed,
-                             faults=faults, limits=limits)
+            if args.no_limits and args.speed_limit is None:
+                pass
+            elif limits is not None:
+                print("built-in task: MPIC bounds " + ", ".join(
+                    f"{sig} {'>=' if k == 'min' else '<='} {v:g}" for sig, k, v in
+                    task_bounds(limits, sl)) + " (SI units; --no-limits: none)")
+            sim = _builtin_simulation(args, args.controller, args.out, faults,
+                                      limits if args.controller == "mpic" else None)
+        if task is not None and args.no_limits:
+            raise ValueError("--no-limits: only for the built-in task (edit the task file's limits)")
+        report_limits = limits
+        if report_limits is None and task is not None:
+            report_limits = task.make_limits(      # IC: the task's bounds, reported only
+                sim.dt, p0=getattr(sim, "p0", None) if task.limits.position_frame == "start" else None)
+        elif report_limits is None and not args.no_limits:
+            report_limits = builtin_limits(args)
         rec = None
         if args.video is not None:                    # offscreen MP4 (mpic.sim.video)
             from mpic.sim.video import VideoRecorder, check_video_path
             vpath = args.video or (os.path.splitext(args.out)[0] + ".mp4" if args.out
                                    else "simulate.mp4")
+            from mpic.sim.video import parse_camera
             check_video_path(vpath, "--video")
             rec = VideoRecorder(vpath, title=f"mpic simulate: {args.controller.upper()}",
-                                bounds=[("speed", "max", sl.v_max)] if limits is not None else ())
+                                bounds=task_bounds(report_limits, sl),
+                                camera=parse_camera(args.camera))
             rec.open(sim)
             sim.callback = rec
     except (ValueError, RuntimeError) as e:
@@ -203,6 +229,35 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
               f"rms {np.sqrt(np.mean(e ** 2)) * 1e3:.2f} mm; max |v| x y z = "
               f"{' '.join(f'{x * 1e3:.1f}' for x in v)} mm/s"
               + (f" (bounds {' '.join(f'{x * 1e3:.1f}' for x in vb)} mm/s)" if vb is not None else ""))
+    bad = invalid_input_report(log)
+    if bad:
+        print(bad, file=sys.stderr)
+    bounds = task_bounds(report_limits, sl)
+    K = _stiffness(task) if (report_limits is not None and np.any(np.isfinite(
+        np.asarray(report_limits.force_max, float)[:3]))) else None
+    fmax = None if K is None else np.asarray(report_limits.force_max, float)[:3]
+    runs = {}
+    if log.n and (bounds or fmax is not None):
+        runs[args.controller] = bound_report(bounds, log, _spring(log, K), fmax)
+    if args.compare is not None and args.compare != args.controller and log.n:
+        try:
+            other = (_task_simulation(args, controller=args.compare)[1] if task is not None
+                     else _builtin_simulation(args, args.compare, None, faults, None))
+        except (ValueError, RuntimeError) as e:
+            print(f"mpic simulate: error: --compare: {e}", file=sys.stderr)
+            return 2
+        w1 = time.perf_counter()
+        olog = other.run(progress=not args.quiet)
+        e_other = ""
+        if task is not None and olog.n:
+            eo = np.linalg.norm(olog.block("p") - olog.block("pr"), axis=1)
+            e_other = f"; tracking error max {eo.max() * 1e3:.2f} mm"
+        print(f"{args.compare}: {olog.n} steps in {time.perf_counter() - w1:.2f} s; max |f| = "
+              f"{np.abs(olog.block('f')).max() if olog.n else 0:.2f} N{e_other}")
+        if runs:
+            runs = {args.compare: bound_report(bounds, olog, _spring(olog, K), fmax), **runs}
+    if runs:
+        print_bound_report(runs)
     hint = feedthrough_hint(sim, log)
     if hint:
         print(hint)
@@ -212,6 +267,120 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if task is not None and task.variable_impedance and log.n:
         _report_variable_impedance(task, sim, log, out_dir)
     return 0
+
+
+#: a bound counts as held up to these floors (display resolution; SI units)
+HOLD_FLOOR = {"p": 1e-4, "v": 2e-4, "speed": 2e-4, "u": 1e-3, "f": 0.05}
+_UNITS = {"p": ("mm", 1e3), "v": ("mm/s", 1e3), "speed": ("mm/s", 1e3), "u": ("m/s^2", 1.0),
+          "f": ("N", 1.0)}
+
+
+def task_bounds(limits, speed_limits=None) -> list:
+    """Every finite translational bound of ``limits`` (an mpic.Limits) as (signal, "min"|"max",
+    value) triples for :class:`mpic.sim.video.VideoRecorder`: position (drawn as walls),
+    velocity, the command u (acceleration bounds), and the speed limit |v| <= v_max. Empty
+    without limits."""
+    if limits is None:
+        return []
+    out = []
+    for q, key in (("p", "position"), ("v", "velocity"), ("u", "acceleration")):
+        lo, hi = np.asarray(getattr(limits, f"{key}_min"), float), np.asarray(getattr(limits, f"{key}_max"), float)
+        for i, ax in enumerate("xyz"):
+            if np.isfinite(lo[i]):
+                out.append((f"{q}_{ax}", "min", float(lo[i])))
+            if np.isfinite(hi[i]):
+                out.append((f"{q}_{ax}", "max", float(hi[i])))
+    if speed_limits is not None:
+        out.append(("speed", "max", float(speed_limits.v_max)))
+    return out
+
+
+def bound_report(bounds, log, spring=None, force_max=None) -> list:
+    """One row per bound: (name, largest value, bound, held) with values in display units.
+    ``bounds`` as :func:`task_bounds`; ``spring``: the (n, 3) spring force K_v (p_r - p) [N]
+    checked against ``force_max`` (3 values, inf = none)."""
+    rows = []
+    for sig, kind, val in bounds:
+        if sig == "speed":
+            x = np.linalg.norm(log.block("v"), axis=1)
+            q, name = "speed", "|v|"
+        else:
+            q = sig.split("_")[0]
+            x = log[sig]
+            name = sig
+        x = x[np.isfinite(x)]
+        if not len(x):
+            continue
+        worst = float(x.min() if kind == "min" else x.max())
+        viol = (val - worst) if kind == "min" else (worst - val)
+        unit, scale = _UNITS[q]
+        rows.append((f"{name} {'>=' if kind == 'min' else '<='} {val * scale:.4g} {unit}",
+                     f"{'min' if kind == 'min' else 'max'} {worst * scale:.4g} {unit}",
+                     viol <= HOLD_FLOOR[q], viol * scale, unit))
+    if spring is not None and force_max is not None:
+        for i, ax in enumerate("xyz"):
+            if np.isfinite(force_max[i]):
+                x = np.abs(spring[:, i])
+                x = x[np.isfinite(x)]
+                if len(x):
+                    worst = float(x.max())
+                    rows.append((f"|K_v (p_r - p)|_{ax} <= {force_max[i]:.4g} N (force_max)",
+                                 f"max {worst:.4g} N", worst - force_max[i] <= HOLD_FLOOR["f"],
+                                 worst - force_max[i], "N"))
+    return rows
+
+
+def print_bound_report(runs: dict) -> None:
+    """``runs``: {controller: rows of :func:`bound_report`}, same bounds in each: one line per
+    bound, the controllers side by side."""
+    names = [r[0] for r in next(iter(runs.values()))]
+    if not names:
+        return
+    w = max(len(n) for n in names)
+    print(f"bounds ({' | '.join(c.upper() for c in runs)}: largest value, and whether the bound "
+          "held):")
+    for j, n in enumerate(names):
+        cells = []
+        for ctrl, rows in runs.items():
+            _, worst, held, viol, unit = rows[j]
+            cells.append(f"{ctrl.upper():4s} {worst:<18s} " + ("held" if held else
+                         f"EXCEEDED by {viol:.3g} {unit}"))
+        print(f"  {n:<{w}s}  " + " | ".join(f"{c:<44s}" for c in cells).rstrip())
+
+
+#: what the controller did in the steps of each status (include/mpic/status.hpp)
+_STATUS_MEANING = {
+    "infeasible": "the hard bounds could not all hold",
+    "iteration_limit": "the solver hit its iteration cap: the clamped IC command",
+    "invalid_input": "a non-finite or out-of-range input: the clamped IC command on the last "
+                     "valid data",
+    "solver_error": "the QP backend failed: the clamped IC command",
+    "stale_input": "a stale or missing measurement: the braking command",
+    "time_limit": "the time budget cut the solver short: the shifted plan or the clamped IC command",
+}
+
+
+def invalid_input_report(log) -> str | None:
+    """One line when the controller reported other statuses than optimal / soft bounds relaxed:
+    how many steps per status, and from when. None otherwise."""
+    if not log.n or "status" not in log.columns:
+        return None
+    st = log["status"]
+    ok = ~np.isfinite(st) | (st == 0) | (st == 1)
+    if ok.all():
+        return None
+    parts = []
+    for v in np.unique(st[~ok].astype(int)):
+        idx = np.flatnonzero(st == v)
+        try:
+            name = _core.Status(int(v)).name.lower()
+        except (ValueError, TypeError):
+            name = f"status {int(v)}"
+        parts.append(f"{len(idx)} steps {name} from t = {log.t[idx[0]]:.3f} s to "
+                     f"{log.t[idx[-1]]:.3f} s" + (f" ({_STATUS_MEANING[name]})"
+                                                  if name in _STATUS_MEANING else ""))
+    return ("mpic simulate: warning: the controller did not solve every step: " + "; ".join(parts)
+            + " (status column of the log)")
 
 
 def feedthrough_hint(sim, log) -> str | None:
@@ -235,7 +404,7 @@ def feedthrough_hint(sim, log) -> str | None:
     return (f"note: in {n} steps the impedance law's answer to a force change (M_v^-1 df) exceeded "
             f"twice the delta_u box, which rate-limits it: contacts are hit harder than under IC "
             f"and may be bounced on. For tasks with contact set controller.force_feedthrough: true "
-            f"(README, Constraints: 'Contact and the delta-u box').")
+            f"(docs/theory.md, section 8.9).")
 
 
 def _report_variable_impedance(task, sim, log, out_dir) -> None:
@@ -266,9 +435,81 @@ def _report_variable_impedance(task, sim, log, out_dir) -> None:
     print(line)
 
 
-def _task_simulation(args):
+#: the built-in task's MPIC bound: |v_x|, |v_y| <= 0.15 m/s (soft), below the path's 0.19 m/s peak
+BUILTIN_VELOCITY_MAX = 0.15
+
+
+def builtin_limits(args):
+    """The built-in table task's limits: the velocity bound :data:`BUILTIN_VELOCITY_MAX` on x
+    and y, which IC's tracking of the path exceeds (None with --no-limits)."""
+    if getattr(args, "no_limits", False):
+        return None
+    lim = _core.Limits(M_TASK)
+    v = np.full(M_TASK, np.inf)
+    v[:2] = BUILTIN_VELOCITY_MAX
+    lim.velocity_min, lim.velocity_max = -v, v
+    return lim
+
+
+def parse_sets(specs) -> list:
+    """``--set PATH=VALUE`` (a dotted path into the task file, list indices as in
+    ``mpic sweep --grid``: limits.velocity_max[0]=0.1; the value is YAML) -> [(path, value)]."""
+    from mpic.experiments.sweep.spec import _flag_kv, _value
+    out = []
+    for spec in specs:
+        path, text = _flag_kv(spec, "--set")
+        out.append((path, _value(text, f"--set {path}")))
+    return out
+
+
+def _load_with_sets(path, ov, sets):
+    """The task file with the flags' overrides ``ov`` and then every ``--set`` applied."""
+    import yaml
+
+    from mpic.experiments.sweep.spec import set_path
+    from mpic.tasks import load_task, parse_task
+    base = load_task(path)                   # the file as it is (for indexed --set paths)
+    p = os.path.abspath(path)
+    with open(p) as fh:
+        doc = yaml.safe_load(fh) or {}
+    for k, v in ov.items():
+        set_path(doc, k, v, base)
+    for k, v in sets:
+        set_path(doc, k, v, base)
+    return parse_task(doc, base_dir=os.path.dirname(p), source=str(path))
+
+
+def _builtin_simulation(args, controller, out, faults, limits):
+    from mpic.sim.scene import DEFAULT_OBSTACLE
+    from mpic.sim.simulation import Simulation
+    scene = dict(timestep=args.timestep, obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
+                 meshes=args.meshes)
+    return Simulation(controller, lambda s: default_task_reference(s.p0, args.depth),
+                      duration=args.duration, control_rate=args.rate, horizon=args.horizon,
+                      scene=scene, out=out, seed=args.seed, faults=list(faults), limits=limits)
+
+
+def _stiffness(task):
+    """K_v of the task (6 x 6), the default impedance for the built-in task."""
+    if task is not None:
+        return np.asarray(task.make_impedance().stiffness, float)
+    return np.diag([300.0, 300.0, 50.0, 500.0, 500.0, 500.0])
+
+
+def _spring(log, K):
+    """(n, 3) spring force K_v (p_r - p) of the translation [N], or None."""
+    if K is None or not log.n:
+        return None
+    K = np.asarray(K, float)
+    K = np.diag(K) if K.ndim == 1 else K
+    e = log.block("pr") - log.block("p")
+    return e @ K[:3, :3].T
+
+
+def _task_simulation(args, controller=None):
     """(task, Simulation, limits or None, speed limits or None) of ``mpic simulate TASK``,
-    the flags given overriding the file (:func:`mpic.tasks.load_task` overrides)."""
+    the flags given overriding the file (:func:`mpic.tasks.load_task` overrides);
+    ``controller`` overrides --controller (``--compare``; then no log is written)."""
     from mpic.tasks import load_task
     if args.depth is not None:
         raise ValueError("--depth: only for the built-in table task (the task file sets the "
@@ -296,7 +537,17 @@ def _task_simulation(args):
                   "controller_ee_frame", "controller_ee_offset"):
             ov[f"robot.{k}"] = None
         ov.setdefault("robot.ee_frame", None)
-    task = load_task(args.task, ov)
+    if controller is not None:
+        ov["controller.type"] = controller
+        ov.pop("limits.speed_limit", None) if controller != "mpic" else None
+    sets = parse_sets(getattr(args, "set", None) or [])
+    if sets:
+        task = _load_with_sets(args.task, ov, sets)
+    else:
+        task = load_task(args.task, ov)
+    if controller is not None:
+        sim = task.make_simulation(out=None)
+        return task, sim, (task.make_limits(sim.dt) if controller == "mpic" else None), None
     if args.speed_limit is not None and task.controller.type != "mpic":
         raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
     arm = task.make_arm()

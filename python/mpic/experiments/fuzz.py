@@ -324,9 +324,12 @@ def run_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] | Non
 def round_robin(streams, n: int, run_chunk: Callable, progress: Callable | None = None,
                 chunk: int = 2000) -> float:
     """Feed ``n`` inputs to the streams in turns of ``chunk``: ``run_chunk(stream, m)``; calls
-    ``progress(done, n)`` after each turn.  Returns the wall time [s]."""
+    ``progress(done, n)`` after each turn.  Returns the wall time [s].  The turn is shortened
+    so that every stream gets its share of ``n`` (each one input at least, when n allows)."""
     w0 = time.perf_counter()
     done = 0
+    if streams:
+        chunk = max(1, min(chunk, -(-n // len(streams))))
     while done < n:
         for s in streams:
             if done >= n:

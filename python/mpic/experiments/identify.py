@@ -37,7 +37,7 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
-__all__ = ["AxisEstimate", "identify_axis", "identify_log", "percent_errors",
+__all__ = ["AxisEstimate", "identifiability", "identify_axis", "identify_log", "percent_errors",
            "second_difference", "central_difference", "contact_free_mask", "lowpass"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -54,19 +54,25 @@ class AxisEstimate:
     r2: float           # fraction of var(f) explained
     n: int              # samples used
     extra: list = None  # coefficients of the extra regressors (force rate: c [s])
+    cond: float = float("nan")      # condition number of the column-scaled regressor
+    f_std: float = float("nan")     # [N] std of f over the samples used (the excitation)
+    se: list = None     # standard errors of M, D, K (residual-based, for correlated samples)
+    method: str = ""    # "plain eq. 5" or "eq. 5 + force-rate regressors"
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
 def identify_axis(pr, vr, ar, p, v, a, f, mask=None, fit_bias: bool = False,
-                  extra=()) -> AxisEstimate:
+                  extra=(), correlation: float = 1.0) -> AxisEstimate:
     """Solve M (ar - a) + D (vr - v) + K (pr - p) (+ b) (+ c * extra) = f in the
     least-squares sense.
 
     All inputs are 1-D arrays of equal length (SI units); mask: optional boolean array
     selecting the samples used; fit_bias: also fit a constant force offset b; extra:
     further regressor columns (e.g. the force rate), coefficients in ``AxisEstimate.extra``.
+    correlation: samples per independent sample of the residual (>= 1; a low-pass at f_c
+    correlates about 1 / (2 f_c dt) samples), which scales the standard errors ``se``.
     """
     cols = [np.asarray(x, float).reshape(-1) for x in (ar, a, vr, v, pr, p, f)]
     n = len(cols[0])
@@ -91,16 +97,60 @@ def identify_axis(pr, vr, ar, p, v, a, f, mask=None, fit_bias: bool = False,
         raise ValueError(f"identify_axis: {len(y)} usable samples, need at least {A.shape[1]}")
     # column scaling for conditioning (accelerations ~1, positions ~1e-2)
     s = np.linalg.norm(A, axis=0)
-    s[s == 0] = 1.0
-    theta, *_ = np.linalg.lstsq(A / s, y, rcond=None)
+    used = s > 0                    # an all-zero regressor (e.g. a force axis never loaded)
+    s[~used] = 1.0
+    As = A / s
+    theta, *_ = np.linalg.lstsq(As, y, rcond=None)
+    sv = np.linalg.svd(As[:, used], compute_uv=False) if used.any() else np.zeros(1)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     theta = theta / s
     r = y - A @ theta
     var = float(np.var(y))
     r2 = 1.0 - float(np.mean(r ** 2)) / var if var > 0 else float("nan")
+    # standard errors: sigma^2 (A^T A)^-1, sigma^2 from the residual, inflated by the
+    # residual's correlation length (filtered samples are not independent)
+    dof = max(len(y) - A.shape[1], 1)
+    sigma2 = float(r @ r) / dof * max(float(correlation), 1.0)
+    try:
+        cov = np.linalg.pinv(As.T @ As) * sigma2       # pinv: a zero column gets variance 0
+        se = [float(np.sqrt(max(cov[i, i], 0.0)) / s[i]) for i in range(3)]
+    except np.linalg.LinAlgError:
+        se = [float("inf")] * 3
     return AxisEstimate(M=float(theta[0]), D=float(theta[1]), K=float(theta[2]),
                         bias=float(theta[3 + ne]) if fit_bias else 0.0,
                         extra=[float(x) for x in theta[3:3 + ne]],
-                        rms_residual=float(np.sqrt(np.mean(r ** 2))), r2=r2, n=int(len(y)))
+                        rms_residual=float(np.sqrt(np.mean(r ** 2))), r2=r2, n=int(len(y)),
+                        cond=cond, f_std=float(np.std(y)), se=se,
+                        method="plain eq. 5" if ne == 0 else "eq. 5 + force-rate regressors")
+
+
+#: defaults of :func:`identifiability`
+MIN_FORCE_STD = 0.5     # [N]: the force must vary well above F/T noise (~0.01-0.1 N)
+MAX_COND = 1e3          # condition number of the column-scaled regressor
+MAX_REL_SE = 0.25       # largest standard error relative to the estimate
+
+
+def identifiability(est: AxisEstimate, min_force_std: float = MIN_FORCE_STD,
+                    max_cond: float = MAX_COND, max_rel_se: float = MAX_REL_SE) -> list:
+    """Why the data do not identify the impedance of one axis (empty: identified): too little
+    force excitation (std of f), an ill-conditioned regressor, a non-positive (unphysical) M,
+    D or K, or a standard error above ``max_rel_se`` of an estimate."""
+    why = []
+    if not est.f_std >= min_force_std:
+        why.append(f"force excitation too small (std of f {est.f_std:.3g} N < {min_force_std:g} N: "
+                   "free motion or a short cut; the data need contact forces that change)")
+    if not est.cond <= max_cond:
+        why.append(f"regressor ill-conditioned (condition number {est.cond:.3g} > {max_cond:g}: "
+                   "the tracking errors of a, v and p do not vary independently)")
+    for name, val, unit in (("M", est.M, "kg"), ("D", est.D, "Ns/m"), ("K", est.K, "N/m")):
+        if not val > 0:
+            why.append(f"{name} = {val:.4g} {unit} is not physical (must be > 0)")
+    if est.se is not None:
+        for name, val, se in zip("MDK", (est.M, est.D, est.K), est.se):
+            if val > 0 and not se <= max_rel_se * val:
+                why.append(f"{name} uncertain (standard error {se:.3g}, {100 * se / val:.0f} % of "
+                           f"the estimate > {100 * max_rel_se:.0f} %)")
+    return why
 
 
 def central_difference(x, dt):
@@ -238,7 +288,8 @@ def identify_log(log, axes=("x", "y"), *, acceleration: str = "position",
             fd = np.zeros(len(fb))
             fd[1:] = np.diff(fb) / dt
             extra.append(-prep(fd))
-        out[ax] = identify_axis(*sig, mask=sel, fit_bias=fit_bias, extra=extra)
+        corr = 1.0 / (2.0 * lowpass_hz * dt) if lowpass_hz else 1.0
+        out[ax] = identify_axis(*sig, mask=sel, fit_bias=fit_bias, extra=extra, correlation=corr)
     return out
 
 

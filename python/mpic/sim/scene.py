@@ -27,7 +27,8 @@ import numpy as np
 from mpic.assets import FT_BODY, FT_SITE, IIWA14_XML, PAYLOAD_BODY, menagerie_iiwa_dir
 
 __all__ = ["Box", "DEFAULT_OBSTACLE", "build_scene", "build_scene_spec", "task_frame",
-           "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP", "OBSTACLE_SOLREF"]
+           "MENAGERIE_VISUALS", "CONTACT_SOLREF", "CONTACT_SOLIMP", "OBSTACLE_SOLREF",
+           "OBSTACLE_FRICTION"]
 
 #: contact parameters of table / obstacle / probe (stiff but stable at dt <= 1 ms).
 #: solref = (time constant [s], damping ratio); the time constant is raised to
@@ -47,6 +48,12 @@ CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 #: CONTACT_SOLREF: along its normal the rod is loaded axially (far stiffer), and a table contact
 #: that stiff would make the sampled force feedback chatter (see mpic.sim.sensors.RobotSensors).
 OBSTACLE_SOLREF = (0.011, 1.0)
+#: friction of the tool on an obstacle (default 0, as in the paper's reproduction): held against
+#: the bar by ~30 N, the explicit Coulomb force's viscous stick mu f_n / v_s (3000 N s/m) held
+#: over the 2 ms control period is at its stability limit (mpic.sim.contact), and the contact
+#: chattered at 167 Hz (f_x std 2.1 N, f_z 1.6 N in the default task, 4.0-4.8 s; 0.012 / 0.014 N
+#: frictionless). ``obstacle_friction`` (task files: ``scene.obstacle.friction``) sets another.
+OBSTACLE_FRICTION = 0.0
 
 # collision bits: robot geoms have contype 1 / conaffinity 0 (they never collide with
 # each other); environment geoms have contype 0 / conaffinity 1.
@@ -107,6 +114,7 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
                      table_center_xy: Sequence[float] | None = None,
                      table_half_size_xy: Sequence[float] | None = None,
                      friction: float = 0.1,
+                     obstacle_friction: float = OBSTACLE_FRICTION,
                      solref: Sequence[float] = CONTACT_SOLREF,
                      solimp: Sequence[float] = CONTACT_SOLIMP,
                      robot_xml: str | os.PathLike = IIWA14_XML,
@@ -149,6 +157,8 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     solimp = _check_vec("solimp", solimp, 5)
     if not friction >= 0:
         raise ValueError(f"friction={friction!r}: must be >= 0")
+    if not obstacle_friction >= 0:
+        raise ValueError(f"obstacle_friction={obstacle_friction!r}: must be >= 0")
     solref = np.array([max(solref[0], 2.0 * timestep), solref[1]])
     if friction_model not in ("explicit", "solver"):
         raise ValueError(f"friction_model={friction_model!r}: expected 'explicit' (frictionless solver "
@@ -205,7 +215,8 @@ def build_scene_spec(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
         osolref = [max(OBSTACLE_SOLREF[0], 2.0 * timestep), OBSTACLE_SOLREF[1]]
         body.add_geom(name="obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=h.tolist(),
                       rgba=[0.2, 0.35, 0.8, 1], contype=_ENV_CONTYPE, conaffinity=_ENV_CONAFFINITY,
-                      condim=condim, friction=[friction, 0.005, 0.0001], solref=osolref, solimp=solimp,
+                      condim=3 if obstacle_friction > 0 and not explicit else 1,
+                      friction=[obstacle_friction, 0.005, 0.0001], solref=osolref, solimp=solimp,
                       priority=1)
 
     # task frame: origin on the table top, axes aligned with the world
@@ -301,7 +312,8 @@ def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
         ``kuka_iiwa_14/``) / the ``kuka_iiwa_14`` directory itself for visual meshes.
     Keyword-only extras: ``table`` (bool, default True), ``task_origin_xy`` (world
     (x, y) of the task-frame origin on the table top, default (0.55, 0)),
-    ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``solref``, ``solimp``,
+    ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``obstacle_friction`` (default
+    :data:`OBSTACLE_FRICTION`, 0), ``solref``, ``solimp``,
     ``robot`` (a :class:`mpic.model.arm.Arm`; default: the bundled iiwa 14 file),
     ``hover`` [m], ``friction_model``, ``payload`` (``{"mass": kg, "com": [m] in the F/T
     sensor frame}``: an unknown payload on the tool, a payload error; see ``_add_payload``).

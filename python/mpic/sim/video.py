@@ -44,6 +44,7 @@ import mujoco
 import numpy as np
 
 __all__ = ["VideoRecorder", "check_video_path", "offscreen_gl_context", "DEFAULT_CAMERA",
+           "frame_path", "parse_camera",
            "read_video_info"]
 
 #: free camera: in front of the table, to the right of the robot, looking steeply down at the
@@ -58,6 +59,51 @@ _WALL_RGBA = (0.95, 0.15, 0.15, 0.28)
 _VIOL_TOL = {"p": 1e-4, "v": 2e-4, "speed": 2e-4, "u": 1e-3, "a": 1e-3, "f": 0.05}
 _SIGNALS = {"p": "position [m]", "v": "velocity [m/s]", "u": "command [m/s^2]",
             "a": "acceleration [m/s^2]", "f": "force [N]"}
+
+
+def frame_path(path, origin) -> dict:
+    """A free camera that frames the reference path (world frame, (n, 3)) and the tool on it:
+    looking at the path's centre from the side of the arm's reach (perpendicular to the line
+    from the robot base to the path, so the arm does not hide the tool), 40 deg down, at the
+    distance at which the path fills about 60 % of the 45 deg field of view."""
+    P = np.asarray(path, float).reshape(-1, 3)
+    if not len(P):
+        return dict(DEFAULT_CAMERA)
+    lo, hi = P.min(0), P.max(0)
+    c = (lo + hi) / 2
+    c[2] = float(origin[2]) + 0.04                       # a little above the table top
+    ext = float(np.linalg.norm((hi - lo)[:2]))
+    dist = float(np.clip(ext / 0.6 / (2 * math.tan(math.radians(22.5))) + 0.15, 0.45, 2.5))
+    reach = math.degrees(math.atan2(c[1], c[0]))         # from the base (world origin) to the path
+    return dict(lookat=tuple(float(x) for x in c), distance=dist, azimuth=reach - 60.0,
+                elevation=-40.0)
+
+
+def parse_camera(specs) -> str | dict | None:
+    """``--camera`` values: a model camera name, or KEY=VALUE items with KEY in lookat
+    (X,Y,Z world [m]), distance [m], azimuth, elevation [deg]; None without any."""
+    if not specs:
+        return None
+    if len(specs) == 1 and "=" not in specs[0]:
+        return specs[0]
+    out = {}
+    for spec in specs:
+        k, sep, v = spec.partition("=")
+        if not sep or k not in DEFAULT_CAMERA:
+            raise ValueError(f"--camera {spec!r}: expected a camera name or KEY=VALUE with KEY in "
+                             f"{', '.join(DEFAULT_CAMERA)} (e.g. distance=0.8 azimuth=-120 "
+                             "lookat=0.5,0.1,0.2)")
+        try:
+            vals = [float(x) for x in v.split(",")]
+        except ValueError:
+            raise ValueError(f"--camera {spec!r}: {v!r} is not a number") from None
+        if len(vals) != (3 if k == "lookat" else 1) or not all(math.isfinite(x) for x in vals):
+            raise ValueError(f"--camera {spec!r}: {k} needs {3 if k == 'lookat' else 1} finite "
+                             "number(s)")
+        if k == "distance" and not vals[0] > 0:
+            raise ValueError(f"--camera {spec!r}: distance must be > 0 [m]")
+        out[k] = tuple(vals) if k == "lookat" else vals[0]
+    return out
 
 
 # ---------------------------------------------------------------------------- arguments
@@ -155,8 +201,8 @@ class VideoRecorder:
     bounds: constraints to draw and monitor (see the module doc).
     title: first overlay line (e.g. case and controller).
     callback: another ``fn(sim, k)`` to call first (the recorder wraps it).
-    camera: None (:data:`DEFAULT_CAMERA`), a model camera name, or a dict with any of
-        lookat, distance, azimuth, elevation.
+    camera: None (:func:`frame_path`: the reference path and the tool framed), a model camera
+        name, or a dict with any of lookat, distance, azimuth, elevation (the others framed).
     crf: H.264 quality 0..51 (lower = better, larger); preset: x264 speed preset.
     lift: [m] the path and reference point are drawn at least this high above the
         table top (task-frame z = 0).
@@ -264,12 +310,6 @@ class VideoRecorder:
                 raise ValueError(f"camera={self.camera!r}: no such camera in the model")
             self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             self._cam.fixedcamid = cid
-        else:
-            c = dict(DEFAULT_CAMERA, **(self.camera or {}))
-            self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            self._cam.lookat[:] = c["lookat"]
-            self._cam.distance, self._cam.azimuth, self._cam.elevation = \
-                c["distance"], c["azimuth"], c["elevation"]
         # reference path over the whole run, world frame, lifted onto the table top
         ts = np.arange(0.0, sim.duration + 1e-9, 0.02)
         P = np.asarray(sim.reference.sample(ts)[0], float)[:, :3] + self._origin
@@ -279,6 +319,12 @@ class VideoRecorder:
             if np.linalg.norm(P[i] - P[keep[-1]]) > 2e-3:
                 keep.append(i)
         self._path = P[keep]
+        if not isinstance(self.camera, str):
+            c = dict(frame_path(self._path, self._origin), **(self.camera or {}))
+            self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._cam.lookat[:] = c["lookat"]
+            self._cam.distance, self._cam.azimuth, self._cam.elevation = \
+                c["distance"], c["azimuth"], c["elevation"]
         self._walls = self._make_walls()
         self._tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
         self._trace = []          # (point (3,), violated)

@@ -622,6 +622,7 @@ class ObstacleConfig(_Base):
     center: list[float] = Field(default_factory=lambda: [0.0, 0.12])
     half_size: list[float] = Field(default_factory=lambda: [0.10, 0.015, 0.03])
     yaw: float = 0.0
+    friction: float = Field(0.0, ge=0)   # of the tool on it (mpic.sim.scene.OBSTACLE_FRICTION)
 
     @model_validator(mode="after")
     def _check(self):
@@ -929,6 +930,7 @@ class TaskConfig(_Base):
             o = s.obstacle
             kw["obstacle"] = Box(center_xy=tuple(origin + np.asarray(o.center, float)),
                                  half_size=tuple(o.half_size), yaw=o.yaw)
+            kw["obstacle_friction"] = o.friction
         return kw
 
     def make_simulation(self, *, out=None, seed=None, duration=None, **kw):
@@ -1036,11 +1038,14 @@ def parse_task(data: Any, base_dir: str | os.PathLike | None = None, source: str
         data = {}
     if not isinstance(data, dict):
         raise ConfigError([f"(top level): must be a mapping (key: value), got {_fmt(data)}"], source)
+    nonfinite = _nonfinite_problems(data)
     try:
         cfg = TaskConfig.model_validate(data, context={"base_dir": None if base_dir is None
                                                        else str(base_dir)})
+        if nonfinite:
+            raise ConfigError(nonfinite, source)
     except ValidationError as ex:
-        problems, seen = [], set()
+        problems, seen = list(nonfinite), set(nonfinite)
         for e in ex.errors(include_url=False):
             for loc, m in _message(e):
                 line = f"{_path(loc)}: {m}"
@@ -1051,6 +1056,30 @@ def parse_task(data: Any, base_dir: str | os.PathLike | None = None, source: str
     cfg._base_dir = None if base_dir is None else str(base_dir)
     cfg._source = source
     return cfg
+
+
+#: where .inf is a value of its own ("no bound", "no cap", "off"); NaN is never one
+_INF_ALLOWED = ("limits", "tank.energy_max", "controller.max_force_jump",
+                "controller.max_solve_time")
+
+
+def _nonfinite_problems(data, path=()) -> list:
+    """One "yaml.path: ..." line per NaN anywhere in the document, and per infinity outside
+    the places where .inf means "no bound" (:data:`_INF_ALLOWED`)."""
+    out = []
+    if isinstance(data, dict):
+        for k, v in data.items():
+            out += _nonfinite_problems(v, path + (k,))
+    elif isinstance(data, (list, tuple)):
+        for i, v in enumerate(data):
+            out += _nonfinite_problems(v, path + (i,))
+    elif isinstance(data, float) and not math.isfinite(data):
+        dotted = ".".join(str(p) for p in path if not isinstance(p, int))
+        if math.isnan(data):
+            out.append(f"{_path(path)}: must be a finite number, got nan")
+        elif not any(dotted == a or dotted.startswith(a + ".") for a in _INF_ALLOWED):
+            out.append(f"{_path(path)}: must be a finite number, got {_fmt(data)}")
+    return out
 
 
 def _set_dotted(d: dict, key: str, value) -> None:
