@@ -126,13 +126,16 @@ def _bound_lines(out):
     return [ln for ln in out.splitlines() if re.match(r"^\s+(\|?[pvu]_|\|v\||\|K_v)", ln)]
 
 
-def test_builtin_task_shows_a_bound_ic_exceeds_and_mpic_holds(capsys):
+def test_builtin_task_shows_a_bound_ic_exceeds_and_mpic_holds(capsys, tmp_path):
     """The built-in task's velocity bound: IC's logged velocity exceeds it, MPIC's keeps it (the
     oracle: the bound's value against each log, recomputed here)."""
     from mpic.cli.simulate import BUILTIN_VELOCITY_MAX
-    rc = main(["simulate", "--quiet", "--compare", "ic"])
+    fig = tmp_path / "first.png"
+    rc = main(["simulate", "--quiet", "--compare", "ic", "--figure", str(fig)])
     out = capsys.readouterr().out
     assert rc == 0
+    assert fig.is_file() and fig.stat().st_size > 20_000
+    assert main(["simulate", "--quiet", "--figure", str(fig)]) == 2       # needs --compare
     lines = _bound_lines(out)
     assert len(lines) == 4, out                       # v_x, v_y, min and max
     vx = [ln for ln in lines if ln.strip().startswith("v_x <=")][0]

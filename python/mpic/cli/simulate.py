@@ -96,6 +96,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="task file only: override any field, a dotted path as in mpic sweep "
                          "--grid (e.g. --set limits.velocity_max[0]=0.1 --set "
                          "controller.horizon=8); repeatable, applied after the other flags")
+    ap.add_argument("--figure", default=None, metavar="FILE.png",
+                    help="with --compare: the velocities of both runs, the reference and the "
+                         "velocity bounds over time (PNG or SVG)")
     ap.add_argument("--no-limits", action="store_true",
                     help="built-in task only: no velocity bound (MPIC then equals IC)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -150,6 +153,11 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             raise ValueError(f"--horizon={args.horizon}: must be >= 1")
         if args.camera is not None and args.video is None:
             raise ValueError("--camera: needs --video")
+        if args.figure is not None:
+            if args.compare is None:
+                raise ValueError("--figure: needs --compare ic")
+            if os.path.splitext(args.figure)[1].lower() not in (".png", ".svg"):
+                raise ValueError(f"--figure={args.figure!r}: must end in .png or .svg")
         faults = [_parse_fault(i, f) for i, f in enumerate(args.fault)]
         if task is not None:
             sim.faults = faults
@@ -256,6 +264,15 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
               f"{np.abs(olog.block('f')).max() if olog.n else 0:.2f} N{e_other}")
         if runs:
             runs = {args.compare: bound_report(bounds, olog, _spring(olog, K), fmax), **runs}
+        if args.figure:
+            from mpic.experiments import figures as plots
+            vb = {ax: [v for sig, _, v in bounds if sig == f"v_{ax}"] for ax in "xy"}
+            ic_log, mp_log = (olog, log) if args.compare == "ic" else (log, olog)
+            fig = plots.time_figure(ic_log, mp_log, "v", f"{args.task or 'built-in table task'}: "
+                                    "IC and MPIC against the velocity bounds (red)", bounds=vb)
+            stem, ext = os.path.splitext(args.figure)
+            path = plots.save(fig, stem, formats=(ext.lstrip(".").lower() or "png",))[0]
+            print(f"figure: {path}")
     if runs:
         print_bound_report(runs)
     hint = feedthrough_hint(sim, log)

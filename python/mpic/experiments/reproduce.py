@@ -713,7 +713,7 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "but in contact the force rate is nearly proportional to the velocity into the bar, so their "
           "coefficient trades with D_v and M_v (its implied delay is not physical, and it overshoots "
           "M_v). `python benchmarks/sim_fidelity_variants.py` measures the fits for the F/T filter, "
-          "the sample age, a 1 kHz loop and the bar stiffness (README, Simulation fidelity).",
+          "the sample age, a 1 kHz loop and the bar stiffness (docs/performance.md, Simulation fidelity).",
           "- At the first touch-down (before the analysed windows) MPIC presses harder than IC: the du "
           "box lets it change u by 0.1 m/s^2 per step only, while IC reacts to the force at once; the "
           "descent therefore rests 1 mm above the table and goes in slowly.",
