@@ -123,7 +123,7 @@ def test_cli_video_of_a_task_file_with_limits(tmp_path):
 
 # ------------------------------------------------------------------ 5: bounds summary
 def _bound_lines(out):
-    return [ln for ln in out.splitlines() if re.match(r"^\s+(\|?[pvu]_|\|v\||\|K_v)", ln)]
+    return [ln for ln in out.splitlines() if re.match(r"^\s+(\|?[pvu]_|\|v\||\|f_)", ln)]
 
 
 def test_builtin_task_shows_a_bound_ic_exceeds_and_mpic_holds(capsys, tmp_path):
@@ -170,6 +170,27 @@ def test_summary_names_position_bounds_with_their_largest_value(tmp_path, capsys
     log = read_csv(tmp_path / "r.csv")
     px = [ln for ln in lines if ln.strip().startswith("p_x >=")][0]
     assert f"min {log['p_x'].min() * 1e3:.4g} mm" in px, px
+
+
+def test_force_max_is_reported_on_the_measured_contact_force(tmp_path, capsys):
+    """force_max (20 N) is reported on the measured force through a 0.1 s running median (the
+    impact peaks dropped): the value printed is that of the log (recomputed here with numpy),
+    and in steady contact on the bar the force is held at 20 N."""
+    from mpic.logs.log import read_csv
+    doc = _task_doc()
+    doc["duration"] = 5.0
+    assert main(["simulate", str(_write(tmp_path, doc)), "--quiet", "--out", str(tmp_path / "f.csv")]) == 0
+    out = capsys.readouterr().out
+    fy = [ln for ln in _bound_lines(out) if ln.strip().startswith("|f_y| (0.1 s median) <= 20 N")]
+    assert len(fy) == 1, out
+    log = read_csv(tmp_path / "f.csv")
+    x = log["f_y"]
+    w = 51
+    pad = np.pad(x, w // 2, mode="edge")
+    med = np.median(np.lib.stride_tricks.sliding_window_view(pad, w), axis=1)
+    assert f"max {np.abs(med).max():.4g} N" in fy[0], (fy, np.abs(med).max())
+    sel = (log.t > 4.3) & (log.t < 4.8)
+    assert abs(x[sel].mean() - 20.0) < 0.5
 
 
 def test_set_overrides_any_field_and_rejects_bad_paths(tmp_path, capsys):

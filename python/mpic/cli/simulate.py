@@ -313,9 +313,11 @@ def task_bounds(limits, speed_limits=None) -> list:
 
 
 def bound_report(bounds, log, spring=None, force_max=None) -> list:
-    """One row per bound: (name, largest value, bound, held) with values in display units.
-    ``bounds`` as :func:`task_bounds`; ``spring``: the (n, 3) spring force K_v (p_r - p) [N]
-    checked against ``force_max`` (3 values, inf = none)."""
+    """One row per bound: (name, largest value, held, excess, unit), values in display units.
+    ``bounds`` as :func:`task_bounds`; ``spring``: the (n, 3) steady contact force [N] (the
+    measured force through a 0.1 s running median, which is K_v (p_r - p) of the shaped
+    reference at rest, without the impact peaks that force_max does not bound) checked against
+    ``force_max`` (3 values, inf = none)."""
     rows = []
     for sig, kind, val in bounds:
         if sig == "speed":
@@ -341,7 +343,7 @@ def bound_report(bounds, log, spring=None, force_max=None) -> list:
                 x = x[np.isfinite(x)]
                 if len(x):
                     worst = float(x.max())
-                    rows.append((f"|K_v (p_r - p)|_{ax} <= {force_max[i]:.4g} N (force_max)",
+                    rows.append((f"|f_{ax}| (0.1 s median) <= {force_max[i]:.4g} N (force_max)",
                                  f"max {worst:.4g} N", worst - force_max[i] <= HOLD_FLOOR["f"],
                                  worst - force_max[i], "N"))
     return rows
@@ -514,13 +516,15 @@ def _stiffness(task):
 
 
 def _spring(log, K):
-    """(n, 3) spring force K_v (p_r - p) of the translation [N], or None."""
+    """(n, 3) steady contact force [N]: the measured force through a 0.1 s running median (at
+    rest in contact eq. 5 gives f = K_v (p_r - p) for the reference force_max shapes, which the
+    log does not hold; the median drops the impact peaks), or None without a force bound."""
     if K is None or not log.n:
         return None
-    K = np.asarray(K, float)
-    K = np.diag(K) if K.ndim == 1 else K
-    e = log.block("pr") - log.block("p")
-    return e @ K[:3, :3].T
+    from scipy.ndimage import median_filter
+    dt = float(np.median(np.diff(log.t))) if log.n > 1 else 0.002
+    w = max(1, int(round(0.1 / dt)) | 1)
+    return median_filter(log.block("f"), size=(w, 1), mode="nearest")
 
 
 def _task_simulation(args, controller=None):
