@@ -300,7 +300,7 @@ def test_example_writes_the_figure_and_shows_a_limited_change(tmp_path, capsys):
     out = tmp_path / "vs"
     assert simulate_main([str(EXAMPLE), "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
-    png = out / "variable_impedance.png"
+    png = out / "variable_stiffness_mpic_variable_impedance.png"
     assert png.is_file() and png.stat().st_size > 20_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"figure: {png}" in text
     log = read_csv(out / "variable_stiffness.csv")
@@ -322,7 +322,12 @@ def test_figure_next_to_a_log_file_and_none_without_a_schedule(tmp_path, capsys)
     p = tmp_path / "task.yaml"
     p.write_text(yaml.safe_dump(d))
     assert simulate_main([str(p), "--out", str(tmp_path / "logs" / "run.mcap"), "--quiet"]) == 0
-    assert (tmp_path / "logs" / "variable_impedance.png").is_file()
+    assert (tmp_path / "logs" / "run_ic_variable_impedance.png").is_file()
+    # an MPIC run of the same task gets its own figure, the IC one stays
+    assert simulate_main([str(p), "--out", str(tmp_path / "logs" / "run.mcap"), "--quiet",
+                          "--controller", "mpic"]) == 0
+    assert (tmp_path / "logs" / "run_mpic_variable_impedance.png").is_file()
+    assert (tmp_path / "logs" / "run_ic_variable_impedance.png").is_file()
     assert (tmp_path / "logs" / "run.mcap").is_file()
     q = tmp_path / "plain.yaml"
     q.write_text("duration: 0.2\n")

@@ -67,7 +67,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="log file: .csv or .mcap; or a directory (an existing one, or a path "
                          "without extension) for TASK.csv (simulate.csv without a task file) "
                          "and, when the task has an impedance schedule or a tank, "
-                         "variable_impedance.png")
+                         "LOG_CONTROLLER_variable_impedance.png")
     ap.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default 500)")
     ap.add_argument("--timestep", type=float, default=None,
                     help="physics step [s] (<= 0.001, default 0.001)")
@@ -282,7 +282,7 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         h = sim.status_history()
         print(f"faults: {h['loop']}; controller: {h['controller']}")
     if task is not None and task.variable_impedance and log.n:
-        _report_variable_impedance(task, sim, log, out_dir)
+        _report_variable_impedance(task, sim, log, out_dir, args.out)
     return 0
 
 
@@ -426,8 +426,9 @@ def feedthrough_hint(sim, log) -> str | None:
             f"(docs/theory.md, section 8.9).")
 
 
-def _report_variable_impedance(task, sim, log, out_dir) -> None:
-    """Summary line of the schedule / tank and, with --out, variable_impedance.png."""
+def _report_variable_impedance(task, sim, log, out_dir, out=None) -> None:
+    """Summary line of the schedule / tank and, with --out, LOG_CONTROLLER_variable_impedance.png
+    (one name per log and controller: an IC run does not overwrite the MPIC figure)."""
     vi = sim.variable_impedance
     ka = log.block("stiffness_applied")
     E = log["tank_energy"]
@@ -449,7 +450,9 @@ def _report_variable_impedance(task, sim, log, out_dir) -> None:
             energy_max=None if task.tank is None else task.tank.cap, force_threshold=th,
             release_threshold=rel,
             title=f"{task.name or 'task'}: online variable impedance ({sim.kind.upper()})")
-        path = plots.save(fig, os.path.join(out_dir, "variable_impedance"), formats=("png",))[0]
+        stem = os.path.splitext(os.path.basename(out))[0] if out else (task.name or "task")
+        path = plots.save(fig, os.path.join(out_dir, f"{stem}_{sim.kind}_variable_impedance"),
+                          formats=("png",))[0]
         line += f"; figure: {path}"
     print(line)
 

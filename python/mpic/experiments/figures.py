@@ -5,7 +5,7 @@ draws IC and MPIC overlaid with the reference (and the bound, when there is one)
 returns a matplotlib Figure; :func:`save` writes it as PNG and SVG.  Units on the axes:
 mm, mm/s, m/s^2, N (the paper's figures use the same quantities).
 :func:`variable_impedance_figure` shows one run with online variable impedance (schedule,
-energy tank; ``mpic simulate`` writes it as ``variable_impedance.png``).
+energy tank; ``mpic simulate`` writes it as ``LOG_CONTROLLER_variable_impedance.png``).
 """
 from __future__ import annotations
 
