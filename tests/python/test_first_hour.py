@@ -429,3 +429,24 @@ def test_default_task_whole_run_keeps_contact(tmp_path):
     assert main(["simulate", "--quiet", "--no-limits", "--controller", "ic", "--out", str(out)]) == 0
     lost, hf, at = fidelity(read_csv(out))
     assert lost <= 1.0 and hf <= 5 * FT_NOISE, (lost, hf, at)
+
+
+# ------------------------------------------------------------------ polish: mpic plot
+def test_plot_draws_task_bounds_and_status_names(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from mpic.logs.figures import controller_figure, time_figure
+    from mpic.logs.log import read_csv
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(TABLE), "--quiet", "--duration", "2.5", "--out", str(out)]) == 0
+    log = read_csv(out)
+    fig = time_figure(log, "v", "t", bounds=[("v_x", "max", 0.15), ("v_x", "min", -0.15), ("p_x", "min", 0)])
+    ys = sorted(ln.get_ydata()[0] for ln in fig.axes[0].lines if ln.get_gid() == "bound")
+    assert ys == pytest.approx([-150.0, 150.0])             # mm/s, on the v_x panel only
+    assert not [ln for ln in fig.axes[1].lines if ln.get_gid() == "bound"]
+    fig = controller_figure(log, "t")
+    names = {t.get_text() for t in fig.axes[1].get_yticklabels()}
+    want = {str(__import__("mpic")._core.Status(int(v)).name).lower()
+            for v in np.unique(log["status"][np.isfinite(log["status"])])}
+    assert names == want, (names, want)
+    assert main(["plot", str(out), "--task", str(TABLE), "--out", str(tmp_path / "f")]) == 0
+    assert (tmp_path / "f" / "r_velocity.png").is_file()

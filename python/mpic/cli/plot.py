@@ -14,6 +14,9 @@ DESCRIPTION = ("standard figures of a CSV or MCAP log: path in the table "
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("log", help="log file (.csv or .mcap, as written by mpic simulate --out)")
     ap.add_argument("--out", default=None, help="output directory (default: the log's directory)")
+    ap.add_argument("--task", default=None, metavar="TASK.yaml",
+                    help="draw the bounds of this task file's limits (position, velocity, "
+                         "acceleration) as lines on the time figures")
     ap.add_argument("--format", default="png", help=f"comma-separated formats among {','.join(FORMATS)} "
                                                     "(default png)")
 
@@ -38,9 +41,20 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     from mpic.logs.figures import plot_log
 
     out = a.out if a.out is not None else (os.path.dirname(a.log) or ".")
+    bounds = None
+    if a.task is not None:
+        from mpic.cli.simulate import task_bounds
+        from mpic.tasks import load_task
+        try:
+            t = load_task(a.task)
+            bounds = task_bounds(t.make_limits() if t.limits.position_frame != "start" else None)
+        except ValueError as e:
+            print(f"mpic plot: --task: {e}", file=sys.stderr)
+            return 2
     try:
         log = read_log(a.log)
-        paths = plot_log(log, out, stem=os.path.splitext(os.path.basename(a.log))[0], formats=formats)
+        paths = plot_log(log, out, stem=os.path.splitext(os.path.basename(a.log))[0], formats=formats,
+                         bounds=bounds)
     except (ValueError, KeyError) as e:
         print(f"mpic plot: {a.log}: {e}", file=sys.stderr)
         return 2

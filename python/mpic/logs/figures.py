@@ -58,9 +58,11 @@ def trajectory_figure(log, title: str):
     return fig
 
 
-def time_figure(log, quantity: str, title: str, axes_: Sequence[str] = ("x", "y", "z")):
+def time_figure(log, quantity: str, title: str, axes_: Sequence[str] = ("x", "y", "z"),
+                bounds=None):
     """``quantity`` ("p", "v", "u", "f") against time, one panel per axis, reference
-    overlaid; with "u" also the measured acceleration (thin)."""
+    overlaid; with "u" also the measured acceleration (thin).  bounds: (signal, "min"|"max",
+    value) triples (e.g. ``("v_x", "max", 0.15)``, SI units), drawn as red dash-dot lines."""
     plt = _plt()
     name, unit, scale = _UNITS[quantity]
     fig, axs = plt.subplots(len(axes_), 1, figsize=(8.5, 2.3 * len(axes_) + 0.8), sharex=True,
@@ -74,6 +76,12 @@ def time_figure(log, quantity: str, title: str, axes_: Sequence[str] = ("x", "y"
                 **{**MEASURED_STYLE, "label": "commanded u" if quantity == "u" else "measured"})
         if r is not None:
             ax.plot(t, scale * log[f"{r}_{a}"], **{**REF_STYLE, "lw": 1.3})
+        first = True
+        for sig, kind, val in bounds or ():
+            if sig == f"{quantity}_{a}":
+                ax.axhline(scale * val, color="tab:red", ls="-.", lw=1.1, gid="bound",
+                           label="bound" if first else None)
+                first = False
         ax.set_ylabel(f"{quantity}_{a} [{unit}]")
         ax.grid(True, alpha=0.3)
     axs[-1, 0].set_xlabel("t [s]")
@@ -103,7 +111,12 @@ def controller_figure(log, title: str):
     a1.set_ylabel("update time [us]")
     a1.grid(True, alpha=0.3)
     a1.legend(loc="upper right", fontsize=8)
-    a2.step(t, log["status"], where="post", color="tab:purple", lw=1.0)
+    st_all = log["status"]
+    a2.step(t, st_all, where="post", color="tab:purple", lw=1.0)
+    vals = np.unique(st_all[np.isfinite(st_all)]).astype(int)
+    a2.set_yticks(vals)
+    a2.set_yticklabels([_status_name(v) for v in vals], fontsize=7)
+    a2.set_ylim(min(vals.min(initial=0), 0) - 0.5, max(vals.max(initial=1), 1) + 0.5)
     a2.set_ylabel("status")
     a2.set_xlabel("t [s]")
     a2.grid(True, alpha=0.3)
@@ -112,10 +125,20 @@ def controller_figure(log, title: str):
     return fig
 
 
+def _status_name(v: int) -> str:
+    """mpic.Status name of a logged status value (e.g. 0 -> "optimal")."""
+    try:
+        from mpic import _core
+        return _core.Status(int(v)).name.lower()
+    except (ImportError, ValueError, TypeError):
+        return str(int(v))
+
+
 def plot_log(log, out_dir: str | Path, stem: str = "log", formats: Sequence[str] = ("png",),
-             title: str | None = None, dpi: int = 130) -> list[Path]:
+             title: str | None = None, dpi: int = 130, bounds=None) -> list[Path]:
     """Write the figures of :data:`FIGURES` as ``out_dir/stem_<figure>.<format>``; returns
-    the paths.  log: a :class:`mpic.logs.log.SimLog` or a path (CSV or MCAP)."""
+    the paths.  log: a :class:`mpic.logs.log.SimLog` or a path (CSV or MCAP).  bounds:
+    (signal, "min"|"max", value) triples drawn on the time figures (e.g. a task's limits)."""
     from mpic.logs.log import read_log
 
     if isinstance(log, (str, Path)):
@@ -138,6 +161,6 @@ def plot_log(log, out_dir: str | Path, stem: str = "log", formats: Sequence[str]
         elif name == "controller":
             fig = controller_figure(log, title)
         else:
-            fig = time_figure(log, _QUANTITY[name], title)
+            fig = time_figure(log, _QUANTITY[name], title, bounds=bounds)
         out += save(fig, out_dir / f"{stem}_{name}", formats=formats, dpi=dpi)
     return out
