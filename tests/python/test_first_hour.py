@@ -450,3 +450,15 @@ def test_plot_draws_task_bounds_and_status_names(tmp_path, capsys):
     assert names == want, (names, want)
     assert main(["plot", str(out), "--task", str(TABLE), "--out", str(tmp_path / "f")]) == 0
     assert (tmp_path / "f" / "r_velocity.png").is_file()
+
+
+# ------------------------------------------------------------------ polish: sweep resume
+def test_sweep_resume_says_how_many_runs_it_skipped(tmp_path, capsys):
+    pytest.importorskip("pandas")
+    args = ["sweep", str(EXAMPLES / "circle.yaml"), "--grid", "duration=0.2,0.3", "--seeds", "1",
+            "--workers", "1", "--out", str(tmp_path / "s"), "--quiet"]
+    assert main(args) == 0
+    assert "resuming" not in capsys.readouterr().err
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "resuming: 2 of 2 runs already in" in err and "0 to run" in err, err

@@ -576,6 +576,10 @@ def _task_simulation(args, controller=None):
         raise ValueError(f"--speed-limit={args.speed_limit!r}: needs --controller mpic")
     arm = task.make_arm()
     for w in arm.warnings:                       # one line per kind of substitution
+        if "visual mesh" in w:                   # cosmetic: the video only
+            if os.environ.get("MPIC_NO_MESH_WARNING"):
+                continue
+            w += " (the video only; MPIC_NO_MESH_WARNING=1 silences this)"
         print(f"mpic simulate: warning: {w}", file=sys.stderr)
     if arm.builtin is None:                      # a model file: check the model pair once
         chk = arm.model_check()

@@ -86,6 +86,12 @@ def _execute(runs, store, task, executor, address, workers, run_timeout, keep_lo
     keys = {x.key for x in runs}
     todo = [x for x in runs if x.key not in done]
     n_failed = sum(1 for row in store.rows() if row["key"] in keys and row.get("error"))
+    skipped = len(runs) - len(todo)
+    if skipped:                     # a resumed sweep: say what it does not run again
+        import sys
+        print(f"mpic sweep: resuming: {skipped} of {len(runs)} runs already in {store.dir} are "
+              f"skipped ({n_failed} of them failed; --retry-failed reruns those), "
+              f"{len(todo)} to run", file=sys.stderr, flush=True)
     bar = None
     if progress:
         from tqdm import tqdm
