@@ -462,3 +462,28 @@ def test_sweep_resume_says_how_many_runs_it_skipped(tmp_path, capsys):
     assert main(args) == 0
     err = capsys.readouterr().err
     assert "resuming: 2 of 2 runs already in" in err and "0 to run" in err, err
+
+
+def test_sweep_report_does_not_plot_round_off(tmp_path):
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("matplotlib")
+    from mpic.experiments.sweep.report import write_report
+    rng = np.random.default_rng(0)
+    rows = []
+    for h in (5, 10, 20):
+        for seed in range(3):
+            rows.append({"key": f"{h}-{seed}", "seed": seed, "error": "", "wall_s": 1.0,
+                         "ov.controller.horizon": h, "track_err_max": 1e-3 * h, "track_err_rms": 1e-4 * h,
+                         "viol_max": rng.uniform(0, 3e-15), "viol_position_min_x": rng.uniform(-1e-15, 1e-15),
+                         "viol_velocity_max_y": 0.0, "force_peak": 20.0 + h, "update_p99_us": 5.0})
+    df = pd.DataFrame(rows)
+    rep = write_report(tmp_path, df).read_text()
+    assert not (tmp_path / "pareto.png").exists()           # no front among round-off values
+    assert "Held in every run" in rep
+    for m in ("viol_max", "viol_position_min_x", "viol_velocity_max_y"):
+        assert f"`{m}`" in rep.split("Held in every run", 1)[1].split("\n")[0]
+    # a real violation is still drawn
+    df.loc[df["ov.controller.horizon"] == 5, "viol_max"] = 2e-3
+    rep = write_report(tmp_path / "b", df).read_text() if (tmp_path / "b").mkdir() is None else ""
+    assert (tmp_path / "b" / "pareto.png").exists()
+    assert "`viol_max`" not in rep.split("\n\n")[1] if "Held in every run" in rep else True

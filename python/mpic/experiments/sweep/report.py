@@ -19,6 +19,10 @@ import numpy as np
 
 __all__ = ["write_report", "grid_columns", "pareto_front", "MAIN_METRICS"]
 
+#: a violation at or below this (SI units) counts as "held": round-off of the solver (1e-15 ..
+#: 1e-12) is not plotted as a signal
+VIOL_FLOOR = 1e-9
+
 MAIN_METRICS = ("track_err_max", "track_err_rms", "viol_max", "force_peak", "update_p99_us")
 _UNITS = {"track_err": ("mm", 1e3), "viol_position": ("mm", 1e3), "viol_velocity": ("mm/s", 1e3),
           "force": ("N", 1.0), "viol_force": ("N", 1.0), "update": ("us", 1.0), "time_": ("s", 1.0),
@@ -113,13 +117,19 @@ def write_report(out_dir, df=None) -> Path:
         if c.startswith("ov."):
             df[c] = df[c].map(_hashable)
     ok = df[df["error"].fillna("") == ""] if "error" in df.columns else df
+    ok = ok.copy()
     grid = grid_columns(df)
     metrics = metric_columns(ok)
+    for m in metrics:               # the floor for "held": round-off is not a violation
+        if m.startswith("viol") and ok[m].dtype.kind == "f":
+            ok[m] = ok[m].where(~(ok[m].abs() <= VIOL_FLOOR), 0.0)
+    held = [m for m in metrics if m.startswith("viol") and ok[m].notna().any()
+            and (ok[m].fillna(0) == 0).all()]
     figs = []
     # ---- each metric against each grid parameter
     for g in grid:
         others = [o for o in grid if o != g]
-        ms = [m for m in metrics if ok[m].notna().any()]
+        ms = [m for m in metrics if ok[m].notna().any() and m not in held]   # no empty panels
         ncol = 3
         nrow = max(1, -(-len(ms) // ncol))
         fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.3 * nrow), squeeze=False)
@@ -187,7 +197,7 @@ def write_report(out_dir, df=None) -> Path:
         summary["n"] = ok.groupby(grid).size().to_numpy()
         x = summary["track_err_rms_mean"].to_numpy(float) * 1e3
         y = summary["viol_max_mean"].to_numpy(float)
-        if np.isfinite(y).any():
+        if np.isfinite(y).any() and np.nanmax(y) > 0:    # all held: no trade-off to draw
             front = pareto_front(x, y)
             fig, (ax, tx) = plt.subplots(1, 2, figsize=(10.5, 4.8), gridspec_kw={"width_ratios": [3, 2]})
             ax.scatter(x, y, c="0.6", s=25, label="grid points (seed means)")
@@ -216,6 +226,9 @@ def write_report(out_dir, df=None) -> Path:
          + (", ".join(f"`{_short(g)}`" for g in grid) or "none")
          + f"; seeds: {df['seed'].nunique()}; wall time per run: median "
          f"{np.nanmedian(df['wall_s'].to_numpy(float)):.2f} s.", ""]
+    if held:
+        L += [f"Held in every run (violation <= {VIOL_FLOOR:g} in SI units, round-off included), so "
+              "not plotted: " + ", ".join(f"`{m}`" for m in held) + ".", ""]
     if summary is not None:
         cols = [c for c in ("track_err_max", "track_err_rms", "viol_max", "force_peak", "update_p99_us")
                 if f"{c}_mean" in summary.columns]
