@@ -487,3 +487,16 @@ def test_sweep_report_does_not_plot_round_off(tmp_path):
     rep = write_report(tmp_path / "b", df).read_text() if (tmp_path / "b").mkdir() is None else ""
     assert (tmp_path / "b" / "pareto.png").exists()
     assert "`viol_max`" not in rep.split("\n\n")[1] if "Held in every run" in rep else True
+
+
+def test_compare_on_a_task_file_and_against_itself(tmp_path, capsys):
+    doc = _task_doc()
+    doc["duration"] = 3.0
+    p = _write(tmp_path, doc)
+    assert main(["simulate", str(p), "--quiet", "--compare", "ic", "--fault", "dropout@1:0.05"]) == 0
+    out = capsys.readouterr().out
+    vx = [ln for ln in _bound_lines(out) if ln.strip().startswith("v_x <=")][0]
+    assert vx.index("IC") < vx.index("MPIC")                   # side by side, IC first
+    assert "EXCEEDED" in vx.split("|")[0]                      # IC passes 0.15 m/s on +x
+    assert main(["simulate", str(p), "--quiet", "--controller", "ic", "--compare", "ic"]) == 2
+    assert "--compare ic: the run is IC already" in capsys.readouterr().err

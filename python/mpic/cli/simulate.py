@@ -153,6 +153,9 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             raise ValueError(f"--horizon={args.horizon}: must be >= 1")
         if args.camera is not None and args.video is None:
             raise ValueError("--camera: needs --video")
+        if args.compare is not None and args.compare == args.controller:
+            raise ValueError(f"--compare {args.compare}: the run is {args.controller.upper()} "
+                             "already (--controller mpic compares MPIC with IC)")
         if args.figure is not None:
             if args.compare is None:
                 raise ValueError("--figure: needs --compare ic")
@@ -241,16 +244,26 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if bad:
         print(bad, file=sys.stderr)
     bounds = task_bounds(report_limits, sl)
+    settings = getattr(sim.controller, "settings", None)
+    if settings is None or not settings.force_feedthrough:
+        bounds += delta_u_bounds(report_limits)    # with feedthrough the box moves by design
     K = _stiffness(task) if (report_limits is not None and np.any(np.isfinite(
         np.asarray(report_limits.force_max, float)[:3]))) else None
     fmax = None if K is None else np.asarray(report_limits.force_max, float)[:3]
     runs = {}
     if log.n and (bounds or fmax is not None):
         runs[args.controller] = bound_report(bounds, log, _spring(log, K), fmax)
-    if args.compare is not None and args.compare != args.controller and log.n:
+    if args.compare is not None and log.n:
         try:
-            other = (_task_simulation(args, controller=args.compare)[1] if task is not None
-                     else _builtin_simulation(args, args.compare, None, faults, None))
+            faults2 = [_parse_fault(i, f) for i, f in enumerate(args.fault)]   # fresh state
+            if task is not None:
+                other = _task_simulation(args, controller=args.compare)[1]
+                if faults2:
+                    other.faults = faults2
+                    other.sensors.faults += faults2
+                    other.log_flags = True
+            else:
+                other = _builtin_simulation(args, args.compare, None, faults2, None)
         except (ValueError, RuntimeError) as e:
             print(f"mpic simulate: error: --compare: {e}", file=sys.stderr)
             return 2
@@ -287,9 +300,24 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
 
 
 #: a bound counts as held up to these floors (display resolution; SI units)
-HOLD_FLOOR = {"p": 1e-4, "v": 2e-4, "speed": 2e-4, "u": 1e-3, "f": 0.05}
+HOLD_FLOOR = {"p": 1e-4, "v": 2e-4, "speed": 2e-4, "u": 1e-3, "du": 1e-6, "f": 0.05}
 _UNITS = {"p": ("mm", 1e3), "v": ("mm/s", 1e3), "speed": ("mm/s", 1e3), "u": ("m/s^2", 1.0),
-          "f": ("N", 1.0)}
+          "du": ("m/s^2", 1.0), "f": ("N", 1.0)}
+
+
+def delta_u_bounds(limits) -> list:
+    """The finite translational Δu box of ``limits`` as ("du_x", "min"|"max", value) triples
+    (bounds on u_k - u_{k-1} [m/s^2 per step], eq. 25), for :func:`bound_report`."""
+    if limits is None:
+        return []
+    lo, hi = np.asarray(limits.delta_u_min, float), np.asarray(limits.delta_u_max, float)
+    out = []
+    for i, ax in enumerate("xyz"):
+        if np.isfinite(lo[i]):
+            out.append((f"du_{ax}", "min", float(lo[i])))
+        if np.isfinite(hi[i]):
+            out.append((f"du_{ax}", "max", float(hi[i])))
+    return out
 
 
 def task_bounds(limits, speed_limits=None) -> list:
@@ -323,6 +351,10 @@ def bound_report(bounds, log, spring=None, force_max=None) -> list:
         if sig == "speed":
             x = np.linalg.norm(log.block("v"), axis=1)
             q, name = "speed", "|v|"
+        elif sig.startswith("du_"):
+            q, name = "du", "du" + sig[2:]
+            u = log["u" + sig[2:]]
+            x = np.diff(u) if len(u) > 1 else np.zeros(0)
         else:
             q = sig.split("_")[0]
             x = log[sig]
@@ -535,7 +567,7 @@ def _task_simulation(args, controller=None):
     the flags given overriding the file (:func:`mpic.tasks.load_task` overrides);
     ``controller`` overrides --controller (``--compare``; then no log is written)."""
     from mpic.tasks import load_task
-    if args.depth is not None:
+    if args.depth is not None and controller is None:   # (--compare: the defaults are set)
         raise ValueError("--depth: only for the built-in table task (the task file sets the "
                          "reference)")
     if args.meshes is not None:
