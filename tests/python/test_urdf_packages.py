@@ -96,8 +96,10 @@ def test_plot_and_identify_read_six_and_seven_joint_logs(packages, fmt, tmp_path
         assert cli(["plot", str(out), "--out", str(tmp_path / f"fig_{arm}_{fmt}")]) == 0
         assert any((tmp_path / f"fig_{arm}_{fmt}").iterdir())
         capsys.readouterr()
-        assert cli(["identify", str(out), "--json"]) == 0
+        # a free-motion circle does not identify the impedance (exit 3), the table is printed
+        assert cli(["identify", str(out), "--json"]) == 3
         res = json.loads(capsys.readouterr().out)
+        assert all(not r["identified"] for r in res.values())
         assert set(res) == {"x", "y"} and all(r["samples"] > 100 for r in res.values())
 
 

@@ -42,6 +42,13 @@ class Store:
 
     def create(self) -> "Store":
         self.runs.mkdir(parents=True, exist_ok=True)
+        # a killed sweep can leave the temporary file of a row it was writing (never renamed,
+        # so never read): a new sweep on the directory removes them (the run is redone)
+        for tmp in list(self.runs.glob(".*.tmp")) + list(self.dir.glob(".*.tmp")):
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
         return self
 
     def done_keys(self) -> set:
