@@ -61,22 +61,24 @@ _SIGNALS = {"p": "position [m]", "v": "velocity [m/s]", "u": "command [m/s^2]",
             "a": "acceleration [m/s^2]", "f": "force [N]"}
 
 
-def frame_path(path, origin) -> dict:
+def frame_path(path, origin, table: bool = True) -> dict:
     """A free camera that frames the reference path (world frame, (n, 3)) and the tool on it:
     looking at the path's centre from the side of the arm's reach (perpendicular to the line
     from the robot base to the path, so the arm does not hide the tool), 40 deg down, at the
-    distance at which the path fills about 60 % of the 45 deg field of view."""
+    distance at which the path fills about 60 % of the 45 deg field of view (without a table,
+    25 deg down: the tool is seen under the hand)."""
     P = np.asarray(path, float).reshape(-1, 3)
     if not len(P):
         return dict(DEFAULT_CAMERA)
     lo, hi = P.min(0), P.max(0)
     c = (lo + hi) / 2
-    c[2] = float(origin[2]) + 0.04                       # a little above the table top
+    c[2] = max(float(origin[2]) + 0.04, float(lo[2]))    # the path, a little above the table top
     ext = float(np.linalg.norm((hi - lo)[:2]))
-    dist = float(np.clip(ext / 0.6 / (2 * math.tan(math.radians(22.5))) + 0.15, 0.45, 2.5))
+    # at least 0.8 m: a small path is seen with the tool and the wrist, not behind the hand
+    dist = float(np.clip(ext / 0.6 / (2 * math.tan(math.radians(22.5))) + 0.15, 0.8, 2.5))
     reach = math.degrees(math.atan2(c[1], c[0]))         # from the base (world origin) to the path
-    return dict(lookat=tuple(float(x) for x in c), distance=dist, azimuth=reach - 60.0,
-                elevation=-40.0)
+    return dict(lookat=tuple(float(x) for x in c), distance=dist, azimuth=reach + 60.0,
+                elevation=-40.0 if table else -25.0)
 
 
 def parse_camera(specs) -> str | dict | None:
@@ -302,6 +304,12 @@ class VideoRecorder:
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._opt = mujoco.MjvOption()
+        # bodies whose only geoms are in the collision group 3 (hidden by default, e.g. links
+        # whose visual meshes could not be loaded) would be invisible: show group 3 then
+        vis = {int(b) for b, g in zip(m.geom_bodyid, m.geom_group) if g <= 2}
+        col = {int(b) for b, g in zip(m.geom_bodyid, m.geom_group) if g == 3}
+        if col - vis:
+            self._opt.geomgroup[3] = 1
         self._pert = mujoco.MjvPerturb()
         self._cam = mujoco.MjvCamera()
         if isinstance(self.camera, str):
@@ -320,7 +328,8 @@ class VideoRecorder:
                 keep.append(i)
         self._path = P[keep]
         if not isinstance(self.camera, str):
-            c = dict(frame_path(self._path, self._origin), **(self.camera or {}))
+            table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table") >= 0
+            c = dict(frame_path(self._path, self._origin, table), **(self.camera or {}))
             self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             self._cam.lookat[:] = c["lookat"]
             self._cam.distance, self._cam.azimuth, self._cam.elevation = \
