@@ -18,6 +18,8 @@ namespace mpic_py {
 
 namespace {
 
+const double kDefaultJointVelocity = mpic::ArmModel::kDefaultJointVelocity;  // [rad/s], for Python
+
 enum class Shape { kVector, kMatrix, kRows };
 
 /// Copies a float64 array into dst (row-major rows × cols) without raising; false when h is not
@@ -143,7 +145,9 @@ void bind_arm(nb::module_& mod) {
       .value("SATURATED", mpic::kArmFlagSaturated, "a joint torque was clipped at its limit")
       .value("RATE_LIMITED", mpic::kArmFlagRateLimited, "the torque rate limit clipped a joint")
       .value("SINGULAR", mpic::kArmFlagSingular, "the damped pseudo-inverse was active")
-      .value("NO_DYNAMICS", mpic::kArmFlagNoDynamics, "external model without dynamics= : braking");
+      .value("NO_DYNAMICS", mpic::kArmFlagNoDynamics, "external model without dynamics= : braking")
+      .value("JOINT_LIMIT", mpic::kArmFlagJointLimit, "a joint's braking-distance bound held nu back (ArmOutput.limit_joint)")
+      .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back");
 
   // ------------------------------------------------------------------ ArmModel
   nb::class_<mpic::ArmModel>(mod, "ArmModel",
@@ -184,6 +188,15 @@ void bind_arm(nb::module_& mod) {
                    "|tau| bound [N m] (inf = none)")
       .def_prop_ro("position_lower", &mpic::ArmModel::position_lower, "[rad]")
       .def_prop_ro("position_upper", &mpic::ArmModel::position_upper, "[rad]")
+      .def_prop_rw("velocity_limits", &mpic::ArmModel::velocity_limits,
+                   [](mpic::ArmModel& a, nb::handle v) { a.set_velocity_limits(per_joint(v, a.dof(), "velocity_limits")); },
+                   "|dq| bound [rad/s] (the file's; ArmModel.DEFAULT_JOINT_VELOCITY where it has none; inf = none)")
+      .def("set_position_limits",
+           [](mpic::ArmModel& a, nb::handle lo, nb::handle hi) {
+             a.set_position_limits(per_joint(lo, a.dof(), "position lower"), per_joint(hi, a.dof(), "position upper"));
+           },
+           "lower"_a, "upper"_a, "Replaces the joint range [rad] (lower < upper; +-inf = none).")
+      .def_ro_static("DEFAULT_JOINT_VELOCITY", &kDefaultJointVelocity, "[rad/s] where the file has no velocity limit")
       .def("remove_payload",
            [](mpic::ArmModel& a, double mass, nb::handle com, nb::handle inertia, const std::string& frame) {
              a.remove_payload(mass, vector(com, 3, "com"), matrix(inertia, 3, 3, "inertia"), frame);
@@ -230,6 +243,34 @@ void bind_arm(nb::module_& mod) {
       .def_rw("brake_time_constant", &mpic::ArmSettings::brake_time_constant, "[s]")
       .def_rw("max_time_gap", &mpic::ArmSettings::max_time_gap, "[s]; 0 = auto (5 dt), inf = off")
       .def_rw("max_abs_input", &mpic::ArmSettings::max_abs_input, "plausibility bound on every input entry")
+      .def_prop_rw("joint_limits", [](const mpic::ArmSettings& s) { return s.joint_limits.enabled; },
+                   [](mpic::ArmSettings& s, bool v) { s.joint_limits.enabled = v; },
+                   "the joint-limit rows (JL1-JL3, docs/theory.md) on; False = the model's limits are ignored")
+      .def_prop_rw("joint_position_margin", [](const mpic::ArmSettings& s) { return s.joint_limits.position_margin; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.position_margin = v; },
+                   "[rad] the joint range is shrunk by this on each side")
+      .def_prop_rw("joint_velocity_margin", [](const mpic::ArmSettings& s) { return s.joint_limits.velocity_margin; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.velocity_margin = v; },
+                   "[-] fraction of the velocity limit kept in reserve")
+      .def_prop_rw("joint_brake_acceleration",
+                   [](const mpic::ArmSettings& s) { return s.joint_limits.brake_acceleration; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.brake_acceleration = v; },
+                   "[rad/s^2] deceleration of the braking-distance bound")
+      .def_prop_rw("joint_correction_acceleration",
+                   [](const mpic::ArmSettings& s) { return s.joint_limits.correction_acceleration; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.correction_acceleration = v; },
+                   "[rad/s^2] the most the rows ask of a joint above its bound")
+      .def_prop_rw("joint_regularization", [](const mpic::ArmSettings& s) { return s.joint_limits.regularization; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.regularization = v; },
+                   "rho of the filter QP (JL3)")
+      .def_prop_rw("singular_value_threshold",
+                   [](const mpic::ArmSettings& s) { return s.joint_limits.singular_value_threshold; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_value_threshold = v; },
+                   "[m] below this sigma_min of J: the singular zone (damped least squares, hidden motion damped); 0 = off")
+      .def_prop_rw("singular_damping_time",
+                   [](const mpic::ArmSettings& s) { return s.joint_limits.singular_damping_time; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_damping_time = v; },
+                   "[s] time constant of the damping of the joint motion in the singular zone")
       .def("validate", &mpic::ArmSettings::validate);
 
   // ------------------------------------------------------------------ ArmOutput
@@ -247,6 +288,8 @@ void bind_arm(nb::module_& mod) {
       .def_ro("solve_time", &mpic::ArmOutput::solve_time, "impedance law wall time [s]")
       .def_ro("step_time", &mpic::ArmOutput::step_time, "step wall time [s]")
       .def_ro("manipulability", &mpic::ArmOutput::manipulability)
+      .def_ro("limit_joint", &mpic::ArmOutput::limit_joint, "first joint (0-based) its position bound held back, -1 none")
+      .def_ro("min_singular_value", &mpic::ArmOutput::min_singular_value, "sigma_min of J (estimate) [m or rad]")
       .def("__repr__", [](const mpic::ArmOutput& o) {
         return std::string("<mpic.ArmOutput status=") + mpic::to_string(o.status) + " flags=" +
                std::to_string(o.flags) + ">";
@@ -423,6 +466,37 @@ void bind_arm(nb::module_& mod) {
            },
            "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
            "Online 6-D impedance (IC or the MPIC's, in place): the next step() uses it.")
+      .def("events",
+           [](const PyArmController& c) {
+             const mpic::ArmEvents& e = c.ctrl.events();
+             nb::dict d;
+             d["joint_limit_t"] = e.joint_limit_t;
+             d["joint_limit_joint"] = e.joint_limit_joint;
+             d["joint_limit_steps"] = e.joint_limit_steps;
+             d["joint_velocity_t"] = e.joint_velocity_t;
+             d["joint_velocity_joint"] = e.joint_velocity_joint;
+             d["joint_velocity_steps"] = e.joint_velocity_steps;
+             d["singular_t"] = e.singular_t;
+             d["singular_steps"] = e.singular_steps;
+             return d;
+           },
+           "What held the arm back since construction or reset(): first time [s] (NaN = never), joint (0-based), "
+           "number of steps, for the joint-limit, joint-velocity-limit and singular-pose flags.")
+      .def_prop_ro("joint_limit_bounds",
+                   [](const PyArmController& c) {
+                     const mpic::JointLimitFilter& f = c.ctrl.joint_limit_filter();
+                     nb::dict d;
+                     d["lower"] = f.lower();
+                     d["upper"] = f.upper();
+                     d["velocity"] = f.velocity();
+                     d["v_min"] = f.v_min();
+                     d["v_max"] = f.v_max();
+                     d["nu_min"] = f.nu_min();
+                     d["nu_max"] = f.nu_max();
+                     return d;
+                   },
+                   "The joint-limit rows of the last step (copies): range with the margin, velocity limit with the "
+                   "margin, the bounds v_min/v_max on the next velocity (JL1) and nu_min/nu_max on nu (JL2).")
       .def("status_counts", [](const PyArmController& c) {
         nb::dict d;
         const auto& n = c.ctrl.status_counts();

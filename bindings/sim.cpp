@@ -111,7 +111,10 @@ void bind_sim(nb::module_& mod) {
       .value("BRAKE", mpic::sim::kSimFlagBrake)
       .value("CMD_NONFINITE", mpic::sim::kSimFlagCmdNonFinite)
       .value("TAU_NONFINITE", mpic::sim::kSimFlagTauNonFinite)
-      .value("TAU_SATURATED", mpic::sim::kSimFlagTauSaturated);
+      .value("TAU_SATURATED", mpic::sim::kSimFlagTauSaturated)
+      .value("JOINT_LIMIT", mpic::sim::kSimFlagJointLimit)
+      .value("JOINT_VELOCITY", mpic::sim::kSimFlagJointVelocity)
+      .value("SINGULAR", mpic::sim::kSimFlagSingular);
 
   nb::class_<PyFriction>(sm, "CoulombFriction", "The explicit tool friction (see mpic.sim.contact).")
       .def(nb::init<const std::string&, nb::object, double>(), "library"_a, "model"_a, "slip_speed"_a)

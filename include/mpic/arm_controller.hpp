@@ -20,6 +20,7 @@
 // nothing, never throws, and returns a finite torque within the limits with a status.
 #pragma once
 
+#include "mpic/arm/joint_limits.hpp"
 #include "mpic/arm_model.hpp"
 #include "mpic/controller.hpp"
 #include "mpic/impedance.hpp"
@@ -49,8 +50,22 @@ enum ArmFlag : unsigned {
   kArmFlagTorqueNonFinite = 1u << 9,  ///< the torque law gave a non-finite τ: braking
   kArmFlagSaturated = 1u << 10,       ///< at least one joint torque was clipped at its limit
   kArmFlagRateLimited = 1u << 11,     ///< the torque rate limit clipped at least one joint
-  kArmFlagSingular = 1u << 12,        ///< the damped pseudo-inverse was active (w < w₀)
+  kArmFlagSingular = 1u << 12,        ///< the damped pseudo-inverse was active (w < w₀), or σ_min < ε (the singular zone)
   kArmFlagNoDynamics = 1u << 13,      ///< external model without ArmInput::dynamics: braking
+  kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
+  kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
+};
+
+/// What held the arm back in this episode (since construction or reset()): the first time of
+/// each, for the messages "joint N at its limit from t = … s" / "singular pose from t = … s".
+/// Times are ArmInput::t, or steps × dt since the episode began when t is NaN.
+struct ArmEvents {
+  double joint_limit_t = std::numeric_limits<double>::quiet_NaN();     ///< first kArmFlagJointLimit
+  int joint_limit_joint = -1;                                          ///< its joint (0-based)
+  double joint_velocity_t = std::numeric_limits<double>::quiet_NaN();  ///< first kArmFlagJointVelocityLimit
+  int joint_velocity_joint = -1;
+  double singular_t = std::numeric_limits<double>::quiet_NaN();        ///< first kArmFlagSingular
+  std::uint64_t joint_limit_steps = 0, joint_velocity_steps = 0, singular_steps = 0;  ///< steps with each flag
 };
 
 struct ArmSettings {
@@ -67,6 +82,10 @@ struct ArmSettings {
   double brake_time_constant = 0.1;  ///< [s] T_b of the braking command
   double max_time_gap = 0.0;         ///< [s] a larger step between stamps brakes; 0 = auto (5 dt), inf = off
   double max_abs_input = 1e6;        ///< plausibility bound on every input entry
+  /// Joint position and velocity limits of the model (ArmModel::position_lower/upper,
+  /// velocity_limits) as the rows (JL1)–(JL3) of include/mpic/arm/joint_limits.hpp, applied to
+  /// ν after the impedance law, IC and MPIC alike. enabled = false switches them off.
+  JointLimitSettings joint_limits;
   void validate() const;             ///< throws std::invalid_argument naming the field
 };
 
@@ -106,6 +125,8 @@ struct ArmOutput {
   double solve_time = 0.0;    ///< wall time of the impedance law [s]
   double step_time = 0.0;     ///< wall time of step() [s]
   double manipulability = 0.0;  ///< w = √det(J Jᵀ)
+  int limit_joint = -1;         ///< the first joint (0-based) its position bound held back this step, −1 none
+  double min_singular_value = 0.0;  ///< σ_min of J (estimate; 0 when the joint-limit rows are off) [m or rad]
 };
 
 class ArmController {
@@ -177,6 +198,10 @@ class ArmController {
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
   /// The dynamics terms of the last step (Pinocchio's or the caller's).
   const TaskDynamics& dynamics() const { return dyn_; }
+  /// The joint-limit rows in use (ArmSettings::joint_limits on the model's limits).
+  const JointLimitFilter& joint_limit_filter() const { return jl_; }
+  /// What held the arm back since construction or reset() (the episode).
+  const ArmEvents& events() const { return events_; }
 
  private:
   struct Kinematics;  // Pinocchio workspace (src/arm/arm_controller.cpp)
@@ -224,6 +249,12 @@ class ArmController {
   Eigen::VectorXd q_valid_, dq_valid_, q_brake_, dq_brake_;
   bool have_valid_ = false, braking_ = false;
   std::array<std::uint64_t, kStatusCount> counts_{};
+  // joint-limit rows, the nullspace posture's share of ν, the episode's events
+  JointLimitFilter jl_;
+  Eigen::VectorXd nu_post_, tau_post_, nu_f_, nu_reg_;
+  ArmEvents events_;
+  std::uint64_t episode_steps_ = 0;
+  void note_events(const ArmInput& in, ArmOutput& out) noexcept;
 };
 
 }  // namespace mpic

@@ -59,6 +59,14 @@ class ArmModel {
   Eigen::VectorXd torque_limits() const;     ///< |τ| bound [N m] (inf = none)
   Eigen::VectorXd position_lower() const;    ///< [rad]
   Eigen::VectorXd position_upper() const;    ///< [rad]
+  /// |q̇| bound [rad/s] from the file (URDF <limit velocity>); kDefaultJointVelocity where the
+  /// file has none (MJCF has no velocity limits; a URDF velocity of 0).
+  Eigen::VectorXd velocity_limits() const;
+  static constexpr double kDefaultJointVelocity = 1.0;  ///< [rad/s]
+  /// Replaces the range (lower < upper per joint, ±inf = none); e.g. a vendor's ranges for an
+  /// external model, which has none.
+  void set_position_limits(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+  void set_velocity_limits(const Eigen::VectorXd& v);  ///< > 0 per joint (inf = none)
   void set_armature(const Eigen::VectorXd& v);
   void set_damping(const Eigen::VectorXd& v);
   void set_coulomb_friction(const Eigen::VectorXd& v);

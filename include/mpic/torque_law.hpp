@@ -61,6 +61,10 @@ class TorqueLaw {
   bool add_nullspace(const TaskDynamics& d, const Eigen::Ref<const Eigen::VectorXd>& tau0,
                      Eigen::Ref<Eigen::VectorXd> tau);
   double manipulability() const { return w_; }
+  /// Smallest singular value σ_min of J at the last joint_acceleration, by inverse iteration
+  /// on its factor of J Jᵀ (+ λ² I), warm-started from the last call (3 iterations, no
+  /// allocation). An estimate from above; exact for a converged direction.
+  double smallest_singular_value();
   /// λ² used by the last joint_acceleration (0 above the threshold).
   double damping_squared() const { return lambda2_; }
 
@@ -69,7 +73,7 @@ class TorqueLaw {
   PseudoInverseSettings s_;
   Matrix6d A_;
   Eigen::LLT<Matrix6d> llt_;
-  Vector6d y_;
+  Vector6d y_, sv_ = Vector6d::Constant(0.40824829046386307);  // 1/√6
   Eigen::Matrix<double, 6, Eigen::Dynamic> JMinv_;
   double w_ = 0.0, lambda2_ = 0.0;
 };

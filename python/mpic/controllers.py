@@ -6,7 +6,7 @@ from __future__ import annotations
 from mpic import _core, paper
 from mpic.references import M_TASK
 
-__all__ = ["PAPER_IMPEDANCE", "STATUS_BRAKE", "make_controller"]
+__all__ = ["PAPER_IMPEDANCE", "STATUS_BRAKE", "make_controller", "safety_messages"]
 
 #: status logged for a step where the loop applied its braking command (the value of
 #: mpic.Status.STALE_INPUT, the core's status for "stale input: braking command")
@@ -32,3 +32,26 @@ def make_controller(kind: str = "ic", impedance: dict | None = None, dt: float =
         return _core.MPIC(_core.Impedance(imp["mass"], imp["damping"], imp["stiffness"]),
                           dt=dt, horizon=horizon, limits=limits, weight=weight)
     raise ValueError(f"kind={kind!r}: expected 'ic' or 'mpic'")
+
+
+def safety_messages(arm_controller, joint_names=None) -> list[str]:
+    """The messages of :meth:`Simulation.safety_messages` from an ``mpic.ArmController``'s
+    ``events()`` (the simulation and the drivers)."""
+    e = arm_controller.events()
+    dt = float(arm_controller.settings.dt)
+    names = list(joint_names or [])
+
+    def joint(i: int) -> str:
+        return f"joint {i + 1}" + (f" ({names[i]})" if 0 <= i < len(names) else "")
+
+    out = []
+    if e["joint_limit_steps"]:
+        out.append(f"{joint(e['joint_limit_joint'])} at its limit from t = {e['joint_limit_t']:.3f} s "
+                   f"(its range less the margin; held back {e['joint_limit_steps'] * dt:.2f} s in all)")
+    if e["joint_velocity_steps"]:
+        out.append(f"{joint(e['joint_velocity_joint'])} at its limit from t = {e['joint_velocity_t']:.3f} s "
+                   f"(velocity limit; held back {e['joint_velocity_steps'] * dt:.2f} s in all)")
+    if e["singular_steps"]:
+        out.append(f"singular pose from t = {e['singular_t']:.3f} s (damped inverse active "
+                   f"{e['singular_steps'] * dt:.2f} s in all)")
+    return out

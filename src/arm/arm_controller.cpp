@@ -64,6 +64,7 @@ void ArmSettings::validate() const {
   positive("brake_time_constant [s]", brake_time_constant);
   nonneg("max_time_gap [s]", max_time_gap, true);
   positive("max_abs_input", max_abs_input);
+  joint_limits.validate();
 }
 
 
@@ -145,6 +146,9 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
   f_valid_.setZero();
   f_ff_valid_.setZero();
   u_prev_.setZero();
+  jl_ = JointLimitFilter(model_.position_lower(), model_.position_upper(), model_.velocity_limits(),
+                         settings_.joint_limits, settings_.dt);
+  nu_post_ = tau_post_ = nu_f_ = nu_reg_ = Eigen::VectorXd::Zero(n_);
   alpha_v_ = settings_.velocity_cutoff > 0.0 ? 1.0 - std::exp(-2.0 * M_PI * settings_.velocity_cutoff * settings_.dt)
                                              : 1.0;
 }
@@ -216,7 +220,24 @@ void ArmController::reset() {
   dq_filt_.setZero();
   nu_prev_.setZero();
   u_prev_.setZero();
+  events_ = ArmEvents{};
+  episode_steps_ = 0;
   if (mpic_) mpic_->reset(Eigen::VectorXd::Zero(6));
+}
+
+void ArmController::note_events(const ArmInput& in, ArmOutput& out) noexcept {
+  const double t = std::isfinite(in.t) ? in.t : static_cast<double>(episode_steps_) * settings_.dt;
+  ++episode_steps_;
+  if (out.flags & kArmFlagJointLimit) {
+    if (events_.joint_limit_steps++ == 0) events_.joint_limit_t = t, events_.joint_limit_joint = out.limit_joint;
+  }
+  if (out.flags & kArmFlagJointVelocityLimit) {
+    if (events_.joint_velocity_steps++ == 0)
+      events_.joint_velocity_t = t, events_.joint_velocity_joint = jl_.first_velocity_hold();
+  }
+  if (out.flags & kArmFlagSingular) {
+    if (events_.singular_steps++ == 0) events_.singular_t = t;
+  }
 }
 
 // 1. checks. Returns false when the joint data cannot be used (then the step brakes).
@@ -347,23 +368,59 @@ void ArmController::impedance_law(const ArmInput& in, ArmOutput& out) noexcept {
   out.solve_time = seconds_since(t0);
 }
 
-// 5. the torque law (eqs. 1–4), friction and the nullspace posture.
+// 5. the torque law (eqs. 1–4), friction and the nullspace posture; the joint-limit rows
+// (JL1)–(JL3) on the joint acceleration ν (+ the posture's share M⁻¹ Nᵀ τ₀).
 bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, ArmOutput& out) noexcept {
   if (!law_.joint_acceleration(dyn_, out.u, out.nu)) return false;
   out.manipulability = law_.manipulability();
   if (law_.damping_squared() > 0.0) out.flags |= kArmFlagSingular;
   h_ = dyn_.nle;
   if (settings_.robot_adds_gravity) h_ -= dyn_.gravity;
+  bool post = false;  // τ_post = Nᵀ τ₀ computed
+  if (posture_on_) {
+    tau0_.array() = kq_.array() * (q0_ - q).array() - dq_gain_.array() * dq.array();  // τ₀ = K_q (q₀ − q) − D_q q̇
+    tau_post_.setZero();
+    post = law_.add_nullspace(dyn_, tau0_, tau_post_);
+  }
+  bool filtered = false;
+  out.limit_joint = -1;
+  if (jl_.enabled()) {
+    jl_.bounds(q, dq);
+    nu_f_ = out.nu;
+    if (post) nu_f_.noalias() += dyn_.Minv * tau_post_;  // q̈ of the posture torque
+    Vector6d a = out.u - dyn_.Jdot_qdot;
+    const JointLimitSettings& js = settings_.joint_limits;
+    const double sigma = js.singular_value_threshold > 0.0 ? law_.smallest_singular_value() : 1.0;
+    out.min_singular_value = sigma;
+    if (sigma < js.singular_value_threshold) {  // the singular zone: damped, and the hidden motion damped
+      out.flags |= kArmFlagSingular;
+      const double r = sigma / js.singular_value_threshold;
+      const double lam = settings_.pinv.damping;
+      const double rho = std::max(js.regularization, lam * lam * (1.0 - r * r));
+      nu_reg_ = nu_f_ - out.nu;  // the posture's share, and the hidden motion damped
+      nu_reg_ -= dq / js.singular_damping_time;
+      filtered = jl_.solve(dyn_.J, a, nu_f_, rho, nu_reg_);
+    } else {
+      filtered = jl_.apply(dyn_.J, a, nu_f_);
+    }
+    if (filtered) {
+      out.nu = nu_f_;
+      if (jl_.first_position_hold() >= 0) {
+        out.flags |= kArmFlagJointLimit;
+        out.limit_joint = jl_.first_position_hold();
+      }
+      if (jl_.first_velocity_hold() >= 0) out.flags |= kArmFlagJointVelocityLimit;
+      out.u.noalias() = dyn_.J * out.nu;  // the task acceleration the joints give (the MPIC's u₋₁)
+      out.u += dyn_.Jdot_qdot;
+    }
+  }
   law_.inverse_dynamics(dyn_, out.nu, h_, f_ff_, out.tau);  // τ = M ν + C q̇ + G + Jᵀ f_ext (eq. 1–2)
   if (settings_.compensate_damping)
     out.tau.array() += damping_.array() * (dq.array() + settings_.velocity_lead * nu_prev_.array());
   if (settings_.compensate_coulomb)
     out.tau.array() += coulomb_.array() * (dq.array() / settings_.friction_velocity).tanh();
   nu_prev_ = out.nu;
-  if (posture_on_) {
-    tau0_.array() = kq_.array() * (q0_ - q).array() - dq_gain_.array() * dq.array();  // τ₀ = K_q (q₀ − q) − D_q q̇
-    law_.add_nullspace(dyn_, tau0_, out.tau);
-  }
+  if (post && !filtered) out.tau += tau_post_;  // filtered: the posture is in ν already
   return all_finite(out.tau, std::numeric_limits<double>::infinity());
 }
 
@@ -430,8 +487,7 @@ void ArmController::output_stage(const ArmInput& in, ArmOutput& out) noexcept {
 void ArmController::set_ft_sensor(const std::string& frame, double tool_mass, const Eigen::Vector3d& com) {
   if (!kin_) fail("set_ft_sensor: the model has no kinematics (ArmModel::external)");
   const auto& m = kin_->arm.model;
-  if (!m.existFrame(frame)) fail("frame='" + frame + "': no such frame");
-  const auto fid = m.getFrameId(frame);
+  const auto fid = kin_->arm.frame_id(frame, "frame");
   if (m.frames[fid].parentJoint != m.frames[kin_->arm.ee_id].parentJoint)
     fail("frame='" + frame + "': must be rigidly attached to the joint of the ee frame");
   if (!(tool_mass >= 0.0) || !std::isfinite(tool_mass))
@@ -492,6 +548,7 @@ bool ArmController::task_state(const Eigen::VectorXd& q, const Eigen::VectorXd& 
 Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   out.flags = 0;
+  out.limit_joint = -1;
   out.status = Status::kOptimal;
   if (out.tau.size() != n_ || out.nu.size() != n_) {  // an output not made by make_output(): nothing to write to
     out.status = Status::kInvalidInput;
@@ -561,6 +618,7 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     }
   }
   output_stage(in, out);                                  // 6. limits, filter, rate
+  note_events(in, out);
   u_prev_ = out.u;
   ++counts_[static_cast<int>(out.status)];
   out.step_time = seconds_since(t0);

@@ -79,14 +79,48 @@ void ArmModel::Impl::init_from_model(const std::string& ee, const std::string& w
   for (int i = 0; i < n; ++i)
     if (!(tau_max[i] > 0.0)) tau_max[i] = std::numeric_limits<double>::infinity();
   model.effortLimit = tau_max;
+  // range and velocity limit: the file's; a continuous joint, or a bound beyond 1e10, has none;
+  // a velocity limit the file leaves out (0, inf, Pinocchio's "none") takes the default
+  const double inf = std::numeric_limits<double>::infinity();
+  q_lower = Eigen::VectorXd::Constant(n, -inf);
+  q_upper = Eigen::VectorXd::Constant(n, inf);
+  v_max = Eigen::VectorXd::Constant(n, ArmModel::kDefaultJointVelocity);
+  for (std::size_t j = 0; j < idx_q.size(); ++j) {
+    const int iv = idx_v[j];
+    const double vl = model.velocityLimit[iv];
+    if (vl > 0.0 && vl < 1e3) v_max[iv] = vl;
+    if (continuous[j]) continue;
+    const double lo = model.lowerPositionLimit[idx_q[j]], hi = model.upperPositionLimit[idx_q[j]];
+    if (std::isfinite(lo) && std::isfinite(hi) && lo < hi && std::abs(lo) < 1e10 && std::abs(hi) < 1e10) {
+      q_lower[iv] = lo;
+      q_upper[iv] = hi;
+    }
+  }
   select_ee(ee);
 }
 
+pinocchio::FrameIndex ArmModel::Impl::frame_id(const std::string& name, const std::string& what) const {
+  std::vector<pinocchio::FrameIndex> hits;
+  for (pinocchio::FrameIndex i = 0; i < model.frames.size(); ++i)
+    if (model.frames[i].name == name) hits.push_back(i);
+  if (hits.empty()) fail(what + "='" + name + "': no such frame (frames: " + joined(all_frames(model)) + ")");
+  if (hits.size() == 1) return hits[0];
+  for (auto i : hits)
+    if (model.frames[i].type == pinocchio::BODY) return i;  // a link and a joint of one name: the link
+  std::string kinds;
+  for (auto i : hits) {
+    const auto t = model.frames[i].type;
+    kinds += std::string(kinds.empty() ? "" : ", ") +
+             (t == pinocchio::JOINT ? "a joint" : t == pinocchio::FIXED_JOINT ? "a fixed joint"
+              : t == pinocchio::SENSOR ? "a sensor" : "an operational frame");
+  }
+  fail(what + "='" + name + "': " + std::to_string(hits.size()) + " frames have this name (" + kinds +
+       ") and none is a link; rename one in the model file");
+}
+
 void ArmModel::Impl::select_ee(const std::string& name) {
-  if (!model.existFrame(name))
-    fail("ee_frame='" + name + "': no such frame (frames: " + joined(all_frames(model)) + ")");
+  ee_id = frame_id(name, "ee_frame");
   ee_frame = name;
-  ee_id = model.getFrameId(name);
 }
 
 ArmModel::ArmModel() : impl_(std::make_unique<Impl>()) {}
@@ -143,6 +177,9 @@ ArmModel ArmModel::external(int dof) {
   for (int i = 0; i < dof; ++i) m.joint_names.push_back("joint" + std::to_string(i + 1));
   m.armature = m.damping = m.coulomb = Eigen::VectorXd::Zero(dof);
   m.tau_max = Eigen::VectorXd::Constant(dof, std::numeric_limits<double>::infinity());
+  m.q_lower = Eigen::VectorXd::Constant(dof, -std::numeric_limits<double>::infinity());
+  m.q_upper = Eigen::VectorXd::Constant(dof, std::numeric_limits<double>::infinity());
+  m.v_max = Eigen::VectorXd::Constant(dof, kDefaultJointVelocity);
   return a;
 }
 
@@ -158,15 +195,13 @@ void ArmModel::add_frame(const std::string& name, const std::string& parent_fram
   auto& m = impl_->model;
   if (!impl_->kinematic) fail("add_frame: the model has no kinematics (ArmModel::external)");
   if (name.empty() || m.existFrame(name)) fail("name='" + name + "': empty or already a frame");
-  if (!m.existFrame(parent_frame))
-    fail("parent_frame='" + parent_frame + "': no such frame (frames: " + joined(all_frames(m)) + ")");
+  const auto pid = impl_->frame_id(parent_frame, "parent_frame");
   detail::check_finite("p", p);
   detail::check_finite("R", R);
   if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0)
     fail("R: must be a rotation matrix (orthonormal to 1e-6, det +1)");
   // the nearest exact rotation (robots report poses in single precision)
   const Eigen::Matrix3d Rn = Eigen::Quaterniond(R).normalized().toRotationMatrix();
-  const auto pid = m.getFrameId(parent_frame);
   const auto& parent = m.frames[pid];
   m.addFrame(pinocchio::Frame(name, parent.parentJoint, pid, parent.placement * pinocchio::SE3(Rn, p),
                               pinocchio::OP_FRAME));
@@ -182,21 +217,25 @@ Eigen::VectorXd ArmModel::damping() const { return impl_->damping; }
 Eigen::VectorXd ArmModel::coulomb_friction() const { return impl_->coulomb; }
 Eigen::VectorXd ArmModel::torque_limits() const { return impl_->tau_max; }
 
-namespace {
-// joint range per joint (±inf for continuous joints and external models)
-Eigen::VectorXd joint_range(const ArmModel::Impl& m, bool upper) {
-  const double inf = std::numeric_limits<double>::infinity();
-  Eigen::VectorXd v = Eigen::VectorXd::Constant(m.n, upper ? inf : -inf);
-  if (m.kinematic)
-    for (std::size_t j = 0; j < m.idx_q.size(); ++j)
-      if (!m.continuous[j])
-        v[m.idx_v[j]] = (upper ? m.model.upperPositionLimit : m.model.lowerPositionLimit)[m.idx_q[j]];
-  return v;
-}
-}  // namespace
+Eigen::VectorXd ArmModel::position_lower() const { return impl_->q_lower; }
+Eigen::VectorXd ArmModel::position_upper() const { return impl_->q_upper; }
+Eigen::VectorXd ArmModel::velocity_limits() const { return impl_->v_max; }
 
-Eigen::VectorXd ArmModel::position_lower() const { return joint_range(*impl_, false); }
-Eigen::VectorXd ArmModel::position_upper() const { return joint_range(*impl_, true); }
+void ArmModel::set_position_limits(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+  detail::check_size("position lower", lower.size(), impl_->n);
+  detail::check_size("position upper", upper.size(), impl_->n);
+  for (int i = 0; i < impl_->n; ++i)
+    if (std::isnan(lower[i]) || std::isnan(upper[i]) || !(lower[i] < upper[i]))
+      fail("position limits[" + std::to_string(i) + "]: lower " + detail::num(lower[i]) + " must be < upper " +
+           detail::num(upper[i]));
+  impl_->q_lower = lower;
+  impl_->q_upper = upper;
+}
+
+void ArmModel::set_velocity_limits(const Eigen::VectorXd& v) {
+  check_vector("velocity_limits", v, impl_->n, true);
+  impl_->v_max = v;
+}
 
 namespace {
 enum class JointVector { kArmature, kDamping, kCoulomb, kTorqueLimits };
@@ -225,11 +264,11 @@ void ArmModel::remove_payload(double mass, const Eigen::Vector3d& com, const Eig
   auto& m = impl_->model;
   if (!impl_->kinematic) fail("remove_payload: the model has no kinematics (ArmModel::external)");
   const std::string fname = frame.empty() ? impl_->ee_frame : frame;
-  if (!m.existFrame(fname)) fail("frame='" + fname + "': no such frame");
+  const auto fidx = impl_->frame_id(fname, "frame");
   if (!(mass > 0.0) || !std::isfinite(mass)) fail("mass: must be finite and > 0 [kg], got " + detail::num(mass));
   detail::check_finite("com", com);
   detail::check_spd("inertia", inertia);
-  const auto& f = m.frames[m.getFrameId(fname)];
+  const auto& f = m.frames[fidx];
   const auto& e = m.frames[impl_->ee_id];
   if (f.parentJoint != e.parentJoint)
     fail("frame='" + fname + "': must be rigidly attached to the joint of the ee frame '" + impl_->ee_frame + "'");
@@ -260,12 +299,12 @@ std::pair<Eigen::Matrix3d, Eigen::Vector3d> ArmModel::frame_placement(const Eige
   detail::check_size("q", q.size(), impl_->n);
   detail::check_finite("q", q);
   const std::string fname = frame.empty() ? impl_->ee_frame : frame;
-  if (!m.existFrame(fname)) fail("frame='" + fname + "': no such frame");
+  const auto fidx = impl_->frame_id(fname, "frame");
   pinocchio::Data d(m);
   Eigen::VectorXd qp(m.nq);
   impl_->configuration(q, qp);
   pinocchio::framesForwardKinematics(m, d, qp);
-  const auto& X = d.oMf[m.getFrameId(fname)];
+  const auto& X = d.oMf[fidx];
   return {X.rotation(), X.translation()};
 }
 

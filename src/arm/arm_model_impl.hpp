@@ -23,12 +23,17 @@ struct ArmModel::Impl {
   std::vector<char> continuous;
   // joint parameters (also written into the Pinocchio model where its algorithms use them)
   Eigen::VectorXd armature, damping, coulomb, tau_max;
+  // joint range [rad] (±inf = none) and velocity limit [rad/s] (the file's, or the default)
+  Eigen::VectorXd q_lower, q_upper, v_max;
   double tool_mass = 0.0;
   Eigen::Vector3d tool_com = Eigen::Vector3d::Zero();  // in the ee frame
 
   /// Reads joint layout and parameters from `model`, checks the joint types and selects ee.
   void init_from_model(const std::string& ee, const std::string& what);
   void select_ee(const std::string& name);
+  /// The frame called `name`; where a joint and a link share it (legal in URDF), the link's.
+  /// Throws std::invalid_argument naming `what` (and the frames) when none or several others.
+  pinocchio::FrameIndex frame_id(const std::string& name, const std::string& what) const;
   /// Joint angles (n) -> Pinocchio configuration (nq). No allocation.
   template <class In, class Out>
   void configuration(const In& q, Out& qpin) const {

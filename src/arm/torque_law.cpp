@@ -52,6 +52,23 @@ bool TorqueLaw::joint_acceleration(const TaskDynamics& d, const Vector6d& u, Eig
   return true;
 }
 
+double TorqueLaw::smallest_singular_value() {
+  if (llt_.info() != Eigen::Success || !(w_ > 0.0)) return 0.0;
+  // inverse iteration: the largest eigenvalue μ of (J Jᵀ + λ² I)⁻¹ is 1 / (σ_min² + λ²)
+  double mu = 0.0;
+  for (int it = 0; it < 3; ++it) {
+    llt_.solveInPlace(sv_);
+    mu = sv_.norm();
+    if (!(mu > 0.0) || !std::isfinite(mu)) {
+      sv_.setConstant(0.40824829046386307);
+      return 0.0;
+    }
+    sv_ /= mu;
+  }
+  const double s2 = 1.0 / mu - lambda2_;
+  return s2 > 0.0 ? std::sqrt(s2) : 0.0;
+}
+
 void TorqueLaw::inverse_dynamics(const TaskDynamics& d, const Eigen::Ref<const Eigen::VectorXd>& nu,
                                  const Eigen::Ref<const Eigen::VectorXd>& h, const Vector6d& f,
                                  Eigen::Ref<Eigen::VectorXd> tau) const {

@@ -59,6 +59,9 @@ void SimLoop::post() noexcept {
   if (af & kArmFlagCommandNonFinite) flags_ |= kSimFlagCmdNonFinite;
   if (af & kArmFlagTorqueNonFinite) flags_ |= kSimFlagTauNonFinite;
   if (af & kArmFlagSaturated) flags_ |= kSimFlagTauSaturated;
+  if (af & kArmFlagJointLimit) flags_ |= kSimFlagJointLimit;
+  if (af & kArmFlagJointVelocityLimit) flags_ |= kSimFlagJointVelocity;
+  if (af & kArmFlagSingular) flags_ |= kSimFlagSingular;
   status_ = (af & kArmFlagBrake) ? s_.status_brake : static_cast<double>(static_cast<int>(out_->status));
   const Vector6d& v = out_->v;
   if (flags_ & kSimFlagTimeGap) {

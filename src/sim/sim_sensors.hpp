@@ -38,6 +38,9 @@ enum SimFlag : unsigned {
   kSimFlagCmdNonFinite = 1u << 7,  ///< the controller returned a non-finite command (replaced)
   kSimFlagTauNonFinite = 1u << 8,  ///< the torque law gave a non-finite torque (replaced)
   kSimFlagTauSaturated = 1u << 9,  ///< at least one joint torque was clipped at its limit
+  kSimFlagJointLimit = 1u << 10,   ///< a joint's braking-distance bound held the arm back
+  kSimFlagJointVelocity = 1u << 11,  ///< a joint's velocity limit held the arm back
+  kSimFlagSingular = 1u << 12,     ///< the damped pseudo-inverse was active (singular pose)
 };
 
 struct SensorSettings {

@@ -213,3 +213,84 @@ TEST(ArmNoAlloc, SensorWrench) {
   q[0] = std::numeric_limits<double>::quiet_NaN();
   EXPECT_FALSE(ctl.sensor_wrench(q, w, f, ff));
 }
+
+// The joint-limit rows (include/mpic/arm/joint_limits.hpp) on a closed loop with the rigid-body
+// plant (Pinocchio's ABA, which knows no joint limits): a reference 1 m out of reach under IC
+// and MPIC; no allocation, and no joint comes closer to its range than the margin allows.
+namespace {
+struct ReachRun {
+  long allocs = 0;
+  double closest = 1e9;  // [rad] to the model's range
+  double peak_speed = 0.0;  // [rad/s] / the velocity limit
+  bool limit_flag = false;
+};
+
+ReachRun reach_out(mpic::ArmController& ctl, const Eigen::Vector3d& target, int steps) {
+  pinocchio::Model pm;
+  pinocchio::mjcf::buildModel(MPIC_TEST_IIWA_XML, pm);
+  pinocchio::Data pd(pm);
+  const int n = ctl.dof();
+  const double dt = ctl.settings().dt;
+  Eigen::VectorXd q(n), dq = Eigen::VectorXd::Zero(n);
+  q << 0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0;
+  const auto placement = ctl.model().frame_placement(q);
+  ctl.set_task_origin(placement.second);
+  ctl.set_R_ref(placement.first);
+  const Eigen::VectorXd lo = ctl.model().position_lower(), hi = ctl.model().position_upper();
+  const Eigen::VectorXd vmax = ctl.model().velocity_limits();
+  mpic::ArmInput in = ctl.make_input();
+  mpic::ArmOutput out = ctl.make_output();
+  ReachRun r;
+  for (int k = 0; k < steps; ++k) {
+    in.t = k * dt;
+    in.q = q;
+    in.dq = dq;
+    const double s = std::min(1.0, k * dt / 2.0);  // the reference moves out over 2 s
+    for (int j = 0; j < ctl.horizon(); ++j) {
+      in.p_ref.row(j).setZero();
+      in.p_ref.row(j).head<3>() = s * target.transpose();
+    }
+    {
+      Tracker t;
+      ctl.step(in, out);
+      r.allocs += t.count();
+    }
+    if (out.flags & (mpic::kArmFlagJointLimit | mpic::kArmFlagJointVelocityLimit)) r.limit_flag = true;
+    for (int sub = 0; sub < 4; ++sub) {
+      pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
+                     Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
+      dq += 0.25 * dt * pd.ddq;
+      q += 0.25 * dt * dq;
+    }
+    r.closest = std::min(r.closest, std::min((q - lo).minCoeff(), (hi - q).minCoeff()));
+    r.peak_speed = std::max(r.peak_speed, (dq.cwiseAbs().array() / vmax.array()).maxCoeff());
+  }
+  return r;
+}
+}  // namespace
+
+TEST(ArmJointLimits, OutOfReachUnderIcAndMpicKeepsTheRanges) {
+  const Eigen::Vector3d targets[] = {{1.0, 0.0, -0.45}, {0.0, 1.2, 0.0}, {-0.2, 0.0, 1.0}};
+  for (int kind = 0; kind < 2; ++kind) {
+    for (const auto& target : targets) {
+      mpic::MPIC mp(mpic_test::paper_impedance(), mpic::Limits(6));
+      mpic::ArmSettings s;
+      mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s, kind ? &mp : nullptr);
+      ctl.set_posture(Eigen::VectorXd(), Eigen::VectorXd::Constant(7, 10.0), Eigen::VectorXd::Constant(7, 4.0));
+      const ReachRun r = reach_out(ctl, target, 3000);
+      EXPECT_EQ(r.allocs, 0);
+      EXPECT_TRUE(r.limit_flag) << "target " << target.transpose();
+      // the rows keep the margin (0.05 rad) up to what the true dynamics add (< 1 deg)
+      EXPECT_GT(r.closest, s.joint_limits.position_margin - 0.0175) << "kind " << kind << " target " << target.transpose();
+      EXPECT_LE(r.peak_speed, 1.0) << "kind " << kind << " target " << target.transpose();
+      mpic::ArmSettings off;
+      off.joint_limits.enabled = false;
+      mpic::MPIC mp2(mpic_test::paper_impedance(), mpic::Limits(6));
+      mpic::ArmController raw(iiwa(), mpic_test::paper_impedance(), off, kind ? &mp2 : nullptr);
+      raw.set_posture(Eigen::VectorXd(), Eigen::VectorXd::Constant(7, 10.0), Eigen::VectorXd::Constant(7, 4.0));
+      const ReachRun w = reach_out(raw, target, 3000);
+      EXPECT_TRUE(w.closest < s.joint_limits.position_margin - 0.0175 || w.peak_speed > 1.0)
+          << "without the rows the case must leave them (kind " << kind << ")";
+    }
+  }
+}

@@ -133,7 +133,8 @@ def test_torque_law_against_first_principles(name):
     rng = np.random.default_rng(7)
     origin = rng.normal(0, 0.3, 3)
     R_ref = pin.exp3(rng.normal(0, 0.5, 3))
-    ctl = mpic.ArmController(rm.arm_model(), IMP, 0.002)
+    # eqs. 1-4 as written: random states reach the joint-limit rows (test_joint_limits.py)
+    ctl = mpic.ArmController(rm.arm_model(), IMP, 0.002, joint_limits=False)
     ctl.task_origin, ctl.R_ref = origin, R_ref
     lo, hi = np.maximum(rm.q_lower, -2.5), np.minimum(rm.q_upper, 2.5)
     Kimp = np.linalg.inv(IMP.mass) @ np.hstack([IMP.damping, IMP.stiffness, np.eye(6)])   # eq. 11
@@ -452,7 +453,7 @@ def test_continuous_joints_map_angles_to_pinocchio(tmp_path):
     model = pin.buildModelFromUrdf(str(urdf))
     fid = model.getFrameId("tool")
     arm.torque_limits = 1e9
-    ctl = mpic.ArmController(arm, IMP, 0.002)
+    ctl = mpic.ArmController(arm, IMP, 0.002, joint_limits=False)   # eqs. 1-4 as written
     rng = np.random.default_rng(2)
     checked = 0
     for _ in range(20):

@@ -206,6 +206,8 @@ def run(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     hint = feedthrough_hint(sim, log)
     if hint:
         print(hint)
+    for line in sim.safety_messages():   # joint limits, singular poses (docs/safety-edges.md)
+        print(line)
     if faults:
         h = sim.status_history()
         print(f"faults: {h['loop']}; controller: {h['controller']}")

@@ -97,7 +97,7 @@ import numpy as np
 
 from mpic import _core
 from mpic._core import ArmFlag
-from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
+from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller, safety_messages
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
 from mpic.references import CircleReference, ConstantReference, Reference, ReferenceTable
 
@@ -374,6 +374,13 @@ class FrankaDriver:
             from mpic import _core
             self.arm = _core.ArmModel.external(7)
             self.arm.torque_limits = FR3_TORQUE_LIMITS
+            try:                          # the joint-limit rows: ranges and speeds of the FR3 model file
+                ref = fr3_arm_model(np.eye(4), urdf)
+                self.arm.set_position_limits(ref.position_lower, ref.position_upper)
+                self.arm.velocity_limits = ref.velocity_limits
+            except (RuntimeError, ValueError) as e:
+                self.say(f"warning: no FR3 model file for the joint limits ({e}); the controller keeps "
+                         f"only the default velocity limit {_core.ArmModel.DEFAULT_JOINT_VELOCITY} rad/s")
             self.libfranka = LibfrankaDynamics(self.model, armature)
         if self.plant is not None:     # what a real FR3 compensates itself (franky-sim does not)
             self.arm.damping = self.plant["damping"]
@@ -505,6 +512,8 @@ class FrankaDriver:
         finally:
             stats.wall_time = time.perf_counter() - w0
         log.close()
+        for line in safety_messages(self.arm_controller, FR3_ARM_JOINTS):   # joint limits, singular poses
+            self.say(line)
         return log, stats
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:

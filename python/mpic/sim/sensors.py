@@ -74,6 +74,9 @@ class FaultFlag(enum.IntFlag):
     CMD_NONFINITE = int(_SF.CMD_NONFINITE) if _SF else 1 << 7  # the controller returned a non-finite command (replaced)
     TAU_NONFINITE = int(_SF.TAU_NONFINITE) if _SF else 1 << 8  # the torque law gave a non-finite torque (replaced)
     TAU_SATURATED = int(_SF.TAU_SATURATED) if _SF else 1 << 9  # at least one joint torque was clipped at its limit
+    JOINT_LIMIT = int(_SF.JOINT_LIMIT) if _SF else 1 << 10     # a joint's braking-distance bound held the arm back
+    JOINT_VELOCITY = int(_SF.JOINT_VELOCITY) if _SF else 1 << 11  # a joint's velocity limit held the arm back
+    SINGULAR = int(_SF.SINGULAR) if _SF else 1 << 12           # singular pose: the damped pseudo-inverse was active
 
     @classmethod
     def names(cls, bits: int) -> list:

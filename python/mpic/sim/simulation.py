@@ -36,7 +36,7 @@ import numpy as np
 from mpic import _core
 from mpic._checks import check_number
 from mpic.assets import IIWA14_XML
-from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
+from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller, safety_messages
 from mpic.logs.log import FAULT_COLUMNS, IMPEDANCE_COLUMNS, SimLog, columns
 from mpic.model.arm import Arm
 from mpic.model.robot_model import RobotModel
@@ -430,6 +430,14 @@ class Simulation:
 
 
     # ------------------------------------------------------------------
+    def safety_messages(self) -> list[str]:
+        """One line per reason the arm controller held the arm back since it was built (the
+        episode; docs/safety-edges.md): "joint N at its limit from t = ... s" (N counted from
+        1, the joint's braking-distance bound or its velocity limit) and "singular pose from
+        t = ... s" (the damped pseudo-inverse was active). Empty when nothing held it back."""
+        names = self.arm.joint_names if self.arm is not None else list(self.robot.model.names)[1:]
+        return safety_messages(self.arm_controller, names)
+
     def status_history(self) -> dict:
         """What happened in the last run: ``controller`` = the core's status_counts()
         (if the controller has it), ``arm`` = the arm controller's status_counts() (every step,
