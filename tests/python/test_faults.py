@@ -346,16 +346,18 @@ def test_iso15066_hand_speed_limit_under_a_push():
     v_max = max_speed("hand", transient=False)
     assert v_max == pytest.approx(0.675, abs=0.01)
 
-    def run(ctrl):
+    def run(ctrl, rows=True):
         hand = HandPush(0.3, 0.4, 140.0, (0, 1, 0), max_speed=3.0)
         rec = TruthRecorder()
-        sim = Simulation(ctrl, None, duration=1.5, disturbance=hand, callback=rec)
+        # IC without the joint-limit rows (whose joint velocity limit would slow it too)
+        sim = Simulation(ctrl, None, duration=1.5, disturbance=hand, callback=rec,
+                         arm_settings={"joint_limits": rows})
         log = sim.run()
         assert_torques_safe(log, rec)
         assert np.linalg.norm(np.array([f for _, f in hand.history]), axis=1).max() > 130.0
         return np.linalg.norm(log.block("v"), axis=1).max()
 
-    assert run("ic") > 1.2 * v_max
+    assert run("ic", rows=False) > 1.2 * v_max
     lim = speed_limits_for("hand", transient=False).limits()
     lim.delta_u_min, lim.delta_u_max = -0.5, 0.5
     assert run(mpic.MPIC(_imp(), dt=0.002, horizon=5, limits=lim)) <= v_max

@@ -56,7 +56,8 @@ def test_driver_step_equals_the_linearization_oracle():
         q = rng.uniform(-1.5, 1.5, 7)
         dq = rng.normal(0, 0.5, 7)
         u, f, q0 = rng.normal(0, 1, 6), rng.normal(0, 5, 6), q + rng.normal(0, 0.3, 7)
-        ctl = mpic.ArmController(arm, imp, 1e-3, robot_adds_gravity=True)
+        # the raw law: random q lie beyond the FR3's ranges, where the joint-limit rows act
+        ctl = mpic.ArmController(arm, imp, 1e-3, robot_adds_gravity=True, joint_limits=False)
         ctl.posture = (q0, 10.0, 2.0)
         z = np.zeros(6)
         out = ctl.step(float("nan"), q, dq, f, z, z, z, u=u)

@@ -87,6 +87,7 @@ def _arm(robot, **kw):
     import mpic
     imp = mpic.Impedance([5, 5, 5, 2, 2, 2], [77.5, 77.5, 31.6, 63.2, 63.2, 63.2],
                          [300, 300, 50, 500, 500, 500])
+    kw.setdefault("joint_limits", False)   # eqs. 1-4 as written (the rows: test_joint_limits.py)
     return mpic.ArmController(robot.arm_model(), imp, 0.002, **kw)
 
 
