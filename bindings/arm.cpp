@@ -243,6 +243,8 @@ void bind_arm(nb::module_& mod) {
       .def_rw("brake_time_constant", &mpic::ArmSettings::brake_time_constant, "[s]")
       .def_rw("max_time_gap", &mpic::ArmSettings::max_time_gap, "[s]; 0 = auto (5 dt), inf = off")
       .def_rw("max_abs_input", &mpic::ArmSettings::max_abs_input, "plausibility bound on every input entry")
+      .def_rw("observer_gain", &mpic::ArmSettings::observer_gain,
+              "[1/s] K_O of the generalized-momentum observer of the external joint torque; 0 = off")
       .def_prop_rw("joint_limits", [](const mpic::ArmSettings& s) { return s.joint_limits.enabled; },
                    [](mpic::ArmSettings& s, bool v) { s.joint_limits.enabled = v; },
                    "the joint-limit rows (JL1-JL3, docs/theory.md) on; False = the model's limits are ignored")
@@ -278,6 +280,8 @@ void bind_arm(nb::module_& mod) {
       .def_ro("tau", &mpic::ArmOutput::tau, "joint torque command [N m]")
       .def_ro("nu", &mpic::ArmOutput::nu, "joint acceleration nu of eq. 2-4 [rad/s^2]")
       .def_ro("u", &mpic::ArmOutput::u, "task acceleration the impedance law asked for [m/s^2; rad/s^2]")
+      .def_ro("u_applied", &mpic::ArmOutput::u_applied,
+              "task acceleration applied, J nu + Jdot qdot: u unless the joint-limit rows changed nu")
       .def_ro("p", &mpic::ArmOutput::p, "task pose [m; rad]")
       .def_ro("v", &mpic::ArmOutput::v, "task velocity [m/s; rad/s]")
       .def_prop_ro("status", [](const mpic::ArmOutput& o) { return o.status; })
@@ -290,6 +294,9 @@ void bind_arm(nb::module_& mod) {
       .def_ro("manipulability", &mpic::ArmOutput::manipulability)
       .def_ro("limit_joint", &mpic::ArmOutput::limit_joint, "first joint (0-based) its position bound held back, -1 none")
       .def_ro("min_singular_value", &mpic::ArmOutput::min_singular_value, "sigma_min of J (estimate) [m or rad]")
+      .def_ro("tau_ext", &mpic::ArmOutput::tau_ext, "observer's external joint torque r (momentum observer) [N m]")
+      .def_ro("tau_unexplained", &mpic::ArmOutput::tau_unexplained,
+              "r + J^T f_ff: the external joint torque the measured wrench does not explain [N m]")
       .def("__repr__", [](const mpic::ArmOutput& o) {
         return std::string("<mpic.ArmOutput status=") + mpic::to_string(o.status) + " flags=" +
                std::to_string(o.flags) + ">";

@@ -21,6 +21,7 @@
 #pragma once
 
 #include "mpic/arm/joint_limits.hpp"
+#include "mpic/arm/observer.hpp"
 #include "mpic/arm_model.hpp"
 #include "mpic/controller.hpp"
 #include "mpic/impedance.hpp"
@@ -86,6 +87,9 @@ struct ArmSettings {
   /// velocity_limits) as the rows (JL1)–(JL3) of include/mpic/arm/joint_limits.hpp, applied to
   /// ν after the impedance law, IC and MPIC alike. enabled = false switches them off.
   JointLimitSettings joint_limits;
+  /// K_O [1/s] of the generalized-momentum observer (include/mpic/arm/observer.hpp) of the
+  /// external joint torque (ArmOutput::tau_ext, tau_unexplained); 0 = off.
+  double observer_gain = 50.0;
   void validate() const;             ///< throws std::invalid_argument naming the field
 };
 
@@ -115,6 +119,9 @@ struct ArmOutput {
   Eigen::VectorXd tau;        ///< joint torque command (n) [N m], finite, within the limits
   Eigen::VectorXd nu;         ///< joint acceleration ν of eq. 2–4 (n) [rad/s²]
   Vector6d u = Vector6d::Zero();  ///< task acceleration the impedance law asked for [m/s²; rad/s²]
+  /// the task acceleration applied, J ν + J̇ q̇: u unless the joint-limit rows changed ν (then
+  /// the MPIC's next u₋₁)
+  Vector6d u_applied = Vector6d::Zero();
   Vector6d p = Vector6d::Zero();  ///< task pose [m; rad]
   Vector6d v = Vector6d::Zero();  ///< task velocity [m/s; rad/s]
   Status status = Status::kOptimal;
@@ -127,6 +134,12 @@ struct ArmOutput {
   double manipulability = 0.0;  ///< w = √det(J Jᵀ)
   int limit_joint = -1;         ///< the first joint (0-based) its position bound held back this step, −1 none
   double min_singular_value = 0.0;  ///< σ_min of J (estimate; 0 when the joint-limit rows are off) [m or rad]
+  /// (n) the observer's external joint torque r (OB1) [N m]: everything eq. 1 with the model's
+  /// friction does not explain, low-passed at observer_gain (0 while braking or off)
+  Eigen::VectorXd tau_ext;
+  /// (n) r + Jᵀ f_ff: the part the measured wrench does not explain (a touch on a link, a wrong
+  /// model or payload) [N m]
+  Eigen::VectorXd tau_unexplained;
 };
 
 class ArmController {
@@ -198,6 +211,8 @@ class ArmController {
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
   /// The dynamics terms of the last step (Pinocchio's or the caller's).
   const TaskDynamics& dynamics() const { return dyn_; }
+  /// The external-torque observer (ArmSettings::observer_gain).
+  const MomentumObserver& observer() const { return obs_; }
   /// The joint-limit rows in use (ArmSettings::joint_limits on the model's limits).
   const JointLimitFilter& joint_limit_filter() const { return jl_; }
   /// What held the arm back since construction or reset() (the episode).
@@ -251,6 +266,10 @@ class ArmController {
   std::array<std::uint64_t, kStatusCount> counts_{};
   // joint-limit rows, the nullspace posture's share of ν, the episode's events
   JointLimitFilter jl_;
+  MomentumObserver obs_;
+  Eigen::VectorXd tau_m_;  // the torque that acted over the last period (observer input)
+  bool have_tau_m_ = false;
+  void observe(ArmOutput& out) noexcept;
   Eigen::VectorXd nu_post_, tau_post_, nu_f_, nu_reg_;
   ArmEvents events_;
   std::uint64_t episode_steps_ = 0;

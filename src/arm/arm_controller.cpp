@@ -65,6 +65,7 @@ void ArmSettings::validate() const {
   nonneg("max_time_gap [s]", max_time_gap, true);
   positive("max_abs_input", max_abs_input);
   joint_limits.validate();
+  nonneg("observer_gain [1/s]", observer_gain, false);
 }
 
 
@@ -148,7 +149,8 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
   u_prev_.setZero();
   jl_ = JointLimitFilter(model_.position_lower(), model_.position_upper(), model_.velocity_limits(),
                          settings_.joint_limits, settings_.dt);
-  nu_post_ = tau_post_ = nu_f_ = nu_reg_ = Eigen::VectorXd::Zero(n_);
+  nu_post_ = tau_post_ = nu_f_ = nu_reg_ = tau_m_ = Eigen::VectorXd::Zero(n_);
+  if (settings_.observer_gain > 0.0) obs_ = MomentumObserver(n_, settings_.observer_gain, settings_.dt);
   alpha_v_ = settings_.velocity_cutoff > 0.0 ? 1.0 - std::exp(-2.0 * M_PI * settings_.velocity_cutoff * settings_.dt)
                                              : 1.0;
 }
@@ -177,7 +179,7 @@ ArmInput ArmController::make_input() const {
 
 ArmOutput ArmController::make_output() const {
   ArmOutput out;
-  out.tau = out.nu = Eigen::VectorXd::Zero(n_);
+  out.tau = out.nu = out.tau_ext = out.tau_unexplained = Eigen::VectorXd::Zero(n_);
   return out;
 }
 
@@ -222,7 +224,28 @@ void ArmController::reset() {
   u_prev_.setZero();
   events_ = ArmEvents{};
   episode_steps_ = 0;
+  obs_.reset();
+  have_tau_m_ = false;
   if (mpic_) mpic_->reset(Eigen::VectorXd::Zero(6));
+}
+
+// The generalized-momentum observer (OB1)–(OB2) on the measured state of this step, with the
+// torque that acted over the last period: the last command (+ G when the robot adds it) less
+// the model's joint friction.
+void ArmController::observe(ArmOutput& out) noexcept {
+  if (obs_.dof() == 0) return;
+  if (!have_tau_m_) {
+    tau_m_ = dyn_.nle;  // nothing applied yet: start the observer at rest on the model
+  }
+  if (settings_.robot_adds_gravity && have_tau_m_) tau_m_ += dyn_.gravity;
+  tau_m_.array() -= damping_.array() * dq_.array();
+  tau_m_.array() -= coulomb_.array() * (dq_.array() / settings_.friction_velocity).tanh();
+  if (!have_tau_m_) obs_.reset();
+  if (obs_.update(dyn_.M, dq_, dyn_.nle, tau_m_)) {
+    out.tau_ext = obs_.residual();
+    out.tau_unexplained = out.tau_ext;
+    out.tau_unexplained.noalias() += dyn_.J.transpose() * f_ff_;  // eq. 1: −Jᵀ f acts on the arm
+  }
 }
 
 void ArmController::note_events(const ArmInput& in, ArmOutput& out) noexcept {
@@ -371,7 +394,7 @@ void ArmController::impedance_law(const ArmInput& in, ArmOutput& out) noexcept {
 // 5. the torque law (eqs. 1–4), friction and the nullspace posture; the joint-limit rows
 // (JL1)–(JL3) on the joint acceleration ν (+ the posture's share M⁻¹ Nᵀ τ₀).
 bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, ArmOutput& out) noexcept {
-  if (!law_.joint_acceleration(dyn_, out.u, out.nu)) return false;
+  if (!law_.joint_acceleration(dyn_, out.u, out.nu) || !out.nu.allFinite()) return false;
   out.manipulability = law_.manipulability();
   if (law_.damping_squared() > 0.0) out.flags |= kArmFlagSingular;
   h_ = dyn_.nle;
@@ -384,6 +407,7 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
   }
   bool filtered = false;
   out.limit_joint = -1;
+  out.u_applied = out.u;
   if (jl_.enabled()) {
     jl_.bounds(q, dq);
     nu_f_ = out.nu;
@@ -410,8 +434,8 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
         out.limit_joint = jl_.first_position_hold();
       }
       if (jl_.first_velocity_hold() >= 0) out.flags |= kArmFlagJointVelocityLimit;
-      out.u.noalias() = dyn_.J * out.nu;  // the task acceleration the joints give (the MPIC's u₋₁)
-      out.u += dyn_.Jdot_qdot;
+      out.u_applied.noalias() = dyn_.J * out.nu;  // the task acceleration the joints give (the MPIC's u₋₁)
+      out.u_applied += dyn_.Jdot_qdot;
     }
   }
   law_.inverse_dynamics(dyn_, out.nu, h_, f_ff_, out.tau);  // τ = M ν + C q̇ + G + Jᵀ f_ext (eq. 1–2)
@@ -442,6 +466,7 @@ void ArmController::brake(const ArmInput& in, ArmOutput& out) noexcept {
     out.tau.setZero();  // no joint state was ever valid: nothing to hold
     out.nu.setZero();
     out.u.setZero();
+    out.u_applied.setZero();
     return;
   }
   out.nu = -dq_brake_ * ((1.0 - std::exp(-dt / settings_.brake_time_constant)) / dt);
@@ -457,11 +482,13 @@ void ArmController::brake(const ArmInput& in, ArmOutput& out) noexcept {
   if (settings_.compensate_damping) out.tau.array() += damping_.array() * dq_brake_.array();
   out.u.noalias() = dyn_.J * out.nu;
   out.u += dyn_.Jdot_qdot;
+  out.u_applied = out.u;
   q_brake_ += dq_brake_ * dt + 0.5 * dt * dt * out.nu;  // dead reckoning for the next period
   dq_brake_ += dt * out.nu;
   if (!all_finite(out.tau, 1e300) || !all_finite(out.u, 1e300)) {
     out.tau = h_;  // gravity (and C q̇) only
     out.u.setZero();
+    out.u_applied.setZero();
     if (!all_finite(out.tau, 1e300)) out.tau.setZero();
   }
 }
@@ -593,8 +620,9 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     out.p.head<3>() = dyn_.position - origin_;            // 3. p = [x − origin; log₃(R R_refᵀ)]
     out.p.tail<3>() = pinocchio::log3(dyn_.rotation * R_ref_.transpose());
     out.v.noalias() = dyn_.J * dq_;                       //    ṗ = J q̇
+    observe(out);                                         //    the external torque (OB2)
     impedance_law(in, out);                               // 4. u
-    if (!all_finite(out.u, std::numeric_limits<double>::infinity())) {
+    if (!out.u.allFinite()) {  // ±inf too: the rows below must not turn it into a finite command
       out.flags |= kArmFlagCommandNonFinite;
       brake_now = true;
     } else if (!torque_law(q_, dq_, out)) {               // 5. τ
@@ -618,8 +646,17 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     }
   }
   output_stage(in, out);                                  // 6. limits, filter, rate
+  if (brake_now) {                                        // the observer restarts after braking
+    obs_.reset();
+    have_tau_m_ = false;
+    out.tau_ext.setZero();
+    out.tau_unexplained.setZero();
+  } else {
+    tau_m_ = out.tau;                                     // acts over the next period
+    have_tau_m_ = true;
+  }
   note_events(in, out);
-  u_prev_ = out.u;
+  u_prev_ = out.u_applied;
   ++counts_[static_cast<int>(out.status)];
   out.step_time = seconds_since(t0);
   return out.status;

@@ -84,6 +84,13 @@ def test_urdf_velocity_limits_and_a_frame_shared_by_a_joint_and_a_link(tmp_path)
     np.testing.assert_allclose(p, [0, 0, 0.6], atol=1e-12)
     with pytest.raises(ValueError, match="ee_frame='nothere': no such frame"):
         mpic.ArmModel(str(urdf), "nothere")
+    # the Python model (the simulation's controller model) resolves it the same way
+    from mpic.model.robot_model import RobotModel
+    rm = RobotModel(urdf, "wrist")
+    import pinocchio as pin
+    assert rm.model.frames[rm.fid].type == pin.FrameType.BODY
+    rm.update(np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(rm.x, [0, 0, 0.6], atol=1e-12)
 
 
 @pytest.mark.parametrize("d", [1e-4, 0.003, 0.02, 0.1, 0.4])
@@ -184,7 +191,8 @@ def test_filter_is_the_exact_bounded_least_squares_solution(seed):
     np.testing.assert_allclose(out.nu, ref, atol=1e-6 * (1 + np.abs(ref).max()))
     assert np.all(out.nu >= lo_n - 1e-12) and np.all(out.nu <= hi_n + 1e-12)
     # the task acceleration reported is the one the joints give
-    np.testing.assert_allclose(out.u, J @ out.nu + d["Jdot_qdot"], atol=1e-9)
+    np.testing.assert_allclose(out.u_applied, J @ out.nu + d["Jdot_qdot"], atol=1e-9)
+    np.testing.assert_array_equal(out.u, u)      # what the law (here the caller) asked for
     assert out.flags & (int(mpic.ArmFlag.JOINT_LIMIT) | int(mpic.ArmFlag.JOINT_VELOCITY_LIMIT))
 
 

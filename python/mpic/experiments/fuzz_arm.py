@@ -7,8 +7,11 @@ seeded sequence of joint states near a working posture, wrenches, references ove
 horizon and time stamps, mixed with adversarial inputs: NaN, +-Inf, +-1e300 and denormals in
 q, dq, the wrench, the feed-forward wrench, the reference, tau_last, u and the dynamics
 terms; huge wrenches; reference jumps; repeated, backward, NaN and far-jumping time stamps;
-brake requests; and inputs of the wrong shape or type (lists, strings, None, (H+1, 6)
-references, short vectors, dicts with missing terms).  The contract checked on every call:
+brake requests; inputs of the wrong shape or type (lists, strings, None, (H+1, 6)
+references, short vectors, dicts with missing terms); and the edges of the model ("edge"):
+joint states at, near and up to 0.3 rad beyond the ends of their ranges, moving at up to twice
+the velocity limit, and singular poses (elbow stretched, joint axes aligned), where the
+joint-limit rows and the singular zone act.  The contract checked on every call:
 
 * ``step`` never raises (``exceptions`` must be 0), whatever the input;
 * tau, u, p, v finite (``nonfinite`` must be 0);
@@ -29,8 +32,8 @@ __all__ = ["ARM_CONFIGS", "ArmFuzzResult", "run_arm_campaign"]
 
 DT = 0.002
 SPECIALS = np.array([np.nan, np.inf, -np.inf, 1e300, -1e300, 5e-324, -5e-324, 1e6 * (1 + 1e-9), 0.0])
-KINDS = ("random", "special", "huge_wrench", "ref_jump", "time", "brake", "shape", "options")
-KIND_P = np.array([0.35, 0.2, 0.07, 0.08, 0.08, 0.04, 0.08, 0.1])
+KINDS = ("random", "special", "huge_wrench", "ref_jump", "time", "brake", "shape", "options", "edge")
+KIND_P = np.array([0.27, 0.2, 0.07, 0.08, 0.08, 0.04, 0.08, 0.1, 0.08])
 Q_HOME = np.array([0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0])
 TAU_MAX = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])   # iiwa 14 data sheet [N m]
 
@@ -157,8 +160,29 @@ def run_arm_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] |
     return res
 
 
+def _edge_state(rng, lo, hi, vmax):
+    """A joint state at the edges of the model: some joints at, near or beyond an end of their
+    range and moving toward it, or a singular pose of the iiwa (elbow stretched, axes aligned)."""
+    q = Q_HOME + rng.normal(0, 0.3, 7)
+    dq = rng.normal(0, 0.3, 7)
+    if rng.random() < 0.6:
+        for j in rng.choice(7, size=rng.integers(1, 4), replace=False):
+            side = rng.choice([-1.0, 1.0])
+            end = hi[j] if side > 0 else lo[j]
+            q[j] = end + side * [0.0, rng.uniform(-0.1, 0.0), rng.uniform(0.0, 0.3)][rng.integers(3)]
+            dq[j] = side * rng.uniform(0.0, 2.0) * vmax[j]
+    else:
+        for j in rng.choice([1, 3, 5], size=rng.integers(1, 4), replace=False):   # q2, q4, q6 = 0
+            q[j] = rng.normal(0, 1e-3) if rng.random() < 0.7 else 0.0
+    return q, dq
+
+
 def _run_chunk(s, m, res, valid, sname, fname):
     rng, ctl, src, lim = s["rng"], s["ctl"], s["src"], s["lim"]
+    if "edges" not in s:
+        import mpic
+        ref = _iiwa(mpic)
+        s["edges"] = (ref.position_lower, ref.position_upper, ref.velocity_limits)
     H = ctl.horizon
     kinds = rng.choice(len(KINDS), size=m, p=KIND_P)
     isfinite = np.isfinite
@@ -174,7 +198,13 @@ def _run_chunk(s, m, res, valid, sname, fname):
         if src is not None:
             src.task_state(q, dq)
             args["dynamics"] = src.last_dynamics()
-        if kind == "special":
+        if kind == "edge":
+            q, dq = _edge_state(rng, *s["edges"])
+            args["q"], args["dq"] = q, dq
+            if src is not None:
+                src.task_state(q, dq)
+                args["dynamics"] = src.last_dynamics()
+        elif kind == "special":
             key = ["q", "dq", "wrench", "p_ref", "v_ref", "a_ref"][rng.integers(6)]
             args[key] = _special(rng, args[key])
         elif kind == "huge_wrench":

@@ -519,13 +519,13 @@ class Arm:
             pm = pin.buildReducedModel(pm, lock, pin.neutral(pm))
         if pm.nv != self.n:
             raise ValueError(f"controller model {path.name}: {pm.nv} joints, the arm has {self.n}")
-        if not pm.existFrame(ee):
-            raise ValueError(f"controller ee_frame={ee!r}: no such frame in {path.name}")
-        f = pm.frames[pm.getFrameId(ee)]
+        from mpic.model.robot_model import frame_id
+        fi = frame_id(pm, ee, f"controller ee_frame (in {path.name})")
+        f = pm.frames[fi]
         X_ee = f.placement * pin.SE3(np.eye(3), np.asarray(off, float))
-        pm.addFrame(pin.Frame("mpic_ee", f.parentJoint, pm.getFrameId(ee), X_ee, pin.FrameType.OP_FRAME))
+        pm.addFrame(pin.Frame("mpic_ee", f.parentJoint, fi, X_ee, pin.FrameType.OP_FRAME))
         X_ft = X_ee * pin.SE3(X[0], X[1])
-        pm.addFrame(pin.Frame("mpic_ft", f.parentJoint, pm.getFrameId(ee), X_ft, pin.FrameType.OP_FRAME))
+        pm.addFrame(pin.Frame("mpic_ft", f.parentJoint, fi, X_ft, pin.FrameType.OP_FRAME))
         kw.setdefault("damping", np.asarray(m.dof_damping, float))
         rm = RobotModel(path, "mpic_ee", sensor_frame="mpic_ft", model=pm, **kw)
         if tool_in_model:
@@ -554,10 +554,12 @@ class Arm:
         if lock:
             pm = pin.buildReducedModel(pm, lock, pin.neutral(pm))
         ee, off = (self.ee_frame, self.ee_offset) if self.is_urdf else (self.ee_site, np.zeros(3))
+        from mpic.model.robot_model import frame_id
         if not pm.existFrame(ee):
             return {}
-        f = pm.frames[pm.getFrameId(ee)]
-        pm.addFrame(pin.Frame("mpic_check_ee", f.parentJoint, pm.getFrameId(ee),
+        fi = frame_id(pm, ee)
+        f = pm.frames[fi]
+        pm.addFrame(pin.Frame("mpic_check_ee", f.parentJoint, fi,
                               f.placement * pin.SE3(np.eye(3), np.asarray(off, float)), pin.FrameType.OP_FRAME))
         rm = RobotModel(src, "mpic_check_ee", model=pm, armature=self.armature)
         m = self.mj_model

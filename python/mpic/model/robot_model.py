@@ -50,6 +50,25 @@ def rotation_error(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     return pin.log3(R @ R_ref.T)
 
 
+
+def frame_id(model, name: str, what: str = "ee_frame") -> int:
+    """Index of the frame ``name`` of a Pinocchio model. Where a joint and a link share the name
+    (legal in URDF), the link's; ValueError naming ``what`` and the frames when there is none,
+    or several and none of them a link (Pinocchio's own lookup then fails with "Several frames
+    match the filter")."""
+    import pinocchio as pin
+    hits = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not hits:
+        raise ValueError(f"{what}={name!r}: no such frame (frames: {[f.name for f in model.frames]})")
+    if len(hits) == 1:
+        return hits[0]
+    bodies = [i for i in hits if model.frames[i].type == pin.FrameType.BODY]
+    if bodies:
+        return bodies[0]
+    kinds = ", ".join(str(model.frames[i].type).rsplit(".", 1)[-1].lower() for i in hits)
+    raise ValueError(f"{what}={name!r}: {len(hits)} frames have this name ({kinds}) and none is a link; "
+                     "rename one in the model file")
+
 class RobotModel:
     """Pinocchio model of the robot as the controller knows it.
 
@@ -119,11 +138,8 @@ class RobotModel:
                                  "only revolute, continuous and prismatic joints are supported")
         self._mapped = bool(self._cq)
         self._qconf = np.zeros(model.nq)
-        if not model.existFrame(ee_frame):
-            raise ValueError(f"ee_frame={ee_frame!r}: no such frame in {path.name} "
-                             f"(frames: {[f.name for f in model.frames]})")
+        self.fid = frame_id(model, ee_frame, "ee_frame")
         self.ee_frame = ee_frame
-        self.fid = model.getFrameId(ee_frame)
 
         def vec(name, value, default):
             if value is None:
@@ -156,7 +172,7 @@ class RobotModel:
         if sensor_frame is not None:
             if not model.existFrame(sensor_frame):
                 raise ValueError(f"sensor_frame={sensor_frame!r}: no such frame in {path.name}")
-            sf = model.frames[model.getFrameId(sensor_frame)]
+            sf = model.frames[frame_id(model, sensor_frame, "sensor_frame")]
             ef = model.frames[self.fid]
             if sf.parentJoint != ef.parentJoint:
                 raise ValueError(f"sensor_frame={sensor_frame!r}: must be rigidly attached to "
@@ -329,7 +345,7 @@ class RobotModel:
 
     def frame_pose(self, q, frame: str | None = None):
         """(position [m], rotation) of a frame (default: ee) in the world."""
-        fid = self.fid if frame is None else self.model.getFrameId(frame)
+        fid = self.fid if frame is None else frame_id(self.model, frame, "frame")
         if frame is not None and not self.model.existFrame(frame):
             raise ValueError(f"frame={frame!r}: no such frame")
         pin.framesForwardKinematics(self.model, self.data, self.configuration(self._check_q(q)))

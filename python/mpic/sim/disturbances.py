@@ -1,4 +1,4 @@
-"""Disturbances of a simulated run: a hand pushing the tool."""
+"""Disturbances of a simulated run: a hand pushing the tool, or any link of the arm."""
 from __future__ import annotations
 
 import mujoco
@@ -19,6 +19,12 @@ class HandPush:
     the point where the spring carries that force, with a first-order lag ``lag`` [s]
     and a speed limit ``max_speed`` [m/s] (a hand, not an ideal force source).
     stiffness [N/m], damping [Ns/m] of the hand.  ``history`` collects (t, force (3,)).
+
+    ``body``: the MuJoCo body to push (default the tool: the F/T sensor's body); with a body
+    and no ``site`` the hand pushes at the body's origin (a touch on a link, e.g. the elbow,
+    that the F/T sensor does not measure). ``site``: the point pushed (default the ee site for
+    the tool). :meth:`joint_torque` gives the generalized force of the push that the
+    simulation applies (the oracle of an external-torque observer).
     """
 
     def __init__(self, t0: float, duration: float = 0.5, force: float = 40.0, direction=(1, 0, 0),
@@ -53,9 +59,19 @@ class HandPush:
     def __call__(self, sim, t: float) -> None:
         m, d = sim.model, sim.data
         if self._bid is None:       # default: the simulated arm's tool body and ee site
-            self._bid = m.body(self.body or getattr(sim, "ft_body", "ft_sensor")).id
-            self._sid = m.site(self.site or getattr(sim, "ee_site", "tip")).id
-        x = d.site_xpos[self._sid].copy()
+            try:
+                self._bid = m.body(self.body or getattr(sim, "ft_body", "ft_sensor")).id
+            except KeyError:
+                names = [m.body(i).name for i in range(m.nbody)]
+                raise ValueError(f"push body={self.body!r}: no such body in the scene (bodies: {names})") from None
+            if self.site is not None or self.body is None:
+                self._sid = m.site(self.site or getattr(sim, "ee_site", "tip")).id
+            else:
+                self._sid = -1       # a link: its origin
+        if self._sid >= 0:
+            x = d.site_xpos[self._sid].copy()
+        else:
+            x = d.xpos[self._bid].copy()
         if not (self.t0 <= t <= self.t0 + self.duration):
             if self.anchor is not None:
                 d.xfrc_applied[self._bid] -= self._applied   # take out its own wrench only
@@ -63,7 +79,10 @@ class HandPush:
                 self.anchor = None
             return
         vel = np.zeros(6)
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._sid, vel, 0)
+        if self._sid >= 0:
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._sid, vel, 0)
+        else:
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, self._bid, vel, 0)
         v = vel[3:]                                            # tip velocity, world [m/s]
         if self.anchor is None:
             self.anchor = x.copy()
@@ -79,3 +98,14 @@ class HandPush:
         d.xfrc_applied[self._bid] += w - self._applied
         self._applied[:] = w
         self.history.append((t, F.copy()))
+
+    def joint_torque(self, sim) -> np.ndarray:
+        """The generalized force (nv,) of the wrench the hand applies now (MuJoCo's own
+        mj_applyFT of the force at the body's com and the torque; zero when not pushing)."""
+        m, d = sim.model, sim.data
+        q = np.zeros(m.nv)
+        if self._bid is None or not np.any(self._applied):
+            return q
+        mujoco.mj_applyFT(m, d, self._applied[:3].copy(), self._applied[3:].copy(),
+                          d.xipos[self._bid].copy(), self._bid, q)
+        return q

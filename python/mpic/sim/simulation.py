@@ -366,7 +366,7 @@ class Simulation:
         out = loop.output
         meas.p, meas.v, meas.a = out.p, out.v, loop.acceleration
         self.last = meas
-        self.u_prev[:] = out.u
+        self.u_prev[:] = out.u_applied
 
     def _tick(self, k: int, loop, table: ReferenceTable, log: SimLog) -> None:
         """One tick with the Python hooks between the C++ phases."""
@@ -407,7 +407,7 @@ class Simulation:
             self.disturbance(self, t)
         loop.physics()                                         # 4. physics
         t4 = pc()
-        self.u_prev[:] = out.u
+        self.u_prev[:] = out.u_applied
         row = log.next_row()                                   # 5. log
         loop.log(self.k, row.reshape(1, -1), P, V, A)
         self.flags[k] = loop.flags

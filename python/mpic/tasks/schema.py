@@ -755,6 +755,7 @@ class PushConfig(_Base):
     duration: float = Field(0.5, gt=0)            # [s]
     force: float = Field(40.0, ge=0)              # [N]
     direction: list = Field(default_factory=lambda: [1.0, 0.0, 0.0])   # world axes
+    body: Optional[str] = None                    # MuJoCo body pushed (default the tool), e.g. a link
 
     @field_validator("direction")
     @classmethod
@@ -961,7 +962,8 @@ class TaskConfig(_Base):
         if self.push is not None and "disturbance" not in kw:
             from mpic.sim import HandPush
             p = self.push
-            kw["disturbance"] = HandPush(p.t0, duration=p.duration, force=p.force, direction=p.direction)
+            kw["disturbance"] = HandPush(p.t0, duration=p.duration, force=p.force, direction=p.direction,
+                                         body=p.body)
         return Simulation(ctrl, lambda sim: self.make_reference(sim.p0),
                           duration=self.duration if duration is None else duration,
                           control_rate=self.controller.rate, timestep=self.scene.timestep,
