@@ -2,11 +2,11 @@
 
     python benchmarks/bench_joint_limits.py [--repeat 3]
 
-Each case runs the simulated iiwa 14 (MuJoCo plant, the C++ arm step) twice, with
-``arm_controller.joint_limits`` on and off, and prints the median, p99 and worst case of
+Each case runs the simulated iiwa 14 (MuJoCo plant, the C++ arm step) with the joint-limit
+rows and the observer off ("before": the arm step as it was), the rows alone, and both (the
+defaults), and prints the median, p99 and worst case of
 ``ArmOutput.step_time`` (the wall time of ``ArmController::step`` measured inside C++, so the
-Python loop around it does not count), alternating the two builds of the controller ``--repeat``
-times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
+Python loop around it does not count), alternating the variants ``--repeat`` times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
 out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular zone act for
 most of the run).
 """
@@ -25,8 +25,15 @@ import mpic.tasks as C  # noqa: E402
 import edge_cases  # noqa: E402
 
 
-def step_times(task, rows: bool) -> tuple[np.ndarray, int]:
-    sim = task.make_simulation(arm_settings={"joint_limits": rows})
+VARIANTS = {  # name -> arm_controller settings
+    "before": {"joint_limits": False, "observer_gain": 0.0},   # the arm step without this work
+    "rows": {"joint_limits": True, "observer_gain": 0.0},
+    "rows+obs": {"joint_limits": True},                         # the defaults
+}
+
+
+def step_times(task, settings: dict) -> tuple[np.ndarray, int]:
+    sim = task.make_simulation(arm_settings=dict(settings))
     times, acted = [], [0]
     mask = int(_flags())
 
@@ -54,21 +61,23 @@ def main(argv=None) -> int:
         "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
         "x+0.5 z-0.45 (rows acting)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "mpic", True),
     }
-    print(f"{'case':28s} {'rows':4s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
+    print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
     for name, task in cases.items():
-        res = {True: [], False: []}
-        acted = {True: 0, False: 0}
+        res = {v: [] for v in VARIANTS}
+        acted = {v: 0 for v in VARIANTS}
         for _ in range(a.repeat):
-            for rows in (False, True):
-                t, n = step_times(task, rows)
-                res[rows].append(t)
-                acted[rows] += n
-        for rows in (False, True):
-            t = np.concatenate(res[rows]) * 1e6
-            print(f"{name:28s} {'on' if rows else 'off':4s} {len(t):6d} {acted[rows]:6d} {np.median(t):8.2f} "
+            for v, st in VARIANTS.items():      # alternated, so that drifts of the machine hit all
+                t, n = step_times(task, st)
+                res[v].append(t)
+                acted[v] += n
+        med = {}
+        for v in VARIANTS:
+            t = np.concatenate(res[v]) * 1e6
+            med[v] = np.median(t)
+            print(f"{name:28s} {v:8s} {len(t):6d} {acted[v]:6d} {med[v]:8.2f} "
                   f"{np.percentile(t, 99):8.2f} {t.max():8.1f}")
-        d = np.median(np.concatenate(res[True])) - np.median(np.concatenate(res[False]))
-        print(f"{name:28s} median on - off: {d * 1e6:+.2f} us")
+        print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
+              f"(rows {med['rows'] - med['before']:+.2f} us)")
     return 0
 
 
