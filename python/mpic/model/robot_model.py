@@ -40,6 +40,9 @@ import pinocchio as pin
 
 from mpic.assets import IIWA14_XML, TORQUE_LIMITS
 
+#: KUKA LBR iiwa 14 R820 joint speeds of the data sheet (85, 85, 100, 75, 130, 135, 135 deg/s)
+IIWA14_VELOCITY_LIMITS = tuple(float(np.radians(v)) for v in (85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0))
+
 __all__ = ["RobotModel", "rotation_error", "LWA"]
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -101,6 +104,7 @@ class RobotModel:
                  armature: Sequence[float] | None = None,
                  damping: Sequence[float] | None = None,
                  torque_limits: Sequence[float] | None = None,
+                 velocity_limits: Sequence[float] | None = None,
                  friction_compensation: bool = True,
                  task_origin: Sequence[float] = (0.0, 0.0, 0.0),
                  R_ref: np.ndarray | None = None,
@@ -159,6 +163,11 @@ class RobotModel:
             torque_limits = eff if np.all(np.isfinite(eff)) and np.all(eff > 0) else (
                 TORQUE_LIMITS if n == len(TORQUE_LIMITS) else np.full(n, np.inf))
         self.tau_max = vec("torque_limits", torque_limits, None)
+        # |dq| bounds of the joint-limit rows [rad/s]: given, else the bundled iiwa 14's data
+        # sheet values (its MJCF has none), else the file's (mpic.ArmModel; a default where none)
+        if velocity_limits is None and path is not None and Path(path).resolve() == Path(IIWA14_XML).resolve():
+            velocity_limits = IIWA14_VELOCITY_LIMITS
+        self.velocity_limits = None if velocity_limits is None else vec("velocity_limits", velocity_limits, None)
         self.friction_compensation = bool(friction_compensation)
         self.task_origin = np.asarray(task_origin, float).reshape(3)
         self.R_ref = np.eye(3) if R_ref is None else self._check_rot("R_ref", R_ref)
@@ -300,6 +309,8 @@ class RobotModel:
         m.damping = np.asarray(self.damping, float).copy()
         arm = _core.ArmModel.from_serialized(m.saveToString(), self.ee_frame)
         arm.torque_limits = self.tau_max
+        if self.velocity_limits is not None:
+            arm.velocity_limits = self.velocity_limits
         if self.payload_removed:
             arm.set_tool(*self.tool)
         return arm
