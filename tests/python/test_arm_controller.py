@@ -183,9 +183,12 @@ def test_jdot_qdot_and_jacobian_against_finite_differences():
 def test_external_dynamics_give_the_same_torque():
     """ArmModel.external + dynamics= (e.g. libfranka's terms) gives the torque of the Pinocchio model."""
     rm = _model("iiwa14_mjcf")
-    a = mpic.ArmController(rm.arm_model(), IMP, 0.002)
+    arm = rm.arm_model()
+    a = mpic.ArmController(arm, IMP, 0.002)
     ext = mpic.ArmModel.external(7)
     ext.torque_limits = 1e9
+    ext.set_position_limits(arm.position_lower, arm.position_upper)   # the same joint-limit rows
+    ext.velocity_limits = arm.velocity_limits
     b = mpic.ArmController(ext, IMP, 0.002)
     rng = np.random.default_rng(5)
     for _ in range(10):
