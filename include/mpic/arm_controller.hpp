@@ -20,6 +20,8 @@
 // nothing, never throws, and returns a finite torque within the limits with a status.
 #pragma once
 
+#include "mpic/arm/joint_limits.hpp"
+#include "mpic/arm/observer.hpp"
 #include "mpic/arm_model.hpp"
 #include "mpic/controller.hpp"
 #include "mpic/impedance.hpp"
@@ -49,8 +51,22 @@ enum ArmFlag : unsigned {
   kArmFlagTorqueNonFinite = 1u << 9,  ///< the torque law gave a non-finite τ: braking
   kArmFlagSaturated = 1u << 10,       ///< at least one joint torque was clipped at its limit
   kArmFlagRateLimited = 1u << 11,     ///< the torque rate limit clipped at least one joint
-  kArmFlagSingular = 1u << 12,        ///< the damped pseudo-inverse was active (w < w₀)
+  kArmFlagSingular = 1u << 12,        ///< the damped pseudo-inverse was active (w < w₀), or σ_min < ε (the singular zone)
   kArmFlagNoDynamics = 1u << 13,      ///< external model without ArmInput::dynamics: braking
+  kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
+  kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
+};
+
+/// What held the arm back in this episode (since construction or reset()): the first time of
+/// each, for the messages "joint N at its limit from t = … s" / "singular pose from t = … s".
+/// Times are ArmInput::t, or steps × dt since the episode began when t is NaN.
+struct ArmEvents {
+  double joint_limit_t = std::numeric_limits<double>::quiet_NaN();     ///< first kArmFlagJointLimit
+  int joint_limit_joint = -1;                                          ///< its joint (0-based)
+  double joint_velocity_t = std::numeric_limits<double>::quiet_NaN();  ///< first kArmFlagJointVelocityLimit
+  int joint_velocity_joint = -1;
+  double singular_t = std::numeric_limits<double>::quiet_NaN();        ///< first kArmFlagSingular
+  std::uint64_t joint_limit_steps = 0, joint_velocity_steps = 0, singular_steps = 0;  ///< steps with each flag
 };
 
 struct ArmSettings {
@@ -67,6 +83,13 @@ struct ArmSettings {
   double brake_time_constant = 0.1;  ///< [s] T_b of the braking command
   double max_time_gap = 0.0;         ///< [s] a larger step between stamps brakes; 0 = auto (5 dt), inf = off
   double max_abs_input = 1e6;        ///< plausibility bound on every input entry
+  /// Joint position and velocity limits of the model (ArmModel::position_lower/upper,
+  /// velocity_limits) as the rows (JL1)–(JL3) of include/mpic/arm/joint_limits.hpp, applied to
+  /// ν after the impedance law, IC and MPIC alike. enabled = false switches them off.
+  JointLimitSettings joint_limits;
+  /// K_O [1/s] of the generalized-momentum observer (include/mpic/arm/observer.hpp) of the
+  /// external joint torque (ArmOutput::tau_ext, tau_unexplained); 0 = off.
+  double observer_gain = 50.0;
   void validate() const;             ///< throws std::invalid_argument naming the field
 };
 
@@ -96,6 +119,9 @@ struct ArmOutput {
   Eigen::VectorXd tau;        ///< joint torque command (n) [N m], finite, within the limits
   Eigen::VectorXd nu;         ///< joint acceleration ν of eq. 2–4 (n) [rad/s²]
   Vector6d u = Vector6d::Zero();  ///< task acceleration the impedance law asked for [m/s²; rad/s²]
+  /// the task acceleration applied, J ν + J̇ q̇: u unless the joint-limit rows changed ν (then
+  /// the MPIC's next u₋₁)
+  Vector6d u_applied = Vector6d::Zero();
   Vector6d p = Vector6d::Zero();  ///< task pose [m; rad]
   Vector6d v = Vector6d::Zero();  ///< task velocity [m/s; rad/s]
   Status status = Status::kOptimal;
@@ -106,6 +132,14 @@ struct ArmOutput {
   double solve_time = 0.0;    ///< wall time of the impedance law [s]
   double step_time = 0.0;     ///< wall time of step() [s]
   double manipulability = 0.0;  ///< w = √det(J Jᵀ)
+  int limit_joint = -1;         ///< the first joint (0-based) its position bound held back this step, −1 none
+  double min_singular_value = 0.0;  ///< σ_min of J (estimate; 0 when the joint-limit rows are off) [m or rad]
+  /// (n) the observer's external joint torque r (OB1) [N m]: everything eq. 1 with the model's
+  /// friction does not explain, low-passed at observer_gain (0 while braking or off)
+  Eigen::VectorXd tau_ext;
+  /// (n) r + Jᵀ f_ff: the part the measured wrench does not explain (a touch on a link, a wrong
+  /// model or payload) [N m]
+  Eigen::VectorXd tau_unexplained;
 };
 
 class ArmController {
@@ -177,6 +211,12 @@ class ArmController {
   const std::array<std::uint64_t, kStatusCount>& status_counts() const { return counts_; }
   /// The dynamics terms of the last step (Pinocchio's or the caller's).
   const TaskDynamics& dynamics() const { return dyn_; }
+  /// The external-torque observer (ArmSettings::observer_gain).
+  const MomentumObserver& observer() const { return obs_; }
+  /// The joint-limit rows in use (ArmSettings::joint_limits on the model's limits).
+  const JointLimitFilter& joint_limit_filter() const { return jl_; }
+  /// What held the arm back since construction or reset() (the episode).
+  const ArmEvents& events() const { return events_; }
 
  private:
   struct Kinematics;  // Pinocchio workspace (src/arm/arm_controller.cpp)
@@ -224,6 +264,16 @@ class ArmController {
   Eigen::VectorXd q_valid_, dq_valid_, q_brake_, dq_brake_;
   bool have_valid_ = false, braking_ = false;
   std::array<std::uint64_t, kStatusCount> counts_{};
+  // joint-limit rows, the nullspace posture's share of ν, the episode's events
+  JointLimitFilter jl_;
+  MomentumObserver obs_;
+  Eigen::VectorXd tau_m_;  // the torque that acted over the last period (observer input)
+  bool have_tau_m_ = false;
+  void observe(ArmOutput& out) noexcept;
+  Eigen::VectorXd nu_post_, tau_post_, nu_f_, nu_reg_;
+  ArmEvents events_;
+  std::uint64_t episode_steps_ = 0;
+  void note_events(const ArmInput& in, ArmOutput& out) noexcept;
 };
 
 }  // namespace mpic

@@ -133,7 +133,8 @@ def test_torque_law_against_first_principles(name):
     rng = np.random.default_rng(7)
     origin = rng.normal(0, 0.3, 3)
     R_ref = pin.exp3(rng.normal(0, 0.5, 3))
-    ctl = mpic.ArmController(rm.arm_model(), IMP, 0.002)
+    # eqs. 1-4 as written: random states reach the joint-limit rows (test_joint_limits.py)
+    ctl = mpic.ArmController(rm.arm_model(), IMP, 0.002, joint_limits=False)
     ctl.task_origin, ctl.R_ref = origin, R_ref
     lo, hi = np.maximum(rm.q_lower, -2.5), np.minimum(rm.q_upper, 2.5)
     Kimp = np.linalg.inv(IMP.mass) @ np.hstack([IMP.damping, IMP.stiffness, np.eye(6)])   # eq. 11
@@ -182,9 +183,12 @@ def test_jdot_qdot_and_jacobian_against_finite_differences():
 def test_external_dynamics_give_the_same_torque():
     """ArmModel.external + dynamics= (e.g. libfranka's terms) gives the torque of the Pinocchio model."""
     rm = _model("iiwa14_mjcf")
-    a = mpic.ArmController(rm.arm_model(), IMP, 0.002)
+    arm = rm.arm_model()
+    a = mpic.ArmController(arm, IMP, 0.002)
     ext = mpic.ArmModel.external(7)
     ext.torque_limits = 1e9
+    ext.set_position_limits(arm.position_lower, arm.position_upper)   # the same joint-limit rows
+    ext.velocity_limits = arm.velocity_limits
     b = mpic.ArmController(ext, IMP, 0.002)
     rng = np.random.default_rng(5)
     for _ in range(10):
@@ -452,7 +456,7 @@ def test_continuous_joints_map_angles_to_pinocchio(tmp_path):
     model = pin.buildModelFromUrdf(str(urdf))
     fid = model.getFrameId("tool")
     arm.torque_limits = 1e9
-    ctl = mpic.ArmController(arm, IMP, 0.002)
+    ctl = mpic.ArmController(arm, IMP, 0.002, joint_limits=False)   # eqs. 1-4 as written
     rng = np.random.default_rng(2)
     checked = 0
     for _ in range(20):

@@ -40,6 +40,9 @@ import pinocchio as pin
 
 from mpic.assets import IIWA14_XML, TORQUE_LIMITS
 
+#: KUKA LBR iiwa 14 R820 joint speeds of the data sheet (85, 85, 100, 75, 130, 135, 135 deg/s)
+IIWA14_VELOCITY_LIMITS = tuple(float(np.radians(v)) for v in (85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0))
+
 __all__ = ["RobotModel", "rotation_error", "LWA"]
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -49,6 +52,25 @@ def rotation_error(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     """Orientation part of p [rad]: log(R_ref^T R) expressed in the task axes = log(R R_ref^T)."""
     return pin.log3(R @ R_ref.T)
 
+
+
+def frame_id(model, name: str, what: str = "ee_frame") -> int:
+    """Index of the frame ``name`` of a Pinocchio model. Where a joint and a link share the name
+    (legal in URDF), the link's; ValueError naming ``what`` and the frames when there is none,
+    or several and none of them a link (Pinocchio's own lookup then fails with "Several frames
+    match the filter")."""
+    import pinocchio as pin
+    hits = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not hits:
+        raise ValueError(f"{what}={name!r}: no such frame (frames: {[f.name for f in model.frames]})")
+    if len(hits) == 1:
+        return hits[0]
+    bodies = [i for i in hits if model.frames[i].type == pin.FrameType.BODY]
+    if bodies:
+        return bodies[0]
+    kinds = ", ".join(str(model.frames[i].type).rsplit(".", 1)[-1].lower() for i in hits)
+    raise ValueError(f"{what}={name!r}: {len(hits)} frames have this name ({kinds}) and none is a link; "
+                     "rename one in the model file")
 
 class RobotModel:
     """Pinocchio model of the robot as the controller knows it.
@@ -82,6 +104,7 @@ class RobotModel:
                  armature: Sequence[float] | None = None,
                  damping: Sequence[float] | None = None,
                  torque_limits: Sequence[float] | None = None,
+                 velocity_limits: Sequence[float] | None = None,
                  friction_compensation: bool = True,
                  task_origin: Sequence[float] = (0.0, 0.0, 0.0),
                  R_ref: np.ndarray | None = None,
@@ -119,11 +142,8 @@ class RobotModel:
                                  "only revolute, continuous and prismatic joints are supported")
         self._mapped = bool(self._cq)
         self._qconf = np.zeros(model.nq)
-        if not model.existFrame(ee_frame):
-            raise ValueError(f"ee_frame={ee_frame!r}: no such frame in {path.name} "
-                             f"(frames: {[f.name for f in model.frames]})")
+        self.fid = frame_id(model, ee_frame, "ee_frame")
         self.ee_frame = ee_frame
-        self.fid = model.getFrameId(ee_frame)
 
         def vec(name, value, default):
             if value is None:
@@ -143,6 +163,11 @@ class RobotModel:
             torque_limits = eff if np.all(np.isfinite(eff)) and np.all(eff > 0) else (
                 TORQUE_LIMITS if n == len(TORQUE_LIMITS) else np.full(n, np.inf))
         self.tau_max = vec("torque_limits", torque_limits, None)
+        # |dq| bounds of the joint-limit rows [rad/s]: given, else the bundled iiwa 14's data
+        # sheet values (its MJCF has none), else the file's (mpic.ArmModel; a default where none)
+        if velocity_limits is None and path is not None and Path(path).resolve() == Path(IIWA14_XML).resolve():
+            velocity_limits = IIWA14_VELOCITY_LIMITS
+        self.velocity_limits = None if velocity_limits is None else vec("velocity_limits", velocity_limits, None)
         self.friction_compensation = bool(friction_compensation)
         self.task_origin = np.asarray(task_origin, float).reshape(3)
         self.R_ref = np.eye(3) if R_ref is None else self._check_rot("R_ref", R_ref)
@@ -156,7 +181,7 @@ class RobotModel:
         if sensor_frame is not None:
             if not model.existFrame(sensor_frame):
                 raise ValueError(f"sensor_frame={sensor_frame!r}: no such frame in {path.name}")
-            sf = model.frames[model.getFrameId(sensor_frame)]
+            sf = model.frames[frame_id(model, sensor_frame, "sensor_frame")]
             ef = model.frames[self.fid]
             if sf.parentJoint != ef.parentJoint:
                 raise ValueError(f"sensor_frame={sensor_frame!r}: must be rigidly attached to "
@@ -284,6 +309,8 @@ class RobotModel:
         m.damping = np.asarray(self.damping, float).copy()
         arm = _core.ArmModel.from_serialized(m.saveToString(), self.ee_frame)
         arm.torque_limits = self.tau_max
+        if self.velocity_limits is not None:
+            arm.velocity_limits = self.velocity_limits
         if self.payload_removed:
             arm.set_tool(*self.tool)
         return arm
@@ -329,7 +356,7 @@ class RobotModel:
 
     def frame_pose(self, q, frame: str | None = None):
         """(position [m], rotation) of a frame (default: ee) in the world."""
-        fid = self.fid if frame is None else self.model.getFrameId(frame)
+        fid = self.fid if frame is None else frame_id(self.model, frame, "frame")
         if frame is not None and not self.model.existFrame(frame):
             raise ValueError(f"frame={frame!r}: no such frame")
         pin.framesForwardKinematics(self.model, self.data, self.configuration(self._check_q(q)))
