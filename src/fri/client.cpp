@@ -50,6 +50,17 @@ Error Client::receive(const std::uint8_t* data, std::size_t n) noexcept {
   }
   e = version_known_ ? decode_monitoring(data, n, version_, scratch_)
                      : decode_monitoring(data, n, Version::k25, scratch_);
+  if (e != Error::kOk && version_known_ && !version_sure_ && mode_ == VersionMode::kAuto && !commanded_) {
+    // an unsure guess the datagram does not decode under: the version it does decode under
+    Version v;
+    bool sure = false;
+    if (detect_version(data, n, scratch_, v, sure) && v != version_ &&
+        decode_monitoring(data, n, v, scratch_) == Error::kOk) {
+      version_ = v;
+      version_sure_ = sure;
+      e = Error::kOk;
+    }
+  }
   if (!version_known_ && e == Error::kOk) e = Error::kProtobuf;  // undetectable: not accepted
   last_error_ = e;
   if (e != Error::kOk) {
@@ -104,7 +115,7 @@ std::size_t Client::answer(const double* tau, const double* q_cmd, std::uint8_t*
   d.redundancy_information.has = false;
   c.end_of_message_data.has = false;
   if (state_ == MONITORING_WAIT || state_ == MONITORING_READY) {
-    if (!schema2(version_) && have_q_echo_) {
+    if (!schema2(version_)) {  // always: zeros before the first commandedJointPosition, then sticky
       d.has = true;
       d.joint_position.has = true;
       std::memcpy(d.joint_position.value, q_cmd_echo_, sizeof q_cmd_echo_);

@@ -821,7 +821,10 @@ bool detect_version(const std::uint8_t* data, std::size_t n, MonitoringMessage& 
                          scratch.monitor_data.measured_redundancy_information.has ||
                          scratch.ipo_data.cartesian_pose.has || scratch.ipo_data.redundancy_information.has;
   Error e1 = decode_monitoring(data, n, Version::k1x, scratch);
-  const bool v1_fields = scratch.monitor_data.commanded_joint_position.has;
+  bool v1_fields = scratch.monitor_data.commanded_joint_position.has;
+  // a transformation of more than 7 values is a 1.x matrix (2.x quaternion transformations hold 7)
+  for (int i = 0; i < scratch.requested_transformation_count; ++i)
+    if (scratch.requested_transformations[i].count > 7) v1_fields = true;
   if (e1 == Error::kOk && v1_fields && !v2_fields) {
     v = Version::k1x;
     sure = true;

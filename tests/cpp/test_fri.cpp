@@ -243,3 +243,95 @@ TEST(FriClient, NonFiniteTorqueIsReplacedAndMalformedIsCounted) {
   EXPECT_EQ(cm.command_data.joint_torque.value[2], 3.0);
   EXPECT_EQ(c.counters().torque_replaced, 2u);
 }
+
+// FRI §7 / §3: a 1.x answer in MONITORING_* always carries commandData.jointPosition, the last
+// commandedJointPosition received (zeros before the first one; an absent field keeps the values).
+TEST(FriClient, OneXMonitoringAnswerAlwaysCarriesJointPosition) {
+  std::mt19937_64 rng(21);
+  fri::Client c(fri::VersionMode::k1x);
+  std::uint8_t b[fri::kMaxDatagram], out[fri::kMaxDatagram];
+  fri::MonitoringMessage m = random_monitoring(rng, fri::Version::k1x, fri::MONITORING_READY);
+  m.monitor_data.commanded_joint_position.has = false;
+  std::size_t n = fri::encode_monitoring(m, fri::Version::k1x, b, sizeof b);
+  ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+  std::size_t k = c.answer(nullptr, nullptr, out, sizeof out);
+  fri::CommandMessage cm;
+  ASSERT_EQ(fri::decode_command(out, k, fri::Version::k1x, cm), fri::Error::kOk);
+  ASSERT_TRUE(cm.command_data.joint_position.has);
+  for (int i = 0; i < 7; ++i) EXPECT_EQ(cm.command_data.joint_position.value[i], 0.0);
+  m.monitor_data.commanded_joint_position.has = true;  // then the values, kept when absent again
+  n = fri::encode_monitoring(m, fri::Version::k1x, b, sizeof b);
+  ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+  c.answer(nullptr, nullptr, out, sizeof out);
+  m.monitor_data.commanded_joint_position.has = false;
+  n = fri::encode_monitoring(m, fri::Version::k1x, b, sizeof b);
+  ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+  k = c.answer(nullptr, nullptr, out, sizeof out);
+  ASSERT_EQ(fri::decode_command(out, k, fri::Version::k1x, cm), fri::Error::kOk);
+  ASSERT_TRUE(cm.command_data.joint_position.has);
+  for (int i = 0; i < 7; ++i)
+    EXPECT_EQ(cm.command_data.joint_position.value[i], m.monitor_data.commanded_joint_position.value[i]);
+}
+
+// Auto-detection: an unsure 2.5 guess (a bare 1.x MONITORING_WAIT) is revised when a datagram
+// decodes only as 1.x (a 12-value matrix transformation, beyond the 2.x cap of 7).
+TEST(FriClient, AutoDetectionRevisesAnUnsureGuessToOneX) {
+  std::mt19937_64 rng(22);
+  fri::Client c(fri::VersionMode::kAuto);
+  std::uint8_t b[fri::kMaxDatagram];
+  fri::MonitoringMessage m = random_monitoring(rng, fri::Version::k1x, fri::MONITORING_WAIT);
+  m.monitor_data.commanded_joint_position.has = false;
+  m.requested_transformation_count = 0;
+  std::size_t n = fri::encode_monitoring(m, fri::Version::k1x, b, sizeof b);
+  ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+  m.requested_transformation_count = 1;
+  m.requested_transformations[0].count = 12;
+  n = fri::encode_monitoring(m, fri::Version::k1x, b, sizeof b);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(c.receive(b, n), fri::Error::kOk) << i;
+    EXPECT_EQ(c.version(), fri::Version::k1x);
+  }
+  EXPECT_EQ(c.counters().malformed, 0u);
+}
+
+// FRI §9 / §3 on the wire: an absent receiveMultiplier means every message; an absent
+// connectionInfo reads as IDLE (no answer); IDLE in the middle of a session is not answered and
+// does not advance the multiplier counter.
+TEST(FriClient, AbsentMultiplierAbsentConnectionInfoAndIdleMidSession) {
+  std::mt19937_64 rng(23);
+  for (fri::Version v : {fri::Version::k1x, fri::Version::k25, fri::Version::k27}) {
+    fri::Client c(static_cast<fri::VersionMode>(static_cast<std::uint8_t>(v)));
+    std::uint8_t b[fri::kMaxDatagram], out[fri::kMaxDatagram];
+    fri::MonitoringMessage m = random_monitoring(rng, v, fri::MONITORING_READY);
+    m.connection_info.has_receive_multiplier = false;
+    std::size_t n = fri::encode_monitoring(m, v, b, sizeof b);
+    for (int i = 0; i < 3; ++i) {
+      ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+      EXPECT_TRUE(c.answer_due());
+      EXPECT_GT(c.answer(nullptr, nullptr, out, sizeof out), 0u);
+    }
+    m.connection_info.has = false;
+    n = fri::encode_monitoring(m, v, b, sizeof b);
+    ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+    EXPECT_EQ(c.session_state(), fri::IDLE);
+    EXPECT_FALSE(c.answer_due());
+    EXPECT_EQ(c.answer(nullptr, nullptr, out, sizeof out), 0u);
+    // multiplier 2: READY, IDLE, READY -> the second READY is the answered one
+    m = random_monitoring(rng, v, fri::MONITORING_READY);
+    m.connection_info.receive_multiplier = 2;
+    fri::Client d(static_cast<fri::VersionMode>(static_cast<std::uint8_t>(v)));
+    int answered = 0;
+    for (int s : {fri::MONITORING_READY, fri::IDLE, fri::MONITORING_READY, fri::IDLE, fri::IDLE,
+                  fri::MONITORING_READY, fri::MONITORING_READY}) {
+      m.connection_info.session_state = s;
+      n = fri::encode_monitoring(m, v, b, sizeof b);
+      ASSERT_EQ(d.receive(b, n), fri::Error::kOk);
+      if (s == fri::IDLE) EXPECT_FALSE(d.answer_due());
+      if (d.answer_due()) {
+        ++answered;
+        d.answer(nullptr, nullptr, out, sizeof out);
+      }
+    }
+    EXPECT_EQ(answered, 2);
+  }
+}

@@ -4,6 +4,7 @@ commanding with a safety stop; the receive multiplier sets the answer rate."""
 from __future__ import annotations
 
 import os
+import re
 import select
 import socket
 import subprocess
@@ -19,9 +20,9 @@ fri = _core.fri
 RT = ["--rt-priority", "20"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
 
 
-def run_client(sim_args, tau=None, dq_cmd=None, seconds=6.0):
+def run_client(sim_args, tau=None, dq_cmd=None, seconds=6.0, drop=()):
     """A bare client: answers as the vendor client would, with ``tau`` / q + ``dq_cmd`` in
-    COMMANDING_ACTIVE.  Returns (states seen, safety states seen, answers, sim output)."""
+    COMMANDING_ACTIVE; the datagrams numbered in ``drop`` (0 = the first) are lost on the way.  Returns (states seen, safety states seen, answers, sim output)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -34,6 +35,7 @@ def run_client(sim_args, tau=None, dq_cmd=None, seconds=6.0):
                             *RT, *sim_args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     c = fri.FriClient("auto", "ipo")
     states, safety, answers = [], [], 0
+    n_rx = 0
     t_end = time.monotonic() + seconds
     try:
         while time.monotonic() < t_end:
@@ -43,6 +45,9 @@ def run_client(sim_args, tau=None, dq_cmd=None, seconds=6.0):
                     break
                 continue
             data, src = s.recvfrom(2048)
+            n_rx += 1
+            if n_rx - 1 in drop:
+                continue
             if c.receive(data) != "ok":
                 continue
             states.append(c.session_state)
@@ -94,3 +99,19 @@ def test_receive_multiplier_sets_the_answer_rate(mult):
     n = int(np.sum(states != 0))
     assert abs(answers - n // mult) <= 1, (answers, n)
     assert 4 in states, out               # the robot reached commanding with 1/N answers
+
+
+@pytest.mark.parametrize("mult", [2, 3])
+def test_one_lost_datagram_under_a_receive_multiplier(mult):
+    """FRI §9: after one lost monitoring datagram the client's answers reflect other counters of
+    the same answer period (its counter counts what it received); the robot still matches them, so
+    the quality stays up and commanding goes on to the end of the session."""
+    states, safety, answers, out = run_client(["--duration", "2.5", "--receive-multiplier", str(mult)],
+                                              tau=np.zeros(7), drop=(600,))
+    k = int(np.argmax(states == 4))
+    assert 4 in states and k < 600, out
+    assert "POOR" not in out and not np.any(safety), out
+    after = states[k:]
+    assert np.all(after[after != 0] == 4), out      # commanding until the session ends
+    missed = int(re.search(r"\((\d+) on time, (\d+) missed\)", out).group(2))
+    assert missed <= 3, out

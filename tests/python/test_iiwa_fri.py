@@ -133,6 +133,16 @@ def test_rare_packet_loss_is_tolerated(tmp_path):
     assert code == 0, out
 
 
+def test_rare_packet_loss_under_a_receive_multiplier(tmp_path):
+    """Receive multiplier 2 with 0.5 % loss (both ways): after a lost monitoring datagram the
+    driver's answers reflect the other datagram of the period; the robot still matches them."""
+    code, out, scode, sout, *_ = session(tmp_path, ["--duration", "3", "--receive-multiplier", "2", "--loss", "0.005",
+                                                    "--fault-at", "0.8", "--seed", "3"],
+                                         ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out + sout
+    assert "POOR" not in sout and "the robot ended the session" in out, out + sout
+
+
 def test_session_ended_mid_run_exits_zero(tmp_path):
     code, out, *_ = session(tmp_path, ["--duration", "5", "--end-at", "1.0"],
                             ["--controller", "ic", "--duration", "10"])

@@ -13,8 +13,10 @@ DESCRIPTION = ("The robot side of KUKA FRI for trying mpic run --robot iiwa with
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--client", required=True, metavar="HOST:PORT", help="the FRI client (e.g. 127.0.0.1:30200)")
-    ap.add_argument("--bind", default="0.0.0.0", metavar="ADDR[:PORT]", help="local address (default any, "
-                                                                             "an ephemeral port)")
+    ap.add_argument("--bind", default="0.0.0.0", metavar="ADDR[:PORT]",
+                    help="local address; the port defaults to the client's port when ADDR is an address of "
+                         "its own (as the robot sends: KUKA's client given a host accepts only that source "
+                         "port), else (default 0.0.0.0, or ADDR = the client's) an ephemeral port")
     ap.add_argument("--fri-version", default="2.7", help="1.15, 2.5 or 2.7 (default 2.7)")
     ap.add_argument("--period-ms", default="2", help="send period [ms], 1..5 (default 2)")
     ap.add_argument("--receive-multiplier", default="1", help="answer every N-th datagram (default 1)")
@@ -26,6 +28,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--position-tolerance", default="0.1", help="[rad] commanded vs measured joint position stop")
     ap.add_argument("--late-tolerance", default="1", help="answer periods an answer may take and count as "
                                                           "on time (quality policy; default 1)")
+    ap.add_argument("--quality-window", default="100", help="expected answers the quality is judged over "
+                                                            "(quality policy; default 100)")
+    ap.add_argument("--quality-misses", default="1,10,25", metavar="E,G,F",
+                    help="most missed answers of the window for EXCELLENT, GOOD, FAIR (else POOR; default 1,10,25)")
+    ap.add_argument("--poor-after", default="10", help="this many missed answers in a row -> POOR (default 10)")
     ap.add_argument("--loss", default="0", help="fault: probability of dropping each datagram (both ways)")
     ap.add_argument("--delay-ms", default="0", help="fault: extra latency of every monitoring datagram [ms]")
     ap.add_argument("--corrupt", default="0", help="fault: probability of one flipped bit per monitoring datagram")
@@ -62,8 +69,14 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     try:
         client = parse_address(a.client)
         bind = parse_address(a.bind, 0)
+        if a.bind.rpartition(":")[1] == "" and bind[0] not in ("0.0.0.0", "", client[0]):
+            bind = (bind[0], client[1])          # an address of its own: send from the client's port
     except ValueError as e:
         ap.error(f"--client/--bind: {e}")
+    try:
+        misses = tuple(int(x) for x in a.quality_misses.split(","))
+    except ValueError:
+        ap.error(f"--quality-misses={a.quality_misses!r}: expected three integers E,G,F")
     if a.fri_version not in ("1.15", "1", "2.5", "2.7"):
         ap.error(f"--fri-version={a.fri_version!r}: expected 1.15, 2.5 or 2.7")
     period = integer("--period-ms", a.period_ms, 1, 5)
@@ -87,7 +100,9 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                      seed=integer("--seed", a.seed, 0), fault_at=num("--fault-at", a.fault_at, 0.0),
                      late_tolerance=integer("--late-tolerance", a.late_tolerance, 1),
                      rt_priority=integer("--rt-priority", a.rt_priority, 0, 99),
-                     corrupt=num("--corrupt", a.corrupt, 0.0))
+                     corrupt=num("--corrupt", a.corrupt, 0.0),
+                     quality_window=integer("--quality-window", a.quality_window, 1),
+                     quality_misses=misses, poor_after=integer("--poor-after", a.poor_after, 1))
     except (ValueError, OSError) as e:
         print(f"mpic fri-sim: error: {e}", file=sys.stderr)
         return 2

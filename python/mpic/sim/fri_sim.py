@@ -10,13 +10,17 @@ What it models (the robot controller is closed; these are the simulator's docume
   jointPosition and jointTorque -> IDLE after ``duration`` s (then it sends 3 IDLE
   datagrams and ends).  Quality POOR while commanding ends commanding (-> MONITORING_WAIT).
 * **Connection quality from the answer timing.** An answer is expected for every
-  ``receive_multiplier``-th monitoring datagram; it is on time when a command reflecting that
-  datagram's sequence counter has arrived within ``late_tolerance`` answer periods (default 1:
-  before the next expected-answer datagram is sent), else it counts as missed (a late answer
-  stays missed).  Over the last
-  ``QUALITY_WINDOW`` = 100 expected answers: <= 1 missed -> EXCELLENT, <= 10 -> GOOD, <= 25 ->
-  FAIR, more -> POOR; ``MISSED_IN_A_ROW`` = 10 missed in a row -> POOR at once.  It starts with
-  the window all missed.
+  ``receive_multiplier``-th (N-th) monitoring datagram; the slot of datagram s covers the
+  datagrams (s - N, s].  It is on time when a command whose reflected sequence counter lies in
+  (s - N, s + N) has arrived within ``late_tolerance`` answer periods (default 1: before the
+  next expected-answer datagram is sent), else it counts as missed (a late answer stays
+  missed).  The window of N is there because the client counts the datagrams it *received*:
+  after one lost datagram its answers reflect another datagram of the same answer period, for
+  the rest of the session.  The command applied is the newest answer reflecting a counter
+  > (newest expected - N).  Over the last ``quality_window`` (default 100) expected answers:
+  <= ``quality_misses`` = (1, 10, 25) missed -> EXCELLENT / GOOD / FAIR, more -> POOR;
+  ``poor_after`` (default 10) missed in a row -> POOR at once.  It starts with the window all
+  missed.  The robot's real thresholds are not published: these are configurable policy.
 * **Torque mode.** ControlMode JOINT_IMPEDANCE with zero stiffness and ClientCommandMode
   TORQUE: gravity is compensated inside (MuJoCo gravity compensation of every body, the
   "load data"), the commanded torque is added; the joint damping of the model stays.  Outside
@@ -55,14 +59,15 @@ import numpy as np
 from mpic import _core
 from mpic.assets import IIWA14_XML, TORQUE_LIMITS
 
-__all__ = ["FriSim", "QUALITY_WINDOW", "parse_address"]
+__all__ = ["FriSim", "QUALITY_WINDOW", "QUALITY_MISSES", "MISSED_IN_A_ROW", "parse_address"]
 
 fri = _core.fri
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
 POOR, FAIR, GOOD, EXCELLENT = range(4)
 STATES = ("IDLE", "MONITORING_WAIT", "MONITORING_READY", "COMMANDING_WAIT", "COMMANDING_ACTIVE")
+#: quality policy defaults: the window of expected answers judged
 QUALITY_WINDOW = 100
-#: quality policy: missed answers of the last QUALITY_WINDOW -> EXCELLENT / GOOD / FAIR (else POOR)
+#: missed answers of the window -> EXCELLENT / GOOD / FAIR (else POOR)
 QUALITY_MISSES = (1, 10, 25)
 #: this many missed answers in a row -> POOR at once
 MISSED_IN_A_ROW = 10
@@ -114,7 +119,9 @@ class FriSim:
                  ft_port: int | None = None, ft_counts=(1e6, 1e6), loss: float = 0.0, delay_ms: float = 0.0,
                  end_at: float | None = None, silence_at: float | None = None, command_after: float = 0.2,
                  wait_answers: int = 10, position_tolerance: float = 0.1, seed: int = 0, q0=None,
-                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None):
+                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None,
+                 quality_window: int = QUALITY_WINDOW, quality_misses=QUALITY_MISSES,
+                 poor_after: int = MISSED_IN_A_ROW):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -128,7 +135,18 @@ class FriSim:
             raise ValueError(f"delay_ms={delay_ms!r}: must be >= 0")
         if not duration > 0:
             raise ValueError(f"duration={duration!r}: must be > 0 [s]")
+        if not (isinstance(quality_window, int) and quality_window >= 1):
+            raise ValueError(f"quality_window={quality_window!r}: expected an integer >= 1 (answers)")
+        qm = tuple(quality_misses)
+        if not (len(qm) == 3 and all(isinstance(x, int) and 0 <= x for x in qm) and qm[0] <= qm[1] <= qm[2]):
+            raise ValueError(f"quality_misses={quality_misses!r}: expected 3 integers 0 <= E <= G <= F "
+                             "(missed answers for EXCELLENT, GOOD, FAIR)")
+        if not (isinstance(poor_after, int) and poor_after >= 1):
+            raise ValueError(f"poor_after={poor_after!r}: expected an integer >= 1 (missed answers in a row)")
+        self.quality_window, self.quality_misses, self.poor_after = quality_window, qm, poor_after
         self.client, self.bind = tuple(client), tuple(bind)
+        # resolved once here (no name lookup in the loop); answers are accepted from this IP only
+        self.client_ip = socket.gethostbyname(self.client[0])
         self.period_ms, self.mult = period_ms, receive_multiplier
         self.period = period_ms * 1e-3
         self.duration, self.log_path, self.ft_port = float(duration), log, ft_port
@@ -202,12 +220,15 @@ class FriSim:
             writer.writerow(["t", "session_state", "quality"] + [f"q{i}" for i in range(1, 8)]
                             + [f"tau_cmd{i}" for i in range(1, 8)])
         state, quality = MON_WAIT, POOR
-        window = [False] * QUALITY_WINDOW       # True = on time
+        QW, QM, poor_after = self.quality_window, self.quality_misses, self.poor_after
+        window = [False] * QW       # True = on time
         wi, missed_row = 0, 0
         seq = 0
         nonidle = 0
         outstanding = deque()           # [sequence counter, deadline cycle, answered] awaited
         last_expected = None
+        last_applied = None             # reflected counter of the command in force
+        mult = self.mult
         ready_since = None
         wait_ok = 0
         tau_cmd = np.zeros(7)
@@ -247,8 +268,7 @@ class FriSim:
                         break
                     except OSError:
                         break
-                    if src[1] != self.client[1] or (self.client[0] not in ("127.0.0.1", "localhost")
-                                                    and src[0] != socket.gethostbyname(self.client[0])):
+                    if src[1] != self.client[1] or src[0] != self.client_ip:
                         st.foreign += 1
                         continue
                     if self.loss and t >= self.fault_at and self.rng.random() < self.loss:
@@ -260,10 +280,14 @@ class FriSim:
                     st.answers += 1
                     self._refl = c["header"]["sequenceCounter"]
                     r = c["header"]["reflectedSequenceCounter"]
-                    for e in outstanding:
-                        if e[0] == r:
+                    for e in outstanding:       # the earliest open slot (s - N, s + N) it falls in
+                        if not e[2] and ((r - e[0] + mult - 1) & 0xFFFFFFFF) < 2 * mult - 1:
                             e[2] = True
-                    if r == last_expected:      # the newest answer carries the command in force
+                            break
+                    # the newest answer of the current answer period carries the command in force
+                    if (last_expected is not None and ((r - last_expected + mult - 1) & 0xFFFFFFFF) < 2 * mult - 1
+                            and (last_applied is None or 0 < ((r - last_applied) & 0xFFFFFFFF) < 0x80000000)):
+                        last_applied = r
                         cd = c.get("commandData", {})
                         jp, jt = cd.get("jointPosition"), cd.get("jointTorque")
                         q_cmd = np.asarray(jp["value"]) if jp else None
@@ -274,16 +298,16 @@ class FriSim:
                 while outstanding and outstanding[0][1] <= k:
                     _, _, answered = outstanding.popleft()
                     window[wi] = answered
-                    wi = (wi + 1) % QUALITY_WINDOW
+                    wi = (wi + 1) % QW
                     missed_row = 0 if answered else missed_row + 1
                     if answered:
                         st.on_time += 1
                     else:
                         st.missed += 1
-                    misses = QUALITY_WINDOW - sum(window)
-                    quality = (EXCELLENT if misses <= QUALITY_MISSES[0] else GOOD if misses <= QUALITY_MISSES[1]
-                               else FAIR if misses <= QUALITY_MISSES[2] else POOR)
-                    if missed_row >= MISSED_IN_A_ROW:
+                    misses = QW - sum(window)
+                    quality = (EXCELLENT if misses <= QM[0] else GOOD if misses <= QM[1]
+                               else FAIR if misses <= QM[2] else POOR)
+                    if missed_row >= poor_after:
                         quality = POOR
                     if state == CMD_WAIT:
                         qa, ta = self._last_answer if answered else (None, False)
@@ -415,6 +439,12 @@ class FriSim:
         self.stats.stop = f"t={t:.3f} s: {reason}"
         self.say(f"fri-sim: stop at t={t:.3f} s: {reason}")
 
+    @staticmethod
+    def _timestamp():
+        """sec and nanosec of one reading of the wall clock."""
+        ns = time.time_ns()
+        return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
     def _message(self, seq, state, quality, safety, tau_cmd):
         d = self.d
         q = [float(x) for x in d.qpos[:7]]
@@ -422,7 +452,7 @@ class FriSim:
         jv = lambda v: {"value": [float(x) for x in v]}          # noqa: E731
         md = {"measuredJointPosition": jv(q), "measuredTorque": jv(tau_cmd + g),
               "commandedTorque": jv(tau_cmd), "externalTorque": jv(d.qfrc_constraint[:7]),
-              "timestamp": {"sec": int(time.time()), "nanosec": int((time.time() % 1) * 1e9)}}
+              "timestamp": self._timestamp()}
         if self.version == "1":
             md["commandedJointPosition"] = jv(q)
         msg = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": seq,
