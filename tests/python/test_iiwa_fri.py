@@ -166,7 +166,7 @@ def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
     port, ft_port = free_port(), free_port()
     drv_log, sim_log = tmp_path / "run.csv", tmp_path / "sim.csv"
     drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
-                            "--fri-host", "127.0.0.2", "--fri-timeout", "10", "--out", str(drv_log), *RT,
+                            "--fri-host", "127.0.0.2", "--fri-bind", "127.0.0.1", "--fri-timeout", "10", "--out", str(drv_log), *RT,
                             "--controller", "ic", "--duration", "10", "--ft-host", "127.0.0.2",
                             "--ft-port", str(ft_port), "--ft-counts", "1000000,1000000"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -203,6 +203,8 @@ def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
     out = d_out + d_err
     assert drv.returncode == 0, out + s_out + s_err
     assert answers == 0
+    # fri-sim --bind ADDR sends from the client's port, as KUKA's client given a host requires
+    assert f"session from 127.0.0.2:{port}:" in out and "warning" not in out + s_out + s_err, out + s_out
     line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
     dropped = int(line.split(";")[1].split()[0])
     assert dropped > 10 and "127.0.0.3" in line

@@ -69,7 +69,8 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     try:
         client = parse_address(a.client)
         bind = parse_address(a.bind, 0)
-        if a.bind.rpartition(":")[1] == "" and bind[0] not in ("0.0.0.0", "", client[0]):
+        defaulted = a.bind.rpartition(":")[1] == "" and bind[0] not in ("0.0.0.0", "", client[0])
+        if defaulted:
             bind = (bind[0], client[1])          # an address of its own: send from the client's port
     except ValueError as e:
         ap.error(f"--client/--bind: {e}")
@@ -102,7 +103,8 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                      rt_priority=integer("--rt-priority", a.rt_priority, 0, 99),
                      corrupt=num("--corrupt", a.corrupt, 0.0),
                      quality_window=integer("--quality-window", a.quality_window, 1),
-                     quality_misses=misses, poor_after=integer("--poor-after", a.poor_after, 1))
+                     quality_misses=misses, poor_after=integer("--poor-after", a.poor_after, 1),
+                     bind_fallback=defaulted)
     except (ValueError, OSError) as e:
         print(f"mpic fri-sim: error: {e}", file=sys.stderr)
         return 2

@@ -102,6 +102,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--fri-host", default=None, metavar="ADDR",
                     help="iiwa: the robot controller's address; datagrams from any other source are "
                          "dropped (default: lock onto the source of the first session datagram)")
+    ap.add_argument("--fri-bind", default="0.0.0.0", metavar="ADDR",
+                    help="iiwa: local address the FRI port is bound on (default 0.0.0.0, all)")
     ap.add_argument("--fri-version", default="auto", help="iiwa: auto, 1, 2.5 or 2.7 (default auto: "
                                                           "detected from the first datagrams)")
     ap.add_argument("--fri-timeout", default="10", help="iiwa: wait for the robot's first datagram [s]")
@@ -322,7 +324,7 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         except ValueError as e:
             ap.error(f"--out={a.out!r}: {e}")
     try:
-        drv = IiwaDriver(port, a.fri_host, version=a.fri_version, controller=controller, reference=reference,
+        drv = IiwaDriver(port, a.fri_host, version=a.fri_version, bind=a.fri_bind, controller=controller, reference=reference,
                          horizon=horizon, limits=limits, ft=ft, wrench=a.wrench, timeout=timeout, rt_priority=rt, **online)
     except (ValueError, RuntimeError) as e:
         print(f"mpic run: error: {e}", file=sys.stderr)

@@ -215,6 +215,10 @@ class IiwaDriver(Driver):
                 continue
             self.peer = src
             break
+        if self.host_ip is not None and src[1] != self.port:
+            # KUKA's client given a host accepts only source port = its own port (FRI §1)
+            self.say(f"warning: the robot sends from port {src[1]}, not {self.port}: accepted, but KUKA's own "
+                     f"client given a host (--fri-host) would drop these datagrams")
         period = self.client.sample_time
         mult = max(1, self.client.receive_multiplier)
         if not period > 0:

@@ -121,7 +121,7 @@ class FriSim:
                  wait_answers: int = 10, position_tolerance: float = 0.1, seed: int = 0, q0=None,
                  model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None,
                  quality_window: int = QUALITY_WINDOW, quality_misses=QUALITY_MISSES,
-                 poor_after: int = MISSED_IN_A_ROW):
+                 poor_after: int = MISSED_IN_A_ROW, bind_fallback: bool = False):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -144,6 +144,7 @@ class FriSim:
         if not (isinstance(poor_after, int) and poor_after >= 1):
             raise ValueError(f"poor_after={poor_after!r}: expected an integer >= 1 (missed answers in a row)")
         self.quality_window, self.quality_misses, self.poor_after = quality_window, qm, poor_after
+        self.bind_fallback = bool(bind_fallback)     # the port was a default: an ephemeral one if taken
         self.client, self.bind = tuple(client), tuple(bind)
         # resolved once here (no name lookup in the loop); answers are accepted from this IP only
         self.client_ip = socket.gethostbyname(self.client[0])
@@ -205,7 +206,16 @@ class FriSim:
             except (AttributeError, OSError, ValueError) as e:
                 self.say(f"fri-sim: warning: real-time priority {self.rt_priority} refused: {e}")
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(self.bind)
+        try:
+            sock.bind(self.bind)
+        except OSError as e:
+            if not (self.bind_fallback and self.bind[1]):
+                sock.close()
+                raise
+            self.say(f"fri-sim: warning: cannot send from {self.bind[0]}:{self.bind[1]} ({e}; does the client "
+                     f"bind all addresses of this host?): an ephemeral port instead, which KUKA's client given "
+                     f"a host drops")
+            sock.bind((self.bind[0], 0))
         sock.setblocking(False)
         ft_sock = None
         if self.ft_port is not None:
