@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import os
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -250,6 +251,41 @@ def test_rdt_client_flags():
         c.close()
         box.close()
         other.close()
+
+
+def test_rdt_gap_only_on_a_real_jump_when_the_box_streams_faster():
+    """RDT: rdt_sequence +1 per record sent; a host reading the latest record each tick discards
+    older ones.  Four records per read (single and buffered datagrams) are no gap; one record
+    missing from the stream is exactly one gap."""
+    from mpic.drivers.rdt import GAP, RdtClient
+    box = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    box.bind(("127.0.0.2", 0))
+    box.settimeout(2)
+    c = RdtClient("127.0.0.2", box.getsockname()[1], counts_per_force=1e6, counts_per_torque=1e6)
+    rec = lambda seq: struct.pack(">III6i", seq & 0xFFFFFFFF, seq & 0xFFFFFFFF, 0, *[seq % 1000] * 6)  # noqa: E731
+    try:
+        _, host = box.recvfrom(64)
+        seq = 0xFFFFFFF0             # through the uint32 wrap
+        for tick in range(12):
+            if tick % 2:
+                box.sendto(b"".join(rec(seq + i) for i in range(4)), host)     # buffered: 4 per datagram
+            else:
+                for i in range(4):
+                    box.sendto(rec(seq + i), host)
+            seq += 4
+            time.sleep(0.01)
+            c.read()
+            assert not c.flags & GAP and c.gaps == 0, tick
+            assert c.seq == (seq - 1) & 0xFFFFFFFF
+        for i in range(4):
+            if i != 1:                   # one record lost
+                box.sendto(rec(seq + i), host)
+        time.sleep(0.01)
+        c.read()
+        assert c.flags & GAP and c.gaps == 1
+    finally:
+        c.close()
+        box.close()
 
 
 def test_position_constraint_over_fri(tmp_path):

@@ -13,7 +13,9 @@ last good wrench and sets :attr:`flags`:
 
 * ``STATUS``: the record's status word is nonzero (saturation, threshold, errors);
 * ``STALE``: no new rdt_sequence for ``stale_ticks`` reads;
-* ``GAP``: rdt_sequence jumped (lost datagrams), counted in ``gaps``;
+* ``GAP``: rdt_sequence jumped (lost datagrams), counted in ``gaps``.  Continuity is checked
+  record to record as they are received (every record of every datagram, also the ones a read
+  discards), so a box streaming faster than the host reads is no gap;
 * ``NO_DATA``: no record yet.
 
 ``tare(samples, rest)``: at rest, the mean of ``samples`` records becomes the bias, so that the
@@ -67,6 +69,7 @@ class RdtClient:
         self.status = 0
         self.records = self.gaps = self.stale = self.foreign = self.status_records = 0
         self._same = 0
+        self._rx_seq = None             # rdt_sequence of the last record received (read or not)
         self._last_rx = time.monotonic()
         self._start_sent = 0.0
         self.start()
@@ -85,7 +88,8 @@ class RdtClient:
             self.sock = None
 
     def _drain(self):
-        newest = None
+        """(the newest record, whether rdt_sequence jumped among the records received)."""
+        newest, gap = None, False
         while True:
             try:
                 data, src = self.sock.recvfrom(4096)
@@ -97,16 +101,24 @@ class RdtClient:
                 self.foreign += 1
                 continue
             n = len(data) // RECORD.size
-            if n == 0:
-                continue
-            newest = data[(n - 1) * RECORD.size: n * RECORD.size]     # buffered mode: the last record
-        return newest
+            for i in range(n):                  # buffered mode: several records per datagram
+                rs = RECORD.unpack_from(data, i * RECORD.size)[0]
+                if self._rx_seq is not None:
+                    step = (rs - self._rx_seq) & 0xFFFFFFFF
+                    if step >= 0x80000000:      # older than one received (reordered): not newer
+                        continue
+                    if step > 1:
+                        self.gaps += 1
+                        gap = True
+                self._rx_seq = rs
+                newest = data[i * RECORD.size: (i + 1) * RECORD.size]
+        return newest, gap
 
     def read(self) -> np.ndarray:
         """The newest wrench [N; N m] (sensor frame, bias removed); flags say its health."""
-        rec = self._drain()
+        rec, gap = self._drain()
         now = time.monotonic()
-        flags = 0
+        flags = GAP if gap else 0
         if rec is None:
             self._same += 1
             if self.seq is None:
@@ -120,15 +132,10 @@ class RdtClient:
                     pass
         else:
             rs, _, status, counts = parse_record(rec)
-            if self.seq is not None:
-                step = (rs - self.seq) & 0xFFFFFFFF
-                if step == 0:
-                    self._same += 1
-                    if self._same >= self.stale_ticks:
-                        flags |= STALE
-                elif step > 1:
-                    self.gaps += 1
-                    flags |= GAP
+            if self.seq is not None and rs == self.seq:    # the same record again
+                self._same += 1
+                if self._same >= self.stale_ticks:
+                    flags |= STALE
             if self.seq is None or rs != self.seq:
                 self._same = 0
                 self._last_rx = now
