@@ -253,6 +253,27 @@ def test_rdt_client_flags():
         other.close()
 
 
+def test_faulted_ft_falls_back_to_the_external_torque_wrench(tmp_path):
+    """RDT: a nonzero status is a sensor fault flag for the controller.  From t = 1 s the box
+    reports a fault (and saturated counts, 2000 N): the driver flags each tick (ft_flags),
+    takes the externalTorque wrench instead, and the run goes on to the end of the session."""
+    from mpic.drivers.rdt import STATUS
+    ft_port = free_port()
+    code, out, scode, sout, drv_log, _ = session(
+        tmp_path, ["--duration", "2.5", "--ft-port", str(ft_port), "--ft-status-at", "1.0"],
+        ["--controller", "ic", "--duration", "10", "--ft-host", "127.0.0.1", "--ft-port", str(ft_port),
+         "--ft-counts", "1000000,1000000"])
+    assert code == 0, out + sout
+    dh, d = read_csv(drv_log)
+    flags = d[:, dh.index("ft_flags")].astype(int)
+    n_fault = int(np.sum(flags & STATUS != 0))
+    assert n_fault > 100 and np.all(flags[:50] == 0), flags
+    f = d[:, [dh.index(c) for c in ("f_x", "f_y", "f_z")]]
+    assert np.abs(f).max() < 5.0          # the faulted counts never reach the controller
+    ft_line = [ln for ln in out.splitlines() if ln.startswith("F/T:")][0]
+    assert f"{n_fault} ticks on the externalTorque wrench" in ft_line, ft_line
+
+
 def test_rdt_gap_only_on_a_real_jump_when_the_box_streams_faster():
     """RDT: rdt_sequence +1 per record sent; a host reading the latest record each tick discards
     older ones.  Four records per read (single and buffered datagrams) are no gap; one record

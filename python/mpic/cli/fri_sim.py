@@ -39,6 +39,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--fault-at", default="0", help="[s] when --loss and --delay-ms start (default 0)")
     ap.add_argument("--end-at", default=None, help="fault: end the session (IDLE) at this time [s]")
     ap.add_argument("--silence-at", default=None, help="fault: send nothing from this time on [s]")
+    ap.add_argument("--ft-status-at", default=None, help="fault: RDT records with a nonzero status word "
+                                                         "(and saturated counts) from this time on [s]")
     ap.add_argument("--rt-priority", default="0", help="SCHED_FIFO priority 1..99 of the simulator (0 = off)")
     ap.add_argument("--seed", default="0", help="random seed of the loss fault")
 
@@ -104,7 +106,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                      corrupt=num("--corrupt", a.corrupt, 0.0),
                      quality_window=integer("--quality-window", a.quality_window, 1),
                      quality_misses=misses, poor_after=integer("--poor-after", a.poor_after, 1),
-                     bind_fallback=defaulted)
+                     bind_fallback=defaulted, ft_status_at=num("--ft-status-at", a.ft_status_at, 0.0, True))
     except (ValueError, OSError) as e:
         print(f"mpic fri-sim: error: {e}", file=sys.stderr)
         return 2

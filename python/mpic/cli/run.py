@@ -361,7 +361,8 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
               f"{q['foreign']} from other sources dropped"
               + (f" ({', '.join(q['foreign_sources'])})" if q["foreign"] else ""), flush=True)
     if ft is not None:
-        print(f"F/T: {ft.summary()}", flush=True)
+        print(f"F/T: {ft.summary()}; {q.get('ft_fallback', 0)} ticks on the externalTorque wrench "
+              f"(F/T faulted or stale)", flush=True)
     line = f"mpic run: {st.end}" + (f" (exit {st.exit_code})" if st.exit_code else "")
     print(line, file=sys.stderr if st.exit_code else sys.stdout, flush=True)
     return st.exit_code

@@ -20,7 +20,11 @@ Per answered datagram (every ``receiveMultiplier``-th, period dt = sendPeriod x 
 2. wrench: an F/T sensor when given (``ft``: an object with ``read() -> (6,)``, the wrench the
    tool exerts on the environment, world axes, about the ee point), else the fallback
    f = -(J^T)^+ tau_ext from FRI's externalTorque, with J of the previous step (tau_ext taken as
-   the environment's torque on the joints, J^T F_env; f_ext = -F_env), else zero;
+   the environment's torque on the joints, J^T F_env; f_ext = -F_env), else zero.  An F/T
+   reading flagged faulted or stale (the RDT client's ``STATUS``, ``STALE`` or ``NO_DATA``) is
+   not used: that tick takes the externalTorque wrench instead (counted, ``ft_fallback``); the
+   flags of every tick are logged (``ft_flags``); a sequence ``GAP`` alone (records lost, the
+   reading fresh) keeps the reading;
 3. the C++ step of :class:`mpic.ArmController`: IC / MPIC, eqs. 1-4 **without G** (the iiwa
    compensates gravity itself, with the load data of the Sunrise application:
    ``robot_adds_gravity``), the iiwa 14 torque limits and a torque-rate limit on the last
@@ -80,6 +84,9 @@ QUALITIES = ("POOR", "FAIR", "GOOD", "EXCELLENT")
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
 EXIT_CODES = {"ended": 0, "duration": 0, "safety": 1, "error": 1, "timeout": 3, "silence": 4, "quality": 5}
 FRI_COLUMNS = ["fri_state", "fri_quality"]
+#: RDT client flags (mpic.drivers.rdt) on which the F/T reading is replaced by the externalTorque
+#: wrench: STATUS (nonzero status word), STALE, NO_DATA
+FT_FAULT = 1 | 2 | 8
 #: [s] the steps brake this long after a malformed datagram (which is never answered)
 MALFORMED_BRAKE = 0.02
 
@@ -382,7 +389,11 @@ class IiwaDriver(Driver):
             return self._zero6
         if src == "ft":      # sensor frame, robot on tool -> f_ext (tool weight added back)
             w = np.asarray(self.ft.read(), float).reshape(6)
-            return self.arm_controller.sensor_wrench(q, w)[0]
+            flags = int(getattr(self.ft, "flags", 0))
+            self.ft_flags = flags
+            if not flags & FT_FAULT:
+                return self.arm_controller.sensor_wrench(q, w)[0]
+            self.ft_fallback += 1       # a faulted / stale sensor: the robot's external torque instead
         # f_ext = -(J^T)^+ tau_ext, with J of the previous step (C++, in place)
         _core.fri.wrench_from_joint_torque(self.arm_controller, tau_ext, self._f)
         return self._f
@@ -396,6 +407,7 @@ class IiwaDriver(Driver):
         stats = RunStats()
         self.stats = stats
         self.send_errors, self.last_send_error = 0, ""
+        self.ft_flags = self.ft_fallback = 0
         w0 = time.perf_counter()
         log = None
         restore = set_realtime_priority(self.rt_priority, self.say)
@@ -423,19 +435,21 @@ class IiwaDriver(Driver):
             if log is not None:
                 log.close()
         stats.ok = stats.exit_code == 0
-        stats.quirks = {"foreign": self.foreign, "foreign_sources": sorted(self.foreign_sources),
+        stats.quirks = {"foreign": self.foreign, "ft_fallback": self.ft_fallback, "foreign_sources": sorted(self.foreign_sources),
                         "fri": dict(self.client.counters), "version": self.client.version,
                         "send_errors": self.send_errors}
         return log, stats
 
     def _columns(self):
         vi = [] if getattr(self, "variable_impedance", None) is None else list(IMPEDANCE_COLUMNS)
-        return COLUMNS + ["compute_time"] + FRI_COLUMNS + vi
+        ft = ["ft_flags"] if self.wrench == "ft" else []
+        return COLUMNS + ["compute_time"] + FRI_COLUMNS + ft + vi
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
         client, st = self.client, self._state
         LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
         LS, LQL = log.index["fri_state"], log.index["fri_quality"]
+        LFT = log.index.get("ft_flags")
         vi = self.variable_impedance
         if vi is not None:
             i0 = log.index[IMPEDANCE_COLUMNS[0]]
@@ -555,6 +569,8 @@ class IiwaDriver(Driver):
             row[LDQ] = 0.0 if q_last is None else (st.q - q_last) / dt    # finite difference (FRI sends no q')
             q_last = row[LQ]
             row[LC], row[LS], row[LQL] = compute, s, qual
+            if LFT is not None:
+                row[LFT] = self.ft_flags
             if vi is not None:
                 row[LVI] = vi.row
             stats.max_compute = max(stats.max_compute, compute)

@@ -37,7 +37,8 @@ What it models (the robot controller is closed; these are the simulator's docume
 * **Faults**: ``loss`` (probability of dropping each datagram, both directions), ``delay_ms``
   (extra latency of every monitoring datagram), ``corrupt`` (probability of one flipped bit in a
   monitoring datagram), all from ``fault_at`` s on; ``end_at`` (IDLE
-  at that time), ``silence_at`` (nothing sent from then on).
+  at that time), ``silence_at`` (nothing sent from then on); ``ft_status_at`` (the RDT records
+  carry a nonzero status word and saturated counts from then on).
 
 Log (``log``, CSV): ``t, session_state, quality, q1..q7, tau_cmd1..tau_cmd7`` (the torques
 received), one row per cycle.
@@ -121,7 +122,8 @@ class FriSim:
                  wait_answers: int = 10, position_tolerance: float = 0.1, seed: int = 0, q0=None,
                  model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None,
                  quality_window: int = QUALITY_WINDOW, quality_misses=QUALITY_MISSES,
-                 poor_after: int = MISSED_IN_A_ROW, bind_fallback: bool = False):
+                 poor_after: int = MISSED_IN_A_ROW, bind_fallback: bool = False,
+                 ft_status_at: float | None = None):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -144,7 +146,8 @@ class FriSim:
         if not (isinstance(poor_after, int) and poor_after >= 1):
             raise ValueError(f"poor_after={poor_after!r}: expected an integer >= 1 (missed answers in a row)")
         self.quality_window, self.quality_misses, self.poor_after = quality_window, qm, poor_after
-        self.bind_fallback = bool(bind_fallback)     # the port was a default: an ephemeral one if taken
+        self.bind_fallback = bool(bind_fallback)
+        self.ft_status_at = ft_status_at             # fault: RDT records with a nonzero status from then     # the port was a default: an ephemeral one if taken
         self.client, self.bind = tuple(client), tuple(bind)
         # resolved once here (no name lookup in the loop); answers are accepted from this IP only
         self.client_ip = socket.gethostbyname(self.client[0])
@@ -417,7 +420,10 @@ class FriSim:
                         fa, ta = self.ft_adr
                         w = np.r_[d.sensordata[fa:fa + 3] * self.cpf, d.sensordata[ta:ta + 3] * self.cpt]
                         rdt_seq += 1
-                        rec = struct.pack(">III6i", rdt_seq & 0xFFFFFFFF, ft_seq & 0xFFFFFFFF, 0,
+                        status = 0
+                        if self.ft_status_at is not None and t >= self.ft_status_at:
+                            status, w = 0x00010000, np.full(6, 2e9)   # a faulted box: saturated counts
+                        rec = struct.pack(">III6i", rdt_seq & 0xFFFFFFFF, ft_seq & 0xFFFFFFFF, status,
                                           *np.clip(np.round(w), -2**31, 2**31 - 1).astype(np.int64))
                         try:
                             ft_sock.sendto(rec, ft_dest)
