@@ -358,6 +358,40 @@ def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
     assert malformed > 5 and "CRC-32 mismatch" in line, line
 
 
+@pytest.mark.parametrize("kind,error", [("nan", "non-finite value"), ("id", "wrong message identifier"),
+                                        ("truncate", "2.7 frame length does not fit the datagram")])
+def test_each_malformed_kind_is_counted_and_the_steps_brake(tmp_path, kind, error):
+    """Issue: a malformed datagram never throws; it is counted and flagged and the step brakes.
+    2 % of the robot's datagrams malformed from t = 0.8 s (valid 2.7 frames around a NaN angle or
+    a wrong id, or cut in half): counted under their kind, never answered, braking ticks in the
+    log's status column (none before the fault), and the run ends with the robot."""
+    from mpic.controllers import STATUS_BRAKE
+    code, out, scode, sout, drv_log, _ = session(
+        tmp_path, ["--duration", "2.5", "--corrupt", "0.02", "--corrupt-kind", kind, "--fault-at", "0.8",
+                   "--late-tolerance", "2", "--seed", "1"],
+        ["--controller", "ic", "--duration", "10"])
+    assert code == 0, out + sout
+    line = [ln for ln in out.splitlines() if ln.startswith("FRI 2.7:")][0]
+    malformed = int(line.split(",")[1].split()[0])
+    assert malformed > 5 and error in line, line
+    dh, d = read_csv(drv_log)
+    t, status = d[:, 0], d[:, dh.index("status")]
+    braking = status == STATUS_BRAKE
+    assert braking.sum() >= malformed and not np.any(braking[t < 0.2]), (braking.sum(), malformed)
+
+
+def test_malformed_stream_stops_within_a_second(tmp_path):
+    """Every datagram malformed from t = 1.2 s: the driver stops within a second, exit 4, one line
+    that says the datagrams turned malformed, and keeps its log."""
+    code, out, *_ = session(tmp_path, ["--duration", "4", "--corrupt", "0.9999", "--corrupt-kind", "nan",
+                                       "--fault-at", "1.2"], ["--controller", "ic", "--duration", "10"])
+    assert code == 4, out
+    last = [ln for ln in out.splitlines() if ln.startswith("mpic run:")]
+    assert len(last) == 1 and "turned malformed" in last[0] and "non-finite value" in last[0], out
+    dh, d = read_csv(tmp_path / "run.csv")
+    assert len(d) > 0
+
+
 def test_cpp_tick_equals_the_python_step():
     """fri.active_step (one C++ call) sends the torques of the Python path (wrench from
     externalTorque through J, ArmController step, answer), datagram for datagram."""

@@ -39,6 +39,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--fault-at", default="0", help="[s] when --loss and --delay-ms start (default 0)")
     ap.add_argument("--end-at", default=None, help="fault: end the session (IDLE) at this time [s]")
     ap.add_argument("--silence-at", default=None, help="fault: send nothing from this time on [s]")
+    ap.add_argument("--corrupt-kind", default="bit", choices=("bit", "nan", "id", "truncate"),
+                    help="what --corrupt does: one flipped bit (default), a NaN joint angle, a wrong message "
+                         "identifier, the datagram cut in half (valid 2.7 frames otherwise)")
     ap.add_argument("--ft-status-at", default=None, help="fault: RDT records with a nonzero status word "
                                                          "(and saturated counts) from this time on [s]")
     ap.add_argument("--rt-priority", default="0", help="SCHED_FIFO priority 1..99 of the simulator (0 = off)")
@@ -106,7 +109,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                      corrupt=num("--corrupt", a.corrupt, 0.0),
                      quality_window=integer("--quality-window", a.quality_window, 1),
                      quality_misses=misses, poor_after=integer("--poor-after", a.poor_after, 1),
-                     bind_fallback=defaulted, ft_status_at=num("--ft-status-at", a.ft_status_at, 0.0, True))
+                     bind_fallback=defaulted, corrupt_kind=a.corrupt_kind, ft_status_at=num("--ft-status-at", a.ft_status_at, 0.0, True))
     except (ValueError, OSError) as e:
         print(f"mpic fri-sim: error: {e}", file=sys.stderr)
         return 2

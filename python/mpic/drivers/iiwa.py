@@ -41,7 +41,8 @@ End of a run (``RunStats.end``, ``exit_code``):
   answering: the Sunrise application ends the FRI motion);
 * 1: the robot left commanding with a safety stop, or the controller failed;
 * 3: no datagram from the robot within ``timeout`` (waiting for the session);
-* 4: the robot went silent while commanding (no valid datagram for ``silence``);
+* 4: the robot went silent while commanding (no valid datagram for ``silence``; the line says
+  when malformed datagrams were arriving instead);
 * 5: the connection quality dropped to POOR while commanding.
 
 A malformed datagram (short, wrong id, bad protobuf, CRC mismatch, NaN, ...) is never answered:
@@ -486,12 +487,18 @@ class IiwaDriver(Driver):
                 tc = self.t_rx            # receive -> decode -> step -> encode -> send
                 if result is None:
                     if mono() - last_rx >= wait:
-                        if commanding:
+                        bad = client.counters["malformed_in_a_row"]
+                        why = (f" ({bad} malformed datagrams in a row, last: {client.last_error})" if bad else "")
+                        if commanding and bad:
+                            stats.end = (f"the robot's datagrams turned malformed: no valid FRI datagram for {wait:g} s "
+                                         f"while {SESSION_STATES[client.session_state]}{why}")
+                            stats.exit_code = EXIT_CODES["silence"]
+                        elif commanding:
                             stats.end = (f"the robot went silent: no valid FRI datagram for {wait:g} s while "
                                          f"{SESSION_STATES[client.session_state]}")
                             stats.exit_code = EXIT_CODES["silence"]
                         else:
-                            stats.end = f"no FRI datagram for {wait:g} s (waiting for commanding)"
+                            stats.end = f"no valid FRI datagram for {wait:g} s (waiting for commanding){why}"
                             stats.exit_code = EXIT_CODES["timeout"]
                         return
                     continue

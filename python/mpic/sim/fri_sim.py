@@ -51,6 +51,7 @@ import random
 import socket
 import struct
 import time
+import zlib
 from collections import deque
 from dataclasses import dataclass
 
@@ -75,6 +76,19 @@ MISSED_IN_A_ROW = 10
 JOINT_LIMIT_MARGIN = math.radians(1.0)
 TORQUE = 3
 RDT_HEADER = 0x1234
+#: kinds of the ``corrupt`` fault: one flipped bit (2.7: the CRC catches it), a NaN joint angle,
+#: a wrong message identifier, the datagram cut in half (2.7 frames re-framed with a valid CRC)
+CORRUPT_KINDS = ("bit", "nan", "id", "truncate")
+
+
+def _varint(v: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = v & 0x7F
+        v >>= 7
+        out.append(b | (0x80 if v else 0))
+        if not v:
+            return bytes(out)
 
 
 def parse_address(text: str, default_port: int | None = None) -> tuple[str, int]:
@@ -123,7 +137,7 @@ class FriSim:
                  model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None,
                  quality_window: int = QUALITY_WINDOW, quality_misses=QUALITY_MISSES,
                  poor_after: int = MISSED_IN_A_ROW, bind_fallback: bool = False,
-                 ft_status_at: float | None = None):
+                 ft_status_at: float | None = None, corrupt_kind: str = "bit"):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -165,6 +179,9 @@ class FriSim:
         if not 0.0 <= corrupt < 1.0:
             raise ValueError(f"corrupt={corrupt!r}: expected a probability in [0, 1)")
         self.corrupt = float(corrupt)
+        if corrupt_kind not in CORRUPT_KINDS:
+            raise ValueError(f"corrupt_kind={corrupt_kind!r}: expected one of {', '.join(CORRUPT_KINDS)}")
+        self.corrupt_kind = corrupt_kind
         self.command_after, self.wait_answers = float(command_after), int(wait_answers)
         self.tol = float(position_tolerance)
         self.rng = random.Random(seed)
@@ -379,10 +396,7 @@ class FriSim:
                 msg = self._message(seq, state, quality, safety, tau_cmd)
                 payload = fri.encode_monitoring(msg, version)
                 if self.corrupt and t >= self.fault_at and self.rng.random() < self.corrupt:
-                    b = bytearray(payload)           # one flipped bit: a malformed datagram
-                    i = self.rng.randrange(len(b))
-                    b[i] ^= 1 << self.rng.randrange(8)
-                    payload = bytes(b)
+                    payload = self._corrupt(payload, msg)
                 if state != IDLE:
                     nonidle += 1
                     if nonidle % self.mult == 0:
@@ -450,6 +464,31 @@ class FriSim:
                  f"({st.on_time} on time, {st.missed} missed), {st.overruns} overruns, highest state {STATES[st.max_state]}"
                  + (f"; stop: {st.stop}" if st.stop else "") + f"; end: {st.end}")
         return st
+
+    def _corrupt(self, payload: bytes, msg) -> bytes:
+        """A malformed datagram of ``corrupt_kind`` made from a valid one."""
+        kind = self.corrupt_kind
+        if kind == "bit":
+            b = bytearray(payload)
+            i = self.rng.randrange(len(b))
+            b[i] ^= 1 << self.rng.randrange(8)
+            return bytes(b)
+        framed = self.version == "2.7"
+        body = payload[4:-4] if framed else payload
+        if kind == "nan":           # the first measured joint angle (an unpacked double) -> NaN
+            x = struct.pack("<d", msg["monitorData"]["measuredJointPosition"]["value"][0])
+            i = body.find(x)
+            body = body[:i] + struct.pack("<d", float("nan")) + body[i + 8:] if i >= 0 else body
+        elif kind == "id":          # messageIdentifier 0x245142 -> 0x245143 (same varint length)
+            old = bytes([0x08]) + _varint(fri.MONITOR_MESSAGE_ID)
+            body = body.replace(old, bytes([0x08]) + _varint(fri.MONITOR_MESSAGE_ID + 1), 1)
+        else:                       # truncate: the first half
+            if framed:
+                return payload[:len(payload) // 2]
+            body = body[:len(body) // 2]
+        if framed:
+            return struct.pack("<I", len(body)) + body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
+        return body
 
     def _stop(self, reason, t):
         self.stats.stop = f"t={t:.3f} s: {reason}"
