@@ -99,6 +99,7 @@ void put_timestamp(Writer& w, int field, const TimeStamp& t) noexcept {
 void put_cartesian(Writer& w, int field, const CartesianVector& c) noexcept {
   if (!c.has) return;
   auto* s = w.begin(field);
+  if (c.count < 0 || c.count > 6) w.ok = false;  // an error, never a clamp
   w.packed_doubles(1, c.element, c.count < 0 ? 0 : (c.count > 6 ? 6 : c.count));
   w.finish(s);
 }
@@ -106,8 +107,9 @@ void put_cartesian(Writer& w, int field, const CartesianVector& c) noexcept {
 void put_transformation(Writer& w, int field, const Transformation& t, int cap) noexcept {
   auto* s = w.begin(field);
   w.str(1, t.name);
-  if (t.count > cap) w.ok = false;
-  w.packed_doubles(2, t.value, t.count);
+  if (t.count < 0 || t.count > cap) w.ok = false;  // an error; never read past value[12]
+  const int n = t.count < 0 ? 0 : (t.count > cap ? cap : t.count);
+  w.packed_doubles(2, t.value, n);
   put_timestamp(w, 3, t.timestamp);
   w.finish(s);
 }

@@ -335,3 +335,46 @@ TEST(FriClient, AbsentMultiplierAbsentConnectionInfoAndIdleMidSession) {
     EXPECT_EQ(answered, 2);
   }
 }
+
+// An over-cap array count is an encode error (0 bytes), never a read past the array or a clamp.
+TEST(FriCodec, OverCapCountsAreEncodeErrors) {
+  std::mt19937_64 rng(24);
+  std::uint8_t b[fri::kMaxDatagram];
+  for (fri::Version v : {fri::Version::k1x, fri::Version::k25, fri::Version::k27}) {
+    fri::MonitoringMessage m = random_monitoring(rng, v, fri::MONITORING_READY);
+    m.requested_transformation_count = 1;
+    m.requested_transformations[0].count = fri::schema2(v) ? 7 : 12;
+    EXPECT_GT(fri::encode_monitoring(m, v, b, sizeof b), 0u);
+    m.requested_transformations[0].count = 1000;
+    EXPECT_EQ(fri::encode_monitoring(m, v, b, sizeof b), 0u);
+    m.requested_transformations[0].count = -1;
+    EXPECT_EQ(fri::encode_monitoring(m, v, b, sizeof b), 0u);
+  }
+  fri::MonitoringMessage m = random_monitoring(rng, fri::Version::k27, fri::MONITORING_READY);
+  m.monitor_data.external_force.count = 7;
+  EXPECT_EQ(fri::encode_monitoring(m, fri::Version::k27, b, sizeof b), 0u);
+}
+
+// FRI §8: the robot's sequenceCounter is a uint32 that wraps; the answer reflects it across the
+// wrap and the receive multiplier keeps its rhythm.
+TEST(FriClient, RobotCounterWrapIsReflected) {
+  std::mt19937_64 rng(25);
+  fri::Client c(fri::VersionMode::k27);
+  std::uint8_t b[fri::kMaxDatagram], out[fri::kMaxDatagram];
+  fri::MonitoringMessage m = random_monitoring(rng, fri::Version::k27, fri::MONITORING_READY);
+  m.connection_info.receive_multiplier = 2;
+  std::uint32_t seq = 0xFFFFFFFCu;
+  int answers = 0;
+  for (int i = 0; i < 8; ++i, ++seq) {
+    m.header.sequence_counter = seq;
+    std::size_t n = fri::encode_monitoring(m, fri::Version::k27, b, sizeof b);
+    ASSERT_EQ(c.receive(b, n), fri::Error::kOk);
+    ASSERT_EQ(c.answer_due(), i % 2 == 1);
+    if (!c.answer_due()) continue;
+    std::size_t k = c.answer(nullptr, nullptr, out, sizeof out);
+    fri::CommandMessage cm;
+    ASSERT_EQ(fri::decode_command(out, k, fri::Version::k27, cm), fri::Error::kOk);
+    EXPECT_EQ(cm.header.reflected_sequence_counter, seq);
+    EXPECT_EQ(cm.header.sequence_counter, static_cast<std::uint32_t>(answers++));
+  }
+}

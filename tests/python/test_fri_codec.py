@@ -319,7 +319,9 @@ def test_version_detection():
                 assert got == ("2.7", True)
             elif version == "1":
                 has3 = m.HasField("monitorData") and m.monitorData.HasField("commandedJointPosition")
-                if has3:
+                # a matrix of more than 7 values is 1.x too (2.x quaternions hold 7)
+                big = any(len(t.matrix) > 7 for t in m.requestedTransformations)
+                if has3 or big:
                     assert got == ("1", True)
                 else:   # nothing 1.x-specific: undecided
                     assert got[1] is False
@@ -361,3 +363,65 @@ def test_fuzzed_datagrams_through_the_binding():
                         ans = cl.answer(np.ones(7), None)
                         assert fri.decode_command(ans, cl.version)[0] == "ok"
     assert ok > 100
+
+
+def _over_cap(msg) -> bool:
+    """Whether a parsed protobuf message has an array beyond the caps of its schema."""
+    D = msg.DESCRIPTOR
+    for f, v in msg.ListFields():
+        if f.is_repeated and len(v) > CAPS.get((D.name, f.name), 10 ** 9):
+            return True
+        if f.type == f.TYPE_MESSAGE and any(_over_cap(x) for x in (v if f.is_repeated else [v])):
+            return True
+    return False
+
+
+def _as_schema(payload: bytes, version: str, kind: str):
+    """Protobuf's reading of payload under version's schema, unknown fields dropped, or None
+    when a required field of that schema is missing."""
+    m = classes(version)["FRIMonitoringMessage" if kind == "monitoring" else "FRICommandMessage"]()
+    try:
+        m.ParseFromString(payload)
+    except Exception:          # noqa: BLE001 - protobuf: missing required fields
+        return None
+    m.DiscardUnknownFields()
+    return m if m.IsInitialized() else None
+
+
+@pytest.mark.parametrize("kind", ["monitoring", "command"])
+def test_cross_schema_decoding_and_encode_side_filtering(kind):
+    """FRI §2/§3: the schemas tolerate each other (unknown fields skipped).  A message of one
+    schema decoded under another gives protobuf's reading under that schema (an array beyond
+    that schema's cap is an error, as nanopb's), and encoding a dict of one schema under another
+    writes exactly the other schema's fields (e.g. commandedJointPosition only for 1.x,
+    externalForce only for 2.7, endOfMessageData never for 2.7)."""
+    dec = getattr(fri, f"decode_{kind}")
+    enc = getattr(fri, f"encode_{kind}")
+    rng = random.Random(zlib.crc32(f"cross/{kind}".encode()))
+    checked = 0
+    for src in VERSIONS:
+        for dst in VERSIONS:
+            if src == dst:
+                continue
+            for i in range(150):
+                m = random_message(src, kind, rng)
+                if dst == "1" and kind == "monitoring" and m.HasField("ipoData") and m.ipoData.clientCommandMode == 4:
+                    # CARTESIAN_POSE (2.x only): nanopb keeps an enum value unknown to its schema as
+                    # the integer (so does mpic), Google's proto2 runtime drops it: no oracle
+                    continue
+                payload = m.SerializeToString()
+                ref = _as_schema(payload, dst, kind)
+                err, back = dec(wire(dst, payload), dst)
+                if ref is None:
+                    assert err == "missing required field", (src, dst, i, err)
+                    continue
+                if _over_cap(ref):
+                    assert err == "array or string beyond its cap", (src, dst, i, err)
+                    continue
+                assert err == "ok", (src, dst, i, err)
+                assert bits(back) == bits(as_dict(ref)), (src, dst, i)
+                # encode side: the source dict under the destination schema = protobuf's bytes
+                ours = enc(as_dict(m), dst)
+                assert ours == wire(dst, ref.SerializeToString()), (src, dst, i)
+                checked += 1
+    assert checked > 500

@@ -11,6 +11,16 @@
 // beyond its cap, a joint array without exactly 7 values, a wrong message identifier, an
 // out-of-range session state / quality or a non-finite double is an error code, never an
 // exception. Nothing here allocates; every function is noexcept.
+//
+// Intended deviations from the vendor client's decoder (all of them stricter, so that nothing
+// the controller acts on is a guess): a session state or quality out of range (kBadEnum), a
+// JointValues with other than 7 values (kJointCount; the vendor client stores them at a running
+// index and later arrays come out rotated), a non-finite double (kNonFinite) and a known field
+// with the wrong wire type (kProtobuf) are rejected. Trailing bytes after a valid 2.7 frame are
+// accepted, as the frame's own length says where the protobuf ends.
+// Encoder limit: an open sub-message reserves 5 length bytes until it is closed, so a message
+// within about 4 bytes per nesting level (<= 4 levels) of `cap` is refused (0) although it
+// would fit; real messages are 143-475 bytes against the 1500-byte cap.
 #pragma once
 
 #include "mpic/fri/messages.hpp"
