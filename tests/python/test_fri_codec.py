@@ -21,6 +21,7 @@ import random
 import struct
 import zlib
 
+import numpy as np
 import pytest
 
 from mpic import _core
@@ -425,3 +426,49 @@ def test_cross_schema_decoding_and_encode_side_filtering(kind):
                 assert ours == wire(dst, ref.SerializeToString()), (src, dst, i)
                 checked += 1
     assert checked > 500
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_client_answers_equal_a_protobuf_reference_per_state(version):
+    """FRI §7-§8: the client's answer to each state, byte for byte against the answer built with
+    protobuf from the rules: IDLE nothing; MONITORING_* 2.x the header only, 1.x the header and
+    jointPosition = the last commandedJointPosition (zeros before one arrived, kept when absent);
+    COMMANDING_WAIT ipo positions and, in TORQUE mode, zero torques; COMMANDING_ACTIVE ipo
+    positions and the torques given (positions only outside TORQUE mode).  The command counter
+    counts the answers sent; the reflected counter is the triggering datagram's."""
+    C = classes(version)
+    rng = random.Random(zlib.crc32(f"answers/{version}".encode()))
+    for trial in range(40):
+        mode = rng.choice([3, 3, 1])               # TORQUE, or JOINT_POSITION
+        c = fri.FriClient(version, "ipo")
+        sent = 0
+        echo = [0.0] * 7
+        for step in range(12):
+            state = rng.choice([0, 1, 2, 3, 4])
+            m = random_message(version, "monitoring", rng)
+            m.connectionInfo.sessionState = state
+            m.connectionInfo.quality = 3
+            m.connectionInfo.receiveMultiplier = 1
+            if state >= 3:
+                m.ipoData.jointPosition.value[:] = [finite_double(rng) for _ in range(7)]
+                m.ipoData.clientCommandMode = mode
+            if version == "1" and m.HasField("monitorData") and m.monitorData.HasField("commandedJointPosition"):
+                echo = list(m.monitorData.commandedJointPosition.value)
+            assert c.receive(wire(version, m.SerializeToString())) == "ok"
+            tau = [finite_double(rng) for _ in range(7)]
+            got = c.answer(np.asarray(tau), None)
+            if state == 0:
+                assert got == b""
+                continue
+            ref = C["FRICommandMessage"]()
+            ref.header.messageIdentifier = CMD_ID
+            ref.header.sequenceCounter = sent
+            ref.header.reflectedSequenceCounter = m.header.sequenceCounter
+            if state <= 2 and version == "1":
+                ref.commandData.jointPosition.value[:] = echo
+            elif state >= 3:
+                ref.commandData.jointPosition.value[:] = list(m.ipoData.jointPosition.value)
+                if mode == 3:
+                    ref.commandData.jointTorque.value[:] = tau if state == 4 else [0.0] * 7
+            assert got == wire(version, ref.SerializeToString()), (trial, step, state, mode)
+            sent += 1
