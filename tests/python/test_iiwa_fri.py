@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import socket
 import struct
 import subprocess
@@ -438,3 +439,31 @@ def test_cpp_tick_equals_the_python_step():
     assert sent[0] == sent[1]
     err, c = fri.decode_command(sent[0][-1], "2.7")
     assert err == "ok" and np.any(np.abs(c["commandData"]["jointTorque"]["value"]) > 1e-3)
+
+
+def _can_unshare() -> bool:
+    if not (hasattr(os, "geteuid") and os.geteuid() == 0) or not shutil.which("unshare") or not shutil.which("ip"):
+        return False
+    r = subprocess.run(["unshare", "-n", "ip", "link", "set", "lo", "up"], capture_output=True)
+    return r.returncode == 0
+
+
+@pytest.mark.skipif(not _can_unshare(), reason="needs root, unshare and ip (a network namespace of its own)")
+def test_host_given_in_a_network_namespace_of_its_own(tmp_path):
+    """FRI §1, host given: in a network namespace made here, the PC at 192.170.10.1 and the robot
+    at 192.170.10.2 (KUKA's FRI subnet), both on port 30200 as on a real cell: the robot sends
+    from the client's port (fri-sim --bind ADDR), the driver locks onto 192.170.10.2:30200 with
+    no warning, and the session runs to its end."""
+    script = (
+        "set -e; ip link set lo up; ip addr add 192.170.10.1/24 dev lo; ip addr add 192.170.10.2/24 dev lo; "
+        f"{PY} -m mpic.cli run --robot iiwa --fri-bind 192.170.10.1 --fri-host 192.170.10.2 --fri-timeout 10 "
+        f"--controller ic --duration 10 --out {tmp_path / 'run.csv'} {' '.join(RT)} > {tmp_path / 'drv.txt'} 2>&1 & "
+        "D=$!; sleep 1.5; "
+        f"{PY} -m mpic.cli fri-sim --client 192.170.10.1:30200 --bind 192.170.10.2 --duration 1.5 {' '.join(RT)} "
+        f"> {tmp_path / 'sim.txt'} 2>&1; wait $D")
+    r = subprocess.run(["unshare", "-n", "bash", "-c", script], capture_output=True, text=True, timeout=60)
+    out = (tmp_path / "drv.txt").read_text()
+    sim = (tmp_path / "sim.txt").read_text()
+    assert r.returncode == 0, out + sim + r.stderr
+    assert "session from 192.170.10.2:30200:" in out and "warning" not in out + sim, out + sim
+    assert "the robot ended the session" in out, out
