@@ -39,7 +39,14 @@ Error Client::receive(const std::uint8_t* data, std::size_t n) noexcept {
   if (!version_known_ || (!version_sure_ && mode_ == VersionMode::kAuto && !commanded_)) {
     Version v;
     bool sure = false;
-    if (detect_version(data, n, scratch_, v, sure)) {
+    const std::uint8_t* payload = nullptr;
+    std::size_t length = 0;
+    if (unframe(data, n, Version::k27, &payload, &length) == Error::kOk) {
+      // a valid length + CRC-32 frame is 2.7 even when its content fails (a NaN, a bad enum):
+      // the error then names what is wrong, not a generic protobuf error
+      version_ = Version::k27;
+      version_sure_ = version_known_ = true;
+    } else if (detect_version(data, n, scratch_, v, sure)) {
       // an undecided guess is only replaced by a sure one
       if (!version_known_ || sure) {
         version_ = v;

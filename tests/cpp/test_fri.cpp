@@ -6,6 +6,7 @@
 #include <mpic/fri/client.hpp>
 #include <mpic/fri/codec.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -377,4 +378,24 @@ TEST(FriClient, RobotCounterWrapIsReflected) {
     EXPECT_EQ(cm.header.reflected_sequence_counter, seq);
     EXPECT_EQ(cm.header.sequence_counter, static_cast<std::uint32_t>(answers++));
   }
+}
+
+// Auto-detection: a valid 2.7 frame whose content fails (a NaN) is a 2.7 datagram with that
+// error, not an undetectable one.
+TEST(FriClient, AutoDetectionNamesTheErrorOfAValidFrame) {
+  std::mt19937_64 rng(26);
+  fri::Client c(fri::VersionMode::kAuto);
+  std::uint8_t b[fri::kMaxDatagram];
+  fri::MonitoringMessage m = random_monitoring(rng, fri::Version::k27, fri::MONITORING_READY);
+  m.monitor_data.measured_joint_position.value[2] = 0.125;
+  std::size_t n = fri::encode_monitoring(m, fri::Version::k27, b, sizeof b);
+  const double nan = NAN, x = 0.125;
+  std::uint8_t* at = std::search(b, b + n, reinterpret_cast<const std::uint8_t*>(&x),
+                                 reinterpret_cast<const std::uint8_t*>(&x) + 8);
+  ASSERT_NE(at, b + n);
+  std::memcpy(at, &nan, 8);
+  const std::uint32_t len = static_cast<std::uint32_t>(n - 8), crc = fri::crc32(b + 4, len);
+  for (int i = 0; i < 4; ++i) b[4 + len + i] = static_cast<std::uint8_t>(crc >> (8 * i));
+  EXPECT_EQ(c.receive(b, n), fri::Error::kNonFinite);
+  EXPECT_EQ(c.version(), fri::Version::k27);
 }
