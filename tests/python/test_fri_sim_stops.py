@@ -115,3 +115,17 @@ def test_one_lost_datagram_under_a_receive_multiplier(mult):
     assert np.all(after[after != 0] == 4), out      # commanding until the session ends
     missed = int(re.search(r"\((\d+) on time, (\d+) missed\)", out).group(2))
     assert missed <= 3, out
+
+
+def test_quality_policy_is_configurable():
+    """FRI §11: the thresholds are unknown, so they are options.  A strict policy (POOR after one
+    missed answer) ends commanding on the first lost datagram; the default tolerates it."""
+    from mpic.sim.fri_sim import FriSim
+    with pytest.raises(ValueError, match="quality_misses"):
+        FriSim(quality_misses=(5, 1, 2))
+    with pytest.raises(ValueError, match="poor_after"):
+        FriSim(poor_after=0)
+    states, safety, answers, out = run_client(["--duration", "2", "--poor-after", "1"], tau=np.zeros(7), drop=(500,))
+    assert "connection quality POOR while commanding" in out, out
+    states, safety, answers, out = run_client(["--duration", "2"], tau=np.zeros(7), drop=(500,))
+    assert "POOR" not in out, out
