@@ -81,8 +81,11 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         ap.error(f"--client/--bind: {e}")
     try:
         misses = tuple(int(x) for x in a.quality_misses.split(","))
+        if len(misses) != 3 or not 0 <= misses[0] <= misses[1] <= misses[2]:
+            raise ValueError
     except ValueError:
-        ap.error(f"--quality-misses={a.quality_misses!r}: expected three integers E,G,F")
+        ap.error(f"--quality-misses={a.quality_misses!r}: expected three integers 0 <= E <= G <= F "
+                 "(most missed answers for EXCELLENT, GOOD, FAIR)")
     if a.fri_version not in ("1.15", "1", "2.5", "2.7"):
         ap.error(f"--fri-version={a.fri_version!r}: expected 1.15, 2.5 or 2.7")
     period = integer("--period-ms", a.period_ms, 1, 5)
