@@ -615,6 +615,7 @@ void bind_fri(nb::module_& mod) {
       })
       .def_prop_ro("version_sure", [](const PyClient& s) { return s.c.version_sure(); })
       .def_prop_ro("sequence_counter", [](const PyClient& s) { return s.c.sequence_counter(); })
+      .def_prop_ro("robot_sequence_counter", [](const PyClient& s) { return s.c.robot_sequence_counter(); })
       .def_prop_ro("sample_time", [](const PyClient& s) { return s.c.sample_time(); })
       .def_prop_ro("receive_multiplier", [](const PyClient& s) { return s.c.receive_multiplier(); })
       .def_prop_ro("torque_mode", [](const PyClient& s) { return s.c.torque_mode(); })

@@ -145,6 +145,31 @@ def test_rare_packet_loss_under_a_receive_multiplier(tmp_path):
     assert "POOR" not in sout and "the robot ended the session" in out, out + sout
 
 
+def test_lost_datagrams_are_time_gaps_for_the_velocity_estimate(tmp_path):
+    """FRI sends no joint velocity: the arm controller estimates it from q.  A lost datagram
+    (5 % loss) is a gap of two send periods on the robot's clock (its sequence counter); the
+    estimate must use the real elapsed time, so MPIC's 40 mm/s bound holds in the estimate the
+    controller acts on and in the arm's true velocity (forward kinematics of the robot's log)."""
+    from mpic.drivers.iiwa import iiwa_arm_model
+    code, out, scode, sout, drv_log, sim_log = session(
+        tmp_path, ["--duration", "3", "--loss", "0.05", "--fault-at", "0.8", "--seed", "2"],
+        ["--controller", "mpic", "--duration", "10"])
+    assert code == 0, out + sout
+    bound = 0.04 * 1.1 + 2e-3
+    dh, d = read_csv(drv_log)
+    v = d[:, [dh.index(c) for c in ("v_x", "v_y", "v_z")]]
+    assert np.abs(v).max() <= bound, f"estimated peak {np.abs(v).max() * 1e3:.1f} mm/s"
+    sh, s = read_csv(sim_log)
+    arm = iiwa_arm_model()
+    q = s[:, [sh.index(f"q{i}") for i in range(1, 8)]]
+    P = np.array([arm.frame_placement(x)[1] for x in q])
+    vt = np.diff(P, axis=0) / np.diff(s[:, 0])[:, None]
+    k = 5                                                  # 10 ms means (finite-difference noise)
+    vt = np.array([vt[i:i + k].mean(axis=0) for i in range(len(vt) - k)])
+    active = s[1:len(vt) + 1, sh.index("session_state")] == 4
+    assert np.abs(vt[active]).max() <= bound, f"true peak {np.abs(vt[active]).max() * 1e3:.1f} mm/s"
+
+
 def test_session_ended_mid_run_exits_zero(tmp_path):
     code, out, *_ = session(tmp_path, ["--duration", "5", "--end-at", "1.0"],
                             ["--controller", "ic", "--duration", "10"])

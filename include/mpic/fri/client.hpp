@@ -78,6 +78,8 @@ class Client {
   VersionMode mode() const noexcept { return mode_; }
   Error last_error() const noexcept { return last_error_; }
   std::uint32_t sequence_counter() const noexcept { return seq_; }  ///< of the next answer
+  /// header.sequenceCounter of the last accepted monitoring datagram (the robot's clock in send periods)
+  std::uint32_t robot_sequence_counter() const noexcept { return msg_.header.sequence_counter; }
   double sample_time() const noexcept;  ///< sendPeriod [s] (0 when not reported)
   std::uint32_t receive_multiplier() const noexcept { return msg_.connection_info.receive_multiplier; }
   bool torque_mode() const noexcept;    ///< ipoData.clientCommandMode is TORQUE (or absent)

@@ -320,8 +320,10 @@ class IiwaDriver(Driver):
         else:
             raise ValueError(f"controller={spec!r}: expected 'mpic', 'ic' or a mpic.MPIC")
         self.horizon = int(spec.horizon) if inner is not None else 1
+        # time from the robot's sequence counter: a lost datagram is a time gap, and the
+        # velocity estimate restarts over the real elapsed time (not one dt)
         kw = dict(robot_adds_gravity=True, max_torque_rate=self.max_torque_rate,
-                  velocity_cutoff=self.velocity_cutoff, max_time_gap=float("inf"))
+                  velocity_cutoff=self.velocity_cutoff, max_time_gap=1.5 * dt)
         kw.update(self.arm_settings)
         self.arm_controller = _core.ArmController(self.arm, imp, dt=dt, controller=inner, **kw)
         self.variable_impedance = None
@@ -473,6 +475,8 @@ class IiwaDriver(Driver):
         brake_until = 0             # braking after a malformed datagram, up to this tick
         v_last = q_last = None
         dt = self.dt
+        mult = max(1, int(round(dt / client.sample_time))) if client.sample_time > 0 else 1
+        seq0, prev_tick = None, -1
         last_rx = mono()
         first = True
         result = "ok"               # the first datagram was accepted in connect()
@@ -544,11 +548,20 @@ class IiwaDriver(Driver):
                 self.write(client.answer(None, None))
                 continue
             # ---- COMMANDING_ACTIVE: receive -> decode (done) -> step -> encode -> send
-            t = active_ticks * dt
+            # robot time: the robot's sequence counter since the first COMMANDING_ACTIVE tick,
+            # in control periods (a lost datagram advances it)
+            rseq = client.robot_sequence_counter
+            if seq0 is None:
+                seq0 = rseq
+            tick = (((rseq - seq0) & 0xFFFFFFFF) + mult // 2) // mult
+            if tick <= prev_tick:          # never repeated or backwards (a reordered datagram)
+                tick = prev_tick + 1
+            prev_tick = tick
+            t = tick * dt
             st.t = t
             braking = t_end_brake is not None or active_ticks < brake_until
             if fast:     # the whole tick in one C++ call: wrench, ArmController step, answer
-                P, V, A = self._table.at(active_ticks)
+                P, V, A = self._table.at(tick)
                 datagram, out = active_step(client, self.arm_controller, t, P, V, A, braking, w_given, self._f)
                 f = self._f
                 self.write(datagram)
