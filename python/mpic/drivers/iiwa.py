@@ -16,7 +16,9 @@ an isolated segment (docs/iiwa.md).
 Per answered datagram (every ``receiveMultiplier``-th, period dt = sendPeriod x multiplier):
 
 1. state: measured joint angles (no joint velocity on FRI: the arm controller estimates q' by
-   its filtered derivative, ``velocity_cutoff``, the paper's 50 Hz) and externalTorque;
+   its filtered derivative, ``velocity_cutoff``, the paper's 50 Hz) and externalTorque; the time
+   is the robot's sequence counter since commanding began, so a lost datagram is a time gap (the
+   estimate restarts over the real elapsed time);
 2. wrench: an F/T sensor when given (``ft``: an object with ``read() -> (6,)``, the wrench the
    tool exerts on the environment, world axes, about the ee point), else the fallback
    f = -(J^T)^+ tau_ext from FRI's externalTorque, with J of the previous step (tau_ext taken as
