@@ -325,7 +325,7 @@ class IiwaDriver(Driver):
         # time from the robot's sequence counter: a lost datagram is a time gap, and the
         # velocity estimate restarts over the real elapsed time (not one dt)
         kw = dict(robot_adds_gravity=True, max_torque_rate=self.max_torque_rate,
-                  velocity_cutoff=self.velocity_cutoff, max_time_gap=1.5 * dt)
+                  velocity_cutoff=self.velocity_cutoff, max_time_gap=1.25 * dt)
         kw.update(self.arm_settings)
         self.arm_controller = _core.ArmController(self.arm, imp, dt=dt, controller=inner, **kw)
         self.variable_impedance = None
@@ -477,8 +477,8 @@ class IiwaDriver(Driver):
         brake_until = 0             # braking after a malformed datagram, up to this tick
         v_last = q_last = None
         dt = self.dt
-        mult = max(1, int(round(dt / client.sample_time))) if client.sample_time > 0 else 1
-        seq0, prev_tick = None, -1
+        period = client.sample_time if client.sample_time > 0 else dt
+        seq0, prev_t = None, -1.0
         last_rx = mono()
         first = True
         result = "ok"               # the first datagram was accepted in connect()
@@ -551,15 +551,15 @@ class IiwaDriver(Driver):
                 continue
             # ---- COMMANDING_ACTIVE: receive -> decode (done) -> step -> encode -> send
             # robot time: the robot's sequence counter since the first COMMANDING_ACTIVE tick,
-            # in control periods (a lost datagram advances it)
+            # times the send period (a lost datagram advances it)
             rseq = client.robot_sequence_counter
             if seq0 is None:
                 seq0 = rseq
-            tick = (((rseq - seq0) & 0xFFFFFFFF) + mult // 2) // mult
-            if tick <= prev_tick:          # never repeated or backwards (a reordered datagram)
-                tick = prev_tick + 1
-            prev_tick = tick
-            t = tick * dt
+            t = ((rseq - seq0) & 0xFFFFFFFF) * period     # exact: 1.5 dt after a lost one under N = 2
+            if t <= prev_t:                # never repeated or backwards (a reordered datagram)
+                t = prev_t + dt
+            prev_t = t
+            tick = int(round(t / dt))
             st.t = t
             braking = t_end_brake is not None or active_ticks < brake_until
             if fast:     # the whole tick in one C++ call: wrench, ArmController step, answer
