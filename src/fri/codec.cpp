@@ -99,6 +99,7 @@ void put_timestamp(Writer& w, int field, const TimeStamp& t) noexcept {
 void put_cartesian(Writer& w, int field, const CartesianVector& c) noexcept {
   if (!c.has) return;
   auto* s = w.begin(field);
+  if (c.count < 0 || c.count > 6) w.ok = false;  // an error, never a clamp
   w.packed_doubles(1, c.element, c.count < 0 ? 0 : (c.count > 6 ? 6 : c.count));
   w.finish(s);
 }
@@ -106,8 +107,9 @@ void put_cartesian(Writer& w, int field, const CartesianVector& c) noexcept {
 void put_transformation(Writer& w, int field, const Transformation& t, int cap) noexcept {
   auto* s = w.begin(field);
   w.str(1, t.name);
-  if (t.count > cap) w.ok = false;
-  w.packed_doubles(2, t.value, t.count);
+  if (t.count < 0 || t.count > cap) w.ok = false;  // an error; never read past value[12]
+  const int n = t.count < 0 ? 0 : (t.count > cap ? cap : t.count);
+  w.packed_doubles(2, t.value, n);
   put_timestamp(w, 3, t.timestamp);
   w.finish(s);
 }
@@ -821,7 +823,10 @@ bool detect_version(const std::uint8_t* data, std::size_t n, MonitoringMessage& 
                          scratch.monitor_data.measured_redundancy_information.has ||
                          scratch.ipo_data.cartesian_pose.has || scratch.ipo_data.redundancy_information.has;
   Error e1 = decode_monitoring(data, n, Version::k1x, scratch);
-  const bool v1_fields = scratch.monitor_data.commanded_joint_position.has;
+  bool v1_fields = scratch.monitor_data.commanded_joint_position.has;
+  // a transformation of more than 7 values is a 1.x matrix (2.x quaternion transformations hold 7)
+  for (int i = 0; i < scratch.requested_transformation_count; ++i)
+    if (scratch.requested_transformations[i].count > 7) v1_fields = true;
   if (e1 == Error::kOk && v1_fields && !v2_fields) {
     v = Version::k1x;
     sure = true;

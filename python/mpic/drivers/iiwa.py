@@ -16,11 +16,17 @@ an isolated segment (docs/iiwa.md).
 Per answered datagram (every ``receiveMultiplier``-th, period dt = sendPeriod x multiplier):
 
 1. state: measured joint angles (no joint velocity on FRI: the arm controller estimates q' by
-   its filtered derivative, ``velocity_cutoff``, the paper's 50 Hz) and externalTorque;
+   its filtered derivative, ``velocity_cutoff``, the paper's 50 Hz) and externalTorque; the time
+   is the robot's sequence counter since commanding began, so a lost datagram is a time gap (the
+   estimate restarts over the real elapsed time);
 2. wrench: an F/T sensor when given (``ft``: an object with ``read() -> (6,)``, the wrench the
    tool exerts on the environment, world axes, about the ee point), else the fallback
    f = -(J^T)^+ tau_ext from FRI's externalTorque, with J of the previous step (tau_ext taken as
-   the environment's torque on the joints, J^T F_env; f_ext = -F_env), else zero;
+   the environment's torque on the joints, J^T F_env; f_ext = -F_env), else zero.  An F/T
+   reading flagged faulted or stale (the RDT client's ``STATUS``, ``STALE`` or ``NO_DATA``) is
+   not used: that tick takes the externalTorque wrench instead (counted, ``ft_fallback``); the
+   flags of every tick are logged (``ft_flags``); a sequence ``GAP`` alone (records lost, the
+   reading fresh) keeps the reading;
 3. the C++ step of :class:`mpic.ArmController`: IC / MPIC, eqs. 1-4 **without G** (the iiwa
    compensates gravity itself, with the load data of the Sunrise application:
    ``robot_adds_gravity``), the iiwa 14 torque limits and a torque-rate limit on the last
@@ -37,7 +43,8 @@ End of a run (``RunStats.end``, ``exit_code``):
   answering: the Sunrise application ends the FRI motion);
 * 1: the robot left commanding with a safety stop, or the controller failed;
 * 3: no datagram from the robot within ``timeout`` (waiting for the session);
-* 4: the robot went silent while commanding (no valid datagram for ``silence``);
+* 4: the robot went silent while commanding (no valid datagram for ``silence``; the line says
+  when malformed datagrams were arriving instead);
 * 5: the connection quality dropped to POOR while commanding.
 
 A malformed datagram (short, wrong id, bad protobuf, CRC mismatch, NaN, ...) is never answered:
@@ -80,6 +87,9 @@ QUALITIES = ("POOR", "FAIR", "GOOD", "EXCELLENT")
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
 EXIT_CODES = {"ended": 0, "duration": 0, "safety": 1, "error": 1, "timeout": 3, "silence": 4, "quality": 5}
 FRI_COLUMNS = ["fri_state", "fri_quality"]
+#: RDT client flags (mpic.drivers.rdt) on which the F/T reading is replaced by the externalTorque
+#: wrench: STATUS (nonzero status word), STALE, NO_DATA
+FT_FAULT = 1 | 2 | 8
 #: [s] the steps brake this long after a malformed datagram (which is never answered)
 MALFORMED_BRAKE = 0.02
 
@@ -215,6 +225,10 @@ class IiwaDriver(Driver):
                 continue
             self.peer = src
             break
+        if self.host_ip is not None and src[1] != self.port:
+            # KUKA's client given a host accepts only source port = its own port (FRI §1)
+            self.say(f"warning: the robot sends from port {src[1]}, not {self.port}: accepted, but KUKA's own "
+                     f"client given a host (--fri-host) would drop these datagrams")
         period = self.client.sample_time
         mult = max(1, self.client.receive_multiplier)
         if not period > 0:
@@ -308,8 +322,10 @@ class IiwaDriver(Driver):
         else:
             raise ValueError(f"controller={spec!r}: expected 'mpic', 'ic' or a mpic.MPIC")
         self.horizon = int(spec.horizon) if inner is not None else 1
+        # time from the robot's sequence counter: a lost datagram is a time gap, and the
+        # velocity estimate restarts over the real elapsed time (not one dt)
         kw = dict(robot_adds_gravity=True, max_torque_rate=self.max_torque_rate,
-                  velocity_cutoff=self.velocity_cutoff, max_time_gap=float("inf"))
+                  velocity_cutoff=self.velocity_cutoff, max_time_gap=1.25 * dt)
         kw.update(self.arm_settings)
         self.arm_controller = _core.ArmController(self.arm, imp, dt=dt, controller=inner, **kw)
         self.variable_impedance = None
@@ -378,7 +394,11 @@ class IiwaDriver(Driver):
             return self._zero6
         if src == "ft":      # sensor frame, robot on tool -> f_ext (tool weight added back)
             w = np.asarray(self.ft.read(), float).reshape(6)
-            return self.arm_controller.sensor_wrench(q, w)[0]
+            flags = int(getattr(self.ft, "flags", 0))
+            self.ft_flags = flags
+            if not flags & FT_FAULT:
+                return self.arm_controller.sensor_wrench(q, w)[0]
+            self.ft_fallback += 1       # a faulted / stale sensor: the robot's external torque instead
         # f_ext = -(J^T)^+ tau_ext, with J of the previous step (C++, in place)
         _core.fri.wrench_from_joint_torque(self.arm_controller, tau_ext, self._f)
         return self._f
@@ -392,6 +412,7 @@ class IiwaDriver(Driver):
         stats = RunStats()
         self.stats = stats
         self.send_errors, self.last_send_error = 0, ""
+        self.ft_flags = self.ft_fallback = 0
         w0 = time.perf_counter()
         log = None
         restore = set_realtime_priority(self.rt_priority, self.say)
@@ -419,19 +440,21 @@ class IiwaDriver(Driver):
             if log is not None:
                 log.close()
         stats.ok = stats.exit_code == 0
-        stats.quirks = {"foreign": self.foreign, "foreign_sources": sorted(self.foreign_sources),
+        stats.quirks = {"foreign": self.foreign, "ft_fallback": self.ft_fallback, "foreign_sources": sorted(self.foreign_sources),
                         "fri": dict(self.client.counters), "version": self.client.version,
                         "send_errors": self.send_errors}
         return log, stats
 
     def _columns(self):
         vi = [] if getattr(self, "variable_impedance", None) is None else list(IMPEDANCE_COLUMNS)
-        return COLUMNS + ["compute_time"] + FRI_COLUMNS + vi
+        ft = ["ft_flags"] if self.wrench == "ft" else []
+        return COLUMNS + ["compute_time"] + FRI_COLUMNS + ft + vi
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
         client, st = self.client, self._state
         LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
         LS, LQL = log.index["fri_state"], log.index["fri_quality"]
+        LFT = log.index.get("ft_flags")
         vi = self.variable_impedance
         if vi is not None:
             i0 = log.index[IMPEDANCE_COLUMNS[0]]
@@ -454,6 +477,8 @@ class IiwaDriver(Driver):
         brake_until = 0             # braking after a malformed datagram, up to this tick
         v_last = q_last = None
         dt = self.dt
+        period = client.sample_time if client.sample_time > 0 else dt
+        seq0, prev_t = None, -1.0
         last_rx = mono()
         first = True
         result = "ok"               # the first datagram was accepted in connect()
@@ -468,12 +493,18 @@ class IiwaDriver(Driver):
                 tc = self.t_rx            # receive -> decode -> step -> encode -> send
                 if result is None:
                     if mono() - last_rx >= wait:
-                        if commanding:
+                        bad = client.counters["malformed_in_a_row"]
+                        why = (f" ({bad} malformed datagrams in a row, last: {client.last_error})" if bad else "")
+                        if commanding and bad:
+                            stats.end = (f"the robot's datagrams turned malformed: no valid FRI datagram for {wait:g} s "
+                                         f"while {SESSION_STATES[client.session_state]}{why}")
+                            stats.exit_code = EXIT_CODES["silence"]
+                        elif commanding:
                             stats.end = (f"the robot went silent: no valid FRI datagram for {wait:g} s while "
                                          f"{SESSION_STATES[client.session_state]}")
                             stats.exit_code = EXIT_CODES["silence"]
                         else:
-                            stats.end = f"no FRI datagram for {wait:g} s (waiting for commanding)"
+                            stats.end = f"no valid FRI datagram for {wait:g} s (waiting for commanding){why}"
                             stats.exit_code = EXIT_CODES["timeout"]
                         return
                     continue
@@ -519,11 +550,20 @@ class IiwaDriver(Driver):
                 self.write(client.answer(None, None))
                 continue
             # ---- COMMANDING_ACTIVE: receive -> decode (done) -> step -> encode -> send
-            t = active_ticks * dt
+            # robot time: the robot's sequence counter since the first COMMANDING_ACTIVE tick,
+            # times the send period (a lost datagram advances it)
+            rseq = client.robot_sequence_counter
+            if seq0 is None:
+                seq0 = rseq
+            t = ((rseq - seq0) & 0xFFFFFFFF) * period     # exact: 1.5 dt after a lost one under N = 2
+            if t <= prev_t:                # never repeated or backwards (a reordered datagram)
+                t = prev_t + dt
+            prev_t = t
+            tick = int(round(t / dt))
             st.t = t
             braking = t_end_brake is not None or active_ticks < brake_until
             if fast:     # the whole tick in one C++ call: wrench, ArmController step, answer
-                P, V, A = self._table.at(active_ticks)
+                P, V, A = self._table.at(tick)
                 datagram, out = active_step(client, self.arm_controller, t, P, V, A, braking, w_given, self._f)
                 f = self._f
                 self.write(datagram)
@@ -551,6 +591,8 @@ class IiwaDriver(Driver):
             row[LDQ] = 0.0 if q_last is None else (st.q - q_last) / dt    # finite difference (FRI sends no q')
             q_last = row[LQ]
             row[LC], row[LS], row[LQL] = compute, s, qual
+            if LFT is not None:
+                row[LFT] = self.ft_flags
             if vi is not None:
                 row[LVI] = vi.row
             stats.max_compute = max(stats.max_compute, compute)

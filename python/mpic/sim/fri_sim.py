@@ -10,13 +10,17 @@ What it models (the robot controller is closed; these are the simulator's docume
   jointPosition and jointTorque -> IDLE after ``duration`` s (then it sends 3 IDLE
   datagrams and ends).  Quality POOR while commanding ends commanding (-> MONITORING_WAIT).
 * **Connection quality from the answer timing.** An answer is expected for every
-  ``receive_multiplier``-th monitoring datagram; it is on time when a command reflecting that
-  datagram's sequence counter has arrived within ``late_tolerance`` answer periods (default 1:
-  before the next expected-answer datagram is sent), else it counts as missed (a late answer
-  stays missed).  Over the last
-  ``QUALITY_WINDOW`` = 100 expected answers: <= 1 missed -> EXCELLENT, <= 10 -> GOOD, <= 25 ->
-  FAIR, more -> POOR; ``MISSED_IN_A_ROW`` = 10 missed in a row -> POOR at once.  It starts with
-  the window all missed.
+  ``receive_multiplier``-th (N-th) monitoring datagram; the slot of datagram s covers the
+  datagrams (s - N, s].  It is on time when a command whose reflected sequence counter lies in
+  (s - N, s + N) has arrived within ``late_tolerance`` answer periods (default 1: before the
+  next expected-answer datagram is sent), else it counts as missed (a late answer stays
+  missed).  The window of N is there because the client counts the datagrams it *received*:
+  after one lost datagram its answers reflect another datagram of the same answer period, for
+  the rest of the session.  The command applied is the newest answer reflecting a counter
+  > (newest expected - N).  Over the last ``quality_window`` (default 100) expected answers:
+  <= ``quality_misses`` = (1, 10, 25) missed -> EXCELLENT / GOOD / FAIR, more -> POOR;
+  ``poor_after`` (default 10) missed in a row -> POOR at once.  It starts with the window all
+  missed.  The robot's real thresholds are not published: these are configurable policy.
 * **Torque mode.** ControlMode JOINT_IMPEDANCE with zero stiffness and ClientCommandMode
   TORQUE: gravity is compensated inside (MuJoCo gravity compensation of every body, the
   "load data"), the commanded torque is added; the joint damping of the model stays.  Outside
@@ -33,7 +37,8 @@ What it models (the robot controller is closed; these are the simulator's docume
 * **Faults**: ``loss`` (probability of dropping each datagram, both directions), ``delay_ms``
   (extra latency of every monitoring datagram), ``corrupt`` (probability of one flipped bit in a
   monitoring datagram), all from ``fault_at`` s on; ``end_at`` (IDLE
-  at that time), ``silence_at`` (nothing sent from then on).
+  at that time), ``silence_at`` (nothing sent from then on); ``ft_status_at`` (the RDT records
+  carry a nonzero status word and saturated counts from then on).
 
 Log (``log``, CSV): ``t, session_state, quality, q1..q7, tau_cmd1..tau_cmd7`` (the torques
 received), one row per cycle.
@@ -46,6 +51,7 @@ import random
 import socket
 import struct
 import time
+import zlib
 from collections import deque
 from dataclasses import dataclass
 
@@ -55,20 +61,34 @@ import numpy as np
 from mpic import _core
 from mpic.assets import IIWA14_XML, TORQUE_LIMITS
 
-__all__ = ["FriSim", "QUALITY_WINDOW", "parse_address"]
+__all__ = ["FriSim", "QUALITY_WINDOW", "QUALITY_MISSES", "MISSED_IN_A_ROW", "parse_address"]
 
 fri = _core.fri
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
 POOR, FAIR, GOOD, EXCELLENT = range(4)
 STATES = ("IDLE", "MONITORING_WAIT", "MONITORING_READY", "COMMANDING_WAIT", "COMMANDING_ACTIVE")
+#: quality policy defaults: the window of expected answers judged
 QUALITY_WINDOW = 100
-#: quality policy: missed answers of the last QUALITY_WINDOW -> EXCELLENT / GOOD / FAIR (else POOR)
+#: missed answers of the window -> EXCELLENT / GOOD / FAIR (else POOR)
 QUALITY_MISSES = (1, 10, 25)
 #: this many missed answers in a row -> POOR at once
 MISSED_IN_A_ROW = 10
 JOINT_LIMIT_MARGIN = math.radians(1.0)
 TORQUE = 3
 RDT_HEADER = 0x1234
+#: kinds of the ``corrupt`` fault: one flipped bit (2.7: the CRC catches it), a NaN joint angle,
+#: a wrong message identifier, the datagram cut in half (2.7 frames re-framed with a valid CRC)
+CORRUPT_KINDS = ("bit", "nan", "id", "truncate")
+
+
+def _varint(v: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = v & 0x7F
+        v >>= 7
+        out.append(b | (0x80 if v else 0))
+        if not v:
+            return bytes(out)
 
 
 def parse_address(text: str, default_port: int | None = None) -> tuple[str, int]:
@@ -114,7 +134,10 @@ class FriSim:
                  ft_port: int | None = None, ft_counts=(1e6, 1e6), loss: float = 0.0, delay_ms: float = 0.0,
                  end_at: float | None = None, silence_at: float | None = None, command_after: float = 0.2,
                  wait_answers: int = 10, position_tolerance: float = 0.1, seed: int = 0, q0=None,
-                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None):
+                 model: str | None = None, fault_at: float = 0.0, late_tolerance: int = 1, rt_priority: int = 0, corrupt: float = 0.0, say=None,
+                 quality_window: int = QUALITY_WINDOW, quality_misses=QUALITY_MISSES,
+                 poor_after: int = MISSED_IN_A_ROW, bind_fallback: bool = False,
+                 ft_status_at: float | None = None, corrupt_kind: str = "bit"):
         if version not in ("1", "1.15", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 1.15, 2.5 or 2.7")
         self.version = "1" if version in ("1", "1.15") else version
@@ -128,7 +151,20 @@ class FriSim:
             raise ValueError(f"delay_ms={delay_ms!r}: must be >= 0")
         if not duration > 0:
             raise ValueError(f"duration={duration!r}: must be > 0 [s]")
+        if not (isinstance(quality_window, int) and quality_window >= 1):
+            raise ValueError(f"quality_window={quality_window!r}: expected an integer >= 1 (answers)")
+        qm = tuple(quality_misses)
+        if not (len(qm) == 3 and all(isinstance(x, int) and 0 <= x for x in qm) and qm[0] <= qm[1] <= qm[2]):
+            raise ValueError(f"quality_misses={quality_misses!r}: expected 3 integers 0 <= E <= G <= F "
+                             "(missed answers for EXCELLENT, GOOD, FAIR)")
+        if not (isinstance(poor_after, int) and poor_after >= 1):
+            raise ValueError(f"poor_after={poor_after!r}: expected an integer >= 1 (missed answers in a row)")
+        self.quality_window, self.quality_misses, self.poor_after = quality_window, qm, poor_after
+        self.bind_fallback = bool(bind_fallback)
+        self.ft_status_at = ft_status_at             # fault: RDT records with a nonzero status from then     # the port was a default: an ephemeral one if taken
         self.client, self.bind = tuple(client), tuple(bind)
+        # resolved once here (no name lookup in the loop); answers are accepted from this IP only
+        self.client_ip = socket.gethostbyname(self.client[0])
         self.period_ms, self.mult = period_ms, receive_multiplier
         self.period = period_ms * 1e-3
         self.duration, self.log_path, self.ft_port = float(duration), log, ft_port
@@ -143,6 +179,9 @@ class FriSim:
         if not 0.0 <= corrupt < 1.0:
             raise ValueError(f"corrupt={corrupt!r}: expected a probability in [0, 1)")
         self.corrupt = float(corrupt)
+        if corrupt_kind not in CORRUPT_KINDS:
+            raise ValueError(f"corrupt_kind={corrupt_kind!r}: expected one of {', '.join(CORRUPT_KINDS)}")
+        self.corrupt_kind = corrupt_kind
         self.command_after, self.wait_answers = float(command_after), int(wait_answers)
         self.tol = float(position_tolerance)
         self.rng = random.Random(seed)
@@ -187,7 +226,16 @@ class FriSim:
             except (AttributeError, OSError, ValueError) as e:
                 self.say(f"fri-sim: warning: real-time priority {self.rt_priority} refused: {e}")
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(self.bind)
+        try:
+            sock.bind(self.bind)
+        except OSError as e:
+            if not (self.bind_fallback and self.bind[1]):
+                sock.close()
+                raise
+            self.say(f"fri-sim: warning: cannot send from {self.bind[0]}:{self.bind[1]} ({e}; does the client "
+                     f"bind all addresses of this host?): an ephemeral port instead, which KUKA's client given "
+                     f"a host drops")
+            sock.bind((self.bind[0], 0))
         sock.setblocking(False)
         ft_sock = None
         if self.ft_port is not None:
@@ -202,12 +250,15 @@ class FriSim:
             writer.writerow(["t", "session_state", "quality"] + [f"q{i}" for i in range(1, 8)]
                             + [f"tau_cmd{i}" for i in range(1, 8)])
         state, quality = MON_WAIT, POOR
-        window = [False] * QUALITY_WINDOW       # True = on time
+        QW, QM, poor_after = self.quality_window, self.quality_misses, self.poor_after
+        window = [False] * QW       # True = on time
         wi, missed_row = 0, 0
         seq = 0
         nonidle = 0
         outstanding = deque()           # [sequence counter, deadline cycle, answered] awaited
         last_expected = None
+        last_applied = None             # reflected counter of the command in force
+        mult = self.mult
         ready_since = None
         wait_ok = 0
         tau_cmd = np.zeros(7)
@@ -247,8 +298,7 @@ class FriSim:
                         break
                     except OSError:
                         break
-                    if src[1] != self.client[1] or (self.client[0] not in ("127.0.0.1", "localhost")
-                                                    and src[0] != socket.gethostbyname(self.client[0])):
+                    if src[1] != self.client[1] or src[0] != self.client_ip:
                         st.foreign += 1
                         continue
                     if self.loss and t >= self.fault_at and self.rng.random() < self.loss:
@@ -260,10 +310,14 @@ class FriSim:
                     st.answers += 1
                     self._refl = c["header"]["sequenceCounter"]
                     r = c["header"]["reflectedSequenceCounter"]
-                    for e in outstanding:
-                        if e[0] == r:
+                    for e in outstanding:       # the earliest open slot (s - N, s + N) it falls in
+                        if not e[2] and ((r - e[0] + mult - 1) & 0xFFFFFFFF) < 2 * mult - 1:
                             e[2] = True
-                    if r == last_expected:      # the newest answer carries the command in force
+                            break
+                    # the newest answer of the current answer period carries the command in force
+                    if (last_expected is not None and ((r - last_expected + mult - 1) & 0xFFFFFFFF) < 2 * mult - 1
+                            and (last_applied is None or 0 < ((r - last_applied) & 0xFFFFFFFF) < 0x80000000)):
+                        last_applied = r
                         cd = c.get("commandData", {})
                         jp, jt = cd.get("jointPosition"), cd.get("jointTorque")
                         q_cmd = np.asarray(jp["value"]) if jp else None
@@ -274,16 +328,16 @@ class FriSim:
                 while outstanding and outstanding[0][1] <= k:
                     _, _, answered = outstanding.popleft()
                     window[wi] = answered
-                    wi = (wi + 1) % QUALITY_WINDOW
+                    wi = (wi + 1) % QW
                     missed_row = 0 if answered else missed_row + 1
                     if answered:
                         st.on_time += 1
                     else:
                         st.missed += 1
-                    misses = QUALITY_WINDOW - sum(window)
-                    quality = (EXCELLENT if misses <= QUALITY_MISSES[0] else GOOD if misses <= QUALITY_MISSES[1]
-                               else FAIR if misses <= QUALITY_MISSES[2] else POOR)
-                    if missed_row >= MISSED_IN_A_ROW:
+                    misses = QW - sum(window)
+                    quality = (EXCELLENT if misses <= QM[0] else GOOD if misses <= QM[1]
+                               else FAIR if misses <= QM[2] else POOR)
+                    if missed_row >= poor_after:
                         quality = POOR
                     if state == CMD_WAIT:
                         qa, ta = self._last_answer if answered else (None, False)
@@ -342,10 +396,7 @@ class FriSim:
                 msg = self._message(seq, state, quality, safety, tau_cmd)
                 payload = fri.encode_monitoring(msg, version)
                 if self.corrupt and t >= self.fault_at and self.rng.random() < self.corrupt:
-                    b = bytearray(payload)           # one flipped bit: a malformed datagram
-                    i = self.rng.randrange(len(b))
-                    b[i] ^= 1 << self.rng.randrange(8)
-                    payload = bytes(b)
+                    payload = self._corrupt(payload, msg)
                 if state != IDLE:
                     nonidle += 1
                     if nonidle % self.mult == 0:
@@ -383,7 +434,10 @@ class FriSim:
                         fa, ta = self.ft_adr
                         w = np.r_[d.sensordata[fa:fa + 3] * self.cpf, d.sensordata[ta:ta + 3] * self.cpt]
                         rdt_seq += 1
-                        rec = struct.pack(">III6i", rdt_seq & 0xFFFFFFFF, ft_seq & 0xFFFFFFFF, 0,
+                        status = 0
+                        if self.ft_status_at is not None and t >= self.ft_status_at:
+                            status, w = 0x00010000, np.full(6, 2e9)   # a faulted box: saturated counts
+                        rec = struct.pack(">III6i", rdt_seq & 0xFFFFFFFF, ft_seq & 0xFFFFFFFF, status,
                                           *np.clip(np.round(w), -2**31, 2**31 - 1).astype(np.int64))
                         try:
                             ft_sock.sendto(rec, ft_dest)
@@ -411,9 +465,40 @@ class FriSim:
                  + (f"; stop: {st.stop}" if st.stop else "") + f"; end: {st.end}")
         return st
 
+    def _corrupt(self, payload: bytes, msg) -> bytes:
+        """A malformed datagram of ``corrupt_kind`` made from a valid one."""
+        kind = self.corrupt_kind
+        if kind == "bit":
+            b = bytearray(payload)
+            i = self.rng.randrange(len(b))
+            b[i] ^= 1 << self.rng.randrange(8)
+            return bytes(b)
+        framed = self.version == "2.7"
+        body = payload[4:-4] if framed else payload
+        if kind == "nan":           # the first measured joint angle (an unpacked double) -> NaN
+            x = struct.pack("<d", msg["monitorData"]["measuredJointPosition"]["value"][0])
+            i = body.find(x)
+            body = body[:i] + struct.pack("<d", float("nan")) + body[i + 8:] if i >= 0 else body
+        elif kind == "id":          # messageIdentifier 0x245142 -> 0x245143 (same varint length)
+            old = bytes([0x08]) + _varint(fri.MONITOR_MESSAGE_ID)
+            body = body.replace(old, bytes([0x08]) + _varint(fri.MONITOR_MESSAGE_ID + 1), 1)
+        else:                       # truncate: the first half
+            if framed:
+                return payload[:len(payload) // 2]
+            body = body[:len(body) // 2]
+        if framed:
+            return struct.pack("<I", len(body)) + body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
+        return body
+
     def _stop(self, reason, t):
         self.stats.stop = f"t={t:.3f} s: {reason}"
         self.say(f"fri-sim: stop at t={t:.3f} s: {reason}")
+
+    @staticmethod
+    def _timestamp():
+        """sec and nanosec of one reading of the wall clock."""
+        ns = time.time_ns()
+        return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
     def _message(self, seq, state, quality, safety, tau_cmd):
         d = self.d
@@ -422,7 +507,7 @@ class FriSim:
         jv = lambda v: {"value": [float(x) for x in v]}          # noqa: E731
         md = {"measuredJointPosition": jv(q), "measuredTorque": jv(tau_cmd + g),
               "commandedTorque": jv(tau_cmd), "externalTorque": jv(d.qfrc_constraint[:7]),
-              "timestamp": {"sec": int(time.time()), "nanosec": int((time.time() % 1) * 1e9)}}
+              "timestamp": self._timestamp()}
         if self.version == "1":
             md["commandedJointPosition"] = jv(q)
         msg = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": seq,
