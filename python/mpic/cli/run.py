@@ -135,6 +135,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="auto, on or off: add franky-sim's joint armature to M and compensate its "
                          "joint friction, which a real FR3 compensates itself (auto: when "
                          "franky-sim is detected)")
+    ap.add_argument("--live", nargs="?", const="", default=None, metavar="[HOST:]PORT",
+                    help="stream the run to Foxglove while it runs (mpic[viz]; the topics of mpic "
+                         "simulate --live; default 127.0.0.1:8765, another host is opt-in and "
+                         "warned about; publish only, off the control loop)")
 
 
 def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
@@ -228,7 +232,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         except ValueError:         # not the main thread
             pass
     try:
-        log, st = drv.run(duration, a.out)
+        log, st = _drive(a, drv, duration)
     except Exception as e:        # noqa: BLE001 - report, robot already stopped
         print(f"mpic run: error: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
@@ -336,7 +340,7 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         except ValueError:
             pass
     try:
-        log, st = drv.run(duration, a.out)
+        log, st = _drive(a, drv, duration)
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -363,6 +367,26 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     line = f"mpic run: {st.end}" + (f" (exit {st.exit_code})" if st.exit_code else "")
     print(line, file=sys.stderr if st.exit_code else sys.stdout, flush=True)
     return st.exit_code
+
+
+def _drive(a, drv, duration):
+    """drv.run(duration, a.out), with the live stream of mpic.viz when --live is given (exit 2
+    with one line when the stream cannot start: the robot is not touched then)."""
+    if getattr(a, "live", None) is None:
+        return drv.run(duration, a.out)
+    try:
+        require("mpic run --live", ("foxglove",), ("viz",))
+        from mpic.viz.run_live import run_with_stream
+    except (MissingExtra, ImportError) as e:
+        print(f"mpic run: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    try:
+        return run_with_stream(a.live, drv, duration, a.out)
+    except RuntimeError as e:
+        if str(e).startswith("--live"):
+            print(f"mpic run: error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise
 
 
 def main(argv=None) -> int:

@@ -93,7 +93,9 @@ def _free_port() -> int:
 
 
 def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, period_ms: int = 2,
-               pingpong: bool = False):
+               pingpong: bool = False, run=None):
+    """run: ``fn(driver, duration) -> (log, stats)`` in place of ``driver.run`` (e.g. with a
+    live stream)."""
     from mpic.drivers.iiwa import IiwaDriver
     from mpic.references import CircleReference
     port = _free_port()
@@ -108,13 +110,17 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
             + (["--pingpong"] if pingpong else [])
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        log, st = drv.run(seconds + 10.0)
+        log, st = (run or _run)(drv, seconds + 10.0)
     finally:
         p.wait(timeout=30)
     return np.asarray(st.compute), st
 
 
-def bench_franka(controller: str, seconds: float, rt: int):
+def _run(drv, duration):
+    return drv.run(duration)
+
+
+def bench_franka(controller: str, seconds: float, rt: int, run=None):
     import pylibfranka as pf
 
     from mpic.drivers.base import set_realtime_priority
@@ -157,7 +163,7 @@ def bench_franka(controller: str, seconds: float, rt: int):
                        reference=lambda p0: CircleReference(p0, 0.01, 2.0))
     restore = set_realtime_priority(rt, lambda s: None)
     try:
-        log, st = drv.run(seconds)
+        log, st = (run or _run)(drv, seconds)
     finally:
         restore()
     return np.asarray(st.compute), st

@@ -7,7 +7,13 @@ a :class:`mpic.viz.live.LiveStream` to which a Foxglove-protocol client in anoth
 subscribes to every topic (stream on).  The tick time is the wall time from the end of one call
 of the loop's callback to the start of the next: sensing, the controller, physics and the log
 row.  ``--paced``: both runs paced to real time, as ``--live`` runs (the sleep is not counted).
-Printed: median, p99 and worst case [us] of each, and what the client received."""
+Printed: median, p99 and worst case [us] of each, and what the client received.
+
+``--robot iiwa`` / ``--robot franka`` (``mpic run --live``): the driver benchmark's runs
+(:mod:`mpic.experiments.bench_drivers`: the iiwa driver against its stand-in FRI robot over
+loopback UDP, paced every 2 ms; the Franka driver on its in-process stand-in robot, back to back)
+with the stream off and with a :class:`mpic.viz.run_live.RunStream` and a subscribed client,
+interleaved; the tick time is the driver's own compute per tick (receive -> step -> send)."""
 from __future__ import annotations
 
 import argparse
@@ -75,12 +81,66 @@ def _ticks(sim, stream=None, paced=False):
     return (entry[1:] - leave[:-1]) * 1e6
 
 
+def _streamed(received, passes):
+    """``run(driver, duration)`` of the driver benchmark with a RunStream and a client process
+    subscribed to every topic."""
+    def run(drv, duration):
+        from mpic.viz.run_live import RunStream
+        st = RunStream(drv, duration, port=0, quiet=True).start()
+        cl = subprocess.Popen([sys.executable, "-c", _CLIENT, f"ws://127.0.0.1:{st.port}", "2"],
+                              stdout=subprocess.PIPE, text=True)
+        try:
+            return drv.run(duration)
+        finally:
+            st.close()
+            received.append(int((cl.communicate(timeout=60)[0].split() or ["0"])[-1]))
+            passes.append(st.stats())
+    return run
+
+
+def _robot(a) -> int:
+    from mpic.experiments import bench_drivers as bd
+    skip = a.seconds * 0.05          # the first 5 %: warm-up, as bench_drivers
+    res = {"off": [], "on": []}
+    received, passes = [], []
+    for _ in range(a.repeats):
+        for k in ("off", "on"):
+            run = None if k == "off" else _streamed(received, passes)
+            try:
+                if a.robot == "iiwa":
+                    x, st = bd.bench_iiwa(a.controller, a.seconds, 0, run=run)
+                else:
+                    x, st = bd.bench_franka(a.controller, a.seconds, 0, run=run)
+            except ImportError as e:
+                print(f"--robot {a.robot}: skipped ({e})")
+                return 0
+            res[k].append(x[int(len(x) * skip / a.seconds):] * 1e6)
+    for line in passes:
+        print(line)
+    what = ("iiwa FRI 2.7, stand-in robot over loopback UDP, 500 Hz" if a.robot == "iiwa"
+            else "franka, in-process stand-in robot, back to back")
+    print(f"driver compute per tick [us] (receive -> step -> send; first 5 % dropped), "
+          f"{a.repeats} x {a.seconds:g} s, {what}, {a.controller}:")
+    print(f"  {'stream':8s} {'ticks':>6s} {'median':>8s} {'p99':>8s} {'worst':>8s}")
+    for k in ("off", "on"):
+        x = np.concatenate(res[k])
+        print(f"  {k:8s} {len(x):6d} {np.median(x):8.1f} {np.percentile(x, 99):8.1f} {x.max():8.1f}")
+    print(f"client messages received per streamed run: {received}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mpic.viz.bench_live", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=4.0, help="simulated time per run [s]")
     ap.add_argument("--repeats", type=int, default=2, help="runs of each, interleaved")
     ap.add_argument("--paced", action="store_true", help="pace both runs to real time (as --live)")
+    ap.add_argument("--robot", choices=("iiwa", "franka"), default=None,
+                    help="a driver of mpic run (its benchmark stand-in robot) instead of the simulation")
+    ap.add_argument("--seconds", type=float, default=4.0, help="with --robot: commanded time per run [s]")
+    ap.add_argument("--controller", choices=("ic", "mpic"), default="mpic", help="with --robot")
     a = ap.parse_args(argv)
+    if a.robot is not None:
+        return _robot(a)
     from mpic.viz.live import LiveStream
     res = {"off": [], "on": []}
     received = []
