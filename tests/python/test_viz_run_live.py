@@ -191,3 +191,21 @@ def test_joint_states_and_frame_tree_match_the_log(run):
         checked += 1
     assert checked >= np.sum(cols["t"][[k_of[int(round((ts - t0) * 1e-6))] for ts, _ in js]] < DURATION) - 2
     assert checked >= 40
+
+
+def test_bad_address_one_line_exit_2(capsys):
+    from mpic.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--robot", "iiwa", "--fri-port", str(_free(socket.SOCK_DGRAM)), "--fri-timeout", "0.2",
+              "--live", "127.0.0.1:abc"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["mpic run: error: --live='127.0.0.1:abc': port 'abc' is not a number (expected PORT, "
+                   "HOST:PORT or HOST)"]
+
+
+def test_other_address_warned(capsys):
+    from mpic.viz.run_live import RunStream
+    st = RunStream(None, 1.0, "0.0.0.0", 0, quiet=True, robot="iiwa")
+    assert st.warning and "0.0.0.0" in st.warning and "only publishes" in st.warning
+    assert RunStream(None, 1.0, quiet=True, robot="iiwa").warning is None     # 127.0.0.1 default

@@ -17,6 +17,7 @@ interleaved; the tick time is the driver's own compute per tick (receive -> step
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import textwrap
@@ -81,14 +82,16 @@ def _ticks(sim, stream=None, paced=False):
     return (entry[1:] - leave[:-1]) * 1e6
 
 
-def _streamed(received, passes):
+def _streamed(robot, duration, received, passes):
     """``run(driver, duration)`` of the driver benchmark with a RunStream and a client process
-    subscribed to every topic."""
+    subscribed to every topic, both started before the stand-in robot sends."""
+    from mpic.viz.run_live import RunStream
+    st = RunStream(None, duration, port=0, quiet=True, robot=robot).start()
+    cl = subprocess.Popen([sys.executable, "-c", _CLIENT, f"ws://127.0.0.1:{st.port}", "2"],
+                          stdout=subprocess.PIPE, text=True)
+
     def run(drv, duration):
-        from mpic.viz.run_live import RunStream
-        st = RunStream(drv, duration, port=0, quiet=True).start()
-        cl = subprocess.Popen([sys.executable, "-c", _CLIENT, f"ws://127.0.0.1:{st.port}", "2"],
-                              stdout=subprocess.PIPE, text=True)
+        st.driver = drv
         try:
             return drv.run(duration)
         finally:
@@ -105,12 +108,12 @@ def _robot(a) -> int:
     received, passes = [], []
     for _ in range(a.repeats):
         for k in ("off", "on"):
-            run = None if k == "off" else _streamed(received, passes)
+            run = None if k == "off" else _streamed(a.robot, a.seconds + 10.0, received, passes)
             try:
                 if a.robot == "iiwa":
-                    x, st = bd.bench_iiwa(a.controller, a.seconds, 0, run=run)
+                    x, st = bd.bench_iiwa(a.controller, a.seconds, a.rt, run=run)
                 else:
-                    x, st = bd.bench_franka(a.controller, a.seconds, 0, run=run)
+                    x, st = bd.bench_franka(a.controller, a.seconds, a.rt, run=run)
             except ImportError as e:
                 print(f"--robot {a.robot}: skipped ({e})")
                 return 0
@@ -120,7 +123,7 @@ def _robot(a) -> int:
     what = ("iiwa FRI 2.7, stand-in robot over loopback UDP, 500 Hz" if a.robot == "iiwa"
             else "franka, in-process stand-in robot, back to back")
     print(f"driver compute per tick [us] (receive -> step -> send; first 5 % dropped), "
-          f"{a.repeats} x {a.seconds:g} s, {what}, {a.controller}:")
+          f"{a.repeats} x {a.seconds:g} s, {what}, {a.controller}, SCHED_FIFO {a.rt or 'off'}:")
     print(f"  {'stream':8s} {'ticks':>6s} {'median':>8s} {'p99':>8s} {'worst':>8s}")
     for k in ("off", "on"):
         x = np.concatenate(res[k])
@@ -138,6 +141,8 @@ def main(argv=None) -> int:
                     help="a driver of mpic run (its benchmark stand-in robot) instead of the simulation")
     ap.add_argument("--seconds", type=float, default=4.0, help="with --robot: commanded time per run [s]")
     ap.add_argument("--controller", choices=("ic", "mpic"), default="mpic", help="with --robot")
+    ap.add_argument("--rt", type=int, default=20 if hasattr(os, "geteuid") and os.geteuid() == 0 else 0,
+                    help="with --robot: SCHED_FIFO priority of the driver (default 20 as root, else 0)")
     a = ap.parse_args(argv)
     if a.robot is not None:
         return _robot(a)

@@ -18,7 +18,7 @@ The per-tick cost is measured by ``python -m mpic.viz.bench_live --robot iiwa|fr
 side with the stream off.
 
 The arm's frames come from the robot's MuJoCo model (the iiwa 14 MJCF of mpic.assets, the FR3
-MJCF next to franky_sim's fr3.urdf), whose first 7 hinge joints in model order are the driver's
+MJCF of franky_sim with the hand TCP as ``tool``), whose first 7 hinge joints in model order are the driver's
 q1..q7; the task frame is the robot's base frame (the driver's p is in it).  Message times are
 the wall clock at the start of the stream plus the robot time of the row.
 """
@@ -47,9 +47,10 @@ def robot_frame_tree(driver):
         m = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
         site = TIP_SITE
     elif name == "franka":
-        from mpic.drivers.franka import fr3_urdf_path
-        m = mujoco.MjModel.from_xml_path(str(fr3_urdf_path().with_name("fr3.xml")))
-        site = None
+        from mpic.model.arm import load_arm
+        arm = load_arm("fr3", visuals=True)      # franky_sim's MJCF, its meshes found
+        m = arm.spec().compile()
+        site = arm.ee_site                       # the hand TCP (Franka's default F_T_EE)
     else:
         raise ValueError(f"driver {name!r}: no robot model for the live stream (franka or iiwa)")
     hinge = [int(m.jnt_qposadr[j]) for j in range(m.njnt)
@@ -77,13 +78,17 @@ class RunStream:
     """
 
     def __init__(self, driver, duration: float, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 *, rate: float = 50.0, tf_rate: float = 60.0, quiet: bool = False):
+                 *, rate: float = 50.0, tf_rate: float = 60.0, quiet: bool = False,
+                 robot: str | None = None):
         from mpic.viz.live import check_host
         if not (isinstance(rate, (int, float)) and 0 < rate <= 1000):
             raise ValueError(f"rate={rate!r}: must be in (0, 1000] passes per second")
         if not (isinstance(tf_rate, (int, float)) and tf_rate > 0):
             raise ValueError(f"tf_rate={tf_rate!r}: must be > 0 Hz")
         self.driver, self.duration = driver, float(duration)
+        # the robot's name (its model in the scene); the driver may be set after start()
+        self.robot = str(robot if robot is not None else getattr(driver, "name", ""))
+        self._switch = None
         self.host, self.port = str(host), int(port)
         self.rate, self.tf_rate, self.quiet = float(rate), float(tf_rate), bool(quiet)
         self.warning = check_host(self.host)
@@ -98,14 +103,13 @@ class RunStream:
 
     def start(self) -> "RunStream":
         import subprocess
-        import sys
         import time
         if self.warning:
             print(f"mpic: {self.warning}", file=sys.stderr)
         self.time_offset_ns = time.time_ns()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "mpic.viz.run_live", "--serve", self.host, str(self.port),
-             getattr(self.driver, "name", ""), str(self.time_offset_ns), str(self.tf_rate)],
+             self.robot, str(self.time_offset_ns), str(self.tf_rate)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=False)
         line = self.proc.stdout.readline().decode().strip()      # "serving PORT" or "error: ..."
         if not line.startswith("serving "):
@@ -117,6 +121,10 @@ class RunStream:
         if not self.quiet:
             print(f"live: Foxglove WebSocket on ws://{self.host}:{self.port} (Foxglove: Open "
                   "connection > Foxglove WebSocket; 3D panel fixed frame 'world')", flush=True)
+        # the feeding thread is Python too: the control thread gets the interpreter back within
+        # 0.5 ms (the default switch interval, 5 ms, would be a 5 ms stall)
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, 5e-4))
         self._thread = threading.Thread(target=self._loop, name="mpic-live-feed", daemon=True)
         self._thread.start()
         return self
@@ -142,8 +150,8 @@ class RunStream:
         # the run, all of them
         n = log.n if final else max(0, log.n - 1)
         if n > self.sent and not self._path_sent:
-            path = _reference_path(getattr(drv, "reference", None), self.duration)
-            if path is not None:
+            path = _reference_samples(getattr(drv, "reference", None), self.duration)
+            if path is not None:        # thinned by the publisher process
                 self._send(b"P", np.ascontiguousarray(path, "<f8").tobytes())
                 self._path_sent = True
         if n > self.sent:
@@ -151,7 +159,6 @@ class RunStream:
             self.sent = n
 
     def _loop(self) -> None:
-        import sys
         import time
         period = 1.0 / self.rate
         try:
@@ -181,6 +188,9 @@ class RunStream:
             self._stats = (out or b"").decode().strip().splitlines()[-1:] or [""]
             self._stats = self._stats[0]
             self.proc = None
+        if self._switch is not None:
+            sys.setswitchinterval(self._switch)
+            self._switch = None
 
     def __enter__(self):
         return self.start() if self.proc is None else self
@@ -198,16 +208,20 @@ class RunStream:
         return (self._stats or f"live: {self.sent} rows sent to the publisher") + feed
 
 
-def _reference_path(ref, duration: float):
-    """The reference path over the run (task frame, points 2 mm apart), None before the driver
-    has its reference (the iiwa's starts with commanding)."""
+def _reference_samples(ref, duration: float):
+    """The reference positions over the run every 20 ms (task frame; one vectorised call), None
+    before the driver has its reference (the iiwa's starts with commanding)."""
     if ref is None or not hasattr(ref, "sample"):
         return None
     ts = np.arange(0.0, duration + 1e-9, 0.02)
-    P = np.asarray(ref.sample(ts)[0], float)[:, :3]
+    return np.asarray(ref.sample(ts)[0], float)[:, :3]
+
+
+def _thin(P, spacing: float = 2e-3):
+    """Points of P at least ``spacing`` apart (the path drawn in the scene)."""
     keep = [0]
     for i in range(1, len(P)):
-        if np.linalg.norm(P[i] - P[keep[-1]]) > 2e-3:
+        if np.linalg.norm(P[i] - P[keep[-1]]) > spacing:
             keep.append(i)
     return P[keep]
 
@@ -273,7 +287,7 @@ def serve(host: str, port: int, robot: str, time_offset_ns: int, tf_rate: float)
                                         time_offset_ns=time_offset_ns)
                 pub.publish_static(0.0)
             elif kind == b"P" and pub is not None:
-                pub.path = np.frombuffer(payload, "<f8").reshape(-1, 3).copy()
+                pub.path = _thin(np.frombuffer(payload, "<f8").reshape(-1, 3))
                 pub.publish_static(t_last)
             elif kind == b"R" and pub is not None:
                 rows = np.frombuffer(payload, "<f8").reshape(-1, cols)
