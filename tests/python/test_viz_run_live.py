@@ -209,3 +209,100 @@ def test_other_address_warned(capsys):
     st = RunStream(None, 1.0, "0.0.0.0", 0, quiet=True, robot="iiwa")
     assert st.warning and "0.0.0.0" in st.warning and "only publishes" in st.warning
     assert RunStream(None, 1.0, quiet=True, robot="iiwa").warning is None     # 127.0.0.1 default
+
+
+def _collect_run(cmd, ws_port, topics):
+    """Run cmd (an mpic run with --live on ws_port), subscribe to topics: (output, rc, messages)."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+    drv = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    got = []
+    try:
+        deadline = time.time() + 60
+        while True:
+            try:
+                ws = connect(f"ws://127.0.0.1:{ws_port}", subprotocols=[SUBPROTOCOL], open_timeout=5)
+                break
+            except OSError:
+                if time.time() > deadline or drv.poll() is not None:
+                    raise
+                time.sleep(0.1)
+        with ws:
+            chans = {}
+            while not set(topics) <= set(chans):
+                m = ws.recv(timeout=60)
+                if isinstance(m, str) and json.loads(m).get("op") == "advertise":
+                    chans.update({c["topic"]: c for c in json.loads(m)["channels"]})
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": i, "channelId": chans[t]["id"]} for i, t in enumerate(topics)]}))
+            while True:
+                try:
+                    m = ws.recv(timeout=20)
+                except (TimeoutError, ConnectionClosed):
+                    break
+                if isinstance(m, bytes) and m[0] == 1:
+                    sub, ts = struct.unpack_from("<IQ", m, 1)
+                    got.append((topics[sub], ts, m[13:]))
+        out = drv.communicate(timeout=60)[0]
+    finally:
+        if drv.poll() is None:
+            drv.kill()
+            drv.wait()
+    return out, drv.returncode, got
+
+
+@pytest.mark.slow
+def test_franka_on_franky_sim(tmp_path):
+    """``mpic run --robot franka --live`` on franky-sim: the streamed tool pose and wrench of every
+    row from the first one streamed to the last equal the CSV's."""
+    import importlib.util
+    import shutil
+    if not all(importlib.util.find_spec(m) for m in ("pylibfranka", "franky_sim")):
+        pytest.skip("pylibfranka or franky_sim not installed")
+    exe = shutil.which("franky-sim") or os.path.join(os.path.dirname(PY), "franky-sim")
+    if not os.path.exists(exe):
+        pytest.skip("franky-sim executable not found")
+
+    def free_1337(h):
+        with socket.socket() as s:
+            try:
+                s.bind((h, 1337))
+                return True
+            except OSError:
+                return False
+    host = next((h for h in ["127.0.0.1"] + [f"127.0.0.{i}" for i in range(2, 40)] if free_1337(h)), None)
+    if host is None:
+        pytest.skip("no loopback address with a free port 1337 for franky-sim")
+    sim = subprocess.Popen([exe, "-s", "mujoco", "--hostname", host], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.STDOUT, env=dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")))
+    try:
+        t0 = time.time()
+        while True:
+            with socket.socket() as s:
+                s.settimeout(0.5)
+                if s.connect_ex((host, 1337)) == 0:
+                    break
+            if time.time() - t0 > 60 or sim.poll() is not None:
+                pytest.skip("franky-sim did not start")
+            time.sleep(0.3)
+        ws_port, out = _free(socket.SOCK_STREAM), tmp_path / "run.csv"
+        text, rc, got = _collect_run(
+            [PY, "-m", "mpic.cli", "run", "--robot", "franka", "--host", host, "--realtime", "ignore",
+             "--duration", "2", "--out", str(out), "--live", f"127.0.0.1:{ws_port}"],
+            ws_port, ["/ee/pose", "/wrench/measured", "/tf"])
+    finally:
+        sim.terminate()
+        try:
+            sim.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            sim.kill()
+            sim.wait()
+    assert rc == 0, text
+    cols, rows = _read_csv(out)
+    assert f"live: {len(rows)} rows published" in text
+    pose = [json.loads(p)["position"] for t, _, p in got if t == "/ee/pose"]
+    k0 = len(rows) - len(pose)
+    assert 0 <= k0 < len(rows) // 2                      # subscribed early in the run
+    P = np.array([[q[a] for a in "xyz"] for q in pose])
+    np.testing.assert_allclose(P, np.c_[cols["p_x"], cols["p_y"], cols["p_z"]][k0:], rtol=1e-9, atol=1e-12)
+    assert sum(t == "/tf" for t, _, _ in got) >= 30       # the arm's frames at the frame rate

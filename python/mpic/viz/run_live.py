@@ -252,6 +252,10 @@ def serve(host: str, port: int, robot: str, time_offset_ns: int, tf_rate: float)
 
     from mpic.viz.foxglove_stream import FoxglovePublisher
     from mpic.viz.live import _Listener
+    import signal
+    # Ctrl-C in the terminal reaches this process too: the driver stops the robot and then
+    # closes this process's stdin, which ends it (after the last rows)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     out = sys.stdout
     try:
         tree = robot_frame_tree(_Robot(robot))
