@@ -104,6 +104,11 @@ class RunStream:
     def start(self) -> "RunStream":
         import subprocess
         import time
+
+        # imported now, not in the feeding thread while the robot runs (mpic.viz.robot loads
+        # mujoco: an import holds the interpreter)
+        from mpic.viz.robot import bounds_from_limits
+        self._bounds_from_limits = bounds_from_limits
         if self.warning:
             print(f"mpic: {self.warning}", file=sys.stderr)
         self.time_offset_ns = time.time_ns()
@@ -140,7 +145,7 @@ class RunStream:
         if log is None or not getattr(drv, "dt", None):
             return                    # not connected yet: the log exists once the robot answered
         if not self._header:
-            from mpic.viz.robot import bounds_from_limits
+            bounds_from_limits = self._bounds_from_limits
             ctrl = getattr(drv, "controller", None)
             bounds = bounds_from_limits(getattr(ctrl, "limits", None)) if drv.kind == "mpic" else []
             self._send(b"H", json.dumps({"columns": list(log.columns), "dt": float(drv.dt),
