@@ -13,7 +13,8 @@ being filled; it goes on the next pass, or when the run ends) to the publisher p
 a memory copy and a pipe write.  The publisher process (``python -m mpic.viz.run_live --serve``)
 has its own interpreter: the encoding (protobuf, JSON, the robot's meshes when a client
 subscribes) never holds the control loop's interpreter.  When the driver runs at SCHED_FIFO
-(``--rt-priority``), the thread and the process were started before and keep the normal policy.
+(``--rt-priority``), the feeding thread takes the same policy (no priority inversion on the
+interpreter); the publisher process keeps the normal one.
 The per-tick cost is measured by ``python -m mpic.viz.bench_live --robot iiwa|franka``, side by
 side with the stream off.
 
@@ -100,6 +101,7 @@ class RunStream:
         self._thread = None
         self._header = self._path_sent = False
         self._stats = ""
+        self.policy = "normal"        # the feeding thread's scheduling policy
 
     def start(self) -> "RunStream":
         import subprocess
@@ -145,6 +147,7 @@ class RunStream:
         if log is None or not getattr(drv, "dt", None):
             return                    # not connected yet: the log exists once the robot answered
         if not self._header:
+            self._share_policy()
             bounds_from_limits = self._bounds_from_limits
             ctrl = getattr(drv, "controller", None)
             bounds = bounds_from_limits(getattr(ctrl, "limits", None)) if drv.kind == "mpic" else []
@@ -162,6 +165,21 @@ class RunStream:
         if n > self.sent:
             self._send(b"R", np.ascontiguousarray(log.data[self.sent:n], "<f8").tobytes())
             self.sent = n
+
+    def _share_policy(self) -> None:
+        """Give this thread the control thread's policy when that is SCHED_FIFO (the driver sets
+        it in run(), before its log exists): the thread holds the interpreter for tens of us per
+        pass, and at a lower priority the system could preempt it while it holds it, so that the
+        control thread would wait for the interpreter that long (priority inversion)."""
+        import os
+        try:
+            tid = threading.main_thread().native_id
+            pol = os.sched_getscheduler(tid)
+            if pol == os.SCHED_FIFO:
+                os.sched_setscheduler(0, pol, os.sched_getparam(tid))
+                self.policy = f"SCHED_FIFO {os.sched_getparam(0).sched_priority}"
+        except (AttributeError, OSError):
+            pass
 
     def _loop(self) -> None:
         import time
@@ -208,8 +226,8 @@ class RunStream:
         """One line: rows published and the pass times of the feeding thread (this process)
         and of the publisher (the other process)."""
         pt = np.asarray(self.pass_times) * 1e3
-        feed = (f"; feed pass (this process) median {np.median(pt):.3f} ms, max {pt.max():.3f} ms"
-                if len(pt) else "")
+        feed = (f"; feed pass (this process, {self.policy}) median {np.median(pt):.3f} ms, max "
+                f"{pt.max():.3f} ms" if len(pt) else "")
         return (self._stats or f"live: {self.sent} rows sent to the publisher") + feed
 
 
