@@ -22,6 +22,7 @@
 //   mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N]
 //              [--horizons 5,10,20,50,100] [--dts 0.002,0.001] [--steps 2000] [--repeat 3]
 //              [--no-qpoases] [--split-only] [--trace US] [--budget US]
+//              [--budget-loop US,US,...] [--loop-only]   (the closed loops of budget_loop())
 //              [--factorization null_space|range_space]   (our solver's QpFactorization)
 #include "bench_common.hpp"
 
@@ -38,6 +39,7 @@
 #include <vector>
 #ifdef __linux__
 #include <sched.h>
+#include <time.h>
 #endif
 
 namespace {
@@ -95,6 +97,107 @@ void push(const Scenario& sc, int k, double dt, Eigen::VectorXd& x) {
   x[12] = (t >= 1.0 && t < 1.5) ? 40.0 : 0.0;
 }
 
+// The closed loop of the time-budget issue (--budget-loop US,US,...): the safety scenario's limits,
+// H = 20, dt = 2 ms, p_r,i = 0.3 sin(π t + 2 i) on x, y, z (0.3 m at 0.5 Hz), a 40 N push on x at
+// t = 1-1.3 s, 3,000 steps. Every controller drives its own loop (a cut changes the command, so
+// no sequence is shared); per controller: cut steps, peak speed ‖ṗ_xyz‖, update() times over
+// `repeat` runs. "cut path": a budget that ends every solve before its first iteration (the
+// clock read itself is past it), so that each update is the checks and the safety QP alone.
+// The calling thread's CPU time [s]: update()'s cost without the time the machine gave to other
+// processes meanwhile (on a shared machine those interruptions dominate the wall-time maximum).
+double thread_cpu_seconds() {
+#ifdef __linux__
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+#else
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+#endif
+}
+
+struct LoopResult {
+  std::vector<double> times;  // [µs], all runs
+  std::vector<double> cpu;    // [µs] thread CPU time of each update, all runs
+  int over = 0;               // updates past the budget + 20 µs (wall time)
+  std::vector<double> run_max;  // each run's worst update [µs]
+  int cut_min = 1 << 30, cut_max = 0, shifted = 0, safe = 0, relaxed = 0, fallback = 0;
+  double peak_min = 1e300, peak_max = 0.0;
+};
+
+LoopResult budget_loop(const Scenario& sc, bool coupled, const mpic::MpicSettings& s, int repeat, int steps) {
+  LoopResult res;
+  const mpic::Impedance imp = impedance(coupled);
+  for (int rep = 0; rep < repeat; ++rep) {
+    mpic::MPIC ctrl(imp, limits(sc), s);
+    mpic::MpicInput in = ctrl.make_input();
+    mpic::MpicOutput out = ctrl.make_output();
+    const auto& A = ctrl.problem().model().A;
+    const auto& B = ctrl.problem().model().B;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6), xn(18);
+    int cut = 0;
+    double peak = 0.0, worst = 0.0;
+    for (int k = 0; k < steps; ++k) {
+      const double t = k * s.dt;
+      in.x_ref.setZero();
+      in.u_ref.setZero();
+      for (int j = 0; j < in.x_ref.rows(); ++j)
+        for (int i = 0; i < 3; ++i) {
+          const double a = 0.3, w = 3.14159265358979323846, ph = w * (t + j * s.dt) + 2.0 * i;
+          in.x_ref(j, i) = a * w * std::cos(ph);
+          in.x_ref(j, 6 + i) = a * std::sin(ph);
+          in.u_ref(j, i) = -a * w * w * std::sin(ph);
+        }
+      x[12] = (t >= 1.0 && t < 1.3) ? 40.0 : 0.0;
+      in.x0 = x;
+      in.u_prev = u;
+      const double c0 = thread_cpu_seconds();
+      ctrl.update(in, out);
+      res.cpu.push_back((thread_cpu_seconds() - c0) * 1e6);
+      const double us = out.solve_time * 1e6;
+      res.times.push_back(us);
+      if (std::isfinite(s.max_solve_time) && us > s.max_solve_time * 1e6 + 20.0) ++res.over;
+      worst = std::max(worst, us);
+      if (out.status == mpic::Status::kTimeLimit) {
+        ++cut;
+        if (rep == 0) {
+          res.shifted += (out.flags & mpic::kFlagShiftedPlan) != 0;
+          res.safe += (out.flags & mpic::kFlagSafeCut) != 0;
+          res.relaxed += (out.flags & mpic::kFlagCutRelaxed) != 0;
+          res.fallback += (out.flags & mpic::kFlagFallback) != 0;
+        }
+      }
+      u = out.u;
+      xn = A * x + B * u;
+      x = xn;
+      peak = std::max(peak, x.head(3).norm());
+    }
+    res.run_max.push_back(worst);
+    res.cut_min = std::min(res.cut_min, cut);
+    res.cut_max = std::max(res.cut_max, cut);
+    res.peak_min = std::min(res.peak_min, peak);
+    res.peak_max = std::max(res.peak_max, peak);
+  }
+  return res;
+}
+
+void print_loop(const char* impedance_name, const char* backend, double budget_us, const LoopResult& r) {
+  const Stats st = stats(r.times), sc = stats(r.cpu);
+  const double best_worst = *std::min_element(r.run_max.begin(), r.run_max.end());
+  std::vector<double> sorted = r.cpu;
+  std::sort(sorted.begin(), sorted.end());
+  const double cpu_p999 = sorted[std::min(sorted.size() - 1, static_cast<size_t>(0.999 * (sorted.size() - 1) + 0.5))];
+  std::printf("{\"budget_loop\": {\"impedance\": \"%s\", \"backend\": \"%s\", \"budget_us\": %g, \"cut_min\": %d, "
+              "\"cut_max\": %d, \"shifted\": %d, \"safe_cut\": %d, \"cut_relaxed\": %d, \"fallback\": %d, "
+              "\"peak_min\": %.4f, \"peak_max\": %.4f, \"median_us\": %.2f, \"p99_us\": %.2f, \"max_us\": %.2f, "
+              "\"best_run_max_us\": %.2f, \"cpu_median_us\": %.2f, \"cpu_p99_us\": %.2f, \"cpu_p999_us\": %.2f, "
+              "\"cpu_max_us\": %.2f, \"over_budget_20us\": %d, \"runs\": %d, \"steps\": %d}}\n",
+              impedance_name, backend, budget_us, r.cut_min, r.cut_max, r.shifted, r.safe, r.relaxed, r.fallback,
+              r.peak_min, r.peak_max, st.median, st.p99, st.max, best_worst, sc.median, sc.p99, cpu_p999, sc.max,
+              r.over, static_cast<int>(r.run_max.size()),
+              static_cast<int>(r.times.size() / std::max<size_t>(1, r.run_max.size())));
+  std::fflush(stdout);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -103,6 +206,8 @@ int main(int argc, char** argv) {
   bool with_qpoases = true, split_only = false;
   double trace_us = -1;  // --trace T: print the steps slower than T µs (first backend)
   double budget_us = -1; // --budget B: MpicSettings::max_solve_time of our solver [µs]
+  std::vector<double> loop_budgets;  // --budget-loop B,B,...: the closed loops of budget_loop()
+  bool loop_only = false;            // --loop-only: no table of the replayed sequence
   Scenario sc;
   const char* polytope = nullptr;
   std::string scenario = "box";
@@ -115,6 +220,8 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--no-qpoases")) with_qpoases = false;
     else if (!std::strcmp(argv[i], "--trace") && i + 1 < argc) trace_us = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--budget") && i + 1 < argc) budget_us = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--budget-loop") && i + 1 < argc) loop_budgets = parse_list(argv[++i]);
+    else if (!std::strcmp(argv[i], "--loop-only")) loop_only = true;
     else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) scenario = argv[++i];
     else if (!std::strcmp(argv[i], "--polytope") && i + 1 < argc) polytope = argv[++i];
     else if (!std::strcmp(argv[i], "--force-max") && i + 1 < argc) sc.force_max = std::atof(argv[++i]);
@@ -130,7 +237,7 @@ int main(int argc, char** argv) {
     else {
       std::fprintf(stderr, "usage: mpic_bench [--scenario box|safety] [--polytope FILE] [--force-max N] [--horizons 5,10,...] "
                            "[--dts 0.002,...] [--steps N] [--repeat R] [--no-qpoases] [--split-only] [--trace US] [--budget US] "
-                           "[--factorization null_space|range_space]\n");
+                           "[--factorization null_space|range_space] [--budget-loop US,US,...] [--loop-only]\n");
       return 2;
     }
   }
@@ -161,6 +268,47 @@ int main(int argc, char** argv) {
 #endif
   std::printf("{\"machine\": {\"cpu_affinity\": %d, \"noise_p99_over_median\": %.3f}}\n", cpu, noise_probe());
   std::fflush(stdout);
+
+  if (!loop_budgets.empty()) {
+    if (!sc.safety) {
+      std::fprintf(stderr, "mpic_bench: --budget-loop needs --scenario safety\n");
+      return 2;
+    }
+    const int loop_steps = 3000;
+    for (bool coupled : {false, true}) {
+      const char* name = coupled ? "coupled" : "diagonal";
+      mpic::MpicSettings base;
+      base.dt = 0.002;
+      base.horizon = 20;
+      base.factorization = factorization;
+      print_loop(name, "dual_active_set", 0, budget_loop(sc, coupled, base, repeat, loop_steps));
+      for (double b : loop_budgets) {
+        mpic::MpicSettings s = base;
+        s.max_solve_time = b * 1e-6;
+        print_loop(name, "dual_active_set", b, budget_loop(sc, coupled, s, repeat, loop_steps));
+      }
+      {
+        mpic::MpicSettings s = base;
+        s.max_solve_time = 1e-9;  // every solve cut at once: the cost of the cut path
+        print_loop(name, "dual_active_set_cut_path", 1e-3, budget_loop(sc, coupled, s, repeat, loop_steps));
+      }
+#ifdef MPIC_WITH_QPOASES
+      if (with_qpoases) {
+        mpic::MpicSettings q = base;
+        q.backend = mpic::QpBackend::kQpOases;
+        q.decouple = 0;
+        q.max_iterations = 10000;
+        print_loop(name, "qpoases", 0, budget_loop(sc, coupled, q, repeat, loop_steps));
+        for (double b : loop_budgets) {
+          mpic::MpicSettings s = q;
+          s.max_solve_time = b * 1e-6;  // qpOASES's own cputime limit (QpOasesSolver::set_deadline)
+          print_loop(name, "qpoases", b, budget_loop(sc, coupled, s, repeat, loop_steps));
+        }
+      }
+#endif
+    }
+    if (loop_only) return 0;
+  }
 
   for (double dt : dts)
     for (bool coupled : {false, true})

@@ -322,6 +322,7 @@ void MPIC::swap_in(MPIC& n) noexcept {
   n.fs_ = fs_;
   n.counts_ = counts_;
   n.clock_ = clock_;
+  n.cut_reserve_ = cut_reserve_;
   // the warm starts and plans, where the sizes match
   n.strategy_->take_run_state(*strategy_);
   // swap by moves (pointer swaps); the move assignments leave both request channels alone
@@ -506,7 +507,7 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   if (std::isfinite(settings_.max_solve_time)) {
     Deadline d;
     d.clock = clock_;
-    d.at = t0 + settings_.max_solve_time;
+    d.at = t0 + settings_.max_solve_time - cut_reserve_;  // the cut's slice kept back
     d.check_every = settings_.time_check_interval;
     strategy_->set_deadline(d);
   }
@@ -579,6 +580,16 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   out.status = st;
   counts_[static_cast<int>(st)]++;
   out.solve_time = clock_->now() - t0;
+  if (st == Status::kTimeLimit) {
+    // The slice of the budget kept back for the cut path (its checks and the safety QP): a cut
+    // step that ends past the budget adds its excess, up to half the budget; one within it lets
+    // the slice decay slowly (a half-life of some 700 cut steps).
+    const double over = out.solve_time - settings_.max_solve_time;
+    if (over > 0.0)
+      cut_reserve_ = std::min(0.5 * settings_.max_solve_time, cut_reserve_ + over);
+    else
+      cut_reserve_ *= 0.999;
+  }
   return st;
 }
 

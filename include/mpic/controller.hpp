@@ -73,14 +73,18 @@ struct MpicSettings {
   double max_time_gap = 0.0;  // [s]
   /// Time budget of one update() [s] (inf = none). The solver reads the clock (MPIC::set_clock)
   /// before its first iteration and every time_check_interval iterations, and starts no
-  /// iteration after a read past t_start + max_solve_time, nor after a read from which the next
-  /// interval between reads (1.5 × the running average of the measured ones, kept across
-  /// updates) would end past it; the cut step returns
-  /// Status::kTimeLimit with the previous plan shifted by one stage when that plan still keeps
-  /// the hard rows (Δu box, acceleration, hard position/velocity) at the new state, else the
-  /// clamped IC fallback. update() then returns within the budget plus the error of that
-  /// estimate (at most time_check_interval solver iterations) and the O(rows + H m²) check and
-  /// prediction; an iteration dearer than the whole budget is tried once in some 200 updates.
+  /// iteration after a read past t_start + max_solve_time − r, nor after a read from which the
+  /// next interval between reads (1.5 × the running average of the measured ones, kept across
+  /// updates) would end past it; r is the slice kept back for the cut path (the excess of cut
+  /// steps that ended late, up to half the budget, decaying while they do not). The cut step
+  /// returns Status::kTimeLimit with (docs/theory.md 8.10): the last step's solution shifted by
+  /// one stage when it keeps every row of the QP at the new state (kFlagShiftedPlan), else the
+  /// first-stage safety QP's command (kFlagSafeCut; kFlagCutRelaxed when the first-stage rows
+  /// cannot all hold), which keeps every first-stage row the full QP keeps and violates the
+  /// others by no more than it; the clamped IC fallback (kFlagFallback) only when the Δu box
+  /// and the acceleration bounds leave no command. update() then returns within the budget
+  /// plus the cut path's cost beyond r (bench: `mpic bench --scenario safety --budget ...`);
+  /// an iteration dearer than the whole budget is tried once in some 200 updates.
   double max_solve_time = std::numeric_limits<double>::infinity();  // [s]
   int time_check_interval = 1;  ///< solver iterations between clock reads (with max_solve_time)
   /// Force feedthrough of the Δu box. The impedance law answers a change Δf of the measured
@@ -212,6 +216,7 @@ class MPIC {
   // update() with wrongly sized input or output (kFlagBadSize): no allocation, no indexing past
   // a vector's end
   Status bad_size(const MpicInput& in, MpicOutput& out, double t0) noexcept;
+  double cut_reserve_ = 0.0;  // [s] of max_solve_time kept back for the cut path (update())
   // the clamped IC law on the last valid data (invalid or stale input; brake: stale)
   void fallback(const MpicInput& in, bool brake, MpicOutput& out);
   bool shape_reference(const MpicInput& in);

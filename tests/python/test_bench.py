@@ -56,3 +56,13 @@ def test_bench_safety_scenario_quick_json():
     doc = json.loads(run.stdout)
     ours = [r for r in doc["cpp"] if r["backend"] == "dual_active_set"]
     assert ours and all(r["time_limit_steps"] > 0 for r in ours)
+    # the closed loops of the time-budget issue, one per controller and budget (plus the
+    # unbudgeted ones and the cut path): the cut never leaves the polytope's bound by more than
+    # the unbudgeted loop does, whatever the machine's timing (the budget is 5 us: most steps cut)
+    assert doc["budget_us"] == [5.0]
+    loops = {(r["impedance"], r["backend"], r["budget_us"]): r for r in doc["budget_loop"]}
+    for imp in ("diagonal", "coupled"):
+        none, cut = loops[(imp, "dual_active_set", 0)], loops[(imp, "dual_active_set", 5.0)]
+        assert none["cut_max"] == 0 and cut["cut_min"] > 1000 and cut["fallback"] == 0
+        assert cut["peak_max"] <= max(1.05 * none["peak_min"], 0.25 * 1.05)
+        assert loops[(imp, "dual_active_set_cut_path", 1e-3)]["cut_min"] == 3000

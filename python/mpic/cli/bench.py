@@ -20,8 +20,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="box: the paper's per-axis bounds (default); safety: speed polytope, force_max, "
                          "fast reference and a 40 N push; online: the cost of an impedance change "
                          "(set_impedance, request_impedance) against update() and a new MPIC")
-    ap.add_argument("--budget", type=float, default=None,
-                    help="max_solve_time of our solver in the C++ runs [us] (default: none)")
+    ap.add_argument("--budget", default=None,
+                    help="max_solve_time of our solver in the C++ runs [us], comma separated (default: none); "
+                         "with --scenario safety each value also runs the closed loop of the time-budget issue "
+                         "(ours and qpOASES with that cputime limit: cut steps, peak speed, update times)")
     ap.add_argument("--horizons", default=None, help="C++ horizons (comma separated; default 5,10,20,50,100, "
                                                       "safety 5,20,50,100)")
     ap.add_argument("--dts", default="0.002,0.001", help="sampling periods [s] (comma separated)")
@@ -62,8 +64,17 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         a.peer_horizons = "5,20" if safety else "5,20,50"
     if a.peers is None:
         a.peers = ",".join(SAFETY_PEERS if safety else PEERS)
-    if a.budget is not None and not a.budget > 0:
-        ap.error(f"--budget: must be > 0 [us], got {a.budget}")
+    budgets = None
+    if a.budget is not None:
+        try:
+            budgets = [float(x) for x in str(a.budget).split(",") if x]
+        except ValueError:
+            ap.error(f"--budget: expected comma-separated numbers [us], got {a.budget!r}")
+        for i, b in enumerate(budgets):
+            if not b > 0:
+                ap.error(f"--budget[{i}]: must be > 0 [us], got {b}")
+        if not budgets:
+            ap.error("--budget: expected at least one value [us]")
     horizons = ints(a.horizons, "--horizons")
     peer_h = ints(a.peer_horizons, "--peer-horizons")
     try:
@@ -87,7 +98,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             ap.error(f"--peers[{i}]: unknown peer {p!r} (known: {', '.join(PEERS)}, or none)")
 
     try:
-        doc = bench.run_benchmark(a.scenario, horizons, dts, a.steps, a.repeat, a.budget, peer_h,
+        doc = bench.run_benchmark(a.scenario, horizons, dts, a.steps, a.repeat, budgets, peer_h,
                                   a.peer_steps, peers)
     except FileNotFoundError as e:
         print(f"mpic bench: {e}", file=sys.stderr)
@@ -101,7 +112,7 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if safety:
         print("\nscenario safety: du box +-0.1, ISO 10218 reduced-speed polytope (12 faces, 0.2 m/s), force_max "
               f"{SAFETY_FORCE_MAX:g} N, reference 0.94 m/s peak per axis, 40 N push at t = 1-1.5 s"
-              + (f"; our max_solve_time = {a.budget:g} us" if a.budget else ""))
+              + (f"; our max_solve_time = {budgets[0]:g} us" if budgets else ""))
         print("C++ update() per step [us]; ratios and |du| against qpOASES in the same run; 'cut' = steps "
               "ended by the time budget, 'it' = most QP iterations of a step.")
     else:
@@ -126,6 +137,8 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     print("\ngrowth of the median with H (fitted exponent of median ~ H^k):")
     for k, v in fits.items():
         print(f"  {k:40s} k = {v:.2f}" if np.isfinite(v) else f"  {k:40s} (needs two or more horizons)")
+    if doc.get("budget_loop"):
+        _print_budget_loops(doc["budget_loop"])
     print(f"\nPython-to-Python, dt = 2 ms, the same QPs [us] ({a.scenario} scenario); 'ours' is the whole "
           "MPIC.update call")
     print(f"{'H':>4} {'solver':>17} {'median':>9} {'p99':>9} {'max':>9} {'med/ours':>9} {'|u-ours|':>9}")
@@ -138,6 +151,37 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             print(f"{r['H']:4d} {r['solver']:>17} {r['median_us']:9.1f} {r['p99_us']:9.1f} {r['max_us']:9.1f} "
                   f"{r['median_ratio_to_ours']:9.2f} {r['max_abs_u_vs_ours']:9.1e}")
     return 0
+
+
+def _print_budget_loops(rows) -> None:
+    """The closed loops of the time-budget issue, one row per controller and budget."""
+    runs = rows[0]["runs"]
+    print(f"\nclosed loop under a time budget: H = 20, dt = 2 ms, 0.3 m at 0.5 Hz per axis, 40 N push at "
+          f"t = 1-1.3 s, {rows[0]['steps']} steps, {runs} runs (each controller drives its own loop; "
+          "ranges over the runs)")
+    print("'cut' = steps the budget ended (shift = the last solution shifted, safe = the first-stage safety QP, "
+          "relax = its first-stage rows could not all hold, fb = clamped IC; first run). Wall time of update() "
+          "[us]: median, p99, max, and '>B+20' = updates past the budget + 20 us (the machine's interruptions "
+          "included); CPU time of the thread in update() [us] (interruptions excluded): p99, p99.9, max, and "
+          "'cpu over' = its max minus the budget. 'cut' budget = every solve cut at once: the cost of the cut "
+          "path alone, beside the full solve (budget none).")
+    print(f"{'impedance':>9} {'backend':>8} {'budget':>6} {'cut':>10} {'shift':>5} {'safe':>5} {'relax':>5} "
+          f"{'fb':>3} {'peak [m/s]':>12} | {'median':>6} {'p99':>6} {'max':>7} {'>B+20':>5} | {'cpu p99':>7} "
+          f"{'p99.9':>6} {'max':>6} {'cpu over':>8}")
+    for r in rows:
+        cut_path = r["backend"].endswith("_cut_path")
+        budget = "cut" if cut_path else (f"{r['budget_us']:g}" if r["budget_us"] > 0 else "none")
+        backend = r["backend"].replace("_cut_path", "").replace("dual_active_set", "ours")
+        cut = f"{r['cut_min']}" if r["cut_min"] == r["cut_max"] else f"{r['cut_min']}-{r['cut_max']}"
+        peak = (f"{r['peak_min']:.3f}" if abs(r["peak_max"] - r["peak_min"]) < 5e-4
+                else f"{r['peak_min']:.3f}-{r['peak_max']:.3f}")
+        timed = r["budget_us"] > 0 and not cut_path
+        over = f"{r['cpu_max_us'] - r['budget_us']:+8.1f}" if timed else f"{'-':>8}"
+        n_over = f"{r['over_budget_20us']:5d}" if timed else f"{'-':>5}"
+        print(f"{r['impedance']:>9} {backend:>8} {budget:>6} {cut:>10} {r['shifted']:5d} {r['safe_cut']:5d} "
+              f"{r['cut_relaxed']:5d} {r['fallback']:3d} {peak:>12} | {r['median_us']:6.1f} {r['p99_us']:6.1f} "
+              f"{r['max_us']:7.0f} {n_over} | {r['cpu_p99_us']:7.1f} {r['cpu_p999_us']:6.1f} {r['cpu_max_us']:6.1f} "
+              f"{over}")
 
 
 def main(argv=None) -> int:

@@ -12,8 +12,12 @@
   12 faces, 0.2 m/s) with force_max 140 N, a reference p_r,i = 0.15 sin(ω t + 2i) on x, y, z
   (0.94 m/s peak per axis, far beyond the speed limit) and a 40 N push on x from t = 1 s to
   1.5 s; diagonal and coupled impedance, H in {5, 20, 50, 100}, dt in {1, 2} ms, with qpOASES
-  in the same C++ run and DAQP and PIQP on the same QPs from Python. ``--budget US`` sets our
-  solver's ``max_solve_time``.
+  in the same C++ run and DAQP and PIQP on the same QPs from Python. ``--budget US[,US...]`` sets
+  our solver's ``max_solve_time`` (the first value) in that table, and adds the closed loops of
+  the time-budget issue, one per budget, each controller driving its own loop: H = 20,
+  dt = 2 ms, 0.3 m at 0.5 Hz per axis, a 40 N push at t = 1-1.3 s, 3,000 steps; ours and qpOASES
+  with the same limit as its own ``cputime``, with the cut count, the peak speed and the cost of
+  the cut path (every solve cut at once) beside the full solve.
 * Python peers solve the very same QPs (``MPIC.problem.qp``) and are timed Python-to-Python
   against our binding's ``update`` call; the binding's own overhead per call is printed.
 """
@@ -244,21 +248,28 @@ def run_benchmark(scenario: str, horizons, dts, steps: int, repeat: int, budget,
                   peer_steps: int, peers) -> dict:
     """The C++ closed loop (bench_qp: ours against qpOASES at every H and dt) and the Python peers
     on the same QPs: the document ``mpic bench --json`` prints (machine, cpp rows, growth
-    exponents, python rows).  budget: max_solve_time [us] or None."""
+    exponents, python rows).  budget: max_solve_time [us], a list of them (the safety scenario's
+    closed loops, ``budget_loop`` rows) or None."""
+    budgets = None if budget is None else ([float(b) for b in budget] if isinstance(budget, (list, tuple))
+                                           else [float(budget)])
     exe = _bench_exe()
     if not os.path.isfile(exe):
         raise FileNotFoundError(f"the C++ benchmark {exe} is missing (reinstall the package)")
     cmd = [exe, "--horizons", ",".join(map(str, horizons)), "--dts", ",".join(map(str, dts)),
            "--steps", str(steps), "--repeat", str(repeat)]
-    if budget is not None:
-        cmd += ["--budget", repr(budget)]
+    if budgets:
+        cmd += ["--budget", repr(budgets[0])]
     with tempfile.TemporaryDirectory() as tmp:
         if scenario == "safety":
             poly = os.path.join(tmp, "polytope.txt")
             write_polytope(poly)
             cmd += ["--scenario", "safety", "--polytope", poly]
+            if budgets:
+                cmd += ["--budget-loop", ",".join(repr(b) for b in budgets)]
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
     lines = [json.loads(line) for line in out.splitlines() if line.strip()]
+    loops = [ln["budget_loop"] for ln in lines if "budget_loop" in ln]
+    lines = [ln for ln in lines if "budget_loop" not in ln]
     machine = lines[0]["machine"]
     machine.update(platform=platform.platform(), processor=platform.processor() or platform.machine(),
                    cpus=os.cpu_count())
@@ -279,5 +290,5 @@ def run_benchmark(scenario: str, horizons, dts, steps: int, repeat: int, budget,
             py.append({"H": H, "solver": name, "median_us": st[0], "p99_us": st[1], "max_us": st[2],
                        "median_ratio_to_ours": st[0] / base[0], "max_abs_u_vs_ours": r["maxdiff"]})
         py.append({"H": H, "solver": "binding_overhead", "median_us": overhead})
-    return {"machine": machine, "scenario": scenario, "budget_us": budget, "cpp": cpp,
-            "growth_exponent": fits, "python": py}
+    return {"machine": machine, "scenario": scenario, "budget_us": budgets, "cpp": cpp,
+            "growth_exponent": fits, "python": py, "budget_loop": loops}

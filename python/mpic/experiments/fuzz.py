@@ -10,7 +10,15 @@ configurations, and checks the real-time contract of the README:
 * every status one of mpic.Status (``bad_status`` must be 0);
 * the hard delta-u box holds whenever u_prev is a valid input (``du_box_violations``);
 * inputs of INVALID shape (a small share, ``--invalid-share``) raise ValueError or
-  TypeError and nothing else (``invalid_shape_errors`` must be 0).
+  TypeError and nothing else (``invalid_shape_errors`` must be 0);
+* the time-budget configurations (``*_budget100``, ``*_budget50``: the speed polytope and the
+  force limit, diagonal and coupled impedance) run beside an unbudgeted twin fed the same
+  inputs; on every step the budget cut, no first-stage limit the twin's command keeps is
+  broken and the largest first-stage violation is no larger than the twin's
+  (``cut_limit_breaks`` must be 0; the rows are evaluated here on eq. 13: v_1 = v_0 + T_s u_0,
+  p_1 = p_0 + T_s v_0 + T_s^2 u_0 / 2). Updates past the budget plus 20 us are counted
+  (``over_budget``: timing, reported beside the verdict, not in it, since a shared machine's
+  interruptions are not the controller's).
 
 Input kinds (per update, seeded): realistic random values; special values (NaN, +-Inf,
 +-1e300, +-5e-324, 1e6 * (1 + 1e-9), 0) in random entries; huge forces (up to 1e6 N);
@@ -106,6 +114,18 @@ def _cfg_diagonal_h20_safety_budget(mpic, rng):
                      max_solve_time=200e-6), stamp, lim
 
 
+def _budget_cfg(coupled, budget_us):
+    """The safety limits (speed polytope, force limit, position box, Δu box) with a time budget;
+    run beside an unbudgeted twin (BUDGET_CONFIGS)."""
+    def build(mpic, rng):
+        ctrl, stamp, lim = _cfg_coupled_h20_safety(mpic, rng)
+        imp = ctrl.impedance if coupled else mpic.Impedance(PAPER_M, PAPER_D, PAPER_K)
+        return mpic.MPIC(imp, dt=DT, horizon=20, limits=lim, max_solve_time=budget_us * 1e-6), stamp, lim
+    build.__doc__ = (f"{'Coupled' if coupled else 'Diagonal'} impedance, safety limits, "
+                     f"max_solve_time = {budget_us} us, checked against an unbudgeted twin.")
+    return build
+
+
 def _cfg_feedthrough_h5(mpic, rng):
     """The paper's soft limits with force_feedthrough (the Δu box moved by -M_v^-1 Δf)."""
     lim = paper_limits(mpic, True)
@@ -144,7 +164,39 @@ CONFIGS: dict[str, Callable] = {
     "paper_soft_H5_feedthrough": _cfg_feedthrough_h5,
     "paper_soft_H5_cap1": _cfg_cap1_h5,
     "paper_hard_H20_cap1": _cfg_hard_h20_cap1,
+    "diagonal_H20_speed_force_budget100": _budget_cfg(False, 100),
+    "diagonal_H20_speed_force_budget50": _budget_cfg(False, 50),
+    "coupled_spd_H20_speed_force_budget100": _budget_cfg(True, 100),
+    "coupled_spd_H20_speed_force_budget50": _budget_cfg(True, 50),
 }
+#: the configurations checked against an unbudgeted twin, with their budget [us]
+BUDGET_CONFIGS = {"diagonal_H20_speed_force_budget100": 100.0, "diagonal_H20_speed_force_budget50": 50.0,
+                  "coupled_spd_H20_speed_force_budget100": 100.0, "coupled_spd_H20_speed_force_budget50": 50.0}
+#: the bound of an update past the budget (what a cut step's safety QP and checks cost) [us]
+BUDGET_MARGIN_US = 20.0
+
+
+def first_stage_violation(lim, x0, u_prev, u):
+    """The largest violation of the first-stage rows by the command u [Δu units, m/s^2] (eq. 13:
+    v_1 = v_0 + T_s u, p_1 = p_0 + T_s v_0 + T_s^2 u / 2; each row's violation over its
+    sensitivity to Δu_0), soft and hard: (soft, hard)."""
+    v0, p0 = x0[:M], x0[M:2 * M]
+    v1, p1 = v0 + DT * u, p0 + DT * v0 + 0.5 * DT * DT * u
+    soft_v, soft_p = bool(lim.soft_velocity), bool(lim.soft_position)
+    viol = {True: [0.0], False: [0.0]}
+    vlo, vhi = np.asarray(lim.velocity_min), np.asarray(lim.velocity_max)
+    plo, phi = np.asarray(lim.position_min), np.asarray(lim.position_max)
+    with np.errstate(invalid="ignore"):
+        viol[soft_v] += list(np.nan_to_num(np.maximum(vlo - v1, v1 - vhi) / DT, nan=0.0, neginf=0.0))
+        viol[soft_p] += list(np.nan_to_num(np.maximum(plo - p1, p1 - phi) / (0.5 * DT * DT), nan=0.0, neginf=0.0))
+    d = np.asarray(lim.velocity_directions)
+    if d.size:
+        b = np.asarray(lim.velocity_direction_max)
+        nrm = np.linalg.norm(d, axis=1)
+        viol[soft_v] += list((d @ v1 - b) / (DT * nrm))
+    amin, amax = np.asarray(lim.acceleration_min), np.asarray(lim.acceleration_max)
+    viol[False] += list(np.nan_to_num(np.maximum(amin - u, u - amax), nan=0.0, neginf=0.0) / 1.0)
+    return max(0.0, max(viol[True])), max(0.0, max(viol[False]))
 
 
 @dataclass
@@ -195,11 +247,14 @@ class FuzzResult(CampaignCounts):
     du_box_violations: int = 0          # |u - u_prev| beyond the hard delta-u box
     invalid_shape_inputs: int = 0       # inputs of a wrong shape sent
     invalid_shape_errors: int = 0       # of those, not rejected with ValueError / TypeError
+    cut_steps: int = 0                  # budget configurations: steps the budget cut, twin solved
+    cut_limit_breaks: int = 0           # ... of those, breaking a first-stage limit the twin keeps
+    over_budget: int = 0                # updates past the budget + BUDGET_MARGIN_US (timing)
 
     @property
     def ok(self) -> bool:
         return not (self.exceptions or self.nonfinite or self.bad_status
-                    or self.du_box_violations or self.invalid_shape_errors)
+                    or self.du_box_violations or self.invalid_shape_errors or self.cut_limit_breaks)
 
     def _counts(self) -> list:
         return [f"  exceptions (valid shapes): {self.exceptions}",
@@ -207,7 +262,10 @@ class FuzzResult(CampaignCounts):
                 f"  invalid status:            {self.bad_status}",
                 f"  delta-u box violations:    {self.du_box_violations}",
                 f"  invalid shapes: {self.invalid_shape_inputs} sent, "
-                f"{self.invalid_shape_errors} not rejected with ValueError/TypeError"]
+                f"{self.invalid_shape_errors} not rejected with ValueError/TypeError",
+                f"  budget cuts: {self.cut_steps} checked against the unbudgeted twin, "
+                f"{self.cut_limit_breaks} broke a first-stage limit the twin keeps",
+                f"  updates past budget + {BUDGET_MARGIN_US:g} us: {self.over_budget} (timing, not in the verdict)"]
 
     def _config_line(self, name: str, c: dict) -> str:
         return (f"  {name:30s} {c['inputs']:>9,} inputs  {c['rate']:>9,.0f} updates/s  "
@@ -227,6 +285,8 @@ class _Stream:
         self.n = 0
         self.solve = []
         self.wall = 0.0
+        self.twin = self.lim = None   # budget configurations: the unbudgeted twin, the limits
+        self.budget_us = None
 
 
 def _random_input(rng, H):
@@ -304,6 +364,10 @@ def run_campaign(n: int = 1_000_000, seed: int = 0, configs: Sequence[str] | Non
             if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
                 lo = hi = None
         streams.append(_Stream(name, ctrl, pass_time, rng, lo, hi))
+        if name in BUDGET_CONFIGS:
+            st = streams[-1]
+            st.twin = mpic.MPIC(ctrl.impedance, dt=DT, horizon=int(ctrl.horizon), limits=lim)
+            st.lim, st.budget_us = lim, BUDGET_CONFIGS[name]
     res = FuzzResult()
     res.kinds = {k: 0 for k in KINDS + ("invalid_shape",)}
     res.wall = round_robin(streams, n, lambda s, m: _run_chunk(s, m, res, share, valid_status, status_name),
@@ -412,6 +476,8 @@ def _run_chunk(s: _Stream, m: int, res: FuzzResult, share: float, valid_status, 
         name = status_name.get(st, str(st))
         res.statuses[name] = res.statuses.get(name, 0) + 1
         s.solve.append(out.solve_time)
+        if s.twin is not None:
+            _check_cut(s, res, out, kind, x0, u_prev, xr, ur, t, mpic)
         # hard delta-u box, when u_prev was a valid input (around u_prev - M_v^-1 Δf, which the
         # campaign does not know, when the force feedthrough moved it)
         up = np.asarray(u_prev, float)
@@ -429,3 +495,29 @@ def _run_chunk(s: _Stream, m: int, res: FuzzResult, share: float, valid_status, 
             s.t = t                           # normal time base
         elif t == s.t + 1.0:
             s.t = t                           # a jump forward moves the time base
+
+
+def _check_cut(s: _Stream, res: FuzzResult, out, kind, x0, u_prev, xr, ur, t, mpic):
+    """A budget configuration's step against its unbudgeted twin, fed the same input."""
+    if out.solve_time * 1e6 > s.budget_us + BUDGET_MARGIN_US:
+        res.over_budget += 1
+    twin = s.twin.update(x0, u_prev, xr, ur, t) if s.pass_time else s.twin.update(x0, u_prev, xr, ur)
+    if out.status != mpic.Status.TIME_LIMIT or twin.status not in (
+            mpic.Status.OPTIMAL, mpic.Status.SOFT_CONSTRAINTS_RELAXED):
+        return
+    up = np.asarray(u_prev, float)
+    x = np.asarray(x0, float)
+    if not (np.isfinite(up).all() and np.isfinite(x).all()):
+        return
+    if np.abs(up).max() > 1e6 or np.abs(x).max() > 1e6:
+        return
+    res.cut_steps += 1
+    soft, hard = first_stage_violation(s.lim, x, up, np.asarray(out.u))
+    soft_t, hard_t = first_stage_violation(s.lim, x, up, np.asarray(twin.u))
+    tol = 1e-6 * (1.0 + soft_t)
+    broke = hard > hard_t + tol or soft > soft_t + tol
+    if broke:
+        res.cut_limit_breaks += 1
+        if len(res.examples) < 5:
+            res.examples.append(f"{s.name}/{kind}: cut first-stage violation soft {soft:.3g} hard {hard:.3g}, "
+                                f"twin {soft_t:.3g} / {hard_t:.3g} (flags {int(out.flags)})")
