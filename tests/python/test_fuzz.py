@@ -9,7 +9,7 @@ from mpic.experiments import fuzz
 
 @pytest.fixture(scope="module")
 def campaign():
-    return fuzz.run_campaign(20_000, seed=1)
+    return fuzz.run_campaign(2000 * len(fuzz.CONFIGS), seed=1)  # a chunk for every configuration
 
 
 def test_short_campaign_keeps_the_contract(campaign):
@@ -17,7 +17,7 @@ def test_short_campaign_keeps_the_contract(campaign):
     assert r.ok, r.summary()
     assert r.exceptions == r.nonfinite == r.bad_status == r.du_box_violations == 0
     assert r.invalid_shape_errors == 0
-    assert r.inputs + r.invalid_shape_inputs == 20_000
+    assert r.inputs + r.invalid_shape_inputs == 2000 * len(fuzz.CONFIGS)
     assert set(r.per_config) == set(fuzz.CONFIGS)
     assert all(r.kinds[k] > 0 for k in fuzz.KINDS)
     # the adversarial inputs reached the core's checks
@@ -25,6 +25,39 @@ def test_short_campaign_keeps_the_contract(campaign):
         assert r.statuses.get(s, 0) > 0, s
     text = r.summary()
     assert "updates/s" in text and "result: PASS" in text
+
+
+def test_budget_configurations_keep_the_twins_first_stage_limits():
+    """The time-budget configurations: steps cut by the budget are checked against the
+    unbudgeted twin (first-stage rows on eq. 13), and none breaks a limit the twin keeps."""
+    cfg = [c for c in fuzz.CONFIGS if c in fuzz.BUDGET_CONFIGS]
+    assert len(cfg) == 4
+    r = fuzz.run_campaign(8000, seed=5, configs=cfg)
+    assert r.ok, r.summary()
+    assert r.cut_steps > 50 and r.cut_limit_breaks == 0, (r.cut_steps, r.examples)
+    assert "budget cuts" in r.summary()
+
+
+def test_first_stage_violation_oracle():
+    """The fuzz oracle itself: the violations of eq. 13's first-stage rows in Δu units."""
+    import mpic
+
+    lim = mpic.Limits(6)
+    lim.velocity_max[0] = 0.1
+    lim.position_min[1] = 0.0
+    lim.set_velocity_directions(np.array([[1.0, 1.0, 0, 0, 0, 0]]), np.array([0.2]))
+    x0 = np.zeros(18)
+    x0[0] = 0.1                                          # at the velocity bound
+    u = np.zeros(6)
+    u[0] = 1.0                                           # v_1 = 0.1 + 0.002: 1 m/s^2 over
+    soft, hard = fuzz.first_stage_violation(lim, x0, np.zeros(6), u)
+    assert np.isclose(soft, 1.0) and hard == 0.0
+    x0[0], x0[7], u[:] = 0.0, -1e-6, 0.0                 # p_y 1 um below its bound
+    soft, _ = fuzz.first_stage_violation(lim, x0, np.zeros(6), u)
+    assert np.isclose(soft, 1e-6 / (0.5 * 0.002 ** 2))
+    x0[7], x0[0], x0[1] = 0.0, 0.15, 0.15                # d^T v = 0.3 > 0.2 (|d| = sqrt 2)
+    soft, _ = fuzz.first_stage_violation(lim, x0, np.zeros(6), u)
+    assert np.isclose(soft, max(0.05 / 0.002, 0.1 / (0.002 * np.sqrt(2))))
 
 
 def test_seeded_and_reproducible():
