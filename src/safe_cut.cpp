@@ -207,9 +207,6 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     rla_[r] = rows_[r].side > 0 ? b : -kInfD;
     rua_[r] = rows_[r].side > 0 ? kInfD : b;
   }
-  // phase 1: every first-stage row hard
-  QpResult res = keep_.solve(qa_, lba_, uba_, rla_, rua_, za_, y_);
-  iterations_ += res.iterations;
   auto take = [&](const VectorXd& z) {
     bool ok = true;
     for (int i = 0; i < m; ++i) {
@@ -218,14 +215,17 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     }
     return ok;
   };
-  if (res.status == QpStatus::kOptimal) return take(za_) ? 1 : 0;
-  if (res.status != QpStatus::kInfeasible) return 0;
-  // phase 2: the largest soft violation minimized with the hard rows held (σ_h = 0); the pull
-  // of the cost is to the target clamped to the box (which bounds the excess, excess_bound())
-  for (int i = 0; i < m; ++i) target_[i] = std::min(std::max(target_[i], lbb_[i]), ubb_[i]);
+  // First the least largest violation of the first-stage rows (the small QP: those rows only),
+  // the soft ones with the hard ones held (σ_h = 0; phase 2); the pull of the cost is to the
+  // target clamped to the box (which bounds the excess, excess_bound()). It tells whether every
+  // first-stage row can hold, without phase 1 having to find out by failing.
+  for (int i = 0; i < m; ++i) {
+    const double t = std::min(std::max(target_[i], lbb_[i]), ubb_[i]);
+    zb_[i] = t;  // (scratch)
+  }
   for (int i = 0; i < m; ++i) {
     double g = 0.0;
-    for (int j = 0; j < m; ++j) g -= R_(i, j) * target_[j];
+    for (int j = 0; j < m; ++j) g -= R_(i, j) * zb_[j];
     qb_[i] = g;
   }
   qb_[m] = qb_[m + 1] = big_;
@@ -236,7 +236,7 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     rlb_[r] = rla_[r];
     rub_[r] = rua_[r];
   }
-  res = least_.solve(qb_, lbb_, ubb_, rlb_, rub_, zb_, y_);
+  QpResult res = least_.solve(qb_, lbb_, ubb_, rlb_, rub_, zb_, y_);
   iterations_ += res.iterations;
   int phase = 2;
   if (res.status == QpStatus::kInfeasible) {
@@ -246,12 +246,19 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     iterations_ += res.iterations;
     phase = 3;
   }
-  if (res.status != QpStatus::kOptimal || !take(zb_)) return 0;
-  // Then phase 1 again with the first-stage rows widened by the violations just reached
-  // (σ_s on the soft rows, σ_h on the hard ones, plus round-off): the same largest violations,
-  // and among those commands the one that sees the braking of the held stages (phase 2 alone
-  // lets the state slide along a violated face). Its command is taken when it solves.
+  if (res.status != QpStatus::kOptimal || !take(zb_)) return 0;  // du0: the least violation
   const double ss = std::max(0.0, zb_[m]), sh = std::max(0.0, zb_[m + 1]);
+  if (phase == 2 && ss <= excess_bound_) {
+    // phase 1: every first-stage row can hold (to the excess bound): all of them hard
+    res = keep_.solve(qa_, lba_, uba_, rla_, rua_, za_, y_);
+    iterations_ += res.iterations;
+    if (res.status == QpStatus::kOptimal && take(za_)) return 1;
+    take(zb_);
+  }
+  // Phase 1 with the first-stage rows widened by the violations reached (σ_s on the soft rows,
+  // σ_h on the hard ones, plus round-off): the same largest violations, and among those
+  // commands the one that sees the braking of the later stages (the least violation alone lets
+  // the state slide along a violated face). Its command is taken when it solves.
   for (int r = 0; r < n1_; ++r) {
     const double w = rows_[r].hard ? sh : ss;
     const double e = w + 1e-9 * (1.0 + w);
