@@ -25,8 +25,12 @@ namespace detail {
 /// without a tail, the MPIC cost with H = 1 (eq. 15 at k = 0): t = u_IC − u₋₁ with u_IC the IC
 /// law (eq. 6) on the step's data; plus the slack penalty of the full QP on the later stages.
 ///
-/// Phases (each an exact solve of a strictly convex QP with m + 1 or m + 2 variables by the
-/// dual active-set method, which terminates finitely and certifies infeasibility):
+/// Phases (each an exact solve of a strictly convex QP with m + 2 variables, or m + one slack
+/// per bound, by the dual active-set method, which terminates finitely and certifies
+/// infeasibility). The least largest violation of the first-stage rows is solved first (the
+/// small QP), which tells which of these applies; then phase 1, with the first-stage rows as
+/// they are (1.) or widened by that least violation (2., 3.: the same violations, and the
+/// later stages seen):
 ///   1. every first-stage row hard: if feasible, the command keeps every first-stage row, a
 ///      superset of those the full QP keeps;
 ///   2. otherwise (no Δu₀ in the box keeps them all, so the full QP cannot either) the largest
