@@ -392,8 +392,8 @@ def round_robin(streams, n: int, run_chunk: Callable, progress: Callable | None 
     so that every stream gets its share of ``n`` (each one input at least, when n allows)."""
     w0 = time.perf_counter()
     done = 0
-    if streams:
-        chunk = max(1, min(chunk, -(-n // len(streams))))
+    if streams:       # floor: every stream gets a turn before any gets a second one
+        chunk = max(1, min(chunk, n // len(streams)))
     while done < n:
         for s in streams:
             if done >= n:
