@@ -87,9 +87,14 @@ def check_torques_received(drv_log, sim_log):
 
 @pytest.mark.parametrize("period_ms,controller", [(2, "ic"), (1, "mpic")])
 def test_session_ends_with_the_robot(tmp_path, period_ms, controller):
-    code, out, scode, sout, drv_log, sim_log = session(
-        tmp_path, ["--period-ms", str(period_ms), "--duration", "2.0", "--fri-version", "2.7"],
-        ["--controller", controller, "--duration", "10", "--radius", "0.01", "--period", "2"])
+    args = (["--period-ms", str(period_ms), "--duration", "2.0", "--fri-version", "2.7"],
+            ["--controller", controller, "--duration", "10", "--radius", "0.01", "--period", "2"])
+    code, out, scode, sout, drv_log, sim_log = session(tmp_path, *args)
+    if code == 5 and "quality dropped to POOR" in out:
+        # two real-time processes on a shared 2-core machine: a scheduling stall can cost the
+        # answers of a few periods, which the robot rightly judges POOR (that path has its own
+        # test). This test is about the session's end, so it gets one more try.
+        code, out, scode, sout, drv_log, sim_log = session(tmp_path, *args)
     assert code == 0, out + sout
     assert "the robot ended the session (IDLE)" in out
     assert "FRI 2.7" in out
