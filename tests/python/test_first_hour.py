@@ -500,3 +500,19 @@ def test_compare_on_a_task_file_and_against_itself(tmp_path, capsys):
     assert "EXCEEDED" in vx.split("|")[0]                      # IC passes 0.15 m/s on +x
     assert main(["simulate", str(p), "--quiet", "--controller", "ic", "--compare", "ic"]) == 2
     assert "--compare ic: the run is IC already" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ polish: status_history under IC
+def test_status_history_controller_is_a_mapping_under_ic():
+    """Under IC the core has no status counts: ``controller`` is an empty mapping (it was None),
+    so that a caller can iterate it whatever the controller."""
+    from mpic.sim.simulation import Simulation
+    from mpic.references import default_task_reference
+    sim = Simulation("ic", lambda s: default_task_reference(s.p0, 0.02), duration=0.05, seed=0)
+    sim.run()
+    h = sim.status_history()
+    assert h["controller"] == {} and isinstance(h["controller"], dict)
+    assert sum(h["arm"].values()) >= 25                 # 0.05 s at 500 Hz: the arm did step
+    sim = Simulation("mpic", lambda s: default_task_reference(s.p0, 0.02), duration=0.05, seed=0)
+    sim.run()
+    assert sum(sim.status_history()["controller"].values()) >= 25

@@ -439,12 +439,12 @@ class Simulation:
         return safety_messages(self.arm_controller, names)
 
     def status_history(self) -> dict:
-        """What happened in the last run: ``controller`` = the core's status_counts()
-        (if the controller has it), ``arm`` = the arm controller's status_counts() (every step,
+        """What happened in the last run: ``controller`` = the core's status_counts() (an
+        empty mapping under IC, which has none), ``arm`` = the arm controller's status_counts() (every step,
         the braking ones included), ``loop`` = number of steps per logged status value
         and per FaultFlag, ``events`` = list of (t [s], "set"/"cleared", flag name) at
         every change of the flags."""
-        out = {"controller": None, "arm": dict(self.arm_controller.status_counts()), "loop": {},
+        out = {"controller": {}, "arm": dict(self.arm_controller.status_counts()), "loop": {},
                "events": []}
         if hasattr(self.controller, "status_counts"):
             out["controller"] = dict(self.controller.status_counts())
