@@ -35,6 +35,10 @@ import numpy as np
 __all__ = ["LiveStream", "check_host", "parse_address", "DEFAULT_PORT"]
 
 DEFAULT_PORT = 8765
+#: wall time [s] the server keeps serving after the last message when a client is subscribed:
+#: the SDK sends from its own queue, and stopping the server drops what is still queued (the
+#: last rows of a run), and it has no call that waits for the queue to empty
+DRAIN_S = 0.5
 
 
 def check_host(host: str) -> str | None:
@@ -85,6 +89,12 @@ class _Listener:
 
     def on_unsubscribe(self, client, channel):
         return None
+
+    def drain(self) -> None:
+        """Before ``server.stop()``: give the server time to send its queue when a client is
+        subscribed (nothing to wait for otherwise)."""
+        if self.subscriptions:
+            time.sleep(DRAIN_S)
 
 
 class LiveStream:
@@ -234,6 +244,7 @@ class LiveStream:
             self._thread.join(timeout=10.0)
             self._thread = None
         if self.server is not None:
+            self.listener.drain()
             self.server.stop()
             self.server = None
         if self._switch is not None:

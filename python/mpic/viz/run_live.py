@@ -326,6 +326,7 @@ def serve(host: str, port: int, robot: str, time_offset_ns: int, tf_rate: float)
                 t_last = float(rows[-1, 0])
             passes.append(time.perf_counter() - w)
     finally:
+        listener.drain()
         server.stop()
     pt = np.asarray(passes) * 1e3
     line = f"live: {published} rows published"
