@@ -248,9 +248,13 @@ def test_page_in_headless_chromium(tmp_path):
              subprocess.Popen(args + ["--dump-dom", url], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, text=True)]
     try:
+        # until both browsers are done (their own virtual-time budget ends them), at most 120 s
+        # of wall time: a frame count would end first on a loaded machine, before the screenshot
+        t_end = time.monotonic() + 120.0
         page.run(on_frame=lambda p, k: p._stop.set() if all(x.poll() is not None for x in procs)
-                 or k > 4000 else None)
+                 or time.monotonic() > t_end else None)
         dom = procs[1].communicate(timeout=60)[0]
+        assert shot.exists(), "chromium wrote no screenshot within 120 s"
         px = project_points(page.model, page.data, page._cam, page.width, page.height,
                             _wall_points(ir))
         # a key through the page's API: IC from the next tick boundary

@@ -97,7 +97,57 @@ class _Listener:
             time.sleep(DRAIN_S)
 
 
-class LiveStream:
+class _PassThread:
+    """A thread that runs ``_pass(final)`` every 1/rate s of wall time off the control thread,
+    with the interpreter's switch interval at 0.5 ms while it runs: the control thread gets the
+    interpreter back that fast (the default, 5 ms, would be a 5 ms stall).  Errors end the thread
+    with one line on stderr (the stream must never stop the run), kept in ``error``."""
+
+    @staticmethod
+    def _check_rates(rate, tf_rate) -> None:
+        if not (isinstance(rate, (int, float)) and 0 < rate <= 1000):
+            raise ValueError(f"rate={rate!r}: must be in (0, 1000] passes per second")
+        if not (isinstance(tf_rate, (int, float)) and tf_rate > 0):
+            raise ValueError(f"tf_rate={tf_rate!r}: must be > 0 Hz")
+
+    def _start_thread(self, name: str) -> None:
+        self.error = None
+        self._stop = threading.Event()
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, 5e-4))
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        period = 1.0 / self.rate
+        try:
+            while True:
+                stopping = self._stop.wait(period)
+                w = time.perf_counter()
+                self._pass(final=stopping)
+                self.pass_times.append(time.perf_counter() - w)
+                if stopping:
+                    break
+        except Exception as e:  # noqa: BLE001 - the stream must never stop the run
+            self.error = f"{type(e).__name__}: {e}"
+            print(f"mpic: live stream stopped: {self.error}", file=sys.stderr)
+
+    def _stop_thread(self) -> None:
+        """The last pass, then the thread ends; the switch interval is restored (idempotent)."""
+        if getattr(self, "_thread", None) is not None:
+            self._stop.set()
+            self._thread.join(timeout=10.0)
+            self._thread = None
+        if getattr(self, "_switch", None) is not None:
+            sys.setswitchinterval(self._switch)
+            self._switch = None
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class LiveStream(_PassThread):
     """Foxglove WebSocket stream of a :class:`mpic.sim.Simulation` while it runs.
 
     sim: the simulation (its log is read, never written); host, port: where to serve (port 0: a
@@ -114,10 +164,7 @@ class LiveStream:
                  tf_rate: float = 60.0, bounds=None, quiet: bool = False, name: str = "mpic",
                  realtime: bool = True):
         from mpic.viz.export import frame_tree, run_bounds
-        if not (isinstance(rate, (int, float)) and 0 < rate <= 1000):
-            raise ValueError(f"rate={rate!r}: must be in (0, 1000] passes per second")
-        if not (isinstance(tf_rate, (int, float)) and tf_rate > 0):
-            raise ValueError(f"tf_rate={tf_rate!r}: must be > 0 Hz")
+        self._check_rates(rate, tf_rate)
         self.sim = sim
         self.host, self.port = str(host), int(port)
         self.rate, self.quiet, self.name = float(rate), bool(quiet), str(name)
@@ -130,11 +177,10 @@ class LiveStream:
         self.time_offset_ns = 0
         self.pass_times = []          # wall time [s] of each publisher pass
         self.published = 0
-        self._thread = None
-        self._stop = threading.Event()
+        self._thread = self._switch = None
         self.error = None
         self.slice_rows = 10
-        self._switch = None
+        self._sent = 0
         self.realtime = bool(realtime)
         self.speed = 1.0               # simulated seconds per wall second when realtime
         self._inner = None
@@ -168,12 +214,8 @@ class LiveStream:
             print(f"live: Foxglove WebSocket on ws://{self.host}:{self.port} (Foxglove: Open "
                   "connection > Foxglove WebSocket; 3D panel fixed frame 'world')")
         self.attach()
-        # the publisher is Python too: while it runs, the control thread gets the interpreter
-        # back within 0.5 ms (the default switch interval, 5 ms, would be a 5 ms stall)
-        self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch, 5e-4))
-        self._thread = threading.Thread(target=self._loop, name="mpic-live", daemon=True)
-        self._thread.start()
+        self._sent = 0
+        self._start_thread("mpic-live")          # the publisher, off the control thread
         return self
 
     def _columns(self):
@@ -182,23 +224,11 @@ class LiveStream:
         return (columns(sim.n) + (list(FAULT_COLUMNS) if sim.log_flags else [])
                 + (list(IMPEDANCE_COLUMNS) if sim.variable_impedance is not None else []))
 
-    def _loop(self) -> None:
-        period = 1.0 / self.rate
-        sent = 0
-        try:
-            while True:
-                stopping = self._stop.wait(period)
-                w = time.perf_counter()
-                if self.listener.resend.is_set():
-                    self.listener.resend.clear()
-                    self.publisher.publish_static(self.sim.t)
-                sent = self._publish_new(sent)
-                self.pass_times.append(time.perf_counter() - w)
-                if stopping:
-                    break
-        except Exception as e:  # noqa: BLE001 - the stream must never stop the run
-            self.error = f"{type(e).__name__}: {e}"
-            print(f"mpic: live stream stopped: {self.error}", file=sys.stderr)
+    def _pass(self, final: bool) -> None:
+        if self.listener.resend.is_set():
+            self.listener.resend.clear()
+            self.publisher.publish_static(self.sim.t)
+        self._sent = self._publish_new(self._sent)
 
     def _publish_new(self, sent: int) -> int:
         """Publish the log rows completed since ``sent`` (the loop's callback counts them)."""
@@ -239,24 +269,14 @@ class LiveStream:
 
     def close(self) -> None:
         """Publish what is left, stop the thread and the server (idempotent)."""
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join(timeout=10.0)
-            self._thread = None
+        self._stop_thread()
         if self.server is not None:
             self.listener.drain()
             self.server.stop()
             self.server = None
-        if self._switch is not None:
-            sys.setswitchinterval(self._switch)
-            self._switch = None
 
     def __enter__(self):
         return self.start() if self.server is None else self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
 
     def stats(self) -> str:
         """One line: rows published and the publisher's pass times (median, p99, max)."""

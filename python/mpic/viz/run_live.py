@@ -32,7 +32,7 @@ import threading
 
 import numpy as np
 
-from mpic.viz.live import DEFAULT_PORT
+from mpic.viz.live import DEFAULT_PORT, _PassThread
 
 __all__ = ["RunStream", "robot_frame_tree"]
 
@@ -63,7 +63,7 @@ def robot_frame_tree(driver):
     return FrameTree(m, hinge, site, (0.0, 0.0, 0.0))
 
 
-class RunStream:
+class RunStream(_PassThread):
     """The live stream of a driver's run, published by another process.
 
     start() (before ``driver.run``) starts the publisher process (``python -m mpic.viz.run_live
@@ -82,10 +82,7 @@ class RunStream:
                  *, rate: float = 50.0, tf_rate: float = 60.0, quiet: bool = False,
                  robot: str | None = None):
         from mpic.viz.live import check_host
-        if not (isinstance(rate, (int, float)) and 0 < rate <= 1000):
-            raise ValueError(f"rate={rate!r}: must be in (0, 1000] passes per second")
-        if not (isinstance(tf_rate, (int, float)) and tf_rate > 0):
-            raise ValueError(f"tf_rate={tf_rate!r}: must be > 0 Hz")
+        self._check_rates(rate, tf_rate)
         self.driver, self.duration = driver, float(duration)
         # the robot's name (its model in the scene); the driver may be set after start()
         self.robot = str(robot if robot is not None else getattr(driver, "name", ""))
@@ -97,7 +94,6 @@ class RunStream:
         self.sent = 0
         self.pass_times = []          # wall time [s] of each pass of this process's thread
         self.error = None
-        self._stop = threading.Event()
         self._thread = None
         self._header = self._path_sent = False
         self._stats = ""
@@ -128,12 +124,7 @@ class RunStream:
         if not self.quiet:
             print(f"live: Foxglove WebSocket on ws://{self.host}:{self.port} (Foxglove: Open "
                   "connection > Foxglove WebSocket; 3D panel fixed frame 'world')", flush=True)
-        # the feeding thread is Python too: the control thread gets the interpreter back within
-        # 0.5 ms (the default switch interval, 5 ms, would be a 5 ms stall)
-        self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch, 5e-4))
-        self._thread = threading.Thread(target=self._loop, name="mpic-live-feed", daemon=True)
-        self._thread.start()
+        self._start_thread("mpic-live-feed")     # the feeding thread, off the control thread
         return self
 
     # ------------------------------------------------------------------ this process's side
@@ -141,7 +132,7 @@ class RunStream:
         self.proc.stdin.write(kind + struct.pack("<I", len(payload)) + payload)
         self.proc.stdin.flush()
 
-    def _feed(self, final: bool) -> None:
+    def _pass(self, final: bool) -> None:
         drv = self.driver
         log = getattr(drv, "log", None)
         if log is None or not getattr(drv, "dt", None):
@@ -181,27 +172,9 @@ class RunStream:
         except (AttributeError, OSError):
             pass
 
-    def _loop(self) -> None:
-        import time
-        period = 1.0 / self.rate
-        try:
-            while True:
-                stopping = self._stop.wait(period)
-                w = time.perf_counter()
-                self._feed(final=stopping)
-                self.pass_times.append(time.perf_counter() - w)
-                if stopping:
-                    break
-        except Exception as e:  # noqa: BLE001 - the stream must never stop the run
-            self.error = f"{type(e).__name__}: {e}"
-            print(f"mpic: live stream stopped: {self.error}", file=sys.stderr)
-
     def close(self) -> None:
         """Send the last rows, end the publisher process (idempotent)."""
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join(timeout=10.0)
-            self._thread = None
+        self._stop_thread()
         if self.proc is not None:
             try:        # closes the publisher's stdin: it publishes what it has and ends
                 out = self.proc.communicate(timeout=30)[0]
@@ -211,16 +184,9 @@ class RunStream:
             self._stats = (out or b"").decode().strip().splitlines()[-1:] or [""]
             self._stats = self._stats[0]
             self.proc = None
-        if self._switch is not None:
-            sys.setswitchinterval(self._switch)
-            self._switch = None
 
     def __enter__(self):
         return self.start() if self.proc is None else self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
 
     def stats(self) -> str:
         """One line: rows published and the pass times of the feeding thread (this process)
