@@ -147,7 +147,9 @@ void bind_arm(nb::module_& mod) {
       .value("SINGULAR", mpic::kArmFlagSingular, "the damped pseudo-inverse was active")
       .value("NO_DYNAMICS", mpic::kArmFlagNoDynamics, "external model without dynamics= : braking")
       .value("JOINT_LIMIT", mpic::kArmFlagJointLimit, "a joint's braking-distance bound held nu back (ArmOutput.limit_joint)")
-      .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back");
+      .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back")
+      .value("TASK_VELOCITY_LIMIT", mpic::kArmFlagTaskVelocityLimit,
+             "IC: the task speed bound (TV1-TV2, task_velocity_filter) held u back");
 
   // ------------------------------------------------------------------ ArmModel
   nb::class_<mpic::ArmModel>(mod, "ArmModel",
@@ -273,6 +275,10 @@ void bind_arm(nb::module_& mod) {
                    [](const mpic::ArmSettings& s) { return s.joint_limits.singular_damping_time; },
                    [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_damping_time = v; },
                    "[s] time constant of the damping of the joint motion in the singular zone")
+      .def_rw("task_velocity_filter", &mpic::ArmSettings::task_velocity_filter,
+              "IC: keep the task speed bound (ArmController.task_velocity_limits) as a safety filter (TV1-TV2)")
+      .def_rw("task_correction_acceleration", &mpic::ArmSettings::task_correction_acceleration,
+              "[m/s^2, rad/s^2] how hard an axis beyond its speed bound is slowed (TV1)")
       .def("validate", &mpic::ArmSettings::validate);
 
   // ------------------------------------------------------------------ ArmOutput
@@ -485,10 +491,28 @@ void bind_arm(nb::module_& mod) {
              d["joint_velocity_steps"] = e.joint_velocity_steps;
              d["singular_t"] = e.singular_t;
              d["singular_steps"] = e.singular_steps;
+             d["task_velocity_t"] = e.task_velocity_t;
+             d["task_velocity_steps"] = e.task_velocity_steps;
              return d;
            },
            "What held the arm back since construction or reset(): first time [s] (NaN = never), joint (0-based), "
            "number of steps, for the joint-limit, joint-velocity-limit and singular-pose flags.")
+      .def_prop_rw(
+          "task_velocity_limits",
+          [](const PyArmController& c) {
+            const mpic::TaskVelocityFilter& f = c.ctrl.task_velocity_filter();
+            return nb::make_tuple(mpic::Vector6d(f.v_min()), mpic::Vector6d(f.v_max()));
+          },
+          [](PyArmController& c, nb::handle t) {
+            if (!nb::isinstance<nb::sequence>(t) || nb::len(t) != 2)
+              throw nb::value_error("task_velocity_limits: expected (velocity_min, velocity_max), 6 values each");
+            c.ctrl.set_task_velocity_limits(vector(t[0], 6, "task_velocity_limits[0] (velocity_min)"),
+                                            vector(t[1], 6, "task_velocity_limits[1] (velocity_max)"));
+          },
+          "(velocity_min, velocity_max) [m/s; rad/s] per task axis of the IC's task speed filter "
+          "(task_velocity_filter), +-inf = none")
+      .def_prop_ro("task_velocity_filter_active",
+                   [](const PyArmController& c) { return c.ctrl.task_velocity_filter_active(); })
       .def_prop_ro("joint_limit_bounds",
                    [](const PyArmController& c) {
                      const mpic::JointLimitFilter& f = c.ctrl.joint_limit_filter();

@@ -55,6 +55,7 @@ enum ArmFlag : unsigned {
   kArmFlagNoDynamics = 1u << 13,      ///< external model without ArmInput::dynamics: braking
   kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
   kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
+  kArmFlagTaskVelocityLimit = 1u << 24,   ///< IC: the task speed bound (TV1)–(TV2) held u back
 };
 
 /// What held the arm back in this episode (since construction or reset()): the first time of
@@ -67,6 +68,8 @@ struct ArmEvents {
   int joint_velocity_joint = -1;
   double singular_t = std::numeric_limits<double>::quiet_NaN();        ///< first kArmFlagSingular
   std::uint64_t joint_limit_steps = 0, joint_velocity_steps = 0, singular_steps = 0;  ///< steps with each flag
+  double task_velocity_t = std::numeric_limits<double>::quiet_NaN();   ///< first kArmFlagTaskVelocityLimit
+  std::uint64_t task_velocity_steps = 0;
 };
 
 struct ArmSettings {
@@ -90,6 +93,11 @@ struct ArmSettings {
   /// K_O [1/s] of the generalized-momentum observer (include/mpic/arm/observer.hpp) of the
   /// external joint torque (ArmOutput::tau_ext, tau_unexplained); 0 = off.
   double observer_gain = 50.0;
+  /// IC: the task speed bound (set_task_velocity_limits) as the safety filter (TV1)–(TV2) of
+  /// include/mpic/arm/joint_limits.hpp (the MPIC keeps it in its QP, eq. 25). Off by default:
+  /// the paper's IC has no bounds.
+  bool task_velocity_filter = false;
+  double task_correction_acceleration = 5.0;  ///< [m/s², rad/s²] a_c of (TV1): an axis beyond its bound slows at it
   void validate() const;             ///< throws std::invalid_argument naming the field
 };
 
@@ -217,6 +225,14 @@ class ArmController {
   const JointLimitFilter& joint_limit_filter() const { return jl_; }
   /// What held the arm back since construction or reset() (the episode).
   const ArmEvents& events() const { return events_; }
+  /// The task speed bound of the IC's safety filter (ArmSettings::task_velocity_filter), per
+  /// task axis [m/s; rad/s], ±inf = none, lo ≤ 0 ≤ hi. Setup, throws std::invalid_argument.
+  void set_task_velocity_limits(const Vector6d& lo, const Vector6d& hi);
+  const TaskVelocityFilter& task_velocity_filter() const { return tv_; }
+  /// true when step() applies (TV1)–(TV2): the setting on, limits set, IC.
+  bool task_velocity_filter_active() const {
+    return settings_.task_velocity_filter && tv_.active() && mpic_ == nullptr;
+  }
 
  private:
   struct Kinematics;  // Pinocchio workspace (src/arm/arm_controller.cpp)
@@ -274,6 +290,10 @@ class ArmController {
   ArmEvents events_;
   std::uint64_t episode_steps_ = 0;
   void note_events(const ArmInput& in, ArmOutput& out) noexcept;
+  // the IC's task speed bound (TV1)–(TV2)
+  TaskVelocityFilter tv_;
+  Vector6d u_tv_ = Vector6d::Zero();
+  Eigen::VectorXd nu_s_;
 };
 
 }  // namespace mpic

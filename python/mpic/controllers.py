@@ -51,6 +51,9 @@ def safety_messages(arm_controller, joint_names=None) -> list[str]:
     if e["joint_velocity_steps"]:
         out.append(f"{joint(e['joint_velocity_joint'])} at its limit from t = {e['joint_velocity_t']:.3f} s "
                    f"(velocity limit; held back {e['joint_velocity_steps'] * dt:.2f} s in all)")
+    if e.get("task_velocity_steps"):
+        out.append(f"task speed bound held from t = {e['task_velocity_t']:.3f} s (IC safety filter; "
+                   f"held back {e['task_velocity_steps'] * dt:.2f} s in all)")
     if e["singular_steps"]:
         out.append(f"singular pose from t = {e['singular_t']:.3f} s (damped inverse active "
                    f"{e['singular_steps'] * dt:.2f} s in all)")

@@ -66,6 +66,7 @@ void ArmSettings::validate() const {
   positive("max_abs_input", max_abs_input);
   joint_limits.validate();
   nonneg("observer_gain [1/s]", observer_gain, false);
+  positive("task_correction_acceleration [m/s^2]", task_correction_acceleration);
 }
 
 
@@ -149,7 +150,7 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
   u_prev_.setZero();
   jl_ = JointLimitFilter(model_.position_lower(), model_.position_upper(), model_.velocity_limits(),
                          settings_.joint_limits, settings_.dt);
-  nu_post_ = tau_post_ = nu_f_ = nu_reg_ = tau_m_ = Eigen::VectorXd::Zero(n_);
+  nu_post_ = tau_post_ = nu_f_ = nu_reg_ = tau_m_ = nu_s_ = Eigen::VectorXd::Zero(n_);
   if (settings_.observer_gain > 0.0) obs_ = MomentumObserver(n_, settings_.observer_gain, settings_.dt);
   alpha_v_ = settings_.velocity_cutoff > 0.0 ? 1.0 - std::exp(-2.0 * M_PI * settings_.velocity_cutoff * settings_.dt)
                                              : 1.0;
@@ -181,6 +182,10 @@ ArmOutput ArmController::make_output() const {
   ArmOutput out;
   out.tau = out.nu = out.tau_ext = out.tau_unexplained = Eigen::VectorXd::Zero(n_);
   return out;
+}
+
+void ArmController::set_task_velocity_limits(const Vector6d& lo, const Vector6d& hi) {
+  tv_.set_limits(lo, hi, settings_.dt, settings_.task_correction_acceleration);
 }
 
 void ArmController::set_task_origin(const Eigen::Vector3d& origin) {
@@ -257,6 +262,9 @@ void ArmController::note_events(const ArmInput& in, ArmOutput& out) noexcept {
   if (out.flags & kArmFlagJointVelocityLimit) {
     if (events_.joint_velocity_steps++ == 0)
       events_.joint_velocity_t = t, events_.joint_velocity_joint = jl_.first_velocity_hold();
+  }
+  if (out.flags & kArmFlagTaskVelocityLimit) {
+    if (events_.task_velocity_steps++ == 0) events_.task_velocity_t = t;
   }
   if (out.flags & kArmFlagSingular) {
     if (events_.singular_steps++ == 0) events_.singular_t = t;
@@ -394,7 +402,13 @@ void ArmController::impedance_law(const ArmInput& in, ArmOutput& out) noexcept {
 // 5. the torque law (eqs. 1–4), friction and the nullspace posture; the joint-limit rows
 // (JL1)–(JL3) on the joint acceleration ν (+ the posture's share M⁻¹ Nᵀ τ₀).
 bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, ArmOutput& out) noexcept {
-  if (!law_.joint_acceleration(dyn_, out.u, out.nu) || !out.nu.allFinite()) return false;
+  const bool tv = task_velocity_filter_active();
+  u_tv_ = out.u;
+  if (tv) {  // (TV1): the IC's u into the task speed bound's box
+    tv_.bounds(out.v);
+    if (tv_.clip(u_tv_)) out.flags |= kArmFlagTaskVelocityLimit;
+  }
+  if (!law_.joint_acceleration(dyn_, u_tv_, out.nu) || !out.nu.allFinite()) return false;
   out.manipulability = law_.manipulability();
   if (law_.damping_squared() > 0.0) out.flags |= kArmFlagSingular;
   h_ = dyn_.nle;
@@ -407,12 +421,12 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
   }
   bool filtered = false;
   out.limit_joint = -1;
-  out.u_applied = out.u;
+  out.u_applied = u_tv_;
   if (jl_.enabled()) {
     jl_.bounds(q, dq);
     nu_f_ = out.nu;
     if (post) nu_f_.noalias() += dyn_.Minv * tau_post_;  // q̈ of the posture torque
-    Vector6d a = out.u - dyn_.Jdot_qdot;
+    Vector6d a = u_tv_ - dyn_.Jdot_qdot;
     const JointLimitSettings& js = settings_.joint_limits;
     const double sigma = js.singular_value_threshold > 0.0 ? law_.smallest_singular_value() : 1.0;
     out.min_singular_value = sigma;
@@ -435,6 +449,21 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
       }
       if (jl_.first_velocity_hold() >= 0) out.flags |= kArmFlagJointVelocityLimit;
       out.u_applied.noalias() = dyn_.J * out.nu;  // the task acceleration the joints give (the MPIC's u₋₁)
+      out.u_applied += dyn_.Jdot_qdot;
+    }
+  }
+  if (tv) {  // (TV2): the applied task acceleration kept in (TV1), toward the braking ν_s
+    const double beta = -std::expm1(-settings_.dt / settings_.brake_time_constant);
+    nu_s_ = dq * (-beta / settings_.dt);
+    if (jl_.enabled()) nu_s_ = nu_s_.cwiseMax(jl_.nu_min()).cwiseMin(jl_.nu_max());
+    Vector6d u_f, u_s;
+    u_f.noalias() = dyn_.J * out.nu;
+    u_f += dyn_.Jdot_qdot;
+    u_s.noalias() = dyn_.J * nu_s_;
+    u_s += dyn_.Jdot_qdot;
+    if (tv_.hold(u_s, u_f, out.nu, nu_s_) < 1.0) {
+      out.flags |= kArmFlagTaskVelocityLimit;
+      out.u_applied.noalias() = dyn_.J * out.nu;
       out.u_applied += dyn_.Jdot_qdot;
     }
   }

@@ -208,4 +208,65 @@ bool JointLimitFilter::qp(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, con
   return true;
 }
 
+// ---------------------------------------------------------------- the task speed bound (TV1)–(TV2)
+void TaskVelocityFilter::set_limits(const Eigen::Matrix<double, 6, 1>& lo, const Eigen::Matrix<double, 6, 1>& hi,
+                                    double dt, double correction) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) fail("dt [s]: must be finite and > 0, got " + detail::num(dt));
+  if (!(correction > 0.0) || !std::isfinite(correction))
+    fail("task_correction_acceleration [m/s^2]: must be finite and > 0, got " + detail::num(correction));
+  bool any = false;
+  for (int i = 0; i < 6; ++i) {
+    const std::string j = "[" + std::to_string(i) + "]";
+    if (std::isnan(lo[i]) || !(lo[i] <= 0.0))
+      fail("task velocity_min" + j + ": must be <= 0 (-inf = none), got " + detail::num(lo[i]));
+    if (std::isnan(hi[i]) || !(hi[i] >= 0.0))
+      fail("task velocity_max" + j + ": must be >= 0 (inf = none), got " + detail::num(hi[i]));
+    if (!(lo[i] < hi[i]))
+      fail("task velocity" + j + ": velocity_min " + detail::num(lo[i]) + " must be < velocity_max " + detail::num(hi[i]));
+    if (std::isfinite(lo[i]) || std::isfinite(hi[i])) any = true;
+  }
+  v_lo_ = lo;
+  v_hi_ = hi;
+  dt_ = dt;
+  ac_ = correction;
+  active_ = any;
+  u_lo_.setConstant(-kInfinity);
+  u_hi_.setConstant(kInfinity);
+}
+
+void TaskVelocityFilter::bounds(const Eigen::Matrix<double, 6, 1>& v) noexcept {
+  for (int i = 0; i < 6; ++i) {
+    double h = std::isfinite(v_hi_[i]) ? (v_hi_[i] - v[i]) / dt_ : kInfinity;  // (TV1)
+    double l = std::isfinite(v_lo_[i]) ? (v_lo_[i] - v[i]) / dt_ : -kInfinity;
+    if (!(h >= -ac_)) h = -ac_;  // beyond the bound: slow at a_c (NaN v: ±a_c)
+    if (!(l <= ac_)) l = ac_;
+    if (!(l <= h)) l = h = 0.0;
+    u_lo_[i] = l;
+    u_hi_[i] = h;
+  }
+}
+
+bool TaskVelocityFilter::clip(Eigen::Matrix<double, 6, 1>& u) const noexcept {
+  bool changed = false;
+  for (int i = 0; i < 6; ++i) {
+    const double c = std::min(std::max(u[i], u_lo_[i]), u_hi_[i]);
+    if (c != u[i]) u[i] = c, changed = true;
+  }
+  return changed;
+}
+
+double TaskVelocityFilter::hold(const Eigen::Matrix<double, 6, 1>& u_s, const Eigen::Matrix<double, 6, 1>& u_f,
+                                Eigen::Ref<Eigen::VectorXd> nu, const Eigen::VectorXd& nu_s) const noexcept {
+  double t = 1.0;
+  for (int i = 0; i < 6; ++i) {
+    const double d = u_f[i] - u_s[i];
+    // u_s + t d ≤ u_hi: an axis that u_s already breaks keeps t = 0 (ν_s is the safest ν there is)
+    if (u_f[i] > u_hi_[i] && d > 0.0) t = std::min(t, std::max(0.0, (u_hi_[i] - u_s[i]) / d));
+    if (u_f[i] < u_lo_[i] && d < 0.0) t = std::min(t, std::max(0.0, (u_lo_[i] - u_s[i]) / d));
+  }
+  if (!(t >= 0.0)) t = 0.0;  // NaN
+  if (t < 1.0) nu = nu_s + t * (nu - nu_s);
+  return t;
+}
+
 }  // namespace mpic

@@ -3,6 +3,8 @@ rows, measured on the simulated arm: peak task speed against the bound, closest 
 joint to its range (the simulator's range), where the tool stops and the messages.
 
     python tests/python/edge_cases.py            # the table, rows off and on, IC and MPIC
+
+Under IC "rows on" also switches on the task speed filter (arm_controller.task_velocity_filter).
 """
 from __future__ import annotations
 
@@ -31,8 +33,8 @@ def task(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0, move
         "scene": {"table": False},
         "arm_controller": {"joint_limits": bool(rows)},
     }
-    if controller == "ic":
-        del doc["limits"]
+    if controller == "ic":  # the IC keeps the same bound through its safety filter (TV1)-(TV2)
+        doc["arm_controller"]["task_velocity_filter"] = bool(rows)
     return C.parse_task(doc)
 
 
@@ -67,7 +69,7 @@ def main(argv=None) -> int:
                 m = measure(point, ctrl, on)
                 rows.append((name, ctrl, on, m))
                 print(f"{name:14s} {ctrl:4s} rows {'on ' if on else 'off'}: peak |v| {m['peak_speed']:.3f} m/s"
-                      f" (bound {BOUND if ctrl == 'mpic' else float('nan'):.2f}); closest joint "
+                      f" (bound {BOUND:.2f}); closest joint "
                       f"{m['closest_joint']} at {m['closest_deg']:.2f} deg of its range; last 0.5 s: speed <= "
                       f"{m['final_speed'] * 1e3:.1f} mm/s, drift {m['final_drift'] * 1e3:.1f} mm, "
                       f"{m['final_error'] * 1e3:.0f} mm short of the waypoint", flush=True)

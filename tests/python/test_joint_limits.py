@@ -233,3 +233,80 @@ def test_out_of_reach_waypoints_under_ic_keep_the_ranges(case):
     m = edge_cases.measure(edge_cases.CASES[case], "ic", True)
     assert m["closest_deg"] >= 1.0, m
     assert m["final_speed"] < 0.01, m
+    # the IC's safety filter (TV1)-(TV2) keeps the task speed bound the MPIC keeps
+    assert m["peak_speed"] <= 1.05 * edge_cases.BOUND, m
+    assert any("task speed bound held from t = " in s for s in m["messages"]), m
+
+
+# ------------------------------------------------------------------ the IC's task speed filter
+def _pin_model():
+    import pinocchio as pin
+    m = pin.buildModelFromMJCF(str(IIWA14_XML))
+    return pin, m, m.createData(), m.getFrameId("tip")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_task_speed_filter_against_a_rollout_of_the_joint_motion(seed):
+    """IC with task_velocity_filter: q'' = nu integrated as the torque law assumes under
+    adversarial task accelerations (random directions, 6 m/s^2); the true tool speed, from
+    Pinocchio's Jacobian at each new state (independent of the controller's terms), stays
+    within the 0.15 m/s bound per axis to 5 %, with the joint rows on; without the filter the
+    same commands break it (so the test can fail)."""
+    pin, pm, pd, fid = _pin_model()
+    bound = 0.15
+    peak = {}
+    for on in (True, False):
+        arm, c = iiwa(task_velocity_filter=on)
+        c.task_velocity_limits = ([-bound] * 3 + [-np.inf] * 3, [bound] * 3 + [np.inf] * 3)
+        assert c.task_velocity_filter_active == on
+        lo, hi = arm.position_lower, arm.position_upper
+        r = np.random.default_rng(seed)
+        q = lo + (hi - lo) * r.uniform(0.3, 0.7, 7)
+        dq = np.zeros(7)
+        worst, closest = 0.0, np.inf
+        for k in range(1500):
+            if k % 300 == 0:
+                u_dir = r.normal(size=6)
+                u_dir /= np.linalg.norm(u_dir)
+            out = step(c, q, dq, 6.0 * u_dir)
+            assert np.all(np.isfinite(out.tau)) and np.all(np.isfinite(out.nu))
+            dq = dq + DT * out.nu
+            q = q + DT * dq
+            J = pin.computeFrameJacobian(pm, pd, q, fid, pin.LOCAL_WORLD_ALIGNED)
+            worst = max(worst, float(np.max(np.abs(J[:3] @ dq))))
+            closest = min(closest, float(np.min(np.minimum(q - lo, hi - q))))
+        peak[on] = worst
+        if on:
+            assert closest >= c.settings.joint_position_margin - 1e-3
+            assert c.events()["task_velocity_steps"] > 0
+    assert peak[True] <= 1.05 * bound, peak
+    assert peak[False] > 1.5 * bound, peak
+
+
+def test_task_speed_filter_leaves_mpic_and_an_unbounded_ic_untouched():
+    """The filter is the IC's: off by default, inactive under MPIC; a command inside the bound
+    passes bit for bit."""
+    arm, c0 = iiwa()
+    _, c1 = iiwa(task_velocity_filter=True)
+    c1.task_velocity_limits = ([-0.15] * 6, [0.15] * 6)
+    assert not c0.task_velocity_filter_active and c1.task_velocity_filter_active
+    q = 0.5 * (arm.position_lower + arm.position_upper)
+    u = np.array([0.1, -0.2, 0.05, 0.1, 0.0, -0.1])     # from rest: within the box for one step
+    a, b = step(c0, q, np.zeros(7), u), step(c1, q, np.zeros(7), u)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert not b.flags & int(mpic.ArmFlag.TASK_VELOCITY_LIMIT)
+    imp = mpic.Impedance([5] * 6, [77.5] * 6, [300] * 6)
+    mp = mpic.MPIC(imp, dt=DT)
+    c2 = mpic.ArmController(arm, imp, dt=DT, controller=mp, task_velocity_filter=True)
+    c2.task_velocity_limits = ([-0.15] * 6, [0.15] * 6)
+    assert not c2.task_velocity_filter_active
+
+
+def test_task_speed_limits_are_checked_at_setup():
+    _, c = iiwa(task_velocity_filter=True)
+    with pytest.raises(ValueError, match=r"task velocity_max\[2\]: must be >= 0"):
+        c.task_velocity_limits = ([-1.0] * 6, [1.0, 1.0, -0.1, 1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match=r"task velocity_min\[0\]: must be <= 0"):
+        c.task_velocity_limits = ([float("nan")] + [-1.0] * 5, [1.0] * 6)
+    with pytest.raises(ValueError, match="task_correction_acceleration"):
+        iiwa(task_correction_acceleration=0.0)

@@ -113,4 +113,47 @@ class JointLimitFilter {
   int first_pos_ = -1, first_vel_ = -1, iterations_ = 0;
 };
 
+/// The task speed bound as a safety filter (for IC, which has no QP of eq. 25; docs/theory.md
+/// §9, (TV1)–(TV2)). Over one period the task velocity becomes ṗ⁺ = ṗ + dt u (eq. 4, the
+/// double integrator), and every bounded axis i must keep v̲ᵢ ≤ ṗᵢ⁺ ≤ v̄ᵢ, a box on u:
+///
+///   (v̲ᵢ − ṗᵢ)/dt ≤ uᵢ ≤ (v̄ᵢ − ṗᵢ)/dt,                                          (TV1)
+///
+/// widened so that an axis found beyond its bound slows at no more than a_c. clip() puts the
+/// impedance law's u into (TV1) before the torque law. The joint-limit filter (JL3) may then
+/// change the task acceleration the joints give, u_a = J ν + J̇ q̇; hold() keeps u_a in (TV1) by
+///
+///   ν ← ν_s + t* (ν − ν_s),  t* = the largest t ∈ [0, 1] with u_a(t) in (TV1),           (TV2)
+///
+/// ν_s = the braking acceleration −β q̇/dt (β = 1 − e^{−dt/T_b}) clipped into (JL2): both
+/// boxes are convex, so ν stays in (JL2), and u_a(t) is affine in t (exact, O(6 n)).
+/// Allocation: none after set_limits().
+class TaskVelocityFilter {
+ public:
+  /// lo, hi [m/s; rad/s] per task axis (±inf = unbounded), lo ≤ 0 ≤ hi; correction a_c
+  /// [m/s², rad/s²] > 0. Throws std::invalid_argument naming the index.
+  void set_limits(const Eigen::Matrix<double, 6, 1>& lo, const Eigen::Matrix<double, 6, 1>& hi, double dt,
+                  double correction);
+  void clear() noexcept { active_ = false; }
+  bool active() const { return active_; }
+  /// The box (TV1) at the task velocity v. No allocation.
+  void bounds(const Eigen::Matrix<double, 6, 1>& v) noexcept;
+  /// u into (TV1); true when it changed. Call bounds() first.
+  bool clip(Eigen::Matrix<double, 6, 1>& u) const noexcept;
+  /// (TV2): u_s = J ν_s + J̇q̇, u_f = J ν + J̇q̇ (u_a of ν and of ν_s). Returns t* (1 = ν kept);
+  /// nu ← ν_s + t* (ν − ν_s).
+  double hold(const Eigen::Matrix<double, 6, 1>& u_s, const Eigen::Matrix<double, 6, 1>& u_f,
+              Eigen::Ref<Eigen::VectorXd> nu, const Eigen::VectorXd& nu_s) const noexcept;
+  const Eigen::Matrix<double, 6, 1>& v_min() const { return v_lo_; }   ///< [m/s; rad/s]
+  const Eigen::Matrix<double, 6, 1>& v_max() const { return v_hi_; }
+  const Eigen::Matrix<double, 6, 1>& u_min() const { return u_lo_; }   ///< (TV1) at the last bounds()
+  const Eigen::Matrix<double, 6, 1>& u_max() const { return u_hi_; }
+
+ private:
+  bool active_ = false;
+  double dt_ = 0.002, ac_ = 10.0;
+  Eigen::Matrix<double, 6, 1> v_lo_ = Eigen::Matrix<double, 6, 1>::Zero(), v_hi_ = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Matrix<double, 6, 1> u_lo_ = Eigen::Matrix<double, 6, 1>::Zero(), u_hi_ = Eigen::Matrix<double, 6, 1>::Zero();
+};
+
 }  // namespace mpic

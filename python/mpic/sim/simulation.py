@@ -101,6 +101,9 @@ class Simulation:
     tank: an :class:`mpic.EnergyTank` holding the initial impedance: each change of the
         impedance passes through it (:mod:`mpic.schedules`).  With either, the log gets the
         columns :data:`mpic.logs.log.IMPEDANCE_COLUMNS`; needs the core IC or MPIC.
+    task_velocity_limits: (velocity_min, velocity_max), 6 values each [m/s; rad/s], the task
+        speed bound of the IC's safety filter (with ``arm_settings={"task_velocity_filter": True}``;
+        docs/theory.md §9, TV1-TV2); default under IC: ``limits``' velocity box, if given.
     arm_settings: fields of :class:`mpic.ArmSettings` for the arm controller, over the ones the
         simulation sets (friction compensation, velocity lead, braking, pseudo-inverse damping,
         no time-gap check); e.g. ``{"torque_cutoff": 100.0}`` (task files: ``arm_controller``).
@@ -119,7 +122,7 @@ class Simulation:
                  stale_timeout: float = 0.0, ft_timeout: float = 0.25,
                  controller_time: bool | None = None, log_flags: bool | None = None,
                  arm: Arm | None = None, impedance_schedule: Callable | None = None, tank=None,
-                 arm_settings: dict | None = None):
+                 arm_settings: dict | None = None, task_velocity_limits=None):
         check_number("control_rate", control_rate, lo=0.0, lo_open=True, unit="Hz")
         check_number("duration", duration, lo=0.0, unit="s")
         check_number("timestep", timestep, lo=0.0, lo_open=True, unit="s")
@@ -244,6 +247,10 @@ class Simulation:
         self.arm_controller = core.ArmController(self.robot.arm_model(), imp_core, dt=self.dt,
                                                  controller=inner, **arm_kw)
         self.arm_controller.task_origin = self.robot.task_origin
+        if task_velocity_limits is None and self.kind == "ic" and limits is not None:
+            task_velocity_limits = (limits.velocity_min, limits.velocity_max)
+        if task_velocity_limits is not None:   # the IC's task speed filter (task_velocity_filter)
+            self.arm_controller.task_velocity_limits = task_velocity_limits
         self.arm_controller.R_ref = self.robot.R_ref
         self.sensors.attach(self.arm_controller)       # the wrench at the ee, by the C++ kinematics
         self.variable_impedance = None                 # online impedance: mpic.schedules

@@ -961,6 +961,14 @@ class TaskConfig(_Base):
         arm_settings.update(kw.pop("arm_settings", None) or {})
         if arm_settings:
             kw["arm_settings"] = arm_settings
+        L = self.limits
+        if self.controller.type == "ic" and "task_velocity_limits" not in kw and \
+                (L.velocity_min is not None or L.velocity_max is not None):
+            # IC: the file's speed bound for the safety filter (arm_controller.task_velocity_filter)
+            kw["task_velocity_limits"] = (_six(L.velocity_min, -np.inf) if L.velocity_min is not None
+                                          else np.full(6, -np.inf),
+                                          _six(L.velocity_max, np.inf) if L.velocity_max is not None
+                                          else np.full(6, np.inf))
         if self.push is not None and "disturbance" not in kw:
             from mpic.sim import HandPush
             p = self.push
