@@ -178,7 +178,8 @@ def wrist_tool_package(root: Path, pkg: str = "wristtool_description", gripper_m
                        gripper_com=(0.0, 0.0, 0.06)) -> Path:
     """The 6-DoF arm of :func:`six_dof_package` without its ``tool0`` frame: the end effector is
     the last (wrist) link ``link6`` itself, and a ``gripper`` link of ``gripper_mass`` [kg]
-    (centre of mass ``gripper_com`` in link6, a solid box) is fixed on it.  Returns the URDF path."""
+    (centre of mass ``gripper_com`` in link6, a solid box, its collision box there) is fixed on
+    it.  Returns the URDF path."""
     p = six_dof_package(root, pkg)
     text = p.read_text()
     text = text.replace(_link("tool0", pkg, mesh=False), "")
@@ -186,7 +187,8 @@ def wrist_tool_package(root: Path, pkg: str = "wristtool_description", gripper_m
     a, b, c = 0.04, 0.04, 0.06   # half sizes of the gripper box [m]
     m = gripper_mass
     inertia = (m * (b * b + c * c) / 3.0, m * (a * a + c * c) / 3.0, m * (a * a + b * b) / 3.0)
-    grip = _link("gripper", pkg, m, gripper_com, inertia, mesh=False)
+    grip = _link("gripper", pkg, m, gripper_com, inertia, box=(a, b, c), visual_dae=False)
+    write_stl_box(p.parents[1] / "meshes" / "collision" / "gripper.stl", (a, b, c))
     grip += _joint("gripper_joint", "fixed", "link6", "gripper")
     text = text.replace("</robot>", grip + "</robot>")
     p.write_text(text)

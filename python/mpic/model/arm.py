@@ -25,9 +25,12 @@ the simulation and the controller need:
   body (the rigid body after the last arm joint that carries the end effector, FR3: the
   hand) with the sensors ``mpic_ft_force``/``mpic_ft_torque``: they measure the wrench
   between the wrist and the whole tool, like a flange-mounted sensor.  When the end
-  effector sits on the wrist link itself, a massless body ``mpic_tool`` is added at the
-  end effector to carry the sensor; contacts of the wrist link's own geometry are then
-  not sensed (documented limitation).
+  effector sits on the wrist link itself and one rigid body (with mass or geometry: a
+  gripper fixed on the link) hangs on that link, that body is the tool, the sensor sits at
+  its origin, and the controller's model leaves it out (it is measured); with none, a
+  massless body ``mpic_tool`` is added at the end effector to carry the sensor; contacts
+  of the wrist link's own geometry (and, with several bodies on it, theirs) are then not
+  sensed (documented limitation, a warning names them).
 * **Armature.** An arm joint with zero rotor armature gets ``min_armature`` (default
   0.01 kg m^2), the controller model gets the same value.
 * **Joint friction.** Coulomb friction (``frictionloss``) of the arm joints is removed
@@ -74,6 +77,11 @@ MIN_JOINTS = 6
 #: distance [rad or m] the default home posture keeps from each joint limit (or a tenth of the range)
 HOME_MARGIN = 0.3
 _QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4, _HINGE: 1, _SLIDE: 1}
+
+
+def _carries_something(b) -> bool:
+    """A spec body whose subtree has mass or geometry (a tool part, not a bare frame)."""
+    return b.mass > 0 or len(b.geoms) > 0 or any(_carries_something(c) for c in b.bodies)
 
 
 def resolve_model(model: str | os.PathLike, base_dir: str | os.PathLike | None = None):
@@ -413,6 +421,19 @@ class Arm:
         # --- F/T sensor on the tool body
         wrist_i = max(i for i, b in enumerate(chain) if len(b.joints))
         tool = chain[wrist_i + 1] if wrist_i + 1 < len(chain) else None
+        if tool is None:
+            # the ee is on the wrist link: a rigid body fixed on it (a gripper: its own joints
+            # are removed above) is the tool, and the F/T sensor goes between the two, at the
+            # tool's origin (its mounting flange), so that the sensor measures it and the
+            # controller's model leaves it out (robot_model)
+            carried = [c for c in body.bodies if _carries_something(c)]
+            if len(carried) == 1:
+                tool = carried[0]
+            elif carried:
+                self.warnings.append(
+                    f"{self.path.name}: the ee link {body.name!r} carries {len(carried)} rigid bodies "
+                    f"({', '.join(c.name for c in carried)}): they stay in the controller's model, but "
+                    "their contacts are not measured (no F/T sensor between them and the wrist)")
         ft = None
         sensors = list(spec.sensors)
         if tool is not None:
