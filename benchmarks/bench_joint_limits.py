@@ -8,7 +8,8 @@ defaults), and prints the median, p99 and worst case of
 ``ArmOutput.step_time`` (the wall time of ``ArmController::step`` measured inside C++, so the
 Python loop around it does not count), alternating the variants ``--repeat`` times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
 out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular zone act for
-most of the run).
+most of the run), and the same waypoint under IC with its task speed filter (TV1)-(TV2) on
+top (variants: before / rows+obs / all+tv).
 """
 from __future__ import annotations
 
@@ -30,6 +31,12 @@ VARIANTS = {  # name -> arm_controller settings
     "rows": {"joint_limits": True, "observer_gain": 0.0},
     "rows+obs": {"joint_limits": True},                         # the defaults
 }
+#: the IC case: its task speed filter (TV1)-(TV2) on top (docs/theory.md 9)
+IC_VARIANTS = {
+    "before": {"joint_limits": False, "observer_gain": 0.0, "task_velocity_filter": False},
+    "rows+obs": {"task_velocity_filter": False},
+    "all+tv": {"task_velocity_filter": True},
+}
 
 
 def step_times(task, settings: dict) -> tuple[np.ndarray, int]:
@@ -50,7 +57,7 @@ def step_times(task, settings: dict) -> tuple[np.ndarray, int]:
 def _flags():
     import mpic
     F = mpic.ArmFlag
-    return F.JOINT_LIMIT | F.JOINT_VELOCITY_LIMIT | F.SINGULAR
+    return F.JOINT_LIMIT | F.JOINT_VELOCITY_LIMIT | F.SINGULAR | F.TASK_VELOCITY_LIMIT
 
 
 def main(argv=None) -> int:
@@ -60,24 +67,30 @@ def main(argv=None) -> int:
     cases = {
         "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
         "x+0.5 z-0.45 (rows acting)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "mpic", True),
+        "x+0.5 z-0.45 IC (+filter)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "ic", True),
     }
     print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
     for name, task in cases.items():
-        res = {v: [] for v in VARIANTS}
-        acted = {v: 0 for v in VARIANTS}
+        variants = IC_VARIANTS if task.controller.type == "ic" else VARIANTS
+        res = {v: [] for v in variants}
+        acted = {v: 0 for v in variants}
         for _ in range(a.repeat):
-            for v, st in VARIANTS.items():      # alternated, so that drifts of the machine hit all
+            for v, st in variants.items():      # alternated, so that drifts of the machine hit all
                 t, n = step_times(task, st)
                 res[v].append(t)
                 acted[v] += n
         med = {}
-        for v in VARIANTS:
+        for v in variants:
             t = np.concatenate(res[v]) * 1e6
             med[v] = np.median(t)
             print(f"{name:28s} {v:8s} {len(t):6d} {acted[v]:6d} {med[v]:8.2f} "
                   f"{np.percentile(t, 99):8.2f} {t.max():8.1f}")
-        print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
-              f"(rows {med['rows'] - med['before']:+.2f} us)")
+        if "rows" in med:
+            print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
+                  f"(rows {med['rows'] - med['before']:+.2f} us)")
+        else:
+            print(f"{name:28s} median all+tv - before: {med['all+tv'] - med['before']:+.2f} us "
+                  f"(rows+obs {med['rows+obs'] - med['before']:+.2f} us)")
     return 0
 
 

@@ -310,3 +310,12 @@ def test_task_speed_limits_are_checked_at_setup():
         c.task_velocity_limits = ([float("nan")] + [-1.0] * 5, [1.0] * 6)
     with pytest.raises(ValueError, match="task_correction_acceleration"):
         iiwa(task_correction_acceleration=0.0)
+
+
+@pytest.mark.parametrize("case", list(edge_cases.CASES))
+def test_out_of_reach_waypoints_on_the_fr3_hold_the_bound_under_ic(case):
+    """The same cases on another arm (the FR3, its URDF limits): the IC's filter keeps the bound."""
+    m = edge_cases.measure(edge_cases.CASES[case], "ic", True, robot="fr3")
+    assert m["peak_speed"] <= 1.05 * edge_cases.BOUND, m
+    assert m["closest_deg"] >= 1.0, m
+    assert m["final_speed"] < 0.01, m
