@@ -294,3 +294,63 @@ TEST(ArmJointLimits, OutOfReachUnderIcAndMpicKeepsTheRanges) {
     }
   }
 }
+
+// The IC's task speed filter (TV1)-(TV2) on the same closed loop: the tool's speed J(q) q̇ of
+// the rigid-body plant stays within the bound per axis (to 5 %), no allocation; without the
+// filter the same IC runs faster than the bound.
+TEST(ArmJointLimits, IcTaskSpeedFilterKeepsTheBoundOutOfReach) {
+  const Eigen::Vector3d targets[] = {{1.0, 0.0, -0.45}, {0.0, 1.2, 0.0}};
+  const double bound = 0.15;
+  mpic::Vector6d lo, hi;
+  lo << -bound, -bound, -bound, -INFINITY, -INFINITY, -INFINITY;
+  hi = -lo;
+  for (const auto& target : targets) {
+    double peak[2] = {0.0, 0.0};
+    for (int on = 0; on < 2; ++on) {
+      mpic::ArmSettings s;
+      s.task_velocity_filter = on != 0;
+      mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s);
+      ctl.set_task_velocity_limits(lo, hi);
+      EXPECT_EQ(ctl.task_velocity_filter_active(), on != 0);
+      ctl.set_posture(Eigen::VectorXd(), Eigen::VectorXd::Constant(7, 10.0), Eigen::VectorXd::Constant(7, 4.0));
+      // the loop of reach_out with the tool speed recorded
+      pinocchio::Model pm;
+      pinocchio::mjcf::buildModel(MPIC_TEST_IIWA_XML, pm);
+      pinocchio::Data pd(pm);
+      const double dt = s.dt;
+      Eigen::VectorXd q(7), dq = Eigen::VectorXd::Zero(7);
+      q << 0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0;
+      const auto placement = ctl.model().frame_placement(q);
+      ctl.set_task_origin(placement.second);
+      ctl.set_R_ref(placement.first);
+      mpic::ArmInput in = ctl.make_input();
+      mpic::ArmOutput out = ctl.make_output();
+      long allocs = 0;
+      mpic::Vector6d p, v;
+      for (int k = 0; k < 3000; ++k) {
+        in.t = k * dt;
+        in.q = q;
+        in.dq = dq;
+        in.p_ref.row(0).setZero();
+        in.p_ref.row(0).head<3>() = std::min(1.0, k * dt / 2.0) * target.transpose();
+        {
+          Tracker t;
+          ctl.step(in, out);
+          allocs += t.count();
+        }
+        for (int sub = 0; sub < 4; ++sub) {
+          pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
+                         Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
+          dq += 0.25 * dt * pd.ddq;
+          q += 0.25 * dt * dq;
+        }
+        ASSERT_TRUE(ctl.task_state(q, dq, p, v));
+        peak[on] = std::max(peak[on], v.head<3>().cwiseAbs().maxCoeff());
+      }
+      EXPECT_EQ(allocs, 0);
+      if (on) EXPECT_GT(ctl.events().task_velocity_steps, 0u);
+    }
+    EXPECT_LE(peak[1], 1.05 * bound) << "target " << target.transpose();
+    EXPECT_GT(peak[0], 1.2 * bound) << "without the filter IC must break the bound (target " << target.transpose() << ")";
+  }
+}
