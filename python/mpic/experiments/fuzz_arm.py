@@ -51,8 +51,12 @@ def _imp(mpic):
 
 
 def _cfg_ic(mpic):
-    ctl = mpic.ArmController(_iiwa(mpic), _imp(mpic), DT, compensate_damping=True, velocity_lead=0.004)
+    ctl = mpic.ArmController(_iiwa(mpic), _imp(mpic), DT, compensate_damping=True, velocity_lead=0.004,
+                             task_velocity_filter=True)
     ctl.posture = (Q_HOME, 10.0, 4.0)
+    # the IC's task speed filter (TV1)-(TV2) on the translation axes, through the same inputs
+    inf = float("inf")
+    ctl.task_velocity_limits = ([-0.25] * 3 + [-inf] * 3, [0.25] * 3 + [inf] * 3)
     return ctl, None
 
 
