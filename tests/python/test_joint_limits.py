@@ -319,3 +319,21 @@ def test_out_of_reach_waypoints_on_the_fr3_hold_the_bound_under_ic(case):
     assert m["peak_speed"] <= 1.05 * edge_cases.BOUND, m
     assert m["closest_deg"] >= 1.0, m
     assert m["final_speed"] < 0.01, m
+
+
+def test_robot_drivers_take_the_ic_speed_bound_of_a_task_file(tmp_path):
+    """mpic run --config: an IC task with task_velocity_filter hands the file's velocity box
+    to the driver (the drivers set it on their ArmController); without the setting nothing."""
+    import argparse
+    from mpic.cli.run import _from_config
+    ap = argparse.ArgumentParser(prog="mpic run")
+    p = tmp_path / "ic.yaml"
+    p.write_text("controller: {type: ic}\nlimits: {velocity_min: -0.15, velocity_max: 0.12}\n"
+                 "arm_controller: {task_velocity_filter: true}\n")
+    _, _, online = _from_config(ap, str(p), 0.001)
+    lim = online["limits"]
+    np.testing.assert_allclose(lim.velocity_max[:3], 0.12)
+    np.testing.assert_allclose(lim.velocity_min[:3], -0.15)
+    p.write_text("controller: {type: ic}\nlimits: {velocity_min: -0.15, velocity_max: 0.12}\n")
+    _, _, online = _from_config(ap, str(p), 0.001)
+    assert "limits" not in online

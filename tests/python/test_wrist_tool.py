@@ -69,3 +69,17 @@ def test_wrist_tool_arm_tracks_the_circle(wrist_arm, controller):
     # free space: the gripper (behind the sensor now) never touches the table; the first
     # 0.1 s hold the start transient every arm's sensor reading has (the FR3's too)
     assert np.abs(log.block("f")[log["t"] > 0.1, :3]).max() < 1.0
+
+
+def test_an_mjcf_arm_with_its_ee_on_the_wrist_body_measures_its_tool():
+    """The same on an MJCF arm: the bundled iiwa 14 with the ee on its wrist body link7 finds
+    the sensor body fixed on it (with the file's own F/T sensor) as the tool, and tracks the
+    circle (before: a massless tool body, and the controller model asked for a frame the file
+    does not have)."""
+    arm = Arm("iiwa14", "link7")
+    assert arm.ft_body == "ft_sensor" and arm.ft_site == "ft_site" and not arm.warnings
+    doc = yaml.safe_load((ROOT / "examples" / "circle.yaml").read_text())
+    doc["robot"] = {"model": "iiwa14", "ee_frame": "link7"}
+    log = C.parse_task(doc).make_simulation().run()
+    e = np.linalg.norm(log.block("p")[:, :3] - log.block("pr")[:, :3], axis=1)
+    assert e.max() <= 2e-3, e.max()

@@ -90,6 +90,8 @@ def _from_config(ap, path: str, dt: float):
             c = imp if hasattr(imp, "update") else core.ImpedanceController(imp)
         online = {"impedance_schedule": task.make_impedance_schedule(), "tank": task.make_tank(),
                   "arm_settings": task.arm_controller.overrides()}
+        if isinstance(c, _core.ImpedanceController) and task.arm_controller.overrides().get("task_velocity_filter"):
+            online["limits"] = task.make_limits(dt, np.zeros(6))   # IC: the speed bound of its safety filter (velocity only)
     except (ValueError, TypeError, KeyError, OSError) as e:
         ap.error(f"--config={path!r}: {e}")
     return c, task.make_reference, online
@@ -208,6 +210,8 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                 + (f", |v| <= {vlim * 1e3:g} mm/s per axis" if a.controller == "mpic" else ""))
     try:
         limits = default_limits(vlim) if (a.config is None and a.controller == "mpic") else None
+        if a.config is not None:
+            limits = online.pop("limits", None)    # IC with task_velocity_filter: the file's bound
         drv = FrankaDriver(a.host, controller=controller, reference=reference, horizon=horizon,
                            limits=limits, dynamics=a.dynamics, urdf=a.urdf, wrench=a.wrench,
                            ft_sensor=ft, cutoff=cutoff, max_recoveries=max_rec,
@@ -313,7 +317,7 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         _, reference, online = _from_config(ap, a.config, 0.002)      # checks the file now
         controller = lambda dt: _from_config(ap, a.config, dt)[0]      # noqa: E731 - dt from the robot
         task = f"task {a.config}"
-        limits = None
+        limits = online.pop("limits", None)        # IC with task_velocity_filter: the file's bound
     else:
         online = {}
         controller = a.controller

@@ -383,6 +383,8 @@ class FrankaDriver(Driver):
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
         self.arm_settings = dict(arm_settings or {})
         self.arm_controller = self._arm_controller()
+        if self.kind == "ic" and limits is not None:   # the IC's task speed filter (task_velocity_filter)
+            self.arm_controller.task_velocity_limits = (limits.velocity_min, limits.velocity_max)
         # online impedance (task files: impedance.schedule, tank), as in mpic simulate
         self.variable_impedance = None
         if impedance_schedule is not None or tank is not None:

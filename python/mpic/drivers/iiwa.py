@@ -328,6 +328,8 @@ class IiwaDriver(Driver):
                   velocity_cutoff=self.velocity_cutoff, max_time_gap=1.25 * dt)
         kw.update(self.arm_settings)
         self.arm_controller = _core.ArmController(self.arm, imp, dt=dt, controller=inner, **kw)
+        if inner is None and self.limits_arg is not None:   # the IC's task speed filter
+            self.arm_controller.task_velocity_limits = (self.limits_arg.velocity_min, self.limits_arg.velocity_max)
         self.variable_impedance = None
         if self.impedance_schedule is not None or self.tank is not None:
             from mpic.schedules import VariableImpedance

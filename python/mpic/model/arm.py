@@ -513,7 +513,8 @@ class Arm:
         m = self.mj_model
         X = self.site_in_site(self.ee_site, self.ft_site)       # ft site in the ee frame
         if controller_model is None and not self.is_urdf:
-            if self.builtin == "iiwa14" and Path(self.path).resolve() == IIWA14_XML.resolve():
+            if (self.builtin == "iiwa14" and Path(self.path).resolve() == IIWA14_XML.resolve()
+                    and not self.ee_site.startswith("mpic_")):
                 path = IIWA14_XML         # the file itself: exactly the model used so far
             else:
                 path = self._controller_xml()
