@@ -13,7 +13,7 @@ from mpic._checks import check_number
 
 __all__ = ["M_TASK", "Reference", "ReferenceTable", "ConstantReference", "StepReference",
            "SinusoidReference", "FunctionReference", "PolynomialPathReference", "CircleReference",
-           "default_task_reference", "pose6"]
+           "default_task_reference", "DEFAULT_TASK_IMPEDANCE", "pose6"]
 
 M_TASK = 6  # task dimension m (3 translation + 3 rotation)
 
@@ -258,6 +258,22 @@ class CircleReference(Reference):
                 Pp, Vp, Ap = self.pre.sample(t[before])
                 P[before], V[before], A[before] = Pp, Vp, Ap
         return P, V, A
+
+
+#: the impedance (eq. 5) of the built-in table task (and of examples/iiwa14_table.yaml): the
+#: paper's (section IV-B) except along the table normal z, M_v,z = 10 kg, K_v,z = 100 N/m and
+#: D_v,z = 2 sqrt(M K) = 63.2 N s/m (damping ratio 1, as the paper's). Why: with eq. 2's
+#: J^T f_ext and eq. 6's M_v^-1 f_ext, the force measured one sample earlier returns on a stiff
+#: contact with the gain d (m_z / M_v,z - 1), m_z the arm's own apparent mass along the contact
+#: normal and d ~ 0.9 the share of a push that the contact answers at once. On this path m_z is
+#: 8.4-11.2 kg (10.9-11.2 kg at x = -0.05 m): with the paper's 5 kg the gain is about -1, and
+#: with the table friction the sampled force alternated (contact lost in 9 % of the samples,
+#: 1.0 N above 50 Hz); 10 kg gives -0.1 or less. K_v,z = 100 N/m presses 2 N at the 2 cm
+#: set-point: with 1 N the probe, sliding at 0.15 m/s, loses the contact for single samples.
+#: See docs/performance.md, "Contact fidelity of the default task".
+DEFAULT_TASK_IMPEDANCE = {"mass": (5.0, 5.0, 10.0, 2.0, 2.0, 2.0),
+                          "damping": (77.5, 77.5, 63.2, 63.2, 63.2, 63.2),
+                          "stiffness": (300.0, 300.0, 100.0, 500.0, 500.0, 500.0)}
 
 
 def default_task_reference(p0, depth: float = 0.02) -> PolynomialPathReference:

@@ -351,23 +351,29 @@ def test_force_rate_identification_is_a_diagnostic_not_a_check():
 
 
 # ------------------------------------------------------------------ 6: contact fidelity
-def fidelity(log, window=0.1, skip=0.3):
+def fidelity(log, window=0.1, skip=0.3, before=0.05):
     """(share of samples with the contact lost [%], largest std of the > 50 Hz part of f in a
-    0.1 s window [N], at t [s]) outside ``skip`` s after each impact (|f| rising by > 2 N within
-    10 ms) and the first 0.2 s. Contact is expected while the reference is > 1 mm below the table
-    top and the tool is at it (within 0.1 mm: a lift-off is no hop)."""
+    0.1 s window [N], at t [s]) outside the first 0.2 s and around each impact: ``before`` s
+    before (the zero-phase filter spreads the step backwards) to ``skip`` s after. An impact is
+    a rise of the 12 ms running mean of |f| by > 2 N within 10 ms: the mean cancels a chatter of
+    period 2, 3, 4 or 6 samples, so that a chatter is never taken for impacts. Contact is
+    expected while the reference is > 1 mm below the table top and the tool is at it (within
+    0.1 mm: a lift-off is no hop)."""
     from scipy.signal import butter, filtfilt
     t = log.t
     dt = float(np.median(np.diff(t)))
     b, a = butter(4, 50 * 2 * dt, "high")
     F = log.block("f")
     fn = np.linalg.norm(F, axis=1)
+    m = max(2, 2 * int(round(0.006 / dt)))
+    fm = np.convolve(fn, np.ones(m) / m, mode="same")
     k = max(1, int(round(0.01 / dt)))
-    jump = np.r_[np.zeros(k), fn[k:] - fn[:-k]] > 2.0
+    jump = np.r_[np.zeros(k), fm[k:] - fm[:-k]] > 2.0
     bad = np.zeros(len(t), bool)
     bad[: int(round(0.2 / dt))] = True
+    nb = int(round(before / dt))
     for i in np.flatnonzero(jump):
-        bad[i:i + int(round(skip / dt))] = True
+        bad[max(0, i - nb):i + int(round(skip / dt))] = True
     expect = (log["pr_z"] < -1e-3) & (log["p_z"] < 1e-4) & ~bad
     lost = 100.0 * np.count_nonzero(expect & (np.abs(F[:, 2]) < 0.05)) / max(1, np.count_nonzero(expect))
     w = int(round(window / dt))
@@ -382,26 +388,43 @@ def fidelity(log, window=0.1, skip=0.3):
     return lost, worst, at
 
 
-#: the table task slides fast (0.19 m/s) past the robot's side: there the explicit Coulomb force
-#: on the table, computed once per 2 ms control tick from the tick's normal force, couples with the
-#: arm and the tool hops (t 5.4-6.7 s and 7.6-8.3 s, f_z > 50 Hz 1.0 N, contact lost ~8 %;
-#: with MuJoCo's friction cone, friction_model="solver", 0 %). Not fixed in the scene.
-_TABLE_HOP = pytest.mark.xfail(strict=True, reason="table hop under the explicit friction at "
-                               "0.19 m/s (see _TABLE_HOP)")
-SCENES = [pytest.param(p, marks=[_TABLE_HOP] if p.name == "iiwa14_table.yaml" else [], id=p.stem)
-          for p in sorted(EXAMPLES.glob("*.yaml"))]
+def _checked_share(log, skip=0.3, before=0.05):
+    """Share of the run [%] that fidelity() checks (outside the impact windows)."""
+    t = log.t
+    dt = float(np.median(np.diff(t)))
+    fn = np.linalg.norm(log.block("f"), axis=1)
+    m = max(2, 2 * int(round(0.006 / dt)))
+    fm = np.convolve(fn, np.ones(m) / m, mode="same")
+    k = max(1, int(round(0.01 / dt)))
+    bad = np.zeros(len(t), bool)
+    bad[: int(round(0.2 / dt))] = True
+    for i in np.flatnonzero(np.r_[np.zeros(k), fm[k:] - fm[:-k]] > 2.0):
+        bad[max(0, i - int(round(before / dt))):i + int(round(skip / dt))] = True
+    return 100.0 * np.count_nonzero(~bad) / len(t)
 
 
-@pytest.mark.parametrize("path", SCENES)
+#: every shipped example, found on disk (a new one is checked without editing this list)
+SCENES = sorted(EXAMPLES.glob("*.yaml"))
+
+
+def _assert_fidelity(log, what):
+    lost, hf, at = fidelity(log)
+    assert _checked_share(log) >= 60.0, f"{what}: the impact windows leave too little to check"
+    assert lost <= 1.0, f"{what}: contact lost in {lost:.1f} % of the contact samples"
+    assert hf <= 5 * FT_NOISE, f"{what}: f above 50 Hz has std {hf:.3f} N at t = {at} s"
+
+
+def test_every_example_is_checked():
+    assert len(SCENES) >= 5 and TABLE in SCENES
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
 def test_shipped_example_keeps_contact_without_chatter(path):
     from mpic.tasks import load_task
     task = load_task(path)
     if path.name == "sweep_horizon.yaml":
         task = load_task(path, {"duration": 8.0})
-    log = task.make_simulation().run()
-    lost, hf, at = fidelity(log)
-    assert lost <= 1.0, f"{path.name}: contact lost in {lost:.1f} % of the contact samples"
-    assert hf <= 5 * FT_NOISE, f"{path.name}: f above 50 Hz has std {hf:.3f} N at t = {at} s"
+    _assert_fidelity(task.make_simulation().run(), path.name)
 
 
 @pytest.mark.parametrize("controller", ["ic", "mpic"])
@@ -422,13 +445,47 @@ def test_default_task_bar_contact_does_not_chatter(controller, tmp_path):
         assert hf <= 3 * FT_NOISE, (c, hf)
 
 
-@_TABLE_HOP
-def test_default_task_whole_run_keeps_contact(tmp_path):
+#: the built-in task of `mpic simulate` (no task file), as the CLI runs it
+BUILTIN_RUNS = [("ic", ["--no-limits"]), ("mpic", []), ("mpic", ["--no-limits"])]
+
+
+@pytest.mark.parametrize("controller, flags", BUILTIN_RUNS, ids=["ic", "mpic", "mpic-nolimits"])
+def test_default_task_whole_run_keeps_contact(controller, flags, tmp_path):
+    """The whole built-in task keeps the contact without chatter (it hopped at 5.4-8.3 s: contact
+    lost in 7.8-10 % of the samples, 1.0 N above 50 Hz, under the paper's M_v,z = 5 kg)."""
     from mpic.logs.log import read_csv
     out = tmp_path / "d.csv"
-    assert main(["simulate", "--quiet", "--no-limits", "--controller", "ic", "--out", str(out)]) == 0
-    lost, hf, at = fidelity(read_csv(out))
-    assert lost <= 1.0 and hf <= 5 * FT_NOISE, (lost, hf, at)
+    assert main(["simulate", "--quiet", "--controller", controller, *flags, "--out", str(out)]) == 0
+    _assert_fidelity(read_csv(out), f"built-in task, {controller} {flags}")
+
+
+def test_table_task_impedance_is_the_one_documented():
+    """The example file and the built-in task share DEFAULT_TASK_IMPEDANCE, and along the table
+    normal its virtual mass is at least half the arm's own apparent mass on the path (computed
+    here from MuJoCo's mass matrix and site Jacobian along the logged joint path)."""
+    import mujoco
+    from mpic.references import DEFAULT_TASK_IMPEDANCE
+    from mpic.sim.scene import build_scene
+    from mpic.tasks import load_task
+    imp = load_task(TABLE).impedance_dict()
+    for k in ("mass", "damping", "stiffness"):
+        assert np.allclose(imp[k], DEFAULT_TASK_IMPEDANCE[k]), k
+    log = load_task(TABLE).make_simulation().run(duration=9.5)
+    m = build_scene()
+    d = mujoco.MjData(m)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    jp, jr, M = np.zeros((3, m.nv)), np.zeros((3, m.nv)), np.zeros((m.nv, m.nv))
+    Q = log.block("q")
+    mz = []
+    for q in Q[::25]:
+        d.qpos[:7] = q
+        mujoco.mj_forward(m, d)
+        mujoco.mj_jacSite(m, d, jp, jr, sid)
+        mujoco.mj_fullM(m, d, M)
+        J = np.r_[jp, jr][:, :7]
+        mz.append(1.0 / (J @ np.linalg.solve(M[:7, :7], J.T))[2, 2])
+    assert max(mz) > 2 * 5.0                      # the paper's 5 kg is below half of it somewhere
+    assert DEFAULT_TASK_IMPEDANCE["mass"][2] >= 0.55 * max(mz), max(mz)
 
 
 # ------------------------------------------------------------------ polish: mpic plot

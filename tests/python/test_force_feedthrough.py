@@ -38,7 +38,7 @@ def test_the_table_impact_is_the_impedance_laws():
     assert 20.0 < ic < 150.0, ic                     # the impact happens within the 2 s
     assert fed < 1.1 * ic, (fed, ic)
     assert paper > 2.5 * ic, (paper, ic)             # the paper's box: several times IC's impact
-    # the tool rests on the table afterwards: steady normal force near K_z * 2 cm = 1 N
+    # the tool rests on the table afterwards: steady normal force near K_z * 2 cm = 2 N
     t = log["t"]
     late = t > 1.8
     assert np.all(np.abs(log["f_z"][late]) < 5.0), log["f_z"][late].min()

@@ -10,7 +10,7 @@ import numpy as np
 
 from mpic import _core
 from mpic._checks import check_number
-from mpic.references import M_TASK, default_task_reference
+from mpic.references import DEFAULT_TASK_IMPEDANCE, M_TASK, default_task_reference
 
 DESCRIPTION = ("Closed-loop simulation under IC or MPIC: a task "
                "file (mpic.tasks, any arm) or the iiwa 14 table "
@@ -548,14 +548,15 @@ def _builtin_simulation(args, controller, out, faults, limits):
                  meshes=args.meshes)
     return Simulation(controller, lambda s: default_task_reference(s.p0, args.depth),
                       duration=args.duration, control_rate=args.rate, horizon=args.horizon,
-                      scene=scene, out=out, seed=args.seed, faults=list(faults), limits=limits)
+                      impedance=DEFAULT_TASK_IMPEDANCE, scene=scene, out=out, seed=args.seed,
+                      faults=list(faults), limits=limits)
 
 
 def _stiffness(task):
     """K_v of the task (6 x 6), the default impedance for the built-in task."""
     if task is not None:
         return np.asarray(task.make_impedance().stiffness, float)
-    return np.diag([300.0, 300.0, 50.0, 500.0, 500.0, 500.0])
+    return np.diag(DEFAULT_TASK_IMPEDANCE["stiffness"])
 
 
 def _spring(log, K):

@@ -80,7 +80,7 @@ def _make_sim_factory(args, sim):
             if getattr(args, "no_obstacle", False):
                 ov["scene.obstacle"] = None
             return load_task(args.task, ov).make_simulation()
-        from mpic.references import default_task_reference
+        from mpic.references import DEFAULT_TASK_IMPEDANCE, default_task_reference
         from mpic.sim.scene import DEFAULT_OBSTACLE
         from mpic.sim.simulation import Simulation
         scene = dict(timestep=args.timestep, obstacle=None if args.no_obstacle else DEFAULT_OBSTACLE,
@@ -88,7 +88,8 @@ def _make_sim_factory(args, sim):
         limits = sim.controller.limits if sim.kind == "mpic" else None
         return Simulation(kind, lambda s: default_task_reference(s.p0, args.depth),
                           duration=args.duration, control_rate=args.rate, horizon=args.horizon,
-                          scene=scene, seed=args.seed, limits=limits if kind == "mpic" else None)
+                          impedance=DEFAULT_TASK_IMPEDANCE, scene=scene, seed=args.seed,
+                          limits=limits if kind == "mpic" else None)
     return make
 
 
