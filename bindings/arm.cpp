@@ -153,9 +153,11 @@ void bind_arm(nb::module_& mod) {
   nb::class_<mpic::ArmModel>(mod, "ArmModel",
                              "Robot model of the arm controller (Pinocchio C++): URDF or MJCF, an end-effector "
                              "frame, locked (gripper) joints, joint parameters and the tool.")
-      .def(nb::init<const std::string&, const std::string&, const std::vector<std::string>&>(), "path"_a,
-           "ee_frame"_a, "locked_joints"_a = std::vector<std::string>{},
-           "Loads path (.urdf, .xml/.mjcf); raises ValueError naming the parameter.")
+      .def(nb::init<const std::string&, const std::string&, const std::vector<std::string>&, bool>(), "path"_a,
+           "ee_frame"_a, "locked_joints"_a = std::vector<std::string>{}, "lock_off_chain"_a = true,
+           "Loads path (.urdf, .xml/.mjcf); locked_joints are held at their neutral value and, with "
+           "lock_off_chain (default), so is every joint not on the chain from the root to ee_frame "
+           "(e.g. a gripper's fingers); raises ValueError naming the parameter.")
       .def_static("from_serialized", &mpic::ArmModel::from_serialized, "text"_a, "ee_frame"_a,
                   "A model from pinocchio.Model.saveToString() (same Pinocchio version).")
       .def_static("external", &mpic::ArmModel::external, "dof"_a,

@@ -21,11 +21,15 @@ class ArmModel {
  public:
   /// Loads a URDF (.urdf) or MJCF (.xml, .mjcf) file with Pinocchio.
   /// ee_frame: the end-effector frame (URDF link or joint, MJCF body or site).
-  /// locked_joints: joints held at their neutral value and removed from the model (grippers).
+  /// locked_joints: joints held at their neutral value and removed from the model.
+  /// lock_off_chain: also lock every joint that is not on the kinematic chain from the root to
+  /// ee_frame (a gripper's fingers, another branch), so that the model's joints are the arm's,
+  /// as the simulation's arm (mpic.model.arm.Arm) takes them; false keeps them (only
+  /// locked_joints are locked).
   /// Throws std::invalid_argument naming the parameter (missing file, unknown frame or joint,
-  /// unsupported joint type); the message of an unknown frame lists the frames that exist.
+  /// unsupported joint type, no joint left); the message of an unknown frame lists the frames.
   ArmModel(const std::string& path, const std::string& ee_frame,
-           const std::vector<std::string>& locked_joints = {});
+           const std::vector<std::string>& locked_joints = {}, bool lock_off_chain = true);
   /// A model written by Pinocchio's Model::saveToString() (text archive), e.g. prepared in
   /// Python (pinocchio.Model.saveToString()). Same Pinocchio version on both sides.
   static ArmModel from_serialized(const std::string& text, const std::string& ee_frame);

@@ -133,7 +133,8 @@ ArmModel::ArmModel(ArmModel&&) noexcept = default;
 ArmModel& ArmModel::operator=(ArmModel&&) noexcept = default;
 ArmModel::~ArmModel() = default;
 
-ArmModel::ArmModel(const std::string& path, const std::string& ee_frame, const std::vector<std::string>& locked_joints)
+ArmModel::ArmModel(const std::string& path, const std::string& ee_frame, const std::vector<std::string>& locked_joints,
+                   bool lock_off_chain)
     : impl_(std::make_unique<Impl>()) {
   if (!std::ifstream(path).good()) fail("path='" + path + "': file not found");
   const std::string suffix = lower_suffix(path);
@@ -158,6 +159,24 @@ ArmModel::ArmModel(const std::string& path, const std::string& ee_frame, const s
       fail("locked_joints[" + std::to_string(i) + "]='" + name + "': no such joint (joints: " + joined(names) + ")");
     }
     lock.push_back(full.getJointId(name));
+  }
+  if (lock_off_chain) {
+    // the joints that move ee_frame: the support of its parent joint (root -> ee, in order)
+    impl_->model = full;
+    const auto fid = impl_->frame_id(ee_frame, "ee_frame");
+    const auto& chain = full.supports[full.frames[fid].parentJoint];
+    int kept = 0;
+    for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(full.njoints); ++j) {
+      const bool on_chain = std::find(chain.begin(), chain.end(), j) != chain.end();
+      const bool listed = std::find(lock.begin(), lock.end(), j) != lock.end();
+      if (on_chain && !listed && full.nvs[j] > 0) ++kept;
+      if (!on_chain && !listed && full.nvs[j] > 0) lock.push_back(j);
+    }
+    if (kept == 0)
+      fail("ee_frame='" + ee_frame + "': no joint moves it (none on the chain from the root to it, or all "
+           "locked); lock_off_chain=false (Python: False) keeps the joints of other branches");
+    std::sort(lock.begin(), lock.end());
+    impl_->model = pinocchio::Model();  // buildReducedModel below writes into an empty model
   }
   if (lock.empty()) {
     impl_->model = full;

@@ -205,7 +205,7 @@ def fr3_arm_model(F_T_EE: np.ndarray, urdf: str | os.PathLike | None = None, fla
     path = Path(fr3_urdf_path() if urdf is None else urdf)
     if not path.is_file():
         raise ValueError(f"urdf={str(path)!r}: file not found")
-    probe = _core.ArmModel(str(path), "universe")   # the file's joint names
+    probe = _core.ArmModel(str(path), "universe", lock_off_chain=False)   # the file's joint names
     missing = [j for j in FR3_ARM_JOINTS if j not in probe.joint_names]
     if missing:
         raise ValueError(f"urdf={str(path)!r}: no joints {missing} (not an FR3 model)")
