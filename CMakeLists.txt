@@ -223,7 +223,7 @@ endif()
 # KUKA FRI (src/fri): the wire codec and client session; no dependency beyond the C++ library.
 # Bound as mpic._core.fri (bindings/fri.cpp).
 # ---------------------------------------------------------------------------
-set(MPIC_FRI_SOURCES src/fri/codec.cpp src/fri/client.cpp)
+set(MPIC_FRI_SOURCES src/fri/codec.cpp src/fri/client.cpp src/fri/link.cpp)
 add_library(mpic_fri STATIC ${MPIC_FRI_SOURCES})
 target_include_directories(mpic_fri PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -234,4 +234,7 @@ endif()
 if(MPIC_BUILD_PYTHON)
   target_sources(_core PRIVATE bindings/fri.cpp)
   target_link_libraries(_core PRIVATE mpic_fri)
+  if(MPIC_WITH_ARM)  # the driver's per-tick path: link, client and arm controller in one call
+    target_sources(_core PRIVATE src/fri/driver_tick.cpp)
+  endif()
 endif()

@@ -7,6 +7,14 @@
 
 #include <mpic/fri/client.hpp>
 #include <mpic/fri/codec.hpp>
+#include <mpic/fri/link.hpp>
+#ifdef MPIC_WITH_ARM
+#include <mpic/fri/driver_tick.hpp>
+#endif
+
+#include <arpa/inet.h>
+#include <cerrno>
+#include <memory>
 
 #include <algorithm>
 #include <cmath>
@@ -396,6 +404,40 @@ bool copy_rows(nb::handle h, mpic::RowMatrixXd& m) {
   return true;
 }
 
+
+std::uint32_t parse_ip(const std::string& s, const char* what) {
+  in_addr a{};
+  if (inet_pton(AF_INET, s.c_str(), &a) != 1)
+    throw nb::value_error((std::string(what) + "=" + s + ": not an IPv4 address").c_str());
+  return ntohl(a.s_addr);
+}
+std::string ip_text(std::uint32_t ip) {
+  in_addr a{};
+  a.s_addr = htonl(ip);
+  char b[INET_ADDRSTRLEN] = {0};
+  inet_ntop(AF_INET, &a, b, sizeof b);
+  return b;
+}
+
+// The UDP link and (with the arm controller) the C++ tick. Python keeps the client and the arm
+// controller alive through the references held here.
+struct PyLink {
+  fri::Link link;
+  nb::object client_obj;
+  PyClient* client;
+  double rec[64] = {0};
+#ifdef MPIC_WITH_ARM
+  static_assert(fri::rec::kSize == 64, "record size");
+  std::unique_ptr<fri::DriverTick> tick;
+  nb::object arm_obj, P, V, A;
+  fri::TickStatus status;
+#endif
+  PyLink(nb::object c) : client_obj(std::move(c)), client(nb::cast<PyClient*>(client_obj)) {
+#ifdef MPIC_WITH_ARM
+    tick.reset(new fri::DriverTick(link, client->c));
+#endif
+  }
+};
 }  // namespace
 
 void bind_fri(nb::module_& mod) {
@@ -648,6 +690,175 @@ void bind_fri(nb::module_& mod) {
         d["errors"] = e;
         return d;
       });
+
+  nb::class_<PyLink>(m, "FriLink",
+                     "The FRI UDP link in C++: a socket opened and bound at setup, one robot datagram per "
+                     "tick() with a bounded wait, the robot's address locked, foreign datagrams dropped "
+                     "and counted; with the arm controller (configure) the whole COMMANDING_ACTIVE tick "
+                     "(receive -> decode -> step -> encode -> send) in one call, no allocation.")
+      .def(
+          "__init__",
+          [](PyLink* self, nb::object client, const std::string& bind, int port) {
+            if (port < 0 || port > 65535) throw nb::value_error("port: expected 0..65535");
+            std::uint32_t ip = parse_ip(bind, "bind");
+            if (!nb::isinstance<PyClient>(client)) throw nb::type_error("client: expected a FriClient");
+            new (self) PyLink(client);
+            int e = self->link.open(ip, static_cast<std::uint16_t>(port));
+            if (e) {
+              self->~PyLink();
+              throw std::runtime_error("cannot bind UDP " + bind + ":" + std::to_string(port) + ": " +
+                                       std::strerror(e));
+            }
+          },
+          "client"_a, "bind"_a, "port"_a)
+      .def("close", [](PyLink& s) { s.link.close(); })
+      .def("set_host", [](PyLink& s, const std::string& ip) { s.link.set_host(parse_ip(ip, "host")); }, "ip"_a,
+           "Receive only this IPv4 address (any port) until lock_peer().")
+      .def("lock_peer",
+           [](PyLink& s, const std::string& ip, int port) {
+             s.link.lock_peer(fri::Endpoint{parse_ip(ip, "peer"), static_cast<std::uint16_t>(port)});
+           },
+           "ip"_a, "port"_a, "From now on receive only this source and answer it.")
+      .def_prop_ro("peer", [](const PyLink& s) -> nb::object {
+        if (!s.link.locked()) return nb::none();
+        return nb::make_tuple(ip_text(s.link.peer().ip), s.link.peer().port);
+      })
+      .def_prop_ro("last_source", [](const PyLink& s) {
+        return nb::make_tuple(ip_text(s.link.last_source().ip), s.link.last_source().port);
+      })
+      .def_prop_ro("local_port", [](const PyLink& s) {
+        sockaddr_in a{};
+        socklen_t n = sizeof a;
+        if (s.link.fd() < 0 || getsockname(s.link.fd(), reinterpret_cast<sockaddr*>(&a), &n) != 0) return 0;
+        return static_cast<int>(ntohs(a.sin_port));
+      })
+      .def("receive",
+           [](PyLink& s, double timeout) -> nb::object {
+             // setup / non-commanding path: one datagram given to the client; None on timeout
+             long n;
+             std::uint8_t big[2048];
+             {
+               nb::gil_scoped_release nogil;
+               n = s.link.receive(timeout, big, sizeof big);
+             }
+             if (n < 0) return nb::none();
+             return nb::str(fri::to_string(s.client->c.receive(big, static_cast<std::size_t>(n))));
+           },
+           "timeout"_a, "The next datagram from the robot (bounded wait [s]) given to the client: 'ok', the "
+           "error text of a malformed one, or None on timeout.")
+      .def("send",
+           [](PyLink& s, nb::handle data) {
+             View v = view(data);
+             return v.n ? s.link.send(v.p, v.n) : false;
+           },
+           "data"_a, "Send to the locked robot; False (counted) on error.")
+      .def_prop_ro("t_rx", [](const PyLink& s) { return s.link.t_rx(); },
+                   "when the last datagram was there [s, time.perf_counter's clock]")
+      .def_prop_ro("counters", [](const PyLink& s) {
+        const auto& k = s.link.counters();
+        nb::dict d;
+        d["received"] = k.received;
+        d["foreign"] = k.foreign;
+        d["sent"] = k.sent;
+        d["send_errors"] = k.send_errors;
+        d["recv_errors"] = k.recv_errors;
+        d["last_send_error"] = k.last_send_errno ? std::string(std::strerror(k.last_send_errno)) : std::string();
+        return d;
+      })
+      .def_prop_ro("foreign_sources", [](const PyLink& s) {
+        nb::list l;
+        for (int i = 0; i < s.link.foreign_source_count(); ++i)
+          l.append(ip_text(s.link.foreign_source(i).ip) + ":" + std::to_string(s.link.foreign_source(i).port));
+        return l;
+      })
+      .def_prop_ro("record", [](nb::handle self) {
+        size_t shape[1] = {64};
+        return nb::cast(nb::ndarray<nb::numpy, double, nb::shape<64>>(nb::cast<PyLink&>(self).rec, 1, shape, self));
+      }, "the record of the last stepped tick (64 values, a view updated in place; layout: RECORD)")
+#ifdef MPIC_WITH_ARM
+      .def("configure",
+           [](PyLink& s, nb::object arm, double period, double dt, const std::string& wrench, double status_brake) {
+             auto& a = nb::cast<PyArmController&>(arm);
+             if (a.ctrl.dof() != 7) throw nb::value_error("configure: a 7-joint arm controller");
+             if (!(period > 0) || !(dt > 0)) throw nb::value_error("configure: period and dt must be > 0 [s]");
+             fri::TickWrench w;
+             if (wrench == "torque") w = fri::TickWrench::kExternalTorque;
+             else if (wrench == "none") w = fri::TickWrench::kNone;
+             else throw nb::value_error(("wrench: '" + wrench + "' (expected 'torque' or 'none')").c_str());
+             s.arm_obj = arm;
+             s.tick->configure(&a.ctrl, &a.in, &a.out, period, dt, w, status_brake);
+           },
+           "arm_controller"_a, "period"_a, "dt"_a, "wrench"_a, "status_brake"_a)
+      .def("start_commanding", [](PyLink& s) { s.tick->start_commanding(); })
+      .def("set_reference",
+           [](PyLink& s, nb::object P, nb::object V, nb::object A, long k0) {
+             using R3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
+             R3 p = nb::cast<R3>(P), v = nb::cast<R3>(V), a = nb::cast<R3>(A);
+             if (p.shape(2) != 6 || v.shape(0) != p.shape(0) || a.shape(0) != p.shape(0) || v.shape(1) != p.shape(1) ||
+                 a.shape(1) != p.shape(1) || v.shape(2) != 6 || a.shape(2) != 6)
+               throw nb::value_error("set_reference: P, V, A each (count, H, 6)");
+             s.P = P;
+             s.V = V;
+             s.A = A;
+             s.tick->set_reference(p.data(), v.data(), a.data(), k0, static_cast<long>(p.shape(0)),
+                                   static_cast<int>(p.shape(1)));
+           },
+           "P"_a, "V"_a, "A"_a, "k0"_a, "Reference rows of ticks k0.. (each (count, H, 6), kept alive here).")
+      .def("covers", [](const PyLink& s, long k) { return s.tick->covers(k); })
+      .def("tick",
+           [](PyLink& s, double timeout, bool armed, bool brake) {
+             {
+               nb::gil_scoped_release nogil;
+               s.status = s.tick->tick(timeout, armed, brake, s.rec);
+             }
+             return static_cast<int>(s.status.result);
+           },
+           "timeout"_a, "armed"_a, "brake"_a,
+           "One tick: 0 timeout, 1 malformed (error), 2 accepted (the caller handles it), 3 stepped "
+           "(answered, record filled), 4 the tick's reference rows are missing (t, tick advanced: "
+           "set_reference, then step).")
+      .def("advance_time",
+           [](PyLink& s) {
+             s.status = s.tick->advance_time();
+             return nb::make_tuple(s.status.t, s.status.tick);
+           })
+      .def("step",
+           [](PyLink& s, bool brake) {
+             bool ok;
+             {
+               nb::gil_scoped_release nogil;
+               ok = s.tick->step(brake, s.rec, s.status);
+             }
+             return ok;
+           },
+           "brake"_a, "Step, answer and send the current datagram (after tick() returned 4 or advance_time()).")
+      .def("record_step",
+           [](PyLink& s, nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> f, double compute) {
+             if (f.shape(0) != 6) throw nb::value_error("record_step: f (6,)");
+             s.tick->record(f.data(), compute, s.rec);
+           },
+           "f"_a, "compute"_a, "Record a step made on the caller's path (the arm controller's last output).")
+      .def_prop_ro("t", [](const PyLink& s) { return s.status.t; })
+      .def_prop_ro("tick_index", [](const PyLink& s) { return s.status.tick; })
+      .def_prop_ro("compute", [](const PyLink& s) { return s.status.compute; })
+      .def_prop_ro("error", [](const PyLink& s) { return fri::to_string(s.status.error); })
+      .def_prop_ro("tau_sent", [](nb::handle self) {
+        return arr7(nb::cast<PyLink&>(self).tick->tau_sent(), self);
+      }, "the last torques sent (the rate limit's reference), a view")
+#endif
+      ;
+  {
+    nb::dict r;
+#ifdef MPIC_WITH_ARM
+    namespace rc = fri::rec;
+    r["t"] = rc::kT; r["p"] = rc::kPos; r["v"] = rc::kVel; r["a"] = rc::kAcc; r["u"] = rc::kU; r["f"] = rc::kF;
+    r["p_ref"] = rc::kPRef; r["v_ref"] = rc::kVRef; r["a_ref"] = rc::kARef; r["status"] = rc::kStatus;
+    r["slack"] = rc::kSlack; r["solve_time"] = rc::kSolveTime; r["rot"] = rc::kRot; r["q"] = rc::kQ;
+    r["dq"] = rc::kDq; r["tau"] = rc::kTau; r["compute"] = rc::kCompute; r["state"] = rc::kState;
+    r["quality"] = rc::kQuality;
+#endif
+    m.attr("RECORD") = r;
+  }
 }
 
 }  // namespace mpic_py

@@ -5,6 +5,12 @@
 
 #include <mpic/fri/client.hpp>
 #include <mpic/fri/codec.hpp>
+#include <mpic/fri/link.hpp>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -398,4 +404,89 @@ TEST(FriClient, AutoDetectionNamesTheErrorOfAValidFrame) {
   for (int i = 0; i < 4; ++i) b[4 + len + i] = static_cast<std::uint8_t>(crc >> (8 * i));
   EXPECT_EQ(c.receive(b, n), fri::Error::kNonFinite);
   EXPECT_EQ(c.version(), fri::Version::k27);
+}
+
+// ---------------------------------------------------------------- the UDP link (loopback)
+namespace {
+int udp_socket(std::uint16_t* port) {
+  int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t n = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+  *port = ntohs(a.sin_port);
+  return fd;
+}
+void send_to(int fd, std::uint16_t port, const char* text) {
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(port);
+  ::sendto(fd, text, std::strlen(text), 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+}
+std::uint16_t bound_port(const fri::Link& l) {
+  sockaddr_in a{};
+  socklen_t n = sizeof a;
+  ::getsockname(l.fd(), reinterpret_cast<sockaddr*>(&a), &n);
+  return ntohs(a.sin_port);
+}
+}  // namespace
+
+TEST(FriLink, LocksOntoThePeerDropsAndCountsOthersWaitsBoundedAndAllocatesNothing) {
+  fri::Link link;
+  ASSERT_EQ(link.open(INADDR_LOOPBACK, 0), 0);
+  const std::uint16_t port = bound_port(link);
+  fri::Link other;  // the same port again: the errno of the bind, not a throw
+  EXPECT_NE(other.open(INADDR_LOOPBACK, port), 0);
+  std::uint16_t pa, pb;
+  int a = udp_socket(&pa), b = udp_socket(&pb);
+  std::uint8_t buf[64];
+  // nothing there: -1 after about the timeout (poll rounds up to 1 ms)
+  double t0 = fri::Link::now();
+  EXPECT_EQ(link.receive(0.02, buf, sizeof buf), -1);
+  double waited = fri::Link::now() - t0;
+  EXPECT_GE(waited, 0.019);
+  EXPECT_LT(waited, 0.5);
+  EXPECT_EQ(link.receive(0.0, buf, sizeof buf), -1);  // no wait
+  // before the lock: any source
+  send_to(b, port, "bb");
+  fri::Endpoint from;
+  ASSERT_EQ(link.receive(1.0, buf, sizeof buf, &from), 2);
+  EXPECT_EQ(from.port, pb);
+  link.lock_peer(fri::Endpoint{INADDR_LOOPBACK, pa});
+  std::uint8_t answer[8] = {1, 2, 3};
+  Tracker t;
+  // two foreign datagrams before the robot's: dropped within the same call, counted once each
+  send_to(b, port, "x1");
+  send_to(b, port, "x2");
+  send_to(a, port, "robot");
+  long n = link.receive(1.0, buf, sizeof buf, &from);
+  EXPECT_TRUE(link.send(answer, 3));
+  EXPECT_EQ(t.count(), 0) << "heap allocations in receive / send";
+  ASSERT_EQ(n, 5);
+  EXPECT_EQ(std::memcmp(buf, "robot", 5), 0);
+  EXPECT_EQ(from.port, pa);
+  EXPECT_EQ(link.counters().foreign, 2u);
+  ASSERT_EQ(link.foreign_source_count(), 1);
+  EXPECT_EQ(link.foreign_source(0).port, pb);
+  // only foreign datagrams: never returned, the wait ends at the timeout
+  send_to(b, port, "x3");
+  EXPECT_EQ(link.receive(0.02, buf, sizeof buf), -1);
+  EXPECT_EQ(link.counters().foreign, 3u);
+  // the answer reached the locked robot
+  char got[8] = {0};
+  EXPECT_EQ(::recv(a, got, sizeof got, 0), 3);
+  EXPECT_EQ(got[2], 3);
+  EXPECT_EQ(link.counters().sent, 1u);
+  // host given (IP only): another IP is dropped before the lock
+  fri::Link h;
+  ASSERT_EQ(h.open(INADDR_LOOPBACK, 0), 0);
+  h.set_host(0x7f000002u);  // 127.0.0.2: the sockets above send from 127.0.0.1
+  send_to(a, bound_port(h), "no");
+  EXPECT_EQ(h.receive(0.02, buf, sizeof buf), -1);
+  EXPECT_EQ(h.counters().foreign, 1u);
+  ::close(a);
+  ::close(b);
 }

@@ -59,7 +59,6 @@ from __future__ import annotations
 
 import math
 import os
-import select
 import socket
 import time
 from typing import Callable
@@ -67,7 +66,6 @@ from typing import Callable
 import numpy as np
 
 from mpic import _core
-from mpic._core import ArmFlag
 from mpic.assets import IIWA14_XML, TIP_SITE, TORQUE_LIMITS
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
 from mpic.drivers.base import Driver, RunStats, set_realtime_priority
@@ -179,11 +177,8 @@ class IiwaDriver(Driver):
         self.rt_priority = int(rt_priority)
         self.ft_frame, self.tool_mass, self.tool_com = ft_frame, float(tool_mass), np.asarray(tool_com, float)
         self.client = _core.fri.FriClient(version, position)
-        self.sock = None
+        self.link = None            # the UDP link (C++: mpic._core.fri.FriLink), opened by connect()
         self.peer = None            # the locked robot address (ip, port)
-        self.foreign = 0            # datagrams from other sources, dropped
-        self.foreign_sources = set()
-        self.t_rx = 0.0             # when the last datagram was seen (perf_counter)
         self.dt = None
         self._stop = False
         self._state = _State()
@@ -194,15 +189,15 @@ class IiwaDriver(Driver):
     def connect(self) -> None:
         """Bind the FRI port and wait for the robot's first valid datagram (TimeoutError after
         ``timeout``); the answer period and the controller are set up from it."""
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            s.bind((self.bind, self.port))
+            bind_ip = socket.gethostbyname(self.bind)
         except OSError as e:
-            s.close()
             raise RuntimeError(f"cannot bind UDP {self.bind}:{self.port}: {e}") from e
-        s.setblocking(False)
-        self.sock = s
-        self._buf = bytearray(2048)
+        # the socket, the robot-address lock and the per-tick path in C++ (src/fri/link.cpp,
+        # driver_tick.cpp); RuntimeError "cannot bind UDP ADDR:PORT: why"
+        self.link = link = _core.fri.FriLink(self.client, bind_ip, self.port)
+        if self.host_ip is not None:
+            link.set_host(self.host_ip)
         deadline = time.monotonic() + self.timeout
         while True:
             left = deadline - time.monotonic()
@@ -216,13 +211,15 @@ class IiwaDriver(Driver):
                 raise TimeoutError(f"no FRI datagram from {self.host or 'the robot'} on UDP port {self.port} "
                                    f"within {self.timeout:g} s (is the Sunrise application's FRI session "
                                    f"opened towards this PC's address and port?)")
-            data, src = self._recv(left)
-            if data is None:
+            result = link.receive(left)
+            if result is None:
                 continue
-            if self.client.receive(data) != "ok":
+            if result != "ok":
                 continue
             if self.client.session_state == IDLE:
                 continue
+            src = link.last_source
+            link.lock_peer(*src)
             self.peer = src
             break
         if self.host_ip is not None and src[1] != self.port:
@@ -249,56 +246,37 @@ class IiwaDriver(Driver):
                  f"send period {period * 1e3:g} ms x receive multiplier {mult} -> control period "
                  f"{self.dt * 1e3:g} ms")
 
-    def _recv(self, timeout: float):
-        """(data, source) of the next datagram from the locked robot, (None, None) on timeout."""
-        s = self.sock
-        while True:
-            r, _, _ = select.select((s,), (), (), max(0.0, timeout))
-            if not r:
-                return None, None
-            self.t_rx = time.perf_counter()       # a datagram is there: the tick's compute starts
-            try:
-                data, src = s.recvfrom(2048)
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError:      # e.g. ICMP port unreachable from an earlier send
-                continue
-            if self.peer is not None:
-                if src != self.peer:
-                    self._foreign(src)
-                    timeout = 0.0
-                    continue
-            elif self.host_ip is not None and src[0] != self.host_ip:
-                self._foreign(src)
-                timeout = 0.0
-                continue
-            return data, src
+    @property
+    def foreign(self) -> int:
+        """Datagrams from other sources than the robot: dropped, never answered."""
+        return 0 if self.link is None else self.link.counters["foreign"]
 
-    def _foreign(self, src):
-        self.foreign += 1
-        if len(self.foreign_sources) < 16:
-            self.foreign_sources.add(f"{src[0]}:{src[1]}")
+    @property
+    def foreign_sources(self) -> list:
+        """The first 16 distinct foreign sources, "ip:port"."""
+        return [] if self.link is None else self.link.foreign_sources
+
+    @property
+    def send_errors(self) -> int:
+        return 0 if self.link is None else self.link.counters["send_errors"]
+
+    @property
+    def t_rx(self) -> float:
+        """When the last datagram was there [s, time.perf_counter's clock]."""
+        return 0.0 if self.link is None else self.link.t_rx
 
     def read_state(self, timeout: float):
         """The next accepted datagram: 'ok', an error text (malformed, counted), or None on
         timeout."""
-        data, _ = self._recv(timeout)
-        if data is None:
-            return None
-        return self.client.receive(data)
+        return self.link.receive(timeout)
 
     def write(self, datagram: bytes) -> None:
         if datagram:
-            try:
-                self.sock.sendto(datagram, self.peer)
-            except OSError as e:      # a full buffer or an unreachable robot: counted
-                self.send_errors += 1
-                self.last_send_error = str(e)
+            self.link.send(datagram)      # an error (full buffer, unreachable robot) is counted
 
     def stop(self) -> None:
-        if self.sock is not None:
-            self.sock.close()
-            self.sock = None
+        if self.link is not None:
+            self.link.close()
 
     # ------------------------------------------------------------------ setup after connect
     def _setup_controller(self):
@@ -411,7 +389,6 @@ class IiwaDriver(Driver):
             raise ValueError(f"duration={duration!r}: must be > 0 [s]")
         stats = RunStats()
         self.stats = stats
-        self.send_errors, self.last_send_error = 0, ""
         self.ft_flags = self.ft_fallback = 0
         w0 = time.perf_counter()
         log = None
@@ -451,8 +428,7 @@ class IiwaDriver(Driver):
         return COLUMNS + ["compute_time"] + FRI_COLUMNS + ft + vi
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
-        client, st = self.client, self._state
-        LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
+        client, st, link = self.client, self._state, self.link
         LS, LQL = log.index["fri_state"], log.index["fri_quality"]
         LFT = log.index.get("ft_flags")
         vi = self.variable_impedance
@@ -462,36 +438,40 @@ class IiwaDriver(Driver):
         self._zero6, self._zero7 = np.zeros(6), np.zeros(7)
         self._zero6.flags.writeable = False
         self._f = np.zeros(6)
-        # the C++ tick (fri.active_step) unless the wrench or the impedance needs Python per tick
+        # the log row of a tick is the C++ record (fri.RECORD) in one fancy-index assignment:
+        # the first 40 columns in mpic simulate's order, then q, dq, tau, compute, state, quality
+        idx = lambda sl: list(range(sl.start, sl.stop)) if isinstance(sl, slice) else list(sl)  # noqa: E731
+        dst = np.array(list(range(40)) + idx(log.Q) + idx(log.DQ) + idx(log.TAU)
+                       + [log.index["compute_time"], LS, LQL], dtype=np.intp)
+        rec = link.record
+        # the whole COMMANDING_ACTIVE tick in C++ (FriLink.tick: receive -> decode -> step ->
+        # encode -> send) unless the wrench or the impedance needs Python per tick
         fast = self.wrench in ("torque", "none") and vi is None
-        active_step = _core.fri.active_step
-        w_given = None if self.wrench == "torque" else self._zero6
-        A_BRAKE = int(ArmFlag.BRAKE)
+        dt = self.dt
+        period = client.sample_time if client.sample_time > 0 else dt
+        link.configure(self.arm_controller, period, dt, self.wrench if fast else "none", float(STATUS_BRAKE))
+        table = self._table_span = None
         st.q, st.tau_ext = client.measured_position, client.external_torque
-        tau_cmd = np.zeros(7)
-        st.tau_cmd = tau_cmd
+        st.tau_cmd = link.tau_sent          # the last torques sent (the rate limit's reference)
         pc, mono = time.perf_counter, time.monotonic
         commanding = False          # reached COMMANDING_WAIT / ACTIVE at least once
+        armed = False               # commanding set up and the C++ tick may step by itself
         active_ticks = 0
         t_end_brake = None
         brake_until = 0             # braking after a malformed datagram, up to this tick
-        v_last = q_last = None
-        dt = self.dt
-        period = client.sample_time if client.sample_time > 0 else dt
-        seq0, prev_t = None, -1.0
         last_rx = mono()
         first = True
-        result = "ok"               # the first datagram was accepted in connect()
+        compute_list = stats.compute
+        r = 2                       # the first datagram was accepted in connect()
         while True:
+            braking = t_end_brake is not None or active_ticks < brake_until
             if first:
                 first = False
-                tc = pc()
             else:
                 wait = self.silence if commanding else self.timeout
                 left = wait - (mono() - last_rx)
-                result = self.read_state(max(0.0, left)) if left > 0 else None
-                tc = self.t_rx            # receive -> decode -> step -> encode -> send
-                if result is None:
+                r = link.tick(left, armed, braking) if left > 0 else 0
+                if r == 0:
                     if mono() - last_rx >= wait:
                         bad = client.counters["malformed_in_a_row"]
                         why = (f" ({bad} malformed datagrams in a row, last: {client.last_error})" if bad else "")
@@ -508,95 +488,82 @@ class IiwaDriver(Driver):
                             stats.exit_code = EXIT_CODES["timeout"]
                         return
                     continue
-                if result != "ok":       # counted by the client; never answered; the steps brake
+                if r == 1:               # counted by the client; never answered; the steps brake
                     if len(stats.errors) < 20:
-                        stats.errors.append(f"malformed datagram: {result}")
+                        stats.errors.append(f"malformed datagram: {link.error}")
                     brake_until = active_ticks + max(1, int(round(MALFORMED_BRAKE / dt)))
                     continue
                 last_rx = mono()
-            s, qual = client.session_state, client.quality
-            if client.state_changed:
-                self.say(f"FRI session: {SESSION_STATES[client.previous_state]} -> {SESSION_STATES[s]} "
-                         f"(quality {QUALITIES[qual]})")
-            if commanding and qual == 0:
-                stats.end = (f"the FRI connection quality dropped to POOR while commanding "
-                             f"({SESSION_STATES[s]})")
-                stats.exit_code = EXIT_CODES["quality"]
-                return
-            if s in (CMD_WAIT, CMD_ACTIVE):
-                if not commanding:
-                    # the overlay starts: reference from the pose the robot holds now, before the
-                    # first COMMANDING_ACTIVE tick (which then costs one step only)
-                    self._start_commanding()
-                commanding = True
-                if not client.torque_mode:
-                    stats.end = ("the robot's FRI overlay is not in TORQUE client command mode "
-                                 "(ipoData.clientCommandMode); set ClientCommandMode.TORQUE in the Sunrise application")
-                    stats.exit_code = EXIT_CODES["error"]
+            if r == 2:                   # a datagram for Python: states, ends, other answers
+                s, qual = client.session_state, client.quality
+                if client.state_changed:
+                    self.say(f"FRI session: {SESSION_STATES[client.previous_state]} -> {SESSION_STATES[s]} "
+                             f"(quality {QUALITIES[qual]})")
+                if commanding and qual == 0:
+                    stats.end = (f"the FRI connection quality dropped to POOR while commanding "
+                                 f"({SESSION_STATES[s]})")
+                    stats.exit_code = EXIT_CODES["quality"]
                     return
-            elif commanding or s == IDLE:
-                safety = client.message.get("robotInfo", {}).get("safetyState", 0)
-                if safety:
-                    stats.end = (f"the robot left commanding with a safety stop (safetyState {safety}): "
-                                 f"{SESSION_STATES[s]}")
-                    stats.exit_code = EXIT_CODES["safety"]
+                if s in (CMD_WAIT, CMD_ACTIVE):
+                    if not commanding:
+                        # the overlay starts: reference from the pose the robot holds now, before the
+                        # first COMMANDING_ACTIVE tick (which then costs one step only)
+                        self._start_commanding()
+                        link.start_commanding()
+                        table = self._table
+                        self._set_reference(0)
+                    commanding = True
+                    if not client.torque_mode:
+                        stats.end = ("the robot's FRI overlay is not in TORQUE client command mode "
+                                     "(ipoData.clientCommandMode); set ClientCommandMode.TORQUE in the Sunrise application")
+                        stats.exit_code = EXIT_CODES["error"]
+                        return
+                    armed = fast
+                elif commanding or s == IDLE:
+                    safety = client.message.get("robotInfo", {}).get("safetyState", 0)
+                    if safety:
+                        stats.end = (f"the robot left commanding with a safety stop (safetyState {safety}): "
+                                     f"{SESSION_STATES[s]}")
+                        stats.exit_code = EXIT_CODES["safety"]
+                    else:
+                        stats.end = f"the robot ended the session ({SESSION_STATES[s]})"
+                        stats.exit_code = EXIT_CODES["ended"]
+                    return
+                if not client.answer_due:
+                    continue
+                if s != CMD_ACTIVE:
+                    self.write(client.answer(None, None))
+                    continue
+                # COMMANDING_ACTIVE on this path: the robot's clock (its sequence counter since the
+                # first COMMANDING_ACTIVE tick times the send period; a lost datagram advances it)
+                t, tick = link.advance_time()
+                if not link.covers(tick):
+                    self._set_reference(tick)
+                if fast:
+                    link.step(braking)
                 else:
-                    stats.end = f"the robot ended the session ({SESSION_STATES[s]})"
-                    stats.exit_code = EXIT_CODES["ended"]
-                return
-            if not client.answer_due:
-                continue
-            if s != CMD_ACTIVE:
-                self.write(client.answer(None, None))
-                continue
-            # ---- COMMANDING_ACTIVE: receive -> decode (done) -> step -> encode -> send
-            # robot time: the robot's sequence counter since the first COMMANDING_ACTIVE tick,
-            # times the send period (a lost datagram advances it)
-            rseq = client.robot_sequence_counter
-            if seq0 is None:
-                seq0 = rseq
-            t = ((rseq - seq0) & 0xFFFFFFFF) * period     # exact: 1.5 dt after a lost one under N = 2
-            if t <= prev_t:                # never repeated or backwards (a reordered datagram)
-                t = prev_t + dt
-            prev_t = t
-            tick = int(round(t / dt))
-            st.t = t
-            braking = t_end_brake is not None or active_ticks < brake_until
-            if fast:     # the whole tick in one C++ call: wrench, ArmController step, answer
-                P, V, A = self._table.at(tick)
-                datagram, out = active_step(client, self.arm_controller, t, P, V, A, braking, w_given, self._f)
-                f = self._f
-                self.write(datagram)
-            else:
-                out, f = self.step(st, brake=braking)
-                self.write(client.answer(out.tau, None))
-            tau = out.tau
-            compute = pc() - tc
-            tau_cmd[:] = tau
+                    st.t = t
+                    out, f = self.step(st, brake=braking)
+                    self.write(client.answer(out.tau, None))
+                    link.record_step(f, pc() - link.t_rx)
+            elif r == 4:                 # stepped by C++ up to its reference rows: the next block
+                self._set_reference(link.tick_index)
+                link.step(braking)
+            # ---- a COMMANDING_ACTIVE tick done (r == 3, or above): log it
+            compute = rec[61]
+            t = rec[0]
             active_ticks += 1
             stats.steps += 1
             stats.robot_time = active_ticks * dt
-            p, v, u = out.p, out.v, out.u
-            a = np.zeros(6) if v_last is None else (v - v_last) / dt
-            v_last = v
-            P, V, A = self._table.at(int(round(t / dt)))
             row = log.next_row()
-            row[0] = t
-            row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
-            row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
-            status = float(STATUS_BRAKE) if out.flags & A_BRAKE else float(out.status.value)
-            row[25], row[26], row[27] = status, out.slack, out.solve_time
-            row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
-            row[LQ], row[LTAU] = st.q, tau
-            row[LDQ] = 0.0 if q_last is None else (st.q - q_last) / dt    # finite difference (FRI sends no q')
-            q_last = row[LQ]
-            row[LC], row[LS], row[LQL] = compute, s, qual
+            row[dst] = rec
             if LFT is not None:
                 row[LFT] = self.ft_flags
             if vi is not None:
                 row[LVI] = vi.row
-            stats.max_compute = max(stats.max_compute, compute)
-            stats.compute.append(compute)
+            if compute > stats.max_compute:
+                stats.max_compute = compute
+            compute_list.append(compute)
             if t_end_brake is None and (self._stop or t + dt > duration + 1e-9):
                 t_end_brake = t + self.stop_time
             if t_end_brake is not None and t >= t_end_brake:
@@ -607,3 +574,8 @@ class IiwaDriver(Driver):
             if log.n >= len(log.data):
                 stats.end = "log full"
                 return
+
+    def _set_reference(self, tick: int) -> None:
+        """The C++ tick's reference rows: the ReferenceTable's block from ``tick`` on."""
+        P, V, A = self._table.span(tick, self._table.block)
+        self.link.set_reference(P, V, A, tick)

@@ -4,6 +4,11 @@ Franka driver (readOnce -> step -> writeOnce, on an in-process stand-in for pyli
 robot), same controller, same machine, same run.
 
     python -m mpic.experiments.bench_drivers [--seconds 4] [--controller ic|mpic] [--fri-sim]
+        [--before PYTHON]
+
+``--before PYTHON``: the iiwa rows also with another installed build of mpic (the interpreter of
+its virtual environment, e.g. the build before a change), run alternately with this build's rows
+in the same run, so that both see the same machine load.
 
 The stand-in FRI robot is a separate process that sends pre-encoded 2.7 monitoring datagrams
 (MONITORING_READY, COMMANDING_WAIT, then COMMANDING_ACTIVE, IDLE at the end) and drains the
@@ -169,9 +174,26 @@ def bench_franka(controller: str, seconds: float, rt: int, run=None):
     return np.asarray(st.compute), st
 
 
+_BEFORE_CODE = (
+    "import sys, numpy as np\n"
+    "from mpic.experiments.bench_drivers import bench_iiwa\n"
+    "x, _ = bench_iiwa(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), pingpong=sys.argv[4] == '1')\n"
+    "np.save(sys.stdout.buffer, np.asarray(x))\n")
+
+
+def bench_iiwa_with(python: str, controller: str, seconds: float, rt: int, pingpong: bool):
+    """bench_iiwa run by another interpreter (another installed build of mpic)."""
+    import io
+    r = subprocess.run([python, "-c", _BEFORE_CODE, controller, str(seconds), str(rt), "1" if pingpong else "0"],
+                       capture_output=True, timeout=120 + 3 * seconds)
+    if r.returncode != 0:
+        raise RuntimeError(f"{python}: {r.stderr.decode(errors='replace').strip().splitlines()[-1:]}")
+    return np.load(io.BytesIO(r.stdout))
+
+
 def _row(name, c):
     c = c[len(c) // 20:] if len(c) > 100 else c        # the first 5 %: warm-up
-    return (f"{name:<44} {len(c):>6} {np.median(c) * 1e6:>9.1f} {np.percentile(c, 99) * 1e6:>9.1f} "
+    return (f"{name:<48} {len(c):>6} {np.median(c) * 1e6:>9.1f} {np.percentile(c, 99) * 1e6:>9.1f} "
             f"{c.max() * 1e6:>9.1f}")
 
 
@@ -182,6 +204,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fri-sim", action="store_true", help="also the iiwa driver on mpic fri-sim")
     ap.add_argument("--rt", type=int, default=20 if hasattr(os, "geteuid") and os.geteuid() == 0 else 0,
                     help="SCHED_FIFO priority of the processes (default 20 as root, else 0)")
+    ap.add_argument("--before", metavar="PYTHON", default=None,
+                    help="also the iiwa rows with another build of mpic: that virtual environment's python")
     ap.add_argument("--standin", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--period-ms", type=int, default=2)
     ap.add_argument("--pingpong", action="store_true", help=argparse.SUPPRESS)
@@ -190,12 +214,17 @@ def main(argv=None) -> int:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
     print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each, SCHED_FIFO {a.rt or 'off'}")
-    print(f"{'driver / robot / controller':<44} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
+    print(f"{'driver / robot / controller':<48} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
-        x, st = bench_iiwa(c, a.seconds, a.rt)
-        print(_row(f"iiwa FRI 2.7, stand-in robot 500 Hz, {c}", x), flush=True)
-        x, st = bench_iiwa(c, a.seconds, a.rt, pingpong=True)
-        print(_row(f"iiwa FRI 2.7, stand-in robot back-to-back, {c}", x), flush=True)
+        for pingpong, what in ((False, "500 Hz"), (True, "back-to-back")):
+            if a.before:
+                try:
+                    x = bench_iiwa_with(a.before, c, a.seconds, a.rt, pingpong)
+                    print(_row(f"iiwa FRI 2.7, stand-in {what}, {c}, before", x), flush=True)
+                except (RuntimeError, subprocess.SubprocessError, ValueError) as e:
+                    print(f"iiwa, build before: skipped ({e})")
+            x, st = bench_iiwa(c, a.seconds, a.rt, pingpong=pingpong)
+            print(_row(f"iiwa FRI 2.7, stand-in {what}, {c}" + (", this build" if a.before else ""), x), flush=True)
         if a.fri_sim:
             x, st = bench_iiwa(c, a.seconds, a.rt, fri_sim=True)
             print(_row(f"iiwa FRI 2.7, mpic fri-sim 500 Hz, {c}", x), flush=True)

@@ -1,0 +1,115 @@
+// One FRI control tick in C++ (the iiwa driver's per-tick path): receive one robot datagram on
+// the Link (bounded wait), decode it and run the session logic (Client), and in
+// COMMANDING_ACTIVE the ArmController step, the answer's encoding and its sending, then a record
+// of the tick for the caller's log. Nothing allocates; every call after setup is noexcept.
+//
+// The tick steps by itself only when nothing needs the caller: `armed` (the caller has started
+// commanding: reference and controller set up), COMMANDING_ACTIVE without a state change, the
+// quality above POOR, an answer due, TORQUE mode, and the reference rows of the tick at hand
+// (set_reference). Otherwise it returns kAccepted (or kNeedReference) and the caller decides:
+// prints, ends the run, answers another state, or steps on its own path.
+//
+// Controller time (the robot's clock): the robot's sequence counter since the first stepped
+// COMMANDING_ACTIVE datagram times the send period, so that a lost datagram is a time gap for
+// the controller's velocity estimate (exactly 1.5 dt after a lost datagram under receive
+// multiplier 2); never repeated or backwards (a reordered datagram gets the last time + dt).
+#pragma once
+
+#include "mpic/arm_controller.hpp"
+#include "mpic/fri/client.hpp"
+#include "mpic/fri/link.hpp"
+
+#include <cstdint>
+
+namespace mpic {
+namespace fri {
+
+enum class TickResult : int {
+  kTimeout = 0,        ///< no datagram from the robot within the wait
+  kMalformed = 1,      ///< a malformed datagram (counted by the client; not answered)
+  kAccepted = 2,       ///< a valid datagram the caller must handle (nothing sent)
+  kStepped = 3,        ///< COMMANDING_ACTIVE: stepped, answered, recorded
+  kNeedReference = 4,  ///< as kStepped, but the tick's reference rows are not set: time advanced,
+                       ///< call set_reference() and step() for it
+};
+
+/// Wrench source of the C++ step.
+enum class TickWrench : int {
+  kExternalTorque = 0,  ///< f = -(J Jᵀ + 1e-9 I)⁻¹ J tau_ext, J of the previous step (FRI's fallback)
+  kNone = 1,            ///< zero
+};
+
+/// The record of a stepped tick, in the order of the log's first 40 columns (mpic simulate's
+/// layout) and then the joint columns and the FRI columns.
+namespace rec {
+constexpr int kT = 0, kPos = 1, kVel = 4, kAcc = 7, kU = 10, kF = 13, kPRef = 16, kVRef = 19, kARef = 22,
+              kStatus = 25, kSlack = 26, kSolveTime = 27, kRot = 28, kVRot = 31, kURot = 34, kFRot = 37,
+              kQ = 40, kDq = 47, kTau = 54, kCompute = 61, kState = 62, kQuality = 63, kSize = 64;
+}
+
+struct TickStatus {
+  TickResult result = TickResult::kTimeout;
+  Error error = Error::kOk;  ///< of a malformed datagram
+  double t = 0.0;            ///< controller time of the tick (kStepped, kNeedReference, advance_time)
+  long tick = 0;             ///< round(t / dt)
+  double compute = 0.0;      ///< kStepped: receive (datagram there) -> decode -> step -> encode -> send [s]
+};
+
+class DriverTick {
+ public:
+  DriverTick(Link& link, Client& client) noexcept : link_(link), client_(client) {}
+
+  /// Setup (after the first datagram): the controller and its preallocated input / output, the
+  /// send period and the control period dt = period x receive multiplier [s], the wrench
+  /// source and the log status value of a braking step.
+  void configure(ArmController* arm, ArmInput* in, ArmOutput* out, double period, double dt, TickWrench wrench,
+                 double status_brake) noexcept;
+  /// At the start of commanding: the robot's clock restarts, the last torque sent is zero.
+  void start_commanding() noexcept;
+  /// Reference rows of ticks k0 .. k0 + count - 1: P, V, A each (count, H, 6) row-major, kept
+  /// by pointer (the caller keeps them alive and unchanged). count 0: none.
+  void set_reference(const double* P, const double* V, const double* A, long k0, long count, int H) noexcept;
+  bool covers(long tick) const noexcept { return count_ > 0 && tick >= k0_ && tick < k0_ + count_; }
+
+  /// One tick: wait up to timeout [s] for a datagram from the robot, decode, and step by itself
+  /// when it can (see the header comment); `record` (rec::kSize) receives a stepped tick.
+  TickStatus tick(double timeout, bool armed, bool brake, double* record) noexcept;
+  /// The controller time of the current COMMANDING_ACTIVE datagram, advanced once per datagram
+  /// (for a caller that steps on its own path).
+  TickStatus advance_time() noexcept;
+  /// Step, answer and send the current datagram at the time advance_time() / tick() gave it;
+  /// false when its reference rows are not set or no answer is due (nothing sent).
+  bool step(bool brake, double* record, TickStatus& status) noexcept;
+  /// Record a step the caller made itself (its output in `out`, wrench f): the record, the last
+  /// torque sent (rate limit), the finite differences.
+  void record(const double* f, double compute, double* record) noexcept;
+
+  const double* tau_sent() const noexcept { return tau_sent_; }
+  double* tau_sent_mut() noexcept { return tau_sent_; }
+  std::uint8_t* buffer() noexcept { return buf_; }
+
+ private:
+  Link& link_;
+  Client& client_;
+  ArmController* arm_ = nullptr;
+  ArmInput* in_ = nullptr;
+  ArmOutput* out_ = nullptr;
+  double period_ = 0.0, dt_ = 0.0, status_brake_ = 0.0;
+  TickWrench wrench_ = TickWrench::kExternalTorque;
+  const double *P_ = nullptr, *V_ = nullptr, *A_ = nullptr;
+  long k0_ = 0, count_ = 0;
+  int H_ = 1;
+  bool have_seq0_ = false, have_last_ = false;
+  std::uint32_t seq0_ = 0;
+  double prev_t_ = -1.0, t_ = 0.0;
+  long tick_ = 0;
+  double f_[6] = {0, 0, 0, 0, 0, 0};
+  double v_last_[6] = {0, 0, 0, 0, 0, 0};
+  double q_last_[kJoints] = {0, 0, 0, 0, 0, 0, 0};
+  double tau_sent_[kJoints] = {0, 0, 0, 0, 0, 0, 0};
+  std::uint8_t buf_[2048];       // receive (a datagram beyond 1500 bytes is seen as too long)
+  std::uint8_t out_buf_[kMaxDatagram];
+};
+
+}  // namespace fri
+}  // namespace mpic

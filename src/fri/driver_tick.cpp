@@ -1,0 +1,173 @@
+// One FRI control tick in C++ (see include/mpic/fri/driver_tick.hpp).
+#include "mpic/fri/driver_tick.hpp"
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstring>
+
+namespace mpic {
+namespace fri {
+
+void DriverTick::configure(ArmController* arm, ArmInput* in, ArmOutput* out, double period, double dt,
+                           TickWrench wrench, double status_brake) noexcept {
+  arm_ = arm;
+  in_ = in;
+  out_ = out;
+  period_ = period;
+  dt_ = dt;
+  wrench_ = wrench;
+  status_brake_ = status_brake;
+  start_commanding();
+}
+
+void DriverTick::start_commanding() noexcept {
+  have_seq0_ = have_last_ = false;
+  prev_t_ = -1.0;
+  t_ = 0.0;
+  tick_ = 0;
+  for (double& x : tau_sent_) x = 0.0;
+  for (double& x : f_) x = 0.0;
+}
+
+void DriverTick::set_reference(const double* P, const double* V, const double* A, long k0, long count,
+                               int H) noexcept {
+  P_ = P;
+  V_ = V;
+  A_ = A;
+  k0_ = k0;
+  count_ = (P && V && A && count > 0) ? count : 0;
+  H_ = H;
+}
+
+TickStatus DriverTick::advance_time() noexcept {
+  const std::uint32_t rseq = client_.robot_sequence_counter();
+  if (!have_seq0_) {
+    seq0_ = rseq;
+    have_seq0_ = true;
+  }
+  double t = static_cast<double>(static_cast<std::uint32_t>(rseq - seq0_)) * period_;
+  if (!(t > prev_t_)) t = prev_t_ + dt_;  // never repeated or backwards
+  prev_t_ = t_ = t;
+  tick_ = std::lround(t / dt_);
+  TickStatus s;
+  s.result = TickResult::kNeedReference;
+  s.t = t;
+  s.tick = tick_;
+  return s;
+}
+
+TickStatus DriverTick::tick(double timeout, bool armed, bool brake, double* record) noexcept {
+  TickStatus s;
+  const long n = link_.receive(timeout, buf_, sizeof buf_);
+  if (n < 0) return s;  // kTimeout
+  const Error e = client_.receive(buf_, static_cast<std::size_t>(n));
+  if (e != Error::kOk) {
+    s.result = TickResult::kMalformed;
+    s.error = e;
+    return s;
+  }
+  s.result = TickResult::kAccepted;
+  if (!armed || arm_ == nullptr || client_.session_state() != COMMANDING_ACTIVE || client_.state_changed() ||
+      client_.quality() == POOR || !client_.answer_due() || !client_.torque_mode())
+    return s;
+  s = advance_time();
+  if (!covers(s.tick)) return s;  // kNeedReference
+  step(brake, record, s);
+  return s;
+}
+
+bool DriverTick::step(bool brake, double* rec_out, TickStatus& s) noexcept {
+  if (!covers(tick_) || !client_.answer_due() || arm_ == nullptr) return false;
+  ArmInput& in = *in_;
+  in.t = t_;
+  std::memcpy(in.q.data(), client_.measured_position(), sizeof(double) * kJoints);
+  in.dq.setZero();
+  Eigen::Map<Eigen::Matrix<double, 6, 1>> f(f_);
+  if (wrench_ == TickWrench::kExternalTorque) {
+    // f = -(J Jᵀ + 1e-9 I)⁻¹ J tau_ext: the damped (Jᵀ)⁺ of the environment's torque on the
+    // joints, J of the previous step (fixed-size Eigen: no allocation)
+    const Matrix6Xd& J = arm_->dynamics().J;
+    Eigen::Map<const Eigen::Matrix<double, 7, 1>> te(client_.external_torque());
+    if (J.cols() == 7 && J.allFinite() && te.allFinite()) {
+      Eigen::Matrix<double, 6, 6> M = J * J.transpose();
+      M.diagonal().array() += 1e-9;
+      Eigen::Matrix<double, 6, 1> b = J * te;
+      f = -M.ldlt().solve(b);
+      if (!f.allFinite()) f.setZero();
+    } else {
+      f.setZero();
+    }
+  } else {
+    f.setZero();
+  }
+  in.wrench = f;
+  in.use_wrench_ff = false;
+  const long i = tick_ - k0_;
+  const std::size_t rows = static_cast<std::size_t>(H_) * 6;
+  bool ok = in.p_ref.rows() == H_ && in.p_ref.cols() == 6;
+  if (ok) {
+    std::memcpy(in.p_ref.data(), P_ + i * rows, sizeof(double) * rows);
+    std::memcpy(in.v_ref.data(), V_ + i * rows, sizeof(double) * rows);
+    std::memcpy(in.a_ref.data(), A_ + i * rows, sizeof(double) * rows);
+  }
+  in.use_tau_last = true;
+  std::memcpy(in.tau_last.data(), tau_sent_, sizeof tau_sent_);
+  in.use_dynamics = false;
+  in.use_u_command = false;
+  in.brake = brake;
+  in.malformed = !ok;
+  arm_->step(in, *out_);
+  const std::size_t n = client_.answer(out_->tau.data(), nullptr, out_buf_, sizeof out_buf_);
+  if (n) link_.send(out_buf_, n);
+  s.result = TickResult::kStepped;
+  s.t = t_;
+  s.tick = tick_;
+  s.compute = Link::now() - link_.t_rx();
+  record(f_, s.compute, rec_out);
+  return true;
+}
+
+void DriverTick::record(const double* f, double compute, double* r) noexcept {
+  const ArmOutput& o = *out_;
+  std::memcpy(tau_sent_, o.tau.data(), sizeof tau_sent_);
+  if (r == nullptr) return;
+  const double* q = client_.measured_position();
+  r[rec::kT] = t_;
+  for (int k = 0; k < 3; ++k) {
+    const double a = have_last_ ? (o.v[k] - v_last_[k]) / dt_ : 0.0;
+    r[rec::kPos + k] = o.p[k];
+    r[rec::kVel + k] = o.v[k];
+    r[rec::kAcc + k] = a;
+    r[rec::kU + k] = o.u[k];
+    r[rec::kF + k] = f[k];
+    r[rec::kRot + k] = o.p[3 + k];
+    r[rec::kVRot + k] = o.v[3 + k];
+    r[rec::kURot + k] = o.u[3 + k];
+    r[rec::kFRot + k] = f[3 + k];
+  }
+  const long i = tick_ - k0_;
+  const bool ref = covers(tick_);
+  for (int k = 0; k < 3; ++k) {  // the tick's first reference row
+    r[rec::kPRef + k] = ref ? P_[i * H_ * 6 + k] : 0.0;
+    r[rec::kVRef + k] = ref ? V_[i * H_ * 6 + k] : 0.0;
+    r[rec::kARef + k] = ref ? A_[i * H_ * 6 + k] : 0.0;
+  }
+  r[rec::kStatus] = (o.flags & kArmFlagBrake) ? status_brake_ : static_cast<double>(o.status);
+  r[rec::kSlack] = o.slack;
+  r[rec::kSolveTime] = o.solve_time;
+  for (int k = 0; k < kJoints; ++k) {
+    r[rec::kQ + k] = q[k];
+    r[rec::kDq + k] = have_last_ ? (q[k] - q_last_[k]) / dt_ : 0.0;  // finite difference (FRI sends no q')
+    r[rec::kTau + k] = o.tau[k];
+  }
+  r[rec::kCompute] = compute;
+  r[rec::kState] = client_.session_state();
+  r[rec::kQuality] = client_.quality();
+  for (int k = 0; k < 6; ++k) v_last_[k] = o.v[k];
+  std::memcpy(q_last_, q, sizeof q_last_);
+  have_last_ = true;
+}
+
+}  // namespace fri
+}  // namespace mpic
