@@ -173,13 +173,12 @@ def test_lost_datagrams_are_time_gaps_for_the_velocity_estimate(tmp_path, mult, 
     vt = np.diff(P, axis=0) / np.diff(s[:, 0])[:, None]
     k = 5                                                  # 10 ms means (finite-difference noise)
     vt = np.array([vt[i:i + k].mean(axis=0) for i in range(len(vt) - k)])
-    active = s[1:len(vt) + 1, sh.index("session_state")] == 4
+    # a mean counts when all its samples are of COMMANDING_ACTIVE (the motion after the session
+    # is the robot's hold, not the controller's)
+    act = s[:, sh.index("session_state")] == 4
+    active = np.array([act[i:i + k + 1].all() for i in range(len(vt))])
+    assert active.sum() > 0.6 * len(vt)
     peak = np.abs(vt[active]).max()
-    if mult != "1" and peak > bound:
-        # known open point, not yet diagnosed: under multiplier 2 with 2 % loss the arm's true
-        # velocity overshoots the bound (measured 53.9 mm/s) although the estimate stays within
-        # it (a likely cause: the robot keeps the last torque over a missed answer, 2 x 4 ms)
-        pytest.xfail(f"true peak {peak * 1e3:.1f} mm/s under receive multiplier {mult} with loss")
     assert peak <= bound, f"true peak {peak * 1e3:.1f} mm/s"
 
 

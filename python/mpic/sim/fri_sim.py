@@ -24,7 +24,8 @@ What it models (the robot controller is closed; these are the simulator's docume
 * **Torque mode.** ControlMode JOINT_IMPEDANCE with zero stiffness and ClientCommandMode
   TORQUE: gravity is compensated inside (MuJoCo gravity compensation of every body, the
   "load data"), the commanded torque is added; the joint damping of the model stays.  Outside
-  COMMANDING_ACTIVE the robot holds the arm (joint PD on the pose held).  ipoData.jointPosition
+  COMMANDING_ACTIVE the robot holds the arm (joint PD on the pose held: where the arm was when
+  monitoring began or when commanding ended, by a stop or at the session's end).  ipoData.jointPosition
   in commanding is the measured position of that cycle (the interpolator of a zero-stiffness
   overlay follows the arm).
 * **Stops** (safetyState SAFETY_STOP_LEVEL_0, commanding ends -> MONITORING_READY, the arm is
@@ -346,7 +347,9 @@ class FriSim:
                 if state != IDLE:
                     if t >= self.duration or (self.end_at is not None and t >= self.end_at):
                         st.end = "duration" if t >= self.duration else f"session ended at {t:.3f} s (end_at)"
-                        state = IDLE
+                        # the robot holds the arm where the session ended (not at the pose held
+                        # before commanding: pulling it back there was a jump at every end)
+                        state, q_hold = IDLE, d.qpos[:7].copy()
                     elif state == MON_WAIT and quality >= GOOD:
                         state, ready_since = MON_READY, t
                     elif state == MON_READY and quality >= GOOD and safety == 0 and t - ready_since >= self.command_after:
