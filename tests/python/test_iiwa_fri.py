@@ -384,6 +384,29 @@ def test_position_constraint_over_fri(tmp_path):
     assert out["mpic"] >= bound - 0.5e-3, out
 
 
+@pytest.mark.slow
+def test_paper_case_2_over_fri_as_in_simulation(tmp_path):
+    """The paper's case 2 (mpic reproduce --case position) with the plant in mpic fri-sim (the
+    table scene, FRI 2.7 over loopback, F/T over RDT): MPIC holds p_x >= -6 mm within the case's
+    0.5 mm, IC goes past it, and IC's lowest p_x is that of the same case in simulation (mpic
+    reproduce without FRI) within 3 mm: the plant behind FRI is the simulation's."""
+    import json
+    r = subprocess.run([PY, "-m", "mpic.cli", "reproduce", "--case", "position", "--over-fri", "--quick",
+                        "--out", str(tmp_path / "fri")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "all 2 acceptance checks met" in r.stdout, r.stdout
+    fri_runs = json.loads((tmp_path / "fri" / "position" / "fri_summary.json").read_text())["runs"]
+    bound = -0.006
+    assert fri_runs["mpic"]["min_p_x_m"] >= bound - 0.5e-3, fri_runs
+    assert fri_runs["ic"]["min_p_x_m"] < bound - 2e-3, fri_runs
+    r = subprocess.run([PY, "-m", "mpic.cli", "reproduce", "--case", "position", "--quick", "--quiet",
+                        "--jobs", "1", "--out", str(tmp_path / "sim")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from mpic.logs.log import read_csv as read_log
+    ic_sim = float(read_log(tmp_path / "sim" / "position" / "ic.csv")["p_x"].min())
+    assert abs(fri_runs["ic"]["min_p_x_m"] - ic_sim) < 3e-3, (fri_runs["ic"]["min_p_x_m"], ic_sim)
+
+
 def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
     """One flipped bit in 2 % of the robot's datagrams (2.7: the CRC catches it): counted by kind,
     never answered, the run goes on and ends with the robot."""

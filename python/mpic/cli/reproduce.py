@@ -22,6 +22,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--video", action="store_true",
                     help="also render the MPIC run of each case to DIR/videos/<case>.mp4 "
                          "(H.264, 30 fps, 640x480, offscreen)")
+    ap.add_argument("--over-fri", action="store_true",
+                    help="case 2 (--case position) with the plant behind KUKA FRI: mpic fri-sim on the "
+                         "table scene and the iiwa driver over loopback UDP, F/T over RDT")
     from mpic.viz.cli import add_reproduce_arguments   # --viewer CASE (mpic.viz)
     add_reproduce_arguments(ap)
 
@@ -31,6 +34,23 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         from mpic.viz.cli import reproduce_viewer
         return reproduce_viewer(a)
     cases = a.case or list(CASES)
+    if a.over_fri:
+        if cases != ["position"]:
+            ap.error("--over-fri: the paper's case 2 only (--case position)")
+        from mpic.experiments.reproduce_fri import run_position_over_fri
+        try:
+            r = run_position_over_fri(Path(a.out), quick=a.quick)
+        except (RuntimeError, ValueError, OSError) as e:
+            print(f"mpic reproduce: error: {e}", file=sys.stderr)
+            return 2
+        fails = [k for k, v in r["acceptance"].items() if not v]
+        print(f"wrote {a.out}/position/ic_fri.csv, mpic_fri.csv, fri_summary.json; "
+              + (f"{len(fails)} of {len(r['acceptance'])} acceptance checks not met: {fails}" if fails
+                 else f"all {len(r['acceptance'])} acceptance checks met"))
+        if fails:
+            print("mpic reproduce: error: acceptance checks not met over FRI", file=sys.stderr)
+            return 1
+        return 0
     try:
         s = reproduce(Path(a.out), cases, quick=a.quick, progress=not a.quiet, video=a.video, jobs=a.jobs)
     except (RuntimeError, ValueError) as e:

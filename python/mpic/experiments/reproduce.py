@@ -96,9 +96,8 @@ OBSTACLE = _obstacle()
 OBSTACLE_FRICTION = 0.0
 
 
-def build_model(obstacle=OBSTACLE, obstacle_friction: float = OBSTACLE_FRICTION):
-    """Compiled MuJoCo scene: table, iiwa 14, the bar (its contacts use
-    ``obstacle_friction``; None keeps the scene's)."""
+def build_spec(obstacle=OBSTACLE, obstacle_friction: float = OBSTACLE_FRICTION):
+    """The MuJoCo scene as an MjSpec (build_model compiles it; mpic fri-sim takes the spec)."""
     from mpic.sim.scene import build_scene_spec
     spec = build_scene_spec(obstacle=obstacle)
     if obstacle is not None and obstacle_friction is not None:
@@ -107,7 +106,13 @@ def build_model(obstacle=OBSTACLE, obstacle_friction: float = OBSTACLE_FRICTION)
         g.friction = [float(obstacle_friction), 0.005, 0.0001]
         if g.condim != 1:  # solver friction (friction_model="solver"): a cone only with friction
             g.condim = 1 if obstacle_friction == 0 else 3
-    return spec.compile()
+    return spec
+
+
+def build_model(obstacle=OBSTACLE, obstacle_friction: float = OBSTACLE_FRICTION):
+    """Compiled MuJoCo scene: table, iiwa 14, the bar (its contacts use
+    ``obstacle_friction``; None keeps the scene's)."""
+    return build_spec(obstacle, obstacle_friction).compile()
 
 
 def make_reference(p0, path: PathSpec = PATH, depth: float = DEPTH):

@@ -187,7 +187,8 @@ class FriSim:
         self.tol = float(position_tolerance)
         self.rng = random.Random(seed)
         self.say = say or (lambda s: print(s, flush=True))
-        spec = mujoco.MjSpec.from_file(str(model or IIWA14_XML))
+        # model: an MJCF path, or a mujoco.MjSpec (e.g. a scene with a table; not compiled yet)
+        spec = model if isinstance(model, mujoco.MjSpec) else mujoco.MjSpec.from_file(str(model or IIWA14_XML))
         for b in spec.bodies:                # gravity compensated inside the robot ("load data")
             b.gravcomp = 1.0
         m = spec.compile()
