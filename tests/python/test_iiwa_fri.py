@@ -501,6 +501,97 @@ def test_cpp_tick_equals_the_python_step():
     assert err == "ok" and np.any(np.abs(c["commandData"]["jointTorque"]["value"]) > 1e-3)
 
 
+def test_link_tick_equals_the_python_step_and_counts_foreign():
+    """FriLink.tick (receive -> decode -> step -> encode -> send in one C++ call, over loopback)
+    sends the datagrams of the Python path (ArmController.step of the driver, FriClient.answer)
+    byte for byte, 60 ticks with random joint angles and external torques, a lost datagram (a
+    time gap) and a reference block boundary among them; its log record holds the sent torques;
+    datagrams from another source are dropped, counted and never answered."""
+    from mpic.drivers.iiwa import IiwaDriver, _State
+    from mpic.experiments.bench_drivers import HOME
+    rng = np.random.default_rng(5)
+    q = HOME.copy()
+    datagrams = []
+    for k in range(62):
+        q = q + rng.normal(0, 2e-4, 7)
+        m = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": 100 + k,
+                        "reflectedSequenceCounter": 0},
+             "monitorData": {"measuredJointPosition": {"value": list(q)},
+                             "externalTorque": {"value": list(rng.normal(0, 2.0, 7))}},
+             "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1},
+             "ipoData": {"jointPosition": {"value": list(q)}, "clientCommandMode": 3}}
+        datagrams.append(fri.encode_monitoring(m, "2.7"))
+    del datagrams[30]                      # a lost datagram: the robot's clock jumps 2 periods
+
+    def setup():
+        d = IiwaDriver(free_port(), controller="mpic", log=lambda s: None)
+        assert d.client.receive(datagrams[0]) == "ok"
+        d.dt = 0.002
+        d._setup_controller()
+        d._warm_up()
+        d._start_commanding()
+        d._zero6, d._zero7, d._f = np.zeros(6), np.zeros(7), np.zeros(6)
+        return d
+
+    # the Python path
+    d = setup()
+    st = _State()
+    st.q, st.tau_ext, st.tau_cmd = d.client.measured_position, d.client.external_torque, np.zeros(7)
+    want, seq0 = [], 100
+    for k, g in enumerate(datagrams):
+        if k:
+            assert d.client.receive(g) == "ok"
+        st.t = (d.client.robot_sequence_counter - seq0) * 0.002
+        out, f = d.step(st)
+        want.append(d.client.answer(out.tau, None))
+        st.tau_cmd[:] = out.tau
+    # the C++ tick over loopback
+    d = setup()
+    link = fri.FriLink(d.client, "127.0.0.1", 0)
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot.bind(("127.0.0.1", 0))
+    robot.settimeout(2.0)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.1", 0))
+    dest = ("127.0.0.1", link.local_port)
+    try:
+        link.lock_peer(*robot.getsockname())
+        link.configure(d.arm_controller, 0.002, 0.002, "torque", 0.0)
+        link.start_commanding()
+        P, V, A = d._table.span(0, d._table.block)
+        link.set_reference(P[:20], V[:20], A[:20], 0)        # the block ends at tick 20
+        d.client.reset()
+        got, needs = [], 0
+        for k, g in enumerate(datagrams):
+            if k % 7 == 3:
+                other.sendto(g, dest)               # foreign: dropped before the robot's
+            robot.sendto(g, dest)
+            r = link.tick(1.0, True, False)
+            if k == 0:                              # the first datagram changes the state: Python's
+                assert r == 2
+                t, tick = link.advance_time()
+                assert t == 0.0 and link.step(False)
+            elif r == 4:                            # beyond the reference rows: the next block
+                needs += 1
+                P, V, A = d._table.span(link.tick_index, d._table.block)
+                link.set_reference(P, V, A, link.tick_index)
+                assert link.step(False)
+            else:
+                assert r == 3, r
+            got.append(robot.recvfrom(2048)[0])
+            assert np.allclose(link.record[54:61], fri.decode_command(got[-1], "2.7")[1]["commandData"]["jointTorque"]["value"])
+        assert needs == 1
+        assert got == want
+        k = link.counters
+        assert k["foreign"] == len(range(3, len(datagrams), 7)) and link.foreign_sources == [
+            f"127.0.0.1:{other.getsockname()[1]}"]
+        assert k["sent"] == len(datagrams)
+    finally:
+        link.close()
+        robot.close()
+        other.close()
+
+
 def _can_unshare() -> bool:
     if not (hasattr(os, "geteuid") and os.geteuid() == 0) or not shutil.which("unshare") or not shutil.which("ip"):
         return False
