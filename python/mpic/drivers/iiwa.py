@@ -6,6 +6,12 @@ src/fri): decoding, the session states the robot decides, sequence-counter refle
 receive multiplier, the answer of each state and the version (``"auto"``: 2.7 when the datagram
 is a valid length/CRC-32 frame, else 1.x when it carries monitorData.commandedJointPosition,
 else 2.5; or set ``version`` to ``"1"``, ``"2.5"``, ``"2.7"``).
+The UDP socket and the per-tick path are C++ as well (``mpic._core.fri.FriLink``,
+src/fri/link.cpp and driver_tick.cpp): one call per tick waits (bounded) for the robot's
+datagram, decodes it and, in COMMANDING_ACTIVE, runs the wrench, the ArmController step, the
+answer's encoding and its sending, and fills a preallocated log record; Python handles the
+state changes, the ends of a run and the log rows.  With an F/T sensor or a variable impedance
+the step stays on the Python path (``IiwaDriver.step``), the socket in C++.
 
 Who it listens to: the driver locks onto one robot address, ``host`` when given (its IP, any
 source port), else the source (IP and port) of the first valid datagram that starts a session

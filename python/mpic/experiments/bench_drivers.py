@@ -193,7 +193,7 @@ def bench_iiwa_with(python: str, controller: str, seconds: float, rt: int, pingp
 
 def _row(name, c):
     c = c[len(c) // 20:] if len(c) > 100 else c        # the first 5 %: warm-up
-    return (f"{name:<48} {len(c):>6} {np.median(c) * 1e6:>9.1f} {np.percentile(c, 99) * 1e6:>9.1f} "
+    return (f"{name:<52} {len(c):>6} {np.median(c) * 1e6:>9.1f} {np.percentile(c, 99) * 1e6:>9.1f} "
             f"{c.max() * 1e6:>9.1f}")
 
 
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
     print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each, SCHED_FIFO {a.rt or 'off'}")
-    print(f"{'driver / robot / controller':<48} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
+    print(f"{'driver / robot / controller':<52} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
         for pingpong, what in ((False, "500 Hz"), (True, "back-to-back")):
             if a.before:
