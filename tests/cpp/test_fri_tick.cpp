@@ -1,0 +1,177 @@
+// The iiwa driver's per-tick path (src/fri/driver_tick.cpp) on loopback UDP: a stand-in robot
+// socket sends COMMANDING_ACTIVE monitoring datagrams; DriverTick receives, decodes, steps the
+// arm controller, encodes and sends the answer. Oracles: no heap allocation in any tick; the
+// answer's torques are the ArmOutput's (decoded with the codec); each tick's time is the robot's
+// sequence counter times the send period (a lost datagram is a 2-period gap); a foreign source
+// is dropped and counted; a malformed datagram is reported, not answered.
+#include <gtest/gtest.h>
+
+#include <mpic/arm_controller.hpp>
+#include <mpic/fri/codec.hpp>
+#include <mpic/fri/driver_tick.hpp>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "alloc_tracker_decl.hpp"
+#include "common.hpp"
+
+namespace fri = mpic::fri;
+
+namespace {
+
+int robot_socket(std::uint16_t* port) {
+  int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t n = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+  *port = ntohs(a.sin_port);
+  timeval tv{1, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  return fd;
+}
+
+void send_to(int fd, std::uint16_t port, const std::uint8_t* p, std::size_t n) {
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(port);
+  ::sendto(fd, p, n, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+}
+
+}  // namespace
+
+TEST(FriDriverTick, LoopbackTicksAllocateNothingAndSendTheControllersTorques) {
+  mpic::ArmModel arm(MPIC_TEST_IIWA_XML, "tip");
+  Eigen::VectorXd lim(7);
+  lim << 320, 320, 176, 176, 110, 40, 40;
+  arm.set_torque_limits(lim);
+  mpic::ArmSettings s;
+  s.dt = 0.002;
+  s.robot_adds_gravity = true;
+  s.velocity_cutoff = 50.0;
+  s.max_time_gap = 1.25 * s.dt;
+  mpic::ArmController ctl(arm, mpic_test::paper_impedance(), s);
+  mpic::ArmInput in = ctl.make_input();
+  mpic::ArmOutput out = ctl.make_output();
+  Eigen::VectorXd q0(7);
+  q0 << 0.0, 0.86, 0.0, -1.66, 0.0, 0.62, 0.0;
+  auto pl = arm.frame_placement(q0);
+  ctl.set_R_ref(pl.first);
+  const int N = 200, H = 1;
+  std::vector<double> P(N * H * 6, 0.0), V(N * H * 6, 0.0), A(N * H * 6, 0.0);
+  for (int k = 0; k < N; ++k) {  // 5 mm ahead in x: a nonzero torque
+    for (int i = 0; i < 3; ++i) P[k * 6 + i] = pl.second[i];
+    P[k * 6] += 0.005;
+  }
+
+  fri::Link link;
+  ASSERT_EQ(link.open(INADDR_LOOPBACK, 0), 0);
+  sockaddr_in la{};
+  socklen_t ln = sizeof la;
+  ::getsockname(link.fd(), reinterpret_cast<sockaddr*>(&la), &ln);
+  const std::uint16_t port = ntohs(la.sin_port);
+  std::uint16_t rport, oport;
+  int robot = robot_socket(&rport), other = robot_socket(&oport);
+  link.lock_peer(fri::Endpoint{INADDR_LOOPBACK, rport});
+  fri::Client client(fri::VersionMode::k27);
+  fri::DriverTick tick(link, client);
+  tick.configure(&ctl, &in, &out, 0.002, 0.002, fri::TickWrench::kExternalTorque, 7.0);
+  tick.set_reference(P.data(), V.data(), A.data(), 0, N, H);
+
+  // the datagrams, encoded before the ticks (sequence counters from 1000; #50 is lost)
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> noise(0.0, 1e-4);
+  std::vector<std::vector<std::uint8_t>> dg;
+  std::vector<std::uint32_t> seqs;
+  fri::MonitoringMessage m;
+  m.header.message_identifier = fri::kMonitorMessageId;
+  m.monitor_data.has = true;
+  m.monitor_data.measured_joint_position.has = m.monitor_data.external_torque.has = true;
+  m.connection_info.has = m.connection_info.has_send_period = m.connection_info.has_receive_multiplier = true;
+  m.connection_info.session_state = fri::COMMANDING_ACTIVE;
+  m.connection_info.quality = fri::EXCELLENT;
+  m.connection_info.send_period = 2;
+  m.connection_info.receive_multiplier = 1;
+  m.ipo_data.has = m.ipo_data.has_client_command_mode = true;
+  m.ipo_data.client_command_mode = fri::TORQUE;
+  m.ipo_data.joint_position.has = true;
+  for (int k = 0; k < 120; ++k) {
+    if (k == 50) continue;
+    m.header.sequence_counter = 1000u + static_cast<std::uint32_t>(k);
+    for (int j = 0; j < 7; ++j) {
+      m.monitor_data.measured_joint_position.value[j] = q0[j] + noise(rng);
+      m.ipo_data.joint_position.value[j] = q0[j];
+      m.monitor_data.external_torque.value[j] = 0.1 * j;
+    }
+    std::vector<std::uint8_t> b(fri::kMaxDatagram);
+    b.resize(fri::encode_monitoring(m, fri::Version::k27, b.data(), b.size()));
+    ASSERT_GT(b.size(), 0u);
+    dg.push_back(b);
+    seqs.push_back(m.header.sequence_counter);
+  }
+  double rec[fri::rec::kSize];
+  std::uint8_t ans[fri::kMaxDatagram];
+  fri::CommandMessage cmd;
+  // the first datagram changes the session state: the caller's (accepted), then its step
+  send_to(robot, port, dg[0].data(), dg[0].size());
+  fri::TickStatus st = tick.tick(1.0, true, false, rec);
+  ASSERT_EQ(st.result, fri::TickResult::kAccepted);
+  st = tick.advance_time();
+  ASSERT_TRUE(tick.step(false, rec, st));
+  ASSERT_GT(::recv(robot, ans, sizeof ans, 0), 0);
+  long allocs = 0;
+  int stepped = 0;
+  double max_tau = 0.0;
+  for (std::size_t k = 1; k < dg.size(); ++k) {
+    if (k % 10 == 0) send_to(other, port, dg[k].data(), dg[k].size());  // foreign, first
+    send_to(robot, port, dg[k].data(), dg[k].size());
+    {
+      Tracker t;
+      st = tick.tick(1.0, true, false, rec);
+      allocs += t.count();
+    }
+    ASSERT_EQ(st.result, fri::TickResult::kStepped) << k;
+    ++stepped;
+    EXPECT_DOUBLE_EQ(st.t, (seqs[k] - seqs[0]) * 0.002) << k;  // the robot's clock, the gap included
+    EXPECT_GT(st.compute, 0.0);
+    EXPECT_LT(st.compute, 1.0);
+    long n = ::recv(robot, ans, sizeof ans, 0);
+    ASSERT_GT(n, 0);
+    ASSERT_EQ(fri::decode_command(ans, static_cast<std::size_t>(n), fri::Version::k27, cmd), fri::Error::kOk);
+    EXPECT_EQ(cmd.header.reflected_sequence_counter, seqs[k]);
+    ASSERT_TRUE(cmd.command_data.joint_torque.has);
+    for (int j = 0; j < 7; ++j) {
+      EXPECT_EQ(cmd.command_data.joint_torque.value[j], out.tau[j]);
+      EXPECT_EQ(rec[fri::rec::kTau + j], out.tau[j]);
+      EXPECT_TRUE(std::isfinite(out.tau[j]));
+      max_tau = std::max(max_tau, std::abs(out.tau[j]));
+    }
+    EXPECT_EQ(rec[fri::rec::kT], st.t);
+  }
+  EXPECT_EQ(allocs, 0) << "heap allocations in DriverTick::tick";
+  EXPECT_EQ(stepped, static_cast<int>(dg.size()) - 1);
+  EXPECT_GT(max_tau, 1e-3);  // the 5 mm offset pulls
+  EXPECT_EQ(link.counters().foreign, (dg.size() - 1) / 10);
+  // a malformed datagram: reported, not answered
+  std::vector<std::uint8_t> bad = dg.back();
+  bad[bad.size() / 2] ^= 0x10;
+  send_to(robot, port, bad.data(), bad.size());
+  st = tick.tick(1.0, true, false, rec);
+  EXPECT_EQ(st.result, fri::TickResult::kMalformed);
+  EXPECT_EQ(st.error, fri::Error::kCrc);
+  EXPECT_EQ(tick.tick(0.01, true, false, rec).result, fri::TickResult::kTimeout);
+  EXPECT_LT(::recv(robot, ans, sizeof ans, MSG_DONTWAIT), 0);  // nothing answered
+  ::close(robot);
+  ::close(other);
+}
