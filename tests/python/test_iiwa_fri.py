@@ -173,13 +173,12 @@ def test_lost_datagrams_are_time_gaps_for_the_velocity_estimate(tmp_path, mult, 
     vt = np.diff(P, axis=0) / np.diff(s[:, 0])[:, None]
     k = 5                                                  # 10 ms means (finite-difference noise)
     vt = np.array([vt[i:i + k].mean(axis=0) for i in range(len(vt) - k)])
-    active = s[1:len(vt) + 1, sh.index("session_state")] == 4
+    # a mean counts when all its samples are of COMMANDING_ACTIVE (the motion after the session
+    # is the robot's hold, not the controller's)
+    act = s[:, sh.index("session_state")] == 4
+    active = np.array([act[i:i + k + 1].all() for i in range(len(vt))])
+    assert active.sum() > 0.6 * len(vt)
     peak = np.abs(vt[active]).max()
-    if mult != "1" and peak > bound:
-        # known open point, not yet diagnosed: under multiplier 2 with 2 % loss the arm's true
-        # velocity overshoots the bound (measured 53.9 mm/s) although the estimate stays within
-        # it (a likely cause: the robot keeps the last torque over a missed answer, 2 x 4 ms)
-        pytest.xfail(f"true peak {peak * 1e3:.1f} mm/s under receive multiplier {mult} with loss")
     assert peak <= bound, f"true peak {peak * 1e3:.1f} mm/s"
 
 
@@ -385,6 +384,29 @@ def test_position_constraint_over_fri(tmp_path):
     assert out["mpic"] >= bound - 0.5e-3, out
 
 
+@pytest.mark.slow
+def test_paper_case_2_over_fri_as_in_simulation(tmp_path):
+    """The paper's case 2 (mpic reproduce --case position) with the plant in mpic fri-sim (the
+    table scene, FRI 2.7 over loopback, F/T over RDT): MPIC holds p_x >= -6 mm within the case's
+    0.5 mm, IC goes past it, and IC's lowest p_x is that of the same case in simulation (mpic
+    reproduce without FRI) within 3 mm: the plant behind FRI is the simulation's."""
+    import json
+    r = subprocess.run([PY, "-m", "mpic.cli", "reproduce", "--case", "position", "--over-fri", "--quick",
+                        "--out", str(tmp_path / "fri")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "all 2 acceptance checks met" in r.stdout, r.stdout
+    fri_runs = json.loads((tmp_path / "fri" / "position" / "fri_summary.json").read_text())["runs"]
+    bound = -0.006
+    assert fri_runs["mpic"]["min_p_x_m"] >= bound - 0.5e-3, fri_runs
+    assert fri_runs["ic"]["min_p_x_m"] < bound - 2e-3, fri_runs
+    r = subprocess.run([PY, "-m", "mpic.cli", "reproduce", "--case", "position", "--quick", "--quiet",
+                        "--jobs", "1", "--out", str(tmp_path / "sim")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from mpic.logs.log import read_csv as read_log
+    ic_sim = float(read_log(tmp_path / "sim" / "position" / "ic.csv")["p_x"].min())
+    assert abs(fri_runs["ic"]["min_p_x_m"] - ic_sim) < 3e-3, (fri_runs["ic"]["min_p_x_m"], ic_sim)
+
+
 def test_corrupted_datagrams_are_counted_not_answered(tmp_path):
     """One flipped bit in 2 % of the robot's datagrams (2.7: the CRC catches it): counted by kind,
     never answered, the run goes on and ends with the robot."""
@@ -477,6 +499,97 @@ def test_cpp_tick_equals_the_python_step():
     assert sent[0] == sent[1]
     err, c = fri.decode_command(sent[0][-1], "2.7")
     assert err == "ok" and np.any(np.abs(c["commandData"]["jointTorque"]["value"]) > 1e-3)
+
+
+def test_link_tick_equals_the_python_step_and_counts_foreign():
+    """FriLink.tick (receive -> decode -> step -> encode -> send in one C++ call, over loopback)
+    sends the datagrams of the Python path (ArmController.step of the driver, FriClient.answer)
+    byte for byte, 60 ticks with random joint angles and external torques, a lost datagram (a
+    time gap) and a reference block boundary among them; its log record holds the sent torques;
+    datagrams from another source are dropped, counted and never answered."""
+    from mpic.drivers.iiwa import IiwaDriver, _State
+    from mpic.experiments.bench_drivers import HOME
+    rng = np.random.default_rng(5)
+    q = HOME.copy()
+    datagrams = []
+    for k in range(62):
+        q = q + rng.normal(0, 2e-4, 7)
+        m = {"header": {"messageIdentifier": fri.MONITOR_MESSAGE_ID, "sequenceCounter": 100 + k,
+                        "reflectedSequenceCounter": 0},
+             "monitorData": {"measuredJointPosition": {"value": list(q)},
+                             "externalTorque": {"value": list(rng.normal(0, 2.0, 7))}},
+             "connectionInfo": {"sessionState": 4, "quality": 3, "sendPeriod": 2, "receiveMultiplier": 1},
+             "ipoData": {"jointPosition": {"value": list(q)}, "clientCommandMode": 3}}
+        datagrams.append(fri.encode_monitoring(m, "2.7"))
+    del datagrams[30]                      # a lost datagram: the robot's clock jumps 2 periods
+
+    def setup():
+        d = IiwaDriver(free_port(), controller="mpic", log=lambda s: None)
+        assert d.client.receive(datagrams[0]) == "ok"
+        d.dt = 0.002
+        d._setup_controller()
+        d._warm_up()
+        d._start_commanding()
+        d._zero6, d._zero7, d._f = np.zeros(6), np.zeros(7), np.zeros(6)
+        return d
+
+    # the Python path
+    d = setup()
+    st = _State()
+    st.q, st.tau_ext, st.tau_cmd = d.client.measured_position, d.client.external_torque, np.zeros(7)
+    want, seq0 = [], 100
+    for k, g in enumerate(datagrams):
+        if k:
+            assert d.client.receive(g) == "ok"
+        st.t = (d.client.robot_sequence_counter - seq0) * 0.002
+        out, f = d.step(st)
+        want.append(d.client.answer(out.tau, None))
+        st.tau_cmd[:] = out.tau
+    # the C++ tick over loopback
+    d = setup()
+    link = fri.FriLink(d.client, "127.0.0.1", 0)
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot.bind(("127.0.0.1", 0))
+    robot.settimeout(2.0)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.1", 0))
+    dest = ("127.0.0.1", link.local_port)
+    try:
+        link.lock_peer(*robot.getsockname())
+        link.configure(d.arm_controller, 0.002, 0.002, "torque", 0.0)
+        link.start_commanding()
+        P, V, A = d._table.span(0, d._table.block)
+        link.set_reference(P[:20], V[:20], A[:20], 0)        # the block ends at tick 20
+        d.client.reset()
+        got, needs = [], 0
+        for k, g in enumerate(datagrams):
+            if k % 7 == 3:
+                other.sendto(g, dest)               # foreign: dropped before the robot's
+            robot.sendto(g, dest)
+            r = link.tick(1.0, True, False)
+            if k == 0:                              # the first datagram changes the state: Python's
+                assert r == 2
+                t, tick = link.advance_time()
+                assert t == 0.0 and link.step(False)
+            elif r == 4:                            # beyond the reference rows: the next block
+                needs += 1
+                P, V, A = d._table.span(link.tick_index, d._table.block)
+                link.set_reference(P, V, A, link.tick_index)
+                assert link.step(False)
+            else:
+                assert r == 3, r
+            got.append(robot.recvfrom(2048)[0])
+            assert np.allclose(link.record[54:61], fri.decode_command(got[-1], "2.7")[1]["commandData"]["jointTorque"]["value"])
+        assert needs == 1
+        assert got == want
+        k = link.counters
+        assert k["foreign"] == len(range(3, len(datagrams), 7)) and link.foreign_sources == [
+            f"127.0.0.1:{other.getsockname()[1]}"]
+        assert k["sent"] == len(datagrams)
+    finally:
+        link.close()
+        robot.close()
+        other.close()
 
 
 def _can_unshare() -> bool:
