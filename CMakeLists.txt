@@ -106,6 +106,7 @@ set(MPIC_ARM_SOURCES
   src/arm/torque_law.cpp
   src/arm/joint_limits.cpp
   src/arm/observer.cpp
+  src/arm/collision.cpp
   src/arm/arm_model.cpp
   src/arm/arm_model_archive.cpp
   src/arm/arm_controller.cpp)

@@ -147,7 +147,9 @@ void bind_arm(nb::module_& mod) {
       .value("SINGULAR", mpic::kArmFlagSingular, "the damped pseudo-inverse was active")
       .value("NO_DYNAMICS", mpic::kArmFlagNoDynamics, "external model without dynamics= : braking")
       .value("JOINT_LIMIT", mpic::kArmFlagJointLimit, "a joint's braking-distance bound held nu back (ArmOutput.limit_joint)")
-      .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back");
+      .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back")
+      .value("COLLISION", mpic::kArmFlagCollision, "a collision was detected in this episode: its reaction (stop or compliant) is active")
+      .value("MODEL_MISMATCH", mpic::kArmFlagModelMismatch, "a sustained unexplained joint torque: model mismatch");
 
   // ------------------------------------------------------------------ ArmModel
   nb::class_<mpic::ArmModel>(mod, "ArmModel",
@@ -245,6 +247,34 @@ void bind_arm(nb::module_& mod) {
       .def_rw("max_abs_input", &mpic::ArmSettings::max_abs_input, "plausibility bound on every input entry")
       .def_rw("observer_gain", &mpic::ArmSettings::observer_gain,
               "[1/s] K_O of the generalized-momentum observer of the external joint torque; 0 = off")
+      .def_prop_rw("collision_detection", [](const mpic::ArmSettings& s) { return s.detection.collision; },
+                   [](mpic::ArmSettings& s, bool v) { s.detection.collision = v; }, "collision detection (CD3) on the observer's unexplained torque; needs observer_gain > 0")
+      .def_prop_rw("collision_compliant", [](const mpic::ArmSettings& s) { return s.detection.collision_compliant; },
+                   [](mpic::ArmSettings& s, bool v) { s.detection.collision_compliant = v; }, "reaction to a collision: False = stop (the braking path, default), True = compliant (zero stiffness, gravity held)")
+      .def_prop_rw("collision_fraction", [](const mpic::ArmSettings& s) { return s.detection.collision_fraction; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.collision_fraction = v; }, "collision threshold per joint = collision_fraction x its torque limit, clamped to [collision_min, collision_max]")
+      .def_prop_rw("collision_min", [](const mpic::ArmSettings& s) { return s.detection.collision_min; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.collision_min = v; }, "[N m] smallest collision threshold")
+      .def_prop_rw("collision_max", [](const mpic::ArmSettings& s) { return s.detection.collision_max; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.collision_max = v; }, "[N m] largest collision threshold (and that of a joint without a torque limit)")
+      .def_prop_rw("compliant_damping", [](const mpic::ArmSettings& s) { return s.detection.compliant_damping; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.compliant_damping = v; }, "[N m s/rad] joint damping of the compliant reaction")
+      .def_prop_rw("mismatch_detection", [](const mpic::ArmSettings& s) { return s.detection.mismatch; },
+                   [](mpic::ArmSettings& s, bool v) { s.detection.mismatch = v; }, "model-mismatch detection (CD4) on")
+      .def_prop_rw("mismatch_stop", [](const mpic::ArmSettings& s) { return s.detection.mismatch_stop; },
+                   [](mpic::ArmSettings& s, bool v) { s.detection.mismatch_stop = v; }, "reaction to a model mismatch: False = keep running and flag (default), True = stop")
+      .def_prop_rw("mismatch_fraction", [](const mpic::ArmSettings& s) { return s.detection.mismatch_fraction; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.mismatch_fraction = v; }, "mismatch threshold per joint = mismatch_fraction x its torque limit, clamped to [mismatch_min, mismatch_max]")
+      .def_prop_rw("mismatch_min", [](const mpic::ArmSettings& s) { return s.detection.mismatch_min; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.mismatch_min = v; }, "[N m]")
+      .def_prop_rw("mismatch_max", [](const mpic::ArmSettings& s) { return s.detection.mismatch_max; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.mismatch_max = v; }, "[N m]")
+      .def_prop_rw("mismatch_time", [](const mpic::ArmSettings& s) { return s.detection.mismatch_time; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.mismatch_time = v; }, "[s] how long the slow residual must stay above its threshold")
+      .def_prop_rw("detection_baseline_time", [](const mpic::ArmSettings& s) { return s.detection.baseline_time; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.baseline_time = v; }, "[s] time constant of the slow part (baseline) of the residual")
+      .def_prop_rw("detection_warmup_time", [](const mpic::ArmSettings& s) { return s.detection.warmup_time; },
+                   [](mpic::ArmSettings& s, double v) { s.detection.warmup_time = v; }, "[s] after a (re)start of the observer: no detection")
       .def_prop_rw("joint_limits", [](const mpic::ArmSettings& s) { return s.joint_limits.enabled; },
                    [](mpic::ArmSettings& s, bool v) { s.joint_limits.enabled = v; },
                    "the joint-limit rows (JL1-JL3, docs/theory.md) on; False = the model's limits are ignored")
@@ -485,10 +515,32 @@ void bind_arm(nb::module_& mod) {
              d["joint_velocity_steps"] = e.joint_velocity_steps;
              d["singular_t"] = e.singular_t;
              d["singular_steps"] = e.singular_steps;
+             d["collision_t"] = e.collision_t;
+             d["collision_joint"] = e.collision_joint;
+             d["collision_torque"] = e.collision_torque;
+             d["collision_threshold"] = e.collision_threshold;
+             d["collision_reaction"] = c.ctrl.settings().detection.collision_compliant ? "compliant" : "stop";
+             d["mismatch_t"] = e.mismatch_t;
+             d["mismatch_joint"] = e.mismatch_joint;
+             d["mismatch_torque"] = e.mismatch_torque;
+             d["mismatch_threshold"] = e.mismatch_threshold;
+             d["mismatch_steps"] = e.mismatch_steps;
+             d["mismatch_reaction"] = c.ctrl.settings().detection.mismatch_stop ? "stop" : "flag";
              return d;
            },
            "What held the arm back since construction or reset(): first time [s] (NaN = never), joint (0-based), "
            "number of steps, for the joint-limit, joint-velocity-limit and singular-pose flags.")
+      .def_prop_ro("detection_thresholds",
+                   [](const PyArmController& c) {
+                     const mpic::ResidualMonitor& m = c.ctrl.residual_monitor();
+                     nb::dict d;
+                     d["collision"] = Eigen::VectorXd(m.collision_thresholds());
+                     d["mismatch"] = Eigen::VectorXd(m.mismatch_thresholds());
+                     d["baseline"] = Eigen::VectorXd(m.baseline());
+                     return d;
+                   },
+                   "The detection's per-joint thresholds [N m] (collision tau_c, mismatch tau_m) and the residual's "
+                   "slow part b (empty when the observer or the detection is off).")
       .def_prop_ro("joint_limit_bounds",
                    [](const PyArmController& c) {
                      const mpic::JointLimitFilter& f = c.ctrl.joint_limit_filter();

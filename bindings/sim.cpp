@@ -114,7 +114,9 @@ void bind_sim(nb::module_& mod) {
       .value("TAU_SATURATED", mpic::sim::kSimFlagTauSaturated)
       .value("JOINT_LIMIT", mpic::sim::kSimFlagJointLimit)
       .value("JOINT_VELOCITY", mpic::sim::kSimFlagJointVelocity)
-      .value("SINGULAR", mpic::sim::kSimFlagSingular);
+      .value("SINGULAR", mpic::sim::kSimFlagSingular)
+      .value("COLLISION", mpic::sim::kSimFlagCollision)
+      .value("MODEL_MISMATCH", mpic::sim::kSimFlagModelMismatch);
 
   nb::class_<PyFriction>(sm, "CoulombFriction", "The explicit tool friction (see mpic.sim.contact).")
       .def(nb::init<const std::string&, nb::object, double>(), "library"_a, "model"_a, "slip_speed"_a)

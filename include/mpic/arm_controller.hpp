@@ -20,6 +20,7 @@
 // nothing, never throws, and returns a finite torque within the limits with a status.
 #pragma once
 
+#include "mpic/arm/collision.hpp"
 #include "mpic/arm/joint_limits.hpp"
 #include "mpic/arm/observer.hpp"
 #include "mpic/arm_model.hpp"
@@ -55,6 +56,8 @@ enum ArmFlag : unsigned {
   kArmFlagNoDynamics = 1u << 13,      ///< external model without ArmInput::dynamics: braking
   kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
   kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
+  kArmFlagCollision = 1u << 24,       ///< a collision (CD3) was detected in this episode: its reaction is active
+  kArmFlagModelMismatch = 1u << 25,   ///< a sustained unexplained torque (CD4) this step: model mismatch
 };
 
 /// What held the arm back in this episode (since construction or reset()): the first time of
@@ -67,6 +70,15 @@ struct ArmEvents {
   int joint_velocity_joint = -1;
   double singular_t = std::numeric_limits<double>::quiet_NaN();        ///< first kArmFlagSingular
   std::uint64_t joint_limit_steps = 0, joint_velocity_steps = 0, singular_steps = 0;  ///< steps with each flag
+  double collision_t = std::numeric_limits<double>::quiet_NaN();  ///< the collision (CD3), once per episode
+  int collision_joint = -1;              ///< the joint whose fast residual crossed its threshold
+  double collision_torque = 0.0;         ///< its fast residual d_j [N m]
+  double collision_threshold = 0.0;      ///< its threshold τ_c,j [N m]
+  double mismatch_t = std::numeric_limits<double>::quiet_NaN();   ///< first kArmFlagModelMismatch
+  int mismatch_joint = -1;
+  double mismatch_torque = 0.0;          ///< its sustained residual b_j [N m] at mismatch_t
+  double mismatch_threshold = 0.0;       ///< τ_m,j [N m]
+  std::uint64_t mismatch_steps = 0;      ///< steps with kArmFlagModelMismatch
 };
 
 struct ArmSettings {
@@ -90,6 +102,9 @@ struct ArmSettings {
   /// K_O [1/s] of the generalized-momentum observer (include/mpic/arm/observer.hpp) of the
   /// external joint torque (ArmOutput::tau_ext, tau_unexplained); 0 = off.
   double observer_gain = 50.0;
+  /// Collision and model-mismatch detection on the observer's unexplained torque
+  /// (include/mpic/arm/collision.hpp, docs/safety-edges.md); off with observer_gain = 0.
+  DetectionSettings detection;
   void validate() const;             ///< throws std::invalid_argument naming the field
 };
 
@@ -217,6 +232,8 @@ class ArmController {
   const JointLimitFilter& joint_limit_filter() const { return jl_; }
   /// What held the arm back since construction or reset() (the episode).
   const ArmEvents& events() const { return events_; }
+  /// The collision / model-mismatch detection (ArmSettings::detection; dof() 0 when off).
+  const ResidualMonitor& residual_monitor() const { return mon_; }
 
  private:
   struct Kinematics;  // Pinocchio workspace (src/arm/arm_controller.cpp)
@@ -274,6 +291,13 @@ class ArmController {
   ArmEvents events_;
   std::uint64_t episode_steps_ = 0;
   void note_events(const ArmInput& in, ArmOutput& out) noexcept;
+  // collision / model-mismatch detection (CD1)–(CD4) and its reaction
+  ResidualMonitor mon_;
+  Eigen::VectorXd jtf_, jtf_filt_;  // Jᵀ f_ff, and through the observer's filter
+  double obs_alpha_ = 0.0;
+  bool collision_stop_ = false, collision_compliant_ = false, mismatch_stop_ = false;
+  void detect(const ArmInput& in, ArmOutput& out) noexcept;
+  void compliant(ArmOutput& out) noexcept;
 };
 
 }  // namespace mpic

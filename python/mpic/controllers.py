@@ -54,4 +54,16 @@ def safety_messages(arm_controller, joint_names=None) -> list[str]:
     if e["singular_steps"]:
         out.append(f"singular pose from t = {e['singular_t']:.3f} s (damped inverse active "
                    f"{e['singular_steps'] * dt:.2f} s in all)")
+    if e.get("collision_joint", -1) >= 0:           # (CD3), docs/safety-edges.md
+        react = ("stopped (braking)" if e["collision_reaction"] == "stop"
+                 else "compliant: zero stiffness, gravity held")
+        out.append(f"collision at t = {e['collision_t']:.3f} s ({joint(e['collision_joint'])}: unexplained "
+                   f"torque rose by {abs(e['collision_torque']):.1f} N m, threshold "
+                   f"{e['collision_threshold']:.1f} N m; {react} until the controller is reset)")
+    if e.get("mismatch_steps", 0):                   # (CD4)
+        react = ("stopped (braking)" if e["mismatch_reaction"] == "stop"
+                 else f"kept running, flagged {e['mismatch_steps'] * dt:.2f} s in all")
+        out.append(f"model mismatch at t = {e['mismatch_t']:.3f} s ({joint(e['mismatch_joint'])}: sustained "
+                   f"unexplained torque {e['mismatch_torque']:+.1f} N m, threshold "
+                   f"{e['mismatch_threshold']:.1f} N m; {react}; check the payload, the model, the joint friction)")
     return out

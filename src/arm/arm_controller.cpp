@@ -13,6 +13,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/spatial.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -66,6 +67,7 @@ void ArmSettings::validate() const {
   positive("max_abs_input", max_abs_input);
   joint_limits.validate();
   nonneg("observer_gain [1/s]", observer_gain, false);
+  detection.validate();
 }
 
 
@@ -150,7 +152,13 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
   jl_ = JointLimitFilter(model_.position_lower(), model_.position_upper(), model_.velocity_limits(),
                          settings_.joint_limits, settings_.dt);
   nu_post_ = tau_post_ = nu_f_ = nu_reg_ = tau_m_ = Eigen::VectorXd::Zero(n_);
-  if (settings_.observer_gain > 0.0) obs_ = MomentumObserver(n_, settings_.observer_gain, settings_.dt);
+  if (settings_.observer_gain > 0.0) {
+    obs_ = MomentumObserver(n_, settings_.observer_gain, settings_.dt);
+    if (settings_.detection.collision || settings_.detection.mismatch)
+      mon_ = ResidualMonitor(settings_.detection, tau_max_, settings_.dt);
+    obs_alpha_ = std::min(1.0, settings_.observer_gain * settings_.dt);  // (OB2)'s step response
+  }
+  jtf_ = jtf_filt_ = Eigen::VectorXd::Zero(n_);
   alpha_v_ = settings_.velocity_cutoff > 0.0 ? 1.0 - std::exp(-2.0 * M_PI * settings_.velocity_cutoff * settings_.dt)
                                              : 1.0;
 }
@@ -226,6 +234,9 @@ void ArmController::reset() {
   episode_steps_ = 0;
   obs_.reset();
   have_tau_m_ = false;
+  mon_.reset();
+  jtf_filt_.setZero();
+  collision_stop_ = collision_compliant_ = mismatch_stop_ = false;
   if (mpic_) mpic_->reset(Eigen::VectorXd::Zero(6));
 }
 
@@ -240,12 +251,70 @@ void ArmController::observe(ArmOutput& out) noexcept {
   if (settings_.robot_adds_gravity && have_tau_m_) tau_m_ += dyn_.gravity;
   tau_m_.array() -= damping_.array() * dq_.array();
   tau_m_.array() -= coulomb_.array() * (dq_.array() / settings_.friction_velocity).tanh();
-  if (!have_tau_m_) obs_.reset();
+  if (!have_tau_m_) {
+    obs_.reset();
+    mon_.reset();
+    jtf_filt_.setZero();  // r restarts at 0: so does the sensor's share
+  }
   if (obs_.update(dyn_.M, dq_, dyn_.nle, tau_m_)) {
     out.tau_ext = obs_.residual();
+    // eq. 1: −Jᵀ f acts on the arm; the sensor's share through the observer's own first-order
+    // response (ṙ = K_O (τ_ext − r), explicit Euler as in (OB2)), so that a contact the F/T
+    // sensor measures cancels in the difference also while it changes
+    jtf_.noalias() = dyn_.J.transpose() * f_ff_;
+    if (have_tau_m_) jtf_filt_ += obs_alpha_ * (jtf_ - jtf_filt_);
     out.tau_unexplained = out.tau_ext;
-    out.tau_unexplained.noalias() += dyn_.J.transpose() * f_ff_;  // eq. 1: −Jᵀ f acts on the arm
+    out.tau_unexplained += jtf_filt_;
   }
+}
+
+// Collision and model-mismatch detection (CD1)–(CD4) on the unexplained torque, once per
+// episode each; the reactions latch until reset().
+void ArmController::detect(const ArmInput& in, ArmOutput& out) noexcept {
+  if (mon_.dof() == 0) return;
+  const bool reacting = collision_stop_ || collision_compliant_ || mismatch_stop_;
+  if (!reacting) {
+    const unsigned ev = mon_.update(out.tau_unexplained);
+    const double t = std::isfinite(in.t) ? in.t : static_cast<double>(episode_steps_) * settings_.dt;
+    if (ev & kDetectCollision) {
+      const int j = mon_.collision_joint();
+      events_.collision_t = t;
+      events_.collision_joint = j;
+      events_.collision_torque = mon_.collision_torque();
+      events_.collision_threshold = mon_.collision_thresholds()[j];
+      if (settings_.detection.collision_compliant)
+        collision_compliant_ = true;
+      else
+        collision_stop_ = true;
+    }
+    if (ev & kDetectMismatch) {
+      out.flags |= kArmFlagModelMismatch;
+      if (events_.mismatch_steps++ == 0) {
+        const int j = mon_.mismatch_joint();
+        events_.mismatch_t = t;
+        events_.mismatch_joint = j;
+        events_.mismatch_torque = mon_.mismatch_torque();
+        events_.mismatch_threshold = mon_.mismatch_thresholds()[j];
+      }
+      if (settings_.detection.mismatch_stop && !(ev & kDetectCollision)) mismatch_stop_ = true;
+    }
+  }
+  if (collision_stop_ || collision_compliant_) out.flags |= kArmFlagCollision;
+  if (mismatch_stop_) out.flags |= kArmFlagModelMismatch;
+}
+
+// The compliant reaction: the impedance with zero stiffness and no reference,
+// u = M_v⁻¹ (−D_v ṗ − f_ext) (eq. 6 with K_v = 0, ṗ_r = p̈_r = 0), through the torque law (gravity
+// and the tool held, eq. 1), plus the joint damping −D_c q̇.
+void ArmController::compliant(ArmOutput& out) noexcept {
+  const Impedance& imp = impedance();
+  const Eigen::Matrix<double, 6, 6> Mv = imp.mass(), Dv = imp.damping();
+  const Vector6d rhs = -(Dv * out.v) - f_;
+  out.u = Mv.ldlt().solve(rhs);
+  out.status = Status::kOptimal;
+  out.mpic_flags = 0;
+  out.iterations = 0;
+  out.slack = 0.0;
 }
 
 void ArmController::note_events(const ArmInput& in, ArmOutput& out) noexcept {
@@ -621,13 +690,24 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     out.p.tail<3>() = pinocchio::log3(dyn_.rotation * R_ref_.transpose());
     out.v.noalias() = dyn_.J * dq_;                       //    ṗ = J q̇
     observe(out);                                         //    the external torque (OB2)
-    impedance_law(in, out);                               // 4. u
-    if (!out.u.allFinite()) {  // ±inf too: the rows below must not turn it into a finite command
+    detect(in, out);                                      //    collision, model mismatch (CD1)–(CD4)
+    if (collision_stop_ || mismatch_stop_) {              //    their stop: braking on the measured state
+      brake_now = true;
+      braking_ = false;
+    } else if (collision_compliant_) {
+      compliant(out);                                     //    zero stiffness, gravity held
+    } else {
+      impedance_law(in, out);                             // 4. u
+    }
+    if (brake_now) {
+    } else if (!out.u.allFinite()) {  // ±inf too: the rows below must not turn it into a finite command
       out.flags |= kArmFlagCommandNonFinite;
       brake_now = true;
     } else if (!torque_law(q_, dq_, out)) {               // 5. τ
       out.flags |= kArmFlagTorqueNonFinite;
       brake_now = true;
+    } else if (collision_compliant_) {
+      out.tau.noalias() -= settings_.detection.compliant_damping * dq_;
     }
     if (out.flags & (kArmFlagWrenchInvalid | kArmFlagReferenceInvalid)) out.status = Status::kInvalidInput;
   }
@@ -649,6 +729,8 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
   if (brake_now) {                                        // the observer restarts after braking
     obs_.reset();
     have_tau_m_ = false;
+    mon_.reset();
+    jtf_filt_.setZero();
     out.tau_ext.setZero();
     out.tau_unexplained.setZero();
   } else {

@@ -62,6 +62,8 @@ void SimLoop::post() noexcept {
   if (af & kArmFlagJointLimit) flags_ |= kSimFlagJointLimit;
   if (af & kArmFlagJointVelocityLimit) flags_ |= kSimFlagJointVelocity;
   if (af & kArmFlagSingular) flags_ |= kSimFlagSingular;
+  if (af & kArmFlagCollision) flags_ |= kSimFlagCollision;
+  if (af & kArmFlagModelMismatch) flags_ |= kSimFlagModelMismatch;
   status_ = (af & kArmFlagBrake) ? s_.status_brake : static_cast<double>(static_cast<int>(out_->status));
   const Vector6d& v = out_->v;
   if (flags_ & kSimFlagTimeGap) {

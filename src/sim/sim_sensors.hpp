@@ -41,6 +41,8 @@ enum SimFlag : unsigned {
   kSimFlagJointLimit = 1u << 10,   ///< a joint's braking-distance bound held the arm back
   kSimFlagJointVelocity = 1u << 11,  ///< a joint's velocity limit held the arm back
   kSimFlagSingular = 1u << 12,     ///< the damped pseudo-inverse was active (singular pose)
+  kSimFlagCollision = 1u << 20,    ///< a collision was detected: its reaction (stop / compliant) is active
+  kSimFlagModelMismatch = 1u << 21,  ///< a sustained unexplained joint torque (model mismatch)
 };
 
 struct SensorSettings {

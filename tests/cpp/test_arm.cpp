@@ -294,3 +294,130 @@ TEST(ArmJointLimits, OutOfReachUnderIcAndMpicKeepsTheRanges) {
     }
   }
 }
+
+// Collision and model-mismatch detection (include/mpic/arm/collision.hpp) on the closed loop
+// with the rigid-body plant: the plant gets a joint torque the controller does not know (a
+// push on a link: a fast step; a wrong model: present from the start); no allocation.
+namespace {
+
+struct Detect {
+  long allocs = 0;
+  int first_collision = -1, first_mismatch = -1, brake_steps = 0, within = 0, steps = 0;
+  double max_speed_after = 0.0;  // max |q̇| 0.3 s after the collision
+  Eigen::VectorXd tau_rest, q_end;
+};
+
+Detect run_detect(mpic::ArmController& ctl, int steps, int push_step, const Eigen::VectorXd& tau_push,
+                  const Eigen::VectorXd& tau_bias) {
+  pinocchio::Model pm;
+  pinocchio::mjcf::buildModel(MPIC_TEST_IIWA_XML, pm);
+  pinocchio::Data pd(pm);
+  const int n = ctl.dof();
+  const double dt = ctl.settings().dt;
+  Eigen::VectorXd q(n), dq = Eigen::VectorXd::Zero(n), tau(n);
+  q << 0.0, 0.785, 0.0, -1.571, 0.0, 0.785, 0.0;
+  const auto placement = ctl.model().frame_placement(q);
+  ctl.set_task_origin(placement.second);
+  ctl.set_R_ref(placement.first);
+  mpic::ArmInput in = ctl.make_input();
+  mpic::ArmOutput out = ctl.make_output();
+  Detect r;
+  for (int k = 0; k < steps; ++k) {
+    in.t = k * dt;
+    in.q = q;
+    in.dq = dq;
+    {
+      Tracker t;
+      ctl.step(in, out);
+      r.allocs += t.count();
+    }
+    ++r.steps;
+    if ((out.tau.cwiseAbs().array() <= ctl.torque_limits().array() + 1e-9).all()) ++r.within;
+    if (r.first_collision < 0 && (out.flags & mpic::kArmFlagCollision)) r.first_collision = k;
+    if (r.first_mismatch < 0 && (out.flags & mpic::kArmFlagModelMismatch)) r.first_mismatch = k;
+    if (out.flags & mpic::kArmFlagBrake) ++r.brake_steps;
+    if (r.first_collision >= 0 && k > r.first_collision + static_cast<int>(0.3 / dt))
+      r.max_speed_after = std::max(r.max_speed_after, dq.cwiseAbs().maxCoeff());
+    tau = out.tau + tau_bias;
+    if (k >= push_step && push_step >= 0) tau += tau_push;  // the push acts on the plant only
+    for (int s = 0; s < 4; ++s) {
+      pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
+                     Eigen::Ref<const Eigen::VectorXd>(tau), pinocchio::Convention::LOCAL);
+      dq += 0.25 * dt * pd.ddq;
+      q += 0.25 * dt * dq;
+    }
+  }
+  r.tau_rest = out.tau;
+  r.q_end = q;
+  return r;
+}
+
+}  // namespace
+
+TEST(ArmDetection, PushOnALinkStopsThroughTheBrakingPath) {
+  for (bool mpc : {false, true}) {
+    mpic::MPIC mp(mpic_test::paper_impedance(), mpic::Limits(6));
+    mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), {}, mpc ? &mp : nullptr);
+    Eigen::VectorXd push = Eigen::VectorXd::Zero(7), none = Eigen::VectorXd::Zero(7);
+    push[1] = 40.0;  // [N m] on joint 2, above its threshold 0.06 x 320 = 19.2 N m
+    const Detect r = run_detect(ctl, 1500, 500, push, none);
+    EXPECT_EQ(r.allocs, 0);
+    EXPECT_EQ(r.within, r.steps);
+    ASSERT_GE(r.first_collision, 500) << "no false alarm before the push";
+    // the observer's lag 1/K_O = 20 ms: 40 N m crosses 19.2 N m after ln(40/20.8) / 50 s = 13 ms
+    EXPECT_LE(r.first_collision, 500 + 15) << "detected within 30 ms";
+    EXPECT_EQ(r.brake_steps, 1500 - r.first_collision);  // braking on every step from then on
+    EXPECT_EQ(r.first_mismatch, -1);
+    EXPECT_EQ(ctl.events().collision_joint, 1);
+    EXPECT_NEAR(ctl.events().collision_threshold, 19.2, 1e-9);
+  }
+}
+
+TEST(ArmDetection, CompliantReactionAndMismatchAndReset) {
+  mpic::ArmSettings s;
+  s.detection.collision_compliant = true;
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s);
+  Eigen::VectorXd push = Eigen::VectorXd::Zero(7), none = Eigen::VectorXd::Zero(7);
+  push[3] = -25.0;  // joint 4, threshold 0.06 x 176 = 10.6 N m
+  const Detect r = run_detect(ctl, 1000, 400, push, none);
+  EXPECT_EQ(r.allocs, 0);
+  EXPECT_GE(r.first_collision, 400);
+  EXPECT_LE(r.first_collision, 420);
+  EXPECT_EQ(r.brake_steps, 0);  // compliant: no braking command
+  EXPECT_EQ(ctl.events().collision_joint, 3);
+  // a wrong model: the plant carries a constant torque the model lacks, from the start
+  ctl.reset();
+  Eigen::VectorXd bias = Eigen::VectorXd::Zero(7);
+  bias[1] = 15.0;  // joint 2, mismatch threshold 0.03 x 320 = 9.6 N m
+  const Detect m = run_detect(ctl, 600, -1, none, bias);
+  EXPECT_EQ(m.allocs, 0);
+  EXPECT_EQ(m.first_collision, -1) << "a mismatch present from the start is no collision";
+  // warm-up 0.3 s, then sustained for 0.5 s: flagged from step 150 + 250
+  EXPECT_GE(m.first_mismatch, 150 + 249);
+  EXPECT_LE(m.first_mismatch, 150 + 252);
+  EXPECT_EQ(m.brake_steps, 0);  // default reaction: keep running
+  EXPECT_EQ(ctl.events().mismatch_joint, 1);
+}
+
+TEST(ArmDetection, SettingsAreValidatedNamingTheField) {
+  auto expect_error = [](mpic::ArmSettings s, const char* what) {
+    try {
+      mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s);
+      ADD_FAILURE() << "no error for " << what;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  mpic::ArmSettings s;
+  s.detection.collision_fraction = -0.1;
+  expect_error(s, "collision_fraction");
+  s = {};
+  s.detection.collision_max = 1.0;  // below collision_min 2
+  expect_error(s, "collision_max [N m]: must be >= collision_min");
+  s = {};
+  s.detection.mismatch_time = std::numeric_limits<double>::quiet_NaN();
+  expect_error(s, "mismatch_time");
+  s = {};
+  s.detection.baseline_time = 0.001;
+  expect_error(s, "baseline_time");
+}

@@ -77,6 +77,8 @@ class FaultFlag(enum.IntFlag):
     JOINT_LIMIT = int(_SF.JOINT_LIMIT) if _SF else 1 << 10     # a joint's braking-distance bound held the arm back
     JOINT_VELOCITY = int(_SF.JOINT_VELOCITY) if _SF else 1 << 11  # a joint's velocity limit held the arm back
     SINGULAR = int(_SF.SINGULAR) if _SF else 1 << 12           # singular pose: the damped pseudo-inverse was active
+    COLLISION = int(_SF.COLLISION) if _SF else 1 << 20         # a collision was detected: its reaction is active
+    MODEL_MISMATCH = int(_SF.MODEL_MISMATCH) if _SF else 1 << 21  # a sustained unexplained joint torque
 
     @classmethod
     def names(cls, bits: int) -> list:
