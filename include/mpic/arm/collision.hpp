@@ -35,7 +35,7 @@ struct DetectionSettings {
   double collision_fraction = 0.06;   ///< τ_c,j = collision_fraction × τ_max,j, clamped to [min, max]
   double collision_min = 2.0;         ///< [N m]
   double collision_max = 25.0;        ///< [N m] (also the threshold of a joint without a torque limit)
-  double compliant_damping = 2.0;     ///< [N m s/rad] joint damping of the compliant reaction
+  double compliant_damping = 5.0;     ///< [N m s/rad] joint damping of the compliant reaction
   bool mismatch = true;               ///< model-mismatch detection (CD4) on
   bool mismatch_stop = false;         ///< reaction: false = keep running and flag, true = stop
   double mismatch_fraction = 0.03;    ///< τ_m,j = mismatch_fraction × τ_max,j, clamped to [min, max]
