@@ -238,6 +238,33 @@ def test_control_exception_recovered_or_stopped(max_recoveries):
     assert np.abs(steps).max() <= 1.0 + 1e-9        # rate limit: 1 Nm per 1 ms tick
 
 
+@needs_franka
+def test_observer_against_libfranka_estimate_flags_a_disagreement():
+    """The driver compares the arm controller's observer with libfranka's tau_ext_hat_filtered:
+    equal (both zero on the stand-in at rest) gives no message; a libfranka estimate of 15 N m on
+    joint 2 that the observer does not see is reported once, with the joint and both values."""
+    import pylibfranka as pf
+
+    from mpic.drivers.franka import TAU_EXT_DISAGREE_TIME, FrankaDriver
+
+    for lib, expect in ((0.0, False), (15.0, True)):
+        fake = _FakeRobot(pf, fail_at=10 ** 9)
+        fake.state.tau_ext_hat_filtered = [0.0, lib, 0.0, 0.0, 0.0, 0.0, 0.0]
+        said = []
+        drv = FrankaDriver(robot=fake, controller="ic", log=said.append)
+        drv.run(1.2)
+        c = drv.tau_ext_check
+        msg = [m for m in said if m.startswith("external torque:")]
+        assert c["checks"] > 50
+        if expect:
+            assert len(msg) == 1 and "joint 2 (fr3_joint2)" in msg[0], said
+            assert c["joint"] == 1 and c["libfranka"][1] == pytest.approx(-15.0)   # the torque on the arm
+            assert c["t"] + TAU_EXT_DISAGREE_TIME <= 1.2
+        else:
+            assert not msg and c["t"] is None, said
+            assert c["max_diff"].max() < 1.0                  # the observer agrees: the stand-in is at rest
+
+
 # ------------------------------------------------------------------ acceptance (franky-sim)
 def _port_free(host, port=1337):
     with socket.socket() as s:
@@ -357,6 +384,8 @@ def test_franky_sim_task_file(franky_sim_host, tmp_path):
     assert log.t[-1] >= 3.0
     v = log.block("v")
     assert 0.03 < np.abs(v).max() <= 0.05 * 1.05                  # moving, soft bound held
+    # the observer's detection: no false alarm, and it agrees with libfranka's estimate
+    assert not any(w in r.stdout for w in ("collision at", "model mismatch at", "external torque:")), r.stdout
     e = np.linalg.norm(log.block("p") - log.block("pr"), axis=1)
     assert e.max() < 0.02, f"max tracking error {e.max() * 1e3:.1f} mm"
 

@@ -80,6 +80,15 @@ with the robot's ``last_motion_errors``; up to ``max_recoveries`` times the driv
 (no jump back onto the path); after that, or on any other error, it calls ``stop()``
 and the run fails (exit code 1 from the CLI).
 
+External torque: the arm controller's generalized-momentum observer and its collision and
+model-mismatch detection run in the driver as in the simulation (docs/safety-edges.md).  Every
+``TAU_EXT_CHECK_EVERY`` ticks the driver compares the observer's ``tau_ext`` with libfranka's
+own estimate ``tau_ext_hat_filtered`` (taken as the torque the robot exerts on the environment,
+like ``O_F_ext_hat_K``, so minus the torque acting on the arm; on franky-sim less
+``tau_J_d + G`` first, see above); a difference above the joint's mismatch threshold for
+``TAU_EXT_DISAGREE_TIME`` is reported once ("external torque: ... disagree ...") and kept in
+:attr:`FrankaDriver.tau_ext_check`.
+
 Python API: :class:`FrankaDriver`; CLI: ``mpic run --robot franka`` (:mod:`mpic.cli.run`).
 """
 from __future__ import annotations
@@ -167,6 +176,12 @@ def sim_plant_parameters(xml: str | os.PathLike | None = None) -> dict:
 def _mat4(a) -> np.ndarray:
     """libfranka's column-major 16 values -> 4x4."""
     return np.asarray(a, float).reshape(4, 4, order="F")
+
+
+#: the observer against libfranka's tau_ext_hat_filtered: every this many ticks ...
+TAU_EXT_CHECK_EVERY = 10
+#: ... a difference above the joint's mismatch threshold for this long [s] is a disagreement
+TAU_EXT_DISAGREE_TIME = 0.5
 
 
 def gravity(model, state) -> np.ndarray:
@@ -383,6 +398,12 @@ class FrankaDriver(Driver):
         self.horizon = int(getattr(controller, "horizon", 1)) if self.kind == "mpic" else 1
         self.arm_settings = dict(arm_settings or {})
         self.arm_controller = self._arm_controller()
+        #: the observer against libfranka's estimate (updated every TAU_EXT_CHECK_EVERY ticks):
+        #: max_diff [N m] per joint, and the first disagreement (t [s], joint 0-based, both values)
+        self.tau_ext_check = {"checks": 0, "max_diff": np.zeros(7), "t": None, "joint": -1,
+                              "observer": None, "libfranka": None}
+        self._disagree_since = None
+        self._tau_ext_thr = np.asarray(self.arm_controller.detection_thresholds["mismatch"], float)
         # online impedance (task files: impedance.schedule, tank), as in mpic simulate
         self.variable_impedance = None
         if impedance_schedule is not None or tank is not None:
@@ -503,6 +524,14 @@ class FrankaDriver(Driver):
         log.close()
         for line in safety_messages(self.arm_controller, FR3_ARM_JOINTS):   # joint limits, singular poses
             self.say(line)
+        c = self.tau_ext_check
+        if c["t"] is not None:
+            j = c["joint"]
+            self.say(f"external torque: the observer and libfranka's estimate (tau_ext_hat_filtered) disagree "
+                     f"on joint {j + 1} ({FR3_ARM_JOINTS[j]}) from t = {c['t']:.3f} s (observer "
+                     f"{c['observer'][j]:+.1f} N m, libfranka {c['libfranka'][j]:+.1f} N m, for "
+                     f"{TAU_EXT_DISAGREE_TIME:g} s): check the model, the payload (setLoad) and the "
+                     f"joint friction")
         return log, stats
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
@@ -562,8 +591,43 @@ class FrankaDriver(Driver):
                 row[LVI] = vi.row
             stats.max_compute = max(stats.max_compute, compute)
             stats.compute.append(compute)
+            if stats.steps % TAU_EXT_CHECK_EVERY == 0:     # after the command went out
+                self._check_tau_ext(state, out, t)
             if done:
                 return
+
+    def libfranka_tau_ext(self, state) -> np.ndarray:
+        """libfranka's external joint torque estimate in the observer's sign (the torque that
+        acts on the arm): -tau_ext_hat_filtered, on franky-sim -(tau_ext_hat_filtered - tau_J_d
+        - G) (there it is the applied torque, see the module docstring)."""
+        tau = np.asarray(state.tau_ext_hat_filtered, float)
+        if self.sim and self.model is not None:
+            tau = tau - np.asarray(state.tau_J_d, float) - gravity(self.model, state)
+        return -tau
+
+    def _check_tau_ext(self, state, out, t: float) -> None:
+        """The observer (ArmOutput.tau_ext) against libfranka's estimate: the first time they
+        differ by more than the joint's mismatch threshold for TAU_EXT_DISAGREE_TIME."""
+        c = self.tau_ext_check
+        if out.flags & int(ArmFlag.BRAKE):              # the observer restarts after braking
+            self._disagree_since = None
+            return
+        thr = self._tau_ext_thr
+        obs = np.asarray(out.tau_ext, float)
+        if not thr.size or not np.any(obs):            # observer off, or warming up
+            return
+        lib = self.libfranka_tau_ext(state)
+        diff = np.abs(obs - lib)
+        c["checks"] += 1
+        np.maximum(c["max_diff"], diff, out=c["max_diff"])
+        over = diff > thr
+        if not over.any():
+            self._disagree_since = None
+        elif self._disagree_since is None:
+            self._disagree_since = t
+        elif c["t"] is None and t - self._disagree_since >= TAU_EXT_DISAGREE_TIME:
+            c["t"], c["joint"] = self._disagree_since, int(np.argmax(diff / thr))
+            c["observer"], c["libfranka"] = obs.copy(), lib.copy()
 
     def step(self, state, t: float, period: float, q, dq, table):
         """The control math of one packet: (ArmOutput, f_ext, P, V, A).  q, dq: the packet's
