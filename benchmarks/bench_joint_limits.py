@@ -3,8 +3,8 @@
     python benchmarks/bench_joint_limits.py [--repeat 3]
 
 Each case runs the simulated iiwa 14 (MuJoCo plant, the C++ arm step) with the joint-limit
-rows and the observer off ("before": the arm step as it was), the rows alone, and both (the
-defaults), and prints the median, p99 and worst case of
+rows and the observer off ("before": the arm step as it was), the rows alone, both, and both with
+the collision and model-mismatch detection (the defaults, "+detect"), and prints the median, p99 and worst case of
 ``ArmOutput.step_time`` (the wall time of ``ArmController::step`` measured inside C++, so the
 Python loop around it does not count), alternating the variants ``--repeat`` times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
 out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular zone act for
@@ -28,7 +28,8 @@ import edge_cases  # noqa: E402
 VARIANTS = {  # name -> arm_controller settings
     "before": {"joint_limits": False, "observer_gain": 0.0},   # the arm step without this work
     "rows": {"joint_limits": True, "observer_gain": 0.0},
-    "rows+obs": {"joint_limits": True},                         # the defaults
+    "rows+obs": {"joint_limits": True, "collision_detection": False, "mismatch_detection": False},
+    "+detect": {"joint_limits": True},                          # the defaults: + collision / mismatch detection
 }
 
 
@@ -60,6 +61,7 @@ def main(argv=None) -> int:
     cases = {
         "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
         "x+0.5 z-0.45 (rows acting)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "mpic", True),
+        "iiwa14_table.yaml (contacts)": C.load_task(ROOT / "examples" / "iiwa14_table.yaml"),
     }
     print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
     for name, task in cases.items():
@@ -77,7 +79,8 @@ def main(argv=None) -> int:
             print(f"{name:28s} {v:8s} {len(t):6d} {acted[v]:6d} {med[v]:8.2f} "
                   f"{np.percentile(t, 99):8.2f} {t.max():8.1f}")
         print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
-              f"(rows {med['rows'] - med['before']:+.2f} us)")
+              f"(rows {med['rows'] - med['before']:+.2f} us); +detect - before: "
+              f"{med['+detect'] - med['before']:+.2f} us, +detect - rows+obs: {med['+detect'] - med['rows+obs']:+.2f} us")
     return 0
 
 
