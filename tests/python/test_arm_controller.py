@@ -219,7 +219,9 @@ def test_velocity_estimate_equals_the_sensor_filter():
     from oracles import JointSensorOracle as JointSensor
     rm = _model("iiwa14_mjcf")
     dt = 0.002
-    ctl = mpic.ArmController(rm.arm_model(), IMP, dt, velocity_cutoff=50.0)
+    # the joint path is made up (no torque moves it): the collision detection would see a
+    # collision in it and brake; off here
+    ctl = mpic.ArmController(rm.arm_model(), IMP, dt, velocity_cutoff=50.0, collision_detection=False)
     rng = np.random.default_rng(3)
     q0 = rng.uniform(-1, 1, 7)
     js = JointSensor(7, dt, cutoff_hz=50.0, q0=q0)
