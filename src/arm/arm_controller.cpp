@@ -260,9 +260,10 @@ void ArmController::observe(ArmOutput& out) noexcept {
     out.tau_ext = obs_.residual();
     // eq. 1: −Jᵀ f acts on the arm; the sensor's share through the observer's own first-order
     // response (ṙ = K_O (τ_ext − r), explicit Euler as in (OB2)), so that a contact the F/T
-    // sensor measures cancels in the difference also while it changes
-    jtf_.noalias() = dyn_.J.transpose() * f_ff_;
+    // sensor measures cancels in the difference also while it changes (CD0). Like τ_m, the
+    // sample of the last step: the momentum of this step holds the force over the last period.
     if (have_tau_m_) jtf_filt_ += obs_alpha_ * (jtf_ - jtf_filt_);
+    jtf_.noalias() = dyn_.J.transpose() * f_ff_;
     out.tau_unexplained = out.tau_ext;
     out.tau_unexplained += jtf_filt_;
   }
