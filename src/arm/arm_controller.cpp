@@ -275,14 +275,30 @@ void ArmController::detect(const ArmInput& in, ArmOutput& out) noexcept {
   if (mon_.dof() == 0) return;
   const bool reacting = collision_stop_ || collision_compliant_ || mismatch_stop_;
   if (!reacting) {
-    const unsigned ev = mon_.update(out.tau_unexplained);
+    unsigned ev = mon_.update(out.tau_unexplained);
     const double t = std::isfinite(in.t) ? in.t : static_cast<double>(episode_steps_) * settings_.dt;
+    int j = -1;
+    double dj = 0.0;
     if (ev & kDetectCollision) {
-      const int j = mon_.collision_joint();
+      // (CD3'): the threshold widened by the sensor's own innovation |Jᵀ f_ff − s| (CD0): while
+      // the F/T sensor sees a fast change (an impact at the tool), its sample explains the
+      // momentum of the period only to about that much. A touch on a link leaves it at 0.
+      const double a = settings_.dt / settings_.detection.baseline_time;
+      const Eigen::VectorXd& b = mon_.baseline();
+      const Eigen::VectorXd& thr = mon_.collision_thresholds();
+      double worst = 1.0;
+      for (int i = 0; i < n_; ++i) {
+        const double d = (out.tau_unexplained[i] - b[i]) / (1.0 - a);  // (CD2) from the updated b
+        const double r = std::abs(d) / (thr[i] + std::abs(jtf_[i] - jtf_filt_[i]));
+        if (r > worst) worst = r, j = i, dj = d;
+      }
+      if (j < 0) ev &= ~static_cast<unsigned>(kDetectCollision);
+    }
+    if (ev & kDetectCollision) {
       events_.collision_t = t;
       events_.collision_joint = j;
-      events_.collision_torque = mon_.collision_torque();
-      events_.collision_threshold = mon_.collision_thresholds()[j];
+      events_.collision_torque = dj;
+      events_.collision_threshold = mon_.collision_thresholds()[j];  // the nominal τ_c,j
       if (settings_.detection.collision_compliant)
         collision_compliant_ = true;
       else
@@ -291,7 +307,7 @@ void ArmController::detect(const ArmInput& in, ArmOutput& out) noexcept {
     if (ev & kDetectMismatch) {
       out.flags |= kArmFlagModelMismatch;
       if (events_.mismatch_steps++ == 0) {
-        const int j = mon_.mismatch_joint();
+        j = mon_.mismatch_joint();
         events_.mismatch_t = t;
         events_.mismatch_joint = j;
         events_.mismatch_torque = mon_.mismatch_torque();
