@@ -122,6 +122,11 @@ struct LoopResult {
   std::vector<double> run_max;  // each run's worst update [µs]
   int cut_min = 1 << 30, cut_max = 0, shifted = 0, safe = 0, relaxed = 0, fallback = 0;
   double peak_min = 1e300, peak_max = 0.0;
+  // the thread CPU time of step k, least over the runs [µs]: a loop whose steps are the same
+  // computation in every run (the cut path's: every solve cut at its first clock read, the
+  // safety QP from a cold start) gives the code's own cost of each step, free of the
+  // machine's interruptions unless one hits that step in every run
+  std::vector<double> least;
 };
 
 LoopResult budget_loop(const Scenario& sc, bool coupled, const mpic::MpicSettings& s, int repeat, int steps) {
@@ -153,6 +158,10 @@ LoopResult budget_loop(const Scenario& sc, bool coupled, const mpic::MpicSetting
       const double c0 = thread_cpu_seconds();
       ctrl.update(in, out);
       res.cpu.push_back((thread_cpu_seconds() - c0) * 1e6);
+      if (rep == 0)
+        res.least.push_back(res.cpu.back());
+      else
+        res.least[k] = std::min(res.least[k], res.cpu.back());
       const double us = out.solve_time * 1e6;
       res.times.push_back(us);
       if (std::isfinite(s.max_solve_time) && us > s.max_solve_time * 1e6 + 20.0) ++res.over;
@@ -186,13 +195,18 @@ void print_loop(const char* impedance_name, const char* backend, double budget_u
   std::vector<double> sorted = r.cpu;
   std::sort(sorted.begin(), sorted.end());
   const double cpu_p999 = sorted[std::min(sorted.size() - 1, static_cast<size_t>(0.999 * (sorted.size() - 1) + 0.5))];
+  std::vector<double> least = r.least;
+  std::sort(least.begin(), least.end());
+  const double least_p999 = least[std::min(least.size() - 1, static_cast<size_t>(0.999 * (least.size() - 1) + 0.5))];
   std::printf("{\"budget_loop\": {\"impedance\": \"%s\", \"backend\": \"%s\", \"budget_us\": %g, \"cut_min\": %d, "
               "\"cut_max\": %d, \"shifted\": %d, \"safe_cut\": %d, \"cut_relaxed\": %d, \"fallback\": %d, "
               "\"peak_min\": %.4f, \"peak_max\": %.4f, \"median_us\": %.2f, \"p99_us\": %.2f, \"max_us\": %.2f, "
               "\"best_run_max_us\": %.2f, \"cpu_median_us\": %.2f, \"cpu_p99_us\": %.2f, \"cpu_p999_us\": %.2f, "
-              "\"cpu_max_us\": %.2f, \"over_budget_20us\": %d, \"runs\": %d, \"steps\": %d}}\n",
+              "\"cpu_max_us\": %.2f, \"least_p999_us\": %.2f, \"least_max_us\": %.2f, \"over_budget_20us\": %d, "
+              "\"runs\": %d, \"steps\": %d}}\n",
               impedance_name, backend, budget_us, r.cut_min, r.cut_max, r.shifted, r.safe, r.relaxed, r.fallback,
               r.peak_min, r.peak_max, st.median, st.p99, st.max, best_worst, sc.median, sc.p99, cpu_p999, sc.max,
+              least_p999, least.back(),
               r.over, static_cast<int>(r.run_max.size()),
               static_cast<int>(r.times.size() / std::max<size_t>(1, r.run_max.size())));
   std::fflush(stdout);

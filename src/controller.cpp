@@ -581,14 +581,16 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   counts_[static_cast<int>(st)]++;
   out.solve_time = clock_->now() - t0;
   if (st == Status::kTimeLimit) {
-    // The slice of the budget kept back for the cut path (its checks and the safety QP): a cut
-    // step that ends past the budget adds its excess, up to half the budget; one within it lets
-    // the slice decay slowly (a half-life of some 700 cut steps).
+    // The slice of the budget kept back for the cut path (the shifted plan's check, the safety
+    // QP, the output; docs/theory.md 8.10), at most half the budget: a peak hold of the cut
+    // path's measured time (from the clock read that cut the solve to the end of update(); no
+    // extra read) that decays slowly (a half-life of some 700 cut steps), and a cut step that
+    // still ends past the budget adds its excess.
     const double over = out.solve_time - settings_.max_solve_time;
-    if (over > 0.0)
-      cut_reserve_ = std::min(0.5 * settings_.max_solve_time, cut_reserve_ + over);
-    else
-      cut_reserve_ *= 0.999;
+    const double cut_time = std::isfinite(rep.cut_at) ? std::max(0.0, t0 + out.solve_time - rep.cut_at) : 0.0;
+    double r = std::max(cut_reserve_ * 0.999, cut_time);
+    if (over > 0.0) r = std::max(r, cut_reserve_ + over);
+    cut_reserve_ = std::min(0.5 * settings_.max_solve_time, r);
   }
   return st;
 }

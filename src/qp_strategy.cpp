@@ -327,6 +327,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   out.active_constraints = 0;
   rep.shifted = rep.relaxed = rep.safe_cut = false;
   rep.cut_phase = 0;
+  rep.cut_at = std::numeric_limits<double>::quiet_NaN();
   ++solution_age_;
   const VectorXd& zu = zu_ready ? *zu_ready : zu_;
   if (!p.has_constraints()) {
@@ -406,6 +407,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     }
   } else {
     if (is_solved(st)) st = Status::kSolverError;
+    if (st == Status::kTimeLimit) rep.cut_at = solver_->cut_read();  // (MPIC times the cut path from it)
     if (st == Status::kTimeLimit && shifted_plan(p, x0, in, out)) {
       rep.shifted = true;
     } else if (st == Status::kTimeLimit && safe_cut(p, x0, in, out, rep)) {
@@ -472,12 +474,18 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
   out.u = in.u_prev + cut_du0_;
   if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
   out.slack_variables.setZero();
+  out.slack = 0.0;
   if (ns > 0) {
+    // the largest violation of a soft row (physical units) by the plan [Δu₀; 0; …] with σ = 0:
+    // max_violation()'s value from the QP's own bounds (their offsets computed in one pass)
     z_.head(nu) = out.du;
     z_.tail(ns).setZero();
-    out.slack = std::max(0.0, p.max_violation(x0, in.u_prev, z_, true));
-  } else {
-    out.slack = 0.0;
+    p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+    p.row_structure().apply(z_, gz_, false);
+    const std::vector<ConstraintRow>& rows = p.rows();
+    for (int r = 0; r < p.n_rows(); ++r)
+      if (rows[r].slack >= 0)
+        out.slack = std::max(out.slack, std::max(lbA_[r] - gz_[r], gz_[r] - ubA_[r]) / rows[r].scale);
   }
   rep.cut_phase = std::max(rep.cut_phase, phase);
   plan_ok_ = false;  // the held input is no plan to shift
@@ -776,6 +784,7 @@ Status SplitQp::solve(const CondensedProblem& p, const VectorXd& x0, const MpicI
     rep.relaxed = rep.relaxed || ar.relaxed;
     rep.safe_cut = rep.safe_cut || ar.safe_cut;
     rep.cut_phase = std::max(rep.cut_phase, ar.cut_phase);
+    if (!(rep.cut_at <= ar.cut_at)) rep.cut_at = std::isnan(ar.cut_at) ? rep.cut_at : ar.cut_at;  // the first cut
     rep.fell_back = rep.fell_back || (!is_solved(si) && !ar.shifted && !ar.relaxed && !ar.safe_cut);
     out.iterations += ao.iterations;
     out.active_constraints = (out.active_constraints < 0 || ao.active_constraints < 0)

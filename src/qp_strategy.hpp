@@ -41,6 +41,7 @@ struct StepReport {
   bool fell_back = false;  ///< split: some axis used the clamped IC fallback
   bool safe_cut = false;   ///< (part of) the command is the first-stage safety QP's (kFlagSafeCut)
   int cut_phase = 0;       ///< its largest phase (SafeCut::command): 2, 3 = first-stage rows not all met
+  double cut_at = std::numeric_limits<double>::quiet_NaN();  ///< the clock read that cut the first solve (QpSolver::cut_read)
 };
 
 class SplitQp;

@@ -39,6 +39,9 @@ class DualActiveSetSolver final : public QpSolver {
   }
   /// Start each solve from the previous solution's active set (default on).
   void set_warm_start(bool on) { warm_start_ = on; }
+  double cut_read() const noexcept override {
+    return budget_.expired && budget_.have_read ? budget_.last_read : std::numeric_limits<double>::quiet_NaN();
+  }
   /// Solves to skip before the first periodic cold start (which bounds round-off drift every
   /// 100,000 warm solves, 100 s at 1 kHz); solvers that run side by side get different phases
   /// so that their cold starts fall on different control steps.

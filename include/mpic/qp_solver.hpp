@@ -142,6 +142,9 @@ class QpSolver {
   /// Optional: stop at `d` (see Deadline) from the next solve on, with QpStatus::kTimeLimit.
   /// Backends that cannot keep a deadline ignore it (the built-in solver keeps it).
   virtual void set_deadline(const Deadline& d) { (void)d; }
+  /// Optional: the deadline clock's reading that ended the last solve (kTimeLimit), so that the
+  /// caller can time what follows the cut without reading the clock again; NaN: unknown.
+  virtual double cut_read() const noexcept { return std::numeric_limits<double>::quiet_NaN(); }
   /// Optional: a new Hessian P of the same size (G stays), in place and without allocation
   /// (online impedance, MPIC::set_impedance). The built-in solver refactors P and re-imposes
   /// its last active set under the new P as the next warm start. Returns false when the backend

@@ -164,10 +164,12 @@ def _print_budget_loops(rows) -> None:
           "[us]: median, p99, max, and '>B+20' = updates past the budget + 20 us (the machine's interruptions "
           "included); CPU time of the thread in update() [us] (interruptions excluded): p99, p99.9, max, and "
           "'cpu over' = its max minus the budget. 'cut' budget = every solve cut at once: the cost of the cut "
-          "path alone, beside the full solve (budget none).")
+          "path alone, beside the full solve (budget none). 'least' = step by step the least CPU time over the "
+          "runs, p99.9 and max: on the 'cut' rows, whose steps are the same computation in every run, the "
+          "code's own cost without the machine's interruptions (elsewhere the runs' paths differ).")
     print(f"{'impedance':>9} {'backend':>8} {'budget':>6} {'cut':>10} {'shift':>5} {'safe':>5} {'relax':>5} "
           f"{'fb':>3} {'peak [m/s]':>12} | {'median':>6} {'p99':>6} {'max':>7} {'>B+20':>5} | {'cpu p99':>7} "
-          f"{'p99.9':>6} {'max':>6} {'cpu over':>8}")
+          f"{'p99.9':>6} {'max':>6} {'cpu over':>8} | {'least p99.9':>11} {'max':>6}")
     for r in rows:
         cut_path = r["backend"].endswith("_cut_path")
         budget = "cut" if cut_path else (f"{r['budget_us']:g}" if r["budget_us"] > 0 else "none")
@@ -181,7 +183,7 @@ def _print_budget_loops(rows) -> None:
         print(f"{r['impedance']:>9} {backend:>8} {budget:>6} {cut:>10} {r['shifted']:5d} {r['safe_cut']:5d} "
               f"{r['cut_relaxed']:5d} {r['fallback']:3d} {peak:>12} | {r['median_us']:6.1f} {r['p99_us']:6.1f} "
               f"{r['max_us']:7.0f} {n_over} | {r['cpu_p99_us']:7.1f} {r['cpu_p999_us']:6.1f} {r['cpu_max_us']:6.1f} "
-              f"{over}")
+              f"{over} | {r.get('least_p999_us', float('nan')):11.1f} {r.get('least_max_us', float('nan')):6.1f}")
 
 
 def main(argv=None) -> int:
