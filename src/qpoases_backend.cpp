@@ -66,7 +66,10 @@ QpResult QpOasesSolver::solve(const Eigen::VectorXd& q, const Eigen::VectorXd& l
   QpResult res;
   res.iterations = static_cast<int>(nwsr);
   if (rv == qpOASES::RET_MAX_NWSR_REACHED && limit && nwsr < settings_.max_iterations) {
-    // stopped by the time limit: the homotopy point reached is a valid hot start
+    // stopped by the time limit: the homotopy point reached is a valid hot start, after init()
+    // as well (the next call continues with hotstart(); starting init() over on every step
+    // would cut each one in the factorization, which costs more than the budget)
+    initialized_ = true;
     res.status = QpStatus::kTimeLimit;
     return res;
   }
