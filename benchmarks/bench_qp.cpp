@@ -296,11 +296,6 @@ int main(int argc, char** argv) {
       base.horizon = 20;
       base.factorization = factorization;
       print_loop(name, "dual_active_set", 0, budget_loop(sc, coupled, base, repeat, loop_steps));
-      {
-        mpic::MpicSettings w = base;
-        w.soft_speed_first = false;  // the speed rows weighed by w1 like the other soft rows (before)
-        print_loop(name, "dual_active_set_w1", 0, budget_loop(sc, coupled, w, repeat, loop_steps));
-      }
       for (double b : loop_budgets) {
         mpic::MpicSettings s = base;
         s.max_solve_time = b * 1e-6;
@@ -343,7 +338,6 @@ int main(int argc, char** argv) {
         mpic::MpicSettings base;
         base.dt = dt;
         base.horizon = H;
-        base.soft_speed_first = false;  // the QP qpOASES and the peers solve: speed rows weighed by w1
         mpic::MpicSettings ours = base;
         ours.factorization = factorization;
         if (budget_us > 0) ours.max_solve_time = budget_us * 1e-6;
