@@ -9,7 +9,8 @@ defaults), and prints the median, p99 and worst case of
 Python loop around it does not count), alternating the variants ``--repeat`` times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
 out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular zone act for
 most of the run), and the same waypoint under IC with its task speed filter (TV1)-(TV2) on
-top (variants: before / rows+obs / all+tv).
+top (variants: before / rows+obs / all+tv). The MPIC cases also run the defaults without the
+QP rows (JR1)-(JR4) ("-qprows"), to show those rows' own cost.
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ VARIANTS = {  # name -> arm_controller settings
     "before": {"joint_limits": False, "observer_gain": 0.0},   # the arm step without this work
     "rows": {"joint_limits": True, "observer_gain": 0.0},
     "rows+obs": {"joint_limits": True},                         # the defaults
+    "-qprows": {"joint_limit_rows": False},  # the defaults without the MPIC's QP rows (JR1)-(JR4)
 }
 #: the IC case: its task speed filter (TV1)-(TV2) on top (docs/theory.md 9)
 IC_VARIANTS = {
@@ -87,7 +89,8 @@ def main(argv=None) -> int:
                   f"{np.percentile(t, 99):8.2f} {t.max():8.1f}")
         if "rows" in med:
             print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
-                  f"(rows {med['rows'] - med['before']:+.2f} us)")
+                  f"(rows {med['rows'] - med['before']:+.2f} us; the QP rows JR1-JR4 "
+                  f"{med['rows+obs'] - med['-qprows']:+.2f} us)")
         else:
             print(f"{name:28s} median all+tv - before: {med['all+tv'] - med['before']:+.2f} us "
                   f"(rows+obs {med['rows+obs'] - med['before']:+.2f} us)")

@@ -149,7 +149,9 @@ void bind_arm(nb::module_& mod) {
       .value("JOINT_LIMIT", mpic::kArmFlagJointLimit, "a joint's braking-distance bound held nu back (ArmOutput.limit_joint)")
       .value("JOINT_VELOCITY_LIMIT", mpic::kArmFlagJointVelocityLimit, "a joint's velocity limit held nu back")
       .value("TASK_VELOCITY_LIMIT", mpic::kArmFlagTaskVelocityLimit,
-             "IC: the task speed bound (TV1-TV2, task_velocity_filter) held u back");
+             "IC: the task speed bound (TV1-TV2, task_velocity_filter) held u back")
+      .value("JOINT_LIMIT_ROWS", mpic::kArmFlagJointLimitRows,
+             "MPIC: the joint-limit rows (JR1-JR4) shrank the QP's task velocity box");
 
   // ------------------------------------------------------------------ ArmModel
   nb::class_<mpic::ArmModel>(mod, "ArmModel",
@@ -277,6 +279,15 @@ void bind_arm(nb::module_& mod) {
                    [](const mpic::ArmSettings& s) { return s.joint_limits.singular_damping_time; },
                    [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_damping_time = v; },
                    "[s] time constant of the damping of the joint motion in the singular zone")
+      .def_prop_rw("joint_limit_rows", [](const mpic::ArmSettings& s) { return s.joint_limits.qp_rows; },
+                   [](mpic::ArmSettings& s, bool v) { s.joint_limits.qp_rows = v; },
+                   "MPIC: the joint bounds also as rows of the QP's task velocity box (JR1-JR4, docs/theory.md)")
+      .def_prop_rw("joint_limit_filter", [](const mpic::ArmSettings& s) { return s.joint_limits.filter; },
+                   [](mpic::ArmSettings& s, bool v) { s.joint_limits.filter = v; },
+                   "the joint-limit filter (JL3) applied; False = the rows alone (tests)")
+      .def_prop_rw("joint_row_damping", [](const mpic::ArmSettings& s) { return s.joint_limits.row_damping; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.row_damping = v; },
+                   "[m] lambda of the rows' damped pseudo-inverse")
       .def_rw("task_velocity_filter", &mpic::ArmSettings::task_velocity_filter,
               "IC: keep the task speed bound (ArmController.task_velocity_limits) as a safety filter (TV1-TV2)")
       .def_rw("task_correction_acceleration", &mpic::ArmSettings::task_correction_acceleration,
@@ -515,6 +526,18 @@ void bind_arm(nb::module_& mod) {
           "(task_velocity_filter), +-inf = none")
       .def_prop_ro("task_velocity_filter_active",
                    [](const PyArmController& c) { return c.ctrl.task_velocity_filter_active(); })
+      .def_prop_ro("joint_limit_rows_active", [](const PyArmController& c) { return c.ctrl.joint_limit_rows_active(); },
+                   "MPIC: the joint-limit rows (JR1-JR4) are in use (joint_limit_rows on, a finite velocity bound)")
+      .def_prop_ro("joint_limit_rows",
+                   [](const PyArmController& c) {
+                     nb::dict d;
+                     d["velocity_min"] = Eigen::VectorXd(c.ctrl.joint_limit_rows_min());
+                     d["velocity_max"] = Eigen::VectorXd(c.ctrl.joint_limit_rows_max());
+                     d["pinv"] = Eigen::MatrixXd(c.ctrl.joint_limit_rows_pinv());
+                     return d;
+                   },
+                   "The rows of the last step (copies): the task velocity box given to the QP (JR3) and the "
+                   "damped J+ (JR1), n x 6.")
       .def_prop_ro("joint_limit_bounds",
                    [](const PyArmController& c) {
                      const mpic::JointLimitFilter& f = c.ctrl.joint_limit_filter();

@@ -56,6 +56,7 @@ enum ArmFlag : unsigned {
   kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
   kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
   kArmFlagTaskVelocityLimit = 1u << 24,   ///< IC: the task speed bound (TV1)–(TV2) held u back
+  kArmFlagJointLimitRows = 1u << 25,      ///< MPIC: the joint-limit rows (JR3) shrank the QP's task velocity box
 };
 
 /// What held the arm back in this episode (since construction or reset()): the first time of
@@ -294,6 +295,25 @@ class ArmController {
   TaskVelocityFilter tv_;
   Vector6d u_tv_ = Vector6d::Zero();
   Eigen::VectorXd nu_s_;
+  // MPIC: the joint-limit rows (JR1)–(JR4) in the QP's velocity box
+  bool jr_on_ = false;
+  int jr_joint_ = -1;                          // the first joint whose range shrank the box
+  Limits jr_lim_;                              // the MPIC's limits, velocity box rewritten per tick
+  Vector6d jr_lo0_ = Vector6d::Zero(), jr_hi0_ = Vector6d::Zero();  // the box of the setup
+  Eigen::Matrix<bool, 6, 1> jr_axis_;          // axes with rows (a finite bound at setup)
+  Eigen::Matrix<double, Eigen::Dynamic, 6> jr_P_;  // damped J⁺ (n × 6)
+  Eigen::Matrix<double, 6, Eigen::Dynamic> jr_X_;  // (JJᵀ + λ²I)⁻¹ J
+  Eigen::LLT<Eigen::Matrix<double, 6, 6>> jr_llt_;
+  bool joint_limit_rows(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, const Vector6d& v) noexcept;
+
+ public:
+  /// MPIC: the joint-limit rows are in use (JointLimitSettings::qp_rows, a finite velocity bound).
+  bool joint_limit_rows_active() const { return jr_on_; }
+  /// The task velocity box the rows gave the QP at the last step [m/s; rad/s].
+  const Eigen::VectorXd& joint_limit_rows_min() const { return jr_lim_.velocity_min; }
+  const Eigen::VectorXd& joint_limit_rows_max() const { return jr_lim_.velocity_max; }
+  /// The damped J⁺ of the rows at the last step (n × 6).
+  const Eigen::Matrix<double, Eigen::Dynamic, 6>& joint_limit_rows_pinv() const { return jr_P_; }
 };
 
 }  // namespace mpic

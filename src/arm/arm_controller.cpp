@@ -151,6 +151,22 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
   jl_ = JointLimitFilter(model_.position_lower(), model_.position_upper(), model_.velocity_limits(),
                          settings_.joint_limits, settings_.dt);
   nu_post_ = tau_post_ = nu_f_ = nu_reg_ = tau_m_ = nu_s_ = Eigen::VectorXd::Zero(n_);
+  // MPIC: the joint-limit rows (JR1)–(JR4) on the axes whose velocity box is finite
+  jr_axis_.setConstant(false);
+  if (mpic_ && jl_.enabled() && settings_.joint_limits.qp_rows) {
+    const Limits& L = mpic_->limits();
+    for (int a = 0; a < 6; ++a) {
+      jr_lo0_[a] = L.velocity_min[a];
+      jr_hi0_[a] = L.velocity_max[a];
+      jr_axis_[a] = std::isfinite(jr_lo0_[a]) && std::isfinite(jr_hi0_[a]) && jr_lo0_[a] <= 0.0 && jr_hi0_[a] >= 0.0;
+    }
+    jr_on_ = jr_axis_.any();
+    if (jr_on_) {
+      jr_lim_ = L;
+      jr_P_.setZero(n_, 6);
+      jr_X_.setZero(6, n_);
+    }
+  }
   if (settings_.observer_gain > 0.0) obs_ = MomentumObserver(n_, settings_.observer_gain, settings_.dt);
   alpha_v_ = settings_.velocity_cutoff > 0.0 ? 1.0 - std::exp(-2.0 * M_PI * settings_.velocity_cutoff * settings_.dt)
                                              : 1.0;
@@ -399,6 +415,75 @@ void ArmController::impedance_law(const ArmInput& in, ArmOutput& out) noexcept {
   out.solve_time = seconds_since(t0);
 }
 
+// MPIC: the joint-limit rows (JR1)–(JR4). The joint bounds (JL1) of the next tick, mapped
+// through the damped J⁺ into the largest inner box of the setup's velocity box: every ṗ in the
+// box gives q̇ = J⁺ ṗ within (JL1). The MPIC's velocity rows take that box (in place, no
+// allocation). Returns true when the box is smaller than the setup's.
+bool ArmController::joint_limit_rows(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, const Vector6d& v) noexcept {
+  jl_.bounds(q, dq);
+  const double lam = settings_.joint_limits.row_damping;
+  Eigen::Matrix<double, 6, 6> A;
+  A.noalias() = dyn_.J * dyn_.J.transpose();
+  A.diagonal().array() += lam * lam;
+  jr_llt_.compute(A);
+  jr_X_ = dyn_.J;
+  jr_llt_.solveInPlace(jr_X_);   // (JJᵀ + λ²I)⁻¹ J
+  jr_P_ = jr_X_.transpose();     // J⁺ = Jᵀ (JJᵀ + λ²I)⁻¹                                   (JR1)
+  Vector6d lo = Vector6d::Zero(), hi = Vector6d::Zero();  // the axes without rows: 0, unused
+  for (int a = 0; a < 6; ++a)
+    if (jr_axis_[a]) lo[a] = jr_lo0_[a], hi[a] = jr_hi0_[a];
+  jr_joint_ = -1;
+  const Eigen::VectorXd& vlo = jl_.v_min();
+  const Eigen::VectorXd& vhi = jl_.v_max();
+  bool shrunk = false;
+  for (int i = 0; i < n_; ++i) {
+    // (JR2): the row's extremes over the box, the axes without rows at their current speed
+    double rest = 0.0, cp = 0.0, cm = 0.0;
+    for (int a = 0; a < 6; ++a) {
+      const double p = jr_P_(i, a);
+      if (!jr_axis_[a]) {
+        rest += p * v[a];
+      } else if (p > 0.0) {
+        cp += p * hi[a], cm += p * lo[a];
+      } else {
+        cp += p * lo[a], cm += p * hi[a];
+      }
+    }
+    // (JR3): the sides that reach the bound scaled onto it (0 in the box: a joint beyond its
+    // bound stops moving toward it; the filter brings it back)
+    const double bh = std::max(0.0, vhi[i] - rest), bl = std::min(0.0, vlo[i] - rest);
+    const double vl = jl_.velocity()[i];
+    if (cp > bh) {
+      if (jr_joint_ < 0 && vhi[i] < vl) jr_joint_ = i;  // its range (the braking bound), not its speed
+      const double f = bh / cp;
+      for (int a = 0; a < 6; ++a)
+        if (jr_axis_[a]) (jr_P_(i, a) > 0.0 ? hi[a] : lo[a]) *= f;
+      shrunk = true;
+    }
+    if (cm < bl) {
+      if (jr_joint_ < 0 && vlo[i] > -vl) jr_joint_ = i;
+      const double f = bl / cm;
+      for (int a = 0; a < 6; ++a)
+        if (jr_axis_[a]) (jr_P_(i, a) > 0.0 ? lo[a] : hi[a]) *= f;
+      shrunk = true;
+    }
+  }
+  if (!lo.allFinite() || !hi.allFinite()) {  // a non-finite J or bound: the setup's box
+    for (int a = 0; a < 6; ++a)
+      if (jr_axis_[a]) lo[a] = jr_lo0_[a], hi[a] = jr_hi0_[a];
+    shrunk = false;
+    jr_joint_ = -1;
+  }
+  for (int a = 0; a < 6; ++a)
+    if (jr_axis_[a]) jr_lim_.velocity_min[a] = lo[a], jr_lim_.velocity_max[a] = hi[a];
+  try {
+    mpic_->set_limits(jr_lim_);  // (JR4): the same rows, new values (no allocation)
+  } catch (...) {
+    return false;
+  }
+  return shrunk;
+}
+
 // 5. the torque law (eqs. 1–4), friction and the nullspace posture; the joint-limit rows
 // (JL1)–(JL3) on the joint acceleration ν (+ the posture's share M⁻¹ Nᵀ τ₀).
 bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, ArmOutput& out) noexcept {
@@ -438,7 +523,7 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
       nu_reg_ = nu_f_ - out.nu;  // the posture's share, and the hidden motion damped
       nu_reg_ -= dq / js.singular_damping_time;
       filtered = jl_.solve(dyn_.J, a, nu_f_, rho, nu_reg_);
-    } else {
+    } else if (js.filter) {
       filtered = jl_.apply(dyn_.J, a, nu_f_);
     }
     if (filtered) {
@@ -650,6 +735,7 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     out.p.tail<3>() = pinocchio::log3(dyn_.rotation * R_ref_.transpose());
     out.v.noalias() = dyn_.J * dq_;                       //    ṗ = J q̇
     observe(out);                                         //    the external torque (OB2)
+    if (jr_on_ && joint_limit_rows(q_, dq_, out.v)) out.flags |= kArmFlagJointLimitRows;  // (JR1)–(JR4)
     impedance_law(in, out);                               // 4. u
     if (!out.u.allFinite()) {  // ±inf too: the rows below must not turn it into a finite command
       out.flags |= kArmFlagCommandNonFinite;
@@ -657,6 +743,10 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
     } else if (!torque_law(q_, dq_, out)) {               // 5. τ
       out.flags |= kArmFlagTorqueNonFinite;
       brake_now = true;
+    }
+    if ((out.flags & kArmFlagJointLimitRows) && jr_joint_ >= 0 && !(out.flags & kArmFlagJointLimit)) {
+      out.flags |= kArmFlagJointLimit;  // the rows hold a joint at its range (the filter did not need to)
+      out.limit_joint = jr_joint_;
     }
     if (out.flags & (kArmFlagWrenchInvalid | kArmFlagReferenceInvalid)) out.status = Status::kInvalidInput;
   }

@@ -30,6 +30,7 @@ void JointLimitSettings::validate() const {
   check("regularization [-]", regularization, true);
   check("singular_value_threshold [m]", singular_value_threshold, false);
   check("singular_damping_time [s]", singular_damping_time, true);
+  check("row_damping [m]", row_damping, true);
 }
 
 JointLimitFilter::JointLimitFilter(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,

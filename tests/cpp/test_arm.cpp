@@ -223,6 +223,8 @@ struct ReachRun {
   double closest = 1e9;  // [rad] to the model's range
   double peak_speed = 0.0;  // [rad/s] / the velocity limit
   bool limit_flag = false;
+  bool rows_flag = false;
+  double peak_task = 0.0;  // [m/s] the largest |ṗ| of a translational axis
 };
 
 ReachRun reach_out(mpic::ArmController& ctl, const Eigen::Vector3d& target, int steps) {
@@ -256,6 +258,8 @@ ReachRun reach_out(mpic::ArmController& ctl, const Eigen::Vector3d& target, int 
       r.allocs += t.count();
     }
     if (out.flags & (mpic::kArmFlagJointLimit | mpic::kArmFlagJointVelocityLimit)) r.limit_flag = true;
+    if (out.flags & mpic::kArmFlagJointLimitRows) r.rows_flag = true;
+    r.peak_task = std::max(r.peak_task, out.v.head<3>().cwiseAbs().maxCoeff());
     for (int sub = 0; sub < 4; ++sub) {
       pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
                      Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
@@ -291,6 +295,38 @@ TEST(ArmJointLimits, OutOfReachUnderIcAndMpicKeepsTheRanges) {
       const ReachRun w = reach_out(raw, target, 3000);
       EXPECT_TRUE(w.closest < s.joint_limits.position_margin - 0.0175 || w.peak_speed > 1.0)
           << "without the rows the case must leave them (kind " << kind << ")";
+    }
+  }
+}
+
+// The MPIC's joint-limit rows (JR1)-(JR4) alone (the filter JL3 off) on the same closed loop,
+// with a task speed bound of 0.15 m/s per axis: no allocation (the rows are rewritten in place
+// every tick), no joint within 1 deg of its range, the bound held to 5 %. Without the rows (and
+// the filter) the same cases leave the ranges.
+TEST(ArmJointLimits, MpicQpRowsAloneKeepTheRangesOutOfReach) {
+  const Eigen::Vector3d targets[] = {{1.0, 0.0, -0.45}, {0.0, 1.2, 0.0}, {-0.2, 0.0, 1.0}};
+  mpic::Limits lim(6);
+  for (int a = 0; a < 3; ++a) lim.velocity_min[a] = -0.15, lim.velocity_max[a] = 0.15;
+  for (const auto& target : targets) {
+    for (int rows = 1; rows >= 0; --rows) {
+      mpic::MPIC mp(mpic_test::paper_impedance(), lim);
+      mpic::ArmSettings s;
+      s.joint_limits.filter = false;
+      s.joint_limits.qp_rows = rows == 1;
+      mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s, &mp);
+      EXPECT_EQ(ctl.joint_limit_rows_active(), rows == 1);
+      ctl.set_posture(Eigen::VectorXd(), Eigen::VectorXd::Constant(7, 10.0), Eigen::VectorXd::Constant(7, 4.0));
+      const ReachRun r = reach_out(ctl, target, 3000);
+      EXPECT_EQ(r.allocs, 0);
+      if (rows) {
+        EXPECT_TRUE(r.rows_flag) << "target " << target.transpose();
+        EXPECT_GT(r.closest, 0.0175) << "target " << target.transpose();
+        EXPECT_LE(r.peak_task, 1.05 * 0.15) << "target " << target.transpose();
+        EXPECT_LE(r.peak_speed, 1.0) << "target " << target.transpose();
+      } else {
+        EXPECT_FALSE(r.rows_flag);
+        EXPECT_TRUE(r.closest < 0.0175 || r.peak_task > 1.05 * 0.15) << "without rows the case must leave them";
+      }
     }
   }
 }

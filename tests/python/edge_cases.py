@@ -23,7 +23,7 @@ CASES = {
 }
 
 
-def task(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0, move=3.0):
+def task(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0, move=3.0, filter=True, qp_rows=True):
     doc = {
         "name": "out_of_reach", "duration": duration,
         "robot": {"model": robot},
@@ -33,13 +33,17 @@ def task(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0, move
         "scene": {"table": False},
         "arm_controller": {"joint_limits": bool(rows)},
     }
+    if not filter:    # the joint-limit filter (JL3) off: the MPIC's QP rows (JR1)-(JR4) alone
+        doc["arm_controller"]["joint_limit_filter"] = False
+    if not qp_rows:   # the QP rows off: the filter alone
+        doc["arm_controller"]["joint_limit_rows"] = False
     if controller == "ic":  # the IC keeps the same bound through its safety filter (TV1)-(TV2)
         doc["arm_controller"]["task_velocity_filter"] = bool(rows)
     return C.parse_task(doc)
 
 
-def measure(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0):
-    sim = task(point, controller, rows, robot, duration).make_simulation()
+def measure(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0, filter=True, qp_rows=True):
+    sim = task(point, controller, rows, robot, duration, filter=filter, qp_rows=qp_rows).make_simulation()
     log = sim.run()
     q = log.block("q")
     v = log.block("v")[:, :3]
@@ -63,12 +67,16 @@ def measure(point, controller="mpic", rows=True, robot="iiwa14", duration=8.0):
 
 def main(argv=None) -> int:
     rows = []
+    # (controller, joint limits on, filter (JL3), MPIC QP rows (JR1)-(JR4), label)
+    variants = [("mpic", False, True, True, "off"), ("mpic", True, True, True, "on "),
+                ("mpic", True, False, True, "QP rows only"), ("mpic", True, True, False, "filter only"),
+                ("ic", False, True, True, "off"), ("ic", True, True, True, "on ")]
     for name, point in CASES.items():
-        for ctrl in ("mpic", "ic"):
-            for on in (False, True):
-                m = measure(point, ctrl, on)
+        for ctrl, on, filt, qpr, label in variants:
+            if True:
+                m = measure(point, ctrl, on, filter=filt, qp_rows=qpr)
                 rows.append((name, ctrl, on, m))
-                print(f"{name:14s} {ctrl:4s} rows {'on ' if on else 'off'}: peak |v| {m['peak_speed']:.3f} m/s"
+                print(f"{name:14s} {ctrl:4s} rows {label}: peak |v| {m['peak_speed']:.3f} m/s"
                       f" (bound {BOUND:.2f}); closest joint "
                       f"{m['closest_joint']} at {m['closest_deg']:.2f} deg of its range; last 0.5 s: speed <= "
                       f"{m['final_speed'] * 1e3:.1f} mm/s, drift {m['final_drift'] * 1e3:.1f} mm, "

@@ -47,6 +47,14 @@ struct JointLimitSettings {
   /// least squares that also damps the joint motion the task cannot see. 0 = off.
   double singular_value_threshold = 0.05;
   double singular_damping_time = 0.1;  ///< [s] T_s
+  /// MPIC: the joint bounds (JL1) also as rows of the QP, the task velocity box of the axes
+  /// with a finite bound shrunk each tick to the largest box whose image under the damped J⁺
+  /// keeps (JL1) (docs/theory.md §9, (JR1)–(JR4)). Needs a finite velocity bound on the axis.
+  bool qp_rows = true;
+  /// false: the filter (JL3) is not applied (the rows alone; for tests and comparisons). The
+  /// bounds (JL1) are still computed for the rows.
+  bool filter = true;
+  double row_damping = 0.01;          ///< λ of the rows' J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹ [m]
   void validate() const;              ///< throws std::invalid_argument naming the field
 };
 
