@@ -3,7 +3,7 @@ arm controller hands the QP each tick, against oracles: the box's vertices mappe
 independently computed damped J+ (Pinocchio's Jacobian) keep the joint bounds (JL1); a
 brute-force kinematic rollout of the joint motion under adversarial task velocities from the
 box keeps every joint in its range; the out-of-reach cases of the simulated iiwa 14 with the
-filter (JL3) off keep the ranges and the speed bound by the rows alone."""
+filter (JL3) off keep the ranges and the speed bound."""
 from __future__ import annotations
 
 import itertools
@@ -134,14 +134,16 @@ def test_rollout_of_the_joint_motion_under_adversarial_box_velocities_keeps_the_
 
 
 @pytest.mark.parametrize("case", list(edge_cases.CASES))
-def test_out_of_reach_cases_hold_by_the_rows_alone(case):
+def test_out_of_reach_cases_hold_with_the_filter_off(case):
     """The issue's out-of-reach waypoints with the filter (JL3) off: no joint within 1 deg of
-    its range (MuJoCo's range) and the speed bound held to 5 % by the QP rows alone; with the
-    rows also off the same case leaves the range."""
+    its range (MuJoCo's range), the speed bound held to 5 %, the tool at rest. The singular
+    zone's least squares (which keeps the box JL2) still acts: these two cases do not separate
+    the rows from it (docs/safety-edges.md); the rollout test above does."""
     m = edge_cases.measure(edge_cases.CASES[case], "mpic", True, filter=False)
     assert m["peak_speed"] <= 1.05 * edge_cases.BOUND, m
     assert m["closest_deg"] >= 1.0, m
-    assert any("at its limit from t = " in s for s in m["messages"]), m
+    assert any("at its limit from t = " in s or "singular pose from t = " in s for s in m["messages"]), m
+    assert m["final_speed"] < 0.01 and m["final_drift"] < 0.005, m   # the tool stopped
 
 
 def test_rows_off_by_setting_or_without_a_finite_speed_bound():
