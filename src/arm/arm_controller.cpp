@@ -474,6 +474,10 @@ bool ArmController::joint_limit_rows(const Eigen::VectorXd& q, const Eigen::Vect
     shrunk = false;
     jr_joint_ = -1;
   }
+  bool same = true;  // the box of the last write: nothing to tell the QP
+  for (int a = 0; a < 6; ++a)
+    if (jr_axis_[a]) same &= jr_lim_.velocity_min[a] == lo[a] && jr_lim_.velocity_max[a] == hi[a];
+  if (same) return shrunk;
   for (int a = 0; a < 6; ++a)
     if (jr_axis_[a]) jr_lim_.velocity_min[a] = lo[a], jr_lim_.velocity_max[a] = hi[a];
   try {
