@@ -284,7 +284,7 @@ void bind_arm(nb::module_& mod) {
                    "MPIC: the joint bounds also as rows of the QP's task velocity box (JR1-JR4, docs/theory.md)")
       .def_prop_rw("joint_limit_filter", [](const mpic::ArmSettings& s) { return s.joint_limits.filter; },
                    [](mpic::ArmSettings& s, bool v) { s.joint_limits.filter = v; },
-                   "the joint-limit filter (JL3) applied; False = the rows alone (tests)")
+                   "the joint-limit filter (JL3) applied; False = the rows and the singular zone only (tests)")
       .def_prop_rw("joint_row_damping", [](const mpic::ArmSettings& s) { return s.joint_limits.row_damping; },
                    [](mpic::ArmSettings& s, double v) { s.joint_limits.row_damping = v; },
                    "[m] lambda of the rows' damped pseudo-inverse")

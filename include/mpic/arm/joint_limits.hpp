@@ -51,8 +51,8 @@ struct JointLimitSettings {
   /// with a finite bound shrunk each tick to the largest box whose image under the damped J⁺
   /// keeps (JL1) (docs/theory.md §9, (JR1)–(JR4)). Needs a finite velocity bound on the axis.
   bool qp_rows = true;
-  /// false: the filter (JL3) is not applied (the rows alone; for tests and comparisons). The
-  /// bounds (JL1) are still computed for the rows.
+  /// false: the filter (JL3) is not applied outside the singular zone (the rows and the
+  /// singular zone's least squares only; for tests). The bounds (JL1) are still computed.
   bool filter = true;
   double row_damping = 0.01;          ///< λ of the rows' J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹ [m]
   void validate() const;              ///< throws std::invalid_argument naming the field
