@@ -56,7 +56,7 @@ enum ArmFlag : unsigned {
   kArmFlagJointLimit = 1u << 14,      ///< a joint's braking-distance bound (JL1) held ν back (ArmOutput::limit_joint)
   kArmFlagJointVelocityLimit = 1u << 15,  ///< a joint's velocity limit (JL1) held ν back
   kArmFlagTaskVelocityLimit = 1u << 24,   ///< IC: the task speed bound (TV1)–(TV2) held u back
-  kArmFlagJointLimitRows = 1u << 25,      ///< MPIC: the joint-limit rows (JR3) shrank the QP's task velocity box
+  kArmFlagJointLimitRows = 1u << 27,      ///< MPIC: the joint-limit rows (JR3) shrank the QP's task velocity box
 };
 
 /// What held the arm back in this episode (since construction or reset()): the first time of
