@@ -9,7 +9,8 @@ the collision and model-mismatch detection (the defaults, "+detect"), and prints
 Python loop around it does not count), alternating the variants ``--repeat`` times. Cases: examples/circle.yaml (the rows never act: their cost when idle), and the
 out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular zone act for
 most of the run), and the same waypoint under IC with its task speed filter (TV1)-(TV2) on
-top (variants: before / rows+obs / all+tv).
+top (variants: before / rows+obs / all+tv). The MPIC cases also run the defaults without the
+QP rows (JR1)-(JR4) ("-qprows"), to show those rows' own cost.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ VARIANTS = {  # name -> arm_controller settings
     "rows": {"joint_limits": True, "observer_gain": 0.0},
     "rows+obs": {"joint_limits": True, "collision_detection": False, "mismatch_detection": False},
     "+detect": {"joint_limits": True},                          # the defaults: + collision / mismatch detection
+    "-qprows": {"joint_limit_rows": False},  # the defaults without the MPIC's QP rows (JR1)-(JR4)
 }
 #: the IC case: its task speed filter (TV1)-(TV2) on top (docs/theory.md 9)
 IC_VARIANTS = {
@@ -91,7 +93,8 @@ def main(argv=None) -> int:
             print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
                   f"(rows {med['rows'] - med['before']:+.2f} us); +detect - before: "
                   f"{med['+detect'] - med['before']:+.2f} us, +detect - rows+obs: "
-                  f"{med['+detect'] - med['rows+obs']:+.2f} us")
+                  f"{med['+detect'] - med['rows+obs']:+.2f} us; the QP rows JR1-JR4 "
+                  f"{med['+detect'] - med['-qprows']:+.2f} us")
         else:
             print(f"{name:28s} median all+tv - before: {med['all+tv'] - med['before']:+.2f} us "
                   f"(rows+obs {med['rows+obs'] - med['before']:+.2f} us)")

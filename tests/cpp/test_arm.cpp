@@ -223,6 +223,8 @@ struct ReachRun {
   double closest = 1e9;  // [rad] to the model's range
   double peak_speed = 0.0;  // [rad/s] / the velocity limit
   bool limit_flag = false;
+  bool rows_flag = false;
+  double peak_task = 0.0;  // [m/s] the largest |ṗ| of a translational axis
 };
 
 ReachRun reach_out(mpic::ArmController& ctl, const Eigen::Vector3d& target, int steps) {
@@ -256,6 +258,8 @@ ReachRun reach_out(mpic::ArmController& ctl, const Eigen::Vector3d& target, int 
       r.allocs += t.count();
     }
     if (out.flags & (mpic::kArmFlagJointLimit | mpic::kArmFlagJointVelocityLimit)) r.limit_flag = true;
+    if (out.flags & mpic::kArmFlagJointLimitRows) r.rows_flag = true;
+    r.peak_task = std::max(r.peak_task, out.v.head<3>().cwiseAbs().maxCoeff());
     for (int sub = 0; sub < 4; ++sub) {
       pinocchio::aba(pm, pd, Eigen::Ref<const Eigen::VectorXd>(q), Eigen::Ref<const Eigen::VectorXd>(dq),
                      Eigen::Ref<const Eigen::VectorXd>(out.tau), pinocchio::Convention::LOCAL);
@@ -292,6 +296,36 @@ TEST(ArmJointLimits, OutOfReachUnderIcAndMpicKeepsTheRanges) {
       EXPECT_TRUE(w.closest < s.joint_limits.position_margin - 0.0175 || w.peak_speed > 1.0)
           << "without the rows the case must leave them (kind " << kind << ")";
     }
+  }
+}
+
+// The MPIC's joint-limit rows (JR1)-(JR4) with the filter (JL3) off (the singular zone's least
+// squares still acts) on the same closed loop, with a task speed bound of 0.15 m/s per axis: no
+// allocation (the rows are rewritten in place every tick), no joint within 1 deg of its range,
+// the task speed bound held to 5 %, the joint speeds within 5 % of their limits (measured 1.008
+// of the limit: the rows bound the task part J+ p' of q', not the posture's nullspace share).
+TEST(ArmJointLimits, MpicQpRowsWithoutTheFilterKeepTheRangesOutOfReach) {
+  const Eigen::Vector3d targets[] = {{1.0, 0.0, -0.45}, {0.0, 1.2, 0.0}, {-0.2, 0.0, 1.0}};
+  mpic::Limits lim(6);
+  for (int a = 0; a < 3; ++a) lim.velocity_min[a] = -0.15, lim.velocity_max[a] = 0.15;
+  for (const auto& target : targets) {
+    mpic::MPIC mp(mpic_test::paper_impedance(), lim);
+    mpic::ArmSettings s;
+    s.joint_limits.filter = false;
+    mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s, &mp);
+    EXPECT_TRUE(ctl.joint_limit_rows_active());
+    ctl.set_posture(Eigen::VectorXd(), Eigen::VectorXd::Constant(7, 10.0), Eigen::VectorXd::Constant(7, 4.0));
+    const ReachRun r = reach_out(ctl, target, 3000);
+    EXPECT_EQ(r.allocs, 0);
+    EXPECT_TRUE(r.rows_flag) << "target " << target.transpose();
+    EXPECT_GT(r.closest, 0.0175) << "target " << target.transpose();
+    EXPECT_LE(r.peak_task, 1.05 * 0.15) << "target " << target.transpose();
+    EXPECT_LE(r.peak_speed, 1.05) << "target " << target.transpose();
+    mpic::MPIC mp_off(mpic_test::paper_impedance(), lim);
+    mpic::ArmSettings off = s;
+    off.joint_limits.qp_rows = false;
+    mpic::ArmController no_rows(iiwa(), mpic_test::paper_impedance(), off, &mp_off);
+    EXPECT_FALSE(no_rows.joint_limit_rows_active());
   }
 }
 
