@@ -30,6 +30,10 @@ def controller(rows=True, **kw):
     lim.velocity_max = [BOUND] * 3 + [np.inf] * 3
     mp = mpic.MPIC(IMP, dt=DT, horizon=5, limits=lim)
     arm = mpic.ArmModel(str(IIWA14_XML), "tip")
+    # these tests move the joints kinematically (no torque makes the motion): the observer would
+    # read it as a contact on a link and brake, so the collision / mismatch detection is off
+    kw.setdefault("collision_detection", False)
+    kw.setdefault("mismatch_detection", False)
     return arm, mpic.ArmController(arm, IMP, dt=DT, controller=mp, joint_limit_rows=rows, **kw)
 
 
