@@ -9,6 +9,7 @@
 
 #include <mpic/mpic.hpp>
 #include <mpic/energy_tank.hpp>
+#include <mpic/log_columns.hpp>
 
 #include <cstring>
 #include <limits>
@@ -604,6 +605,15 @@ NB_MODULE(_core, mod) {
       "max_iterations"_a = 1000, "factorization"_a = "null_space",
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
       "P z + q = y[:n] + G' y[n:]. factorization: the built-in solver's QpFactorization.");
+  {  // the log's column map (mpic/log_columns.hpp): mpic.logs.log builds COLUMNS from it
+    nb::list groups;
+    for (const mpic::logcols::ColumnGroup& g : mpic::logcols::kGroups) {
+      nb::list names;
+      for (int i = 0; i < g.width; ++i) names.append(g.names[i]);
+      groups.append(nb::make_tuple(g.key, nb::tuple(names)));
+    }
+    mod.attr("LOG_COLUMN_GROUPS") = nb::tuple(groups);
+  }
   bind_fri(mod);  // bindings/fri.cpp
 #ifdef MPIC_WITH_ARM
   bind_arm(mod);  // bindings/arm.cpp

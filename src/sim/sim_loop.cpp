@@ -1,5 +1,7 @@
 #include "sim_loop.hpp"
 
+#include <mpic/log_columns.hpp>
+
 #include <cstring>
 #include <limits>
 #include <stdexcept>
@@ -16,8 +18,9 @@ SimLoop::SimLoop(const LoopSettings& s, ArmController* arm, ArmInput* in, ArmOut
   if (m->nu < n_) throw std::invalid_argument("the MuJoCo model has " + std::to_string(m->nu) +
                                               " actuators, the arm " + std::to_string(n_) + " joints");
   if (sensors->dof() != n_) throw std::invalid_argument("sensors: joint count differs from the arm's");
-  const int need = std::max({40, s.col_q + n_, s.col_dq + n_, s.col_tau + n_, s.col_flags + 1, s.col_ctrl_flags + 1});
-  if (s.col_q < 40 || s.col_dq < 40 || s.col_tau < 40 || s.columns < need)
+  constexpr int kTask = logcols::kTaskColumns;
+  const int need = std::max({kTask, s.col_q + n_, s.col_dq + n_, s.col_tau + n_, s.col_flags + 1, s.col_ctrl_flags + 1});
+  if (s.col_q < kTask || s.col_dq < kTask || s.col_tau < kTask || s.columns < need)
     throw std::invalid_argument("columns: the log layout does not hold the task and joint columns");
   if (in->p_ref.rows() != H_ || out->tau.size() != n_) throw std::invalid_argument("in/out: not the arm's");
 }
@@ -92,24 +95,25 @@ void SimLoop::physics() noexcept {
 void SimLoop::log(long k, double* row, const double* pr, const double* vr, const double* ar) const noexcept {
   const ArmOutput& o = *out_;
   const Measurement& me = sensors_->last();
-  row[0] = static_cast<double>(k) * s_.dt;
+  namespace c = logcols;
+  row[c::kT] = static_cast<double>(k) * s_.dt;
   for (int j = 0; j < 3; ++j) {
-    row[1 + j] = o.p[j];
-    row[4 + j] = o.v[j];
-    row[7 + j] = a_[j];
-    row[10 + j] = o.u[j];
-    row[13 + j] = me.f[j];
-    row[16 + j] = pr[j];
-    row[19 + j] = vr[j];
-    row[22 + j] = ar[j];
-    row[28 + j] = o.p[3 + j];
-    row[31 + j] = o.v[3 + j];
-    row[34 + j] = o.u[3 + j];
-    row[37 + j] = me.f[3 + j];
+    row[c::kP + j] = o.p[j];
+    row[c::kV + j] = o.v[j];
+    row[c::kA + j] = a_[j];
+    row[c::kU + j] = o.u[j];
+    row[c::kF + j] = me.f[j];
+    row[c::kPRef + j] = pr[j];
+    row[c::kVRef + j] = vr[j];
+    row[c::kARef + j] = ar[j];
+    row[c::kO + j] = o.p[3 + j];
+    row[c::kW + j] = o.v[3 + j];
+    row[c::kURot + j] = o.u[3 + j];
+    row[c::kM + j] = me.f[3 + j];
   }
-  row[25] = status_;
-  row[26] = o.slack;
-  row[27] = o.solve_time;
+  row[c::kStatus] = status_;
+  row[c::kSlack] = o.slack;
+  row[c::kSolveTime] = o.solve_time;
   for (int i = 0; i < n_; ++i) {
     row[s_.col_q + i] = me.q[i];
     row[s_.col_dq + i] = me.dq[i];

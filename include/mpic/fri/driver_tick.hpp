@@ -18,6 +18,7 @@
 #include "mpic/arm_controller.hpp"
 #include "mpic/fri/client.hpp"
 #include "mpic/fri/link.hpp"
+#include "mpic/log_columns.hpp"
 
 #include <cstdint>
 
@@ -39,12 +40,15 @@ enum class TickWrench : int {
   kNone = 1,            ///< zero
 };
 
-/// The record of a stepped tick, in the order of the log's first 40 columns (mpic simulate's
-/// layout) and then the joint columns and the FRI columns.
+/// The record of a stepped tick: the log's task columns (mpic/log_columns.hpp, mpic simulate's
+/// layout), then the joint columns and the FRI columns.
 namespace rec {
-constexpr int kT = 0, kPos = 1, kVel = 4, kAcc = 7, kU = 10, kF = 13, kPRef = 16, kVRef = 19, kARef = 22,
-              kStatus = 25, kSlack = 26, kSolveTime = 27, kRot = 28, kVRot = 31, kURot = 34, kFRot = 37,
-              kQ = 40, kDq = 47, kTau = 54, kCompute = 61, kState = 62, kQuality = 63, kSize = 64;
+namespace c = logcols;
+constexpr int kT = c::kT, kPos = c::kP, kVel = c::kV, kAcc = c::kA, kU = c::kU, kF = c::kF, kPRef = c::kPRef,
+              kVRef = c::kVRef, kARef = c::kARef, kStatus = c::kStatus, kSlack = c::kSlack,
+              kSolveTime = c::kSolveTime, kRot = c::kO, kVRot = c::kW, kURot = c::kURot, kFRot = c::kM,
+              kQ = c::kTaskColumns, kDq = kQ + 7, kTau = kDq + 7, kCompute = kTau + 7, kState = kCompute + 1,
+              kQuality = kState + 1, kSize = kQuality + 1;
 }
 
 struct TickStatus {

@@ -538,6 +538,7 @@ class FrankaDriver(Driver):
 
     def _loop(self, duration: float, log: SimLog, stats: RunStats) -> None:
         LQ, LDQ, LTAU, LC = log.Q, log.DQ, log.TAU, log.index["compute_time"]
+        L = SimLog                                       # the task slices (class constants)
         vi = self.variable_impedance
         if vi is not None:
             i0 = log.index[IMPEDANCE_COLUMNS[0]]
@@ -580,13 +581,13 @@ class FrankaDriver(Driver):
             self.last_p = p
             a = np.zeros(6) if v_last is None or period <= 0 else (v - v_last) / period
             v_last = v
-            row = log.next_row()
-            row[0] = t
-            row[1:4], row[4:7], row[7:10], row[10:13], row[13:16] = p[:3], v[:3], a[:3], u[:3], f[:3]
-            row[16:19], row[19:22], row[22:25] = P[0, :3], V[0, :3], A[0, :3]
+            row = log.next_row()                        # the column map (mpic.logs.columns)
+            row[L.T] = t
+            row[L.P], row[L.V], row[L.A], row[L.U], row[L.F] = p[:3], v[:3], a[:3], u[:3], f[:3]
+            row[L.PR], row[L.VR], row[L.AR] = P[0, :3], V[0, :3], A[0, :3]
             status = float(STATUS_BRAKE) if out.flags & A_BRAKE else float(out.status.value)
-            row[25], row[26], row[27] = status, out.slack, out.solve_time
-            row[28:31], row[31:34], row[34:37], row[37:40] = p[3:], v[3:], u[3:], f[3:]
+            row[L.STATUS], row[L.SLACK], row[L.SOLVE_TIME] = status, out.slack, out.solve_time
+            row[L.O], row[L.W], row[L.UR], row[L.M] = p[3:], v[3:], u[3:], f[3:]
             row[LQ], row[LDQ], row[LTAU] = q, dq, tau
             row[LC] = compute
             if vi is not None:

@@ -75,7 +75,7 @@ from mpic import _core
 from mpic.assets import IIWA14_XML, TIP_SITE, TORQUE_LIMITS
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
 from mpic.drivers.base import Driver, RunStats, set_realtime_priority
-from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
+from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, TASK_COLUMNS, SimLog
 from mpic.references import ConstantReference, Reference, ReferenceTable
 
 __all__ = ["IIWA_TORQUE_LIMITS", "MAX_TORQUE_RATE", "DEFAULT_PORT", "IiwaDriver", "EXIT_CODES", "iiwa_arm_model"]
@@ -447,9 +447,9 @@ class IiwaDriver(Driver):
         self._zero6.flags.writeable = False
         self._f = np.zeros(6)
         # the log row of a tick is the C++ record (fri.RECORD) in one fancy-index assignment:
-        # the first 40 columns in mpic simulate's order, then q, dq, tau, compute, state, quality
+        # the task columns of the column map (mpic.logs.columns), then q, dq, tau, compute, state, quality
         idx = lambda sl: list(range(sl.start, sl.stop)) if isinstance(sl, slice) else list(sl)  # noqa: E731
-        dst = np.array(list(range(40)) + idx(log.Q) + idx(log.DQ) + idx(log.TAU)
+        dst = np.array(list(range(len(TASK_COLUMNS))) + idx(log.Q) + idx(log.DQ) + idx(log.TAU)
                        + [log.index["compute_time"], LS, LQL], dtype=np.intp)
         rec = link.record
         # the whole COMMANDING_ACTIVE tick in C++ (FriLink.tick: receive -> decode -> step ->
