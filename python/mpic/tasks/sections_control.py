@@ -9,7 +9,6 @@ from typing import Any, Literal, Optional
 from pydantic import Field, field_validator, model_validator
 
 from mpic import paper
-
 from mpic.tasks.errors import _fmt, _Problems
 from mpic.tasks.fields import _Base, _matrix_or_vector
 
