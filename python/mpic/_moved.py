@@ -18,9 +18,10 @@ __all__ = ["MOVED", "RENAMED", "SCRIPTS", "PACKAGES", "install"]
 MOVED = {
     "mpic.config": ("mpic.tasks.schema",),
     "mpic.models": ("mpic.assets",),
-    "mpic.robot": ("mpic.model.robot_model", "mpic.model.arm"),
+    "mpic.robot": ("mpic.model.robot_model", "mpic.sim.arm"),
     "mpic.robot.model": ("mpic.model.robot_model",),
-    "mpic.robot.arm": ("mpic.model.arm",),
+    "mpic.robot.arm": ("mpic.sim.arm",),
+    "mpic.model.arm": ("mpic.sim.arm",),      # the MuJoCo plant moved to the simulation layer
     "mpic.robot.urdf": ("mpic.model.urdf",),
     "mpic.robot.home": ("mpic.model.home",),
     "mpic.robots": ("mpic.drivers",),

@@ -9,7 +9,7 @@ import pytest
 
 from mpic.tasks import load_task
 from mpic.assets import IIWA14_XML, fr3_model_path
-from mpic.model.arm import Arm
+from mpic.sim.arm import Arm
 from mpic.logs.log import read_csv
 from mpic.cli.simulate import main as simulate_main
 
@@ -122,7 +122,7 @@ def test_fr3_urdf_arm_tracks_the_same_circle():
     assert np.abs(M - full.M).max() < 1e-9 and np.abs(d.qfrc_bias - full.nle).max() < 1e-9
     # and no keyframe in the URDF: a well-conditioned home inside the ranges (with the margin),
     # better conditioned than the zero pose clipped into them
-    from mpic.model.arm import HOME_MARGIN
+    from mpic.sim.arm import HOME_MARGIN
     from mpic.model.home import manipulability
     b = Arm("fr3_urdf")
     mg = np.minimum(HOME_MARGIN, 0.1 * (b.q_upper - b.q_lower))

@@ -58,7 +58,7 @@ class Recorder:
 
 def _fr3_arm():
     pytest.importorskip("franky_sim")
-    from mpic.model.arm import Arm
+    from mpic.sim.arm import Arm
     return Arm("fr3")
 
 

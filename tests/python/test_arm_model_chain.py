@@ -1,4 +1,4 @@
-"""mpic.ArmModel takes the arm's joints, as the task-file path (mpic.model.arm.Arm) does: every
+"""mpic.ArmModel takes the arm's joints, as the task-file path (mpic.sim.arm.Arm) does: every
 joint that is not on the chain from the root to the end-effector frame (a gripper's fingers,
 another branch) is locked at its neutral value by default; ``lock_off_chain=False`` keeps them.
 
@@ -73,7 +73,7 @@ def test_fr3_urdf_default_is_the_seven_arm_joints():
 def test_fr3_urdf_both_paths_take_the_same_joints():
     """The task-file path (Arm, the simulation's controller model) and mpic.ArmModel agree."""
     _fr3_urdf()
-    from mpic.model.arm import Arm
+    from mpic.sim.arm import Arm
     a = Arm("fr3_urdf")
     arm = mpic.ArmModel(str(a.path), "fr3_hand_tcp")
     assert arm.joint_names == list(a.joint_names)

@@ -41,7 +41,7 @@ def _copy(tmp_path: Path) -> Path:
 def test_the_package_keeps_its_layer_contracts(tmp_path):
     r = _lint(_copy(tmp_path), tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "4 kept, 0 broken" in r.stdout
+    assert "5 kept, 0 broken" in r.stdout
 
 
 @pytest.mark.parametrize("module, line, contract", [
@@ -54,6 +54,9 @@ def test_the_package_keeps_its_layer_contracts(tmp_path):
     ("experiments/identify.py", "import mpic.experiments.reproduce", "no import cycles"),
     # the driver and MuJoCo
     ("drivers/franka.py", "import mujoco", "robot drivers run without the simulation"),
+    # the controller model and the plant
+    ("model/urdf.py", "import mujoco", "the controller model runs without MuJoCo"),
+    ("model/robot_model.py", "import mpic.sim.arm", "the controller model runs without MuJoCo"),
     # the numpy-only core and matplotlib
     ("controllers.py", "import matplotlib", "the core needs numpy only"),
 ])

@@ -106,7 +106,7 @@ def test_plot_and_identify_read_six_and_seven_joint_logs(packages, fmt, tmp_path
 def test_continuous_joints_map_angles_to_cos_sin(packages):
     """Pinocchio's (cos, sin) configuration of a continuous joint against MuJoCo's hinge angle:
     the same M, C dq + G and Jacobian at angles beyond +-pi (where cos/sin wrap)."""
-    from mpic.model.arm import Arm
+    from mpic.sim.arm import Arm
     import mujoco
     root, paths = packages
     a = Arm(str(paths["sixdof"]), "tool0", package_dirs=[str(root)])
@@ -135,7 +135,7 @@ def test_continuous_joints_map_angles_to_cos_sin(packages):
 
 
 def test_gripper_mimic_and_world_link(packages):
-    from mpic.model.arm import Arm
+    from mpic.sim.arm import Arm
     root, paths = packages
     a = Arm(str(paths["fr3like"]), "hand_tcp", package_dirs=[str(root)])
     assert a.n == 7 and a.joint_names == tuple(f"joint{i}" for i in range(1, 8))
@@ -186,7 +186,7 @@ def test_collision_none_drops_collision_geometry(packages, tmp_path, capsys):
     rc, _, se = _run([str(task), "--quiet", "--duration", "1"], capsys)
     assert rc == 0, se
     assert any("collision geometry dropped" in ln for ln in se.splitlines()), se
-    from mpic.model.arm import Arm
+    from mpic.sim.arm import Arm
     a = Arm(str(paths["sixdof"]), "tool0", package_dirs=[str(root)], collision="none")
     m = a.mj_model
     assert all(m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 for g in range(m.ngeom))

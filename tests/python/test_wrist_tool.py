@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 import mpic.tasks as C
-from mpic.model.arm import Arm
+from mpic.sim.arm import Arm
 from urdf_fixtures import wrist_tool_package
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -5,7 +5,7 @@ this project; see the comment at the top of the file for the sources of its numb
 
 Other arms are not copied into the repository: :func:`fr3_model_path` locates the
 Franka FR3 description shipped by the installed ``franky_sim`` package at run time, and
-:data:`BUILTIN_ARMS` maps the built-in names accepted by :func:`mpic.model.arm.load_arm`
+:data:`BUILTIN_ARMS` maps the built-in names accepted by :func:`mpic.sim.arm.load_arm`
 and the task files (``robot.model``) to a file locator and end-effector defaults.
 """
 from __future__ import annotations

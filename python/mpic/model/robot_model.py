@@ -93,9 +93,9 @@ class RobotModel:
     pinv_damping: maximum damping lambda_max of the damped pseudo-inverse [-];
     pinv_threshold: manipulability below which the damping starts [m^3 rad^3 units].
     model: an already built ``pinocchio.Model`` to use instead of reading ``path``
-        (:meth:`mpic.model.arm.Arm.robot_model` locks gripper joints and adds frames).
+        (:meth:`mpic.sim.arm.Arm.robot_model` locks gripper joints and adds frames).
 
-    Any arm: :class:`mpic.model.arm.Arm` prepares an MJCF/URDF file for the simulation
+    Any arm: :class:`mpic.sim.arm.Arm` prepares an MJCF/URDF file for the simulation
     and builds this model from it (``Arm.robot_model()``).
     """
 
@@ -116,7 +116,7 @@ class RobotModel:
             raise ValueError(f"path={str(path)!r}: file not found")
         suffix = path.suffix.lower()
         if model is not None:
-            self.model = model                  # built by the caller (mpic.model.arm)
+            self.model = model                  # built by the caller (mpic.sim.arm)
         elif suffix == ".urdf":
             self.model = pin.buildModelFromUrdf(str(path))
         elif suffix in (".xml", ".mjcf"):

@@ -5,7 +5,7 @@ World frame: origin at the robot base, z up.  The table top is the plane
 top and axes aligned with the world, so the task (x, y) plane is the table top.
 
 The robot is ``mpic/assets/iiwa14.xml`` or any arm prepared by
-:class:`mpic.model.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
+:class:`mpic.sim.arm.Arm` (``robot=``, e.g. the Franka FR3); the table and the obstacle
 are added with ``mujoco.MjSpec``.  For another arm than the bundled iiwa 14 the default
 task frame is placed under the end effector's home position and the table top
 ``hover`` (5 cm) below the lowest point of the tool at home (the ee point, or the tool's
@@ -314,7 +314,7 @@ def build_scene(obstacle: Box | dict | None = DEFAULT_OBSTACLE,
     (x, y) of the task-frame origin on the table top, default (0.55, 0)),
     ``table_center_xy``, ``table_half_size_xy``, ``friction``, ``obstacle_friction`` (default
     :data:`OBSTACLE_FRICTION`, 0), ``solref``, ``solimp``,
-    ``robot`` (a :class:`mpic.model.arm.Arm`; default: the bundled iiwa 14 file),
+    ``robot`` (a :class:`mpic.sim.arm.Arm`; default: the bundled iiwa 14 file),
     ``hover`` [m], ``friction_model``, ``payload`` (``{"mass": kg, "com": [m] in the F/T
     sensor frame}``: an unknown payload on the tool, a payload error; see ``_add_payload``).
     """

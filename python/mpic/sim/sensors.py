@@ -316,7 +316,7 @@ class RobotSensors:
     arm no longer realises eq. 5 with the measured force (the identified mass drops to 40 %).
     ft_fresh: read the F/T at the tick's own state (sample age 0; costs one mj_forward per tick).
     joint_names, ft_site, ft_body, ft_sensors: names in the scene (default: the bundled
-    iiwa 14's; :class:`mpic.model.arm.Arm` gives them for any arm).
+    iiwa 14's; :class:`mpic.sim.arm.Arm` gives them for any arm).
     Extra keywords go to :class:`JointSensor`
     (``cutoff_hz``, ``resolution``) and :class:`FTSensor` (``ft_noise_std``,
     ``ft_bias``, ``ft_tare_samples``, ``seed``).

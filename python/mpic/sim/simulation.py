@@ -38,7 +38,7 @@ from mpic._checks import check_number
 from mpic.assets import IIWA14_XML
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller, safety_messages
 from mpic.logs.log import FAULT_COLUMNS, IMPEDANCE_COLUMNS, SimLog, columns
-from mpic.model.arm import Arm
+from mpic.sim.arm import Arm
 from mpic.model.robot_model import RobotModel
 from mpic.references import M_TASK, ConstantReference, Reference, ReferenceTable
 from mpic.sim.scene import build_scene, task_frame
@@ -80,7 +80,7 @@ class Simulation:
     callback: ``fn(sim, k)`` called after every control step k (truth logging in tests).
     scene: keyword arguments for :func:`mpic.sim.scene.build_scene`, or ``model`` a
         compiled MjModel to use instead.
-    arm: a :class:`mpic.model.arm.Arm` (any MJCF/URDF arm, e.g. ``Arm("fr3")``): the
+    arm: a :class:`mpic.sim.arm.Arm` (any MJCF/URDF arm, e.g. ``Arm("fr3")``): the
         scene is built around it, the controller model comes from
         ``arm.robot_model()`` and the sensors read its joints and F/T site (default:
         the bundled iiwa 14).  ``q0`` and the posture then have ``arm.n`` entries.
@@ -144,7 +144,7 @@ class Simulation:
         self.stale_timeout, self.ft_timeout = float(stale_timeout), float(ft_timeout)
         self.dt = 1.0 / float(control_rate)
         if arm is not None and not isinstance(arm, Arm):
-            raise ValueError(f"arm={arm!r}: expected a mpic.model.arm.Arm")
+            raise ValueError(f"arm={arm!r}: expected a mpic.sim.arm.Arm")
         self.arm = arm
         n = 7 if arm is None else arm.n      # joints of the arm
         self.n = n

@@ -128,8 +128,8 @@ class TaskBuilders:
         return refs.PolynomialPathReference(np.array(W), r.durations, t0=r.start)
 
     def make_arm(self):
-        """The arm (mpic.model.arm.Arm) of ``robot``."""
-        from mpic.model.arm import load_arm
+        """The arm (mpic.sim.arm.Arm) of ``robot``."""
+        from mpic.sim.arm import load_arm
         rb = self.robot
         return load_arm(rb.model, rb.ee_frame, ee_offset=rb.ee_offset, home=rb.home,
                         torque_limits=rb.torque_limits, friction=rb.friction,

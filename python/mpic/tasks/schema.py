@@ -10,7 +10,7 @@ Public API (used by ``mpic simulate TASK.yaml`` and by the robot drivers, e.g.
     task.make_controller(dt)    # "ic" (eq. 6) or an mpic.MPIC (eq. 15-25) at period dt
     ref = task.make_reference(p0)   # mpic.references.Reference
     P, V, A = ref.horizon(t, dt, H)  # p_r, p_dot_r, p_ddot_r (H, 6) at t + k dt
-    task.make_arm()             # mpic.model.arm.Arm (MuJoCo plant + Pinocchio model)
+    task.make_arm()             # mpic.sim.arm.Arm (MuJoCo plant + Pinocchio model)
     task.make_simulation()      # mpic.sim.Simulation of the whole task
     task.make_impedance_schedule()  # impedance.schedule (mpic.schedules) or None
     task.make_tank()            # mpic.EnergyTank of ``tank`` or None

@@ -48,7 +48,7 @@ def robot_frame_tree(driver):
         m = mujoco.MjModel.from_xml_path(str(IIWA14_XML))
         site = TIP_SITE
     elif name == "franka":
-        from mpic.model.arm import load_arm
+        from mpic.sim.arm import load_arm
         arm = load_arm("fr3", visuals=True)      # franky_sim's MJCF, its meshes found
         m = arm.spec().compile()
         site = arm.ee_site                       # the hand TCP (Franka's default F_T_EE)
