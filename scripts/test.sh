@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything (scripts/setup.sh), then runs the C++ tests (GoogleTest via ctest) and the
-# Python tests (pytest). The default run skips tests marked `slow`; MPIC_TEST_ALL=1 runs all.
+# Python tests (pytest) tier by tier: the default tier, then the packaging and cluster tier; tests
+# marked `slow` run with MPIC_TEST_ALL=1 only.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
@@ -27,9 +28,14 @@ else                                   # no pip build tree: a tree of its own
   cmake --build "$B" -j2 >> build-cpp-tests.log 2>&1 || { tail -50 build-cpp-tests.log; exit 1; }
   (cd "$B" && ctest --output-on-failure -j2)
 fi
-echo "== Python tests"
+# Python tiers (markers in pyproject.toml): the default tier (unit + integration), then the
+# packaging and cluster tier; `slow` only with MPIC_TEST_ALL=1.
 if [ "${MPIC_TEST_ALL:-0}" = "1" ]; then
+  echo "== Python tests: every tier (MPIC_TEST_ALL=1: default, packaging, cluster, slow)"
   python -m pytest -q -m "" tests/python
 else
+  echo "== Python tests: default tier (unit + integration; not slow, packaging, cluster)"
   python -m pytest -q --durations=15 tests/python
+  echo "== Python tests: packaging and cluster tier (fresh venv, wheel, installed C++; Ray, Dask)"
+  python -m pytest -q --durations=10 -m "(packaging or cluster) and not slow" tests/python
 fi

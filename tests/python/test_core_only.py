@@ -62,6 +62,7 @@ def test_core_commands_run_with_every_extra_hidden(tmp_path):
     assert r.returncode == 0 and "MPIC update: median" in r.stdout, r.stdout + r.stderr
 
 
+@pytest.mark.packaging
 def test_a_fresh_venv_with_pip_install_without_extras(urdf, tmp_path):
     """The wheel of this checkout (built in the setup's build tree: incremental), installed with
     its core dependencies only, from the package index, in a virtual environment of its own."""

@@ -86,6 +86,7 @@ def test_cpp_blocks_are_programs_or_marked():
             assert skipped or re.search(r"\bint\s+main\s*\(", code), f"{p.name}:{line}: cpp block without main"
 
 
+@pytest.mark.packaging
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not found")
 def test_cpp_blocks_compile_and_run(tmp_path):
     import mpic

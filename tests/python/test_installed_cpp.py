@@ -8,6 +8,8 @@ import pytest
 
 import mpic
 
+pytestmark = pytest.mark.packaging      # builds C++ against the installed package (tier of its own)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 

@@ -115,6 +115,7 @@ def _cluster_rows(name, task, tmp_path):
     return res["addresses"], pd.DataFrame(res["rows"])
 
 
+@pytest.mark.cluster
 @pytest.mark.parametrize("name", ["ray", "dask"])
 def test_same_rows_local_and_cluster(name, tmp_path, local_rows):
     pytest.importorskip({"ray": "ray", "dask": "distributed"}[name])
