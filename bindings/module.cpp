@@ -605,7 +605,7 @@ NB_MODULE(_core, mod) {
       "max_iterations"_a = 1000, "factorization"_a = "null_space",
       "min 1/2 z'Pz + q'z s.t. lb <= z <= ub, lbA <= G z <= ubA. Returns (status, z, y, iterations) with "
       "P z + q = y[:n] + G' y[n:]. factorization: the built-in solver's QpFactorization.");
-  {  // the log's column map (mpic/log_columns.hpp): mpic.logs.log builds COLUMNS from it
+  {  // the log's column map (mpic/log_columns.hpp): mpic.logs.columns builds COLUMNS from it
     nb::list groups;
     for (const mpic::logcols::ColumnGroup& g : mpic::logcols::kGroups) {
       nb::list names;

@@ -1,6 +1,7 @@
 // The log's column map: the one table of the task-space columns every log writer fills (the
-// compiled simulation tick, the FRI driver tick, and through the binding mpic._core.log_columns
-// the Python writers: mpic.logs.log builds its COLUMNS and SimLog slices from it).
+// compiled simulation tick, the FRI driver tick, and through the binding
+// mpic._core.LOG_COLUMN_GROUPS the Python writers: mpic.logs.columns builds COLUMNS and the SimLog
+// slices from it).
 //
 // A log row is the task columns below (kTaskColumns of them, in this order), then the joint
 // columns q1..qn, dq1..dqn, tau1..taun, then columns a writer adds by name (flags, ctrl_flags,
