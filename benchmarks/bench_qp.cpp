@@ -24,11 +24,14 @@
 //              [--no-qpoases] [--split-only] [--trace US] [--budget US]
 //              [--budget-loop US,US,...] [--loop-only]   (the closed loops of budget_loop())
 //              [--factorization null_space|range_space]   (our solver's QpFactorization)
+//              [--cpu N] [--rt-priority N]   (the CPU it pins itself to, default 1; SCHED_FIFO at N
+//              with mlockall and the stack prefaulted, as a real-time loop runs; default off)
 #include "bench_common.hpp"
 
 #include <mpic/mpic.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -39,6 +42,7 @@
 #include <vector>
 #ifdef __linux__
 #include <sched.h>
+#include <sys/mman.h>
 #include <time.h>
 #endif
 
@@ -226,6 +230,7 @@ int main(int argc, char** argv) {
   const char* polytope = nullptr;
   std::string scenario = "box";
   mpic::QpFactorization factorization = mpic::QpFactorization::kNullSpace;
+  int pin_cpu = 1, rt_priority = 0;  // --cpu N, --rt-priority N
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--horizons") && i + 1 < argc) horizons = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--dts") && i + 1 < argc) dts = parse_list(argv[++i]);
@@ -236,6 +241,8 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--budget") && i + 1 < argc) budget_us = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--budget-loop") && i + 1 < argc) loop_budgets = parse_list(argv[++i]);
     else if (!std::strcmp(argv[i], "--loop-only")) loop_only = true;
+    else if (!std::strcmp(argv[i], "--cpu") && i + 1 < argc) pin_cpu = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--rt-priority") && i + 1 < argc) rt_priority = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) scenario = argv[++i];
     else if (!std::strcmp(argv[i], "--polytope") && i + 1 < argc) polytope = argv[++i];
     else if (!std::strcmp(argv[i], "--force-max") && i + 1 < argc) sc.force_max = std::atof(argv[++i]);
@@ -277,10 +284,27 @@ int main(int argc, char** argv) {
 #ifdef __linux__
   cpu_set_t set;
   CPU_ZERO(&set);
-  CPU_SET(1, &set);
-  if (sched_setaffinity(0, sizeof(set), &set) == 0) cpu = 1;
+  if (pin_cpu >= 0 && pin_cpu < CPU_SETSIZE) CPU_SET(pin_cpu, &set);
+  if (pin_cpu >= 0 && sched_setaffinity(0, sizeof(set), &set) == 0) cpu = pin_cpu;
+  int rt = 0, locked = 0;
+  if (rt_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = rt_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0) rt = rt_priority;
+    else std::fprintf(stderr, "mpic_bench: SCHED_FIFO %d refused: %s\n", rt_priority, std::strerror(errno));
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
+      locked = 1;
+      volatile unsigned char stack[256 * 1024];  // prefault the stack (then locked)
+      for (std::size_t k = 0; k < sizeof stack; k += 4096) stack[k] = 0;
+    } else {
+      std::fprintf(stderr, "mpic_bench: mlockall refused: %s\n", std::strerror(errno));
+    }
+  }
+#else
+  const int rt = 0, locked = 0;
 #endif
-  std::printf("{\"machine\": {\"cpu_affinity\": %d, \"noise_p99_over_median\": %.3f}}\n", cpu, noise_probe());
+  std::printf("{\"machine\": {\"cpu_affinity\": %d, \"rt_priority\": %d, \"mlock\": %d, \"noise_p99_over_median\": %.3f}}\n",
+              cpu, rt, locked, noise_probe());
   std::fflush(stdout);
 
   if (!loop_budgets.empty()) {

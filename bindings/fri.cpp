@@ -13,6 +13,10 @@
 #endif
 
 #include <arpa/inet.h>
+#include <alloca.h>
+#include <malloc.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
 #include <cerrno>
 #include <memory>
 
@@ -431,6 +435,10 @@ struct PyLink {
   std::unique_ptr<fri::DriverTick> tick;
   nb::object arm_obj, P, V, A;
   fri::TickStatus status;
+  // per-tick profile of stepped ticks (a benchmark's; off by default): rows of kProfileCols
+  static constexpr int kProfileCols = 10;
+  std::unique_ptr<double[]> prof;
+  long prof_cap = 0, prof_n = 0;
 #endif
   PyLink(nb::object c) : client_obj(std::move(c)), client(nb::cast<PyClient*>(client_obj)) {
 #ifdef MPIC_WITH_ARM
@@ -451,6 +459,33 @@ void bind_fri(nb::module_& mod) {
   nb::list errs;
   for (int i = 0; i < fri::kErrorCount; ++i) errs.append(fri::to_string(static_cast<fri::Error>(i)));
   m.attr("ERRORS") = nb::tuple(errs);
+  m.def(
+      "lock_memory",
+      [](long stack_bytes) {
+        // real-time memory setup (as a robot loop does it): no heap trimming, no mmap'ed
+        // allocations (freed memory stays mapped), every page of the process locked in RAM now
+        // and later (no page faults in the loop), and `stack_bytes` of this thread's stack
+        // touched so that its pages are mapped (and so locked) before the loop
+        if (stack_bytes < 0 || stack_bytes > (64L << 20)) throw nb::value_error("stack_bytes: 0 .. 64 MiB");
+        mallopt(M_TRIM_THRESHOLD, -1);
+        mallopt(M_MMAP_MAX, 0);
+        std::string err;
+        if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) err = std::strerror(errno);
+        if (stack_bytes > 0) {
+          volatile unsigned char* p = static_cast<volatile unsigned char*>(alloca(static_cast<std::size_t>(stack_bytes)));
+          for (long i = 0; i < stack_bytes; i += 4096) p[i] = 0;
+          p[stack_bytes - 1] = 0;
+        }
+        return err;
+      },
+      "stack_bytes"_a = 512 * 1024,
+      "mlockall(MCL_CURRENT | MCL_FUTURE), no heap trimming / mmap'ed allocations (mallopt), and the "
+      "stack prefaulted: '' when done, else why mlockall was refused (e.g. RLIMIT_MEMLOCK).");
+  m.def("unlock_memory", []() {
+    munlockall();
+    mallopt(M_TRIM_THRESHOLD, 128 * 1024);
+    mallopt(M_MMAP_MAX, 65536);
+  }, "Undo lock_memory (glibc's default thresholds).");
   m.def("crc32", [](nb::handle data) { View v = view(data); return fri::crc32(v.p, v.n); }, "data"_a,
         "Standard reflected CRC-32 (zlib.crc32).");
   m.def("encode_monitoring",
@@ -752,6 +787,17 @@ void bind_fri(nb::module_& mod) {
              return v.n ? s.link.send(v.p, v.n) : false;
            },
            "data"_a, "Send to the locked robot; False (counted) on error.")
+      .def("set_busy_poll",
+           [](PyLink& s, double spin, double period) {
+             if (!(spin >= 0) || !(period >= 0) || (spin > 0 && spin >= period))
+               throw nb::value_error("set_busy_poll: spin must be >= 0 and below the period [s]");
+             s.link.set_busy_poll(spin, period);
+           },
+           "spin"_a, "period"_a,
+           "Busy-poll receive: spin [s] on the socket around the next datagram's due time (the last one's "
+           "arrival + period [s]) instead of sleeping; 0: off.")
+      .def_prop_ro("spin_hits", [](const PyLink& s) { return s.link.spin_hits(); },
+                   "datagrams caught by the busy-poll spin")
       .def_prop_ro("t_rx", [](const PyLink& s) { return s.link.t_rx(); },
                    "when the last datagram was there [s, time.perf_counter's clock]")
       .def_prop_ro("counters", [](const PyLink& s) {
@@ -809,7 +855,22 @@ void bind_fri(nb::module_& mod) {
            [](PyLink& s, double timeout, bool armed, bool brake) {
              {
                nb::gil_scoped_release nogil;
-               s.status = s.tick->tick(timeout, armed, brake, s.rec);
+               if (s.prof_n < s.prof_cap) {
+                 // profiled: this thread's page faults and preemptions over the tick (the wait included)
+                 rusage r0, r1;
+                 getrusage(RUSAGE_THREAD, &r0);
+                 s.status = s.tick->tick(timeout, armed, brake, s.rec);
+                 getrusage(RUSAGE_THREAD, &r1);
+                 if (s.status.result == fri::TickResult::kStepped) {
+                   double* row = s.prof.get() + s.prof_n++ * PyLink::kProfileCols;
+                   row[0] = s.status.compute;
+                   for (int k = 0; k < 7; ++k) row[1 + k] = s.status.piece[k];
+                   row[8] = static_cast<double>((r1.ru_minflt - r0.ru_minflt) + (r1.ru_majflt - r0.ru_majflt));
+                   row[9] = static_cast<double>(r1.ru_nivcsw - r0.ru_nivcsw);
+                 }
+               } else {
+                 s.status = s.tick->tick(timeout, armed, brake, s.rec);
+               }
              }
              return static_cast<int>(s.status.result);
            },
@@ -838,6 +899,21 @@ void bind_fri(nb::module_& mod) {
              s.tick->record(f.data(), compute, s.rec);
            },
            "f"_a, "compute"_a, "Record a step made on the caller's path (the arm controller's last output).")
+      .def("profile",
+           [](PyLink& s, long n) {
+             if (n < 0) throw nb::value_error("profile: n >= 0");
+             s.prof.reset(n ? new double[static_cast<std::size_t>(n) * PyLink::kProfileCols]() : nullptr);
+             s.prof_cap = n;
+             s.prof_n = 0;
+           },
+           "n"_a,
+           "Profile the next n ticks stepped in C++ (tick()): set up here, read with profile_data. 0: off.")
+      .def_prop_ro("profile_data", [](nb::handle self) {
+        PyLink& s = nb::cast<PyLink&>(self);
+        size_t shape[2] = {static_cast<size_t>(s.prof_n), static_cast<size_t>(PyLink::kProfileCols)};
+        return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(s.prof.get(), 2, shape, self));
+      }, "(ticks, 10) of the profiled ticks: compute, its pieces (read, decode, wrench+reference, step, encode, "
+         "send, record) [s], this thread's page faults and involuntary context switches over the tick")
       .def_prop_ro("t", [](const PyLink& s) { return s.status.t; })
       .def_prop_ro("tick_index", [](const PyLink& s) { return s.status.tick; })
       .def_prop_ro("compute", [](const PyLink& s) { return s.status.compute; })

@@ -62,6 +62,7 @@ TickStatus DriverTick::tick(double timeout, bool armed, bool brake, double* reco
   const long n = link_.receive(timeout, buf_, sizeof buf_);
   if (n < 0) return s;  // kTimeout
   const Error e = client_.receive(buf_, static_cast<std::size_t>(n));
+  t_decoded_ = Link::now();
   if (e != Error::kOk) {
     s.result = TickResult::kMalformed;
     s.error = e;
@@ -73,12 +74,15 @@ TickStatus DriverTick::tick(double timeout, bool armed, bool brake, double* reco
     return s;
   s = advance_time();
   if (!covers(s.tick)) return s;  // kNeedReference
+  s.piece[0] = link_.t_read() - link_.t_rx();
+  s.piece[1] = t_decoded_ - link_.t_read();
   step(brake, record, s);
   return s;
 }
 
 bool DriverTick::step(bool brake, double* rec_out, TickStatus& s) noexcept {
   if (!covers(tick_) || !client_.answer_due() || arm_ == nullptr) return false;
+  const double t0 = Link::now();
   ArmInput& in = *in_;
   in.t = t_;
   std::memcpy(in.q.data(), client_.measured_position(), sizeof(double) * kJoints);
@@ -117,14 +121,23 @@ bool DriverTick::step(bool brake, double* rec_out, TickStatus& s) noexcept {
   in.use_u_command = false;
   in.brake = brake;
   in.malformed = !ok;
+  const double t1 = Link::now();
   arm_->step(in, *out_);
+  const double t2 = Link::now();
   const std::size_t n = client_.answer(out_->tau.data(), nullptr, out_buf_, sizeof out_buf_);
+  const double t3 = Link::now();
   if (n) link_.send(out_buf_, n);
+  const double t4 = Link::now();
   s.result = TickResult::kStepped;
   s.t = t_;
   s.tick = tick_;
-  s.compute = Link::now() - link_.t_rx();
+  s.compute = t4 - link_.t_rx();
+  s.piece[2] = t1 - t0;
+  s.piece[3] = t2 - t1;
+  s.piece[4] = t3 - t2;
+  s.piece[5] = t4 - t3;
   record(f_, s.compute, rec_out);
+  s.piece[6] = Link::now() - t4;
   return true;
 }
 

@@ -10,6 +10,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace mpic {
@@ -59,7 +60,14 @@ void Link::count_foreign(const Endpoint& e) noexcept {
 long Link::receive(double timeout_s, std::uint8_t* buf, std::size_t cap, Endpoint* from) noexcept {
   if (fd_ < 0) return -1;
   const double deadline = now() + (timeout_s > 0.0 && std::isfinite(timeout_s) ? timeout_s : 0.0);
-  bool polled = false;
+  // busy-poll window [spin_from, spin_to): around the next datagram's due time
+  double spin_from = deadline, spin_to = deadline;
+  if (spin_ > 0.0 && t_last_ >= 0.0) {
+    const double due = t_last_ + spin_period_;
+    spin_from = due - spin_;
+    spin_to = std::min(due + spin_, deadline);
+  }
+  bool polled = false, spun = false;
   for (;;) {
     // the datagram may already be there: read first, wait only when the socket is empty
     if (!polled) t_rx_ = now();  // (after a poll: when it returned)
@@ -68,12 +76,16 @@ long Link::receive(double timeout_s, std::uint8_t* buf, std::size_t cap, Endpoin
     socklen_t len = sizeof src;
     ssize_t n = ::recvfrom(fd_, buf, cap, 0, reinterpret_cast<sockaddr*>(&src), &len);
     if (n >= 0) {
+      t_read_ = now();
       ++counters_.received;
       Endpoint e{ntohl(src.sin_addr.s_addr), ntohs(src.sin_port)};
       if ((locked_ && e != peer_) || (!locked_ && host_ip_ != 0 && e.ip != host_ip_)) {
         count_foreign(e);
+        spun = false;
         continue;  // dropped, never answered; the wait goes on (to the same deadline)
       }
+      if (spun) ++spin_hits_;
+      t_last_ = t_rx_;
       last_from_ = e;
       if (from) *from = e;
       return static_cast<long>(n);
@@ -84,12 +96,25 @@ long Link::receive(double timeout_s, std::uint8_t* buf, std::size_t cap, Endpoin
       if (now() >= deadline) return -1;
       continue;
     }
-    const double left = deadline - now();
-    if (left <= 0.0) return -1;
+    const double t = now();
+    if (t >= deadline) return -1;
+    if (t >= spin_from && t < spin_to) {  // busy-poll: read again at once
+      spun = true;
+      continue;
+    }
+    spun = false;
+    // sleep until the datagram is there, or (busy-poll) the spin window opens
+    const double wake = t < spin_from ? std::min(spin_from, deadline) : deadline;
+    const double left = wake - t;
+    timespec ts;
+    ts.tv_sec = static_cast<time_t>(left);
+    ts.tv_nsec = static_cast<long>(std::ceil((left - static_cast<double>(ts.tv_sec)) * 1e9));
+    if (ts.tv_nsec >= 1000000000L) {
+      ++ts.tv_sec;
+      ts.tv_nsec -= 1000000000L;
+    }
     pollfd p{fd_, POLLIN, 0};
-    // poll's resolution is 1 ms: rounded up, so that a 0.3 ms wait does not return at once
-    int ms = static_cast<int>(std::ceil(left * 1e3));
-    ::poll(&p, 1, ms);
+    ::ppoll(&p, 1, &ts, nullptr);
     t_rx_ = now();
     polled = true;
   }

@@ -53,6 +53,9 @@ struct TickStatus {
   double t = 0.0;            ///< controller time of the tick (kStepped, kNeedReference, advance_time)
   long tick = 0;             ///< round(t / dt)
   double compute = 0.0;      ///< kStepped: receive (datagram there) -> decode -> step -> encode -> send [s]
+  /// kStepped: the pieces of `compute` [s]: 0 read (recvfrom), 1 decode and session logic,
+  /// 2 wrench and reference rows, 3 ArmController step, 4 encode, 5 send, 6 record
+  double piece[7] = {0, 0, 0, 0, 0, 0, 0};
 };
 
 class DriverTick {
@@ -101,7 +104,7 @@ class DriverTick {
   int H_ = 1;
   bool have_seq0_ = false, have_last_ = false;
   std::uint32_t seq0_ = 0;
-  double prev_t_ = -1.0, t_ = 0.0;
+  double prev_t_ = -1.0, t_ = 0.0, t_decoded_ = 0.0;
   long tick_ = 0;
   double f_[6] = {0, 0, 0, 0, 0, 0};
   double v_last_[6] = {0, 0, 0, 0, 0, 0};

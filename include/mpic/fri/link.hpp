@@ -8,7 +8,13 @@
 // starts a session). Until then every source is received. Datagrams from other sources are
 // never returned (so never answered): counted in `foreign`, the first 16 distinct sources kept.
 // Setup (open) may fail and returns the errno; receive() and send() never throw, allocate
-// nothing and wait at most the timeout given (poll).
+// nothing and wait at most the timeout given (ppoll, nanosecond timeout).
+//
+// Busy-poll receive (set_busy_poll, off by default): the wait sleeps in ppoll until `spin`
+// before the robot's next datagram is due (the last datagram's arrival + the send period), then
+// spins on the non-blocking socket, keeping the core awake and its caches warm, until the
+// datagram is there or `spin` after it was due; then it sleeps again. The core is held at most
+// 2 x spin per period.
 #pragma once
 
 #include <cstddef>
@@ -67,6 +73,16 @@ class Link {
   bool send(const std::uint8_t* data, std::size_t n) noexcept;
   bool send_to(const std::uint8_t* data, std::size_t n, const Endpoint& to) noexcept;
   double t_rx() const noexcept { return t_rx_; }
+  /// When the last datagram returned had been read (after recvfrom) [s, CLOCK_MONOTONIC].
+  double t_read() const noexcept { return t_read_; }
+  /// Busy-poll receive: spin [s] around the next datagram's due time (last arrival + period [s]);
+  /// spin <= 0: off (sleep in ppoll until the datagram is there).
+  void set_busy_poll(double spin, double period) noexcept {
+    spin_ = spin > 0.0 && period > 0.0 ? spin : 0.0;
+    spin_period_ = period > 0.0 ? period : 0.0;
+  }
+  double busy_poll() const noexcept { return spin_; }
+  std::uint64_t spin_hits() const noexcept { return spin_hits_; }  ///< datagrams caught spinning
   const Endpoint& last_source() const noexcept { return last_from_; }  ///< of the last datagram returned
 
   const LinkCounters& counters() const noexcept { return counters_; }
@@ -81,7 +97,9 @@ class Link {
   std::uint32_t host_ip_ = 0;
   Endpoint peer_, last_from_;
   bool locked_ = false;
-  double t_rx_ = 0.0;
+  double t_rx_ = 0.0, t_read_ = 0.0;
+  double spin_ = 0.0, spin_period_ = 0.0, t_last_ = -1.0;
+  std::uint64_t spin_hits_ = 0;
   LinkCounters counters_;
   Endpoint foreign_[kMaxForeignSources];
   int n_foreign_ = 0;

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
@@ -36,6 +37,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--peers", default=None, help="Python peers (comma separated, or none; default "
                                                   f"{','.join(PEERS)}; safety {','.join(SAFETY_PEERS)})")
     ap.add_argument("--quick", action="store_true", help="a short run (H=5,20; 300 steps)")
+    ap.add_argument("--rt-priority", type=int, default=0,
+                    help="the C++ runs under SCHED_FIFO at this priority (1..99) with mlockall and the stack "
+                         "prefaulted, as a real-time loop runs (default 0: off)")
+    ap.add_argument("--cpu", type=int, default=None, help="the CPU the C++ runs pin themselves to (default 1)")
 
 
 def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
@@ -98,8 +103,12 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             ap.error(f"--peers[{i}]: unknown peer {p!r} (known: {', '.join(PEERS)}, or none)")
 
     try:
+        if not 0 <= a.rt_priority <= 99:
+            ap.error(f"--rt-priority: must be 0..99, got {a.rt_priority}")
+        if a.cpu is not None and not 0 <= a.cpu < (os.cpu_count() or 1):
+            ap.error(f"--cpu: must be 0..{(os.cpu_count() or 1) - 1}, got {a.cpu}")
         doc = bench.run_benchmark(a.scenario, horizons, dts, a.steps, a.repeat, budgets, peer_h,
-                                  a.peer_steps, peers)
+                                  a.peer_steps, peers, rt_priority=a.rt_priority, cpu=a.cpu)
     except FileNotFoundError as e:
         print(f"mpic bench: {e}", file=sys.stderr)
         return 2
@@ -109,6 +118,10 @@ def run(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
         return 0
     print(f"machine: {machine['processor']}, {machine['cpus']} cpus, {machine['platform']}; pinned to cpu "
           f"{machine['cpu_affinity']}; noise (p99-median)/median of a fixed workload = {machine['noise_p99_over_median']:.2f}")
+    if machine.get("rt_priority") or a.rt_priority:
+        print(f"real time: SCHED_FIFO {machine.get('rt_priority') or 'refused'}, mlockall "
+              f"{'on' if machine.get('mlock') else 'refused'}; load average after the run "
+              + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     if safety:
         print("\nscenario safety: du box +-0.1, ISO 10218 reduced-speed polytope (12 faces, 0.2 m/s), force_max "
               f"{SAFETY_FORCE_MAX:g} N, reference 0.94 m/s peak per axis, 40 N push at t = 1-1.5 s"

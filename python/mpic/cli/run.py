@@ -111,6 +111,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--fri-timeout", default="10", help="iiwa: wait for the robot's first datagram [s]")
     ap.add_argument("--rt-priority", default="0", help="iiwa: SCHED_FIFO priority 1..99 of the control "
                                                        "process (0 = off, the default)")
+    ap.add_argument("--cpu", default=None, metavar="N", help="iiwa: pin the control process to CPU N (default: any)")
+    ap.add_argument("--no-mlock", action="store_true", help="iiwa: do not lock the memory (mlockall and a "
+                                                            "prefaulted stack are on with --rt-priority)")
+    ap.add_argument("--busy-poll", default="0", metavar="US", help="iiwa: spin on the socket US microseconds "
+                    "around each datagram's due time instead of sleeping (0 = off, the default)")
     ap.add_argument("--ft-host", default=None, metavar="ADDR", help="iiwa: ATI Net F/T box (RDT over UDP)")
     ap.add_argument("--ft-port", default="49152", help="iiwa: RDT port of the F/T box (default 49152)")
     ap.add_argument("--ft-counts", default=None, metavar="CPF,CPT",
@@ -275,6 +280,9 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     rt = _int(ap, "--rt-priority", a.rt_priority, 0)
     if rt > 99:
         ap.error(f"--rt-priority={a.rt_priority!r}: must be <= 99")
+    cpu = None if a.cpu is None else _int(ap, "--cpu", a.cpu, 0)
+    spin = _num(ap, "--busy-poll", a.busy_poll, lo=0.0, hi=900.0, unit="us")
+    rt_opts = dict(cpu=cpu, lock_memory=False if a.no_mlock else None, busy_poll=spin * 1e-6)
     timeout = _num(ap, "--fri-timeout", a.fri_timeout, lo=0.0, lo_open=True, unit="s")
     duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
     horizon = _int(ap, "--horizon", a.horizon, 1)
@@ -333,7 +341,7 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
             ap.error(f"--out={a.out!r}: {e}")
     try:
         drv = IiwaDriver(port, a.fri_host, version=a.fri_version, bind=a.fri_bind, controller=controller, reference=reference,
-                         horizon=horizon, limits=limits, ft=ft, wrench=a.wrench, timeout=timeout, rt_priority=rt, **online)
+                         horizon=horizon, limits=limits, ft=ft, wrench=a.wrench, timeout=timeout, rt_priority=rt, **rt_opts, **online)
     except (ValueError, RuntimeError) as e:
         print(f"mpic run: error: {e}", file=sys.stderr)
         return 2

@@ -22,7 +22,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
-__all__ = ["DRIVERS", "driver_class", "Driver", "RunStats", "set_realtime_priority"]
+__all__ = ["DRIVERS", "driver_class", "Driver", "RunStats", "set_realtime_priority", "realtime_setup"]
 
 #: ``mpic run --robot NAME`` -> the driver class (imported on demand: a driver's own
 #: dependencies, e.g. pylibfranka, are needed only when it is picked)
@@ -90,6 +90,47 @@ def set_realtime_priority(priority: int, say=print):
             os.sched_setscheduler(0, old[0], old[1])
         except OSError:
             pass
+    return restore
+
+
+def realtime_setup(priority: int = 0, cpu: int | None = None, lock_memory: bool | None = None,
+                   say=print, stack_bytes: int = 512 * 1024):
+    """What a real-time robot loop does before it starts, each part an option:
+
+    * ``priority``: SCHED_FIFO at 1..99 (:func:`set_realtime_priority`; 0 = off);
+    * ``cpu``: pin the process to this CPU (``os.sched_setaffinity``; None = any CPU);
+    * ``lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)``, no heap trimming or mmap'ed
+      allocations (mallopt), ``stack_bytes`` of the stack prefaulted (``mpic._core.fri.lock_memory``):
+      no page faults in the loop.  None (default): on exactly when ``priority`` is set.
+
+    Each refusal (no permission, RLIMIT_MEMLOCK, a CPU that does not exist) prints one line and
+    the rest goes on.  Returns a function that undoes all of it."""
+    import os
+    undo = []
+    if cpu is not None:
+        try:
+            old_cpus = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {int(cpu)})
+            undo.append(lambda: os.sched_setaffinity(0, old_cpus))
+        except (AttributeError, OSError, ValueError) as e:
+            say(f"warning: CPU affinity {cpu} refused: {e}; running on any CPU")
+    if lock_memory is None:
+        lock_memory = bool(priority)
+    if lock_memory:
+        from mpic import _core
+        err = _core.fri.lock_memory(int(stack_bytes))
+        if err:
+            say(f"warning: mlockall refused: {err}; memory not locked (raise RLIMIT_MEMLOCK, "
+                f"e.g. 'ulimit -l unlimited' or limits.conf memlock)")
+        undo.append(_core.fri.unlock_memory)
+    undo.append(set_realtime_priority(priority, say))
+
+    def restore():
+        for f in reversed(undo):
+            try:
+                f()
+            except OSError:
+                pass
     return restore
 
 

@@ -74,7 +74,7 @@ import numpy as np
 from mpic import _core
 from mpic.assets import IIWA14_XML, TIP_SITE, TORQUE_LIMITS
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
-from mpic.drivers.base import Driver, RunStats, set_realtime_priority
+from mpic.drivers.base import Driver, RunStats, realtime_setup
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, SimLog
 from mpic.references import ConstantReference, Reference, ReferenceTable
 
@@ -132,7 +132,11 @@ class IiwaDriver(Driver):
     carries (defaults: the bundled model's).  The F/T sensor is tared when commanding starts.
     timeout [s]: for the first datagram and between datagrams outside commanding; silence [s]:
     between datagrams while commanding; stop_time [s]: braking after ``duration``.
-    rt_priority: SCHED_FIFO priority of the process during run() (0 = off).
+    rt_priority: SCHED_FIFO priority of the process during run() (0 = off); cpu: pin it to this
+    CPU (None: any); lock_memory: mlockall + stack prefault (None: on with rt_priority; see
+    :func:`mpic.drivers.base.realtime_setup`); busy_poll [s]: spin on the socket this long around
+    each datagram's due time instead of sleeping (0 = off; holds the core up to 2 x busy_poll per
+    send period).
     arm_settings: fields of mpic.ArmSettings over the driver's own (task files: arm_controller).
     """
 
@@ -145,7 +149,8 @@ class IiwaDriver(Driver):
                  stop_time: float = 0.3, max_torque_rate: float = MAX_TORQUE_RATE, velocity_cutoff: float = 50.0,
                  log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None,
                  arm_settings: dict | None = None, ft_frame: str = "ft_site", tool_mass: float = 0.15,
-                 tool_com=(0.0, 0.0, 0.0313), rt_priority: int = 0):
+                 tool_com=(0.0, 0.0, 0.0313), rt_priority: int = 0, cpu: int | None = None,
+                 lock_memory: bool | None = None, busy_poll: float = 0.0):
         if version not in ("auto", "1", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 'auto', '1', '2.5' or '2.7'")
         if not (isinstance(port, int) and 1 <= port <= 65535):
@@ -181,6 +186,12 @@ class IiwaDriver(Driver):
         self.arm_settings = dict(arm_settings or {})
         self.arm = iiwa_arm_model(model)
         self.rt_priority = int(rt_priority)
+        if cpu is not None and not (isinstance(cpu, int) and cpu >= 0):
+            raise ValueError(f"cpu={cpu!r}: expected a CPU number >= 0 or None")
+        if not 0.0 <= float(busy_poll) < 1e-3:
+            raise ValueError(f"busy_poll={busy_poll!r}: expected 0 <= busy_poll < 0.001 [s]")
+        self.cpu, self.lock_memory, self.busy_poll = cpu, lock_memory, float(busy_poll)
+        self.profile = 0            # > 0: profile this many C++ ticks (link.profile_data; benchmarks)
         self.ft_frame, self.tool_mass, self.tool_com = ft_frame, float(tool_mass), np.asarray(tool_com, float)
         self.client = _core.fri.FriClient(version, position)
         self.link = None            # the UDP link (C++: mpic._core.fri.FriLink), opened by connect()
@@ -400,7 +411,7 @@ class IiwaDriver(Driver):
         self.ft_flags = self.ft_fallback = 0
         w0 = time.perf_counter()
         log = None
-        restore = set_realtime_priority(self.rt_priority, self.say)
+        restore = realtime_setup(self.rt_priority, self.cpu, self.lock_memory, self.say)
         try:
             try:
                 self.connect()
@@ -458,6 +469,10 @@ class IiwaDriver(Driver):
         dt = self.dt
         period = client.sample_time if client.sample_time > 0 else dt
         link.configure(self.arm_controller, period, dt, self.wrench if fast else "none", float(STATUS_BRAKE))
+        if self.busy_poll > 0 and self.busy_poll < period:
+            link.set_busy_poll(self.busy_poll, period)
+        if self.profile:
+            link.profile(int(self.profile))
         table = self._table_span = None
         st.q, st.tau_ext = client.measured_position, client.external_torque
         st.tau_cmd = link.tau_sent          # the last torques sent (the rate limit's reference)

@@ -245,11 +245,12 @@ def run_online(repeat: int) -> int:
 
 
 def run_benchmark(scenario: str, horizons, dts, steps: int, repeat: int, budget, peer_horizons,
-                  peer_steps: int, peers) -> dict:
+                  peer_steps: int, peers, rt_priority: int = 0, cpu: int | None = None) -> dict:
     """The C++ closed loop (bench_qp: ours against qpOASES at every H and dt) and the Python peers
     on the same QPs: the document ``mpic bench --json`` prints (machine, cpp rows, growth
     exponents, python rows).  budget: max_solve_time [us], a list of them (the safety scenario's
-    closed loops, ``budget_loop`` rows) or None."""
+    closed loops, ``budget_loop`` rows) or None.  rt_priority: the C++ runs under SCHED_FIFO at
+    this priority with mlockall (0 = off); cpu: the CPU they pin themselves to (default 1)."""
     budgets = None if budget is None else ([float(b) for b in budget] if isinstance(budget, (list, tuple))
                                            else [float(budget)])
     exe = _bench_exe()
@@ -259,6 +260,10 @@ def run_benchmark(scenario: str, horizons, dts, steps: int, repeat: int, budget,
            "--steps", str(steps), "--repeat", str(repeat)]
     if budgets:
         cmd += ["--budget", repr(budgets[0])]
+    if rt_priority:
+        cmd += ["--rt-priority", str(int(rt_priority))]
+    if cpu is not None:
+        cmd += ["--cpu", str(int(cpu))]
     with tempfile.TemporaryDirectory() as tmp:
         if scenario == "safety":
             poly = os.path.join(tmp, "polytope.txt")

@@ -4,7 +4,14 @@ Franka driver (readOnce -> step -> writeOnce, on an in-process stand-in for pyli
 robot), same controller, same machine, same run.
 
     python -m mpic.experiments.bench_drivers [--seconds 4] [--controller ic|mpic] [--fri-sim]
-        [--before PYTHON]
+        [--rt N] [--cpu N] [--busy-poll US] [--profile] [--before PYTHON]
+
+The rows go from the defaults (no real-time settings) to all of them, one option added per
+row: SCHED_FIFO (``--rt``), mlockall + stack prefault, the CPU affinity (``--cpu``), the
+busy-poll receive (``--busy-poll``); the machine's load (/proc/loadavg) beside each row and the
+steal time of the run (/proc/stat) at the end.  ``--profile``: below each iiwa row, the per-piece
+times of the slow ticks (read, decode, wrench and reference rows, step, encode, send), and the
+page faults and preemptions (getrusage) over the ticks.
 
 ``--before PYTHON``: the iiwa rows also with another installed build of mpic (the interpreter of
 its virtual environment, e.g. the build before a change), run alternately with this build's rows
@@ -98,14 +105,19 @@ def _free_port() -> int:
 
 
 def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, period_ms: int = 2,
-               pingpong: bool = False, run=None):
+               pingpong: bool = False, run=None, cpu: int | None = None, lock_memory: bool | None = False,
+               busy_poll: float = 0.0, profile: bool = False):
     """run: ``fn(driver, duration) -> (log, stats)`` in place of ``driver.run`` (e.g. with a
-    live stream)."""
+    live stream).  cpu, lock_memory, busy_poll [s]: the driver's real-time options.  profile:
+    also return the C++ per-tick profile (FriLink.profile_data) as ``stats.profile``."""
     from mpic.drivers.iiwa import IiwaDriver
     from mpic.references import CircleReference
     port = _free_port()
     drv = IiwaDriver(port, controller=controller, rt_priority=rt, log=lambda s: None,
-                     reference=lambda p0: CircleReference(p0, 0.01, 2.0))
+                     reference=lambda p0: CircleReference(p0, 0.01, 2.0), cpu=cpu, lock_memory=lock_memory,
+                     busy_poll=busy_poll)
+    if profile:
+        drv.profile = int(seconds * 1000 / period_ms) + 100
     if fri_sim:
         cmd = [sys.executable, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}", "--duration",
                str(seconds + 1.0), "--period-ms", str(period_ms)] + (["--rt-priority", str(rt)] if rt else [])
@@ -118,6 +130,9 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
         log, st = (run or _run)(drv, seconds + 10.0)
     finally:
         p.wait(timeout=30)
+    if profile and drv.link is not None:
+        st.profile = np.array(drv.link.profile_data)
+        st.spin_hits = drv.link.spin_hits
     return np.asarray(st.compute), st
 
 
@@ -125,10 +140,11 @@ def _run(drv, duration):
     return drv.run(duration)
 
 
-def bench_franka(controller: str, seconds: float, rt: int, run=None):
+def bench_franka(controller: str, seconds: float, rt: int, run=None, cpu: int | None = None,
+                 lock_memory: bool | None = False):
     import pylibfranka as pf
 
-    from mpic.drivers.base import set_realtime_priority
+    from mpic.drivers.base import realtime_setup
     from mpic.drivers.franka import FrankaDriver, fr3_arm_model
     from mpic.references import CircleReference
     F_T_EE = np.eye(4)
@@ -166,7 +182,7 @@ def bench_franka(controller: str, seconds: float, rt: int, run=None):
 
     drv = FrankaDriver(robot=Robot(), controller=controller, log=lambda s: None,
                        reference=lambda p0: CircleReference(p0, 0.01, 2.0))
-    restore = set_realtime_priority(rt, lambda s: None)
+    restore = realtime_setup(rt, cpu, lock_memory, lambda s: None)
     try:
         log, st = (run or _run)(drv, seconds)
     finally:
@@ -191,10 +207,53 @@ def bench_iiwa_with(python: str, controller: str, seconds: float, rt: int, pingp
     return np.load(io.BytesIO(r.stdout))
 
 
+def _trim(c):
+    return c[len(c) // 20:] if len(c) > 100 else c        # the first 5 %: warm-up
+
+
 def _row(name, c):
-    c = c[len(c) // 20:] if len(c) > 100 else c        # the first 5 %: warm-up
-    return (f"{name:<52} {len(c):>6} {np.median(c) * 1e6:>9.1f} {np.percentile(c, 99) * 1e6:>9.1f} "
-            f"{c.max() * 1e6:>9.1f}")
+    c = _trim(np.asarray(c))
+    return (f"{name:<58} {len(c):>6} {np.median(c) * 1e6:>8.1f} {np.percentile(c, 99) * 1e6:>8.1f} "
+            f"{c.max() * 1e6:>8.1f}")
+
+
+def _steal():
+    """(steal, total) jiffies of all CPUs (/proc/stat), or None."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        return v[7], sum(v)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _load() -> str:
+    try:
+        return "load " + " ".join(open("/proc/loadavg").read().split()[:3])
+    except OSError:
+        return "load ?"
+
+
+PIECES = ("read", "decode", "wrench+ref", "step", "encode", "send", "record")
+
+
+def _profile_lines(P) -> list:
+    """What the slow ticks are made of: per piece, median and p99 over all ticks and the mean over
+    the ticks above the compute p99; page faults and preemptions over those ticks."""
+    P = _trim(P)
+    if len(P) < 20:
+        return []
+    c = P[:, 0]
+    slow = c > np.percentile(c, 99)
+    out = ["    pieces [us]   " + " ".join(f"{n:>10}" for n in PIECES) + "   unaccounted"]
+    un = c - P[:, 1:8].sum(axis=1) + P[:, 7]           # compute excludes the record piece
+    for lab, f in (("median", lambda x: np.median(x)), ("p99", lambda x: np.percentile(x, 99)),
+                   ("slow 1 %", lambda x: x[slow].mean())):
+        out.append(f"    {lab:<13} " + " ".join(f"{f(P[:, 1 + k]) * 1e6:>10.1f}" for k in range(7))
+                   + f"   {f(un) * 1e6:>10.1f}")
+    out.append(f"    page faults in ticks: {int(P[:, 8].sum())} (in the slow 1 %: {int(P[slow, 8].sum())}); "
+               f"preempted ticks: {int((P[:, 9] > 0).sum())} (in the slow 1 %: {int((P[slow, 9] > 0).sum())})")
+    return out
 
 
 def main(argv=None) -> int:
@@ -203,7 +262,13 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", default="both", choices=("ic", "mpic", "both"))
     ap.add_argument("--fri-sim", action="store_true", help="also the iiwa driver on mpic fri-sim")
     ap.add_argument("--rt", type=int, default=20 if hasattr(os, "geteuid") and os.geteuid() == 0 else 0,
-                    help="SCHED_FIFO priority of the processes (default 20 as root, else 0)")
+                    help="SCHED_FIFO priority of the tuned rows (default 20 as root, else 0)")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="the CPU the tuned rows pin the driver to (default: the last one)")
+    ap.add_argument("--busy-poll", type=float, default=100.0, metavar="US",
+                    help="busy-poll spin of the tuned rows [us] (default 100; 0 = no busy-poll row)")
+    ap.add_argument("--profile", action="store_true",
+                    help="per-piece times of the slow ticks, page faults and preemptions (iiwa rows)")
     ap.add_argument("--before", metavar="PYTHON", default=None,
                     help="also the iiwa rows with another build of mpic: that virtual environment's python")
     ap.add_argument("--standin", type=int, default=None, help=argparse.SUPPRESS)
@@ -213,26 +278,59 @@ def main(argv=None) -> int:
     if a.standin is not None:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
-    print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each, SCHED_FIFO {a.rt or 'off'}")
-    print(f"{'driver / robot / controller':<52} {'ticks':>6} {'median':>9} {'p99':>9} {'max':>9}")
+    cpu = a.cpu if a.cpu is not None else max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    rt = a.rt
+    # the settings, from none to all: each row adds one option
+    configs = [("defaults", dict(rt=0, lock_memory=False))]
+    if rt:
+        configs += [(f"FIFO {rt}", dict(rt=rt, lock_memory=False)),
+                    (f"FIFO {rt} + mlock", dict(rt=rt, lock_memory=True))]
+    configs += [(f"{'FIFO %d + ' % rt if rt else ''}mlock + cpu {cpu}", dict(rt=rt, lock_memory=True, cpu=cpu))]
+    if a.busy_poll > 0:
+        configs += [(configs[-1][0] + f" + spin {a.busy_poll:g}us",
+                     dict(rt=rt, lock_memory=True, cpu=cpu, busy_poll=a.busy_poll * 1e-6))]
+    s0 = _steal()
+    print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each; {_load()} at start")
+    print(f"{'driver / robot / controller / settings':<58} {'ticks':>6} {'median':>8} {'p99':>8} {'max':>8}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
         for pingpong, what in ((False, "500 Hz"), (True, "back-to-back")):
-            if a.before:
-                try:
-                    x = bench_iiwa_with(a.before, c, a.seconds, a.rt, pingpong)
-                    print(_row(f"iiwa FRI 2.7, stand-in {what}, {c}, before", x), flush=True)
-                except (RuntimeError, subprocess.SubprocessError, ValueError) as e:
-                    print(f"iiwa, build before: skipped ({e})")
-            x, st = bench_iiwa(c, a.seconds, a.rt, pingpong=pingpong)
-            print(_row(f"iiwa FRI 2.7, stand-in {what}, {c}" + (", this build" if a.before else ""), x), flush=True)
+            for name, kw in configs if not pingpong else configs[:1] + configs[-1:]:
+                kw = dict(kw)
+                r = kw.pop("rt")
+                if a.before:
+                    try:
+                        x = bench_iiwa_with(a.before, c, a.seconds, r, pingpong)
+                        print(_row(f"iiwa stand-in {what}, {c}, {name}, before", x), flush=True)
+                    except (RuntimeError, subprocess.SubprocessError, ValueError) as e:
+                        print(f"iiwa, build before: skipped ({e})")
+                x, st = bench_iiwa(c, a.seconds, r, pingpong=pingpong, period_ms=a.period_ms, profile=a.profile,
+                                   **kw)
+                print(_row(f"iiwa stand-in {what}, {c}, {name}", x) + f"  ({_load()})", flush=True)
+                if a.profile and getattr(st, "profile", None) is not None:
+                    for line in _profile_lines(st.profile):
+                        print(line)
+                    if kw.get("busy_poll"):
+                        print(f"    datagrams caught spinning: {st.spin_hits} of {len(st.profile)}")
         if a.fri_sim:
-            x, st = bench_iiwa(c, a.seconds, a.rt, fri_sim=True)
-            print(_row(f"iiwa FRI 2.7, mpic fri-sim 500 Hz, {c}", x), flush=True)
-        try:
-            x, st = bench_franka(c, a.seconds, a.rt)
-            print(_row(f"franka, stand-in robot (in process) 1 kHz, {c}", x), flush=True)
-        except ImportError as e:
-            print(f"franka: skipped ({e})")
+            for name, kw in configs[:1] + configs[-1:]:
+                kw = dict(kw)
+                r = kw.pop("rt")
+                x, st = bench_iiwa(c, a.seconds, r, fri_sim=True, **kw)
+                print(_row(f"iiwa mpic fri-sim 500 Hz, {c}, {name}", x) + f"  ({_load()})", flush=True)
+        for name, kw in configs[:1] + configs[-2:-1] if len(configs) > 1 else configs:
+            kw = dict(kw)
+            r = kw.pop("rt")
+            kw.pop("busy_poll", None)
+            try:
+                x, st = bench_franka(c, a.seconds, r, **kw)
+                print(_row(f"franka stand-in (in process) 1 kHz, {c}, {name}", x) + f"  ({_load()})", flush=True)
+            except ImportError as e:
+                print(f"franka: skipped ({e})")
+                break
+    s1 = _steal()
+    if s0 and s1 and s1[1] > s0[1]:
+        print(f"steal time during the run: {100.0 * (s1[0] - s0[0]) / (s1[1] - s0[1]):.2f} % of all CPU time "
+              f"(/proc/stat); {_load()} at the end")
     return 0
 
 

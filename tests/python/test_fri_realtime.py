@@ -1,0 +1,136 @@
+"""The iiwa driver's real-time options: the busy-poll receive (it still receives every datagram,
+catches them spinning, and keeps its timeout), the memory lock, the CPU affinity (undone after
+the run), and the per-tick profile (its pieces add up to the compute time the log records).
+Oracles: datagrams counted on the sending side, the wall clock, the OS's own affinity, the log."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mpic import _core
+from mpic.drivers.base import realtime_setup
+
+fri = _core.fri
+
+
+def _link():
+    client = fri.FriClient("auto", "ipo")
+    return fri.FriLink(client, "127.0.0.1", 0)
+
+
+SENDER = (
+    "import os, socket, sys, time\n"
+    "port, n, period = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])\n"
+    "try:\n"
+    "    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))   # paced on a shared machine\n"
+    "except (AttributeError, OSError):\n"
+    "    pass\n"
+    "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+    "t0 = time.perf_counter() + 0.1\n"
+    "for k in range(n):\n"
+    "    left = t0 + k * period - time.perf_counter()\n"
+    "    if left > 0:\n"
+    "        time.sleep(left)\n"
+    "    s.sendto(b'x' * 40, ('127.0.0.1', port))\n")
+
+
+@pytest.mark.parametrize("spin", [0.0, 300e-6])
+def test_busy_poll_receives_every_datagram(spin):
+    link = _link()
+    period = 2e-3
+    if spin:
+        link.set_busy_poll(spin, period)
+    n = 150
+    p = subprocess.Popen([sys.executable, "-c", SENDER, str(link.local_port), str(n), str(period)])
+    got = 0
+    try:
+        while True:
+            r = link.receive(0.5 if got == 0 else 0.05)
+            if r is None:
+                break
+            got += 1           # each one is malformed for the client ("x" * 40): it is received
+    finally:
+        p.wait(timeout=30)
+    assert got == n
+    assert link.counters["received"] == n
+    if spin:
+        # spinning catches datagrams (how many depends on the sender's pacing on a loaded machine)
+        assert link.spin_hits > 0, link.spin_hits
+    else:
+        assert link.spin_hits == 0
+
+
+def test_busy_poll_keeps_the_timeout():
+    link = _link()
+    link.set_busy_poll(500e-6, 2e-3)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.sendto(b"x" * 40, ("127.0.0.1", link.local_port))
+    assert link.receive(0.1) is not None      # arms the spin window (due 2 ms after this one)
+    for timeout in (0.0, 0.001, 0.004, 0.02):
+        t0 = time.perf_counter()
+        assert link.receive(timeout) is None
+        dt = time.perf_counter() - t0
+        assert timeout - 1e-4 <= dt <= timeout + 0.01, (timeout, dt)
+    s.close()
+
+
+def test_busy_poll_settings_are_checked():
+    link = _link()
+    with pytest.raises(ValueError, match="below the period"):
+        link.set_busy_poll(2e-3, 2e-3)
+    with pytest.raises(ValueError):
+        link.set_busy_poll(-1e-6, 2e-3)
+    link.set_busy_poll(0.0, 2e-3)            # off
+
+
+def test_lock_memory_and_affinity_are_undone():
+    said = []
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    restore = realtime_setup(0, cpu=cpu, lock_memory=True, say=said.append)
+    try:
+        assert os.sched_getaffinity(0) == {cpu}
+        # mlockall refused (no CAP_IPC_LOCK, a small RLIMIT_MEMLOCK) is one line, not an error
+        assert all("mlockall refused" in s for s in said), said
+        if not said:
+            with open("/proc/self/status") as f:
+                locked = [ln for ln in f if ln.startswith("VmLck:")][0]
+            assert int(locked.split()[1]) > 1000, locked      # kB: the process is locked in RAM
+    finally:
+        restore()
+    assert os.sched_getaffinity(0) == before
+    with open("/proc/self/status") as f:
+        assert int([ln for ln in f if ln.startswith("VmLck:")][0].split()[1]) == 0
+
+
+def test_bad_cpu_is_one_line():
+    said = []
+    restore = realtime_setup(0, cpu=100000, lock_memory=False, say=said.append)
+    restore()
+    assert len(said) == 1 and "CPU affinity 100000 refused" in said[0], said
+
+
+@pytest.mark.parametrize("busy_poll", [0.0, 150e-6])
+def test_profile_pieces_add_up_to_the_logged_compute(busy_poll):
+    from mpic.experiments.bench_drivers import bench_iiwa
+    cpu = max(os.sched_getaffinity(0))
+    x, st = bench_iiwa("ic", 0.6, 0, cpu=cpu, lock_memory=False, busy_poll=busy_poll, profile=True)
+    assert st.ok, st.end
+    P = st.profile
+    # the C++ ticks (the first COMMANDING_ACTIVE one steps on the Python path: not profiled)
+    assert len(x) - 2 <= len(P) < len(x) and len(P) > 200
+    # the profile's compute is the one the driver logged, tick by tick
+    np.testing.assert_array_equal(P[:, 0], x[len(x) - len(P):])
+    pieces = P[:, 1:7]               # read, decode, wrench+ref, step, encode, send (record is after)
+    assert (pieces >= 0).all() and np.isfinite(P).all()
+    gap = P[:, 0] - pieces.sum(axis=1)          # the clock reads between the pieces
+    assert (gap >= -1e-9).all() and np.median(gap) < 5e-6, np.median(gap)
+    assert np.median(P[:, 4]) > np.median(P[:, 5])   # the arm step costs more than the encoding
+    if busy_poll:
+        assert st.spin_hits > 0, st.spin_hits
