@@ -251,6 +251,9 @@ def _profile_lines(P) -> list:
                    ("slow 1 %", lambda x: x[slow].mean())):
         out.append(f"    {lab:<13} " + " ".join(f"{f(P[:, 1 + k]) * 1e6:>10.1f}" for k in range(7))
                    + f"   {f(un) * 1e6:>10.1f}")
+    w = int(np.argmax(c))
+    out.append(f"    {'worst tick':<13} " + " ".join(f"{P[w, 1 + k] * 1e6:>10.1f}" for k in range(7))
+               + f"   {un[w] * 1e6:>10.1f}   ({int(P[w, 8])} page faults, {int(P[w, 9])} preemptions)")
     out.append(f"    page faults in ticks: {int(P[:, 8].sum())} (in the slow 1 %: {int(P[slow, 8].sum())}); "
                f"preempted ticks: {int((P[:, 9] > 0).sum())} (in the slow 1 %: {int((P[slow, 9] > 0).sum())})")
     return out
