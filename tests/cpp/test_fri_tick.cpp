@@ -17,7 +17,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <chrono>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "alloc_tracker_decl.hpp"
@@ -146,6 +148,13 @@ TEST(FriDriverTick, LoopbackTicksAllocateNothingAndSendTheControllersTorques) {
     EXPECT_DOUBLE_EQ(st.t, (seqs[k] - seqs[0]) * 0.002) << k;  // the robot's clock, the gap included
     EXPECT_GT(st.compute, 0.0);
     EXPECT_LT(st.compute, 1.0);
+    double pieces = 0.0;  // the pieces of compute (read .. send) add up to at most compute
+    for (int j = 0; j < 6; ++j) {
+      EXPECT_GE(st.piece[j], 0.0) << j;
+      pieces += st.piece[j];
+    }
+    EXPECT_LE(pieces, st.compute + 1e-9) << k;
+    EXPECT_GT(pieces, 0.5 * st.compute) << k;
     long n = ::recv(robot, ans, sizeof ans, 0);
     ASSERT_GT(n, 0);
     ASSERT_EQ(fri::decode_command(ans, static_cast<std::size_t>(n), fri::Version::k27, cmd), fri::Error::kOk);
@@ -174,4 +183,53 @@ TEST(FriDriverTick, LoopbackTicksAllocateNothingAndSendTheControllersTorques) {
   EXPECT_LT(::recv(robot, ans, sizeof ans, MSG_DONTWAIT), 0);  // nothing answered
   ::close(robot);
   ::close(other);
+}
+
+// The busy-poll receive: a robot thread sends every 2 ms; the link spins around each due time.
+// Oracles: every datagram received in order, some caught spinning, no allocation in receive,
+// and the timeout kept when the robot goes silent.
+TEST(FriLink, BusyPollReceivesEveryDatagramWithoutAllocating) {
+  fri::Link link;
+  ASSERT_EQ(link.open(INADDR_LOOPBACK, 0), 0);
+  sockaddr_in la{};
+  socklen_t ln = sizeof la;
+  ::getsockname(link.fd(), reinterpret_cast<sockaddr*>(&la), &ln);
+  const std::uint16_t port = ntohs(la.sin_port);
+  std::uint16_t rport;
+  int robot = robot_socket(&rport);
+  link.set_busy_poll(400e-6, 2e-3);
+  const int n = 100;
+  std::thread sender([&] {
+    auto t0 = std::chrono::steady_clock::now() + std::chrono::milliseconds(20);
+    for (int k = 0; k < n; ++k) {
+      std::this_thread::sleep_until(t0 + std::chrono::microseconds(2000 * k));
+      std::uint8_t b[8] = {static_cast<std::uint8_t>(k)};
+      send_to(robot, port, b, sizeof b);
+    }
+  });
+  std::uint8_t buf[64];
+  long allocs = 0;
+  int got = 0;
+  for (int k = 0; k < n; ++k) {
+    long r;
+    {
+      Tracker t;
+      r = link.receive(0.5, buf, sizeof buf);
+      allocs += t.count();
+    }
+    ASSERT_EQ(r, 8) << k;
+    EXPECT_EQ(buf[0], static_cast<std::uint8_t>(k));
+    EXPECT_GE(link.t_read(), link.t_rx());
+    ++got;
+  }
+  sender.join();
+  EXPECT_EQ(got, n);
+  EXPECT_EQ(allocs, 0);
+  EXPECT_GT(link.spin_hits(), 0u);
+  const double t0 = fri::Link::now();
+  EXPECT_EQ(link.receive(0.02, buf, sizeof buf), -1);  // silent: the wait ends at the timeout
+  const double waited = fri::Link::now() - t0;
+  EXPECT_GE(waited, 0.0199);
+  EXPECT_LT(waited, 0.2);
+  ::close(robot);
 }
