@@ -320,7 +320,8 @@ def main(argv=None) -> int:
                 r = kw.pop("rt")
                 x, st = bench_iiwa(c, a.seconds, r, fri_sim=True, **kw)
                 print(_row(f"iiwa mpic fri-sim 500 Hz, {c}, {name}", x) + f"  ({_load()})", flush=True)
-        for name, kw in configs[:1] + configs[-2:-1] if len(configs) > 1 else configs:
+        no_spin = [cf for cf in configs if not cf[1].get("busy_poll")]
+        for name, kw in no_spin[:1] + no_spin[-1:] if len(no_spin) > 1 else no_spin:
             kw = dict(kw)
             r = kw.pop("rt")
             kw.pop("busy_poll", None)
