@@ -278,6 +278,8 @@ def main(argv=None) -> int:
     ap.add_argument("--period-ms", type=int, default=2)
     ap.add_argument("--pingpong", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if not 0 <= a.busy_poll < 1000:
+        ap.error(f"--busy-poll={a.busy_poll:g}: expected 0 <= US < 1000 (the driver's bound)")
     if a.standin is not None:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
