@@ -298,7 +298,7 @@ def main(argv=None) -> int:
     print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each; {_load()} at start")
     print(f"{'driver / robot / controller / settings':<58} {'ticks':>6} {'median':>8} {'p99':>8} {'max':>8}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
-        for pingpong, what in ((False, "500 Hz"), (True, "back-to-back")):
+        for pingpong, what in ((False, f"{1000 / a.period_ms:g} Hz"), (True, "back-to-back")):
             for name, kw in configs if not pingpong else configs[:1] + configs[-1:]:
                 kw = dict(kw)
                 r = kw.pop("rt")
