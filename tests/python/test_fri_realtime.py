@@ -134,3 +134,25 @@ def test_profile_pieces_add_up_to_the_logged_compute(busy_poll):
     assert np.median(P[:, 4]) > np.median(P[:, 5])   # the arm step costs more than the encoding
     if busy_poll:
         assert st.spin_hits > 0, st.spin_hits
+
+
+def test_bench_runs_under_the_settings_it_is_given():
+    """mpic_bench --rt-priority N --cpu C: its machine line reports the policy, the memory lock
+    and the CPU (read back from the process, not echoed from the arguments)."""
+    import json
+
+    from mpic.experiments.bench import _bench_exe
+    exe = _bench_exe()
+    if not os.path.isfile(exe):
+        pytest.skip("mpic_bench not installed")
+    cpu = min(os.sched_getaffinity(0))
+    r = subprocess.run([exe, "--horizons", "5", "--dts", "0.002", "--steps", "10", "--repeat", "1", "--no-qpoases",
+                        "--rt-priority", "10", "--cpu", str(cpu)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    m = json.loads(r.stdout.splitlines()[0])["machine"]
+    assert m["cpu_affinity"] == cpu
+    root = hasattr(os, "geteuid") and os.geteuid() == 0
+    if root:
+        assert m["rt_priority"] == 10 and m["mlock"] == 1, m
+    else:        # refused: reported as 0 with one line on stderr each
+        assert m["rt_priority"] in (0, 10) and ("refused" in r.stderr or m["rt_priority"] == 10)
