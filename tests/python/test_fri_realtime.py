@@ -138,7 +138,7 @@ def test_profile_pieces_add_up_to_the_logged_compute(busy_poll):
 
 def test_bench_runs_under_the_settings_it_is_given():
     """mpic_bench --rt-priority N --cpu C: its machine line reports the policy, the memory lock
-    and the CPU (read back from the process, not echoed from the arguments)."""
+    and the CPU it set (0 / -1 when refused)."""
     import json
 
     from mpic.experiments.bench import _bench_exe
