@@ -23,6 +23,7 @@
 #include "mpic/arm/collision.hpp"
 #include "mpic/arm/joint_limits.hpp"
 #include "mpic/arm/observer.hpp"
+#include "mpic/arm/small_cholesky.hpp"
 #include "mpic/arm_model.hpp"
 #include "mpic/controller.hpp"
 #include "mpic/impedance.hpp"
@@ -326,8 +327,8 @@ class ArmController {
   Vector6d jr_lo0_ = Vector6d::Zero(), jr_hi0_ = Vector6d::Zero();  // the box of the setup
   Eigen::Matrix<bool, 6, 1> jr_axis_;          // axes with rows (a finite bound at setup)
   Eigen::Matrix<double, Eigen::Dynamic, 6> jr_P_;  // damped J⁺ (n × 6)
-  Eigen::Matrix<double, 6, Eigen::Dynamic> jr_X_;  // (JJᵀ + λ²I)⁻¹ J
-  Eigen::LLT<Eigen::Matrix<double, 6, 6>> jr_llt_;
+  detail::FixedCholesky<6> jr_chol_;           // JJᵀ + λ²I
+  bool jl_bounds_fresh_ = false;               // jl_.bounds() done at this step's (q, q̇)
   bool joint_limit_rows(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, const Vector6d& v) noexcept;
 
  public:

@@ -166,7 +166,6 @@ ArmController::ArmController(const ArmModel& model, const Impedance& impedance, 
     if (jr_on_) {
       jr_lim_ = L;
       jr_P_.setZero(n_, 6);
-      jr_X_.setZero(6, n_);
     }
   }
   if (settings_.observer_gain > 0.0) {
@@ -507,14 +506,23 @@ void ArmController::impedance_law(const ArmInput& in, ArmOutput& out) noexcept {
 // allocation). Returns true when the box is smaller than the setup's.
 bool ArmController::joint_limit_rows(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, const Vector6d& v) noexcept {
   jl_.bounds(q, dq);
+  jl_bounds_fresh_ = true;  // the torque law of this step reuses them
   const double lam = settings_.joint_limits.row_damping;
   Eigen::Matrix<double, 6, 6> A;
   A.noalias() = dyn_.J * dyn_.J.transpose();
   A.diagonal().array() += lam * lam;
-  jr_llt_.compute(A);
-  jr_X_ = dyn_.J;
-  jr_llt_.solveInPlace(jr_X_);   // (JJᵀ + λ²I)⁻¹ J
-  jr_P_ = jr_X_.transpose();     // J⁺ = Jᵀ (JJᵀ + λ²I)⁻¹                                   (JR1)
+  // J⁺ = Jᵀ (JJᵀ + λ²I)⁻¹, row i = ((JJᵀ + λ²I)⁻¹ J e_i)ᵀ                                   (JR1)
+  // (a 6 × 6 Cholesky in plain loops, include/mpic/arm/small_cholesky.hpp); a non-finite or
+  // not positive definite A (a non-finite J) gives a NaN J⁺ and, below, the setup's box
+  if (jr_chol_.factor(A)) {
+    for (int i = 0; i < n_; ++i) {
+      Vector6d x = dyn_.J.col(i);
+      jr_chol_.solve_in_place(x);
+      jr_P_.row(i) = x.transpose();
+    }
+  } else {
+    jr_P_.setConstant(std::numeric_limits<double>::quiet_NaN());
+  }
   Vector6d lo = Vector6d::Zero(), hi = Vector6d::Zero();  // the axes without rows: 0, unused
   for (int a = 0; a < 6; ++a)
     if (jr_axis_[a]) lo[a] = jr_lo0_[a], hi[a] = jr_hi0_[a];
@@ -598,7 +606,7 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
   out.limit_joint = -1;
   out.u_applied = u_tv_;
   if (jl_.enabled()) {
-    jl_.bounds(q, dq);
+    if (!jl_bounds_fresh_) jl_.bounds(q, dq);  // (the rows computed them at this (q, q̇) already)
     nu_f_ = out.nu;
     if (post) nu_f_.noalias() += dyn_.Minv * tau_post_;  // q̈ of the posture torque
     Vector6d a = u_tv_ - dyn_.Jdot_qdot;
@@ -781,6 +789,7 @@ Status ArmController::step(const ArmInput& in, ArmOutput& out) noexcept {
   out.flags = 0;
   out.limit_joint = -1;
   out.status = Status::kOptimal;
+  jl_bounds_fresh_ = false;
   if (out.tau.size() != n_ || out.nu.size() != n_) {  // an output not made by make_output(): nothing to write to
     out.status = Status::kInvalidInput;
     ++counts_[static_cast<int>(out.status)];

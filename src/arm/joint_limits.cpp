@@ -14,6 +14,13 @@ using detail::fail;
 
 namespace {
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// H restricted to the free joints, read in place (H(f_a, f_b))
+struct Gathered {
+  const Eigen::MatrixXd& H;
+  const int* f;
+  double operator()(int a, int b) const { return H(f[a], f[b]); }
+};
 }  // namespace
 
 void JointLimitSettings::validate() const {
@@ -59,9 +66,10 @@ JointLimitFilter::JointLimitFilter(const Eigen::VectorXd& lower, const Eigen::Ve
   }
   lo_ = hi_ = vlo_ = vhi_ = Eigen::VectorXd::Zero(n_);
   pos_side_ = held_ = state_ = Eigen::Matrix<signed char, Eigen::Dynamic, 1>::Zero(n_);
-  H_ = K_ = Eigen::MatrixXd::Zero(n_, n_);
+  H_ = Eigen::MatrixXd::Zero(n_, n_);
   g_ = x_ = y_ = r_ = grad_ = ref_ = Eigen::VectorXd::Zero(n_);
-  llt_ = Eigen::LLT<Eigen::MatrixXd>(n_);
+  free_ = Eigen::VectorXi::Zero(n_);
+  chol_.resize(n_);
 }
 
 double JointLimitFilter::braking_speed(double d) const noexcept {
@@ -124,7 +132,7 @@ bool JointLimitFilter::qp(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, con
                           Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd* nu_reg) noexcept {
   // (JL3): H = Jᵀ J + ρ I, g = Jᵀ a + ρ ν_reg (ν_reg = ν_ref unless given); start from the
   // clipped ν_ref (feasible)
-  H_.noalias() = J.transpose() * J;
+  H_.noalias() = J.transpose().lazyProduct(J);  // (coefficient-wise: n × 6 × n is small)
   H_.diagonal().array() += rho;
   ref_ = nu;
   g_.noalias() = J.transpose() * a;
@@ -143,22 +151,23 @@ bool JointLimitFilter::qp(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, con
     const double tol = 1e-12;
     for (int it = 0; it < max_it; ++it) {
       ++iterations_;
-      // the subproblem on the free joints, the others fixed at their bounds: K y = r
-      K_ = H_;
-      r_ = g_;
-      for (int i = 0; i < n_; ++i) {
-        if (state_[i] == 0) continue;
-        for (int j = 0; j < n_; ++j)
-          if (state_[j] == 0) r_[j] -= H_(j, i) * x_[i];
-        K_.row(i).setZero();
-        K_.col(i).setZero();
-        K_(i, i) = 1.0;
-        r_[i] = x_[i];
+      // the subproblem on the free joints F, the others fixed at their bounds:
+      // H_FF y_F = g_F − H_F,fixed x_fixed, y_fixed = x_fixed (factored on F alone)
+      int m = 0;
+      for (int i = 0; i < n_; ++i)
+        if (state_[i] == 0) free_[m++] = i;
+      for (int a = 0; a < m; ++a) {
+        const int j = free_[a];
+        double s = g_[j];
+        for (int i = 0; i < n_; ++i)
+          if (state_[i] != 0) s -= H_(j, i) * x_[i];
+        r_[a] = s;
       }
-      llt_.compute(K_);
-      if (llt_.info() != Eigen::Success) break;
-      y_ = r_;
-      llt_.solveInPlace(y_);
+      const Gathered HF{H_, free_.data()};
+      if (!chol_.factor(HF, m)) break;
+      chol_.solve_in_place(r_.data());
+      y_ = x_;
+      for (int a = 0; a < m; ++a) y_[free_[a]] = r_[a];
       // step from x toward y until a free joint meets its bound
       double alpha = 1.0;
       int block = -1;

@@ -21,8 +21,8 @@ bool MomentumObserver::update(const Eigen::MatrixXd& M, const Eigen::VectorXd& d
   const Eigen::Index n = r_.size();
   if (n == 0 || M.rows() != n || M.cols() != n || dq.size() != n || h.size() != n || tau_m.size() != n) return false;
   if (!M.allFinite() || !dq.allFinite() || !h.allFinite() || !tau_m.allFinite()) return false;
-  p_.noalias() = M * dq;  // p = M q̇
   if (!started_) {
+    p_.noalias() = M * dq;  // p = M q̇
     p0_ = p_;
     I_.setZero();
     r_.setZero();
@@ -30,13 +30,26 @@ bool MomentumObserver::update(const Eigen::MatrixXd& M, const Eigen::VectorXd& d
     started_ = true;
     return true;
   }
-  // (OB2): I += dt (τ_m + Ṁ q̇ − h + r), Ṁ q̇ = (M − M_prev) q̇ / dt
-  w_ = p_;
-  w_.noalias() -= M_prev_ * dq;  // dt Ṁ q̇
-  I_ += w_;
-  I_ += dt_ * (tau_m - h + r_);
-  r_ = K_ * (p_ - p0_ - I_);
-  M_prev_ = M;
+  // (OB2): I += dt (τ_m + Ṁ q̇ − h + r), Ṁ q̇ = (M − M_prev) q̇ / dt. p = M q̇ and M_prev q̇ in
+  // one pass over the columns, and M_prev takes M in the same pass (n is small: plain loops
+  // beat two dynamic-size matrix-vector products and a copy)
+  p_.setZero();
+  w_.setZero();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const double v = dq[j];
+    const double* Mj = M.col(j).data();
+    double* Pj = M_prev_.col(j).data();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      p_[i] += Mj[i] * v;
+      w_[i] += Pj[i] * v;
+      Pj[i] = Mj[i];
+    }
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    I_[i] += p_[i] - w_[i];  // dt Ṁ q̇ = p − M_prev q̇
+    I_[i] += dt_ * (tau_m[i] - h[i] + r_[i]);
+    r_[i] = K_ * (p_[i] - p0_[i] - I_[i]);
+  }
   return true;
 }
 

@@ -2,6 +2,7 @@
 #include "mpic/torque_law.hpp"
 
 #include "../validate.hpp"
+#include "mpic/arm/small_cholesky.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -56,8 +57,9 @@ double TorqueLaw::smallest_singular_value() {
   if (llt_.info() != Eigen::Success || !(w_ > 0.0)) return 0.0;
   // inverse iteration: the largest eigenvalue μ of (J Jᵀ + λ² I)⁻¹ is 1 / (σ_min² + λ²)
   double mu = 0.0;
+  const Matrix6d& L = llt_.matrixLLT();  // the factor in use (lower triangle)
   for (int it = 0; it < 3; ++it) {
-    llt_.solveInPlace(sv_);
+    detail::cholesky_solve_in_place<6>(L, sv_.data());  // the solve of llt_, in plain loops
     mu = sv_.norm();
     if (!(mu > 0.0) || !std::isfinite(mu)) {
       sv_.setConstant(0.40824829046386307);

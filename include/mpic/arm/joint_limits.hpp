@@ -23,11 +23,14 @@
 //
 //   min_ν ½‖J ν − (u − J̇ q̇)‖² + ½ ρ ‖ν − ν_ref‖²   s.t. (JL2)                   (JL3)
 //
-// exactly (primal active set on the box, at most 3n + 3 iterations, each a Cholesky of n × n):
+// exactly (primal active set on the box, at most 3n + 3 iterations, each a Cholesky of H on
+// the free joints):
 // the task acceleration closest to u that the joints can give within their limits, and the
 // commanded ν where that is not unique (the nullspace, a singular pose). ρ also damps the
 // inverse of J there. Allocation: the constructor only.
 #pragma once
+
+#include "mpic/arm/small_cholesky.hpp"
 
 #include <Eigen/Dense>
 
@@ -113,11 +116,12 @@ class JointLimitFilter {
   Eigen::Matrix<signed char, Eigen::Dynamic, 1> pos_side_;  // which (JL1) side came from the range: bit 1 lo, bit 2 hi
   Eigen::Matrix<signed char, Eigen::Dynamic, 1> held_;
   Eigen::Matrix<signed char, Eigen::Dynamic, 1> state_;     // active set: −1 at lo, +1 at hi, 0 free
-  Eigen::MatrixXd H_, K_;
+  Eigen::MatrixXd H_;
   Eigen::VectorXd g_, x_, y_, r_, grad_, ref_;
+  Eigen::VectorXi free_;                                    // the free joints of an active-set step
+  detail::JointCholesky chol_;                              // H on them
   bool qp(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, const Eigen::Matrix<double, 6, 1>& a,
           Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd* nu_reg) noexcept;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
   int first_pos_ = -1, first_vel_ = -1, iterations_ = 0;
 };
 
