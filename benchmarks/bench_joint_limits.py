@@ -57,15 +57,54 @@ def step_times(task, settings: dict) -> tuple[np.ndarray, int]:
     return np.array(times), acted[0]
 
 
+def record(task, settings: dict) -> list:
+    """The arm step's inputs of one closed-loop run (t, q, dq, f, f_ff, P, V, A per tick)."""
+    from mpic.references import ReferenceTable
+    sim = task.make_simulation(arm_settings=dict(settings))
+    table = ReferenceTable(sim.reference, sim.dt, sim.horizon if sim.mpc else 1)
+    raw = bool(sim.robot.payload_removed)
+    ticks = []
+
+    def cb(s, k):
+        m = s.last
+        P, V, A = (np.array(X) for X in table.at(k))
+        ticks.append((m.stamp if s.controller_time else None, np.array(m.q), np.array(m.dq), np.array(m.f),
+                      np.array(m.f_ff) if raw else None, P, V, A))
+
+    sim.callback = cb
+    sim.run()
+    return ticks
+
+
+def replay(task, variants: dict, ticks: list, chunk: int = 250) -> dict:
+    """The same inputs through one fresh arm controller per variant (open loop), the variants
+    alternated every ``chunk`` ticks: ``ArmOutput.step_time`` [s] per variant."""
+    arms = {v: task.make_simulation(arm_settings=dict(st)).arm_controller for v, st in variants.items()}
+    times = {v: np.zeros(len(ticks)) for v in variants}
+    for k0 in range(0, len(ticks), chunk):
+        for v, arm in arms.items():
+            tv = times[v]
+            for k in range(k0, min(k0 + chunk, len(ticks))):
+                t, q, dq, f, fff, P, V, A = ticks[k]
+                tv[k] = arm.step(t, q, dq, f, P, V, A, fff).step_time
+    return times
+
+
 def _flags():
     import mpic
     F = mpic.ArmFlag
     return F.JOINT_LIMIT | F.JOINT_VELOCITY_LIMIT | F.SINGULAR | F.TASK_VELOCITY_LIMIT
 
 
+def _row(name, v, t_us, extra=""):
+    print(f"{name:28s} {v:8s} {len(t_us):6d} {extra:>6s} {np.median(t_us):8.2f} "
+          f"{np.percentile(t_us, 99):8.2f} {t_us.max():8.1f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-closed-loop", action="store_true", help="only the same-input replay")
     a = ap.parse_args(argv)
     cases = {
         "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
@@ -73,31 +112,57 @@ def main(argv=None) -> int:
         "x+0.5 z-0.45 IC (+filter)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "ic", True),
         "iiwa14_table.yaml (contacts)": C.load_task(ROOT / "examples" / "iiwa14_table.yaml"),
     }
-    print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
+    new_of = {"+detect": "before", "all+tv": "before"}   # the default variant of each table
+    summary = []
+    if not a.no_closed_loop:
+        print("closed loop: each variant its own simulated run (its own trajectory)")
+        print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
+        for name, task in cases.items():
+            variants = IC_VARIANTS if task.controller.type == "ic" else VARIANTS
+            res = {v: [] for v in variants}
+            acted = {v: 0 for v in variants}
+            for _ in range(a.repeat):
+                for v, st in variants.items():      # alternated, so that drifts of the machine hit all
+                    t, n = step_times(task, st)
+                    res[v].append(t)
+                    acted[v] += n
+            med = {}
+            for v in variants:
+                t = np.concatenate(res[v]) * 1e6
+                med[v] = np.median(t)
+                _row(name, v, t, str(acted[v]))
+            if "+detect" in med:
+                print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
+                      f"(rows {med['rows'] - med['before']:+.2f} us); +detect - before: "
+                      f"{med['+detect'] - med['before']:+.2f} us, +detect - rows+obs: "
+                      f"{med['+detect'] - med['rows+obs']:+.2f} us; the QP rows JR1-JR4 "
+                      f"{med['+detect'] - med['-qprows']:+.2f} us")
+            else:
+                print(f"{name:28s} median all+tv - before: {med['all+tv'] - med['before']:+.2f} us "
+                      f"(rows+obs {med['rows+obs'] - med['before']:+.2f} us)")
+    # the same inputs: the default variant's closed-loop run recorded once, then replayed through
+    # every variant (the states where the rows and the observer act, for "before" too)
+    print()
+    print("same inputs: the default's closed-loop states replayed through every variant, alternated")
+    print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
     for name, task in cases.items():
         variants = IC_VARIANTS if task.controller.type == "ic" else VARIANTS
+        new = "all+tv" if "all+tv" in variants else "+detect"
+        ticks = record(task, variants[new])
         res = {v: [] for v in variants}
-        acted = {v: 0 for v in variants}
         for _ in range(a.repeat):
-            for v, st in variants.items():      # alternated, so that drifts of the machine hit all
-                t, n = step_times(task, st)
-                res[v].append(t)
-                acted[v] += n
-        med = {}
+            for v, t in replay(task, variants, ticks).items():
+                res[v].append(t * 1e6)
         for v in variants:
-            t = np.concatenate(res[v]) * 1e6
-            med[v] = np.median(t)
-            print(f"{name:28s} {v:8s} {len(t):6d} {acted[v]:6d} {med[v]:8.2f} "
-                  f"{np.percentile(t, 99):8.2f} {t.max():8.1f}")
-        if "+detect" in med:
-            print(f"{name:28s} median rows+obs - before: {med['rows+obs'] - med['before']:+.2f} us "
-                  f"(rows {med['rows'] - med['before']:+.2f} us); +detect - before: "
-                  f"{med['+detect'] - med['before']:+.2f} us, +detect - rows+obs: "
-                  f"{med['+detect'] - med['rows+obs']:+.2f} us; the QP rows JR1-JR4 "
-                  f"{med['+detect'] - med['-qprows']:+.2f} us")
-        else:
-            print(f"{name:28s} median all+tv - before: {med['all+tv'] - med['before']:+.2f} us "
-                  f"(rows+obs {med['rows+obs'] - med['before']:+.2f} us)")
+            _row(name, v, np.concatenate(res[v]))
+        d = [np.median(n) - np.median(b) for n, b in zip(res[new], res[new_of[new]])]
+        dp = [np.percentile(n, 99) - np.percentile(b, 99) for n, b in zip(res[new], res[new_of[new]])]
+        print(f"{name:28s} median {new} - before: {np.median(d):+.2f} us (per repeat {min(d):+.2f} .. "
+              f"{max(d):+.2f}); p99 {np.median(dp):+.2f} us ({min(dp):+.2f} .. {max(dp):+.2f})")
+        summary.append((name, new, np.median(d), min(d), max(d)))
+    print()
+    for name, new, d, lo, hi in summary:
+        print(f"{name:28s} same inputs, {new} - before, median: {d:+.2f} us (spread {lo:+.2f} .. {hi:+.2f})")
     return 0
 
 

@@ -511,15 +511,12 @@ bool ArmController::joint_limit_rows(const Eigen::VectorXd& q, const Eigen::Vect
   Eigen::Matrix<double, 6, 6> A;
   A.noalias() = dyn_.J * dyn_.J.transpose();
   A.diagonal().array() += lam * lam;
-  // J⁺ = Jᵀ (JJᵀ + λ²I)⁻¹, row i = ((JJᵀ + λ²I)⁻¹ J e_i)ᵀ                                   (JR1)
+  // J⁺ = Jᵀ (JJᵀ + λ²I)⁻¹                                                                  (JR1)
   // (a 6 × 6 Cholesky in plain loops, include/mpic/arm/small_cholesky.hpp); a non-finite or
   // not positive definite A (a non-finite J) gives a NaN J⁺ and, below, the setup's box
   if (jr_chol_.factor(A)) {
-    for (int i = 0; i < n_; ++i) {
-      Vector6d x = dyn_.J.col(i);
-      jr_chol_.solve_in_place(x);
-      jr_P_.row(i) = x.transpose();
-    }
+    jr_P_ = dyn_.J.transpose();
+    jr_chol_.solve_right_in_place(jr_P_);  // Jᵀ (JJᵀ + λ²I)⁻¹
   } else {
     jr_P_.setConstant(std::numeric_limits<double>::quiet_NaN());
   }
