@@ -1,6 +1,6 @@
 """The arm step with and without the joint-limit rows (docs/theory.md 9), side by side in one run.
 
-    python benchmarks/bench_joint_limits.py [--repeat 3]
+    python benchmarks/bench_joint_limits.py [--repeat 3] [--no-closed-loop]
 
 Each case runs the simulated iiwa 14 (MuJoCo plant, the C++ arm step) with the joint-limit
 rows and the observer off ("before": the arm step as it was), the rows alone, both, and both with
@@ -11,6 +11,15 @@ out-of-reach waypoint 0.5 m out in x and 0.45 m down (the rows and the singular 
 most of the run), and the same waypoint under IC with its task speed filter (TV1)-(TV2) on
 top (variants: before / rows+obs / all+tv). The MPIC cases also run the defaults without the
 QP rows (JR1)-(JR4) ("-qprows"), to show those rows' own cost.
+
+Two tables. "closed loop": each variant its own simulated run, so each follows its own
+trajectory (without the rows the out-of-reach arm goes elsewhere, and what its step costs
+there differs too). "same inputs": the default variant's closed-loop run is recorded once
+(t, q, q', the wrenches and the reference rows of every tick) and replayed, open loop, through
+one fresh arm controller per variant, the variants alternated every 250 ticks: every variant,
+"before" included, steps through the states where the rows, the singular zone and the observer
+act. Its last lines give the default's median minus before's, the median over the repeats and
+their spread (min .. max), the figure the issue bounds (at most +3 us).
 """
 from __future__ import annotations
 

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <vector>
 
 #include "alloc_tracker.hpp"
 #include "common.hpp"
@@ -513,4 +514,121 @@ TEST(ArmDetection, SettingsAreValidatedNamingTheField) {
   s = {};
   s.detection.baseline_time = 0.001;
   expect_error(s, "baseline_time");
+}
+
+// The small Cholesky factors of the per-tick work (include/mpic/arm/small_cholesky.hpp) against
+// Eigen's LLT and an SVD, on seeded random matrices: the same solutions to 1e-14 κ (κ the
+// condition number; 1e-12 for κ ≤ 100), where κ bounds what either may differ by.
+TEST(ArmSmallCholesky, MatchesEigenLltAndTheSvdOnSeededRandomMatrices) {
+  std::mt19937 rng(30);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  auto randn = [&](int r, int c) {
+    Eigen::MatrixXd X(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j) X(i, j) = g(rng);
+    return X;
+  };
+  auto cond = [](const Eigen::MatrixXd& A) {
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(A);
+    return es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff();
+  };
+  for (int trial = 0; trial < 300; ++trial) {
+    // 6 × 6: A = B Bᵀ + c I, B of rank 1..6 (the damped J Jᵀ of a singular pose too)
+    const int k = 1 + trial % 6;
+    const double c = std::pow(10.0, -4.0 + 4.0 * u(rng));
+    const Eigen::MatrixXd B = randn(6, k);
+    const Eigen::Matrix<double, 6, 6> A = B * B.transpose() + c * Eigen::MatrixXd::Identity(6, 6);
+    const double tol = 1e-14 * std::max(100.0, cond(A));
+    mpic::detail::FixedCholesky<6> ch;
+    ASSERT_TRUE(ch.factor(A));
+    const Eigen::Matrix<double, 6, 1> b = randn(6, 1);
+    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(A);
+    const Eigen::Matrix<double, 6, 1> x_ref = llt.solve(b);
+    Eigen::Matrix<double, 6, 1> x = b;
+    ch.solve_in_place(x);
+    EXPECT_LE((x - x_ref).norm(), tol * x_ref.norm()) << "trial " << trial;
+    Eigen::Matrix<double, 6, 1> x2 = b;  // the solve on Eigen's own factor (the σ_min estimate)
+    mpic::detail::cholesky_solve_in_place<6>(llt.matrixLLT(), x2.data());
+    EXPECT_LE((x2 - x_ref).norm(), tol * x_ref.norm()) << "trial " << trial;
+    // the rows' damped J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (JR1) against the SVD: V σ/(σ² + λ²) Uᵀ
+    const int n = 6 + trial % 3;
+    Eigen::Matrix<double, 6, Eigen::Dynamic> J = randn(6, n);
+    if (trial % 4 == 0) J.row(5) = J.row(4) * (1.0 + 1e-9);  // a singular pose
+    const double lam = std::pow(10.0, -3.0 + 2.0 * u(rng));
+    const Eigen::Matrix<double, 6, 6> AJ = J * J.transpose() + lam * lam * Eigen::MatrixXd::Identity(6, 6);
+    ASSERT_TRUE(ch.factor(AJ));
+    Eigen::Matrix<double, Eigen::Dynamic, 6> P = J.transpose();
+    ch.solve_right_in_place(P);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const Eigen::VectorXd s = svd.singularValues();
+    const Eigen::VectorXd d = s.cwiseQuotient((s.array().square() + lam * lam).matrix());
+    const Eigen::MatrixXd P_ref = svd.matrixV() * d.asDiagonal() * svd.matrixU().transpose();
+    const double tolJ = 1e-14 * std::max(100.0, cond(AJ));
+    EXPECT_LE((P - P_ref).norm(), tolJ * P_ref.norm()) << "trial " << trial;
+    // n × n on a gathered subset of the joints (the filter's active-set step)
+    const int nj = 3 + trial % 8;
+    const Eigen::MatrixXd Bj = randn(nj, nj);
+    const Eigen::MatrixXd H = Bj * Bj.transpose() + (1e-3 + u(rng)) * Eigen::MatrixXd::Identity(nj, nj);
+    std::vector<int> f;
+    for (int i = 0; i < nj; ++i)
+      if (u(rng) < 0.7) f.push_back(i);
+    const int m = static_cast<int>(f.size());
+    Eigen::MatrixXd Hf(m, m);
+    for (int a = 0; a < m; ++a)
+      for (int bb = 0; bb < m; ++bb) Hf(a, bb) = H(f[a], f[bb]);
+    mpic::detail::JointCholesky jc;
+    jc.resize(nj);
+    ASSERT_TRUE(jc.factor([&](int a, int bb) { return H(f[a], f[bb]); }, m));
+    Eigen::VectorXd r = randn(m, 1);
+    const Eigen::VectorXd y_ref = m ? Eigen::VectorXd(Hf.llt().solve(r)) : Eigen::VectorXd();
+    jc.solve_in_place(r.data());
+    if (m) EXPECT_LE((r - y_ref).norm(), 1e-14 * std::max(100.0, cond(Hf)) * y_ref.norm()) << "trial " << trial;
+  }
+  // not positive definite, or not finite: refused
+  mpic::detail::FixedCholesky<6> ch;
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Identity();
+  A(3, 3) = -1.0;
+  EXPECT_FALSE(ch.factor(A));
+  A(3, 3) = kNaN;
+  EXPECT_FALSE(ch.factor(A));
+  mpic::detail::JointCholesky jc;
+  jc.resize(3);
+  EXPECT_FALSE(jc.factor(Eigen::MatrixXd::Identity(4, 4), 4));  // larger than its storage
+}
+
+// The rows' J⁺ inside the arm step, on seeded random joint states of the iiwa 14 (near its
+// ranges and singular poses too): Jᵀ (J Jᵀ + λ² I)⁻¹ of the step's own J, by the SVD.
+TEST(ArmSmallCholesky, RowsPseudoInverseOfTheStepEqualsTheSvd) {
+  mpic::Limits lim(6);
+  for (int a = 0; a < 3; ++a) lim.velocity_min[a] = -0.15, lim.velocity_max[a] = 0.15;
+  mpic::MPIC mp(mpic_test::paper_impedance(), lim);
+  mpic::ArmSettings s;
+  s.observer_gain = 0.0;  // the states jump from step to step: the detection would stop the arm
+  mpic::ArmController ctl(iiwa(), mpic_test::paper_impedance(), s, &mp);
+  ASSERT_TRUE(ctl.joint_limit_rows_active());
+  const mpic::JointLimitFilter& jl = ctl.joint_limit_filter();
+  std::mt19937 rng(3030);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  mpic::ArmInput in = ctl.make_input();
+  mpic::ArmOutput out = ctl.make_output();
+  const double lam = s.joint_limits.row_damping;
+  for (int k = 0; k < 200; ++k) {
+    for (int i = 0; i < 7; ++i) {
+      const double lo = jl.lower()[i], hi = jl.upper()[i];
+      in.q[i] = k % 5 == 0 ? 0.0 : lo + (hi - lo) * u(rng);  // q = 0: the stretched, singular pose
+      in.dq[i] = (u(rng) - 0.5);
+    }
+    in.t = kNaN;
+    ctl.step(in, out);
+    ASSERT_FALSE(out.flags & mpic::kArmFlagBrake) << "step " << k;
+    const Eigen::MatrixXd J = ctl.dynamics().J;
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const Eigen::VectorXd sv = svd.singularValues();
+    const Eigen::VectorXd d = sv.cwiseQuotient((sv.array().square() + lam * lam).matrix());
+    const Eigen::MatrixXd P_ref = svd.matrixV() * d.asDiagonal() * svd.matrixU().transpose();
+    const double kappa = (sv[0] * sv[0] + lam * lam) / (lam * lam);
+    EXPECT_LE((ctl.joint_limit_rows_pinv() - P_ref).norm(), 1e-14 * std::max(100.0, kappa) * P_ref.norm())
+        << "step " << k;
+  }
 }

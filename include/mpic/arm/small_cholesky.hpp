@@ -76,17 +76,30 @@ struct FixedCholesky {
     }
   }
   void solve_in_place(Eigen::Matrix<double, N, 1>& b) const noexcept { solve_in_place(b.data()); }
-  /// P ← P A⁻¹ for P with N columns (e.g. Jᵀ → Jᵀ A⁻¹): A⁻¹ = L⁻ᵀ L⁻¹, column operations
-  /// (contiguous, and independent across P's rows, unlike one vector's substitutions)
+  /// P ← P A⁻¹ for a column-major P with N columns (e.g. Jᵀ → Jᵀ A⁻¹): A⁻¹ = L⁻ᵀ L⁻¹, column
+  /// operations (contiguous, and independent across P's rows, unlike one vector's substitutions)
   template <class Mat>
   void solve_right_in_place(Mat& P) const noexcept {
+    const Eigen::Index rows = P.rows();
+    double* c[N];  // the columns (contiguous: P column-major)
+    for (int i = 0; i < N; ++i) c[i] = P.col(i).data();
     for (int i = 0; i < N; ++i) {  // Z Lᵀ = P
-      for (int k = 0; k < i; ++k) P.col(i) -= L(i, k) * P.col(k);
-      P.col(i) *= inv[i];
+      double* ci = c[i];
+      for (int k = 0; k < i; ++k) {
+        const double l = L(i, k);
+        const double* ck = c[k];
+        for (Eigen::Index r = 0; r < rows; ++r) ci[r] -= l * ck[r];
+      }
+      for (Eigen::Index r = 0; r < rows; ++r) ci[r] *= inv[i];
     }
     for (int i = N - 1; i >= 0; --i) {  // X L = Z
-      for (int k = i + 1; k < N; ++k) P.col(i) -= L(k, i) * P.col(k);
-      P.col(i) *= inv[i];
+      double* ci = c[i];
+      for (int k = i + 1; k < N; ++k) {
+        const double l = L(k, i);
+        const double* ck = c[k];
+        for (Eigen::Index r = 0; r < rows; ++r) ci[r] -= l * ck[r];
+      }
+      for (Eigen::Index r = 0; r < rows; ++r) ci[r] *= inv[i];
     }
   }
 };
