@@ -1,6 +1,6 @@
 """The arm step with and without the joint-limit rows (docs/theory.md 9), side by side in one run.
 
-    python benchmarks/bench_joint_limits.py [--repeat 3] [--no-closed-loop]
+    python benchmarks/bench_joint_limits.py [--repeat 3] [--no-closed-loop] [--before PYTHON]
 
 Each case runs the simulated iiwa 14 (MuJoCo plant, the C++ arm step) with the joint-limit
 rows and the observer off ("before": the arm step as it was), the rows alone, both, and both with
@@ -20,6 +20,10 @@ one fresh arm controller per variant, the variants alternated every 250 ticks: e
 "before" included, steps through the states where the rows, the singular zone and the observer
 act. Its last lines give the default's median minus before's, the median over the repeats and
 their spread (min .. max), the figure the issue bounds (at most +3 us).
+
+``--before PYTHON`` also replays the same recorded inputs through the arm step of another
+installed build (an interpreter whose ``mpic`` is an older build), in the same run, interleaved
+with this build's replay, for the variants whose settings that build knows.
 """
 from __future__ import annotations
 
@@ -99,6 +103,54 @@ def replay(task, variants: dict, ticks: list, chunk: int = 250) -> dict:
     return times
 
 
+def _child_replay(path: str) -> int:
+    """--replay-child: the replay of pickled (case, variants, ticks) with this interpreter's mpic."""
+    import pickle
+    with open(path, "rb") as f:
+        jobs = pickle.load(f)
+    out = {}
+    for name, (variants, ticks) in jobs.items():
+        task = _cases()[name]
+        ok = {}
+        for v, st in variants.items():
+            try:
+                task.make_simulation(arm_settings=dict(st))
+                ok[v] = st
+            except Exception:          # a setting this build does not have
+                pass
+        out[name] = {v: t for v, t in replay(task, ok, ticks).items()} if ok else {}
+    with open(path, "wb") as f:
+        pickle.dump(out, f)
+    return 0
+
+
+def _cases() -> dict:
+    return {
+        "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
+        "x+0.5 z-0.45 (rows acting)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "mpic", True),
+        "x+0.5 z-0.45 IC (+filter)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "ic", True),
+        "iiwa14_table.yaml (contacts)": C.load_task(ROOT / "examples" / "iiwa14_table.yaml"),
+    }
+
+
+def _other_build(python: str, jobs: dict) -> dict:
+    import os
+    import pickle
+    import subprocess
+    import tempfile
+    fd, path = tempfile.mkstemp(suffix=".pkl")
+    os.close(fd)
+    try:
+        with open(path, "wb") as f:
+            pickle.dump(jobs, f)
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+        subprocess.run([python, str(Path(__file__).resolve()), "--replay-child", path], check=True, env=env)
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    finally:
+        os.unlink(path)
+
+
 def _flags():
     import mpic
     F = mpic.ArmFlag
@@ -106,7 +158,7 @@ def _flags():
 
 
 def _row(name, v, t_us, extra=""):
-    print(f"{name:28s} {v:8s} {len(t_us):6d} {extra:>6s} {np.median(t_us):8.2f} "
+    print(f"{name:28s} {v:12s} {len(t_us):6d} {extra:>6s} {np.median(t_us):8.2f} "
           f"{np.percentile(t_us, 99):8.2f} {t_us.max():8.1f}")
 
 
@@ -114,18 +166,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-closed-loop", action="store_true", help="only the same-input replay")
+    ap.add_argument("--before", metavar="PYTHON", help="also replay through the mpic of this interpreter")
+    ap.add_argument("--replay-child", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    cases = {
-        "circle.yaml (rows idle)": C.load_task(ROOT / "examples" / "circle.yaml"),
-        "x+0.5 z-0.45 (rows acting)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "mpic", True),
-        "x+0.5 z-0.45 IC (+filter)": edge_cases.task(edge_cases.CASES["x+0.5 z-0.45"], "ic", True),
-        "iiwa14_table.yaml (contacts)": C.load_task(ROOT / "examples" / "iiwa14_table.yaml"),
-    }
+    if a.replay_child:
+        return _child_replay(a.replay_child)
+    cases = _cases()
     new_of = {"+detect": "before", "all+tv": "before"}   # the default variant of each table
     summary = []
     if not a.no_closed_loop:
         print("closed loop: each variant its own simulated run (its own trajectory)")
-        print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
+        print(f"{'case':28s} {'variant':12s} {'steps':>6s} {'acting':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
         for name, task in cases.items():
             variants = IC_VARIANTS if task.controller.type == "ic" else VARIANTS
             res = {v: [] for v in variants}
@@ -153,17 +204,29 @@ def main(argv=None) -> int:
     # every variant (the states where the rows and the observer act, for "before" too)
     print()
     print("same inputs: the default's closed-loop states replayed through every variant, alternated")
-    print(f"{'case':28s} {'variant':8s} {'steps':>6s} {'':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
+    print(f"{'case':28s} {'variant':12s} {'steps':>6s} {'':>6s} {'median':>8s} {'p99':>8s} {'max':>8s}  [us]")
     for name, task in cases.items():
         variants = IC_VARIANTS if task.controller.type == "ic" else VARIANTS
         new = "all+tv" if "all+tv" in variants else "+detect"
         ticks = record(task, variants[new])
         res = {v: [] for v in variants}
+        other = {}
         for _ in range(a.repeat):
             for v, t in replay(task, variants, ticks).items():
                 res[v].append(t * 1e6)
+            if a.before:                        # the other build, between this build's repeats
+                for v, t in _other_build(a.before, {name: (variants, ticks)})[name].items():
+                    other.setdefault(v, []).append(t * 1e6)
         for v in variants:
             _row(name, v, np.concatenate(res[v]))
+        for v, ts in other.items():
+            _row(name, "old:" + v, np.concatenate(ts))
+        if "before" in other:
+            ob = np.median(np.concatenate(other["before"]))
+            line = f"{name:28s} median {new} - old:before: {np.median(np.concatenate(res[new])) - ob:+.2f} us"
+            if new in other:
+                line += f"; old:{new} - old:before: {np.median(np.concatenate(other[new])) - ob:+.2f} us"
+            print(line)
         d = [np.median(n) - np.median(b) for n, b in zip(res[new], res[new_of[new]])]
         dp = [np.percentile(n, 99) - np.percentile(b, 99) for n, b in zip(res[new], res[new_of[new]])]
         print(f"{name:28s} median {new} - before: {np.median(d):+.2f} us (per repeat {min(d):+.2f} .. "
