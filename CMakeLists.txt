@@ -109,7 +109,9 @@ set(MPIC_ARM_SOURCES
   src/arm/collision.cpp
   src/arm/arm_model.cpp
   src/arm/arm_model_archive.cpp
-  src/arm/arm_controller.cpp)
+  src/arm/arm_controller.cpp
+  src/arm/arm_controller_setup.cpp
+  src/arm/arm_controller_safety.cpp)
 if(MPIC_WITH_ARM)
   add_library(mpic_arm STATIC ${MPIC_ARM_SOURCES})
   add_library(mpic::arm ALIAS mpic_arm)
