@@ -418,6 +418,9 @@ NB_MODULE(_core, mod) {
                 "QP iteration cap per QP (per axis on the split path); 0 = auto, 3 (variables + rows), >= 100")
         .def_rw("soft_penalty_linear", &S::soft_penalty_linear, "w1: exact-penalty weight on the slack (du units)")
         .def_rw("soft_penalty_quadratic", &S::soft_penalty_quadratic, "w2: keeps the QP strictly convex in the slacks")
+        .def_rw("soft_speed_first", &S::soft_speed_first,
+                "soft speed rows kept whenever they can be, else relaxed the least (docs/theory.md 8.1); "
+                "False: weighed by w1 like the other soft rows")
         .def_rw("max_abs_input", &S::max_abs_input, "plausibility bound on every input entry")
         .def_rw("lookahead_steps", &S::lookahead_steps,
                 "look-ahead stages after the horizon for position/velocity/direction bounds; -1 = auto, 0 = the paper's")
@@ -461,7 +464,7 @@ NB_MODULE(_core, mod) {
     cls.attr("FIELDS") = nb::make_tuple("dt", "horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
                                         "factorization", "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
-                                        "time_check_interval", "force_feedthrough");
+                                        "time_check_interval", "force_feedthrough", "soft_speed_first");
   }
 
   nb::class_<PyMPIC>(mod, "MPIC", "Model predictive impedance controller (eq. 15-25).")

@@ -1,5 +1,6 @@
 #include "hard_first.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
@@ -12,8 +13,8 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
 HardFirstSolver::HardFirstSolver(std::unique_ptr<QpSolver> soft, std::unique_ptr<QpSolver> hard,
-                                 const RowStructure& rows, double soft_linear)
-    : soft_(std::move(soft)), hard_(std::move(hard)), rows_(rows), w1_(soft_linear) {}
+                                 const RowStructure& rows, double soft_linear, bool speed_first)
+    : soft_(std::move(soft)), hard_(std::move(hard)), rows_(rows), w1_(soft_linear), speed_first_(speed_first) {}
 
 void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettings& settings) {
   nv_ = static_cast<int>(P.rows());
@@ -71,6 +72,45 @@ void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettin
   hy_.setZero(nu_ + nh);  // the held QP's multipliers are used
   acc_.setZero(nv_ - nu_);
   soft_last_ = false;
+  // the speed families (lexicographic, see the header) and the data of their weight w₁'
+  speed_.assign(ns, 0);
+  for (const ConstraintRow& row : soft_rows)
+    if (speed_first_ && row.slack >= 0 && (row.kind == RowKind::kVelocity || row.kind == RowKind::kVelocityDirection))
+      speed_[row.slack] = 1;
+  any_speed_ = false;
+  for (const char c : speed_) any_speed_ = any_speed_ || c;
+  w2_.setZero(ns);
+  set_norms(P);
+  qw_.setZero(nv_);
+  zw_.setZero(nv_);
+}
+
+void HardFirstSolver::set_norms(const MatrixXd& P) noexcept {
+  const int ns = nv_ - nu_;
+  for (int j = 0; j < ns; ++j) w2_[j] = P(nu_ + j, nu_ + j);
+  p_norm1_ = 0.0;
+  for (int c = 0; c < nu_; ++c) {
+    double s = 0.0;
+    for (int r = 0; r < nu_; ++r) s += std::abs(P(r, c));
+    p_norm1_ = std::max(p_norm1_, s);
+  }
+}
+
+double HardFirstSolver::speed_weight(const VectorXd* q, const VectorXd* z_unc, const VectorXd& lb,
+                                     const VectorXd& ub) const {
+  if (!any_speed_) return w1_;
+  // ‖∇J(Δu)‖₁ = ‖P Δu + q‖₁ ≤ ‖q‖₁ + ‖P‖₁ ‖Δu‖₁ on the box; from the unconstrained point, q = −P z_unc
+  double qn = 0.0, bn = 0.0;
+  if (q) {
+    for (int i = 0; i < nu_; ++i) qn += std::abs((*q)[i]);
+  } else {
+    for (int i = 0; i < nu_; ++i) qn += std::abs((*z_unc)[i]);
+    qn *= p_norm1_;
+  }
+  for (int i = 0; i < nu_; ++i) bn += std::max(std::abs(lb[i]), std::abs(ub[i]));
+  if (!std::isfinite(bn)) bn = q ? 0.0 : qn / std::max(p_norm1_, 1e-300);  // no box: |Δu| of the order of z_unc
+  const double w = 10.0 * (qn + p_norm1_ * bn);
+  return std::isfinite(w) ? std::max(w1_, w) : w1_;
 }
 
 void HardFirstSolver::select_bounds(const VectorXd& lb, const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA) {
@@ -101,7 +141,7 @@ bool HardFirstSolver::keeps_kkt() {
     double acc = 0.0;
     for (int k = fam_ptr_[j]; k < fam_ptr_[j + 1]; ++k) acc += std::abs(y[fam_row_[k]]) * fam_coef_[k];
     acc_[j] = acc;
-    ok = ok && acc <= w1_;
+    ok = ok && (acc <= w1_ || speed_[j]);  // speed rows: kept whenever the held QP keeps them
   }
   return ok;
 }
@@ -110,7 +150,7 @@ void HardFirstSolver::soft_multipliers(VectorXd& y) const {
   if (y.size() != nv_ + nr_) return;
   y.setZero();
   y.head(nu_) = hy_.head(nu_);
-  for (int j = 0; j < acc_.size(); ++j) y[nu_ + j] = w1_ - acc_[j];  // λ_j of σ_j ≥ 0
+  for (int j = 0; j < acc_.size(); ++j) y[nu_ + j] = std::max(0.0, w1_ - acc_[j]);  // λ_j of σ_j ≥ 0
   const int nh = static_cast<int>(lower_.size());
   for (int r = 0; r < nh; ++r) {
     const double v = hy_[nu_ + r];
@@ -144,11 +184,30 @@ QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, c
 QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, const VectorXd& lb,
                                      const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA, VectorXd& z,
                                      VectorXd& y, int held_iterations) {
-  QpResult r = q ? soft_->solve(*q, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*z_unc, lb, ub, lbA, ubA, z, y);
+  const VectorXd* qs = q;
+  const VectorXd* zs = z_unc;
+  if (any_speed_) {
+    // the speed slacks weighed by w₁' (the least relaxation of the speed rows first)
+    const double w = speed_weight(q, z_unc, lb, ub);
+    const int ns = nv_ - nu_;
+    if (q) {
+      qw_ = *q;
+      for (int j = 0; j < ns; ++j)
+        if (speed_[j]) qw_[nu_ + j] = w;
+      qs = &qw_;
+    } else {
+      zw_ = *z_unc;
+      for (int j = 0; j < ns; ++j)
+        if (speed_[j] && w2_[j] > 0.0) zw_[nu_ + j] = -w / w2_[j];
+      zs = &zw_;
+    }
+  }
+  QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*zs, lb, ub, lbA, ubA, z, y);
   r.iterations += held_iterations;
   // while the bounds stay relaxed, the soft QP directly; hard first again after σ = 0
   bool any = false;
-  for (int j = nu_; j < nv_; ++j) any |= z[j] > 0.0;
+  // (a relaxed speed family alone: hard first again, so that its rows are kept as soon as they can be)
+  for (int j = nu_; j < nv_; ++j) any |= z[j] > 0.0 && !speed_[j - nu_];
   soft_last_ = r.status == QpStatus::kOptimal && any;
   return r;
 }
@@ -215,6 +274,7 @@ bool HardFirstSolver::update_hessian(const MatrixXd& P) noexcept {
   if (P.rows() != nv_ || P.cols() != nv_) return false;
   const bool ok = soft_->update_hessian(P);
   Ph_ = P.topLeftCorner(nu_, nu_);
+  set_norms(P);
   return hard_->update_hessian(Ph_) && ok;
 }
 

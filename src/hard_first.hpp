@@ -21,12 +21,19 @@ namespace mpic {
 /// solutions relax a bound, the next solves go to it directly, back to hard first after a soft
 /// solution with σ = 0. The held QP's P, G and bounds are the Δu parts of the soft QP's (the
 /// rows have the same normalization), selected at setup and at each solve without allocation.
+///
+/// Speed families (velocity and direction-speed rows) are lexicographic (docs/theory.md 8.1,
+/// "Speed rows first"): a held plan that keeps them is taken whatever λ_j (they are kept whenever
+/// the held QP can keep them), and a soft solve weighs their slacks with
+///   w₁' = max(w₁, κ (‖q_Δu‖₁ + ‖P_Δu‖₁ ‖b‖₁)),  κ = 10,  b_i = max(|lb_i|, |ub_i|) of the Δu box,
+/// a bound on the 1-norm of the cost's gradient anywhere in the box, so that the relaxation is the
+/// least the rows allow rather than one the impedance cost buys at the price w₁.
 class HardFirstSolver final : public QpSolver {
  public:
   /// soft: the soft QP's solver; rows: the soft QP's rows (its G has rows.rows() rows and
   /// rows.n_du() Δu columns before the slack columns); soft_linear: w₁.
   HardFirstSolver(std::unique_ptr<QpSolver> soft, std::unique_ptr<QpSolver> hard, const RowStructure& rows,
-                  double soft_linear);
+                  double soft_linear, bool speed_first = true);
   void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) override;
   QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                  const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
@@ -86,6 +93,17 @@ class HardFirstSolver final : public QpSolver {
   std::vector<int> fam_ptr_, fam_row_;
   std::vector<double> fam_coef_;
   double w1_;
+  // per slack: a speed family (velocity or direction rows), and P's slack diagonal w₂
+  std::vector<char> speed_;
+  bool any_speed_ = false;
+  bool speed_first_ = true;  // MpicSettings::soft_speed_first
+  Eigen::VectorXd w2_;
+  double p_norm1_ = 0.0;       // ‖P_Δu‖₁ (largest column sum)
+  Eigen::VectorXd qw_, zw_;    // q or z_unc with the speed slacks' weight w₁'
+  void set_norms(const Eigen::MatrixXd& P) noexcept;  // w2_, p_norm1_ from P
+  // w₁' of the speed families for this solve (w₁ when there are none)
+  double speed_weight(const Eigen::VectorXd* q, const Eigen::VectorXd* z_unc, const Eigen::VectorXd& lb,
+                      const Eigen::VectorXd& ub) const;
   int nu_ = 0, nv_ = 0, nr_ = 0;
   Eigen::MatrixXd Ph_;                                    // P's Δu block (update_hessian)
   Eigen::VectorXd hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_;  // the held QP's data and solution

@@ -215,7 +215,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   if (p.n_slack() > 0 && s.backend == QpBackend::kDualActiveSet)
     // soft rows held hard first (docs/theory.md 8.1): the QP without slacks, solved first
     solver_ = std::make_unique<HardFirstSolver>(std::move(solver_), make_qp_solver(QpBackend::kDualActiveSet),
-                                                p.row_structure(), s.soft_penalty_linear);
+                                                p.row_structure(), s.soft_penalty_linear, s.soft_speed_first);
   QpSettings qs;
   qs.max_iterations = max_iterations_;
   qs.factorization = s.factorization;

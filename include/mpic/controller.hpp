@@ -53,6 +53,10 @@ struct MpicSettings {
   int max_iterations = 0;              ///< QP iteration cap per QP (per axis on the split path); 0 = auto, 3·(variables + rows), ≥ 100
   double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)
   double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
+  /// Soft speed rows (velocity box, direction speeds) first (docs/theory.md 8.1): kept whenever
+  /// the QP can keep them, else relaxed by the least amount (the slack weighed above the cost's
+  /// gradient); false: weighed by w₁ like the other soft rows. Built-in backend only.
+  bool soft_speed_first = true;
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
   /// L: position, velocity and direction-speed bounds are also imposed on L look-ahead stages
   /// after the horizon with the last planned input held (≤ 8 sampled rows per bound). −1 = auto:

@@ -399,7 +399,8 @@ def test_soft_qp_matches_clarabel(decouple):
         lim.velocity_min, lim.velocity_max = vmin, vmax
         w1 = float(rng.choice([1e3, 1.0, 0.05]))
         ctrl = mpic.MPIC(mpic.Impedance(M, D, K), dt=dt, horizon=H, limits=lim, lookahead_steps=0,
-                         soft_penalty_linear=w1, decouple=decouple if m > 1 else -1, max_iterations=1000)
+                         soft_penalty_linear=w1, decouple=decouple if m > 1 else -1, max_iterations=1000,
+                         soft_speed_first=False)  # the w1-weighed soft QP (speed rows too)
         out = ctrl.update(x0, u_prev, x_ref, u_ref)
         if out.status not in (mpic.Status.OPTIMAL, mpic.Status.SOFT_CONSTRAINTS_RELAXED):
             continue  # hard rows (Δu box, acceleration) may be infeasible after the shrink

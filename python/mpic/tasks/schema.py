@@ -385,7 +385,7 @@ def _cpp_value(key, v):
 MPIC_SETTINGS_FIELDS = ("horizon", "weight", "backend", "max_iterations", "soft_penalty_linear",
                         "soft_penalty_quadratic", "max_abs_input", "lookahead_steps", "decouple",
                         "factorization", "max_force_jump", "force_jump_hold", "max_time_gap", "max_solve_time",
-                        "time_check_interval", "force_feedthrough")
+                        "time_check_interval", "force_feedthrough", "soft_speed_first")
 
 
 class ControllerConfig(_Base):
@@ -411,6 +411,7 @@ class ControllerConfig(_Base):
     max_solve_time: Optional[float] = None       # time budget of one update [s]; .inf = none
     time_check_interval: Optional[int] = None
     force_feedthrough: Optional[bool] = None     # the Δu box passes the answer to a force change (eq. 6)
+    soft_speed_first: Optional[bool] = None      # soft speed rows kept whenever they can be (theory 8.1)
 
     @field_validator("weight")
     @classmethod
