@@ -338,6 +338,7 @@ int main(int argc, char** argv) {
         mpic::MpicSettings base;
         base.dt = dt;
         base.horizon = H;
+        base.soft_speed_first = false;  // the QP qpOASES and the peers solve: speed rows weighed by w1
         mpic::MpicSettings ours = base;
         ours.factorization = factorization;
         if (budget_us > 0) ours.max_solve_time = budget_us * 1e-6;

@@ -117,7 +117,8 @@ def python_peers(H: int, dt: float, steps: int, peers: Sequence[str], scenario: 
 
     safety = scenario == "safety"
     imp, lim = _safety_problem(dt) if safety else _paper_problem(H, dt)
-    ctrl = mpic.MPIC(imp, dt=dt, horizon=H, limits=lim)
+    # the QP the peers solve: speed rows weighed by w1 like the others (soft_speed_first off)
+    ctrl = mpic.MPIC(imp, dt=dt, horizon=H, limits=lim, soft_speed_first=False)
     A, B = ctrl.problem.A, ctrl.problem.B
     x, u = np.zeros(18), np.zeros(6)
     zr18, zr6 = np.zeros(18), np.zeros(6)
