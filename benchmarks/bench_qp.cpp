@@ -296,6 +296,11 @@ int main(int argc, char** argv) {
       base.horizon = 20;
       base.factorization = factorization;
       print_loop(name, "dual_active_set", 0, budget_loop(sc, coupled, base, repeat, loop_steps));
+      {
+        mpic::MpicSettings w = base;
+        w.soft_speed_first = false;  // the speed rows weighed by w1 like the other soft rows (before)
+        print_loop(name, "dual_active_set_w1", 0, budget_loop(sc, coupled, w, repeat, loop_steps));
+      }
       for (double b : loop_budgets) {
         mpic::MpicSettings s = base;
         s.max_solve_time = b * 1e-6;
