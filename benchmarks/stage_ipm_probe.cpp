@@ -59,6 +59,7 @@ int run(const Case& c) {
   mpic::MpicSettings s;
   s.dt = c.dt;
   s.horizon = c.H;
+  s.soft_speed_first = false;  // the w1-weighed soft QP, the one the interior-point method solves
   mpic::MPIC ctrl(imp, lim, s);
   probe::StageIpm<M> ipm;
   ipm.setup(ctrl.problem());

@@ -1,6 +1,7 @@
 // The dual active-set solver against the KKT conditions and against qpOASES on random QPs.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 
 #include "common.hpp"
@@ -401,7 +402,7 @@ TEST(HardFirstSolver, EagerAndLazyBoundsGiveTheSoftQpSolution) {
     auto make = [&] {
       auto h = std::make_unique<mpic::HardFirstSolver>(mpic::make_qp_solver(mpic::QpBackend::kDualActiveSet),
                                                        mpic::make_qp_solver(mpic::QpBackend::kDualActiveSet),
-                                                       P.row_structure(), 1e3);
+                                                       P.row_structure(), 1e3, /*speed_first=*/false);
       h->setup(P.P(), P.G(), qs);
       h->set_row_structure(P.row_structure());
       return h;
@@ -469,6 +470,7 @@ TEST(MPIC, HardFirstEqualsTheSoftQp) {
       mpic::MpicSettings s;
       s.horizon = 5;
       s.soft_penalty_linear = w1;
+      s.soft_speed_first = false;  // the w1-weighed soft QP, speed rows too (theory 8.1)
       s.decouple = decouple;
       s.force_feedthrough = false;  // compared with the QP of the caller's u_prev
       mpic::MPIC c(imp, L, s);
@@ -805,4 +807,66 @@ TEST(DualActiveSet, DeadlineKnowsTheIntervalOfEarlierSolves) {
       }
     }
   EXPECT_GT(tested, 20);
+}
+
+TEST(MPIC, SoftSpeedRowsFirstKeepWhatTheHardQpKeeps) {
+  // soft_speed_first (theory 8.1): with a weak w1 the soft velocity rows are still kept whenever
+  // the QP with them hard is feasible. Oracle: that hard QP (the same limits with
+  // soft_velocity = false), solved directly by a cold DualActiveSetSolver: where it solves,
+  // the controller's plan is its solution with sigma = 0.
+  mpic::Limits L = mpic_test::paper_limits(true);
+  L.velocity_min[0] = L.velocity_min[1] = -0.02;
+  L.position_min[0] = -std::numeric_limits<double>::infinity();  // velocity rows only
+  mpic::Limits Lh = L;
+  Lh.soft_velocity = false;
+  const mpic::Impedance imp = mpic_test::paper_impedance();
+  mpic::MpicSettings s;
+  s.horizon = 5;
+  s.soft_penalty_linear = 0.02;  // weak: the w1-weighed QP relaxes where the rows could hold
+  s.decouple = 0;
+  s.force_feedthrough = false;
+  mpic::MPIC c(imp, L, s), ch(imp, Lh, s);
+  const mpic::CondensedProblem& P = ch.problem();
+  mpic::DualActiveSetSolver direct;
+  mpic::QpSettings qs;
+  qs.max_iterations = 10000;
+  direct.setup(P.P(), P.G(), qs);
+  direct.set_warm_start(false);
+  const int nv = P.n_var(), nr = P.n_rows(), nu = P.n_du();
+  ASSERT_EQ(nv, nu);
+  Eigen::VectorXd cvec(nu), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr), z(nv), y(0);
+  mpic::MpicInput in = c.make_input();
+  mpic::MpicOutput out = c.make_output();
+  const auto& A = P.model().A;
+  const auto& B = P.model().B;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(18), u = Eigen::VectorXd::Zero(6);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> F(-12.0, 12.0), V(-0.06, 0.06);
+  double worst = 0.0;
+  int kept = 0, infeasible = 0;
+  for (int k = 0; k < 3000; ++k) {
+    if (k % 300 == 0)
+      for (int i = 12; i < 14; ++i) x[i] = F(rng);
+    if (k % 300 == 150)
+      for (int i = 0; i < 2; ++i) x[i] += V(rng);
+    in.x0 = x;
+    in.u_prev = u;
+    const mpic::Status st = c.update(in, out);
+    ASSERT_TRUE(mpic::is_solved(st)) << "step " << k;
+    P.residual_offset(x, u, in.x_ref, in.u_ref, cvec);
+    P.linear_term(cvec, q);
+    P.bounds(x, u, lb, ub, lbA, ubA);
+    if (direct.solve(q, lb, ub, lbA, ubA, z, y).status == mpic::QpStatus::kOptimal) {
+      ++kept;
+      worst = std::max(worst, (out.du - z).cwiseAbs().maxCoeff());
+      EXPECT_LE(out.slack_variables.cwiseAbs().maxCoeff(), 1e-12) << "step " << k;
+    } else {
+      ++infeasible;
+    }
+    u = out.u;
+    x = A * x + B * u;
+  }
+  EXPECT_LT(worst, 1e-8);
+  EXPECT_GT(kept, 1000);
+  EXPECT_GT(infeasible, 5);  // the kicks the box cannot brake: relaxed there
 }

@@ -31,6 +31,7 @@ void check_against_dual_active_set(bool coupled, double dt, int H, unsigned seed
   mpic::MpicSettings s;
   s.dt = dt;
   s.horizon = H;
+  s.soft_speed_first = false;  // the w1-weighed soft QP, the one the interior-point method solves
   mpic::MPIC ctrl(imp, lim, s);
   ASSERT_GT(ctrl.problem().n_rows(), 0);
   probe::StageIpm<M> ipm;
