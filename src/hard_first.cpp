@@ -204,6 +204,14 @@ QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, c
   }
   QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*zs, lb, ub, lbA, ubA, z, y);
   r.iterations += held_iterations;
+  if (any_speed_ && z.size() == nv_) {
+    // With w₁' the unconstrained slack is −w₁'/w₂ (~10⁷ on the coupled loops), and the solver's
+    // steps back to σ ≥ 0 cancel that magnitude: the Δu entries on an active bound come out up
+    // to ~10⁻¹⁰ past it (within the solver's feasibility_tol, past the box the command
+    // promises). The variable bounds (Δu box, acceleration on u₀, σ ≥ 0) are put back exactly;
+    // a row moves by at most ‖g‖ times that.
+    for (int i = 0; i < nv_; ++i) z[i] = std::min(std::max(z[i], lb[i]), ub[i]);
+  }
   // while the bounds stay relaxed, the soft QP directly; hard first again after σ = 0
   bool any = false;
   // (a relaxed speed family alone: hard first again, so that its rows are kept as soon as they can be)

@@ -26,7 +26,10 @@ def _limits(soft, du=0.1):
 def test_infeasible_hard_rows_solve_the_soft_qp(H, du, decouple):
     imp = mpic.Impedance([5] * 6, [77.5] * 6, [300] * 6)
     hard = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(False, du), decouple=decouple)
-    soft = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(True, du), decouple=decouple)
+    # the oracle is the w1-weighed soft QP (the relaxed path solves that QP): soft_speed_first off
+    # on the oracle, so that it tests that mode (speed rows first: tests/python/test_speed_first.py)
+    soft = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(True, du), decouple=decouple,
+                     soft_speed_first=False)
     assert hard.decoupled == (decouple == -1)
     A, B = hard.problem.A, hard.problem.B
     x, u = np.zeros(18), np.zeros(6)
