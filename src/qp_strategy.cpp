@@ -30,7 +30,10 @@ int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   if (!lim.has_delta_u() ||
       !(lim.has_position() || lim.has_velocity() || lim.has_velocity_directions()))
     return 0;
-  return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
+  const int L = std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
+  // speed rows: at least H look-ahead stages, the terminal condition of docs/theory.md 8.2
+  // (a held-input stage far enough out that the next step can still brake within the box)
+  return (lim.has_velocity() || lim.has_velocity_directions()) ? std::max(L, s.horizon) : L;
 }
 
 namespace {

@@ -60,8 +60,9 @@ struct MpicSettings {
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
   /// L: position, velocity and direction-speed bounds are also imposed on L look-ahead stages
   /// after the horizon with the last planned input held (≤ 8 sampled rows per bound). −1 = auto:
-  /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms. 0 = the
-  /// paper's formulation.
+  /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms, and at
+  /// least H with velocity or direction-speed bounds (the terminal condition of docs/theory.md
+  /// 8.2). 0 = the paper's formulation.
   int lookahead_steps = -1;
   /// Split into axis groups: with diagonal M_v, D_v, K_v, R the QP separates into one QP per
   /// axis, except that the axes a direction row touches form one group (a speed polytope on

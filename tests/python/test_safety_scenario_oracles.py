@@ -22,7 +22,9 @@ def _controller(coupled, H, dt=0.002, factorization=mpic.QpFactorization.NULL_SP
     lim = mpic.Limits(6)
     lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
     reduced_speed_limits().apply(lim, use_polytope=True)
-    return mpic.MPIC(imp, dt=dt, horizon=H, limits=lim, factorization=factorization)
+    # the oracle is the w1-weighed soft QP (problem.qp): soft_speed_first off, so that the
+    # controller solves that QP (speed rows first is tested in test_speed_first.py)
+    return mpic.MPIC(imp, dt=dt, horizon=H, limits=lim, factorization=factorization, soft_speed_first=False)
 
 
 def _as_inequalities(qp):
@@ -74,6 +76,8 @@ def test_safety_sequence_matches_clarabel_and_kkt(coupled, H, steps, factorizati
     assert worst_kkt <= 1e-9, worst_kkt
     # the KKT conditions above are the exact check (a strictly convex QP: they make the solution
     # unique); the interior-point oracle reaches ~3e-7 on the coupled problems, where many
-    # nearly parallel speed rows are active, and 1e-9 on the diagonal ones
-    assert worst_u <= (1e-6 if coupled else 1e-8), worst_u
+    # nearly parallel speed rows are active, and 1e-9 on the diagonal ones; with the speed rows'
+    # look-ahead stages (theory 8.2, 312 rows at H = 20) 1.3e-5 on the coupled ones, where the
+    # controller and the active-set solve above agree to 1e-12
+    assert worst_u <= (5e-5 if coupled else 1e-8), worst_u
     assert active > steps // 2          # the speed rows really are active

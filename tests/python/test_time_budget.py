@@ -54,8 +54,10 @@ def _hard_rows_hold(ctrl, x0, u_prev, xr, ur, du, tol=1e-8, soft_too=False):
     return bool(np.all(g[hard] >= lo - tol * (1 + np.abs(lo))) and np.all(g[hard] <= hi + tol * (1 + np.abs(hi))))
 
 
+# (12 reads rather than 8 where the speed rows' look-ahead stages, docs/theory.md 8.2, make the QP
+# larger: at 8 nearly every step is cut and no solved plan is left to shift)
 @pytest.mark.parametrize("seed,coupled,hard_speed,budget_reads", [
-    (0, False, False, 8), (1, True, False, 16), (2, True, True, 24), (3, False, True, 8)])
+    (0, False, False, 12), (1, True, False, 16), (2, True, True, 24), (3, False, True, 12)])
 def test_cut_commands_keep_the_hard_bounds(seed, coupled, hard_speed, budget_reads):
     rng = np.random.default_rng(seed)
     imp = mpic.Impedance(*IMP_DIAG) if not coupled else mpic.Impedance(
