@@ -53,11 +53,16 @@ struct MpicSettings {
   int max_iterations = 0;              ///< QP iteration cap per QP (per axis on the split path); 0 = auto, 3·(variables + rows), ≥ 100
   double soft_penalty_linear = 1e3;    ///< w₁: exact-penalty weight on the slack σ (Δu units)
   double soft_penalty_quadratic = 1.0; ///< w₂: keeps the QP strictly convex in the slacks
+  /// Soft speed rows (velocity box, direction speeds) first (docs/theory.md 8.1): kept whenever
+  /// the QP can keep them, else relaxed by the least amount (the slack weighed above the cost's
+  /// gradient); false: weighed by w₁ like the other soft rows. Built-in backend only.
+  bool soft_speed_first = true;
   double max_abs_input = 1e6;          ///< plausibility bound on every input entry
   /// L: position, velocity and direction-speed bounds are also imposed on L look-ahead stages
   /// after the horizon with the last planned input held (≤ 8 sampled rows per bound). −1 = auto:
-  /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms. 0 = the
-  /// paper's formulation.
+  /// 0 without a Δu box or without such bounds, otherwise enough stages to cover 40 ms, and at
+  /// least H with velocity or direction-speed bounds (the terminal condition of docs/theory.md
+  /// 8.2). 0 = the paper's formulation.
   int lookahead_steps = -1;
   /// Split into axis groups: with diagonal M_v, D_v, K_v, R the QP separates into one QP per
   /// axis, except that the axes a direction row touches form one group (a speed polytope on
