@@ -69,12 +69,21 @@ void ImpedanceController::set_impedance(const Impedance& imp) {
   K_ = imp_.gain();
 }
 
-void ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const VectorXd>& x_ref,
-                                 const Eigen::Ref<const VectorXd>& u_ref, Eigen::Ref<VectorXd> u) const {
+Status ImpedanceController::update(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const VectorXd>& x_ref,
+                                   const Eigen::Ref<const VectorXd>& u_ref, Eigen::Ref<VectorXd> u) const noexcept {
+  if (x0.size() != 3 * m_ || x_ref.size() != 3 * m_ || u_ref.size() != m_ || u.size() != m_) {
+    if (u.size() == m_) u.setZero();  // the safe command: no acceleration
+    return Status::kInvalidInput;
+  }
   // u = u^r + K (x^r − x)   (eq. 8); with x^r = [ṗ_r; p_r; 0] this is eq. 6.
   u = u_ref;
   u.noalias() += K_ * x_ref;
   u.noalias() -= K_ * x0;
+  if (!detail::all_finite(u.data(), u.size())) {
+    u.setZero();
+    return Status::kInvalidInput;
+  }
+  return Status::kOptimal;
 }
 
 // ---------------------------------------------------------------- settings / io

@@ -30,9 +30,11 @@ class ImpedanceController {
   /// Online impedance: the next update() uses imp. No allocation. Throws std::invalid_argument
   /// (and keeps the old impedance) when imp.dim() differs.
   void set_impedance(const Impedance& imp);
-  /// u = u^r + K(x^r − x); x0, x_ref of size 3m, u_ref and u of size m. No allocation.
-  void update(const Eigen::Ref<const Eigen::VectorXd>& x0, const Eigen::Ref<const Eigen::VectorXd>& x_ref,
-              const Eigen::Ref<const Eigen::VectorXd>& u_ref, Eigen::Ref<Eigen::VectorXd> u) const;
+  /// u = u^r + K(x^r − x); x0, x_ref of size 3m, u_ref and u of size m. No allocation, never
+  /// throws. Returns Status::kOptimal; Status::kInvalidInput on a wrong size (then u = 0 when u
+  /// has size m, else u is not written) or when u would not be finite (then u = 0).
+  Status update(const Eigen::Ref<const Eigen::VectorXd>& x0, const Eigen::Ref<const Eigen::VectorXd>& x_ref,
+                const Eigen::Ref<const Eigen::VectorXd>& u_ref, Eigen::Ref<Eigen::VectorXd> u) const noexcept;
   const Eigen::MatrixXd& gain() const { return K_; }
   const Impedance& impedance() const { return imp_; }
 

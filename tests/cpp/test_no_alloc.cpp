@@ -325,3 +325,137 @@ TEST(NoAlloc, WrongSizesGiveInvalidInputWithoutAllocation) {
     EXPECT_EQ(ctrl.status_counts()[static_cast<int>(mpic::Status::kInvalidInput)], 6u);
   }
 }
+
+TEST(NoAlloc, EveryWrongSizeOfUpdateIsCaught) {
+  // Every vector and matrix argument of MPIC::update, each one entry too short and too long in
+  // each of its dimensions: kInvalidInput with kFlagBadSize, no allocation, a finite command (or,
+  // for a wrongly sized output, nothing resized).
+  std::mt19937 rng(33);
+  std::uniform_int_distribution<int> Hs(1, 12);
+  for (int trial = 0; trial < 4; ++trial) {
+    mpic::MpicSettings s;
+    s.horizon = Hs(rng);
+    s.decouple = trial % 2 ? -1 : 0;
+    mpic::MPIC ctrl(mpic_test::paper_impedance(), mpic_test::paper_limits(trial >= 2), s);
+    const int m = ctrl.dim(), H = ctrl.horizon();
+    const mpic::MpicInput good = ctrl.make_input();
+    const mpic::MpicOutput good_out = ctrl.make_output();
+    std::vector<mpic::MpicInput> ins;
+    std::vector<mpic::MpicOutput> outs;
+    for (int d : {-1, 1}) {
+      mpic::MpicInput b = good;
+      b.x0 = Eigen::VectorXd::Zero(3 * m + d);
+      ins.push_back(b);
+      b = good;
+      b.u_prev = Eigen::VectorXd::Zero(m + d);
+      ins.push_back(b);
+      b = good;
+      b.x_ref = mpic::RowMatrixXd::Zero(H, 3 * m + d);
+      ins.push_back(b);
+      if (H + d >= 0) {
+        b = good;
+        b.x_ref = mpic::RowMatrixXd::Zero(H + d, 3 * m);
+        ins.push_back(b);
+        b = good;
+        b.u_ref = mpic::RowMatrixXd::Zero(H + d, m);
+        ins.push_back(b);
+      }
+      b = good;
+      b.u_ref = mpic::RowMatrixXd::Zero(H, m + d);
+      ins.push_back(b);
+      mpic::MpicOutput o = good_out;
+      o.u = Eigen::VectorXd::Zero(m + d);
+      outs.push_back(o);
+      o = good_out;
+      o.du = Eigen::VectorXd::Zero(m * H + d);
+      outs.push_back(o);
+      o = good_out;
+      o.x_pred = mpic::RowMatrixXd::Zero(H, 3 * m + d);
+      outs.push_back(o);
+      if (H + d >= 0) {
+        o = good_out;
+        o.x_pred = mpic::RowMatrixXd::Zero(H + d, 3 * m);
+        outs.push_back(o);
+      }
+    }
+    mpic::MpicOutput out = ctrl.make_output();
+    for (size_t b = 0; b < ins.size(); ++b) {
+      long allocs;
+      mpic::Status st;
+      {
+        Tracker t;
+        st = ctrl.update(ins[b], out);
+        allocs = t.count();
+      }
+      EXPECT_EQ(allocs, 0) << "input case " << b;
+      EXPECT_EQ(st, mpic::Status::kInvalidInput) << "input case " << b;
+      EXPECT_TRUE(out.flags & mpic::kFlagBadSize) << "input case " << b;
+      EXPECT_EQ(out.u.size(), m);
+      EXPECT_TRUE(out.u.allFinite() && out.x_pred.allFinite());
+    }
+    for (size_t b = 0; b < outs.size(); ++b) {
+      mpic::MpicOutput o = outs[b];
+      const auto nu = o.u.size(), ndu = o.du.size(), r = o.x_pred.rows(), c = o.x_pred.cols();
+      long allocs;
+      mpic::Status st;
+      {
+        Tracker t;
+        st = ctrl.update(good, o);
+        allocs = t.count();
+      }
+      EXPECT_EQ(allocs, 0) << "output case " << b;
+      EXPECT_EQ(st, mpic::Status::kInvalidInput) << "output case " << b;
+      EXPECT_TRUE(o.flags & mpic::kFlagBadSize) << "output case " << b;
+      EXPECT_EQ(o.u.size(), nu);
+      EXPECT_EQ(o.du.size(), ndu);
+      EXPECT_EQ(o.x_pred.rows(), r);
+      EXPECT_EQ(o.x_pred.cols(), c);
+    }
+    EXPECT_TRUE(mpic::is_solved(ctrl.update(good, out)));
+  }
+}
+
+TEST(NoAlloc, ImpedanceControllerChecksSizes) {
+  // ImpedanceController::update: the impedance law of eq. 6 written out per axis (diagonal
+  // M_v, D_v, K_v) is the oracle for valid input; wrong sizes and non-finite results give
+  // kInvalidInput with u = 0, without allocation.
+  const mpic::Impedance imp = mpic_test::paper_impedance();
+  mpic::ImpedanceController ic(imp);
+  const int m = ic.dim();
+  std::mt19937 rng(7);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Eigen::VectorXd x(3 * m), xr(3 * m), ur(m), u(m);
+  for (int i = 0; i < 3 * m; ++i) x[i] = N(rng), xr[i] = N(rng);
+  for (int i = 0; i < m; ++i) ur[i] = N(rng);
+  for (int i = 2 * m; i < 3 * m; ++i) xr[i] = 0.0;
+  {
+    Tracker t;
+    EXPECT_EQ(ic.update(x, xr, ur, u), mpic::Status::kOptimal);
+    EXPECT_EQ(t.count(), 0);
+  }
+  for (int i = 0; i < m; ++i) {
+    const double M = imp.mass()(i, i), D = imp.damping()(i, i), K = imp.stiffness()(i, i);
+    const double law = ur[i] + (D * (xr[i] - x[i]) + K * (xr[m + i] - x[m + i]) - x[2 * m + i]) / M;
+    EXPECT_NEAR(u[i], law, 1e-12 * (1.0 + std::abs(law))) << "axis " << i;
+  }
+  Eigen::VectorXd x_long = Eigen::VectorXd::Zero(3 * m + 1), ur_short = Eigen::VectorXd::Zero(m - 1);
+  Eigen::VectorXd u_long = Eigen::VectorXd::Constant(m + 1, 7.0);
+  {
+    Tracker t;
+    u.setConstant(7.0);
+    EXPECT_EQ(ic.update(x_long, xr, ur, u), mpic::Status::kInvalidInput);
+    EXPECT_TRUE(u.isZero(0.0));
+    u.setConstant(7.0);
+    EXPECT_EQ(ic.update(x, x_long, ur, u), mpic::Status::kInvalidInput);
+    EXPECT_TRUE(u.isZero(0.0));
+    u.setConstant(7.0);
+    EXPECT_EQ(ic.update(x, xr, ur_short, u), mpic::Status::kInvalidInput);
+    EXPECT_TRUE(u.isZero(0.0));
+    EXPECT_EQ(ic.update(x, xr, ur, u_long), mpic::Status::kInvalidInput);
+    EXPECT_TRUE((u_long.array() == 7.0).all());  // not written
+    x[1] = std::numeric_limits<double>::quiet_NaN();
+    EXPECT_EQ(ic.update(x, xr, ur, u), mpic::Status::kInvalidInput);
+    EXPECT_TRUE(u.isZero(0.0));
+    EXPECT_EQ(t.count(), 0);
+  }
+}
