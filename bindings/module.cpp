@@ -538,7 +538,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("max_iterations", [](const PyMPIC& s) { return s.ctrl.settings().max_iterations; })
       .def_prop_ro("decoupled", [](const PyMPIC& s) { return s.ctrl.decoupled(); })
       .def_prop_ro("impedance", [](const PyMPIC& s) { return s.ctrl.impedance(); }, "the target impedance (a copy)")
-      .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
+      .def_prop_ro("problem", [](PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.refreshed_problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
       .def_prop_ro("limits", [](const PyMPIC& s) { return s.ctrl.limits(); }, "the limits in use (a copy)")

@@ -125,11 +125,12 @@ std::vector<PendingRow> collect_rows(const Limits& lim, const ExtendedPrediction
 
 }  // namespace
 
-CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
-                                   const MatrixXd& weight, double soft_linear, double soft_quadratic,
-                                   int lookahead)
-    : m_(imp.dim()), H_(horizon), model_(imp.dim(), dt), lim_(lim), soft_linear_(soft_linear),
-      soft_quadratic_(soft_quadratic), cache_(std::make_unique<detail::CondensedCaches>()) {
+CondensedProblem::CondensedProblem(const Impedance& imp, const Limits& lim, const CondensedSettings& settings)
+    : m_(imp.dim()), H_(settings.horizon), model_(imp.dim(), settings.dt), lim_(lim),
+      soft_linear_(settings.soft_penalty_linear), soft_quadratic_(settings.soft_penalty_quadratic),
+      cache_(std::make_unique<detail::CondensedCaches>()) {
+  const int horizon = settings.horizon, lookahead = settings.lookahead_steps;
+  const MatrixXd& weight = settings.weight;
   if (horizon < 1) detail::fail("horizon: must be >= 1, got " + std::to_string(horizon));
   if (horizon > 1000) detail::fail("horizon: must be <= 1000, got " + std::to_string(horizon));
   lim.validate(m_);
@@ -236,9 +237,6 @@ void CondensedProblem::build_rows(const Limits& lim, int L) {
     row_lo_[r] = pend[r].lo;
     row_hi_[r] = pend[r].hi;
   }
-  cache_->row_work.setZero(nr);
-  cache_->roll_x.setZero(n + m);
-  cache_->roll_u.setZero(m);
   row_lo_s_.assign(nr, -kInf);
   row_hi_s_.assign(nr, kInf);
   row_sc_.assign(nr, 0.0);
@@ -441,6 +439,7 @@ bool CondensedProblem::build_gain_terms() noexcept {
 }
 
 void CondensedProblem::refresh() noexcept {
+  if (!stale_) return;
   stale_ = false;
   build_gain_terms();
 }
@@ -463,9 +462,12 @@ bool CondensedProblem::set_impedance(const Impedance& imp, bool defer) noexcept 
 
 bool CondensedProblem::copy_impedance_terms(const CondensedProblem& from) noexcept {
   if (from.m_ != m_ || from.H_ != H_ || from.R_ != R_ || from.model_.dt != model_.dt) return false;
-  if (from.stale_) const_cast<CondensedProblem&>(from).refresh();
   K_ = from.K_;
   cache_->rollout = from.cache_->rollout;  // the same sizes: no allocation
+  if (from.stale_) {  // its terms are pending: the same terms built here from the same K, R, dt
+    stale_ = false;
+    return build_gain_terms();
+  }
   Gamma_ = from.Gamma_;
   Ex_ = from.Ex_;
   Eu_ = from.Eu_;
@@ -548,7 +550,6 @@ bool CondensedProblem::set_limit_values(const Limits& lim, int axis) noexcept {
 void CondensedProblem::residual_offset(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
                                        const RowMatrixXd& u_ref, VectorXd& c) const {
   // c_k = K A^k x0 + (I + K Su_k) u_{−1} − u^r_k − K x^r_k   (eq. 15 with Δu = 0)
-  refreshed(Ex_);
   c.noalias() = Ex_ * x0;
   c.noalias() += Eu_ * u_prev;
   for (int k = 0; k < H_; ++k) {
@@ -558,7 +559,7 @@ void CondensedProblem::residual_offset(const VectorXd& x0, const VectorXd& u_pre
 }
 
 void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
-                                           const RowMatrixXd& u_ref, VectorXd& z) const {
+                                           const RowMatrixXd& u_ref, VectorXd& z, CondensedWorkspace& ws) const {
   // Δu = −Γ⁻¹c(θ): stage by stage, u_k = u^r_k + K(x^r_k − x_k) (eq. 14) with x_k predicted by the
   // ZOH double integrator of eq. 13 (as in predict()), and Δu_k = u_k − u_{k−1} (eq. 16).
   const int m = m_, n = 3 * m;
@@ -598,9 +599,9 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
   } else if (cache_->rollout.k_diag) {
     // diagonal gain (per-axis impedance): the axes' recursions side by side, so that the
     // independent chains overlap (and the inner loop runs over contiguous per-axis arrays)
-    double* v = cache_->roll_x.data();
+    double* v = ws.roll_x.data();
     double* p = v + m;
-    double* ul = cache_->roll_u.data();
+    double* ul = ws.roll_u.data();
     const double* kv = cache_->rollout.kdiag.data();
     const double* kp = kv + m;
     const double* kf = kv + 2 * m;
@@ -623,8 +624,8 @@ void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u
       }
     }
   } else {
-    Eigen::VectorXd& rx = cache_->roll_x;
-    Eigen::VectorXd& ru = cache_->roll_u;
+    Eigen::VectorXd& rx = ws.roll_x;
+    Eigen::VectorXd& ru = ws.roll_u;
     for (int j = 0; j < n; ++j) rx[j] = x0[j];
     for (int i = 0; i < m; ++i) ru[i] = u_prev[i];
     for (int k = 0; k < H_; ++k) {
@@ -653,7 +654,8 @@ void CondensedProblem::linear_term(const VectorXd& c, VectorXd& q) const {
   if (ns_ > 0) q.tail(ns_).setConstant(soft_linear_);
 }
 
-void CondensedProblem::box_and_point(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub) const {
+void CondensedProblem::box_and_point(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub,
+                                     CondensedWorkspace& ws) const {
   // the Δu box of every stage, and [x0; u_{−1}] contiguous in roll_x (4m entries)
   for (int k = 0; k < H_; ++k)
     for (int i = 0; i < m_; ++i) {
@@ -661,43 +663,43 @@ void CondensedProblem::box_and_point(const VectorXd& x0, const VectorXd& u_prev,
       ub[k * m_ + i] = lim_.delta_u_max[i];
     }
   const int n = 3 * m_;
-  double* xu = cache_->roll_x.data();
+  double* xu = ws.roll_x.data();
   for (int j = 0; j < n; ++j) xu[j] = x0[j];
   for (int i = 0; i < m_; ++i) xu[n + i] = u_prev[i];
 }
 
 void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb,
-                              VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const {
-  box_and_point(x0, u_prev, lb, ub);
+                              VectorXd& ub, VectorXd& lbA, VectorXd& ubA, CondensedWorkspace& ws) const {
+  box_and_point(x0, u_prev, lb, ub, ws);
   const int nu = n_du();
   for (int j = 0; j < ns_; ++j) {
     lb[nu + j] = 0.0;
     ub[nu + j] = kInf;
   }
-  fill_row_bounds(cache_->offsets, m_, n_rows(), cache_->roll_x.data(), row_lo_s_.data(), row_hi_s_.data(),
+  fill_row_bounds(cache_->offsets, m_, n_rows(), ws.roll_x.data(), row_lo_s_.data(), row_hi_s_.data(),
                   row_sc_.data(), lbA.data(), ubA.data());
 }
 
 bool CondensedProblem::held_bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub,
-                                   VectorXd& lbA, VectorXd& ubA) const {
+                                   VectorXd& lbA, VectorXd& ubA, CondensedWorkspace& ws) const {
   const detail::HeldRows& h = cache_->held;
   const auto nh = static_cast<Eigen::Index>(h.lo_s.size());
   if (!h.ok || lb.size() != n_du() || ub.size() != n_du() || lbA.size() != nh || ubA.size() != nh) return false;
-  box_and_point(x0, u_prev, lb, ub);
-  fill_row_bounds(h.offsets, m_, static_cast<int>(nh), cache_->roll_x.data(), h.lo_s.data(), h.hi_s.data(),
+  box_and_point(x0, u_prev, lb, ub, ws);
+  fill_row_bounds(h.offsets, m_, static_cast<int>(nh), ws.roll_x.data(), h.lo_s.data(), h.hi_s.data(),
                   h.sc.data(), lbA.data(), ubA.data());
   return true;
 }
 
 double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev,
-                                       const VectorXd& z, bool soft_only) const {
+                                       const VectorXd& z, bool soft_only, CondensedWorkspace& ws) const {
   // all rows at once (the Δu part of G z by the trajectory recursion), then the offsets
-  structure_.apply(z, cache_->row_work, false);
+  structure_.apply(z, ws.row_work, ws.rows, false);
   double worst = 0.0;
   for (int r = 0; r < n_rows(); ++r) {
     const ConstraintRow& cr = rows_[r];
     if (soft_only && cr.slack < 0) continue;
-    double v = cache_->row_work[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
+    double v = ws.row_work[r] / cr.scale + row_x0_.row(r).dot(x0) + row_u_.row(r).dot(u_prev);
     worst = std::max(worst, std::max(row_lo_[r] - v, v - row_hi_[r]));
   }
   return worst;
@@ -734,6 +736,44 @@ VectorXd CondensedProblem::theta(const VectorXd& x0, const VectorXd& u_prev, con
     th.segment(n + m_ + nu + k * n, n) = x_ref.row(k).transpose();
   }
   return th;
+}
+
+}  // namespace mpic
+
+namespace mpic {
+
+CondensedWorkspace CondensedProblem::make_workspace() const {
+  CondensedWorkspace ws;
+  ws.roll_x.setZero(4 * m_);
+  ws.roll_u.setZero(m_);
+  ws.row_work.setZero(n_rows());
+  ws.rows = structure_.make_workspace();
+  return ws;
+}
+
+// the allocating forms (tests and inspection)
+void CondensedProblem::unconstrained_point(const VectorXd& x0, const VectorXd& u_prev, const RowMatrixXd& x_ref,
+                                           const RowMatrixXd& u_ref, VectorXd& z) const {
+  CondensedWorkspace ws = make_workspace();
+  unconstrained_point(x0, u_prev, x_ref, u_ref, z, ws);
+}
+
+void CondensedProblem::bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub, VectorXd& lbA,
+                              VectorXd& ubA) const {
+  CondensedWorkspace ws = make_workspace();
+  bounds(x0, u_prev, lb, ub, lbA, ubA, ws);
+}
+
+bool CondensedProblem::held_bounds(const VectorXd& x0, const VectorXd& u_prev, VectorXd& lb, VectorXd& ub,
+                                   VectorXd& lbA, VectorXd& ubA) const {
+  CondensedWorkspace ws = make_workspace();
+  return held_bounds(x0, u_prev, lb, ub, lbA, ubA, ws);
+}
+
+double CondensedProblem::max_violation(const VectorXd& x0, const VectorXd& u_prev, const VectorXd& z,
+                                       bool soft_only) const {
+  CondensedWorkspace ws = make_workspace();
+  return max_violation(x0, u_prev, z, soft_only, ws);
 }
 
 }  // namespace mpic

@@ -1,5 +1,5 @@
-// mpic: the speed caches and workspace of CondensedProblem (private; built at setup, no
-// allocation afterwards). Internal header.
+// mpic: the speed caches of CondensedProblem (private; built at setup and by set_impedance,
+// no allocation afterwards; the workspace is the caller's CondensedWorkspace). Internal header.
 #pragma once
 
 #include <Eigen/Dense>
@@ -41,9 +41,6 @@ struct CondensedCaches {
   RolloutCache rollout;
   OffsetCache offsets;
   HeldRows held;
-  // workspace of the const members (not thread-safe)
-  Eigen::VectorXd roll_x, roll_u;  // unconstrained_point and bounds (4m, m)
-  Eigen::VectorXd row_work;        // max_violation (rows)
 };
 
 }  // namespace detail

@@ -278,12 +278,13 @@ void DualActiveSetSolver::set_cold_start_phase(int solves) {
 void DualActiveSetSolver::set_row_structure(const RowStructure& s) {
   if (s.rows() != nc_) detail::fail("qp: row structure has " + std::to_string(s.rows()) + " rows, G has " + std::to_string(nc_));
   rows_ = s;
+  rows_ws_ = rows_.make_workspace();
   has_rows_ = true;
 }
 
-void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) const {
+void DualActiveSetSolver::g_times(const VectorXd& v, VectorXd& out) {
   if (has_rows_ && n_ > kSmall) {
-    rows_.apply(v, out);  // O(rows): the recursion's fixed cost only pays off for larger n
+    rows_.apply(v, out, rows_ws_);  // O(rows): the recursion's fixed cost only pays off for larger n
   } else if (n_ <= kSmall) {
     // column by column (G_ is column-major): n vectorizable axpys of length nc
     for (int r = 0; r < nc_; ++r) out[r] = 0.0;

@@ -33,6 +33,17 @@ int resolve_lookahead(const MpicSettings& s, const Limits& lim) {
   return std::max(0, static_cast<int>(std::ceil(0.040 / s.dt)) - s.horizon);
 }
 
+CondensedSettings condensed_settings(const MpicSettings& s, const Limits& lim) {
+  CondensedSettings c;
+  c.dt = s.dt;
+  c.horizon = s.horizon;
+  c.weight = s.weight;
+  c.soft_penalty_linear = s.soft_penalty_linear;
+  c.soft_penalty_quadratic = s.soft_penalty_quadratic;
+  c.lookahead_steps = resolve_lookahead(s, lim);
+  return c;
+}
+
 namespace {
 
 // The same QP with the soft flags of the position/velocity families set to `soft` (the relaxed
@@ -41,25 +52,25 @@ std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, const Li
                                                   bool soft) {
   Limits l = limits;
   l.soft_position = l.soft_velocity = soft;
-  return std::make_unique<CondensedProblem>(imp, l, s.dt, s.horizon, s.weight, s.soft_penalty_linear,
-                                            s.soft_penalty_quadratic, resolve_lookahead(s, limits));
+  return std::make_unique<CondensedProblem>(imp, l, condensed_settings(s, limits));
 }
 
 
 // The bounds of p at (x0, u_{−1}), computed when the solver asks (QpSolver::solve_from_unconstrained_lazy).
 class ProblemBounds final : public QpBoundsSource {
  public:
-  ProblemBounds(const CondensedProblem& p, const VectorXd& x0, const VectorXd& u_prev)
-      : p_(p), x0_(x0), u_prev_(u_prev) {}
+  ProblemBounds(const CondensedProblem& p, const VectorXd& x0, const VectorXd& u_prev, CondensedWorkspace& ws)
+      : p_(p), x0_(x0), u_prev_(u_prev), ws_(ws) {}
   void bounds(VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const override {
-    p_.bounds(x0_, u_prev_, lb, ub, lbA, ubA);
+    p_.bounds(x0_, u_prev_, lb, ub, lbA, ubA, ws_);
   }
   bool held_bounds(VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA) const override {
-    return p_.held_bounds(x0_, u_prev_, lb, ub, lbA, ubA);
+    return p_.held_bounds(x0_, u_prev_, lb, ub, lbA, ubA, ws_);
   }
 
  private:
   const CondensedProblem& p_;
+  CondensedWorkspace& ws_;  // the caller's (the solve's scratch, not this source's state)
   const VectorXd& x0_;
   const VectorXd& u_prev_;
 };
@@ -208,7 +219,7 @@ void ClampedIc::command(const CondensedProblem& p, double dt, bool brake, MpicOu
 // ---------------------------------------------------------------- CoupledQp
 CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limits& limits, const MpicSettings& s,
                      bool predict)
-    : settings_(s), has_constraints_(p.has_constraints()), predict_(predict), ic_(p.m()) {
+    : settings_(s), has_constraints_(p.has_constraints()), predict_(predict), ws_(p.make_workspace()), ic_(p.m()) {
   const int nu = p.n_du(), nv = p.n_var(), nr = p.n_rows();
   max_iterations_ = s.max_iterations > 0 ? s.max_iterations : std::max(100, 3 * (nv + nr));
   solver_ = make_qp_solver(s.backend);
@@ -231,6 +242,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
       (!limits.soft_velocity && (limits.has_velocity() || limits.has_velocity_directions()));
   if (hard_state_rows && nr > 0 && s.backend == QpBackend::kDualActiveSet) {
     relaxed_ = with_soft_flags(imp, limits, s, true);
+    relaxed_ws_ = relaxed_->make_workspace();
     QpSettings rqs;
     rqs.factorization = s.factorization;
     rqs.max_iterations = std::max(max_iterations_, std::max(100, 3 * (relaxed_->n_var() + relaxed_->n_rows())));
@@ -335,7 +347,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     if (zu_ready)
       z_ = zu;
     else
-      p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, z_);
+      p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, z_, ws_);
   } else {
     QpResult r;
     bool inside = false, have_bounds = false;
@@ -343,7 +355,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
       // bounds only (an axis with just the Δu box): an unconstrained point inside them is the
       // solution, with no active set. The box does not depend on the state: computed once, and
       // again after set_limit_values (every other write of lb_, ub_ writes the same box)
-      if (!box_ready_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      if (!box_ready_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
       box_ready_ = have_bounds = inside = true;
       for (int j = 0; j < zu.size(); ++j) inside &= zu[j] >= lb_[j] && zu[j] <= ub_[j];
     }
@@ -355,16 +367,16 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
       solver_active_ = false;
     } else if (solver_from_unconstrained_) {
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
-      if (!zu_ready) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_);
+      if (!zu_ready) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_, ws_);
       if (have_bounds) {
         r = solver_->solve_from_unconstrained(zu, lb_, ub_, lbA_, ubA_, z_, y_);
       } else {
         // the bounds as the solver asks for them (hard first: the held QP's, the soft QP's if needed)
-        const ProblemBounds source(p, x0, in.u_prev);
+        const ProblemBounds source(p, x0, in.u_prev, ws_);
         r = solver_->solve_from_unconstrained_lazy(zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
       }
     } else {
-      if (!have_bounds) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+      if (!have_bounds) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
       p.residual_offset(x0, in.u_prev, in.x_ref, in.u_ref, c_);
       p.linear_term(c_, q_);
       r = solver_->solve(q_, lb_, ub_, lbA_, ubA_, z_, y_);
@@ -391,7 +403,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
       for (int j = 0; j < ns; ++j) relaxed |= z_[nu + j] > 1e-9;
       if (relaxed) {
         st = Status::kSoftConstraintsRelaxed;
-        out.slack = std::max(0.0, p.max_violation(x0, in.u_prev, z_, true));
+        out.slack = std::max(0.0, p.max_violation(x0, in.u_prev, z_, true, ws_));
       } else {
         out.slack = 0.0;
       }
@@ -435,7 +447,7 @@ bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, cons
   if (!plan_ok_) return false;
   plan_ok_ = false;
   const int m = p.m(), nu = p.n_du(), ns = p.n_slack();
-  p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
+  p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
   z_.head(nu - m) = plan_.tail(nu - m);
   z_.segment(nu - m, m).setZero();
   z_.tail(ns).setZero();
@@ -444,7 +456,7 @@ bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, cons
     if (!(z_[j] >= lb_[j] - tol && z_[j] <= ub_[j] + tol)) return false;
   const int nr = p.n_rows();
   if (nr > 0) {
-    p.row_structure().apply(z_, gz_, false);
+    p.row_structure().apply(z_, gz_, ws_.rows, false);
     for (int r = 0; r < nr; ++r)  // with σ = 0 a soft row's bounds are its physical bounds
       if (!(gz_[r] >= lbA_[r] - tol * (1.0 + std::abs(lbA_[r])) &&
             gz_[r] <= ubA_[r] + tol * (1.0 + std::abs(ubA_[r]))))
@@ -480,8 +492,8 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
     // max_violation()'s value from the QP's own bounds (their offsets computed in one pass)
     z_.head(nu) = out.du;
     z_.tail(ns).setZero();
-    p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_);
-    p.row_structure().apply(z_, gz_, false);
+    p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
+    p.row_structure().apply(z_, gz_, ws_.rows, false);
     const std::vector<ConstraintRow>& rows = p.rows();
     for (int r = 0; r < p.n_rows(); ++r)
       if (rows[r].slack >= 0)
@@ -498,7 +510,7 @@ bool CoupledQp::relaxed_solve(const CondensedProblem& p, const VectorXd& x0, con
                               MpicOutput& out) {
   if (!relaxed_) return false;
   const int m = p.m(), nu = p.n_du(), ns = relaxed_->n_slack();
-  relaxed_->bounds(x0, in.u_prev, rlb_, rub_, rlbA_, rubA_);
+  relaxed_->bounds(x0, in.u_prev, rlb_, rub_, rlbA_, rubA_, relaxed_ws_);
   // the unconstrained point's Δu part is the problem's (zu: solve_from's or, on the split path,
   // SplitQp's, whose axes get stage 0 of the reference only); its slacks are −w₁/w₂
   rzu_.head(nu) = zu.head(nu);
@@ -510,7 +522,7 @@ bool CoupledQp::relaxed_solve(const CondensedProblem& p, const VectorXd& x0, con
   out.u = in.u_prev + out.du.head(m);
   if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
   out.slack_variables.setZero();
-  out.slack = ns > 0 ? std::max(0.0, relaxed_->max_violation(x0, in.u_prev, rz_, true)) : 0.0;
+  out.slack = ns > 0 ? std::max(0.0, relaxed_->max_violation(x0, in.u_prev, rz_, true, relaxed_ws_)) : 0.0;
   out.iterations += r.iterations;
   plan_ = out.du;
   plan_ok_ = true;
@@ -654,6 +666,7 @@ SplitQp::SplitQp(const CondensedProblem& full, const Impedance& imp, const Limit
   take_zu_ = true;
   for (auto& a : axes_) take_zu_ = take_zu_ && a->takes_unconstrained_point();
   zu_.setZero(full.n_var());
+  full_ws_ = full.make_workspace();
 }
 
 int SplitQp::max_iterations() const {
@@ -728,7 +741,7 @@ Status SplitQp::solve(const CondensedProblem& p, const VectorXd& x0, const MpicI
   const double* ur = in.u_ref.data();  // row-major H × m
   // The unconstrained points of all groups in one pass (their recursions side by side); the
   // groups then need only stage 0 of the reference (for their fallback).
-  if (take_zu_) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_);
+  if (take_zu_) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_, full_ws_);
   const int Hr = take_zu_ ? 1 : H;
   const std::size_t ng = axes_.size();
   for (std::size_t g = 0; g < ng; ++g) {
@@ -817,8 +830,7 @@ Status SplitQp::solve(const CondensedProblem& p, const VectorXd& x0, const MpicI
 
 // ---------------------------------------------------------------- the strategy for a problem
 CondensedProblem make_problem(const Impedance& imp, const Limits& limits, const MpicSettings& s) {
-  return CondensedProblem(imp, limits, s.dt, s.horizon, s.weight, s.soft_penalty_linear, s.soft_penalty_quadratic,
-                          resolve_lookahead(s, limits));
+  return CondensedProblem(imp, limits, condensed_settings(s, limits));
 }
 
 std::unique_ptr<QpStrategy> make_qp_strategy(const CondensedProblem& p, const Impedance& imp, const Limits& limits,

@@ -122,7 +122,8 @@ class CoupledQp final : public QpStrategy {
   bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
   bool solver_active_ = false;              // the backend's last solution had active constraints
   bool box_ready_ = false;  // lb_, ub_ hold the Δu box of a problem without rows (split axes)
-  // workspace
+  // workspace (ws_: of the problem this strategy was built on)
+  CondensedWorkspace ws_;
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
   // the last solved (or shifted) plan, for a step cut by the time budget
   Eigen::VectorXd plan_, gz_;
@@ -141,6 +142,7 @@ class CoupledQp final : public QpStrategy {
   // soft (built at setup when there are such rows), solved before the clamped IC fallback.
   std::unique_ptr<CondensedProblem> relaxed_;
   std::unique_ptr<QpSolver> relaxed_solver_;
+  CondensedWorkspace relaxed_ws_;
   Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
   ClampedIc ic_;
 };
@@ -186,6 +188,7 @@ class SplitQp final : public QpStrategy {
   std::vector<std::vector<int>> slack_map_;    // axis slack → slack of the full problem
   bool take_zu_ = false;  // every axis starts from the point computed here for all axes at once
   Eigen::VectorXd zu_;
+  CondensedWorkspace full_ws_;  // of the full problem
 };
 
 /// The groups of axes the QP separates into (see SplitQp): one group of every axis a direction
@@ -194,6 +197,9 @@ std::vector<std::vector<int>> group_axes(const Impedance& imp, const Limits& lim
 
 /// The lookahead L of MpicSettings::lookahead_steps (−1: auto) for these limits.
 int resolve_lookahead(const MpicSettings& s, const Limits& lim);
+
+/// The CondensedSettings of these settings and limits (the lookahead resolved).
+CondensedSettings condensed_settings(const MpicSettings& s, const Limits& lim);
 
 /// The full problem of these settings.
 CondensedProblem make_problem(const Impedance& imp, const Limits& limits, const MpicSettings& s);

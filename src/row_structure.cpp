@@ -7,10 +7,19 @@ namespace mpic {
 RowStructure::RowStructure(int m, int horizon, int lookahead, double dt, int n_du, std::vector<ConstraintRow> rows,
                            Eigen::MatrixXd directions)
     : m_(m), H_(horizon), Hc_(horizon + lookahead), nu_(n_du), dt_(dt), rows_(std::move(rows)),
-      D_(std::move(directions)) {
-  w_.setZero(Hc_, m_);
-  v_.setZero(Hc_ + 1, m_);
-  p_.setZero(Hc_ + 1, m_);
+      D_(std::move(directions)) {}
+
+RowStructure::Workspace RowStructure::make_workspace() const {
+  Workspace ws;
+  ws.w.setZero(Hc_, m_);
+  ws.v.setZero(Hc_ + 1, m_);
+  ws.p.setZero(Hc_ + 1, m_);
+  return ws;
+}
+
+void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack) const {
+  Workspace ws = make_workspace();
+  apply(z, gz, ws, with_slack);
 }
 
 RowStructure RowStructure::held_hard(std::vector<int>& lower, std::vector<int>& upper) const {
@@ -37,7 +46,8 @@ RowStructure RowStructure::held_hard(std::vector<int>& lower, std::vector<int>& 
   return RowStructure(m_, H_, Hc_ - H_, dt_, nu_, std::move(hard), D_);
 }
 
-void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack) const {
+void RowStructure::apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, Workspace& ws, bool with_slack) const {
+  Eigen::MatrixXd &w_ = ws.w, &v_ = ws.v, &p_ = ws.p;
   const int m = m_;
   const double h2 = 0.5 * dt_ * dt_;
   // w_k = u_k − u_{−1} = Σ_{j≤k} Δu_j (eq. 20's 𝓣), held after the horizon

@@ -14,6 +14,26 @@ namespace detail {
 struct CondensedCaches;
 }
 
+/// The settings of a CondensedProblem (MpicSettings carries the same values).
+struct CondensedSettings {
+  double dt = 0.002;                    ///< sampling period T_s [s]
+  int horizon = 5;                      ///< H (eq. 15), 1..1000
+  Eigen::MatrixXd weight;               ///< R (m×m SPD), empty = identity
+  double soft_penalty_linear = 1e3;     ///< w₁ of the slacks
+  double soft_penalty_quadratic = 1.0;  ///< w₂ of the slacks
+  int lookahead_steps = 0;              ///< L look-ahead stages of the state rows (MpicSettings)
+};
+
+/// The scratch of the const members of CondensedProblem that need one (bounds(),
+/// held_bounds(), unconstrained_point(), max_violation()): kept by the caller, one per thread,
+/// from CondensedProblem::make_workspace() (the problem itself is never written by them, as
+/// pinocchio's Model is not by its algorithms, which write their Data).
+struct CondensedWorkspace {
+  Eigen::VectorXd roll_x, roll_u;  // [x0; u_{−1}] and the rollout's state and input (4m, m)
+  Eigen::VectorXd row_work;        // G z (rows)
+  RowStructure::Workspace rows;    // of RowStructure::apply
+};
+
 /// The condensed problem of eq. 19–23 with the decision vector Δu = [Δu_0; …; Δu_{H−1}].
 ///
 /// Prediction (eq. 13, 20), stacked for k = 0..H:
@@ -31,8 +51,7 @@ struct CondensedCaches;
 /// bounded quantity (dt for velocity, dt²/2 for position): σ is measured in the units of Δu.
 class CondensedProblem {
  public:
-  CondensedProblem(const Impedance& imp, const Limits& lim, double dt, int horizon,
-                   const Eigen::MatrixXd& weight, double soft_linear, double soft_quadratic, int lookahead = 0);
+  CondensedProblem(const Impedance& imp, const Limits& lim, const CondensedSettings& settings);
   ~CondensedProblem();
   CondensedProblem(CondensedProblem&&) noexcept;
   CondensedProblem& operator=(CondensedProblem&&) noexcept;
@@ -55,18 +74,22 @@ class CondensedProblem {
   const Eigen::MatrixXd& Su() const { return Su_; }    ///< 3m(H+1) × m    (𝓒𝓘)
   const Eigen::MatrixXd& Sdu() const { return Sdu_; }  ///< 3m(H+1) × mH   (𝓒𝓣)
   const Eigen::MatrixXd& T() const { return T_; }      ///< mH × mH
-  const Eigen::MatrixXd& Gamma() const { return refreshed(Gamma_); }   ///< mH × mH
-  const Eigen::MatrixXd& Hess() const { return refreshed(Hc_); }       ///< 𝓗 (eq. 22)
-  const Eigen::MatrixXd& F() const { return refreshed(Fc_); }          ///< 𝓕 (eq. 22), mH × theta_dim
+  // The impedance-dependent terms below (and residual_offset()) are those of the impedance
+  // before the last set_impedance(imp, true) while stale(); refresh() brings them up to date.
+  const Eigen::MatrixXd& Gamma() const { return Gamma_; }   ///< mH × mH
+  const Eigen::MatrixXd& Hess() const { return Hc_; }       ///< 𝓗 (eq. 22)
+  const Eigen::MatrixXd& F() const { return Fc_; }          ///< 𝓕 (eq. 22), mH × theta_dim
   /// First-move gain of the unconstrained solution (eq. 24): Δu_0 = gain · θ.
-  const Eigen::MatrixXd& unconstrained_gain() const { return refreshed(gain24_); }
+  const Eigen::MatrixXd& unconstrained_gain() const { return gain24_; }
 
   // QP data (fixed between impedance changes).
-  const Eigen::MatrixXd& P() const { return refreshed(P_); }
+  const Eigen::MatrixXd& P() const { return P_; }
   const Eigen::MatrixXd& G() const { return Gc_; }
   /// The rows of G as a trajectory recursion: row_structure().apply(z) = G z in O(rows).
   const RowStructure& row_structure() const { return structure_; }
   const std::vector<ConstraintRow>& rows() const { return rows_; }
+  /// A workspace for the members that take one (allocates; setup time).
+  CondensedWorkspace make_workspace() const;
 
   /// c(θ) of the residual, without allocation. x_ref is H × 3m, u_ref H × m (row k = stage k).
   void residual_offset(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
@@ -75,7 +98,7 @@ class CondensedProblem {
   /// allocation: since 𝓗 = ΓᵀR̄Γ, 𝓕θ = ΓᵀR̄c and Γ is invertible, −𝓗⁻¹𝓕θ = −Γ⁻¹c, the plan whose
   /// stage residuals (eq. 15) all vanish, i.e. the impedance law (eq. 14) rolled out on eq. 13.
   void unconstrained_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
-                           const RowMatrixXd& u_ref, Eigen::VectorXd& z) const;
+                           const RowMatrixXd& u_ref, Eigen::VectorXd& z, CondensedWorkspace& ws) const;
   /// The slack entries of unconstrained_point(): −w₁/w₂, the minimizer of ½ w₂ σ² + w₁ σ
   /// without its bound σ ≥ 0 (the same for every slack and every step).
   double unconstrained_slack() const { return -soft_linear_ / soft_quadratic_; }
@@ -83,7 +106,7 @@ class CondensedProblem {
   void linear_term(const Eigen::VectorXd& c, Eigen::VectorXd& q) const;
   /// QP bounds for the current x0, u_{−1}, without allocation.
   void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
-              Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
+              Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA, CondensedWorkspace& ws) const;
   /// The bounds of the same QP with its soft rows held hard (no slack variables; the rows of
   /// row_structure().held_hard(), whose merged pairs take the lower side's lower bound and the
   /// upper side's upper bound): lb, ub of size n_du(), lbA, ubA one entry per held row; the same
@@ -91,8 +114,17 @@ class CondensedProblem {
   /// when there are no soft rows, the sizes do not match, or a merged pair's two sides do not
   /// share one offset (not the case for the rows this class builds; checked at setup).
   bool held_bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
-                   Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
+                   Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA, CondensedWorkspace& ws) const;
   /// Largest violation of the physical soft/hard state rows by a plan z, in physical units.
+  double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z,
+                       bool soft_only, CondensedWorkspace& ws) const;
+  // The same four with a workspace of their own (allocate: for tests and inspection).
+  void unconstrained_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const RowMatrixXd& x_ref,
+                           const RowMatrixXd& u_ref, Eigen::VectorXd& z) const;
+  void bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
+              Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
+  bool held_bounds(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
+                   Eigen::VectorXd& ub, Eigen::VectorXd& lbA, Eigen::VectorXd& ubA) const;
   double max_violation(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, const Eigen::VectorXd& z,
                        bool soft_only) const;
   /// Predicted x_1..x_H (H × 3m) for a Δu plan, without allocation.
@@ -111,8 +143,12 @@ class CondensedProblem {
   /// impedance when imp.dim() != m.
   /// With defer = true only K and the rollout caches of unconstrained_point() are updated now,
   /// and the O((mH)³) terms on their next use (the full problem of a split MPIC, whose QPs are
-  /// the per-axis ones).
+  /// the per-axis ones): stale() until refresh().
   bool set_impedance(const Impedance& imp, bool defer = false) noexcept;
+  /// The O((mH)³) terms of a deferred set_impedance are pending.
+  bool stale() const noexcept { return stale_; }
+  /// Builds the pending terms of set_impedance(imp, true) (no allocation; nothing when not stale()).
+  void refresh() noexcept;
   /// Online limits with the same rows: new bound values in place, without allocation. `axis`
   /// = −1 takes lim as it is (dimension m); axis = i takes entry i of every bound of lim (the
   /// per-axis problems of the split path, m = 1). This problem's soft flags stay. Returns false
@@ -120,7 +156,8 @@ class CondensedProblem {
   /// bounds, other direction rows.
   bool set_limit_values(const Limits& lim, int axis = -1) noexcept;
   /// The impedance-dependent terms of another problem with the same m, H, R and dt (the same
-  /// rows need not match: the relaxed variant of the controller), copied in place.
+  /// rows need not match: the relaxed variant of the controller), copied in place (built here
+  /// from its K when `from` is stale()).
   bool copy_impedance_terms(const CondensedProblem& from) noexcept;
   /// Whether set_limit_values(lim, axis) would succeed.
   bool same_rows(const Limits& lim, int axis = -1) const noexcept;
@@ -135,17 +172,11 @@ class CondensedProblem {
   void build_held_bounds() noexcept;               // the held rows' scaled bounds (no allocation)
   // the Δu box into lb, ub (first n_du() entries) and [x0; u_{−1}] into the workspace
   void box_and_point(const Eigen::VectorXd& x0, const Eigen::VectorXd& u_prev, Eigen::VectorXd& lb,
-                     Eigen::VectorXd& ub) const;
+                     Eigen::VectorXd& ub, CondensedWorkspace& ws) const;
   // the impedance-dependent terms from K_ (constructor and set_impedance; no allocation)
   bool build_gain_terms() noexcept;
   void build_rollout_caches() noexcept;  // the rollout cache from K_ (O(m²))
-  // the deferred terms of set_impedance(imp, true), built on first use (no allocation)
-  const Eigen::MatrixXd& refreshed(const Eigen::MatrixXd& a) const {
-    if (stale_) const_cast<CondensedProblem*>(this)->refresh();
-    return a;
-  }
-  void refresh() noexcept;
-  bool stale_ = false;
+  bool stale_ = false;  // set_impedance(imp, true) deferred the terms of build_gain_terms()
   // the rows' physical and scaled bounds from lim_ (constructor and set_limit_values)
   void build_row_bounds() noexcept;
 

@@ -189,7 +189,14 @@ class MPIC {
   /// Clears the warm start and sets the last valid applied input.
   void reset(const Eigen::VectorXd& u_prev);
 
+  /// The full problem. On a per-axis controller (decoupled()) set_impedance() defers its
+  /// O((mH)³) terms (Hess(), F(), P(), ...; CondensedProblem::stale()): refreshed_problem() has them.
   const CondensedProblem& problem() const { return problem_; }
+  /// problem() with the deferred terms built (no allocation; O((mH)³) when stale): for inspection.
+  const CondensedProblem& refreshed_problem() noexcept {
+    problem_.refresh();
+    return problem_;
+  }
   const MpicSettings& settings() const { return settings_; }
   /// True when update() solves independent axis-group QPs (see MpicSettings::decouple).
   bool decoupled() const;

@@ -135,8 +135,9 @@ class DualActiveSetSolver final : public QpSolver {
   Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Gr_;  // G_, row-major
   Eigen::MatrixXd G_;          // nc × n (rows are normalized in ‖·‖ = 1 units via row_scale_)
   RowStructure rows_;          // G z in O(rows) when set (has_rows_)
+  RowStructure::Workspace rows_ws_;  // its workspace
   bool has_rows_ = false;
-  void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out) const;
+  void g_times(const Eigen::VectorXd& v, Eigen::VectorXd& out);
   Eigen::VectorXd sel_bound_, sel_row_, row_tol_;  // 1/‖n‖_{P⁻¹} of each bound and row (selection scale)
   Eigen::MatrixXd Pinv_;       // P⁻¹ (dense: one GEMV per solve for the unconstrained point)
   Eigen::MatrixXd J0_;         // L⁻ᵀ

@@ -41,8 +41,17 @@ class RowStructure {
   /// again. lower[r] / upper[r] receive the row of this structure that carries the lower /
   /// upper bound of row r of the result (−1: that side is unbounded). Setup time; allocates.
   RowStructure held_hard(std::vector<int>& lower, std::vector<int>& upper) const;
-  /// gz = G z, without allocation (workspace inside: not thread-safe); with_slack = false
-  /// leaves out the slack terms (the rows' Δu part only).
+  /// The scratch of apply(), kept by its caller (one per thread): the stage increments w_k,
+  /// velocities and positions of the Δu part of the trajectory.
+  struct Workspace {
+    Eigen::MatrixXd w, v, p;  // (H + L) × m, (H + L + 1) × m, (H + L + 1) × m
+  };
+  /// A workspace sized for apply() (allocates; setup time).
+  Workspace make_workspace() const;
+  /// gz = G z, without allocation (ws from make_workspace()); with_slack = false leaves out the
+  /// slack terms (the rows' Δu part only).
+  void apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, Workspace& ws, bool with_slack = true) const;
+  /// apply() with a workspace of its own (allocates: for tests and inspection).
   void apply(const Eigen::VectorXd& z, Eigen::VectorXd& gz, bool with_slack = true) const;
 
  private:
@@ -50,7 +59,6 @@ class RowStructure {
   double dt_ = 0.0;
   std::vector<ConstraintRow> rows_;
   Eigen::MatrixXd D_;
-  mutable Eigen::MatrixXd w_, v_, p_;  // (Hc) × m, (Hc + 1) × m, (Hc + 1) × m
 };
 
 }  // namespace mpic

@@ -148,7 +148,9 @@ TEST(RowStructure, EqualsDenseG) {
       L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(4, 0.1));
     }
     const int lookahead = static_cast<int>(U(rng) * 30);
-    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, dt, H, Eigen::MatrixXd(), 1e3, 1.0, lookahead);
+    mpic::CondensedSettings cs;
+    cs.dt = dt, cs.horizon = H, cs.lookahead_steps = lookahead;
+    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, cs);
     Eigen::VectorXd z(p.n_var());
     for (int i = 0; i < z.size(); ++i) z[i] = N(rng);
     Eigen::VectorXd dense = p.G() * z, fast(p.n_rows());
@@ -202,7 +204,9 @@ TEST(CondensedProblem, HeldBoundsAreTheSoftRowsSides) {
       L.set_velocity_directions(dirs, Eigen::VectorXd::Constant(3, 0.1));
     }
     const int lookahead = static_cast<int>(U(rng) * 20);
-    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, 0.002, H, Eigen::MatrixXd(), 1e3, 1.0, lookahead);
+    mpic::CondensedSettings cs;
+    cs.dt = 0.002, cs.horizon = H, cs.lookahead_steps = lookahead;
+    mpic::CondensedProblem p(mpic::Impedance::diagonal(M, D, K), L, cs);
     std::vector<int> lower, upper;
     const mpic::RowStructure held = p.row_structure().held_hard(lower, upper);
     const int nu = p.n_du(), nv = p.n_var(), nr = p.n_rows(), nh = held.rows();
@@ -260,7 +264,9 @@ TEST(CondensedProblem, UnconstrainedPointEqualsDenseSolve) {
     L.position_min.setConstant(-0.01);
     const Eigen::MatrixXd R = trial % 3 == 0 ? Eigen::MatrixXd() : mpic_test::random_spd(m, rng, 0.5, 2.0);
     const double w1 = 1e3 * (0.5 + U(rng)), w2 = 0.5 + U(rng);
-    mpic::CondensedProblem p(imp, L, dt, H, R, w1, w2);
+    mpic::CondensedSettings cs;
+    cs.dt = dt, cs.horizon = H, cs.weight = R, cs.soft_penalty_linear = w1, cs.soft_penalty_quadratic = w2;
+    mpic::CondensedProblem p(imp, L, cs);
     Eigen::VectorXd x0(3 * m), u_prev(m);
     for (int i = 0; i < 3 * m; ++i) x0[i] = N(rng);
     for (int i = 0; i < m; ++i) u_prev[i] = N(rng);
@@ -394,7 +400,9 @@ TEST(HardFirstSolver, EagerAndLazyBoundsGiveTheSoftQpSolution) {
   L.position_max[1] = 0.004;
   const mpic::Impedance imp = mpic_test::paper_impedance();
   for (int H : {5, 12}) {
-    mpic::CondensedProblem P(imp, L, 0.002, H, Eigen::MatrixXd(), 1e3, 1.0, 10);
+    mpic::CondensedSettings cs;
+    cs.horizon = H, cs.lookahead_steps = 10;
+    mpic::CondensedProblem P(imp, L, cs);
     ASSERT_GT(P.n_slack(), 0);
     mpic::QpSettings qs;
     qs.max_iterations = 10000;
