@@ -218,12 +218,13 @@ void ClampedIc::command(const CondensedProblem& p, double dt, bool brake, MpicOu
 
 // ---------------------------------------------------------------- CoupledQp
 CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limits& limits, const MpicSettings& s,
-                     bool predict)
+                     bool predict, std::unique_ptr<QpSolver> backend)
     : settings_(s), has_constraints_(p.has_constraints()), predict_(predict), ws_(p.make_workspace()), ic_(p.m()) {
   const int nu = p.n_du(), nv = p.n_var(), nr = p.n_rows();
   max_iterations_ = s.max_iterations > 0 ? s.max_iterations : std::max(100, 3 * (nv + nr));
-  solver_ = make_qp_solver(s.backend);
-  if (p.n_slack() > 0 && s.backend == QpBackend::kDualActiveSet)
+  solver_ = backend ? std::move(backend) : make_qp_solver(s.backend);
+  const QpCapabilities caps = solver_->capabilities();
+  if (p.n_slack() > 0 && caps.hard_first)
     // soft rows held hard first (docs/theory.md 8.1): the QP without slacks, solved first
     solver_ = std::make_unique<HardFirstSolver>(std::move(solver_), make_qp_solver(QpBackend::kDualActiveSet),
                                                 p.row_structure(), s.soft_penalty_linear);
@@ -240,7 +241,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   const bool hard_state_rows =
       (!limits.soft_position && limits.has_position()) ||
       (!limits.soft_velocity && (limits.has_velocity() || limits.has_velocity_directions()));
-  if (hard_state_rows && nr > 0 && s.backend == QpBackend::kDualActiveSet) {
+  if (hard_state_rows && nr > 0 && caps.relaxed_hard) {
     relaxed_ = with_soft_flags(imp, limits, s, true);
     relaxed_ws_ = relaxed_->make_workspace();
     QpSettings rqs;

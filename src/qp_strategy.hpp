@@ -80,9 +80,10 @@ class QpStrategy {
 class CoupledQp final : public QpStrategy {
  public:
   /// p: the problem (imp and limits built it); s: validated settings, s.max_iterations the
-  /// cap (0: auto, resolved here).
+  /// cap (0: auto, resolved here). backend: the QP solver (not set up; nullptr: that of
+  /// s.backend); its capabilities() decide the hard-first and relaxed-hard paths.
   CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limits& limits, const MpicSettings& s,
-            bool predict);
+            bool predict, std::unique_ptr<QpSolver> backend = nullptr);
   Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
                StepReport& rep) noexcept override {
     return solve_from(p, x0, in, out, nullptr, rep);
@@ -103,6 +104,10 @@ class CoupledQp final : public QpStrategy {
   void take_run_state(const QpStrategy& from) noexcept override;
   const CoupledQp* coupled() const noexcept override { return this; }
   int max_iterations() const { return max_iterations_; }
+  /// The QP solver of the problem (a HardFirstSolver around the backend on the hard-first path).
+  const QpSolver& solver() const { return *solver_; }
+  /// The relaxed-hard path is built.
+  bool has_relaxed_path() const { return relaxed_ != nullptr; }
   /// The solver takes the unconstrained point, or the problem has no constraints.
   bool takes_unconstrained_point() const { return solver_from_unconstrained_ || !has_constraints_; }
   void set_cold_start_phase(int solves) { solver_->set_cold_start_phase(solves); }

@@ -26,6 +26,14 @@ class QpOasesSolver final : public QpSolver {
                  Eigen::VectorXd& y) override;
   void reset() override { initialized_ = false; }
   const char* name() const override { return "qpoases"; }
+  /// The paper's solver, kept as the paper has it for the cross-checks: it solves every QP
+  /// as written (no hard-first) and an infeasible QP falls back on the clamped IC law (no
+  /// relaxed-hard QP); its hotstart may allocate.
+  QpCapabilities capabilities() const noexcept override {
+    QpCapabilities c;
+    c.hard_first = c.relaxed_hard = c.allocation_free = false;
+    return c;
+  }
   void set_max_iterations(int n) override { settings_.max_iterations = n; }
   void set_deadline(const Deadline& d) override { deadline_ = d; }
 

@@ -33,6 +33,11 @@ class DualActiveSetSolver final : public QpSolver {
                                     const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                                     const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
   bool accepts_unconstrained_point() const override { return true; }
+  QpCapabilities capabilities() const noexcept override {
+    QpCapabilities c;
+    c.allocation_free = true;
+    return c;
+  }
   void reset() override {
     n_warm_ = 0;
     warm_solves_ = cold_phase_;

@@ -101,9 +101,29 @@ class QpBoundsSource {
   }
 };
 
+/// What a backend lets the controller build around it (QpSolver::capabilities()). The
+/// controller asks for these instead of testing which backend it has, so that a new backend
+/// keeps the paths below unless it opts out; a backend that opts out degrades as stated.
+struct QpCapabilities {
+  /// The soft QP of soft position/velocity rows is first solved with those rows held hard
+  /// (HardFirstSolver, docs/theory.md 8.1: the held QP by the built-in solver, this backend on
+  /// the soft QP when the held solution does not solve it). Without: this backend solves every
+  /// soft QP itself (the same solution, more iterations).
+  bool hard_first = true;
+  /// Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
+  /// soft is solved (by the built-in solver) before the clamped IC fallback (kFlagRelaxedHard).
+  /// Without: an infeasible QP gives Status::kInfeasible with the clamped IC command
+  /// (kFlagFallback), which knows no position bound.
+  bool relaxed_hard = true;
+  /// solve() allocates nothing (a real-time backend).
+  bool allocation_free = false;
+};
+
 class QpSolver {
  public:
   virtual ~QpSolver() = default;
+  /// What the controller may build around this backend (see QpCapabilities).
+  virtual QpCapabilities capabilities() const noexcept { return {}; }
   /// Allocates and factorizes. Throws std::invalid_argument if P is not SPD or sizes mismatch.
   virtual void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const QpSettings& settings) = 0;
   /// Solves with new linear term and bounds; z holds the solution (or the last iterate).
