@@ -7,7 +7,7 @@ foreach(src ${MPIC_SOURCES})
   list(APPEND _core_sources "${PROJECT_SOURCE_DIR}/${src}")
 endforeach()
 
-add_executable(mpic_tests test_no_alloc.cpp test_validation.cpp test_solver.cpp test_capabilities.cpp test_online.cpp test_feedthrough.cpp test_stage_ipm.cpp ${_core_sources})
+add_executable(mpic_tests test_no_alloc.cpp test_validation.cpp test_dual_active_set.cpp test_condensed.cpp test_hard_first.cpp test_capabilities.cpp test_online.cpp test_feedthrough.cpp test_stage_ipm.cpp ${_core_sources})
 target_include_directories(mpic_tests PRIVATE "${PROJECT_SOURCE_DIR}/include" "${PROJECT_SOURCE_DIR}/src")
 target_compile_definitions(mpic_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 # eigen_assert (used by EIGEN_RUNTIME_NO_MALLOC) must stay active in every build type
