@@ -70,7 +70,10 @@ set(MPIC_SOURCES
   src/row_structure.cpp
   src/dual_active_set.cpp
   src/hard_first.cpp
-  src/qp_strategy.cpp
+  src/control/qp_strategy.cpp
+  src/control/fallback.cpp
+  src/control/coupled_qp.cpp
+  src/control/split_qp.cpp
   src/safe_cut.cpp
   src/qp_solver.cpp
   src/controller.cpp
@@ -90,6 +93,7 @@ target_include_directories(mpic PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${MPIC_INSTALL_PREFIX}/include>)
 target_link_libraries(mpic PUBLIC Eigen3::Eigen)
+target_include_directories(mpic PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")  # the internal headers of src/<area>/
 if(MPIC_WITH_QPOASES)
   target_link_libraries(mpic PRIVATE mpic::qpOASES)
   target_compile_definitions(mpic PUBLIC MPIC_WITH_QPOASES=1)
