@@ -71,6 +71,7 @@ set(MPIC_SOURCES
   src/dual_active_set.cpp
   src/hard_first.cpp
   src/control/qp_strategy.cpp
+  src/control/impedance_controller.cpp
   src/control/fallback.cpp
   src/control/coupled_qp.cpp
   src/control/split_qp.cpp
@@ -161,7 +162,7 @@ if(MPIC_BUILD_PYTHON)
   execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                   OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
   find_package(nanobind CONFIG REQUIRED)
-  set(MPIC_BINDING_SOURCES bindings/module.cpp)
+  set(MPIC_BINDING_SOURCES bindings/module.cpp bindings/energy_tank.cpp bindings/problem.cpp)
   if(MPIC_WITH_ARM)
     list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
   endif()

@@ -137,5 +137,8 @@ struct PyMPIC {
 void bind_arm(nb::module_& mod);
 void bind_sim(nb::module_& mod);
 void bind_fri(nb::module_& mod);
+/// The energy tank (bindings/energy_tank.cpp) and the condensed problem (bindings/problem.cpp).
+void bind_energy_tank(nb::module_& mod);
+void bind_problem(nb::module_& mod);
 
 }  // namespace mpic_py
