@@ -70,7 +70,11 @@ set(MPIC_SOURCES
   src/row_structure.cpp
   src/dual_active_set.cpp
   src/hard_first.cpp
-  src/qp_strategy.cpp
+  src/control/qp_strategy.cpp
+  src/control/impedance_controller.cpp
+  src/control/fallback.cpp
+  src/control/coupled_qp.cpp
+  src/control/split_qp.cpp
   src/safe_cut.cpp
   src/qp_solver.cpp
   src/controller.cpp
@@ -90,6 +94,7 @@ target_include_directories(mpic PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${MPIC_INSTALL_PREFIX}/include>)
 target_link_libraries(mpic PUBLIC Eigen3::Eigen)
+target_include_directories(mpic PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")  # the internal headers of src/<area>/
 if(MPIC_WITH_QPOASES)
   target_link_libraries(mpic PRIVATE mpic::qpOASES)
   target_compile_definitions(mpic PUBLIC MPIC_WITH_QPOASES=1)
@@ -159,7 +164,7 @@ if(MPIC_BUILD_PYTHON)
   execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                   OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
   find_package(nanobind CONFIG REQUIRED)
-  set(MPIC_BINDING_SOURCES bindings/module.cpp)
+  set(MPIC_BINDING_SOURCES bindings/module.cpp bindings/energy_tank.cpp bindings/problem.cpp)
   if(MPIC_WITH_ARM)
     list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
   endif()

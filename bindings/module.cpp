@@ -239,154 +239,8 @@ NB_MODULE(_core, mod) {
            "impedance"_a, "damping"_a.none() = nb::none(), "stiffness"_a.none() = nb::none(),
            "Online impedance: a mpic.Impedance, or (mass, damping, stiffness). The next update() uses it.");
 
-  // ------------------------------------------------------------------ energy tank (variable impedance)
-  nb::class_<PyEnergyTank>(mod, "EnergyTank",
-                           "Energy tank that keeps online impedance changes passive (Ferraguti et al., ICRA 2013): "
-                           "the damping fills it, a stiffness or inertia change spends from it.")
-      .def("__init__",
-           [](PyEnergyTank* self, double energy, double energy_min, double energy_max, nb::handle initial) {
-             new (self) PyEnergyTank(energy, energy_min, energy_max);
-             if (!initial.is_none()) self->start(impedance_arg(initial, nb::none(), nb::none()));
-           },
-           "energy"_a, "energy_min"_a, "energy_max"_a = std::numeric_limits<double>::infinity(),
-           "initial"_a.none() = nb::none(),
-           "energy, energy_min, energy_max [J] (energy_max may be inf); initial: the impedance applied now "
-           "(None: the first step's desired impedance is taken as applied, without spending).")
-      .def(
-          "step",
-          [](PyEnergyTank& t, nb::handle desired_h, nb::handle x, nb::handle x_ref, double dt) {
-            mpic::Impedance desired = (nb::isinstance<nb::tuple>(desired_h) || nb::isinstance<nb::list>(desired_h))
-                                          ? impedance_arg(desired_h[0], desired_h[1], desired_h[2])
-                                          : impedance_arg(desired_h, nb::none(), nb::none());
-            if (!t.tank) t.start(desired);
-            const int m = t.tank->dim();
-            nb::object k1, k2;
-            Arr a = as_array(x, k1, "x"), b = as_array(x_ref, k2, "x_ref");
-            if (a.ndim() != 1 || (a.shape(0) != size_t(2 * m) && a.shape(0) != size_t(3 * m)))
-              throw nb::value_error(("x: expected shape (" + std::to_string(2 * m) + ",) or (" +
-                                     std::to_string(3 * m) + ",)").c_str());
-            if (b.ndim() != 1 || b.shape(0) != a.shape(0))
-              throw nb::value_error(("x_ref: expected shape (" + std::to_string(a.shape(0)) + ",) like x").c_str());
-            if (desired.dim() != m)
-              throw nb::value_error(("desired: dimension " + std::to_string(desired.dim()) + ", the tank has m = " +
-                                     std::to_string(m)).c_str());
-            if (!(dt > 0.0) || !std::isfinite(dt)) throw nb::value_error("dt: must be > 0 and finite [s]");
-            Eigen::Map<const VectorXd> xv(a.data(), a.shape(0)), xr(b.data(), b.shape(0));
-            t.tank->step(desired, xv, xr, dt);  // non-finite states: no change
-            return t.tank->applied();
-          },
-          "desired"_a, "x"_a, "x_ref"_a, "dt"_a,
-          "One tick: returns the impedance to apply (a copy). desired: a mpic.Impedance or (mass, damping, "
-          "stiffness); x, x_ref: [pdot; p] or [pdot; p; f] (2m or 3m entries).")
-      .def_prop_ro("applied", [](const PyEnergyTank& t) -> nb::object {
-        return t.tank ? nb::cast(t.tank->applied()) : nb::none();
-      }, "the impedance to apply (a copy; None before the first step without initial)")
-      .def_prop_ro("energy", [](const PyEnergyTank& t) { return t.tank ? t.tank->energy() : t.energy; },
-                   "tank energy [J]")
-      .def_prop_ro("energy_min", [](const PyEnergyTank& t) { return t.energy_min; })
-      .def_prop_ro("energy_max", [](const PyEnergyTank& t) { return t.energy_max; })
-      .def_prop_ro("dim", [](const PyEnergyTank& t) { return t.tank ? t.tank->dim() : 0; })
-      .def_prop_ro("limited", [](const PyEnergyTank& t) { return t.tank && t.tank->limited(); },
-                   "the last step applied the change only in part")
-      .def_prop_ro("fraction", [](const PyEnergyTank& t) { return t.tank ? t.tank->fraction() : 1.0; },
-                   "the part of the desired M, K change applied at the last step (alpha)")
-      .def_prop_ro("spent", [](const PyEnergyTank& t) { return t.tank ? t.tank->spent() : 0.0; },
-                   "energy the last change took from the tank [J]")
-      .def_prop_ro("filled", [](const PyEnergyTank& t) { return t.tank ? t.tank->filled() : 0.0; },
-                   "energy the damping put in at the last step [J]")
-      .def("reset",
-           [](PyEnergyTank& t, double energy, nb::handle applied) {
-             mpic::Impedance imp = impedance_arg(applied, nb::none(), nb::none());
-             if (!t.tank) t.start(imp);
-             t.tank->reset(energy, imp);
-           },
-           "energy"_a, "applied"_a, "Sets the tank energy [J] (clipped to [0, energy_max]) and the applied impedance.")
-      .def_static(
-          "stored_energy",
-          [](const mpic::Impedance& imp, const VectorXd& x, const VectorXd& x_ref) {
-            if (x.size() < 2 * imp.dim() || x_ref.size() != x.size())
-              throw nb::value_error("x, x_ref: expected equal shapes of at least 2m entries");
-            return mpic::EnergyTank::stored_energy(imp, x, x_ref);
-          },
-          "impedance"_a, "x"_a, "x_ref"_a, "1/2 edot' M_v edot + 1/2 e' K_v e with e = p_r - p [J].");
-
-  // ------------------------------------------------------------------ condensed problem (eq. 18-25)
-  nb::class_<mpic::ConstraintRow>(mod, "ConstraintRow")
-      .def_prop_ro("kind", [](const mpic::ConstraintRow& r) {
-        switch (r.kind) {
-          case mpic::RowKind::kVelocity: return std::string("velocity");
-          case mpic::RowKind::kPosition: return std::string("position");
-          case mpic::RowKind::kAcceleration: return std::string("acceleration");
-          case mpic::RowKind::kVelocityDirection: return std::string("velocity_direction");
-        }
-        return std::string("unknown");
-      })
-      .def_ro("axis", &mpic::ConstraintRow::axis)
-      .def_ro("step", &mpic::ConstraintRow::step)
-      .def_ro("slack", &mpic::ConstraintRow::slack)
-      .def_ro("side", &mpic::ConstraintRow::side)
-      .def_ro("scale", &mpic::ConstraintRow::scale)
-      .def_ro("slack_unit", &mpic::ConstraintRow::slack_unit);
-
-  nb::class_<mpic::CondensedProblem>(mod, "CondensedProblem", "The condensed QP of eq. 19-25, built at setup.")
-      .def_prop_ro("m", &mpic::CondensedProblem::m)
-      .def_prop_ro("horizon", &mpic::CondensedProblem::horizon)
-      .def_prop_ro("n_du", &mpic::CondensedProblem::n_du)
-      .def_prop_ro("n_slack", &mpic::CondensedProblem::n_slack)
-      .def_prop_ro("n_var", &mpic::CondensedProblem::n_var)
-      .def_prop_ro("n_rows", &mpic::CondensedProblem::n_rows)
-      .def_prop_ro("theta_dim", &mpic::CondensedProblem::theta_dim)
-      .def_prop_ro("K", [](const mpic::CondensedProblem& p) { return MatrixXd(p.K()); })
-      .def_prop_ro("R", [](const mpic::CondensedProblem& p) { return MatrixXd(p.R()); })
-      .def_prop_ro("A", [](const mpic::CondensedProblem& p) { return MatrixXd(p.model().A); })
-      .def_prop_ro("B", [](const mpic::CondensedProblem& p) { return MatrixXd(p.model().B); })
-      .def_prop_ro("Sx", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Sx()); })
-      .def_prop_ro("Su", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Su()); })
-      .def_prop_ro("Sdu", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Sdu()); })
-      .def_prop_ro("T", [](const mpic::CondensedProblem& p) { return MatrixXd(p.T()); })
-      .def_prop_ro("Gamma", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Gamma()); })
-      .def_prop_ro("Hess", [](const mpic::CondensedProblem& p) { return MatrixXd(p.Hess()); }, "calligraphic H (eq. 22)")
-      .def_prop_ro("F", [](const mpic::CondensedProblem& p) { return MatrixXd(p.F()); }, "calligraphic F (eq. 22)")
-      .def_prop_ro("unconstrained_gain", [](const mpic::CondensedProblem& p) { return MatrixXd(p.unconstrained_gain()); },
-                   "first-move gain of eq. 24: du_0 = gain @ theta")
-      .def_prop_ro("P", [](const mpic::CondensedProblem& p) { return MatrixXd(p.P()); })
-      .def_prop_ro("G", [](const mpic::CondensedProblem& p) { return MatrixXd(p.G()); })
-      .def_prop_ro("rows", [](const mpic::CondensedProblem& p) { return p.rows(); })
-      .def("theta",
-           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
-             return p.theta(in.x0, in.u_prev, in.x_ref, in.u_ref);
-           },
-           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a, "theta = [x0; u_prev; rho] of eq. 18")
-      .def("unconstrained_point",
-           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
-             VectorXd z(p.n_var());
-             p.unconstrained_point(in.x0, in.u_prev, in.x_ref, in.u_ref, z);
-             return z;
-           },
-           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
-           "The QP's unconstrained minimizer -P^-1 q, computed as the impedance-law rollout -Gamma^-1 c (eq. 24).")
-      .def("qp",
-           [](const mpic::CondensedProblem& p, nb::handle x0, nb::handle u_prev, nb::handle x_ref, nb::handle u_ref) {
-             const int nv = p.n_var(), nr = p.n_rows();
-             const ProblemInputs in(p, x0, u_prev, x_ref, u_ref);
-             VectorXd c(p.n_du()), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr);
-             p.residual_offset(in.x0, in.u_prev, in.x_ref, in.u_ref, c);
-             p.linear_term(c, q);
-             p.bounds(in.x0, in.u_prev, lb, ub, lbA, ubA);
-             nb::dict d;
-             d["P"] = MatrixXd(p.P());
-             d["q"] = q;
-             d["G"] = MatrixXd(p.G());
-             d["lb"] = lb;
-             d["ub"] = ub;
-             d["lbA"] = lbA;
-             d["ubA"] = ubA;
-             return d;
-           },
-           "x0"_a, "u_prev"_a, "x_ref"_a, "u_ref"_a,
-           "The QP handed to the backend: min 1/2 z'Pz + q'z, lb <= z <= ub, lbA <= G z <= ubA.");
+  bind_energy_tank(mod);  // bindings/energy_tank.cpp
+  bind_problem(mod);      // bindings/problem.cpp
 
   // ------------------------------------------------------------------ MPIC (eq. 15-25)
   nb::class_<mpic::MpicOutput>(mod, "MpicOutput", "Result of one MPIC update.")
@@ -542,7 +396,7 @@ NB_MODULE(_core, mod) {
       .def_prop_ro("max_iterations", [](const PyMPIC& s) { return s.ctrl.settings().max_iterations; })
       .def_prop_ro("decoupled", [](const PyMPIC& s) { return s.ctrl.decoupled(); })
       .def_prop_ro("impedance", [](const PyMPIC& s) { return s.ctrl.impedance(); }, "the target impedance (a copy)")
-      .def_prop_ro("problem", [](const PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.problem(); },
+      .def_prop_ro("problem", [](PyMPIC& s) -> const mpic::CondensedProblem& { return s.ctrl.refreshed_problem(); },
                    nb::rv_policy::reference_internal)
       .def("set_max_iterations", [](PyMPIC& s, int n) { s.ctrl.set_max_iterations(n); }, "n"_a)
       .def_prop_ro("limits", [](const PyMPIC& s) { return s.ctrl.limits(); }, "the limits in use (a copy)")

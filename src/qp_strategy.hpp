@@ -80,9 +80,10 @@ class QpStrategy {
 class CoupledQp final : public QpStrategy {
  public:
   /// p: the problem (imp and limits built it); s: validated settings, s.max_iterations the
-  /// cap (0: auto, resolved here).
+  /// cap (0: auto, resolved here). backend: the QP solver (not set up; nullptr: that of
+  /// s.backend); its capabilities() decide the hard-first and relaxed-hard paths.
   CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limits& limits, const MpicSettings& s,
-            bool predict);
+            bool predict, std::unique_ptr<QpSolver> backend = nullptr);
   Status solve(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
                StepReport& rep) noexcept override {
     return solve_from(p, x0, in, out, nullptr, rep);
@@ -103,6 +104,10 @@ class CoupledQp final : public QpStrategy {
   void take_run_state(const QpStrategy& from) noexcept override;
   const CoupledQp* coupled() const noexcept override { return this; }
   int max_iterations() const { return max_iterations_; }
+  /// The QP solver of the problem (a HardFirstSolver around the backend on the hard-first path).
+  const QpSolver& solver() const { return *solver_; }
+  /// The relaxed-hard path is built.
+  bool has_relaxed_path() const { return relaxed_ != nullptr; }
   /// The solver takes the unconstrained point, or the problem has no constraints.
   bool takes_unconstrained_point() const { return solver_from_unconstrained_ || !has_constraints_; }
   void set_cold_start_phase(int solves) { solver_->set_cold_start_phase(solves); }
@@ -122,7 +127,8 @@ class CoupledQp final : public QpStrategy {
   bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
   bool solver_active_ = false;              // the backend's last solution had active constraints
   bool box_ready_ = false;  // lb_, ub_ hold the Δu box of a problem without rows (split axes)
-  // workspace
+  // workspace (ws_: of the problem this strategy was built on)
+  CondensedWorkspace ws_;
   Eigen::VectorXd c_, q_, lb_, ub_, lbA_, ubA_, z_, zu_, y_;
   // the last solved (or shifted) plan, for a step cut by the time budget
   Eigen::VectorXd plan_, gz_;
@@ -141,6 +147,7 @@ class CoupledQp final : public QpStrategy {
   // soft (built at setup when there are such rows), solved before the clamped IC fallback.
   std::unique_ptr<CondensedProblem> relaxed_;
   std::unique_ptr<QpSolver> relaxed_solver_;
+  CondensedWorkspace relaxed_ws_;
   Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
   ClampedIc ic_;
 };
@@ -186,6 +193,7 @@ class SplitQp final : public QpStrategy {
   std::vector<std::vector<int>> slack_map_;    // axis slack → slack of the full problem
   bool take_zu_ = false;  // every axis starts from the point computed here for all axes at once
   Eigen::VectorXd zu_;
+  CondensedWorkspace full_ws_;  // of the full problem
 };
 
 /// The groups of axes the QP separates into (see SplitQp): one group of every axis a direction
@@ -194,6 +202,9 @@ std::vector<std::vector<int>> group_axes(const Impedance& imp, const Limits& lim
 
 /// The lookahead L of MpicSettings::lookahead_steps (−1: auto) for these limits.
 int resolve_lookahead(const MpicSettings& s, const Limits& lim);
+
+/// The CondensedSettings of these settings and limits (the lookahead resolved).
+CondensedSettings condensed_settings(const MpicSettings& s, const Limits& lim);
 
 /// The full problem of these settings.
 CondensedProblem make_problem(const Impedance& imp, const Limits& limits, const MpicSettings& s);
