@@ -309,6 +309,10 @@ void bind_arm(nb::module_& mod) {
                    [](const mpic::ArmSettings& s) { return s.joint_limits.singular_damping_time; },
                    [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_damping_time = v; },
                    "[s] time constant of the damping of the joint motion in the singular zone")
+      .def_prop_rw("singular_acceleration",
+                   [](const mpic::ArmSettings& s) { return s.joint_limits.singular_acceleration; },
+                   [](mpic::ArmSettings& s, double v) { s.joint_limits.singular_acceleration = v; },
+                   "[rad/s^2] A_s: |nu_i| <= A_s in the singular zone (its least squares' box); >= joint_correction_acceleration")
       .def_prop_rw("joint_limit_rows", [](const mpic::ArmSettings& s) { return s.joint_limits.qp_rows; },
                    [](mpic::ArmSettings& s, bool v) { s.joint_limits.qp_rows = v; },
                    "MPIC: the joint bounds also as rows of the QP's task velocity box (JR1-JR4, docs/theory.md)")

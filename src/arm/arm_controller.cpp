@@ -173,6 +173,10 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
   if (!law_.joint_acceleration(dyn_, u_tv_, out.nu) || !out.nu.allFinite()) return false;
   out.manipulability = law_.manipulability();
   if (law_.damping_squared() > 0.0) out.flags |= kArmFlagSingular;
+  const JointLimitSettings& js = settings_.joint_limits;
+  // σ_min of J from the factor of J Jᵀ (+ λ² I) that joint_acceleration left; read it here,
+  // before add_nullspace refactors that storage with J M⁻¹ Jᵀ
+  const double sigma = jl_.enabled() && js.singular_value_threshold > 0.0 ? law_.smallest_singular_value() : 1.0;
   h_ = dyn_.nle;
   if (settings_.robot_adds_gravity) h_ -= dyn_.gravity;
   bool post = false;  // τ_post = Nᵀ τ₀ computed
@@ -189,8 +193,6 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
     nu_f_ = out.nu;
     if (post) nu_f_.noalias() += dyn_.Minv * tau_post_;  // q̈ of the posture torque
     Vector6d a = u_tv_ - dyn_.Jdot_qdot;
-    const JointLimitSettings& js = settings_.joint_limits;
-    const double sigma = js.singular_value_threshold > 0.0 ? law_.smallest_singular_value() : 1.0;
     out.min_singular_value = sigma;
     if (sigma < js.singular_value_threshold) {  // the singular zone: damped, and the hidden motion damped
       out.flags |= kArmFlagSingular;
@@ -199,7 +201,7 @@ bool ArmController::torque_law(const Eigen::VectorXd& q, const Eigen::VectorXd& 
       const double rho = std::max(js.regularization, lam * lam * (1.0 - r * r));
       nu_reg_ = nu_f_ - out.nu;  // the posture's share, and the hidden motion damped
       nu_reg_ -= dq / js.singular_damping_time;
-      filtered = jl_.solve(dyn_.J, a, nu_f_, rho, nu_reg_);
+      filtered = jl_.solve(dyn_.J, a, nu_f_, rho, nu_reg_, js.singular_acceleration);  // |ν_i| ≤ A_s
     } else if (js.filter) {
       filtered = jl_.apply(dyn_.J, a, nu_f_);
     }

@@ -37,6 +37,10 @@ void JointLimitSettings::validate() const {
   check("regularization [-]", regularization, true);
   check("singular_value_threshold [m]", singular_value_threshold, false);
   check("singular_damping_time [s]", singular_damping_time, true);
+  check("singular_acceleration [rad/s^2]", singular_acceleration, true);
+  if (!(singular_acceleration >= correction_acceleration))
+    fail("joint_limits.singular_acceleration [rad/s^2]: must be >= correction_acceleration (" +
+         detail::num(correction_acceleration) + "), got " + detail::num(singular_acceleration));
   check("row_damping [m]", row_damping, true);
 }
 
@@ -120,11 +124,18 @@ bool JointLimitFilter::apply(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, 
 }
 
 bool JointLimitFilter::solve(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, const Eigen::Matrix<double, 6, 1>& a,
-                             Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd& nu_reg) noexcept {
+                             Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd& nu_reg,
+                             double nu_abs_max) noexcept {
   first_pos_ = first_vel_ = -1;
   iterations_ = 0;
   held_.setZero();
   if (!(rho > 0.0) || !std::isfinite(rho)) rho = s_.regularization;
+  if (nu_abs_max > 0.0) {  // the box (JL2) ∩ [−A, A]; a side already beyond ±A stays (the box stays non-empty)
+    for (int i = 0; i < n_; ++i) {
+      lo_[i] = std::min(std::max(lo_[i], -nu_abs_max), hi_[i]);
+      hi_[i] = std::max(std::min(hi_[i], nu_abs_max), lo_[i]);
+    }
+  }
   return qp(J, a, nu, rho, &nu_reg);
 }
 

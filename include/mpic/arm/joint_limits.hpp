@@ -33,6 +33,7 @@
 #include "mpic/arm/small_cholesky.hpp"
 
 #include <Eigen/Dense>
+#include <limits>
 
 namespace mpic {
 
@@ -50,6 +51,10 @@ struct JointLimitSettings {
   /// least squares that also damps the joint motion the task cannot see. 0 = off.
   double singular_value_threshold = 0.05;
   double singular_damping_time = 0.1;  ///< [s] T_s
+  /// [rad/s²] A_s: in the singular zone (JL3) is solved on the box (JL2) ∩ [−A_s, A_s] (a joint
+  /// already outside that intersection keeps its own (JL2) side), so |ν_i| ≤ A_s there whatever
+  /// σ_min, λ or u are (docs/safety-edges.md). Must be ≥ correction_acceleration.
+  double singular_acceleration = 20.0;
   /// MPIC: the joint bounds (JL1) also as rows of the QP, the task velocity box of the axes
   /// with a finite bound shrunk each tick to the largest box whose image under the damped J⁺
   /// keeps (JL1) (docs/theory.md §9, (JR1)–(JR4)). Needs a finite velocity bound on the axis.
@@ -86,9 +91,11 @@ class JointLimitFilter {
   bool apply(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, const Eigen::Matrix<double, 6, 1>& a,
              Eigen::Ref<Eigen::VectorXd> nu) noexcept;
   /// (JL3) solved whether or not ν_ref satisfies (JL2), with ρ = rho and the regularization
-  /// toward nu_reg instead of ν_ref (the singular zone). Returns true.
+  /// toward nu_reg instead of ν_ref (the singular zone), on the box (JL2) narrowed to
+  /// [−nu_abs_max, nu_abs_max] (nu_min()/nu_max() then report the narrowed box). Returns true.
   bool solve(const Eigen::Matrix<double, 6, Eigen::Dynamic>& J, const Eigen::Matrix<double, 6, 1>& a,
-             Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd& nu_reg) noexcept;
+             Eigen::Ref<Eigen::VectorXd> nu, double rho, const Eigen::VectorXd& nu_reg,
+             double nu_abs_max = std::numeric_limits<double>::infinity()) noexcept;
 
   const Eigen::VectorXd& nu_min() const { return lo_; }    ///< (JL2) lower side [rad/s²]
   const Eigen::VectorXd& nu_max() const { return hi_; }    ///< (JL2) upper side [rad/s²]
