@@ -72,7 +72,6 @@ from typing import Callable
 import numpy as np
 
 from mpic import _core
-from mpic.assets import IIWA14_XML, TIP_SITE, TORQUE_LIMITS
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
 from mpic.drivers.base import Driver, RunStats, realtime_setup
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, TASK_COLUMNS, SimLog
@@ -80,33 +79,11 @@ from mpic.references import ConstantReference, Reference, ReferenceTable
 
 __all__ = ["IIWA_TORQUE_LIMITS", "MAX_TORQUE_RATE", "DEFAULT_PORT", "IiwaDriver", "EXIT_CODES", "iiwa_arm_model"]
 
-#: iiwa 14 R820 joint torque limits [Nm] (data sheet)
-IIWA_TORQUE_LIMITS = np.asarray(TORQUE_LIMITS, float)
-#: the driver's torque-rate limit [Nm/s] per joint (the driver's own bound: the FRI facts give
-#: no figure; 2 Nm per 2 ms tick)
-MAX_TORQUE_RATE = 1000.0
-DEFAULT_PORT = 30200
-SESSION_STATES = ("IDLE", "MONITORING_WAIT", "MONITORING_READY", "COMMANDING_WAIT", "COMMANDING_ACTIVE")
-QUALITIES = ("POOR", "FAIR", "GOOD", "EXCELLENT")
+from mpic.drivers.iiwa_model import (DEFAULT_PORT, EXIT_CODES, FRI_COLUMNS, FT_FAULT,  # noqa: F401 (re-exported)
+                                     IIWA_TORQUE_LIMITS, MALFORMED_BRAKE, MAX_TORQUE_RATE, QUALITIES,
+                                     SESSION_STATES, iiwa_arm_model)
+
 IDLE, MON_WAIT, MON_READY, CMD_WAIT, CMD_ACTIVE = range(5)
-EXIT_CODES = {"ended": 0, "duration": 0, "safety": 1, "error": 1, "timeout": 3, "silence": 4, "quality": 5}
-FRI_COLUMNS = ["fri_state", "fri_quality"]
-#: RDT client flags (mpic.drivers.rdt) on which the F/T reading is replaced by the externalTorque
-#: wrench: STATUS (nonzero status word), STALE, NO_DATA
-FT_FAULT = 1 | 2 | 8
-#: [s] the steps brake this long after a malformed datagram (which is never answered)
-MALFORMED_BRAKE = 0.02
-
-
-def iiwa_arm_model(model: str | os.PathLike | None = None, ee_frame: str = TIP_SITE):
-    """The controller model of the iiwa 14 (Pinocchio C++ :class:`mpic.ArmModel`): the bundled
-    MJCF (``mpic/assets/iiwa14.xml``, probe tool and F/T sensor included) or ``model``, with the
-    iiwa torque limits."""
-    arm = _core.ArmModel(str(IIWA14_XML if model is None else model), ee_frame)
-    if arm.dof != 7:
-        raise ValueError(f"model={str(model)!r}: {arm.dof} joints, the LBR has 7")
-    arm.torque_limits = IIWA_TORQUE_LIMITS
-    return arm
 
 
 class _State:
