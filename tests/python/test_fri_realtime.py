@@ -120,8 +120,14 @@ def test_bad_cpu_is_one_line():
 def test_profile_pieces_add_up_to_the_logged_compute(busy_poll):
     from mpic.experiments.bench_drivers import bench_iiwa
     cpu = max(os.sched_getaffinity(0))
-    x, st = bench_iiwa("ic", 0.6, 0, cpu=cpu, lock_memory=False, busy_poll=busy_poll, profile=True)
-    assert st.ok, st.end
+    for _ in range(3):
+        # a datagram is a spin hit only when it arrives inside the window around its due time: on a
+        # loaded machine the Python stand-in can be late for a whole run (the C++ Link test checks
+        # the hits with a sender of its own), so a run without hits is repeated, at most twice
+        x, st = bench_iiwa("ic", 0.6, 0, cpu=cpu, lock_memory=False, busy_poll=busy_poll, profile=True)
+        assert st.ok, st.end
+        if not busy_poll or st.spin_hits > 0:
+            break
     P = st.profile
     # the C++ ticks (the first COMMANDING_ACTIVE one steps on the Python path: not profiled)
     assert len(x) - 2 <= len(P) < len(x) and len(P) > 200
