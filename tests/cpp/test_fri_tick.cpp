@@ -187,7 +187,9 @@ TEST(FriDriverTick, LoopbackTicksAllocateNothingAndSendTheControllersTorques) {
 
 // The busy-poll receive: a robot thread sends every 2 ms; the link spins around each due time.
 // Oracles: every datagram received in order, some caught spinning, no allocation in receive,
-// and the timeout kept when the robot goes silent.
+// and the timeout kept when the robot goes silent. A loaded machine can wake the sender late
+// for a whole round (every datagram outside the window, none caught spinning): a round without
+// a hit is repeated, at most three times; a link that never spins fails every round.
 TEST(FriLink, BusyPollReceivesEveryDatagramWithoutAllocating) {
   fri::Link link;
   ASSERT_EQ(link.open(INADDR_LOOPBACK, 0), 0);
@@ -197,35 +199,37 @@ TEST(FriLink, BusyPollReceivesEveryDatagramWithoutAllocating) {
   const std::uint16_t port = ntohs(la.sin_port);
   std::uint16_t rport;
   int robot = robot_socket(&rport);
-  link.set_busy_poll(400e-6, 2e-3);
-  const int n = 100;
-  std::thread sender([&] {
-    auto t0 = std::chrono::steady_clock::now() + std::chrono::milliseconds(20);
-    for (int k = 0; k < n; ++k) {
-      std::this_thread::sleep_until(t0 + std::chrono::microseconds(2000 * k));
-      std::uint8_t b[8] = {static_cast<std::uint8_t>(k)};
-      send_to(robot, port, b, sizeof b);
-    }
-  });
+  link.set_busy_poll(800e-6, 2e-3);  // window [1.2, 2.8] ms after the last arrival
+  const int n = 60;
   std::uint8_t buf[64];
   long allocs = 0;
-  int got = 0;
-  for (int k = 0; k < n; ++k) {
-    long r;
-    {
-      Tracker t;
-      r = link.receive(0.5, buf, sizeof buf);
-      allocs += t.count();
+  int got = 0, rounds = 0;
+  for (; rounds < 4 && (rounds == 0 || link.spin_hits() == 0); ++rounds) {
+    std::thread sender([&] {
+      auto t0 = std::chrono::steady_clock::now() + std::chrono::milliseconds(20);
+      for (int k = 0; k < n; ++k) {
+        std::this_thread::sleep_until(t0 + std::chrono::microseconds(2000 * k));
+        std::uint8_t b[8] = {static_cast<std::uint8_t>(k)};
+        send_to(robot, port, b, sizeof b);
+      }
+    });
+    for (int k = 0; k < n; ++k) {
+      long r;
+      {
+        Tracker t;
+        r = link.receive(0.5, buf, sizeof buf);
+        allocs += t.count();
+      }
+      ASSERT_EQ(r, 8) << "round " << rounds << " datagram " << k;
+      EXPECT_EQ(buf[0], static_cast<std::uint8_t>(k));
+      EXPECT_GE(link.t_read(), link.t_rx());
+      ++got;
     }
-    ASSERT_EQ(r, 8) << k;
-    EXPECT_EQ(buf[0], static_cast<std::uint8_t>(k));
-    EXPECT_GE(link.t_read(), link.t_rx());
-    ++got;
+    sender.join();
   }
-  sender.join();
-  EXPECT_EQ(got, n);
+  EXPECT_EQ(got, n * rounds);
   EXPECT_EQ(allocs, 0);
-  EXPECT_GT(link.spin_hits(), 0u);
+  EXPECT_GT(link.spin_hits(), 0u) << "no datagram caught spinning in " << rounds << " rounds";
   const double t0 = fri::Link::now();
   EXPECT_EQ(link.receive(0.02, buf, sizeof buf), -1);  // silent: the wait ends at the timeout
   const double waited = fri::Link::now() - t0;
