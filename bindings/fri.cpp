@@ -789,8 +789,8 @@ void bind_fri(nb::module_& mod) {
            "data"_a, "Send to the locked robot; False (counted) on error.")
       .def("set_busy_poll",
            [](PyLink& s, double spin, double period) {
-             if (!(spin >= 0) || !(period >= 0) || (spin > 0 && spin >= period))
-               throw nb::value_error("set_busy_poll: spin must be >= 0 and below the period [s]");
+             if (!(spin >= 0) || !(period >= 0) || (spin > 0 && spin > period))
+               throw nb::value_error("set_busy_poll: spin must be >= 0 and at most the period [s]");
              s.link.set_busy_poll(spin, period);
            },
            "spin"_a, "period"_a,
@@ -798,6 +798,14 @@ void bind_fri(nb::module_& mod) {
            "arrival + period [s]) instead of sleeping; 0: off.")
       .def_prop_ro("spin_hits", [](const PyLink& s) { return s.link.spin_hits(); },
                    "datagrams caught by the busy-poll spin")
+      .def("set_warm_up",
+           [](PyLink& s, double lead) {
+             if (!(lead >= 0) || !(lead < 1.0)) throw nb::value_error("set_warm_up: lead must be in [0, 1) [s]");
+             s.tick->set_warm_up(lead);
+           },
+           "lead"_a, "Warm-up: lead [s] before the next datagram's due time at which tick() runs the tick's work "
+           "once on the last datagram into scratch outputs (nothing sent, no state changed); 0: off.")
+      .def_prop_ro("warm_ups", [](const PyLink& s) { return s.tick->warm_ups(); }, "warm-ups run")
       .def_prop_ro("t_rx", [](const PyLink& s) { return s.link.t_rx(); },
                    "when the last datagram was there [s, time.perf_counter's clock]")
       .def_prop_ro("counters", [](const PyLink& s) {

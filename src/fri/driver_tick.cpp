@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -57,10 +58,75 @@ TickStatus DriverTick::advance_time() noexcept {
   return s;
 }
 
+void DriverTick::wrench(double* out) const noexcept {
+  Eigen::Map<Eigen::Matrix<double, 6, 1>> f(out);
+  if (wrench_ == TickWrench::kExternalTorque) {
+    // f = -(J Jᵀ + 1e-9 I)⁻¹ J tau_ext: the damped (Jᵀ)⁺ of the environment's torque on the
+    // joints, J of the previous step (fixed-size Eigen: no allocation)
+    const Matrix6Xd& J = arm_->dynamics().J;
+    Eigen::Map<const Eigen::Matrix<double, 7, 1>> te(client_.external_torque());
+    if (J.cols() == 7 && J.allFinite() && te.allFinite()) {
+      Eigen::Matrix<double, 6, 6> M = J * J.transpose();
+      M.diagonal().array() += 1e-9;
+      Eigen::Matrix<double, 6, 1> b = J * te;
+      f = -M.ldlt().solve(b);
+      if (!f.allFinite()) f.setZero();
+    } else {
+      f.setZero();
+    }
+  } else {
+    f.setZero();
+  }
+}
+
+// The receive of a tick: with the warm-up on (and a stepped tick before), wait until the lead
+// before the next datagram's due time, warm, then wait for the datagram (same overall timeout).
+long DriverTick::receive(double timeout, bool armed) noexcept {
+  if (!(warm_lead_ > 0.0) || !armed || !have_last_ || arm_ == nullptr || last_n_ == 0 || link_.t_last() < 0.0)
+    return link_.receive(timeout, buf_, sizeof buf_);
+  const double t0 = Link::now();
+  const double t_warm = link_.t_last() + period_ - warm_lead_;
+  // a datagram already there (or one before the lead) is taken at once, without warming
+  long n = link_.receive(std::min(timeout, t_warm - t0), buf_, sizeof buf_);
+  if (n >= 0) return n;
+  const double left = timeout - (Link::now() - t0);
+  if (!(left > 0.0)) return -1;
+  warm();
+  return link_.receive(timeout - (Link::now() - t0), buf_, sizeof buf_);
+}
+
+bool DriverTick::warm() noexcept {
+  if (arm_ == nullptr || in_ == nullptr || out_ == nullptr || last_n_ == 0) return false;
+  ++warm_count_;
+  // decode and encode on a copy of the client: the last datagram again, the last torques
+  warm_client_ = client_;
+  if (warm_client_.receive(buf_, last_n_) == Error::kOk && warm_client_.answer_due())
+    warm_client_.answer(tau_sent_, nullptr, warm_buf_, sizeof warm_buf_);
+  // the arm's dynamics of the last measured q (the step recomputes them from its own q; J of
+  // the same q, so the wrench's J is unchanged)
+  ArmInput& in = *in_;
+  std::memcpy(in.q.data(), client_.measured_position(), sizeof(double) * kJoints);
+  in.dq.setZero();
+  arm_->task_state(in.q, in.dq, warm_p_, warm_v_);
+  wrench(warm_f_);
+  // the next tick's reference rows and the step's input and output: read
+  double sink = warm_f_[0] + warm_p_[0];
+  const long i = tick_ + 1 - k0_;
+  if (count_ > 0 && i >= 0 && i < count_) {
+    const std::size_t rows = static_cast<std::size_t>(H_) * 6;
+    for (std::size_t k = 0; k < rows; k += 8) sink += P_[i * rows + k] + V_[i * rows + k] + A_[i * rows + k];
+  }
+  const ArmOutput& o = *out_;
+  sink += o.tau.sum() + o.p.sum() + o.v.sum() + o.u.sum() + o.nu.sum() + in.p_ref.sum() + in.tau_last.sum();
+  warm_sink_ = sink;
+  return true;
+}
+
 TickStatus DriverTick::tick(double timeout, bool armed, bool brake, double* record) noexcept {
   TickStatus s;
-  const long n = link_.receive(timeout, buf_, sizeof buf_);
+  const long n = receive(timeout, armed);
   if (n < 0) return s;  // kTimeout
+  last_n_ = static_cast<std::size_t>(n);
   const Error e = client_.receive(buf_, static_cast<std::size_t>(n));
   t_decoded_ = Link::now();
   if (e != Error::kOk) {
@@ -87,24 +153,8 @@ bool DriverTick::step(bool brake, double* rec_out, TickStatus& s) noexcept {
   in.t = t_;
   std::memcpy(in.q.data(), client_.measured_position(), sizeof(double) * kJoints);
   in.dq.setZero();
-  Eigen::Map<Eigen::Matrix<double, 6, 1>> f(f_);
-  if (wrench_ == TickWrench::kExternalTorque) {
-    // f = -(J Jᵀ + 1e-9 I)⁻¹ J tau_ext: the damped (Jᵀ)⁺ of the environment's torque on the
-    // joints, J of the previous step (fixed-size Eigen: no allocation)
-    const Matrix6Xd& J = arm_->dynamics().J;
-    Eigen::Map<const Eigen::Matrix<double, 7, 1>> te(client_.external_torque());
-    if (J.cols() == 7 && J.allFinite() && te.allFinite()) {
-      Eigen::Matrix<double, 6, 6> M = J * J.transpose();
-      M.diagonal().array() += 1e-9;
-      Eigen::Matrix<double, 6, 1> b = J * te;
-      f = -M.ldlt().solve(b);
-      if (!f.allFinite()) f.setZero();
-    } else {
-      f.setZero();
-    }
-  } else {
-    f.setZero();
-  }
+  wrench(f_);
+  Eigen::Map<const Eigen::Matrix<double, 6, 1>> f(f_);
   in.wrench = f;
   in.use_wrench_ff = false;
   const long i = tick_ - k0_;

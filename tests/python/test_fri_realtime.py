@@ -82,11 +82,15 @@ def test_busy_poll_keeps_the_timeout():
 
 def test_busy_poll_settings_are_checked():
     link = _link()
-    with pytest.raises(ValueError, match="below the period"):
-        link.set_busy_poll(2e-3, 2e-3)
+    with pytest.raises(ValueError, match="at most the period"):
+        link.set_busy_poll(2.1e-3, 2e-3)
     with pytest.raises(ValueError):
         link.set_busy_poll(-1e-6, 2e-3)
+    link.set_busy_poll(2e-3, 2e-3)           # the whole period
     link.set_busy_poll(0.0, 2e-3)            # off
+    with pytest.raises(ValueError, match="set_warm_up"):
+        link.set_warm_up(-1e-6)
+    link.set_warm_up(0.0)                    # off
 
 
 def test_lock_memory_and_affinity_are_undone():
@@ -140,6 +144,34 @@ def test_profile_pieces_add_up_to_the_logged_compute(busy_poll):
     assert np.median(P[:, 4]) > np.median(P[:, 5])   # the arm step costs more than the encoding
     if busy_poll:
         assert st.spin_hits > 0, st.spin_hits
+
+
+def test_warm_up_runs_before_the_datagrams_and_the_driver_still_controls():
+    """The driver with the warm-up (and the whole period busy-polled): it still steps every
+    datagram in C++, the warm-up ran before datagrams (its count), and the run ends as without
+    it.  (That the warm-up changes no torque is the C++ test FriDriverTick.WarmUp...: the same
+    datagrams through a controller without it, bit for bit.)"""
+    from mpic.experiments.bench_drivers import bench_iiwa
+    cpu = max(os.sched_getaffinity(0))
+    for _ in range(3):     # a run with the stand-in late throughout has no warm-up: repeated, at most twice
+        x, st = bench_iiwa("ic", 0.6, 0, cpu=cpu, lock_memory=False, busy_poll=2e-3, warm_up=300e-6,
+                           profile=True)
+        assert st.ok, st.end
+        if st.warm_ups > 0:
+            break
+    assert st.warm_ups > 0
+    assert st.warm_ups <= len(x)        # at most one per tick
+    P = st.profile
+    assert len(P) > 200 and np.isfinite(P).all()
+    np.testing.assert_array_equal(P[:, 0], x[len(x) - len(P):])
+
+
+@pytest.mark.parametrize("kw, what", [(dict(warm_up=-1e-6), "warm_up"), (dict(warm_up=5e-3), "warm_up"),
+                                      (dict(busy_poll=6e-3), "busy_poll")])
+def test_warm_up_and_busy_poll_bounds_are_checked(kw, what):
+    from mpic.drivers.iiwa import IiwaDriver
+    with pytest.raises(ValueError, match=what):
+        IiwaDriver(30200, controller="ic", log=lambda s: None, **kw)
 
 
 def test_bench_runs_under_the_settings_it_is_given():

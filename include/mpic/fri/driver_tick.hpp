@@ -9,6 +9,16 @@
 // (set_reference). Otherwise it returns kAccepted (or kNeedReference) and the caller decides:
 // prints, ends the run, answers another state, or steps on its own path.
 //
+// Warm-up (set_warm_up, off by default): the tick after a 2 ms gap runs every piece 2-2.5x
+// slower than one right after the previous tick (caches, TLBs and branch predictors cold after
+// the gap). With a lead L, a stepping tick first waits until L before the next datagram is due
+// (the last one's arrival + the send period), then runs the tick's work once on the last
+// datagram into scratch outputs: the decode and the answer's encoding on a copy of the client
+// (the session untouched), the arm's dynamics of the last measured q (ArmController::task_state:
+// the dynamics the step recomputes from its own q anyway), the wrench, the next reference rows
+// and the step's input and output read. Nothing is sent and no controller state changes. Then it
+// waits for the datagram (best with busy-poll spin >= L, so that the core does not idle again).
+//
 // Controller time (the robot's clock): the robot's sequence counter since the first stepped
 // COMMANDING_ACTIVE datagram times the send period, so that a lost datagram is a time gap for
 // the controller's velocity estimate (exactly 1.5 dt after a lost datagram under receive
@@ -91,6 +101,14 @@ class DriverTick {
   /// torque sent (rate limit), the finite differences.
   void record(const double* f, double compute, double* record) noexcept;
 
+  /// Warm-up lead [s] before the next datagram's due time (<= 0: off); see the header comment.
+  void set_warm_up(double lead) noexcept { warm_lead_ = lead > 0.0 && lead < 1.0 ? lead : 0.0; }
+  double warm_up() const noexcept { return warm_lead_; }
+  std::uint64_t warm_ups() const noexcept { return warm_count_; }  ///< warm-ups run
+  /// The warm-up's work once, now (what tick() runs at the lead); false when there is nothing
+  /// to warm yet (no stepped tick before).
+  bool warm() noexcept;
+
   const double* tau_sent() const noexcept { return tau_sent_; }
   double* tau_sent_mut() noexcept { return tau_sent_; }
   std::uint8_t* buffer() noexcept { return buf_; }
@@ -111,11 +129,21 @@ class DriverTick {
   double prev_t_ = -1.0, t_ = 0.0, t_decoded_ = 0.0;
   long tick_ = 0;
   double f_[6] = {0, 0, 0, 0, 0, 0};
+  double warm_lead_ = 0.0;
+  std::uint64_t warm_count_ = 0;
+  std::size_t last_n_ = 0;  // size of the datagram in buf_
+  Client warm_client_;      // the warm-up's copy of the client
+  Vector6d warm_p_ = Vector6d::Zero(), warm_v_ = Vector6d::Zero();
+  double warm_f_[6] = {0, 0, 0, 0, 0, 0};
+  volatile double warm_sink_ = 0.0;
+  void wrench(double* f) const noexcept;
+  long receive(double timeout, bool armed) noexcept;
   double v_last_[6] = {0, 0, 0, 0, 0, 0};
   double q_last_[kJoints] = {0, 0, 0, 0, 0, 0, 0};
   double tau_sent_[kJoints] = {0, 0, 0, 0, 0, 0, 0};
   std::uint8_t buf_[2048];       // receive (a datagram beyond 1500 bytes is seen as too long)
   std::uint8_t out_buf_[kMaxDatagram];
+  std::uint8_t warm_buf_[kMaxDatagram];
 };
 
 }  // namespace fri

@@ -14,7 +14,7 @@
 // before the robot's next datagram is due (the last datagram's arrival + the send period), then
 // spins on the non-blocking socket, keeping the core awake and its caches warm, until the
 // datagram is there or `spin` after it was due; then it sleeps again. The core is held at most
-// 2 x spin per period.
+// 2 x spin per period; spin = period: the whole period (the core never idles between datagrams).
 #pragma once
 
 #include <cstddef>
@@ -73,10 +73,13 @@ class Link {
   bool send(const std::uint8_t* data, std::size_t n) noexcept;
   bool send_to(const std::uint8_t* data, std::size_t n, const Endpoint& to) noexcept;
   double t_rx() const noexcept { return t_rx_; }
+  /// When the last datagram from the robot was there [s, CLOCK_MONOTONIC]; < 0 before the first.
+  double t_last() const noexcept { return t_last_; }
   /// When the last datagram returned had been read (after recvfrom) [s, CLOCK_MONOTONIC].
   double t_read() const noexcept { return t_read_; }
   /// Busy-poll receive: spin [s] around the next datagram's due time (last arrival + period [s]);
-  /// spin <= 0: off (sleep in ppoll until the datagram is there).
+  /// spin <= 0: off (sleep in ppoll until the datagram is there); spin >= period: spins the
+  /// whole period.
   void set_busy_poll(double spin, double period) noexcept {
     spin_ = spin > 0.0 && period > 0.0 ? spin : 0.0;
     spin_period_ = period > 0.0 ? period : 0.0;

@@ -113,7 +113,10 @@ class IiwaDriver(Driver):
     CPU (None: any); lock_memory: mlockall + stack prefault (None: on with rt_priority; see
     :func:`mpic.drivers.base.realtime_setup`); busy_poll [s]: spin on the socket this long around
     each datagram's due time instead of sleeping (0 = off; holds the core up to 2 x busy_poll per
-    send period).
+    send period; busy_poll >= the send period: the whole period); warm_up [s]: this long before
+    each datagram is due, run the tick's work once on the last datagram into scratch outputs
+    (caches and predictors warm when it comes; nothing sent; 0 = off; best with busy_poll >=
+    warm_up).
     arm_settings: fields of mpic.ArmSettings over the driver's own (task files: arm_controller).
     """
 
@@ -127,7 +130,7 @@ class IiwaDriver(Driver):
                  log: Callable[[str], None] | None = None, impedance_schedule=None, tank=None,
                  arm_settings: dict | None = None, ft_frame: str = "ft_site", tool_mass: float = 0.15,
                  tool_com=(0.0, 0.0, 0.0313), rt_priority: int = 0, cpu: int | None = None,
-                 lock_memory: bool | None = None, busy_poll: float = 0.0):
+                 lock_memory: bool | None = None, busy_poll: float = 0.0, warm_up: float = 0.0):
         if version not in ("auto", "1", "2.5", "2.7"):
             raise ValueError(f"version={version!r}: expected 'auto', '1', '2.5' or '2.7'")
         if not (isinstance(port, int) and 1 <= port <= 65535):
@@ -165,9 +168,13 @@ class IiwaDriver(Driver):
         self.rt_priority = int(rt_priority)
         if cpu is not None and not (isinstance(cpu, int) and cpu >= 0):
             raise ValueError(f"cpu={cpu!r}: expected a CPU number >= 0 or None")
-        if not 0.0 <= float(busy_poll) < 1e-3:
-            raise ValueError(f"busy_poll={busy_poll!r}: expected 0 <= busy_poll < 0.001 [s]")
+        if not 0.0 <= float(busy_poll) <= 5e-3:
+            raise ValueError(f"busy_poll={busy_poll!r}: expected 0 <= busy_poll <= 0.005 [s] (the longest send "
+                             f"period; from the send period on: the whole period)")
+        if not 0.0 <= float(warm_up) < 5e-3:
+            raise ValueError(f"warm_up={warm_up!r}: expected 0 <= warm_up < 0.005 [s]")
         self.cpu, self.lock_memory, self.busy_poll = cpu, lock_memory, float(busy_poll)
+        self.warm_up = float(warm_up)
         self.profile = 0            # > 0: profile this many C++ ticks (link.profile_data; benchmarks)
         self.ft_frame, self.tool_mass, self.tool_com = ft_frame, float(tool_mass), np.asarray(tool_com, float)
         self.client = _core.fri.FriClient(version, position)
@@ -446,8 +453,10 @@ class IiwaDriver(Driver):
         dt = self.dt
         period = client.sample_time if client.sample_time > 0 else dt
         link.configure(self.arm_controller, period, dt, self.wrench if fast else "none", float(STATUS_BRAKE))
-        if self.busy_poll > 0 and self.busy_poll < period:
-            link.set_busy_poll(self.busy_poll, period)
+        if self.busy_poll > 0:
+            link.set_busy_poll(min(self.busy_poll, period), period)
+        if self.warm_up > 0 and fast:
+            link.set_warm_up(min(self.warm_up, 0.9 * period))
         if self.profile:
             link.profile(int(self.profile))
         table = self._table_span = None

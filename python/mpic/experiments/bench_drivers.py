@@ -106,7 +106,7 @@ def _free_port() -> int:
 
 def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, period_ms: int = 2,
                pingpong: bool = False, run=None, cpu: int | None = None, lock_memory: bool | None = False,
-               busy_poll: float = 0.0, profile: bool = False):
+               busy_poll: float = 0.0, profile: bool = False, warm_up: float = 0.0):
     """run: ``fn(driver, duration) -> (log, stats)`` in place of ``driver.run`` (e.g. with a
     live stream).  cpu, lock_memory, busy_poll [s]: the driver's real-time options.  profile:
     also return the C++ per-tick profile (FriLink.profile_data) as ``stats.profile``."""
@@ -115,7 +115,7 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
     port = _free_port()
     drv = IiwaDriver(port, controller=controller, rt_priority=rt, log=lambda s: None,
                      reference=lambda p0: CircleReference(p0, 0.01, 2.0), cpu=cpu, lock_memory=lock_memory,
-                     busy_poll=busy_poll)
+                     busy_poll=busy_poll, warm_up=warm_up)
     if profile:
         drv.profile = int(seconds * 1000 / period_ms) + 100
     if fri_sim:
@@ -133,6 +133,7 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
     if profile and drv.link is not None:
         st.profile = np.array(drv.link.profile_data)
         st.spin_hits = drv.link.spin_hits
+        st.warm_ups = drv.link.warm_ups
     return np.asarray(st.compute), st
 
 
@@ -259,6 +260,60 @@ def _profile_lines(P) -> list:
     return out
 
 
+DEFAULT_COMPARE = "none spin=100 spin=300 spin=800 spin=2000 warm=150,spin=300 warm=300,spin=500 warm=150,spin=2000 b2b"
+
+
+def _variant(spec: str) -> dict:
+    """'spin=US,warm=US,b2b' -> bench_iiwa keywords (none: the base settings only)."""
+    kw = dict(busy_poll=0.0, warm_up=0.0, pingpong=False)
+    for tok in filter(None, spec.split(",")):
+        k, _, v = tok.partition("=")
+        if k == "spin":
+            kw["busy_poll"] = float(v) * 1e-6
+        elif k == "warm":
+            kw["warm_up"] = float(v) * 1e-6
+        elif k == "b2b":
+            kw["pingpong"] = True
+        elif k != "none":
+            raise ValueError(f"variant {spec!r}: {tok!r} (expected spin=US, warm=US, b2b or none)")
+    return kw
+
+
+def compare(specs, controller: str, seconds: float, rounds: int, rt: int, cpu, period_ms: int = 2,
+            say=print) -> dict:
+    """The variants alternated: round r runs each once (the order rotated by r), so that all see
+    the same machine load; per variant the pooled compute [s], the per-piece profile and the
+    load averages seen.  Returns {spec: (compute, profile, loads, spin_hits, warm_ups, ticks)}."""
+    res = {sp: ([], [], [], 0, 0, 0) for sp in specs}
+    for r in range(rounds):
+        order = specs[r % len(specs):] + specs[:r % len(specs)]
+        for sp in order:
+            kw = _variant(sp)
+            x, st = bench_iiwa(controller, seconds, rt, period_ms=period_ms, cpu=cpu, lock_memory=True,
+                               profile=True, **kw)
+            c, P, L, h, w, n = res[sp]
+            res[sp] = (c + list(_trim(x)), P + [_trim(st.profile)], L + [_load()], h + st.spin_hits,
+                       w + st.warm_ups, n + len(st.profile))
+            say(f"  round {r + 1}/{rounds} {sp:<22} median {np.median(x) * 1e6:6.1f} p99 "
+                f"{np.percentile(x, 99) * 1e6:6.1f} us  ({_load()})")
+    return res
+
+
+def _compare_table(res, controller: str, rt: int, cpu, period_ms: int) -> list:
+    out = [f"iiwa stand-in {1000 / period_ms:g} Hz, {controller}, FIFO {rt} + mlock + cpu {cpu}; "
+           f"compute per tick [us], pooled over the rounds (first 5 % of each run dropped)",
+           f"{'variant':<22} {'ticks':>6} {'median':>7} {'p99':>7} {'max':>7}  {'step med':>8} {'step p99':>8} "
+           f"{'decode':>6} {'send':>6}  {'spin hits':>9} {'warm-ups':>8}"]
+    for sp, (c, P, L, h, w, n) in res.items():
+        c = np.asarray(c)
+        P = np.concatenate(P) if P else np.zeros((0, 10))
+        out.append(f"{sp:<22} {len(c):>6} {np.median(c) * 1e6:>7.1f} {np.percentile(c, 99) * 1e6:>7.1f} "
+                   f"{c.max() * 1e6:>7.1f}  {np.median(P[:, 4]) * 1e6:>8.1f} {np.percentile(P[:, 4], 99) * 1e6:>8.1f} "
+                   f"{np.median(P[:, 2]) * 1e6:>6.1f} {np.median(P[:, 6]) * 1e6:>6.1f}  "
+                   f"{100.0 * h / max(n, 1):>8.0f}% {100.0 * w / max(n, 1):>7.0f}%")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mpic.experiments.bench_drivers", description=__doc__)
     ap.add_argument("--seconds", type=float, default=4.0)
@@ -274,17 +329,40 @@ def main(argv=None) -> int:
                     help="per-piece times of the slow ticks, page faults and preemptions (iiwa rows)")
     ap.add_argument("--before", metavar="PYTHON", default=None,
                     help="also the iiwa rows with another build of mpic: that virtual environment's python")
+    ap.add_argument("--compare", nargs="?", const=DEFAULT_COMPARE, default=None, metavar="VARIANTS",
+                    help="iiwa stand-in only: the variants (space-separated, each 'none', 'b2b' or "
+                         "comma-joined spin=US, warm=US) alternated over --rounds, with FIFO --rt + mlock + "
+                         f"--cpu (default: '{DEFAULT_COMPARE}')")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of --compare (default 3)")
     ap.add_argument("--standin", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--period-ms", type=int, default=2)
     ap.add_argument("--pingpong", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    if not 0 <= a.busy_poll < 1000:
-        ap.error(f"--busy-poll={a.busy_poll:g}: expected 0 <= US < 1000 (the driver's bound)")
+    if not 0 <= a.busy_poll <= 5000:
+        ap.error(f"--busy-poll={a.busy_poll:g}: expected 0 <= US <= 5000 (the driver's bound)")
     if a.standin is not None:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
     cpu = a.cpu if a.cpu is not None else max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     rt = a.rt
+    if a.compare is not None:
+        specs = a.compare.split()
+        try:
+            for sp in specs:
+                _variant(sp)
+        except ValueError as e:
+            ap.error(str(e))
+        s0 = _steal()
+        print(f"{a.rounds} rounds of {len(specs)} variants, {a.seconds:g} s each; {_load()} at start", flush=True)
+        for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
+            res = compare(specs, c, a.seconds, a.rounds, rt, cpu, a.period_ms, say=lambda s: print(s, flush=True))
+            for line in _compare_table(res, c, rt, cpu, a.period_ms):
+                print(line, flush=True)
+        s1 = _steal()
+        if s0 and s1 and s1[1] > s0[1]:
+            print(f"steal time during the run: {100.0 * (s1[0] - s0[0]) / (s1[1] - s0[1]):.2f} % (/proc/stat); "
+                  f"{_load()} at the end")
+        return 0
     # the settings, from none to all: each row adds one option
     configs = [("defaults", dict(rt=0, lock_memory=False))]
     if rt:
