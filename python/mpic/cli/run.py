@@ -115,7 +115,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--no-mlock", action="store_true", help="iiwa: do not lock the memory (mlockall and a "
                                                             "prefaulted stack are on with --rt-priority)")
     ap.add_argument("--busy-poll", default="0", metavar="US", help="iiwa: spin on the socket US microseconds "
-                    "around each datagram's due time instead of sleeping (0 = off, the default)")
+                    "around each datagram's due time instead of sleeping (0 = off, the default; the send "
+                    "period or more: the whole period)")
+    ap.add_argument("--warm-up", default="0", metavar="US", help="iiwa: US microseconds before each datagram is "
+                    "due, run the tick once on the last datagram into scratch outputs, so that caches and "
+                    "predictors are warm when it comes (0 = off, the default; busy-polls at least 2 x US)")
     ap.add_argument("--ft-host", default=None, metavar="ADDR", help="iiwa: ATI Net F/T box (RDT over UDP)")
     ap.add_argument("--ft-port", default="49152", help="iiwa: RDT port of the F/T box (default 49152)")
     ap.add_argument("--ft-counts", default=None, metavar="CPF,CPT",
@@ -281,8 +285,9 @@ def _run_iiwa(a: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if rt > 99:
         ap.error(f"--rt-priority={a.rt_priority!r}: must be <= 99")
     cpu = None if a.cpu is None else _int(ap, "--cpu", a.cpu, 0)
-    spin = _num(ap, "--busy-poll", a.busy_poll, lo=0.0, hi=900.0, unit="us")
-    rt_opts = dict(cpu=cpu, lock_memory=False if a.no_mlock else None, busy_poll=spin * 1e-6)
+    spin = _num(ap, "--busy-poll", a.busy_poll, lo=0.0, hi=5000.0, unit="us")
+    warm = _num(ap, "--warm-up", a.warm_up, lo=0.0, hi=4000.0, unit="us")
+    rt_opts = dict(cpu=cpu, lock_memory=False if a.no_mlock else None, busy_poll=spin * 1e-6, warm_up=warm * 1e-6)
     timeout = _num(ap, "--fri-timeout", a.fri_timeout, lo=0.0, lo_open=True, unit="s")
     duration = _num(ap, "--duration", a.duration, lo=0.0, lo_open=True, unit="s")
     horizon = _int(ap, "--horizon", a.horizon, 1)

@@ -115,8 +115,8 @@ class IiwaDriver(Driver):
     each datagram's due time instead of sleeping (0 = off; holds the core up to 2 x busy_poll per
     send period; busy_poll >= the send period: the whole period); warm_up [s]: this long before
     each datagram is due, run the tick's work once on the last datagram into scratch outputs
-    (caches and predictors warm when it comes; nothing sent; 0 = off; best with busy_poll >=
-    warm_up).
+    (caches and predictors warm when it comes; nothing sent; 0 = off; it spins after the warm-up:
+    busy_poll is at least 2 x warm_up).
     arm_settings: fields of mpic.ArmSettings over the driver's own (task files: arm_controller).
     """
 
@@ -453,10 +453,12 @@ class IiwaDriver(Driver):
         dt = self.dt
         period = client.sample_time if client.sample_time > 0 else dt
         link.configure(self.arm_controller, period, dt, self.wrench if fast else "none", float(STATUS_BRAKE))
-        if self.busy_poll > 0:
-            link.set_busy_poll(min(self.busy_poll, period), period)
-        if self.warm_up > 0 and fast:
-            link.set_warm_up(min(self.warm_up, 0.9 * period))
+        warm = min(self.warm_up, 0.9 * period) if fast else 0.0
+        if warm > 0:                # the warm-up ends in the spin: the core does not idle again before the datagram
+            link.set_warm_up(warm)
+        spin = max(self.busy_poll, 2.0 * warm)
+        if spin > 0:
+            link.set_busy_poll(min(spin, period), period)
         if self.profile:
             link.profile(int(self.profile))
         table = self._table_span = None

@@ -4,12 +4,16 @@ Franka driver (readOnce -> step -> writeOnce, on an in-process stand-in for pyli
 robot), same controller, same machine, same run.
 
     python -m mpic.experiments.bench_drivers [--seconds 4] [--controller ic|mpic] [--fri-sim]
-        [--rt N] [--cpu N] [--busy-poll US] [--profile] [--before PYTHON]
+        [--rt N] [--cpu N] [--busy-poll US] [--warm-up US] [--profile] [--before PYTHON]
+    python -m mpic.experiments.bench_drivers --compare [VARIANTS] [--rounds 3] [--rt N] [--cpu N]
 
 The rows go from the defaults (no real-time settings) to all of them, one option added per
 row: SCHED_FIFO (``--rt``), mlockall + stack prefault, the CPU affinity (``--cpu``), the
-busy-poll receive (``--busy-poll``); the machine's load (/proc/loadavg) beside each row and the
-steal time of the run (/proc/stat) at the end.  ``--profile``: below each iiwa row, the per-piece
+busy-poll receive (``--busy-poll``), the warm-up before each datagram (``--warm-up``); the
+machine's load (/proc/loadavg) beside each row and the steal time of the run (/proc/stat) at
+the end.  ``--compare``: the stand-in rows of the variants given (busy-poll and warm-up
+settings on top of FIFO + mlock + cpu, and back to back), alternated over ``--rounds`` so that
+all see the same load, pooled, with the profile's step, decode and send pieces.  ``--profile``: below each iiwa row, the per-piece
 times of the slow ticks (read, decode, wrench and reference rows, step, encode, send), and the
 page faults and preemptions (getrusage) over the ticks.
 
@@ -134,6 +138,7 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
         st.profile = np.array(drv.link.profile_data)
         st.spin_hits = drv.link.spin_hits
         st.warm_ups = drv.link.warm_ups
+        st.received = drv.link.counters["received"]
     return np.asarray(st.compute), st
 
 
@@ -214,7 +219,7 @@ def _trim(c):
 
 def _row(name, c):
     c = _trim(np.asarray(c))
-    return (f"{name:<58} {len(c):>6} {np.median(c) * 1e6:>8.1f} {np.percentile(c, 99) * 1e6:>8.1f} "
+    return (f"{name:<86} {len(c):>6} {np.median(c) * 1e6:>8.1f} {np.percentile(c, 99) * 1e6:>8.1f} "
             f"{c.max() * 1e6:>8.1f}")
 
 
@@ -283,17 +288,18 @@ def compare(specs, controller: str, seconds: float, rounds: int, rt: int, cpu, p
             say=print) -> dict:
     """The variants alternated: round r runs each once (the order rotated by r), so that all see
     the same machine load; per variant the pooled compute [s], the per-piece profile and the
-    load averages seen.  Returns {spec: (compute, profile, loads, spin_hits, warm_ups, ticks)}."""
-    res = {sp: ([], [], [], 0, 0, 0) for sp in specs}
+    load averages seen.  Returns {spec: (compute, profile, loads, spin hits, warm-ups, ticks,
+    datagrams received)}."""
+    res = {sp: ([], [], [], 0, 0, 0, 0) for sp in specs}
     for r in range(rounds):
         order = specs[r % len(specs):] + specs[:r % len(specs)]
         for sp in order:
             kw = _variant(sp)
             x, st = bench_iiwa(controller, seconds, rt, period_ms=period_ms, cpu=cpu, lock_memory=True,
                                profile=True, **kw)
-            c, P, L, h, w, n = res[sp]
+            c, P, L, h, w, n, nr = res[sp]
             res[sp] = (c + list(_trim(x)), P + [_trim(st.profile)], L + [_load()], h + st.spin_hits,
-                       w + st.warm_ups, n + len(st.profile))
+                       w + st.warm_ups, n + len(x), nr + st.received)
             say(f"  round {r + 1}/{rounds} {sp:<22} median {np.median(x) * 1e6:6.1f} p99 "
                 f"{np.percentile(x, 99) * 1e6:6.1f} us  ({_load()})")
     return res
@@ -303,14 +309,17 @@ def _compare_table(res, controller: str, rt: int, cpu, period_ms: int) -> list:
     out = [f"iiwa stand-in {1000 / period_ms:g} Hz, {controller}, FIFO {rt} + mlock + cpu {cpu}; "
            f"compute per tick [us], pooled over the rounds (first 5 % of each run dropped)",
            f"{'variant':<22} {'ticks':>6} {'median':>7} {'p99':>7} {'max':>7}  {'step med':>8} {'step p99':>8} "
-           f"{'decode':>6} {'send':>6}  {'spin hits':>9} {'warm-ups':>8}"]
-    for sp, (c, P, L, h, w, n) in res.items():
+           f"{'decode':>6} {'send':>6}  {'spin hits':>9} {'warm-ups':>8}",
+           "  (step, decode, send: the --profile pieces; spin hits: of the datagrams received; warm-ups: of the "
+           "ticks; load: the 1-min load average after each run)"]
+    for sp, (c, P, L, h, w, n, nr) in res.items():
         c = np.asarray(c)
         P = np.concatenate(P) if P else np.zeros((0, 10))
         out.append(f"{sp:<22} {len(c):>6} {np.median(c) * 1e6:>7.1f} {np.percentile(c, 99) * 1e6:>7.1f} "
                    f"{c.max() * 1e6:>7.1f}  {np.median(P[:, 4]) * 1e6:>8.1f} {np.percentile(P[:, 4], 99) * 1e6:>8.1f} "
                    f"{np.median(P[:, 2]) * 1e6:>6.1f} {np.median(P[:, 6]) * 1e6:>6.1f}  "
-                   f"{100.0 * h / max(n, 1):>8.0f}% {100.0 * w / max(n, 1):>7.0f}%")
+                   f"{100.0 * h / max(nr, 1):>8.0f}% {100.0 * w / max(n, 1):>7.0f}%  load "
+                   f"{min(float(v.split()[1]) for v in L):.1f}-{max(float(v.split()[1]) for v in L):.1f}")
     return out
 
 
@@ -323,8 +332,10 @@ def main(argv=None) -> int:
                     help="SCHED_FIFO priority of the tuned rows (default 20 as root, else 0)")
     ap.add_argument("--cpu", type=int, default=None,
                     help="the CPU the tuned rows pin the driver to (default: the last one)")
-    ap.add_argument("--busy-poll", type=float, default=100.0, metavar="US",
-                    help="busy-poll spin of the tuned rows [us] (default 100; 0 = no busy-poll row)")
+    ap.add_argument("--busy-poll", type=float, default=300.0, metavar="US",
+                    help="busy-poll spin of the tuned rows [us] (default 300; 0 = no busy-poll row)")
+    ap.add_argument("--warm-up", type=float, default=50.0, metavar="US",
+                    help="warm-up lead of the last tuned row [us] (default 50; 0 = no warm-up row)")
     ap.add_argument("--profile", action="store_true",
                     help="per-piece times of the slow ticks, page faults and preemptions (iiwa rows)")
     ap.add_argument("--before", metavar="PYTHON", default=None,
@@ -340,6 +351,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if not 0 <= a.busy_poll <= 5000:
         ap.error(f"--busy-poll={a.busy_poll:g}: expected 0 <= US <= 5000 (the driver's bound)")
+    if not 0 <= a.warm_up < 5000:
+        ap.error(f"--warm-up={a.warm_up:g}: expected 0 <= US < 5000 (the driver's bound)")
     if a.standin is not None:
         standin(a.standin, a.period_ms, a.seconds, a.rt, a.pingpong)
         return 0
@@ -372,9 +385,12 @@ def main(argv=None) -> int:
     if a.busy_poll > 0:
         configs += [(configs[-1][0] + f" + spin {a.busy_poll:g}us",
                      dict(rt=rt, lock_memory=True, cpu=cpu, busy_poll=a.busy_poll * 1e-6))]
+    if a.warm_up > 0:
+        configs += [(configs[-1][0] + f" + warm-up {a.warm_up:g}us",
+                     dict(configs[-1][1], warm_up=a.warm_up * 1e-6))]
     s0 = _steal()
     print(f"compute per tick [us] (first 5 % dropped), {a.seconds:g} s each; {_load()} at start")
-    print(f"{'driver / robot / controller / settings':<58} {'ticks':>6} {'median':>8} {'p99':>8} {'max':>8}")
+    print(f"{'driver / robot / controller / settings':<86} {'ticks':>6} {'median':>8} {'p99':>8} {'max':>8}")
     for c in (("ic", "mpic") if a.controller == "both" else (a.controller,)):
         for pingpong, what in ((False, f"{1000 / a.period_ms:g} Hz"), (True, "back-to-back")):
             for name, kw in configs if not pingpong else configs[:1] + configs[-1:]:
@@ -400,11 +416,12 @@ def main(argv=None) -> int:
                 r = kw.pop("rt")
                 x, st = bench_iiwa(c, a.seconds, r, fri_sim=True, **kw)
                 print(_row(f"iiwa mpic fri-sim 500 Hz, {c}, {name}", x) + f"  ({_load()})", flush=True)
-        no_spin = [cf for cf in configs if not cf[1].get("busy_poll")]
+        no_spin = [cf for cf in configs if not cf[1].get("busy_poll") and not cf[1].get("warm_up")]
         for name, kw in no_spin[:1] + no_spin[-1:] if len(no_spin) > 1 else no_spin:
             kw = dict(kw)
             r = kw.pop("rt")
             kw.pop("busy_poll", None)
+            kw.pop("warm_up", None)
             try:
                 x, st = bench_franka(c, a.seconds, r, **kw)
                 print(_row(f"franka stand-in (in process) 1 kHz, {c}, {name}", x) + f"  ({_load()})", flush=True)
