@@ -798,6 +798,7 @@ void bind_fri(nb::module_& mod) {
            "arrival + period [s]) instead of sleeping; 0: off.")
       .def_prop_ro("spin_hits", [](const PyLink& s) { return s.link.spin_hits(); },
                    "datagrams caught by the busy-poll spin")
+      .def_prop_ro("busy_poll", [](const PyLink& s) { return s.link.busy_poll(); }, "the busy-poll spin [s] (0: off)")
       .def("set_warm_up",
            [](PyLink& s, double lead) {
              if (!(lead >= 0) || !(lead < 1.0)) throw nb::value_error("set_warm_up: lead must be in [0, 1) [s]");

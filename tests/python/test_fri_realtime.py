@@ -166,6 +166,24 @@ def test_warm_up_runs_before_the_datagrams_and_the_driver_still_controls():
     np.testing.assert_array_equal(P[:, 0], x[len(x) - len(P):])
 
 
+def test_whole_period_spin_is_cut_under_rt_throttling():
+    """Under SCHED_FIFO with the kernel's real-time throttling on, a spin of the whole period is
+    cut to SPIN_SHARE of it (else the kernel stops the driver for up to 50 ms a second), with one
+    line; without SCHED_FIFO it is kept."""
+    from mpic.drivers import iiwa
+    from mpic.experiments.bench_drivers import bench_iiwa
+    cpu = max(os.sched_getaffinity(0))
+    x, st = bench_iiwa("ic", 0.3, 0, cpu=cpu, lock_memory=False, busy_poll=2e-3, profile=True)
+    assert st.ok, st.end
+    assert st.busy_poll == pytest.approx(2e-3)              # no SCHED_FIFO: the whole period
+    if not (hasattr(os, "geteuid") and os.geteuid() == 0 and iiwa._rt_throttled()):
+        pytest.skip("SCHED_FIFO needs root, or the throttling is off")
+    x, st = bench_iiwa("ic", 0.3, 10, cpu=cpu, lock_memory=False, busy_poll=2e-3, profile=True)
+    assert st.ok, st.end
+    assert st.busy_poll == pytest.approx(iiwa.SPIN_SHARE * 2e-3)
+    assert len(x) > 100
+
+
 @pytest.mark.parametrize("kw, what", [(dict(warm_up=-1e-6), "warm_up"), (dict(warm_up=5e-3), "warm_up"),
                                       (dict(busy_poll=6e-3), "busy_poll")])
 def test_warm_up_and_busy_poll_bounds_are_checked(kw, what):

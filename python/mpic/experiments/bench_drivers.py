@@ -139,6 +139,7 @@ def bench_iiwa(controller: str, seconds: float, rt: int, fri_sim: bool = False, 
         st.spin_hits = drv.link.spin_hits
         st.warm_ups = drv.link.warm_ups
         st.received = drv.link.counters["received"]
+        st.busy_poll = drv.link.busy_poll
     return np.asarray(st.compute), st
 
 
