@@ -68,7 +68,7 @@ set(MPIC_SOURCES
   src/prediction.cpp
   src/condensed.cpp
   src/row_structure.cpp
-  src/dual_active_set.cpp
+  src/qp/dual_active_set.cpp
   src/hard_first.cpp
   src/control/qp_strategy.cpp
   src/control/impedance_controller.cpp

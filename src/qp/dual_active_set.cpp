@@ -1,7 +1,7 @@
 // Goldfarb–Idnani dual active-set method (D. Goldfarb, A. Idnani, "A numerically stable dual
 // method for solving strictly convex quadratic programs", Math. Programming 27:1–33, 1983).
 // Written for mpic: dense, box + two-sided rows, no allocation after setup().
-#include "mpic/dual_active_set.hpp"
+#include "mpic/qp/dual_active_set.hpp"
 
 #include <cmath>
 #include <limits>
