@@ -8,6 +8,8 @@ foreach(src ${MPIC_SOURCES})
 endforeach()
 
 add_executable(mpic_tests test_no_alloc.cpp test_validation.cpp test_dual_active_set.cpp test_condensed.cpp test_hard_first.cpp test_capabilities.cpp test_online.cpp test_feedthrough.cpp test_stage_ipm.cpp ${_core_sources})
+# the QP strategies' direct tests: SplitQp against the full QP, the clamped IC fallback's promises
+target_sources(mpic_tests PRIVATE test_split_qp.cpp test_fallback.cpp)
 target_include_directories(mpic_tests PRIVATE "${PROJECT_SOURCE_DIR}/include" "${PROJECT_SOURCE_DIR}/src")
 target_compile_definitions(mpic_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 # eigen_assert (used by EIGEN_RUNTIME_NO_MALLOC) must stay active in every build type
