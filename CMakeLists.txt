@@ -63,24 +63,24 @@ set(MPIC_SIM_BUILT ${MPIC_SIM} CACHE INTERNAL "the simulation tick is built (scr
 set(MPIC_SIM_SOURCES src/sim/mujoco_api.cpp src/sim/coulomb_friction.cpp src/sim/sim_sensors.cpp src/sim/sim_loop.cpp)
 
 set(MPIC_SOURCES
-  src/impedance.cpp
-  src/limits.cpp
-  src/prediction.cpp
-  src/condensed.cpp
-  src/row_structure.cpp
+  src/mpc/impedance.cpp
+  src/mpc/limits.cpp
+  src/mpc/prediction.cpp
+  src/mpc/condensed.cpp
+  src/mpc/row_structure.cpp
   src/dual_active_set.cpp
-  src/hard_first.cpp
+  src/control/hard_first.cpp
   src/control/qp_strategy.cpp
   src/control/impedance_controller.cpp
   src/control/fallback.cpp
   src/control/coupled_qp.cpp
   src/control/split_qp.cpp
-  src/safe_cut.cpp
-  src/qp_solver.cpp
-  src/controller.cpp
-  src/energy_tank.cpp)
+  src/control/safe_cut.cpp
+  src/qp/qp_solver.cpp
+  src/control/controller.cpp
+  src/control/energy_tank.cpp)
 if(MPIC_WITH_QPOASES)
-  list(APPEND MPIC_SOURCES src/qpoases_backend.cpp)
+  list(APPEND MPIC_SOURCES src/qp/qpoases_backend.cpp)
 endif()
 
 add_library(mpic STATIC ${MPIC_SOURCES})

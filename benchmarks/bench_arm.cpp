@@ -8,7 +8,7 @@
 // paper's constraints (Δu box ±0.1, p_x ≥ −6 mm from the start, v_x, v_y ≤ 20 mm/s, a_y ≥ −0.4),
 // so the bounds are active most of the time. Prints median, p99 and max of ArmOutput::step_time
 // and of the dynamics terms alone (Pinocchio), in µs.
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>

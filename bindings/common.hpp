@@ -7,7 +7,7 @@
 #include <nanobind/ndarray.h>
 
 #include <mpic/mpic.hpp>
-#include <mpic/energy_tank.hpp>
+#include <mpic/control/energy_tank.hpp>
 
 #include <cstring>
 #include <string>

@@ -1,4 +1,4 @@
-// Python binding of the energy tank (include/mpic/energy_tank.hpp); part of mpic._core.
+// Python binding of the energy tank (include/mpic/control/energy_tank.hpp); part of mpic._core.
 #include <nanobind/nanobind.h>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/ndarray.h>
@@ -7,7 +7,7 @@
 #include <nanobind/stl/pair.h>
 
 #include <mpic/mpic.hpp>
-#include <mpic/energy_tank.hpp>
+#include <mpic/control/energy_tank.hpp>
 
 #include <string>
 

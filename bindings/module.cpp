@@ -8,7 +8,7 @@
 #include <nanobind/stl/pair.h>
 
 #include <mpic/mpic.hpp>
-#include <mpic/energy_tank.hpp>
+#include <mpic/control/energy_tank.hpp>
 #include <mpic/log_columns.hpp>
 
 #include <cstring>
@@ -260,7 +260,7 @@ NB_MODULE(_core, mod) {
       });
 
   // MpicSettings: the C++ struct itself, so that every default lives in C++ once
-  // (include/mpic/controller.hpp). MPIC(..., settings=..., field=value) starts from it.
+  // (include/mpic/control/controller.hpp). MPIC(..., settings=..., field=value) starts from it.
   {
     using S = mpic::MpicSettings;
     auto cls = nb::class_<S>(mod, "MpicSettings",

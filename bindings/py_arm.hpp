@@ -1,7 +1,7 @@
 // The Python-side arm controller (shared by the arm and simulation bindings).
 #pragma once
 
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 
 #include "common.hpp"
 

@@ -7,7 +7,7 @@
 #include <limits>
 #include <string>
 
-#include "dense_kernels.hpp"
+#include "qp/dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {

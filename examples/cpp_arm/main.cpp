@@ -8,7 +8,7 @@
 // impedance and Δu box, |v_x|, |v_y| ≤ 40 mm/s) on a 3 cm circle at 47 mm/s peak, and the
 // nullspace posture. The controller's model is the same file read by Pinocchio. No wrench is
 // measured here (free motion): ArmInput::wrench stays zero.
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 #include <mujoco/mujoco.h>
 
 #include <algorithm>

@@ -2,7 +2,7 @@
 // the Pinocchio workspace (ArmController::Kinematics) and small helpers of the step.
 #pragma once
 
-#include "mpic/arm_controller.hpp"
+#include "mpic/arm/arm_controller.hpp"
 
 #include "../validate.hpp"
 #include "arm_model_impl.hpp"

@@ -1,7 +1,7 @@
 // Private: the Pinocchio side of mpic::ArmModel (included by the arm sources only).
 #pragma once
 
-#include "mpic/arm_model.hpp"
+#include "mpic/arm/arm_model.hpp"
 
 #include <pinocchio/multibody.hpp>
 

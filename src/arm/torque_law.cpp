@@ -1,5 +1,5 @@
 // Eqs. 2–4 on given dynamics terms, and the torque output stage (see torque_law.hpp).
-#include "mpic/torque_law.hpp"
+#include "mpic/arm/torque_law.hpp"
 
 #include "../validate.hpp"
 #include "mpic/arm/small_cholesky.hpp"

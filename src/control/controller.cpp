@@ -1,4 +1,4 @@
-#include "mpic/controller.hpp"
+#include "mpic/control/controller.hpp"
 
 #include "mpic/dual_active_set.hpp"
 
@@ -10,7 +10,7 @@
 #include <mutex>
 #include <string>
 
-#include "dense_kernels.hpp"
+#include "qp/dense_kernels.hpp"
 #include "qp_strategy.hpp"
 #include "validate.hpp"
 

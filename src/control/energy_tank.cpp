@@ -1,10 +1,10 @@
-#include "mpic/energy_tank.hpp"
+#include "mpic/control/energy_tank.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
-#include "dense_kernels.hpp"
+#include "qp/dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {

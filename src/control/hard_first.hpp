@@ -1,8 +1,8 @@
 // mpic: the hard-first decorator of a soft QP (docs/theory.md, section 8.1). Internal header.
 #pragma once
 
-#include "mpic/qp_solver.hpp"
-#include "mpic/row_structure.hpp"
+#include "mpic/qp/qp_solver.hpp"
+#include "mpic/detail/row_structure.hpp"
 
 #include <memory>
 #include <vector>

@@ -1,5 +1,5 @@
 // mpic: the impedance controller (eq. 6, 8, 14).
-#include "mpic/controller.hpp"
+#include "mpic/control/controller.hpp"
 
 #include <string>
 

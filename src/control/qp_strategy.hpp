@@ -4,9 +4,9 @@
 // SplitQp the m per-axis QPs of a problem that separates (docs/theory.md 8.5), each a CoupledQp.
 #pragma once
 
-#include "mpic/condensed.hpp"
-#include "mpic/controller.hpp"
-#include "mpic/qp_solver.hpp"
+#include "mpic/mpc/condensed.hpp"
+#include "mpic/control/controller.hpp"
+#include "mpic/qp/qp_solver.hpp"
 #include "safe_cut.hpp"
 
 #include <memory>

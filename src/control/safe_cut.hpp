@@ -1,8 +1,8 @@
 // mpic: the command of a step whose QP the time budget cut (internal header; docs/theory.md 8.10).
 #pragma once
 
-#include "mpic/condensed.hpp"
-#include "mpic/controller.hpp"
+#include "mpic/mpc/condensed.hpp"
+#include "mpic/control/controller.hpp"
 #include "mpic/dual_active_set.hpp"
 
 #include <vector>

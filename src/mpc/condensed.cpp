@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "condensed_caches.hpp"
-#include "dense_kernels.hpp"
+#include "qp/dense_kernels.hpp"
 #include "validate.hpp"
 
 namespace mpic {

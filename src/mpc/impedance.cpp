@@ -1,4 +1,4 @@
-#include "mpic/impedance.hpp"
+#include "mpic/mpc/impedance.hpp"
 
 #include "validate.hpp"
 

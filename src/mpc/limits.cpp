@@ -1,4 +1,4 @@
-#include "mpic/limits.hpp"
+#include "mpic/mpc/limits.hpp"
 
 #include "validate.hpp"
 

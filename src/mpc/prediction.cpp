@@ -1,4 +1,4 @@
-#include "mpic/prediction.hpp"
+#include "mpic/mpc/prediction.hpp"
 
 #include "validate.hpp"
 

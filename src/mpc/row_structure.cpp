@@ -1,4 +1,4 @@
-#include "mpic/row_structure.hpp"
+#include "mpic/detail/row_structure.hpp"
 
 #include <utility>
 

@@ -1,11 +1,11 @@
-#include "mpic/qp_solver.hpp"
+#include "mpic/qp/qp_solver.hpp"
 
 #include <chrono>
 
-#include "mpic/clock.hpp"
+#include "mpic/qp/clock.hpp"
 
 #include "mpic/dual_active_set.hpp"
-#include "mpic/status.hpp"
+#include "mpic/control/status.hpp"
 #include "validate.hpp"
 #ifdef MPIC_WITH_QPOASES
 #include "qpoases_backend.hpp"

@@ -1,7 +1,7 @@
 // qpOASES 3.2 backend (the paper's solver). Internal header.
 #pragma once
 
-#include "mpic/qp_solver.hpp"
+#include "mpic/qp/qp_solver.hpp"
 
 #include <memory>
 

@@ -16,7 +16,7 @@
 // Allocation: the constructor; reset(), read_packet(), measure() and push_noise() allocate nothing.
 #pragma once
 
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 
 #include "mujoco_api.hpp"
 

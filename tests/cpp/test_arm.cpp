@@ -2,7 +2,7 @@
 // (a rigid-body plant integrated with Pinocchio's ABA) with adversarial inputs mixed in.
 #include <gtest/gtest.h>
 
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/parsers/mjcf.hpp>

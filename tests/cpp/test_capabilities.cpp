@@ -7,9 +7,9 @@
 #include <random>
 
 #include "common.hpp"
-#include "hard_first.hpp"
+#include "control/hard_first.hpp"
 #include "mpic/dual_active_set.hpp"
-#include "qp_strategy.hpp"
+#include "control/qp_strategy.hpp"
 
 namespace {
 

@@ -5,7 +5,7 @@
 #include <random>
 
 #include "common.hpp"
-#include "hard_first.hpp"
+#include "control/hard_first.hpp"
 #include "random_qp.hpp"
 
 using namespace mpic_test;

@@ -6,7 +6,7 @@
 // is dropped and counted; a malformed datagram is reported, not answered.
 #include <gtest/gtest.h>
 
-#include <mpic/arm_controller.hpp>
+#include <mpic/arm/arm_controller.hpp>
 #include <mpic/fri/codec.hpp>
 #include <mpic/fri/driver_tick.hpp>
 

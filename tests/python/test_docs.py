@@ -198,7 +198,7 @@ def _has_member(obj, name: str) -> bool:
 def test_api_documented_names_exist():
     sec = _api_sections()
     assert sec, "api.md has no `mpic...` sections"
-    headers = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "include" / "mpic").glob("*.hpp"))
+    headers = "\n".join(p.read_text(encoding="utf-8") for p in sorted((ROOT / "include" / "mpic").rglob("*.hpp")))
     missing = []
     for head, members in sec.items():
         if "::" in head:  # C++: the name and its members appear in the headers
@@ -250,8 +250,8 @@ def test_api_documents_every_public_binding_name():
 def test_api_documents_cpp_structs():
     """Every field of the C++ settings/input/output structs and of Limits is in api.md."""
     sec = _api_sections()
-    text = (ROOT / "include" / "mpic" / "controller.hpp").read_text() + \
-        (ROOT / "include" / "mpic" / "limits.hpp").read_text()
+    text = (ROOT / "include" / "mpic" / "control" / "controller.hpp").read_text() + \
+        (ROOT / "include" / "mpic" / "mpc" / "limits.hpp").read_text()
     missing = []
     for struct in ("MpicSettings", "MpicInput", "MpicOutput", "Limits"):
         body = re.search(rf"struct {struct} \{{(.*?)\n\}};", text, re.S).group(1)

@@ -24,11 +24,11 @@
 #include "mpic/arm/joint_limits.hpp"
 #include "mpic/arm/observer.hpp"
 #include "mpic/arm/small_cholesky.hpp"
-#include "mpic/arm_model.hpp"
-#include "mpic/controller.hpp"
-#include "mpic/impedance.hpp"
-#include "mpic/status.hpp"
-#include "mpic/torque_law.hpp"
+#include "mpic/arm/arm_model.hpp"
+#include "mpic/control/controller.hpp"
+#include "mpic/mpc/impedance.hpp"
+#include "mpic/control/status.hpp"
+#include "mpic/arm/torque_law.hpp"
 
 #include <array>
 #include <cstdint>

@@ -1,12 +1,12 @@
 // mpic: the impedance controller (eq. 6, 14) and the model predictive impedance controller (eq. 15–25).
 #pragma once
 
-#include "mpic/clock.hpp"
-#include "mpic/condensed.hpp"
-#include "mpic/impedance.hpp"
-#include "mpic/limits.hpp"
-#include "mpic/qp_solver.hpp"
-#include "mpic/status.hpp"
+#include "mpic/qp/clock.hpp"
+#include "mpic/mpc/condensed.hpp"
+#include "mpic/mpc/impedance.hpp"
+#include "mpic/mpc/limits.hpp"
+#include "mpic/qp/qp_solver.hpp"
+#include "mpic/control/status.hpp"
 
 #include <array>
 #include <cstdint>
@@ -17,7 +17,7 @@
 namespace mpic {
 
 namespace detail {
-class QpStrategy;  // how the QP of a valid step is solved (src/qp_strategy.hpp)
+class QpStrategy;  // how the QP of a valid step is solved (src/control/qp_strategy.hpp)
 class ClampedIc;   // the clamped IC fallback
 }  // namespace detail
 
@@ -239,7 +239,7 @@ class MPIC {
   Impedance imp_;
   MpicSettings settings_;
   CondensedProblem problem_;  // the full problem (eq. 15–25)
-  // the QP of a valid step on problem_: coupled or split per axis (src/qp_strategy.hpp)
+  // the QP of a valid step on problem_: coupled or split per axis (src/control/qp_strategy.hpp)
   std::unique_ptr<detail::QpStrategy> strategy_;
   std::unique_ptr<detail::ClampedIc> ic_;  // the fallback's data
   // the checked input: the state (force jumps rejected) and the last valid data

@@ -25,7 +25,7 @@
 
 #include <Eigen/Dense>
 
-#include "mpic/impedance.hpp"
+#include "mpic/mpc/impedance.hpp"
 
 namespace mpic {
 

@@ -15,7 +15,7 @@
 // multiplier 2); never repeated or backwards (a reordered datagram gets the last time + dt).
 #pragma once
 
-#include "mpic/arm_controller.hpp"
+#include "mpic/arm/arm_controller.hpp"
 #include "mpic/fri/client.hpp"
 #include "mpic/fri/link.hpp"
 #include "mpic/log_columns.hpp"

@@ -1,10 +1,10 @@
 // mpic: the condensed MPIC problem (paper eq. 15–25), built once at setup.
 #pragma once
 
-#include "mpic/impedance.hpp"
-#include "mpic/limits.hpp"
-#include "mpic/prediction.hpp"
-#include "mpic/qp_solver.hpp"
+#include "mpic/mpc/impedance.hpp"
+#include "mpic/mpc/limits.hpp"
+#include "mpic/mpc/prediction.hpp"
+#include "mpic/qp/qp_solver.hpp"
 
 #include <memory>
 #include <vector>
@@ -196,7 +196,7 @@ class CondensedProblem {
   std::vector<double> row_lo_s_, row_hi_s_, row_sc_;  // scale·lo (−inf if none), scale·hi (+inf), scale
   RowStructure structure_;            // G z by recursion (row_structure.hpp)
   double soft_linear_, soft_quadratic_;
-  // the speed caches of the rollout and the bounds, and workspace (src/condensed_caches.hpp)
+  // the speed caches of the rollout and the bounds, and workspace (src/mpc/condensed_caches.hpp)
   std::unique_ptr<detail::CondensedCaches> cache_;
   bool w_upper_ = false;  // Γᵀ R̄ is upper triangular (diagonal R)
 };

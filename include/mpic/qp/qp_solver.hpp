@@ -15,8 +15,8 @@
 #include <memory>
 #include <string>
 
-#include "mpic/clock.hpp"
-#include "mpic/row_structure.hpp"
+#include "mpic/qp/clock.hpp"
+#include "mpic/detail/row_structure.hpp"
 
 namespace mpic {
 

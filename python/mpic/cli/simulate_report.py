@@ -108,7 +108,7 @@ def print_bound_report(runs: dict) -> None:
         print(f"  {n:<{w}s}  " + " | ".join(f"{c:<44s}" for c in cells).rstrip())
 
 
-#: what the controller did in the steps of each status (include/mpic/status.hpp)
+#: what the controller did in the steps of each status (include/mpic/control/status.hpp)
 _STATUS_MEANING = {
     "infeasible": "the hard bounds could not all hold",
     "iteration_limit": "the solver hit its iteration cap: the clamped IC command",
