@@ -82,6 +82,10 @@ set(MPIC_SOURCES
 if(MPIC_WITH_QPOASES)
   list(APPEND MPIC_SOURCES src/qp/qpoases_backend.cpp)
 endif()
+# the condensed problem by concept, and one file per constraint family (src/mpc/rows/*.cpp)
+file(GLOB MPIC_ROW_FAMILY_SOURCES RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS src/mpc/rows/*.cpp)
+list(APPEND MPIC_SOURCES src/mpc/condensed_rows.cpp src/mpc/condensed_bounds.cpp src/mpc/condensed_rollout.cpp
+     ${MPIC_ROW_FAMILY_SOURCES})
 
 add_library(mpic STATIC ${MPIC_SOURCES})
 add_library(mpic::mpic ALIAS mpic)

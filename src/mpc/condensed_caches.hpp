@@ -38,6 +38,7 @@ struct HeldRows {
 };
 
 struct CondensedCaches {
+  std::vector<int> row_family;  // per row: its family (index into kRowFamilies, rows/families.cpp)
   RolloutCache rollout;
   OffsetCache offsets;
   HeldRows held;
