@@ -11,6 +11,7 @@
 #include <string>
 
 #include "qp/dense_kernels.hpp"
+#include "mpc/rows/row_family.hpp"
 #include "qp_strategy.hpp"
 #include "validate.hpp"
 
@@ -207,26 +208,7 @@ void MPIC::set_impedance(const Impedance& imp) {
 
 // Why lim cannot be set in place on this controller ("" when it can).
 static std::string limits_change_reason(const Limits& now, const Limits& lim) {
-  if (lim.soft_position != now.soft_position) return "soft_position changes";
-  if (lim.soft_velocity != now.soft_velocity) return "soft_velocity changes";
-  const Eigen::VectorXd* a[8] = {&now.position_min, &now.position_max, &now.velocity_min, &now.velocity_max,
-                                 &now.acceleration_min, &now.acceleration_max, &now.delta_u_min, &now.delta_u_max};
-  const Eigen::VectorXd* b[8] = {&lim.position_min, &lim.position_max, &lim.velocity_min, &lim.velocity_max,
-                                 &lim.acceleration_min, &lim.acceleration_max, &lim.delta_u_min, &lim.delta_u_max};
-  const char* names[8] = {"position_min", "position_max", "velocity_min", "velocity_max",
-                          "acceleration_min", "acceleration_max", "delta_u_min", "delta_u_max"};
-  for (int f = 0; f < 8; ++f)
-    for (Eigen::Index i = 0; i < a[f]->size(); ++i)
-      if (std::isfinite((*a[f])[i]) != std::isfinite((*b[f])[i]))
-        return std::string(names[f]) + "[" + std::to_string(i) + "] turns " +
-               (std::isfinite((*b[f])[i]) ? "finite" : "infinite") + " (a row is added or removed)";
-  if (lim.velocity_directions.rows() != now.velocity_directions.rows() ||
-      (lim.velocity_directions.rows() > 0 && lim.velocity_directions != now.velocity_directions))
-    return "velocity_directions change (the rows of G)";
-  for (Eigen::Index j = 0; j < lim.velocity_direction_max.size(); ++j)
-    if (std::isfinite(lim.velocity_direction_max[j]) != std::isfinite(now.velocity_direction_max[j]))
-      return "velocity_direction_max[" + std::to_string(j) + "] turns finite or infinite";
-  return "";
+  return detail::limits_change_reason(now, lim);  // asks every constraint family (src/mpc/rows/)
 }
 
 void MPIC::set_limits(const Limits& lim) {
