@@ -1,6 +1,6 @@
 """The package's layers import downward only (the import-linter contracts in pyproject.toml), and
-the contracts can fail: a copy of the package with one upward import, one cycle or one MuJoCo
-import in the Franka driver breaks them."""
+the contracts can fail: a copy of the package with one upward import, one cycle, one MuJoCo
+import in the Franka driver or one import across the C++-mirroring areas breaks them."""
 from __future__ import annotations
 
 import shutil
@@ -41,7 +41,7 @@ def _copy(tmp_path: Path) -> Path:
 def test_the_package_keeps_its_layer_contracts(tmp_path):
     r = _lint(_copy(tmp_path), tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "5 kept, 0 broken" in r.stdout
+    assert "8 kept, 0 broken" in r.stdout
 
 
 @pytest.mark.parametrize("module, line, contract", [
@@ -59,6 +59,10 @@ def test_the_package_keeps_its_layer_contracts(tmp_path):
     ("model/robot_model.py", "import mpic.sim.arm", "the controller model runs without MuJoCo"),
     # the numpy-only core and matplotlib
     ("controllers.py", "import matplotlib", "the core needs numpy only"),
+    # the C++ areas: the control core and the log, the simulation and a driver, the arm model and a driver
+    ("safety.py", "import mpic.logs.log", "C++ areas: the control core"),
+    ("sim/scene.py", "import mpic.drivers.franka", "C++ areas: the simulation and the drivers"),
+    ("model/robot_model.py", "import mpic.drivers.base", "C++ areas: the arm model"),
 ])
 def test_a_forbidden_import_breaks_a_contract(tmp_path, module, line, contract):
     src = _copy(tmp_path)
