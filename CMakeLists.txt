@@ -63,25 +63,29 @@ set(MPIC_SIM_BUILT ${MPIC_SIM} CACHE INTERNAL "the simulation tick is built (scr
 set(MPIC_SIM_SOURCES src/sim/mujoco_api.cpp src/sim/coulomb_friction.cpp src/sim/sim_sensors.cpp src/sim/sim_loop.cpp)
 
 set(MPIC_SOURCES
-  src/impedance.cpp
-  src/limits.cpp
-  src/prediction.cpp
-  src/condensed.cpp
-  src/row_structure.cpp
+  src/mpc/impedance.cpp
+  src/mpc/limits.cpp
+  src/mpc/prediction.cpp
+  src/mpc/condensed.cpp
+  src/mpc/row_structure.cpp
   src/qp/dual_active_set.cpp
-  src/hard_first.cpp
+  src/control/hard_first.cpp
   src/control/qp_strategy.cpp
   src/control/impedance_controller.cpp
   src/control/fallback.cpp
   src/control/coupled_qp.cpp
   src/control/split_qp.cpp
-  src/safe_cut.cpp
-  src/qp_solver.cpp
-  src/controller.cpp
-  src/energy_tank.cpp)
+  src/control/safe_cut.cpp
+  src/qp/qp_solver.cpp
+  src/control/controller.cpp
+  src/control/energy_tank.cpp)
 if(MPIC_WITH_QPOASES)
-  list(APPEND MPIC_SOURCES src/qpoases_backend.cpp)
+  list(APPEND MPIC_SOURCES src/qp/qpoases_backend.cpp)
 endif()
+# the condensed problem by concept, and one file per constraint family (src/mpc/rows/*.cpp)
+file(GLOB MPIC_ROW_FAMILY_SOURCES RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS src/mpc/rows/*.cpp)
+list(APPEND MPIC_SOURCES src/mpc/condensed_rows.cpp src/mpc/condensed_bounds.cpp src/mpc/condensed_rollout.cpp
+     ${MPIC_ROW_FAMILY_SOURCES})
 
 add_library(mpic STATIC ${MPIC_SOURCES})
 add_library(mpic::mpic ALIAS mpic)

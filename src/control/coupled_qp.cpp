@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "hard_first.hpp"
-#include "mpic/dual_active_set.hpp"
+#include "mpic/qp/dual_active_set.hpp"
 #include "validate.hpp"
 
 namespace mpic {

@@ -7,8 +7,8 @@
 #include <limits>
 #include <vector>
 
-#include "mpic/qp_solver.hpp"
-#include "mpic/row_structure.hpp"
+#include "mpic/qp/qp_solver.hpp"
+#include "mpic/detail/row_structure.hpp"
 
 namespace mpic::detail {
 

@@ -27,7 +27,7 @@
 #include <memory>
 #include <string>
 
-#include "dense_kernels.hpp"
+#include "qp/dense_kernels.hpp"
 #include "qp/dual_active_set_iterations.hpp"
 #include "qp/factorization_null_space.hpp"
 #include "qp/factorization_range_space.hpp"

@@ -4,7 +4,7 @@
 #include <limits>
 #include <memory>
 
-#include "mpic/qp_solver.hpp"
+#include "mpic/qp/qp_solver.hpp"
 
 namespace mpic {
 
