@@ -231,7 +231,12 @@ endif()
 # KUKA FRI (src/fri): the wire codec and client session; no dependency beyond the C++ library.
 # Bound as mpic._core.fri (bindings/fri.cpp).
 # ---------------------------------------------------------------------------
-set(MPIC_FRI_SOURCES src/fri/codec.cpp src/fri/client.cpp src/fri/link.cpp)
+# the codec, one step a file: wire primitives (wire.hpp), shared sub-messages, each message's
+# encoder and decoder, the 2.7 frame, version detection
+set(MPIC_FRI_SOURCES src/fri/encode_parts.cpp src/fri/decode_parts.cpp src/fri/encode_command.cpp
+  src/fri/encode_monitoring.cpp src/fri/decode_command.cpp src/fri/decode_monitoring.cpp
+  src/fri/frame.cpp src/fri/detect_version.cpp src/fri/codec_error.cpp
+  src/fri/client.cpp src/fri/link.cpp)
 add_library(mpic_fri STATIC ${MPIC_FRI_SOURCES})
 target_include_directories(mpic_fri PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
