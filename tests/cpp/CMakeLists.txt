@@ -25,10 +25,13 @@ gtest_discover_tests(mpic_tests)
 # The arm controller (mpic::arm, with Pinocchio): its own executable, linked against the library.
 if(MPIC_WITH_ARM)
   # with the iiwa driver's per-tick path (src/fri/driver_tick.cpp, compiled into the module)
-  add_executable(mpic_arm_tests test_arm.cpp test_fri_tick.cpp "${PROJECT_SOURCE_DIR}/src/fri/driver_tick.cpp")
+  add_executable(mpic_arm_tests test_arm.cpp test_torque_law.cpp test_fri_tick.cpp "${PROJECT_SOURCE_DIR}/src/fri/driver_tick.cpp")
   target_include_directories(mpic_arm_tests PRIVATE "${PROJECT_SOURCE_DIR}/include")
   target_compile_definitions(mpic_arm_tests PRIVATE
-    MPIC_TEST_IIWA_XML="${PROJECT_SOURCE_DIR}/python/mpic/assets/iiwa14.xml")
+    MPIC_TEST_IIWA_XML="${PROJECT_SOURCE_DIR}/python/mpic/assets/iiwa14.xml"
+    # the shared reference robot models, beside the checkout (as tests/python/conftest.py finds
+    # them; MPIC_SHARED_DIR overrides it at run time)
+    MPIC_TEST_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
   target_compile_options(mpic_arm_tests PRIVATE -UNDEBUG)
   target_link_libraries(mpic_arm_tests PRIVATE mpic_arm mpic_fri pinocchio::pinocchio GTest::gtest GTest::gtest_main)
   set_target_properties(mpic_arm_tests PROPERTIES BUILD_RPATH "${MPIC_PINOCCHIO_LIBDIR};${qpOASES_LIBRARY_DIR}")
