@@ -246,7 +246,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(mpic_fri PRIVATE -Wall -Wextra -Wpedantic)
 endif()
 if(MPIC_BUILD_PYTHON)
-  target_sources(_core PRIVATE bindings/fri.cpp)
+  target_sources(_core PRIVATE bindings/fri.cpp bindings/fri_messages.cpp bindings/fri_codec.cpp
+    bindings/fri_client.cpp bindings/fri_link.cpp bindings/fri_tick.cpp)
   target_link_libraries(_core PRIVATE mpic_fri)
   if(MPIC_WITH_ARM)  # the driver's per-tick path: link, client and arm controller in one call
     target_sources(_core PRIVATE src/fri/driver_tick.cpp)
