@@ -3,6 +3,12 @@
 
 namespace mpic_py {
 
+// A read-only property that is the client's accessor of the same name: a value, or a view of its
+// 7 joint values that keeps the FriClient alive.
+#define MPIC_CLIENT_RO(name) .def_prop_ro(#name, [](const PyClient& s) { return s.c.name(); })
+#define MPIC_CLIENT_ARR7(name) \
+  .def_prop_ro(#name, [](nb::handle self) { return arr7(nb::cast<PyClient&>(self).c.name(), self); })
+
 void bind_fri_client(nb::module_& m) {
   nb::class_<PyClient>(m, "FriClient",
                        "The client session: receive(datagram) -> 'ok' or the error; answer(tau, q) -> the "
@@ -48,29 +54,29 @@ void bind_fri_client(nb::module_& m) {
              return nb::bytes(reinterpret_cast<const char*>(s.buf), n);
            },
            "tau"_a.none() = nb::none(), "q"_a.none() = nb::none())
-      .def_prop_ro("answer_due", [](const PyClient& s) { return s.c.answer_due(); })
-      .def_prop_ro("session_state", [](const PyClient& s) { return s.c.session_state(); })
-      .def_prop_ro("previous_state", [](const PyClient& s) { return s.c.previous_state(); })
-      .def_prop_ro("state_changed", [](const PyClient& s) { return s.c.state_changed(); })
-      .def_prop_ro("quality", [](const PyClient& s) { return s.c.quality(); })
+      MPIC_CLIENT_RO(answer_due)
+      MPIC_CLIENT_RO(session_state)
+      MPIC_CLIENT_RO(previous_state)
+      MPIC_CLIENT_RO(state_changed)
+      MPIC_CLIENT_RO(quality)
       .def_prop_ro("version", [](const PyClient& s) -> nb::object {
         if (!s.c.version_known()) return nb::none();
         return nb::str(version_name(s.c.version()));
       })
-      .def_prop_ro("version_sure", [](const PyClient& s) { return s.c.version_sure(); })
-      .def_prop_ro("sequence_counter", [](const PyClient& s) { return s.c.sequence_counter(); })
-      .def_prop_ro("robot_sequence_counter", [](const PyClient& s) { return s.c.robot_sequence_counter(); })
-      .def_prop_ro("sample_time", [](const PyClient& s) { return s.c.sample_time(); })
-      .def_prop_ro("receive_multiplier", [](const PyClient& s) { return s.c.receive_multiplier(); })
-      .def_prop_ro("torque_mode", [](const PyClient& s) { return s.c.torque_mode(); })
+      MPIC_CLIENT_RO(version_sure)
+      MPIC_CLIENT_RO(sequence_counter)
+      MPIC_CLIENT_RO(robot_sequence_counter)
+      MPIC_CLIENT_RO(sample_time)
+      MPIC_CLIENT_RO(receive_multiplier)
+      MPIC_CLIENT_RO(torque_mode)
       .def_prop_ro("last_error", [](const PyClient& s) { return fri::to_string(s.c.last_error()); })
-      .def_prop_ro("has_measured_position", [](const PyClient& s) { return s.c.has_measured_position(); })
-      .def_prop_ro("has_external_torque", [](const PyClient& s) { return s.c.has_external_torque(); })
+      MPIC_CLIENT_RO(has_measured_position)
+      MPIC_CLIENT_RO(has_external_torque)
       .def_prop_ro("measured_position", [](nb::handle self) { return arr7(nb::cast<PyClient&>(self).c.measured_position(), self); },
                    "7 measured joint angles [rad] (a read-only view, updated in place)")
-      .def_prop_ro("ipo_position", [](nb::handle self) { return arr7(nb::cast<PyClient&>(self).c.ipo_position(), self); })
-      .def_prop_ro("external_torque", [](nb::handle self) { return arr7(nb::cast<PyClient&>(self).c.external_torque(), self); })
-      .def_prop_ro("measured_torque", [](nb::handle self) { return arr7(nb::cast<PyClient&>(self).c.measured_torque(), self); })
+      MPIC_CLIENT_ARR7(ipo_position)
+      MPIC_CLIENT_ARR7(external_torque)
+      MPIC_CLIENT_ARR7(measured_torque)
       .def_prop_ro("message", [](const PyClient& s) { return monitoring_dict(s.c.message(), s.c.version()); },
                    "the last accepted monitoring message as a dict (allocates: not for the loop)")
       .def_prop_ro("counters", [](const PyClient& s) {
@@ -93,5 +99,8 @@ void bind_fri_client(nb::module_& m) {
         return d;
       });
 }
+
+#undef MPIC_CLIENT_RO
+#undef MPIC_CLIENT_ARR7
 
 }  // namespace mpic_py
