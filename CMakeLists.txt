@@ -170,7 +170,8 @@ if(MPIC_BUILD_PYTHON)
   find_package(nanobind CONFIG REQUIRED)
   set(MPIC_BINDING_SOURCES bindings/module.cpp bindings/energy_tank.cpp bindings/problem.cpp)
   if(MPIC_WITH_ARM)
-    list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp)
+    list(APPEND MPIC_BINDING_SOURCES bindings/arm.cpp bindings/arm_model.cpp bindings/arm_settings.cpp
+      bindings/arm_output.cpp bindings/arm_convert.cpp)
   endif()
   if(MPIC_SIM)
     list(APPEND MPIC_BINDING_SOURCES bindings/sim.cpp ${MPIC_SIM_SOURCES})
@@ -235,7 +236,12 @@ endif()
 # KUKA FRI (src/fri): the wire codec and client session; no dependency beyond the C++ library.
 # Bound as mpic._core.fri (bindings/fri.cpp).
 # ---------------------------------------------------------------------------
-set(MPIC_FRI_SOURCES src/fri/codec.cpp src/fri/client.cpp src/fri/link.cpp)
+# the codec, one step a file: wire primitives (wire.hpp), shared sub-messages, each message's
+# encoder and decoder, the 2.7 frame, version detection
+set(MPIC_FRI_SOURCES src/fri/encode_parts.cpp src/fri/decode_parts.cpp src/fri/encode_command.cpp
+  src/fri/encode_monitoring.cpp src/fri/decode_command.cpp src/fri/decode_monitoring.cpp
+  src/fri/frame.cpp src/fri/detect_version.cpp src/fri/codec_error.cpp
+  src/fri/client.cpp src/fri/link.cpp)
 add_library(mpic_fri STATIC ${MPIC_FRI_SOURCES})
 target_include_directories(mpic_fri PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -244,7 +250,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(mpic_fri PRIVATE -Wall -Wextra -Wpedantic)
 endif()
 if(MPIC_BUILD_PYTHON)
-  target_sources(_core PRIVATE bindings/fri.cpp)
+  target_sources(_core PRIVATE bindings/fri.cpp bindings/fri_messages.cpp bindings/fri_codec.cpp
+    bindings/fri_client.cpp bindings/fri_link.cpp bindings/fri_tick.cpp)
   target_link_libraries(_core PRIVATE mpic_fri)
   if(MPIC_WITH_ARM)  # the driver's per-tick path: link, client and arm controller in one call
     target_sources(_core PRIVATE src/fri/driver_tick.cpp)
