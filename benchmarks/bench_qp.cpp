@@ -123,6 +123,8 @@ struct LoopResult {
   std::vector<double> times;  // [µs], all runs
   std::vector<double> cpu;    // [µs] thread CPU time of each update, all runs
   int over = 0;               // updates past the budget + 20 µs (wall time)
+  int over_stall = 0;         // of those, the ones whose thread CPU time is within the budget + 20 µs
+                              // (the machine's interruption, not the code's cost)
   std::vector<double> run_max;  // each run's worst update [µs]
   int cut_min = 1 << 30, cut_max = 0, shifted = 0, safe = 0, relaxed = 0, fallback = 0;
   double peak_min = 1e300, peak_max = 0.0;
@@ -168,7 +170,10 @@ LoopResult budget_loop(const Scenario& sc, bool coupled, const mpic::MpicSetting
         res.least[k] = std::min(res.least[k], res.cpu.back());
       const double us = out.solve_time * 1e6;
       res.times.push_back(us);
-      if (std::isfinite(s.max_solve_time) && us > s.max_solve_time * 1e6 + 20.0) ++res.over;
+      if (std::isfinite(s.max_solve_time) && us > s.max_solve_time * 1e6 + 20.0) {
+        ++res.over;
+        if (res.cpu.back() <= s.max_solve_time * 1e6 + 20.0) ++res.over_stall;
+      }
       worst = std::max(worst, us);
       if (out.status == mpic::Status::kTimeLimit) {
         ++cut;
@@ -207,11 +212,11 @@ void print_loop(const char* impedance_name, const char* backend, double budget_u
               "\"peak_min\": %.4f, \"peak_max\": %.4f, \"median_us\": %.2f, \"p99_us\": %.2f, \"max_us\": %.2f, "
               "\"best_run_max_us\": %.2f, \"cpu_median_us\": %.2f, \"cpu_p99_us\": %.2f, \"cpu_p999_us\": %.2f, "
               "\"cpu_max_us\": %.2f, \"least_p999_us\": %.2f, \"least_max_us\": %.2f, \"over_budget_20us\": %d, "
-              "\"runs\": %d, \"steps\": %d}}\n",
+              "\"over_budget_20us_cpu_within\": %d, \"runs\": %d, \"steps\": %d}}\n",
               impedance_name, backend, budget_us, r.cut_min, r.cut_max, r.shifted, r.safe, r.relaxed, r.fallback,
               r.peak_min, r.peak_max, st.median, st.p99, st.max, best_worst, sc.median, sc.p99, cpu_p999, sc.max,
               least_p999, least.back(),
-              r.over, static_cast<int>(r.run_max.size()),
+              r.over, r.over_stall, static_cast<int>(r.run_max.size()),
               static_cast<int>(r.times.size() / std::max<size_t>(1, r.run_max.size())));
   std::fflush(stdout);
 }

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <atomic>
+#include <cstdint>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -15,6 +16,14 @@
 #include "validate.hpp"
 
 namespace mpic {
+
+namespace {
+// the largest share of max_solve_time kept back for the cut path (the solve keeps the rest)
+// (with the setup's measure of the cut path; 0.5 without it)
+constexpr double kCutReserveCap = 0.8;
+// the peak hold's ceiling in units of that measure
+constexpr double kCutHold = 2.0;
+}  // namespace
 
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -124,6 +133,75 @@ MPIC::MPIC(const Impedance& imp, const Limits& limits, const MpicSettings& setti
   df_.setZero(m);
   fed_ = make_input();
   exchange_.p = std::make_unique<Exchange>(imp, limits, settings, m);
+  if (std::isfinite(settings_.max_solve_time) && problem_.has_constraints()) calibrate_cut(problem_.limits());
+}
+
+// The cut path's cost on this problem, measured at setup (docs/theory.md 8.10): the strategy's
+// solve with a deadline already past (the solver stops at its first clock read; no plan to
+// shift, so the first-stage safety QP runs) on the zero state and on seeded random states
+// around the limits (speeds up to 1.5 times their bounds, positions past theirs, pushes,
+// u₋₁ anywhere in the acceleration bounds), which drive the safety QP through its phases and
+// iterations. Each state's least time of a few runs (a run the machine interrupts counts
+// less), the largest over the states, with a margin of 25 % + 2 µs: the reserve's floor, on
+// the default clock (set_clock with another clock starts its reserve at zero). The strategy
+// is reset afterwards.
+void MPIC::calibrate_cut(const Limits& lim) {
+  const int m = problem_.m(), H = problem_.horizon();
+  MpicInput in = make_input();
+  MpicOutput out = make_output();
+  VectorXd x0 = VectorXd::Zero(3 * m);
+  SteadyClock& clock = SteadyClock::instance();
+  Deadline d;
+  d.clock = &clock;
+  d.at = -std::numeric_limits<double>::infinity();
+  d.check_every = 1;
+  strategy_->set_deadline(d);
+  std::uint64_t seed = 0x9E3779B97F4A7C15ull;
+  auto uniform = [&seed](double lo, double hi) {  // a splitmix64 draw in [lo, hi]
+    seed += 0x9E3779B97F4A7C15ull;
+    std::uint64_t z = seed;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return lo + (hi - lo) * (static_cast<double>(z >> 11) * (1.0 / 9007199254740992.0));
+  };
+  auto around = [&](double lo, double hi, double spread, double fallback) {
+    if (std::isfinite(lo) && std::isfinite(hi)) {
+      const double c = 0.5 * (lo + hi), h = 0.5 * (hi - lo) * spread;
+      return uniform(c - h, c + h);
+    }
+    return uniform(-fallback, fallback);
+  };
+  constexpr int kStates = 24, kRuns = 3;
+  double worst = 0.0;
+  for (int k = 0; k < kStates; ++k) {
+    if (k > 0) {
+      auto at = [](const VectorXd& v, int i) {  // (a bound vector of another size: none)
+        return i < v.size() ? v[i] : std::numeric_limits<double>::quiet_NaN();
+      };
+      for (int i = 0; i < m; ++i) {
+        x0[i] = around(at(lim.velocity_min, i), at(lim.velocity_max, i), 1.5, 1.0);
+        x0[m + i] = around(at(lim.position_min, i), at(lim.position_max, i), 1.2, 1.0);
+        x0[2 * m + i] = uniform(-50.0, 50.0);
+        in.u_prev[i] = around(at(lim.acceleration_min, i), at(lim.acceleration_max, i), 1.0, 10.0);
+      }
+      for (int j = 0; j < H; ++j)
+        for (int i = 0; i < 3 * m; ++i) in.x_ref(j, i) = i < m ? 0.5 * x0[i] : (i < 2 * m ? x0[i] : 0.0);
+    }
+    in.x0 = x0;
+    double least = std::numeric_limits<double>::infinity();
+    for (int r = 0; r < kRuns; ++r) {
+      detail::StepReport rep;
+      strategy_->solve(problem_, x0, in, out, rep);
+      const double t1 = clock.now();
+      if (std::isfinite(rep.cut_at)) least = std::min(least, t1 - rep.cut_at);
+    }
+    if (std::isfinite(least)) worst = std::max(worst, least);
+  }
+  strategy_->reset();
+  strategy_->set_deadline(Deadline{});
+  cut_floor_ = worst > 0.0 ? 1.25 * worst + 2e-6 : 0.0;  // (0: no cut measured, e.g. a backend without cut_read)
+  cut_reserve_ = std::min(kCutReserveCap * settings_.max_solve_time, cut_floor_);
 }
 
 bool MPIC::decoupled() const { return strategy_->split() != nullptr; }
@@ -158,6 +236,9 @@ void MPIC::reset(const VectorXd& u_prev) {
 
 void MPIC::set_clock(Clock* clock) {
   clock_ = clock ? clock : &SteadyClock::instance();
+  // the setup's measure of the cut path is in the default clock's seconds
+  const double floor = clock_ == &SteadyClock::instance() ? cut_floor_ : 0.0;
+  cut_reserve_ = std::min(kCutReserveCap * settings_.max_solve_time, floor);
   if (exchange_) exchange_->clock.store(clock, std::memory_order_release);
 }
 
@@ -304,7 +385,7 @@ void MPIC::swap_in(MPIC& n) noexcept {
   n.fs_ = fs_;
   n.counts_ = counts_;
   n.clock_ = clock_;
-  n.cut_reserve_ = cut_reserve_;
+  n.cut_reserve_ = std::max(cut_reserve_, std::min(kCutReserveCap * n.settings_.max_solve_time, n.cut_floor_));
   // the warm starts and plans, where the sizes match
   n.strategy_->take_run_state(*strategy_);
   // swap by moves (pointer swaps); the move assignments leave both request channels alone
@@ -564,15 +645,20 @@ Status MPIC::update(const MpicInput& in, MpicOutput& out) noexcept {
   out.solve_time = clock_->now() - t0;
   if (st == Status::kTimeLimit) {
     // The slice of the budget kept back for the cut path (the shifted plan's check, the safety
-    // QP, the output; docs/theory.md 8.10), at most half the budget: a peak hold of the cut
-    // path's measured time (from the clock read that cut the solve to the end of update(); no
-    // extra read) that decays slowly (a half-life of some 700 cut steps), and a cut step that
-    // still ends past the budget adds its excess.
+    // QP, the output; docs/theory.md 8.10), at most kCutReserveCap of the budget: a peak hold
+    // of the cut path's measured time (from the clock read that cut the solve to the end of
+    // update(); no extra read) that decays (a half-life of some 140 cut steps) to the cost
+    // measured at setup (calibrate_cut()), and a cut step that still ends past the budget adds
+    // its excess.
     const double over = out.solve_time - settings_.max_solve_time;
     const double cut_time = std::isfinite(rep.cut_at) ? std::max(0.0, t0 + out.solve_time - rep.cut_at) : 0.0;
-    double r = std::max(cut_reserve_ * 0.999, cut_time);
+    const double floor = clock_ == &SteadyClock::instance() ? cut_floor_ : 0.0;
+    double r = std::max(cut_reserve_ * 0.995, cut_time);
     if (over > 0.0) r = std::max(r, cut_reserve_ + over);
-    cut_reserve_ = std::min(0.5 * settings_.max_solve_time, r);
+    // with the setup's measure, a cut path dearer than kCutHold times it is the machine's
+    // interruption (which no reserve can cover), not the code's cost: held up to there only
+    if (floor > 0.0) r = std::min(std::max(r, floor), kCutHold * floor);
+    cut_reserve_ = std::min((floor > 0.0 ? kCutReserveCap : 0.5) * settings_.max_solve_time, r);
   }
   return st;
 }

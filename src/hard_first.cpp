@@ -167,6 +167,7 @@ bool HardFirstSolver::sized(const VectorXd& point, const VectorXd& lb, const Vec
 
 QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, const VectorXd& hlbA,
                                      const VectorXd& hubA, VectorXd& z, VectorXd& y, bool& held_ok) {
+  last_soft_ = false;
   hq_ = (q ? *q : *z_unc).head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
   const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
                         : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
@@ -184,6 +185,7 @@ QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, c
 QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, const VectorXd& lb,
                                      const VectorXd& ub, const VectorXd& lbA, const VectorXd& ubA, VectorXd& z,
                                      VectorXd& y, int held_iterations) {
+  last_soft_ = true;
   const VectorXd* qs = q;
   const VectorXd* zs = z_unc;
   if (any_speed_) {

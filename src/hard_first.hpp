@@ -59,6 +59,8 @@ class HardFirstSolver final : public QpSolver {
   /// The soft solver's phase (the held QP's solver keeps its own).
   void set_cold_start_phase(int solves) override { soft_->set_cold_start_phase(solves); }
   void set_row_structure(const RowStructure& s) override { soft_->set_row_structure(s); }
+  /// The clock read that cut the last solve: the held QP's or the soft QP's, whichever ran last.
+  double cut_read() const noexcept override { return last_soft_ ? soft_->cut_read() : hard_->cut_read(); }
 
  private:
   // the held QP's bounds from the soft QP's (no allocation)
@@ -108,6 +110,7 @@ class HardFirstSolver final : public QpSolver {
   Eigen::MatrixXd Ph_;                                    // P's Δu block (update_hessian)
   Eigen::VectorXd hq_, hlb_, hub_, hlbA_, hubA_, hz_, hy_;  // the held QP's data and solution
   Eigen::VectorXd acc_;  // Σ |y_r| s_r per slack
+  bool last_soft_ = false;  // the last solve ended in the soft QP (cut_read())
   bool soft_last_ = false;  // the last soft solution relaxed a bound: solve the soft QP directly
   bool same_rows_ = false;  // no bound pair merged: the held rows are the soft rows
 };

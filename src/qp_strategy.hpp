@@ -149,6 +149,14 @@ class CoupledQp final : public QpStrategy {
   std::unique_ptr<QpSolver> relaxed_solver_;
   CondensedWorkspace relaxed_ws_;
   Eigen::VectorXd rlb_, rub_, rlbA_, rubA_, rz_, rzu_;
+  // the relaxed QP's speed slacks (velocity and direction families, MpicSettings::
+  // soft_speed_first) weighed by w₁' as on the hard-first path (HardFirstSolver): per slack,
+  // speed or not; P's slack diagonal w₂ and ‖P_Δu‖₁
+  std::vector<char> relaxed_speed_;
+  Eigen::VectorXd relaxed_w2_;
+  double relaxed_p_norm1_ = 0.0;
+  // lb_, ub_, lbA_, ubA_ hold this step's bounds (computed by shifted_plan, used by safe_cut)
+  bool step_bounds_ = false;
   ClampedIc ic_;
 };
 

@@ -15,6 +15,8 @@ namespace {
 constexpr double kInfD = std::numeric_limits<double>::infinity();
 // phases 2, 3: the bound on the excess of the minimized largest violation [Δu units]
 constexpr double kExcessTarget = 1e-7;
+// the iteration cap of each safety QP: this times its variables plus its rows
+constexpr int kCapFactor = 2;
 }  // namespace
 
 SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
@@ -75,12 +77,23 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
         row.member = rows_[q].member;
     if (row.member < 0) row.member = nf_++;
   }
-  MatrixXd Ga = MatrixXd::Zero(nr, m + std::max(nf_, 1));
+  // A bound's rows at the later stages have the same Δu₀ part (unit norm) and the same slack:
+  // only the tightest one at the step can be active, so phase 1 carries one row per bound (row
+  // n1_ + f for slack f), whose bound is the tightest over the stages (command()). The QP is the
+  // same; its rows are n1_ + nf_ instead of n1_ + nf_ · (stages − 1).
+  const int nq = n1_ + nf_;
+  MatrixXd Ga = MatrixXd::Zero(nq, m + std::max(nf_, 1));
   for (int r = 0; r < nr; ++r) {
-    coef(rows_[r], Ga, r);
-    if (r >= n1_) Ga(r, m + rows_[r].member) = rows_[r].side > 0 ? 1.0 : -1.0;
+    const int q = r < n1_ ? r : n1_ + rows_[r].member;
+    coef(rows_[r], Ga, q);
+    if (r >= n1_) Ga(q, m + rows_[r].member) = rows_[r].side > 0 ? 1.0 : -1.0;
   }
   const int na = m + std::max(nf_, 1);
+  speed_.assign(std::max(nf_, 1), 0);
+  for (int r = n1_; r < nr; ++r)
+    if (rows_[r].hard || (s.soft_speed_first && rows_[r].kind != kPos)) speed_[rows_[r].member] = 1;
+  r_norm1_ = 0.0;
+  for (int c = 0; c < m; ++c) r_norm1_ = std::max(r_norm1_, R_.col(c).cwiseAbs().sum());
   // phases 2, 3: [Δu₀; σ_s; σ_h] on the first-stage rows
   MatrixXd Gb = MatrixXd::Zero(n1_, m + 2);
   for (int r = 0; r < n1_; ++r) {
@@ -103,10 +116,16 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
   for (int f = m; f < na; ++f) Pa(f, f) = s.soft_penalty_quadratic;
   Pb.topLeftCorner(m, m) = R_;
   Pb(m, m) = Pb(m + 1, m + 1) = big_;
-  QpSettings qs;
-  qs.max_iterations = std::max(100, 10 * (na + nr));
-  keep_.setup(Pa, Ga, qs);
-  least_.setup(Pb, Gb, qs);
+  // Iteration caps, which bound the cut's cost (each iteration adds or drops one row; the
+  // dual active-set method's iterations stay below a few times the variables plus the rows on
+  // these problems). Phase 1 stopped by its cap takes the least violation's command, which
+  // keeps the same first-stage rows (without the later stages' look-ahead).
+  QpSettings qa, qb;
+  qa.max_iterations = kCapFactor * (na + nq);
+  qb.max_iterations = std::max(2 * kCapFactor * (m + 2 + n1_), 20);
+  keep_.setup(Pa, Ga, qa);
+  least_.setup(Pb, Gb, qb);
+  max_iterations_ = 2 * qb.max_iterations + 2 * qa.max_iterations;
   target_.setZero(m);
   qa_.setZero(na);
   lba_.setZero(na);
@@ -116,8 +135,8 @@ SafeCut::SafeCut(const CondensedProblem& p, const MpicSettings& s) {
   lbb_.setZero(m + 2);
   ubb_.setZero(m + 2);
   zb_.setZero(m + 2);
-  rla_.setZero(nr);
-  rua_.setZero(nr);
+  rla_.setZero(nq);
+  rua_.setZero(nq);
   rlb_.setZero(n1_);
   rub_.setZero(n1_);
   y_.resize(0);
@@ -197,15 +216,40 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     for (int j = 0; j < m; ++j) g -= R_(i, j) * target_[j];
     qa_[i] = g;
   }
+  // the speed bounds' slacks (and those of the full QP's hard rows) weighed by w₁' = max(w₁, κ (‖q‖₁ + ‖R‖₁ ‖b‖₁)), κ = 10 (b: the
+  // box's largest |Δu₀|), above the cost's gradient anywhere in the box, as in the full QP
+  // (docs/theory.md 8.1): the later stages' speed rows are relaxed only where they cannot hold
+  double w1s = w1_;
+  {
+    double qn = 0.0, bn = 0.0;
+    for (int i = 0; i < m; ++i) {
+      qn += std::abs(qa_[i]);
+      bn += std::max(std::abs(lba_[i]), std::abs(uba_[i]));
+    }
+    const double w = 10.0 * (qn + r_norm1_ * bn);
+    if (std::isfinite(w)) w1s = std::max(w1_, w);
+  }
   for (int f = m; f < qa_.size(); ++f) {
-    qa_[f] = w1_;
+    qa_[f] = speed_[f - m] ? w1s : w1_;
     lba_[f] = 0.0;
     uba_[f] = kInfD;
   }
-  for (int r = 0; r < nr; ++r) {
+  for (int r = 0; r < n1_; ++r) {
     const double b = rhs(rows_[r], rows_[r].si, L, x0, in.u_prev, dt_);
     rla_[r] = rows_[r].side > 0 ? b : -kInfD;
     rua_[r] = rows_[r].side > 0 ? kInfD : b;
+  }
+  for (int f = 0; f < nf_; ++f) {
+    rla_[n1_ + f] = -kInfD;
+    rua_[n1_ + f] = kInfD;
+  }
+  for (int r = n1_; r < nr; ++r) {  // each bound's tightest later stage
+    const double b = rhs(rows_[r], rows_[r].si, L, x0, in.u_prev, dt_);
+    const int q = n1_ + rows_[r].member;
+    if (rows_[r].side > 0)
+      rla_[q] = std::max(rla_[q], b);
+    else
+      rua_[q] = std::min(rua_[q], b);
   }
   auto take = [&](const VectorXd& z) {
     bool ok = true;
@@ -254,6 +298,8 @@ int SafeCut::command(const CondensedProblem& p, const VectorXd& x0, const MpicIn
     iterations_ += res.iterations;
     if (res.status == QpStatus::kOptimal && take(za_)) return 1;
     take(zb_);
+    // stopped by its cap: the least violation's command keeps the first-stage rows as well
+    if (res.status == QpStatus::kIterationLimit) return 1;
   }
   // Phase 1 with the first-stage rows widened by the violations reached (σ_s on the soft rows,
   // σ_h on the hard ones, plus round-off): the same largest violations, and among those

@@ -60,6 +60,10 @@ class SafeCut {
   /// λ_max(R)·D²/(2W), D the diameter of the Δu box (1 when it is unbounded).
   double excess_bound() const { return excess_bound_; }
   int rows() const { return static_cast<int>(rows_.size()); }
+  /// The rows of phase 1's QP (the first-stage rows and one per bound of the later stages).
+  int qp_rows() const { return n1_ + nf_; }
+  /// The most active-set iterations of one command() (all phases, each QP at its cap).
+  int max_iterations() const { return max_iterations_; }
 
  private:
   enum Kind : int { kVel = 0, kPos = 1, kDir = 2 };
@@ -74,6 +78,10 @@ class SafeCut {
     int member = -1;  // later stages: the slack of its bound (phase 1)
   };
   int nf_ = 0;      // phase 1's slacks
+  // per slack: a speed bound (velocity or direction row, MpicSettings::soft_speed_first) or a
+  // hard row of the full QP, weighed by w₁' as the full QP's speed rows (HardFirstSolver)
+  std::vector<char> speed_;
+  double r_norm1_ = 0.0;  // ‖R‖₁
   std::vector<int> stages_;  // 1, 2, 4, …, H + L
   // the tail's sums at each stage k of stages_ (row s): Σ_{j<k} T_j and Σ_{j<k} (k − j − ½) T_j,
   // T_j = Σ_{1≤i≤j} Δu_i^tail (the tail's shift of u_j)
@@ -95,6 +103,7 @@ class SafeCut {
   Eigen::MatrixXd R_;
   Eigen::VectorXd target_, qa_, qb_, lba_, uba_, lbb_, ubb_, rla_, rua_, rlb_, rub_, za_, zb_, y_;
   int iterations_ = 0;
+  int max_iterations_ = 0;
 };
 
 }  // namespace detail

@@ -231,6 +231,10 @@ class MPIC {
   // a vector's end
   Status bad_size(const MpicInput& in, MpicOutput& out, double t0) noexcept;
   double cut_reserve_ = 0.0;  // [s] of max_solve_time kept back for the cut path (update())
+  // [s] the cut path's cost measured at setup on the default clock (calibrate_cut()): the
+  // reserve's floor while that clock is in use
+  double cut_floor_ = 0.0;
+  void calibrate_cut(const Limits& limits);
   // the clamped IC law on the last valid data (invalid or stale input; brake: stale)
   void fallback(const MpicInput& in, bool brake, MpicOutput& out);
   bool shape_reference(const MpicInput& in);

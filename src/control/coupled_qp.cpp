@@ -48,6 +48,19 @@ class ProblemBounds final : public QpBoundsSource {
   const VectorXd& u_prev_;
 };
 
+// ‖P_Δu‖₁ of p (the largest column sum of P's Δu block; no allocation)
+double delta_u_norm1(const CondensedProblem& p) noexcept {
+  const MatrixXd& P = p.P();
+  const int nu = p.n_du();
+  double n1 = 0.0;
+  for (int c = 0; c < nu; ++c) {
+    double s = 0.0;
+    for (int r = 0; r < nu; ++r) s += std::abs(P(r, c));
+    n1 = std::max(n1, s);
+  }
+  return n1;
+}
+
 // a built-in solver set up on p
 std::unique_ptr<QpSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
   auto solver = make_qp_solver(QpBackend::kDualActiveSet);
@@ -97,6 +110,15 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
     rubA_.setZero(rr);
     rz_.setZero(rn);
     rzu_.setZero(rn);
+    const int rs = relaxed_->n_slack(), rnu = relaxed_->n_du();
+    relaxed_speed_.assign(rs, 0);
+    if (s.soft_speed_first)
+      for (const ConstraintRow& row : relaxed_->rows())
+        if (row.slack >= 0 && (row.kind == RowKind::kVelocity || row.kind == RowKind::kVelocityDirection))
+          relaxed_speed_[row.slack] = 1;
+    relaxed_w2_.setZero(rs);
+    for (int j = 0; j < rs; ++j) relaxed_w2_[j] = relaxed_->P()(rnu + j, rnu + j);
+    relaxed_p_norm1_ = delta_u_norm1(*relaxed_);
   }
   c_.setZero(nu);
   q_.setZero(nv);
@@ -128,6 +150,7 @@ bool CoupledQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcep
   }
   // the relaxed variant shares every impedance term (same Δu part, R, dt)
   if (relaxed_) ok = relaxed_->copy_impedance_terms(p) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
+  if (relaxed_) relaxed_p_norm1_ = delta_u_norm1(*relaxed_);
   return ok;
 }
 
@@ -183,6 +206,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   rep.shifted = rep.relaxed = rep.safe_cut = false;
   rep.cut_phase = 0;
   rep.cut_at = std::numeric_limits<double>::quiet_NaN();
+  step_bounds_ = false;
   ++solution_age_;
   const VectorXd& zu = zu_ready ? *zu_ready : zu_;
   if (!p.has_constraints()) {
@@ -237,6 +261,12 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   }
   if (is_solved(st) && all_finite(z_.data(), z_.size())) {
     out.du = z_.head(nu);
+    {
+      // the Δu box exactly (the solver keeps it to its feasibility tolerance, ~1e-12)
+      const Limits& L = p.limits();
+      if (L.delta_u_min.size() == m && L.delta_u_max.size() == m)
+        for (int j = 0; j < nu; ++j) out.du[j] = std::min(std::max(out.du[j], L.delta_u_min[j % m]), L.delta_u_max[j % m]);
+    }
     out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
     if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
     if (ns > 0) {
@@ -291,6 +321,7 @@ bool CoupledQp::shifted_plan(const CondensedProblem& p, const VectorXd& x0, cons
   plan_ok_ = false;
   const int m = p.m(), nu = p.n_du(), ns = p.n_slack();
   p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
+  step_bounds_ = true;
   z_.head(nu - m) = plan_.tail(nu - m);
   z_.segment(nu - m, m).setZero();
   z_.tail(ns).setZero();
@@ -335,7 +366,8 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
     // max_violation()'s value from the QP's own bounds (their offsets computed in one pass)
     z_.head(nu) = out.du;
     z_.tail(ns).setZero();
-    p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
+    if (!step_bounds_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);  // (the shifted plan's check's, else)
+    step_bounds_ = true;
     p.row_structure().apply(z_, gz_, ws_.rows, false);
     const std::vector<ConstraintRow>& rows = p.rows();
     for (int r = 0; r < p.n_rows(); ++r)
@@ -358,9 +390,29 @@ bool CoupledQp::relaxed_solve(const CondensedProblem& p, const VectorXd& x0, con
   // SplitQp's, whose axes get stage 0 of the reference only); its slacks are −w₁/w₂
   rzu_.head(nu) = zu.head(nu);
   rzu_.tail(ns).setConstant(relaxed_->unconstrained_slack());
+  bool any_speed = false;
+  for (const char c : relaxed_speed_) any_speed = any_speed || c;
+  if (any_speed) {
+    // the speed slacks weighed by w₁' = max(w₁, κ (‖q_Δu‖₁ + ‖P_Δu‖₁ ‖b‖₁)), κ = 10, as on the
+    // hard-first path (HardFirstSolver::speed_weight; docs/theory.md 8.1): ‖q_Δu‖₁ ≤ ‖P_Δu‖₁ ‖z_unc‖₁
+    double zn = 0.0, bn = 0.0;
+    for (int i = 0; i < nu; ++i) {
+      zn += std::abs(zu[i]);
+      bn += std::max(std::abs(rlb_[i]), std::abs(rub_[i]));
+    }
+    if (!std::isfinite(bn)) bn = zn;  // no box: |Δu| of the order of z_unc
+    double w = 10.0 * relaxed_p_norm1_ * (zn + bn);
+    w = std::isfinite(w) ? std::max(settings_.soft_penalty_linear, w) : settings_.soft_penalty_linear;
+    for (int j = 0; j < ns; ++j)
+      if (relaxed_speed_[j] && relaxed_w2_[j] > 0.0) rzu_[nu + j] = -w / relaxed_w2_[j];
+  }
   Eigen::VectorXd& y = y_;  // empty: multipliers not needed
   const QpResult r = relaxed_solver_->solve_from_unconstrained(rzu_, rlb_, rub_, rlbA_, rubA_, rz_, y);
   if (r.status != QpStatus::kOptimal || !all_finite(rz_.data(), rz_.size())) return false;
+  // the variable bounds (Δu box, acceleration on u₀, σ ≥ 0) exactly: with w₁' the solver's
+  // steps cancel a large unconstrained slack, which leaves round-off past an active bound
+  if (any_speed)
+    for (int i = 0; i < rz_.size(); ++i) rz_[i] = std::min(std::max(rz_[i], rlb_[i]), rub_[i]);
   out.du = rz_.head(nu);
   out.u = in.u_prev + out.du.head(m);
   if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);

@@ -23,13 +23,15 @@ def _limits(soft, du=0.1):
 
 @pytest.mark.parametrize("decouple", [-1, 0])
 @pytest.mark.parametrize("H,du", [(5, 0.1), (10, 0.2), (20, 0.05)])
-def test_infeasible_hard_rows_solve_the_soft_qp(H, du, decouple):
+@pytest.mark.parametrize("speed_first", [True, False])
+def test_infeasible_hard_rows_solve_the_soft_qp(H, du, decouple, speed_first):
     imp = mpic.Impedance([5] * 6, [77.5] * 6, [300] * 6)
-    hard = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(False, du), decouple=decouple)
-    # the oracle is the w1-weighed soft QP (the relaxed path solves that QP): soft_speed_first off
-    # on the oracle, so that it tests that mode (speed rows first: tests/python/test_speed_first.py)
+    hard = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(False, du), decouple=decouple,
+                     soft_speed_first=speed_first)
+    # the oracle is the soft QP with the same weighing of the speed rows' slacks (w1', speed rows
+    # first, or w1 with soft_speed_first off; docs/theory.md 8.1): the relaxed path solves that QP
     soft = mpic.MPIC(imp, dt=0.002, horizon=H, limits=_limits(True, du), decouple=decouple,
-                     soft_speed_first=False)
+                     soft_speed_first=speed_first)
     assert hard.decoupled == (decouple == -1)
     A, B = hard.problem.A, hard.problem.B
     x, u = np.zeros(18), np.zeros(6)

@@ -175,13 +175,14 @@ def _print_budget_loops(rows) -> None:
     print("'cut' = steps the budget ended (shift = the last solution shifted, safe = the first-stage safety QP, "
           "relax = its first-stage rows could not all hold, fb = clamped IC; first run). Wall time of update() "
           "[us]: median, p99, max, and '>B+20' = updates past the budget + 20 us (the machine's interruptions "
-          "included); CPU time of the thread in update() [us] (interruptions excluded): p99, p99.9, max, and "
+          "included), 'stall' = of those, the ones whose CPU time is within the budget + 20 us (the machine's "
+          "interruption, not the code's cost); CPU time of the thread in update() [us] (interruptions excluded): p99, p99.9, max, and "
           "'cpu over' = its max minus the budget. 'cut' budget = every solve cut at once: the cost of the cut "
           "path alone, beside the full solve (budget none). 'least' = step by step the least CPU time over the "
           "runs, p99.9 and max: on the 'cut' rows, whose steps are the same computation in every run, the "
           "code's own cost without the machine's interruptions (elsewhere the runs' paths differ).")
     print(f"{'impedance':>9} {'backend':>8} {'budget':>6} {'cut':>10} {'shift':>5} {'safe':>5} {'relax':>5} "
-          f"{'fb':>3} {'peak [m/s]':>12} | {'median':>6} {'p99':>6} {'max':>7} {'>B+20':>5} | {'cpu p99':>7} "
+          f"{'fb':>3} {'peak [m/s]':>12} | {'median':>6} {'p99':>6} {'max':>7} {'>B+20':>5} {'stall':>5} | {'cpu p99':>7} "
           f"{'p99.9':>6} {'max':>6} {'cpu over':>8} | {'least p99.9':>11} {'max':>6}")
     for r in rows:
         cut_path = r["backend"].endswith("_cut_path")
@@ -193,6 +194,8 @@ def _print_budget_loops(rows) -> None:
         timed = r["budget_us"] > 0 and not cut_path
         over = f"{r['cpu_max_us'] - r['budget_us']:+8.1f}" if timed else f"{'-':>8}"
         n_over = f"{r['over_budget_20us']:5d}" if timed else f"{'-':>5}"
+        stall = r.get("over_budget_20us_cpu_within")
+        n_over += f" {stall:5d}" if timed and stall is not None else f" {'-':>5}"
         print(f"{r['impedance']:>9} {backend:>8} {budget:>6} {cut:>10} {r['shifted']:5d} {r['safe_cut']:5d} "
               f"{r['cut_relaxed']:5d} {r['fallback']:3d} {peak:>12} | {r['median_us']:6.1f} {r['p99_us']:6.1f} "
               f"{r['max_us']:7.0f} {n_over} | {r['cpu_p99_us']:7.1f} {r['cpu_p999_us']:6.1f} {r['cpu_max_us']:6.1f} "
