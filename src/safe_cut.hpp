@@ -20,14 +20,17 @@ namespace detail {
 ///   * the same state bounds on that trajectory at stages 2, 4, 8, … and H + L (the full
 ///     problem's last predicted stage), soft with one slack: the braking the full horizon
 ///     sees, which a first-stage-only command would not; one slack per bound (face, or axis and
-///     side) over those stages, with the full QP's penalty.
+///     side) over those stages, with the full QP's penalty (w₁' for the speed bounds and the
+///     hard rows, as the full QP's speed rows); a bound's rows there are parallel with the same
+///     slack, so the QP carries one row per bound, the tightest over the stages.
 /// Its cost is ‖Δu₀ − t‖²_R, t the tail's own first move (continuing the last solution) or,
 /// without a tail, the MPIC cost with H = 1 (eq. 15 at k = 0): t = u_IC − u₋₁ with u_IC the IC
 /// law (eq. 6) on the step's data; plus the slack penalty of the full QP on the later stages.
 ///
 /// Phases (each an exact solve of a strictly convex QP with m + 2 variables, or m + one slack
 /// per bound, by the dual active-set method, which terminates finitely and certifies
-/// infeasibility). The least largest violation of the first-stage rows is solved first (the
+/// infeasibility; each with an iteration cap that bounds the cut's cost, phase 1 at its cap
+/// taking the least violation's command, which keeps the same first-stage rows). The least largest violation of the first-stage rows is solved first (the
 /// small QP), which tells which of these applies; then phase 1, with the first-stage rows as
 /// they are (1.) or widened by that least violation (2., 3.: the same violations, and the
 /// later stages seen):

@@ -262,10 +262,11 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
   if (is_solved(st) && all_finite(z_.data(), z_.size())) {
     out.du = z_.head(nu);
     {
-      // the Δu box exactly (the solver keeps it to its feasibility tolerance, ~1e-12)
+      // the command's Δu₀ in the Δu box exactly (the solver keeps it to its feasibility
+      // tolerance, ~1e-12); the later stages are the plan's, checked again if it is shifted
       const Limits& L = p.limits();
       if (L.delta_u_min.size() == m && L.delta_u_max.size() == m)
-        for (int j = 0; j < nu; ++j) out.du[j] = std::min(std::max(out.du[j], L.delta_u_min[j % m]), L.delta_u_max[j % m]);
+        for (int i = 0; i < m; ++i) out.du[i] = std::min(std::max(out.du[i], L.delta_u_min[i]), L.delta_u_max[i]);
     }
     out.u = in.u_prev + out.du.head(m);  // u_0 = u_{−1} + Δu_0
     if (predict_) p.predict(x0, in.u_prev, out.du, out.x_pred);
