@@ -20,14 +20,17 @@ namespace detail {
 ///   * the same state bounds on that trajectory at stages 2, 4, 8, … and H + L (the full
 ///     problem's last predicted stage), soft with one slack: the braking the full horizon
 ///     sees, which a first-stage-only command would not; one slack per bound (face, or axis and
-///     side) over those stages, with the full QP's penalty.
+///     side) over those stages, with the full QP's penalty (w₁' for the speed bounds and the
+///     hard rows, as the full QP's speed rows); a bound's rows there are parallel with the same
+///     slack, so the QP carries one row per bound, the tightest over the stages.
 /// Its cost is ‖Δu₀ − t‖²_R, t the tail's own first move (continuing the last solution) or,
 /// without a tail, the MPIC cost with H = 1 (eq. 15 at k = 0): t = u_IC − u₋₁ with u_IC the IC
 /// law (eq. 6) on the step's data; plus the slack penalty of the full QP on the later stages.
 ///
 /// Phases (each an exact solve of a strictly convex QP with m + 2 variables, or m + one slack
 /// per bound, by the dual active-set method, which terminates finitely and certifies
-/// infeasibility). The least largest violation of the first-stage rows is solved first (the
+/// infeasibility; each with an iteration cap that bounds the cut's cost, phase 1 at its cap
+/// taking the least violation's command, which keeps the same first-stage rows). The least largest violation of the first-stage rows is solved first (the
 /// small QP), which tells which of these applies; then phase 1, with the first-stage rows as
 /// they are (1.) or widened by that least violation (2., 3.: the same violations, and the
 /// later stages seen):
@@ -60,6 +63,10 @@ class SafeCut {
   /// λ_max(R)·D²/(2W), D the diameter of the Δu box (1 when it is unbounded).
   double excess_bound() const { return excess_bound_; }
   int rows() const { return static_cast<int>(rows_.size()); }
+  /// The rows of phase 1's QP (the first-stage rows and one per bound of the later stages).
+  int qp_rows() const { return n1_ + nf_; }
+  /// The most active-set iterations of one command() (all phases, each QP at its cap).
+  int max_iterations() const { return max_iterations_; }
 
  private:
   enum Kind : int { kVel = 0, kPos = 1, kDir = 2 };
@@ -74,6 +81,10 @@ class SafeCut {
     int member = -1;  // later stages: the slack of its bound (phase 1)
   };
   int nf_ = 0;      // phase 1's slacks
+  // per slack: a speed bound (velocity or direction row, MpicSettings::soft_speed_first) or a
+  // hard row of the full QP, weighed by w₁' as the full QP's speed rows (HardFirstSolver)
+  std::vector<char> speed_;
+  double r_norm1_ = 0.0;  // ‖R‖₁
   std::vector<int> stages_;  // 1, 2, 4, …, H + L
   // the tail's sums at each stage k of stages_ (row s): Σ_{j<k} T_j and Σ_{j<k} (k − j − ½) T_j,
   // T_j = Σ_{1≤i≤j} Δu_i^tail (the tail's shift of u_j)
@@ -95,6 +106,7 @@ class SafeCut {
   Eigen::MatrixXd R_;
   Eigen::VectorXd target_, qa_, qb_, lba_, uba_, lbb_, ubb_, rla_, rua_, rlb_, rub_, za_, zb_, y_;
   int iterations_ = 0;
+  int max_iterations_ = 0;
 };
 
 }  // namespace detail
