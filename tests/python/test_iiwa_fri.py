@@ -305,7 +305,8 @@ def test_faulted_ft_falls_back_to_the_external_torque_wrench(tmp_path):
     dh, d = read_csv(drv_log)
     flags = d[:, dh.index("ft_flags")].astype(int)
     n_fault = int(np.sum(flags & STATUS != 0))
-    assert n_fault > 100 and np.all(flags[:50] == 0), flags
+    # before the fault, no STATUS flag (a loaded machine may flag a late record STALE there)
+    assert n_fault > 100 and np.all(flags[:50] & STATUS == 0), flags
     f = d[:, [dh.index(c) for c in ("f_x", "f_y", "f_z")]]
     assert np.abs(f).max() < 5.0          # the faulted counts never reach the controller
     ft_line = [ln for ln in out.splitlines() if ln.startswith("F/T:")][0]
