@@ -78,6 +78,7 @@ set(MPIC_SOURCES
   src/control/safe_cut.cpp
   src/qp/qp_solver.cpp
   src/control/controller.cpp
+  src/control/controller_exchange.cpp
   src/control/energy_tank.cpp)
 if(MPIC_WITH_QPOASES)
   list(APPEND MPIC_SOURCES src/qp/qpoases_backend.cpp)

@@ -158,3 +158,29 @@ class Driver:
     def request_stop(self, *_):
         """Finish at the next step (signal handler)."""
         self._stop = True
+
+
+SPIN_SHARE = 0.8   # busy-poll at most this share of the send period under SCHED_FIFO with RT throttling on
+
+
+def rt_throttled() -> bool:
+    """The kernel keeps part of each CPU for normal tasks (kernel.sched_rt_runtime_us != -1)."""
+    try:
+        with open("/proc/sys/kernel/sched_rt_runtime_us") as f:
+            return int(f.read().strip()) >= 0
+    except (OSError, ValueError):
+        return False
+
+
+def busy_poll_spin(spin: float, period: float, rt_priority: int, say=print) -> float:
+    """The busy-poll spin [s] a driver may use: ``spin``, cut to SPIN_SHARE of the period (with one
+    line) under SCHED_FIFO when the kernel's real-time throttling is on. A SCHED_FIFO loop that
+    never sleeps is stopped by the kernel for up to 50 ms per second (its 5 % for normal tasks):
+    some 25 answers missed at 500 Hz, the robot's connection quality POOR."""
+    if spin > SPIN_SHARE * period and rt_priority > 0 and rt_throttled():
+        say(f"warning: busy-poll {spin * 1e6:g} us cut to {SPIN_SHARE * period * 1e6:g} us: spinning the whole "
+            f"{period * 1e3:g} ms period under SCHED_FIFO, the kernel's real-time throttling "
+            f"(kernel.sched_rt_runtime_us != -1) would stop the driver for up to 50 ms a second; the whole "
+            f"period needs an isolated CPU and sysctl kernel.sched_rt_runtime_us=-1")
+        return SPIN_SHARE * period
+    return spin

@@ -73,7 +73,8 @@ import numpy as np
 
 from mpic import _core
 from mpic.controllers import PAPER_IMPEDANCE, STATUS_BRAKE, make_controller
-from mpic.drivers.base import Driver, RunStats, realtime_setup
+from mpic.drivers.base import SPIN_SHARE, Driver, RunStats, busy_poll_spin, realtime_setup  # noqa: F401 (SPIN_SHARE re-exported)
+from mpic.drivers.base import rt_throttled as _rt_throttled  # noqa: F401 (re-exported)
 from mpic.logs.log import COLUMNS, IMPEDANCE_COLUMNS, TASK_COLUMNS, SimLog
 from mpic.references import ConstantReference, Reference, ReferenceTable
 
@@ -93,18 +94,6 @@ class _State:
     def __init__(self):
         self.q = self.tau_ext = self.tau_cmd = None
         self.t = self.period = 0.0
-
-
-SPIN_SHARE = 0.8   # busy-poll at most this share of the send period under SCHED_FIFO with RT throttling on
-
-
-def _rt_throttled() -> bool:
-    """The kernel keeps part of each CPU for normal tasks (kernel.sched_rt_runtime_us != -1)."""
-    try:
-        with open("/proc/sys/kernel/sched_rt_runtime_us") as f:
-            return int(f.read().strip()) >= 0
-    except (OSError, ValueError):
-        return False
 
 
 class IiwaDriver(Driver):
@@ -468,15 +457,7 @@ class IiwaDriver(Driver):
         warm = min(self.warm_up, 0.9 * period) if fast else 0.0
         if warm > 0:                # the warm-up ends in the spin: the core does not idle again before the datagram
             link.set_warm_up(warm)
-        spin = min(max(self.busy_poll, 2.0 * warm), period)
-        if spin > SPIN_SHARE * period and self.rt_priority > 0 and _rt_throttled():
-            # a SCHED_FIFO loop that never sleeps is stopped by the kernel for up to 50 ms per
-            # second (its 5 % for normal tasks): some 25 answers missed, the robot's quality POOR
-            self.say(f"warning: busy-poll {spin * 1e6:g} us cut to {SPIN_SHARE * period * 1e6:g} us: spinning the whole "
-                     f"{period * 1e3:g} ms period under SCHED_FIFO, the kernel's real-time throttling "
-                     f"(kernel.sched_rt_runtime_us != -1) would stop the driver for up to 50 ms a second; the whole "
-                     f"period needs an isolated CPU and sysctl kernel.sched_rt_runtime_us=-1")
-            spin = SPIN_SHARE * period
+        spin = busy_poll_spin(min(max(self.busy_poll, 2.0 * warm), period), period, self.rt_priority, self.say)
         if spin > 0:
             link.set_busy_poll(spin, period)
         if self.profile:
