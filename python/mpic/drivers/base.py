@@ -22,7 +22,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
-__all__ = ["DRIVERS", "driver_class", "Driver", "RunStats", "set_realtime_priority", "realtime_setup"]
+__all__ = ["DRIVERS", "driver_class", "Driver", "RunStats", "set_realtime_priority", "realtime_setup", "rt_throttled",
+           "busy_poll_spin", "SPIN_SHARE"]
 
 #: ``mpic run --robot NAME`` -> the driver class (imported on demand: a driver's own
 #: dependencies, e.g. pylibfranka, are needed only when it is picked)
