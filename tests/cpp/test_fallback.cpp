@@ -6,7 +6,7 @@
 // speed polytope hold at every step from a state at rest.
 #include "common.hpp"
 
-#include "qp_strategy.hpp"
+#include "control/qp_strategy.hpp"
 
 #include <gtest/gtest.h>
 

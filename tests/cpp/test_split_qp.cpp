@@ -6,7 +6,7 @@
 // the full QP by brute-force enumeration of its active sets.
 #include "common.hpp"
 
-#include "qp_strategy.hpp"
+#include "control/qp_strategy.hpp"
 
 #include <gtest/gtest.h>
 
