@@ -22,7 +22,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 NO_TEST = "<!-- no-test -->"
-BLOCK_SECONDS = 20.0  # generous on a shared machine; the snippets take well under a second
+#: a block that runs for minutes is a doc bug (a reader waits for it), not a speed measurement: the
+#: bound is far above the few seconds the longest block takes, so a loaded machine cannot trip it
+BLOCK_SECONDS = 300.0
 
 
 def _blocks(path: Path, lang: str):

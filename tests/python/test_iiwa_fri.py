@@ -19,9 +19,12 @@ import pytest
 
 from mpic import _core
 from mpic.drivers.iiwa import IIWA_TORQUE_LIMITS
+from ready import start_until
 
 fri = _core.fri
 PY = sys.executable
+#: the driver's line once its port is bound and it waits for the robot (mpic run's own wording)
+DRIVER_READY = "waiting for the robot's FRI datagrams"
 #: both processes at SCHED_FIFO when allowed (root), as a robot loop runs: the machine may be shared
 RT = ["--rt-priority", "20"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
 
@@ -45,10 +48,9 @@ def read_csv(path):
 def session(tmp_path, sim_args, run_args, timeout=40):
     port = free_port()
     sim_log, drv_log = tmp_path / "sim.csv", tmp_path / "run.csv"
-    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
-                            "--fri-timeout", "10", "--out", str(drv_log), *RT, *run_args],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)      # the driver binds its port (import + model load)
+    drv, d_head = start_until([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                               "--fri-timeout", "10", "--out", str(drv_log), *RT, *run_args],
+                              DRIVER_READY, stderr=subprocess.PIPE, text=True)
     sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
                             "--log", str(sim_log), *RT, *sim_args],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -60,7 +62,7 @@ def session(tmp_path, sim_args, run_args, timeout=40):
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    return drv.returncode, d_out + d_err, sim.returncode, s_out + s_err, drv_log, sim_log
+    return drv.returncode, d_head + d_out + d_err, sim.returncode, s_out + s_err, drv_log, sim_log
 
 
 def check_torques_received(drv_log, sim_log):
@@ -204,12 +206,11 @@ def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
     datagrams is dropped, counted and never answered; the F/T sensor is read over RDT."""
     port, ft_port = free_port(), free_port()
     drv_log, sim_log = tmp_path / "run.csv", tmp_path / "sim.csv"
-    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
-                            "--fri-host", "127.0.0.2", "--fri-bind", "127.0.0.1", "--fri-timeout", "10", "--out", str(drv_log), *RT,
-                            "--controller", "ic", "--duration", "10", "--ft-host", "127.0.0.2",
-                            "--ft-port", str(ft_port), "--ft-counts", "1000000,1000000"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    drv, d_head = start_until([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(port),
+                               "--fri-host", "127.0.0.2", "--fri-bind", "127.0.0.1", "--fri-timeout", "10",
+                               "--out", str(drv_log), *RT, "--controller", "ic", "--duration", "10",
+                               "--ft-host", "127.0.0.2", "--ft-port", str(ft_port), "--ft-counts", "1000000,1000000"],
+                              DRIVER_READY, stderr=subprocess.PIPE, text=True)
     sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{port}",
                             "--bind", "127.0.0.2", "--duration", "2", "--log", str(sim_log),
                             "--ft-port", str(ft_port), *RT],
@@ -239,7 +240,7 @@ def test_host_given_foreign_sources_dropped_and_ft_over_rdt(tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    out = d_out + d_err
+    out = d_head + d_out + d_err
     assert drv.returncode == 0, out + s_out + s_err
     assert answers == 0
     # fri-sim --bind ADDR sends from the client's port, as KUKA's client given a host requires

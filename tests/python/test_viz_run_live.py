@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 import pytest
+from ready import start_until
 
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
@@ -43,7 +44,7 @@ def _read_csv(path):
     with open(path) as f:
         r = csv.reader(f)
         head = next(r)
-        rows = np.array([[float(x) for x in row] for row in r])
+        rows = np.array([[float(x) for x in row] for row in r]).reshape(-1, len(head))
     return {c: rows[:, i] for i, c in enumerate(head)}, rows
 
 
@@ -60,17 +61,15 @@ def run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run_live")
     fri_port, ws_port = _free(socket.SOCK_DGRAM), _free(socket.SOCK_STREAM)
     out = tmp / "run.csv"
-    drv = subprocess.Popen([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(fri_port),
-                            "--duration", str(DURATION), "--out", str(out), "--live", f"127.0.0.1:{ws_port}", *RT],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # the stream is up once the driver says so, and the robot stand-in starts only once the client
+    # is connected (a fixed sleep raced here on a loaded machine: the stand-in ran its whole
+    # session into a port the driver did not listen on yet, and the driver logged no row)
+    drv, d_head = start_until([PY, "-m", "mpic.cli", "run", "--robot", "iiwa", "--fri-port", str(fri_port),
+                               "--duration", str(DURATION), "--out", str(out), "--live", f"127.0.0.1:{ws_port}", *RT],
+                              "live: Foxglove WebSocket on", stderr=subprocess.STDOUT, text=True)
     sim = None
     got = []
     try:
-        time.sleep(1.5)     # the driver binds its port (import + model load)
-        # monitoring for 1.5 s before commanding: time for the client to subscribe
-        sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{fri_port}",
-                                "--duration", "4", "--command-after", "1.5", *RT],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         deadline = time.time() + 20
         while True:
             try:
@@ -82,6 +81,11 @@ def run(tmp_path_factory):
                 time.sleep(0.1)
         with ws:
             info = json.loads(ws.recv(timeout=10))
+            # the robot's channels are advertised once its session starts; monitoring for 1.5 s
+            # before commanding gives the client time to subscribe before the first row
+            sim = subprocess.Popen([PY, "-m", "mpic.cli", "fri-sim", "--client", f"127.0.0.1:{fri_port}",
+                                    "--duration", "4", "--command-after", "1.5", *RT],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             chans = {}
             while not set(TOPICS) <= set(chans):
                 m = ws.recv(timeout=10)
@@ -101,14 +105,16 @@ def run(tmp_path_factory):
                 if isinstance(m, bytes) and m[0] == 1:
                     sub, ts = struct.unpack_from("<IQ", m, 1)
                     got.append((TOPICS[sub], ts, m[13:]))
-        d_out = drv.communicate(timeout=30)[0]
-        sim.communicate(timeout=30)
+        d_out = d_head + drv.communicate(timeout=30)[0]
+        s_out = sim.communicate(timeout=30)[0]
     finally:
         for p in (drv, sim):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
     cols, rows = _read_csv(out)
+    # a run that logged nothing says why: both processes' output in the failure
+    assert len(rows) > 1, f"driver (exit {drv.returncode}):\n{d_out}\nfri-sim:\n{s_out}"
     by = {t: [] for t in TOPICS}
     for t, ts, payload in got:
         by[t].append((ts, payload))

@@ -168,8 +168,11 @@ def xvfb():
     disp = f":{150 + os.getpid() % 100}"
     proc = subprocess.Popen(["Xvfb", disp, "-screen", "0", "640x480x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(1.0)
-    if proc.poll() is not None:
+    sock = f"/tmp/.X11-unix/X{disp[1:]}"          # the display is up once its socket is there
+    end = time.monotonic() + 20
+    while not os.path.exists(sock) and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.05)
+    if proc.poll() is not None or not os.path.exists(sock):
         pytest.skip("Xvfb did not start")
     yield disp
     proc.terminate()
