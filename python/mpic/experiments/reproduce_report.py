@@ -237,7 +237,9 @@ def write_report(summary: dict, out: Path, figures: dict) -> Path:
           "the sample age, a 1 kHz loop and the bar stiffness (docs/performance.md, Simulation fidelity).",
           "- At the first touch-down (before the analysed windows) MPIC presses harder than IC: the du "
           "box lets it change u by 0.1 m/s^2 per step only, while IC reacts to the force at once; the "
-          "descent therefore rests 1 mm above the table and goes in slowly.",
+          "descent therefore rests 1 mm above the table and goes in slowly. The harder touch-down makes "
+          "the tool bounce and slip on the table for about 0.2 s: the dip of a few mm/s in MPIC's v_x "
+          "at t = 2 s in Figs. 2b and 4b (f_z and u_z in the CSV logs show it).",
           "- MPIC and the du box in contact. The box also rate-limits MPIC's answer to the bar's force "
           "(eq. 6: -M_v^-1 df), which is why, in case 1, MPIC's identified mass is far above IC's and its "
           "bar impact is harder (41.7 N against IC's 24.0 N, measured 2026-12-18). "
