@@ -20,7 +20,9 @@ bool all_finite(const double* a, Eigen::Index size);
 
 /// The clamped IC fallback (docs/theory.md 8.6): the IC law (eq. 6) on x, u, xr, ur (the caller
 /// fills them), clamped to the speed, acceleration and Δu bounds; with `brake` the damping term
-/// alone. Workspace sized at construction.
+/// alone. The command is then certified against the speed rows (velocity box and direction rows):
+/// it is blended with the uniform braking of u_{−1} so that both the next speed and the speed at
+/// which that braking stops lie inside them (8.6). Workspace sized at construction.
 class ClampedIc {
  public:
   explicit ClampedIc(int m);
@@ -32,6 +34,11 @@ class ClampedIc {
 
  private:
   Eigen::VectorXd uic_;
+  Eigen::VectorXd ub_, uc_, w_, lam_, stop_;  // braking, clamped target, trial, Λ per group, stop speed
+  Eigen::VectorXi group_;                     // axes the direction rows couple share a group
+  /// The largest excess [m/s] of the next speed and of the braking stop speed over the speed rows,
+  /// for the command w from u_{−1} = u (the state x); +inf if w cannot be braked (a zero Δu side).
+  double speed_excess(const Limits& L, double dt, const Eigen::VectorXd& w);
 };
 
 /// What the last solve used besides the QP's own solution.

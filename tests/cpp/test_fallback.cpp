@@ -67,7 +67,7 @@ void random_reference(std::mt19937& rng, mpic::detail::ClampedIc& ic) {
 
 constexpr double kTol = 1e-12;
 
-// faces: check the speed polytope's faces in the closed loop too (see DISABLED_KeepsASpeedPolytope)
+// faces: check the speed polytope's faces in the closed loop too (KeepsASpeedPolytope)
 void check_case(int m, bool dirs, unsigned seed, bool faces = false) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> U(0.0, 1.0), S(-1.0, 1.0);
@@ -162,11 +162,113 @@ TEST(Fallback, KeepsTheBoxesWithASpeedPolytope) {
   for (unsigned seed = 31; seed <= 38; ++seed) check_case(seed % 2 ? 3 : 6, true, seed);
 }
 
-// Known defect, disabled until fallback.cpp is fixed: the polytope clamp sets a target (u scaled,
-// or −κ ṗ) that the per-axis Δu box may not let the command reach, so in closed loop the speed
-// along a face overshoots its bound (by up to 25 % of the bound on these seeds). With a Δu box
-// far wider than the targets, braking_accel's √(2·step·room/T_s) − step/2 is far below zero for
-// room < step·T_s/8, and κ = −a_max|d|/(dᵀṗ) then reverses the velocity through the opposite face.
-TEST(Fallback, DISABLED_KeepsASpeedPolytope) {
+// The speed polytope's faces hold at every step of the closed loop too (theory 8.6: the command is
+// blended with the braking of u₋₁ until the next speed and the braking's stop speed keep every
+// row). This failed before the certificate: up to 25 % of the bound past a face on these seeds.
+TEST(Fallback, KeepsASpeedPolytope) {
   for (unsigned seed = 31; seed <= 38; ++seed) check_case(seed % 2 ? 3 : 6, true, seed, true);
+}
+
+namespace {
+
+// The oracle of a start state (v, u₋₁): roll the uniform braking out step by step (every axis of
+// the polytope lowered by the same fraction of u₋₁ per period, the largest the Δu box allows,
+// until it is zero) on the exact double integrator, and check every speed row at every step.
+bool braking_rollout_keeps(const mpic::Limits& L, double dt, const VectorXd& v0, const VectorXd& a0, double tol) {
+  const int m = static_cast<int>(v0.size());
+  double frac = 1e300;
+  for (int i = 0; i < m; ++i) {
+    if (a0[i] > 0.0) frac = std::min(frac, -L.delta_u_min[i] / a0[i]);
+    if (a0[i] < 0.0) frac = std::min(frac, L.delta_u_max[i] / -a0[i]);
+  }
+  VectorXd v = v0;
+  for (double lam = 1.0; lam > 0.0;) {
+    lam = std::max(0.0, lam - frac);
+    v += dt * lam * a0;
+    for (int i = 0; i < m; ++i)
+      if (v[i] > L.velocity_max[i] + tol || v[i] < L.velocity_min[i] - tol) return false;
+    for (int j = 0; j < L.velocity_directions.rows(); ++j)
+      if (L.velocity_directions.row(j).dot(v) > L.velocity_direction_max[j] + tol) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+// Seeded property test: random polytopes (3 or 6 axes, 4-8 faces on the first two or three, rows
+// not unit), random Δu boxes, random start states inside (v in the polytope, u₋₁ whose braking
+// rollout keeps it: a state the arm can still stop from), random references pulling far beyond,
+// both modes: in closed loop on the exact double integrator no speed row is passed by more than
+// 1e-12 m/s (relative to the speed) and every command lies in the Δu box.
+TEST(Fallback, NeverPassesAFaceFromAStateThatCanStop) {
+  int starts = 0, near = 0;
+  for (unsigned seed = 101; seed <= 140; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> U(0.0, 1.0), S(-1.0, 1.0);
+    const int m = seed % 2 ? 3 : 6;
+    const Case c = random_case(m, true, rng);
+    const mpic::Limits& L = c.lim;
+    mpic::MpicSettings st;
+    st.dt = c.dt;
+    st.horizon = 3;
+    VectorXd Mv(m), Dv(m), Kv(m);
+    for (int i = 0; i < m; ++i) {
+      Mv[i] = 1.0 + 5.0 * U(rng);
+      Dv[i] = 20.0 + 70.0 * U(rng);
+      Kv[i] = 50.0 + 550.0 * U(rng);
+    }
+    const mpic::CondensedProblem p = mpic::detail::make_problem(mpic::Impedance::diagonal(Mv, Dv, Kv), L, st);
+    mpic::detail::ClampedIc ic(m);
+    mpic::MpicOutput out;
+    out.u.setZero(m);
+    out.du.setZero(m * st.horizon);
+    out.x_pred.setZero(st.horizon, 3 * m);
+    out.slack_variables.setZero(p.n_slack());
+    for (int trial = 0; trial < 10; ++trial) {
+      // a start state: rejection-sampled against the oracle
+      VectorXd x = VectorXd::Zero(3 * m), u = VectorXd::Zero(m);
+      bool found = false;
+      for (int k = 0; k < 2000 && !found; ++k) {
+        for (int i = 0; i < m; ++i) {
+          const double lo = std::isfinite(L.velocity_min[i]) ? L.velocity_min[i] : -0.3;
+          const double hi = std::isfinite(L.velocity_max[i]) ? L.velocity_max[i] : 0.3;
+          x[i] = lo + (hi - lo) * U(rng);
+          x[m + i] = 0.2 * S(rng);
+          const double amax = std::isfinite(L.acceleration_max[i]) ? L.acceleration_max[i] : 3.0;
+          const double amin = std::isfinite(L.acceleration_min[i]) ? L.acceleration_min[i] : -3.0;
+          u[i] = k % 4 == 3 ? 0.0 : amin + (amax - amin) * U(rng);
+        }
+        found = braking_rollout_keeps(L, c.dt, x.head(m), VectorXd::Zero(m), 0.0) &&
+                braking_rollout_keeps(L, c.dt, x.head(m), u, 0.0);
+      }
+      ASSERT_TRUE(found) << "seed " << seed << ": no start state";
+      ++starts;
+      for (int step = 0; step < 200; ++step) {
+        if (step % 25 == 0) random_reference(rng, ic);
+        ic.x = x;
+        ic.u = u;
+        ic.command(p, c.dt, U(rng) < 0.1, out);
+        ASSERT_TRUE(out.u.allFinite()) << "seed " << seed << ", step " << step;
+        for (int i = 0; i < m; ++i) {
+          ASSERT_GE(out.du[i], L.delta_u_min[i] - kTol) << "seed " << seed << ", step " << step;
+          ASSERT_LE(out.du[i], L.delta_u_max[i] + kTol) << "seed " << seed << ", step " << step;
+        }
+        x.segment(m, m) += c.dt * x.head(m) + 0.5 * c.dt * c.dt * out.u;
+        x.head(m) += c.dt * out.u;
+        u = out.u;
+        const double vtol = 1e-12 * (1.0 + x.head(m).cwiseAbs().maxCoeff());
+        for (int i = 0; i < m; ++i) {
+          ASSERT_LE(x[i], L.velocity_max[i] + vtol) << "seed " << seed << ", step " << step << ", axis " << i;
+          ASSERT_GE(x[i], L.velocity_min[i] - vtol) << "seed " << seed << ", step " << step << ", axis " << i;
+        }
+        for (int j = 0; j < L.velocity_directions.rows(); ++j) {
+          const double sp = L.velocity_directions.row(j).dot(x.head(m));
+          ASSERT_LE(sp, L.velocity_direction_max[j] + vtol) << "seed " << seed << ", step " << step << ", face " << j;
+          near += sp > 0.95 * L.velocity_direction_max[j];
+        }
+      }
+    }
+  }
+  EXPECT_EQ(starts, 400);
+  EXPECT_GT(near, 1000) << "the speed never came near a face: the certificate went untested";
 }
