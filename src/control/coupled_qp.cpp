@@ -363,17 +363,42 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
   out.slack_variables.setZero();
   out.slack = 0.0;
   if (ns > 0) {
-    // the largest violation of a soft row (physical units) by the plan [Δu₀; 0; …] with σ = 0:
-    // max_violation()'s value from the QP's own bounds (their offsets computed in one pass)
-    z_.head(nu) = out.du;
-    z_.tail(ns).setZero();
-    if (!step_bounds_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);  // (the shifted plan's check's, else)
-    step_bounds_ = true;
-    p.row_structure().apply(z_, gz_, ws_.rows, false);
+    // the largest violation of a soft row (physical units) by the plan [Δu₀; 0; …] with σ = 0,
+    // in closed form: u₀ = u₋₁ + Δu₀ is held at every stage (and past the horizon), so by eq. 13
+    // v_k = v₀ + k T_s u₀, p_k = p₀ + k T_s v₀ + ½ (k T_s)² u₀, u_k = u₀. One O(1) (O(m) for a
+    // direction row) evaluation per soft row: no bounds of all rows, no G z.
+    const Limits& L = p.limits();
+    const double dt = settings_.dt;
     const std::vector<ConstraintRow>& rows = p.rows();
-    for (int r = 0; r < p.n_rows(); ++r)
-      if (rows[r].slack >= 0)
-        out.slack = std::max(out.slack, std::max(lbA_[r] - gz_[r], gz_[r] - ubA_[r]) / rows[r].scale);
+    double worst = 0.0;
+    for (int r = 0; r < p.n_rows(); ++r) {
+      const ConstraintRow& row = rows[r];
+      if (row.slack < 0) continue;
+      const int i = row.axis;
+      const double tk = row.step * dt;
+      double val = 0.0, lo = -kInf, hi = kInf;
+      switch (row.kind) {
+        case RowKind::kVelocity:
+          val = x0[i] + tk * out.u[i];
+          lo = L.velocity_min[i], hi = L.velocity_max[i];
+          break;
+        case RowKind::kPosition:
+          val = x0[m + i] + tk * x0[i] + 0.5 * tk * tk * out.u[i];
+          lo = L.position_min[i], hi = L.position_max[i];
+          break;
+        case RowKind::kAcceleration:
+          val = out.u[i];
+          lo = L.acceleration_min[i], hi = L.acceleration_max[i];
+          break;
+        case RowKind::kVelocityDirection:
+          for (int a = 0; a < m; ++a) val += L.velocity_directions(i, a) * (x0[a] + tk * out.u[a]);
+          hi = L.velocity_direction_max[i];
+          break;
+      }
+      const double v = row.side > 0 ? lo - val : (row.side < 0 ? val - hi : std::max(lo - val, val - hi));
+      if (v > worst) worst = v;
+    }
+    out.slack = worst;
   }
   rep.cut_phase = std::max(rep.cut_phase, phase);
   plan_ok_ = false;  // the held input is no plan to shift

@@ -109,6 +109,58 @@ def test_cut_commands_keep_the_hard_bounds(seed, coupled, hard_speed, budget_rea
     assert n_cut > 20 and n_shift > 0, (n_cut, n_shift)
 
 
+def _soft_violation(ctrl, x0, u_prev, xr, ur, du):
+    """The largest violation of a soft row (physical units) by the plan du with zero slack, dense
+    G of the QP (the row's QP value over its scale)."""
+    qp = ctrl.problem.qp(x0, u_prev, xr, ur)
+    z = np.zeros(ctrl.problem.n_var)
+    z[:ctrl.problem.n_du] = du
+    g = qp["G"] @ z
+    worst = 0.0
+    for r, row in enumerate(ctrl.problem.rows):
+        if row.slack >= 0:
+            worst = max(worst, (qp["lbA"][r] - g[r]) / row.scale, (g[r] - qp["ubA"][r]) / row.scale)
+    return worst
+
+
+@pytest.mark.parametrize("seed,coupled,position,speed", [
+    (4, False, True, True), (5, True, True, True), (6, True, False, True), (7, True, True, False), (8, False, True, False)])
+def test_cut_slack_is_the_plans_soft_violation(seed, coupled, position, speed):
+    """On a safety-QP cut the reported slack is the largest violation of a soft row by the plan
+    [du_0; 0; ...] (u_0 held), against the dense G of the QP: soft speed rows, soft position rows
+    (a box the reference pulls through) and the acceleration rows."""
+    rng = np.random.default_rng(seed)
+    imp = mpic.Impedance(*IMP_DIAG) if not coupled else mpic.Impedance(
+        _spd(rng, IMP_DIAG[0]), _spd(rng, IMP_DIAG[1]), _spd(rng, IMP_DIAG[2]))
+    lim = _limits(False)
+    if not speed:  # the position rows alone carry slack
+        lim = mpic.Limits(M)
+        lim.delta_u_min, lim.delta_u_max = -0.1, 0.1
+        lim.acceleration_min[:], lim.acceleration_max[:] = -3.0, 3.0
+    if position:
+        lim.position_min[:3], lim.position_max[:3] = -0.08, 0.08
+    H, dt = 20, 0.002
+    ctrl = mpic.MPIC(imp, dt=dt, horizon=H, limits=lim, max_solve_time=10e-6, time_check_interval=1)
+    ctrl.set_clock(mpic.StepClock(1e-6))
+    A, B = ctrl.problem.A, ctrl.problem.B
+    x, u = np.zeros(3 * M), np.zeros(M)
+    n_cut = n_violated = 0
+    for k in range(300):
+        xr, ur = _reference(k * dt, H, dt)
+        x[12] = 40.0 if 100 <= k < 200 else 0.0
+        if k % 23 == 0:
+            x[:3] += rng.normal(0, 0.08, 3)
+        out = ctrl.update(x, u, xr, ur)
+        if out.status == mpic.Status.TIME_LIMIT and out.flags & int(mpic.Flag.SAFE_CUT):
+            n_cut += 1
+            ref = _soft_violation(ctrl, x, u, xr, ur, out.du)
+            assert abs(out.slack - ref) <= 1e-9 * (1 + ref), (k, out.slack, ref)
+            n_violated += ref > 1e-6
+        u = out.u.copy()
+        x = A @ x + B @ u
+    assert n_cut > 50 and n_violated > 5, (n_cut, n_violated)
+
+
 def test_no_budget_no_cut_and_same_commands():
     """A budget that is never reached changes nothing: the same commands, bit for bit."""
     lim = _limits(False)
