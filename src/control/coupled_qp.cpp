@@ -76,6 +76,8 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
                      bool predict, std::unique_ptr<QpSolver> backend)
     : settings_(s), has_constraints_(p.has_constraints()), predict_(predict), ws_(p.make_workspace()), ic_(p.m()) {
   const int nu = p.n_du(), nv = p.n_var(), nr = p.n_rows();
+  cut_dv_.setZero(p.limits().velocity_directions.rows());
+  cut_du_.setZero(p.limits().velocity_directions.rows());
   max_iterations_ = s.max_iterations > 0 ? s.max_iterations : std::max(100, 3 * (nv + nr));
   solver_ = backend ? std::move(backend) : make_qp_solver(s.backend);
   const QpCapabilities caps = solver_->capabilities();
@@ -370,6 +372,18 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
     const Limits& L = p.limits();
     const double dt = settings_.dt;
     const std::vector<ConstraintRow>& rows = p.rows();
+    // the direction rows' projections once (a face's rows at all stages share them)
+    const int nd = static_cast<int>(L.velocity_directions.rows());
+    const bool proj = nd == cut_dv_.size();
+    if (proj)
+      for (int j = 0; j < nd; ++j) {
+        double dv = 0.0, du = 0.0;
+        for (int a = 0; a < m; ++a) {
+          dv += L.velocity_directions(j, a) * x0[a];
+          du += L.velocity_directions(j, a) * out.u[a];
+        }
+        cut_dv_[j] = dv, cut_du_[j] = du;
+      }
     double worst = 0.0;
     for (int r = 0; r < p.n_rows(); ++r) {
       const ConstraintRow& row = rows[r];
@@ -391,7 +405,10 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
           lo = L.acceleration_min[i], hi = L.acceleration_max[i];
           break;
         case RowKind::kVelocityDirection:
-          for (int a = 0; a < m; ++a) val += L.velocity_directions(i, a) * (x0[a] + tk * out.u[a]);
+          if (proj)
+            val = cut_dv_[i] + tk * cut_du_[i];
+          else
+            for (int a = 0; a < m; ++a) val += L.velocity_directions(i, a) * (x0[a] + tk * out.u[a]);
           hi = L.velocity_direction_max[i];
           break;
       }

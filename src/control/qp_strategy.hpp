@@ -150,6 +150,7 @@ class CoupledQp final : public QpStrategy {
   // the cut's command from SafeCut into out (false: none)
   bool safe_cut(const CondensedProblem& p, const Eigen::VectorXd& x0, const MpicInput& in, MpicOutput& out,
                 StepReport& rep);
+  Eigen::VectorXd cut_dv_, cut_du_;  // its output slack: dⱼᵀv₀ and dⱼᵀu₀ per direction row
   // Hard position/velocity/direction rows that turn infeasible: the same QP with those rows
   // soft (built at setup when there are such rows), solved before the clamped IC fallback.
   std::unique_ptr<CondensedProblem> relaxed_;
