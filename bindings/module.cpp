@@ -46,20 +46,21 @@ mpic::QpFactorization parse_factorization(nb::handle h) {
 }
 
 
-// A Limits vector attribute as a writable numpy view, with a size-checked setter.
-template <VectorXd mpic::Limits::*Member>
-void limits_vec(nb::class_<mpic::Limits>& cls, const char* name, const char* doc) {
-  std::string nm = name;
+// A Limits vector field (kLimitFields) as a writable numpy view, with a size-checked setter.
+void limits_vec(nb::class_<mpic::Limits>& cls, const mpic::LimitField& f) {
+  VectorXd mpic::Limits::*member = f.member;
+  std::string nm = f.name;
+  const std::string doc = std::string("[") + f.unit + "] " + f.help;  // (nanobind copies it)
   cls.def_prop_rw(
-      name,
-      [](nb::handle self) {
+      f.name,
+      [member](nb::handle self) {
         mpic::Limits& L = nb::cast<mpic::Limits&>(self);
-        VectorXd& v = L.*Member;
+        VectorXd& v = L.*member;
         size_t shape[1] = {static_cast<size_t>(v.size())};
         return nb::ndarray<nb::numpy, double, nb::ndim<1>>(v.data(), 1, shape, self);
       },
-      [nm](mpic::Limits& L, nb::handle value) {
-        VectorXd& v = L.*Member;
+      [member, nm](mpic::Limits& L, nb::handle value) {
+        VectorXd& v = L.*member;
         VectorXd tmp(v.size());
         nb::object keep;
         Arr a = as_array(value, keep, ("limits." + nm).c_str());
@@ -77,7 +78,27 @@ void limits_vec(nb::class_<mpic::Limits>& cls, const char* name, const char* doc
             throw nb::value_error(("limits." + nm + "[" + std::to_string(i) + "]: must not be NaN").c_str());
         v = tmp;
       },
-      doc);
+      doc.c_str());
+}
+
+// Limits.FIELDS / Limits.FLAGS: the tables of include/mpic/mpc/limits.hpp for the Python side
+// (the task file's `limits:` section and its builder loop over them).
+nb::tuple limits_fields_table() {
+  nb::list out;
+  for (const mpic::LimitField& f : mpic::kLimitFields) {
+    const bool box = f.rule != mpic::LimitRule::kPositive;
+    nb::dict d;
+    d["name"] = f.name;
+    d["unit"] = f.unit;
+    d["rule"] = f.rule == mpic::LimitRule::kMin ? "min" : f.rule == mpic::LimitRule::kMax ? "max" : "positive";
+    d["zero"] = f.zero == mpic::LimitZero::kAny ? "any" : f.zero == mpic::LimitZero::kExpected ? "expected" : "required";
+    d["symbol"] = f.symbol;
+    d["help"] = f.help;
+    d["none"] = box && f.rule == mpic::LimitRule::kMin ? -std::numeric_limits<double>::infinity()
+                                                        : std::numeric_limits<double>::infinity();
+    out.append(d);
+  }
+  return nb::tuple(out);
 }
 
 }  // namespace
@@ -158,11 +179,10 @@ NB_MODULE(_core, mod) {
   // ------------------------------------------------------------------ Limits (eq. 25)
   auto lim = nb::class_<mpic::Limits>(mod, "Limits",
                                       "Per-axis bounds (length-m arrays, +-inf = none) on predicted position, "
-                                      "velocity, acceleration and delta_u.");
+                                      "velocity, acceleration and delta_u. FIELDS lists the vector fields (name, "
+                                      "unit, rule, help), FLAGS the soft flags.");
   lim.def(nb::init<int>(), "m"_a)
       .def_prop_ro("dim", &mpic::Limits::dim)
-      .def_rw("soft_position", &mpic::Limits::soft_position)
-      .def_rw("soft_velocity", &mpic::Limits::soft_velocity)
       .def("set_jerk",
            [](mpic::Limits& L, nb::handle jmin, nb::handle jmax, double dt) {
              VectorXd a(L.dim()), b(L.dim());
@@ -173,17 +193,19 @@ NB_MODULE(_core, mod) {
            "jerk_min"_a, "jerk_max"_a, "dt"_a, "Sets the delta_u box to dt*[jerk_min, jerk_max] (jerk in m/s^3).")
       .def("validate", &mpic::Limits::validate, "m"_a)
       .def("__repr__", [](const mpic::Limits& L) { return "<mpic.Limits m=" + std::to_string(L.dim()) + ">"; });
-  limits_vec<&mpic::Limits::position_min>(lim, "position_min", "[m] lower bound on predicted p");
-  limits_vec<&mpic::Limits::position_max>(lim, "position_max", "[m] upper bound on predicted p");
-  limits_vec<&mpic::Limits::velocity_min>(lim, "velocity_min", "[m/s] lower bound on predicted pdot");
-  limits_vec<&mpic::Limits::velocity_max>(lim, "velocity_max", "[m/s] upper bound on predicted pdot");
-  limits_vec<&mpic::Limits::acceleration_min>(lim, "acceleration_min", "[m/s^2] lower bound on u");
-  limits_vec<&mpic::Limits::acceleration_max>(lim, "acceleration_max", "[m/s^2] upper bound on u");
-  limits_vec<&mpic::Limits::delta_u_min>(lim, "delta_u_min", "[m/s^2] lower bound on delta_u per step");
-  limits_vec<&mpic::Limits::delta_u_max>(lim, "delta_u_max", "[m/s^2] upper bound on delta_u per step");
-  limits_vec<&mpic::Limits::force_max>(lim, "force_max",
-                                        "[N] bound on the spring force |K_v (p_r - p)| per axis (+inf = none); "
-                                        "shapes the reference, see README");
+  for (const mpic::LimitField& f : mpic::kLimitFields) limits_vec(lim, f);
+  for (const mpic::LimitFlag& f : mpic::kLimitFlags) lim.def_rw(f.name, f.member, f.help);
+  lim.attr("FIELDS") = limits_fields_table();
+  {
+    nb::list flags;
+    for (const mpic::LimitFlag& f : mpic::kLimitFlags) {
+      nb::dict d;
+      d["name"] = f.name;
+      d["help"] = f.help;
+      flags.append(d);
+    }
+    lim.attr("FLAGS") = nb::tuple(flags);
+  }
   lim.def("set_velocity_directions",
            [](mpic::Limits& L, nb::handle dirs, nb::handle vmax) {
              nb::object k1, k2;

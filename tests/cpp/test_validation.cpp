@@ -72,3 +72,27 @@ TEST(Validation, LimitsAndSettings) {
   s.weight = -Eigen::MatrixXd::Identity(6, 6);
   expect_contains(error_of([&] { mpic::MPIC(imp, mpic::Limits(6), s); }), "weight: not positive definite");
 }
+
+// Why new limits need a new problem (detail::limits_change_reason, asked by MPIC::set_limits):
+// each field of kLimitFields that bounds rows, turned finite on one axis, is named with its
+// index; a soft flag of kLimitFlags that flips is named; equal patterns give "".
+#include "mpc/rows/row_family.hpp"
+
+TEST(Validation, LimitsChangeReasonNamesTheField) {
+  const mpic::Limits none(3);
+  EXPECT_EQ(mpic::detail::limits_change_reason(none, none), "");
+  for (const mpic::LimitField& f : mpic::kLimitFields) {
+    if (f.rule == mpic::LimitRule::kPositive) continue;  // force_max shapes the reference: no rows
+    mpic::Limits next(3);
+    (next.*f.member)[1] = f.rule == mpic::LimitRule::kMin ? -0.5 : 0.5;
+    expect_contains(mpic::detail::limits_change_reason(none, next), std::string(f.name) + "[1] turns finite");
+    mpic::Limits other = next;
+    (other.*f.member)[1] *= 2.0;  // new values, the same rows
+    EXPECT_EQ(mpic::detail::limits_change_reason(next, other), "") << f.name;
+  }
+  for (const mpic::LimitFlag& f : mpic::kLimitFlags) {
+    mpic::Limits next(3);
+    next.*f.member = !(next.*f.member);
+    EXPECT_EQ(mpic::detail::limits_change_reason(none, next), std::string(f.name) + " changes");
+  }
+}

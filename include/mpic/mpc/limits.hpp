@@ -43,16 +43,89 @@ struct Limits {
   bool has_delta_u() const;
   bool has_velocity_directions() const { return velocity_directions.rows() > 0; }
   bool has_force() const;
-  bool any() const {
-    return has_position() || has_velocity() || has_acceleration() || has_delta_u() || has_velocity_directions() ||
-           has_force();
-  }
+  /// Some field of kLimitFields has a finite entry, or there are direction rows.
+  bool any() const;
 
   /// Throws std::invalid_argument (parameter, index, value, reason) on a size mismatch with
-  /// m, NaN, or min > max.
+  /// m, NaN, min > max or another breach of a field's LimitRule / LimitZero (kLimitFields).
   void validate(int m) const;
 };
 
 inline constexpr double kInf = std::numeric_limits<double>::infinity();
+
+/// How a vector field of Limits is checked (Limits::validate), entry by entry.
+enum class LimitRule : unsigned char {
+  kMin,       ///< lower side of a box whose upper side is the next table entry: finite or −inf, ≤ the max
+  kMax,       ///< upper side of the box of the entry before it: finite or +inf
+  kPositive,  ///< a one-sided bound: > 0, +inf for none
+};
+
+/// Where 0 must lie in a box (its kMin entry says; kPositive fields: kAny).
+enum class LimitZero : unsigned char {
+  kAny,       ///< a box on a pose: anywhere (a task file's `position_frame: start` moves it with p0)
+  kExpected,  ///< a box on a rate that should hold 0 (holding still): a task file asks min < 0 < max,
+              ///< the core accepts any box (one without 0 forces motion, a choice made in code)
+  kRequired,  ///< the core rejects a box without 0 (Δu: holding the input must stay feasible)
+};
+
+/// One per-axis vector field of Limits: its name (the Python attribute and the task-file key),
+/// member, unit, check and meaning. The validation, the binding's properties, the task file's
+/// `limits:` section and its builder all read kLimitFields; a new field is a member above and a
+/// row here.
+struct LimitField {
+  const char* name;
+  Eigen::VectorXd Limits::*member;
+  const char* unit;    ///< of each entry (ASCII)
+  LimitRule rule;
+  LimitZero zero;
+  const char* symbol;  ///< the bounded quantity, for messages ("Δu")
+  const char* help;    ///< what it bounds (the Python docstring after "[unit] ")
+};
+
+inline constexpr LimitField kLimitFields[] = {
+    {"position_min", &Limits::position_min, "m", LimitRule::kMin, LimitZero::kAny, "p", "lower bound on predicted p"},
+    {"position_max", &Limits::position_max, "m", LimitRule::kMax, LimitZero::kAny, "p", "upper bound on predicted p"},
+    {"velocity_min", &Limits::velocity_min, "m/s", LimitRule::kMin, LimitZero::kExpected, "ṗ",
+     "lower bound on predicted pdot"},
+    {"velocity_max", &Limits::velocity_max, "m/s", LimitRule::kMax, LimitZero::kExpected, "ṗ",
+     "upper bound on predicted pdot"},
+    {"acceleration_min", &Limits::acceleration_min, "m/s^2", LimitRule::kMin, LimitZero::kExpected, "u",
+     "lower bound on u"},
+    {"acceleration_max", &Limits::acceleration_max, "m/s^2", LimitRule::kMax, LimitZero::kExpected, "u",
+     "upper bound on u"},
+    {"delta_u_min", &Limits::delta_u_min, "m/s^2", LimitRule::kMin, LimitZero::kRequired, "Δu",
+     "lower bound on delta_u per step"},
+    {"delta_u_max", &Limits::delta_u_max, "m/s^2", LimitRule::kMax, LimitZero::kRequired, "Δu",
+     "upper bound on delta_u per step"},
+    {"force_max", &Limits::force_max, "N", LimitRule::kPositive, LimitZero::kAny, "|K_v (p_r - p)|",
+     "bound on the spring force |K_v (p_r - p)| per axis (+inf = none); shapes the reference, see README"},
+};
+inline constexpr int kLimitFieldCount = static_cast<int>(sizeof(kLimitFields) / sizeof(kLimitFields[0]));
+
+/// The entry of kLimitFields of a member (nullptr for none).
+constexpr const LimitField* limit_field(Eigen::VectorXd Limits::*member) {
+  for (const LimitField& f : kLimitFields)
+    if (f.member == member) return &f;
+  return nullptr;
+}
+
+/// One on/off field of Limits (a soft flag), as kLimitFields for the binding and the task file.
+struct LimitFlag {
+  const char* name;
+  bool Limits::*member;
+  const char* help;
+};
+
+inline constexpr LimitFlag kLimitFlags[] = {
+    {"soft_position", &Limits::soft_position, "soft (exact-penalty slack, default) or hard position bounds"},
+    {"soft_velocity", &Limits::soft_velocity, "soft (default) or hard velocity and direction bounds"},
+};
+
+/// The name of a flag of kLimitFlags ("" for none).
+constexpr const char* limit_flag_name(bool Limits::*member) {
+  for (const LimitFlag& f : kLimitFlags)
+    if (f.member == member) return f.name;
+  return "";
+}
 
 }  // namespace mpic

@@ -66,21 +66,17 @@ class TaskBuilders:
                 raise ValueError("limits.position_frame: start needs make_limits(dt, p0)")
             shift = np.asarray(p0, float).reshape(-1)
             shift = np.r_[shift, np.zeros(6 - len(shift))][:6]
-        for k in ("position", "velocity", "acceleration", "delta_u"):
-            lo, hi = getattr(L, f"{k}_min"), getattr(L, f"{k}_max")
-            if lo is not None:
-                v = _six(lo, -np.inf) + (shift if k == "position" else 0.0)
-                setattr(lim, f"{k}_min", v)
-            if hi is not None:
-                v = _six(hi, np.inf) + (shift if k == "position" else 0.0)
-                setattr(lim, f"{k}_max", v)
+        for f in _core.Limits.FIELDS:             # include/mpic/mpc/limits.hpp kLimitFields
+            v = getattr(L, f["name"])
+            if v is not None:                     # a pose's box moves with position_frame
+                pose = f["zero"] == "any" and f["rule"] != "positive"
+                setattr(lim, f["name"], _six(v, f["none"]) + (shift if pose else 0.0))
         if L.jerk_min is not None or L.jerk_max is not None:
             jmin = _six(L.jerk_min, -np.inf) if L.jerk_min is not None else np.asarray(lim.delta_u_min) / dt
             jmax = _six(L.jerk_max, np.inf) if L.jerk_max is not None else np.asarray(lim.delta_u_max) / dt
             lim.set_jerk(jmin, jmax, dt)          # Δu box = dt [jerk_min, jerk_max]
-        if L.force_max is not None:
-            lim.force_max = _six(L.force_max, np.inf)
-        lim.soft_position, lim.soft_velocity = L.soft_position, L.soft_velocity
+        for f in _core.Limits.FLAGS:              # soft_position, soft_velocity
+            setattr(lim, f["name"], getattr(L, f["name"]))
         if L.speed_limit is not None:
             self.make_speed_limits().apply(lim)
         return lim

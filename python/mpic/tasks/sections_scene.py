@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import difflib
-from typing import Any, Literal, Optional
+import math
+from typing import Annotated, Any, Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model, field_validator, model_validator
+
+from mpic import _core
 
 from mpic.tasks.errors import _fmt, _Problems
 from mpic.tasks.fields import _Base, _numbers, _vector
@@ -33,34 +36,24 @@ class SpeedLimitConfig(_Base):
         return v
 
 
-_LIMIT_VECTORS = ("position_min", "position_max", "velocity_min", "velocity_max",
-                  "acceleration_min", "acceleration_max", "delta_u_min", "delta_u_max",
-                  "jerk_min", "jerk_max", "force_max")
+# The vector fields of mpic.Limits (one table in C++: kLimitFields of include/mpic/mpc/limits.hpp,
+# exposed as mpic.Limits.FIELDS), and the task file's own jerk box, which make_limits turns into
+# the Δu box with the control period.
+_LIMIT_FIELDS = tuple(_core.Limits.FIELDS) + (
+    {"name": "jerk_min", "unit": "m/s^3", "rule": "min", "zero": "required", "symbol": "jerk",
+     "help": "lower bound on the jerk; becomes delta_u_min = dt jerk_min", "none": -math.inf},
+    {"name": "jerk_max", "unit": "m/s^3", "rule": "max", "zero": "required", "symbol": "jerk",
+     "help": "upper bound on the jerk; becomes delta_u_max = dt jerk_max", "none": math.inf},
+)
+_LIMIT_VECTORS = tuple(f["name"] for f in _LIMIT_FIELDS)
+_LIMIT_FLAGS = tuple(_core.Limits.FLAGS)           # soft_position, soft_velocity (kLimitFlags)
+_Vector = Annotated[Any, BeforeValidator(_vector)]  # 3 or 6 values, a scalar, null = no bound
 
 
-class LimitsConfig(_Base):
-    """limits (eq. 25), fields of mpic.Limits; units m, m/s, m/s^2, m/s^2 per step (delta_u),
-    m/s^3 (jerk, turned into delta_u with the control period), N (force_max)."""
-    position_min: Any = None        # [m, rad], eq. 25 on p
-    position_max: Any = None
-    velocity_min: Any = None        # [m/s, rad/s], on p_dot
-    velocity_max: Any = None
-    acceleration_min: Any = None    # [m/s^2, rad/s^2], on u
-    acceleration_max: Any = None
-    delta_u_min: Any = None         # [m/s^2 per step], on the input rate
-    delta_u_max: Any = None
-    jerk_min: Any = None            # [m/s^3], becomes the delta_u box with the period
-    jerk_max: Any = None
-    force_max: Any = None           # [N], on |K_v (p_r - p)| per axis (reference shaping)
-    soft_position: bool = True
-    soft_velocity: bool = True
+class _LimitsChecks(_Base):
+    """The checks of the ``limits`` section, by each field's rule (mpic.Limits.FIELDS)."""
     position_frame: Literal["task", "start"] = "task"
     speed_limit: Optional[SpeedLimitConfig] = None
-
-    @field_validator(*_LIMIT_VECTORS, mode="before")
-    @classmethod
-    def _vec(cls, v):
-        return _vector(v)
 
     @model_validator(mode="after")
     def _check(self):
@@ -71,31 +64,44 @@ class LimitsConfig(_Base):
                 probs += _numbers(v, (k,))
         if probs:
             raise _Problems(probs)
-        for k in _LIMIT_VECTORS:
-            v = getattr(self, k)
-            if v is None or k.startswith("position"):
+        for f in _LIMIT_FIELDS:            # a rate's box holds 0, a one-sided bound is > 0
+            k, v = f["name"], getattr(self, f["name"])
+            if v is None or (f["zero"] == "any" and f["rule"] != "positive"):
                 continue
             for i, x in enumerate(v):
                 if x is None:
                     continue
-                if (k.endswith("_max") and not x > 0) or (k.endswith("_min") and not x < 0):
-                    probs.append(((k, i), f"must be {'>' if k.endswith('_max') else '<'} 0, got {_fmt(x)}"))
-        lo, hi = self.position_min, self.position_max
-        if lo is not None and hi is not None:
+                if (f["rule"] != "min" and not x > 0) or (f["rule"] == "min" and not x < 0):
+                    probs.append(((k, i), f"must be {'<' if f['rule'] == 'min' else '>'} 0, got {_fmt(x)}"))
+        for f in _LIMIT_FIELDS:            # a pose's box may lie anywhere: min < max
+            if f["rule"] != "min" or f["zero"] != "any":
+                continue
+            a, b = f["name"], f["name"][:-4] + "_max"
+            lo, hi = getattr(self, a), getattr(self, b)
+            if lo is None or hi is None:
+                continue
             if len(lo) != len(hi):
-                probs.append((("position_max",), f"must have as many values as position_min "
-                                                  f"({len(lo)}), got {len(hi)}"))
-            else:
-                for i, (a, b) in enumerate(zip(lo, hi)):
-                    if a is not None and b is not None and not a < b:
-                        probs.append((("position_min", i), f"must be < position_max[{i}], got "
-                                                           f"{_fmt(a)} >= {_fmt(b)}"))
+                probs.append(((b,), f"must have as many values as {a} ({len(lo)}), got {len(hi)}"))
+                continue
+            for i, (x, y) in enumerate(zip(lo, hi)):
+                if x is not None and y is not None and not x < y:
+                    probs.append(((a, i), f"must be < {b}[{i}], got {_fmt(x)} >= {_fmt(y)}"))
         for a, b in (("delta_u_min", "jerk_min"), ("delta_u_max", "jerk_max")):
             if getattr(self, a) is not None and getattr(self, b) is not None:
                 probs.append(((b,), f"give either {a} or {b}, not both"))
         if probs:
             raise _Problems(probs)
         return self
+
+
+LimitsConfig = create_model(
+    "LimitsConfig", __base__=_LimitsChecks, __module__=__name__,
+    **{f["name"]: (_Vector, Field(None, description=f"[{f['unit']}] {f['help']}")) for f in _LIMIT_FIELDS},
+    **{f["name"]: (bool, Field(True, description=f["help"])) for f in _LIMIT_FLAGS})
+LimitsConfig.__doc__ = (
+    "limits (eq. 25): the fields of mpic.Limits (mpic.Limits.FIELDS, FLAGS) with jerk_min/max, "
+    "position_frame and speed_limit; units: "
+    + ", ".join(f"{f['name']} [{f['unit']}]" for f in _LIMIT_FIELDS) + ".")
 
 
 _PLANES = ("xy", "yz", "xz", "zx", "yx", "zy")

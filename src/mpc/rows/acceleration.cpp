@@ -1,6 +1,6 @@
 // mpic: the acceleration family: acceleration_min ≤ u_k ≤ acceleration_max on the inputs
 // u_0..u_{H−1} (eq. 25), per axis; always hard.
-#include "mpc/rows/row_family.hpp"
+#include "mpc/rows/box_rows.hpp"
 
 #include <cmath>
 
@@ -20,24 +20,11 @@ void build(RowSink& s) {
   }
 }
 
-void values(const Limits& lim, int axis, double& lo, double& hi) noexcept {
-  lo = lim.acceleration_min[axis];
-  hi = lim.acceleration_max[axis];
-}
-
-bool same(const Limits& mine, const Limits& next, int axis, std::string* why) {
-  return same_finite(mine.acceleration_min, next.acceleration_min, axis, "acceleration_min", why) &&
-         same_finite(mine.acceleration_max, next.acceleration_max, axis, "acceleration_max", why);
-}
-
-void take(Limits& mine, const Limits& next, int axis) noexcept {
-  take_values(mine.acceleration_min, next.acceleration_min, axis);
-  take_values(mine.acceleration_max, next.acceleration_max, axis);
-}
+using Box = BoxFields<&Limits::acceleration_min, &Limits::acceleration_max>;
 
 }  // namespace
 
-extern const RowFamily kAccelerationRows = {"acceleration", build, values, same, take, nullptr, ""};
+extern const RowFamily kAccelerationRows = {"acceleration", build, Box::values, Box::same, Box::take, nullptr};
 
 }  // namespace detail
 }  // namespace mpic

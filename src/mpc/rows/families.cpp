@@ -83,7 +83,7 @@ void take_values(Eigen::VectorXd& mine, const Eigen::VectorXd& next, int axis) n
 std::string limits_change_reason(const Limits& now, const Limits& next) {
   for (int f = 0; f < kRowFamilyCount; ++f) {
     const RowFamily& fam = *kRowFamilies[f];
-    if (fam.soft != nullptr && now.*fam.soft != next.*fam.soft) return std::string(fam.soft_name) + " changes";
+    if (fam.soft != nullptr && now.*fam.soft != next.*fam.soft) return std::string(limit_flag_name(fam.soft)) + " changes";
   }
   std::string why;
   for (int f = 0; f < kRowFamilyCount; ++f)

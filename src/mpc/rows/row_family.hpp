@@ -62,15 +62,15 @@ class RowSink {
 /// set_limit_values); `same` says whether other limits keep its rows (the pattern of finite
 /// bounds, the rows of G), and why not when `why` is given (`axis` ≥ 0: entry `axis` of `next`
 /// against a one-axis problem, as CondensedProblem::same_rows); `take` copies its bound values
-/// from `next` (same rows: no allocation). `soft` is its Limits flag, if it has one.
+/// from `next` (same rows: no allocation). `soft` is its Limits flag (kLimitFlags), if it has one.
+/// A per-axis box family takes values/same/take from BoxFields (box_rows.hpp).
 struct RowFamily {
   const char* name;
   void (*build)(RowSink& rows);
   void (*values)(const Limits& lim, int axis, double& lo, double& hi) noexcept;
   bool (*same)(const Limits& mine, const Limits& next, int axis, std::string* why);
   void (*take)(Limits& mine, const Limits& next, int axis) noexcept;
-  bool Limits::*soft;     // nullptr: always hard
-  const char* soft_name;  // "soft_position", ...
+  bool Limits::*soft;  // nullptr: always hard
 };
 
 /// The families in the order of their rows (families.cpp).

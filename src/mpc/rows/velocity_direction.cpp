@@ -56,7 +56,7 @@ void take(Limits& mine, const Limits& next, int axis) noexcept {
 }  // namespace
 
 extern const RowFamily kVelocityDirectionRows = {"velocity_direction", build, values, same, take,
-                                                 &Limits::soft_velocity, "soft_velocity"};
+                                                 &Limits::soft_velocity};
 
 }  // namespace detail
 }  // namespace mpic
