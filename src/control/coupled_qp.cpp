@@ -30,7 +30,7 @@ std::unique_ptr<CondensedProblem> with_soft_flags(const Impedance& imp, const Li
 
 
 // The bounds of p at (x0, u_{−1}), computed when the solver asks (QpSolver::solve_from_unconstrained_lazy).
-class ProblemBounds final : public QpBoundsSource {
+class ProblemBounds final : public detail::QpBoundsSource {
  public:
   ProblemBounds(const CondensedProblem& p, const VectorXd& x0, const VectorXd& u_prev, CondensedWorkspace& ws)
       : p_(p), x0_(x0), u_prev_(u_prev), ws_(ws) {}
@@ -65,7 +65,7 @@ double delta_u_norm1(const CondensedProblem& p) noexcept {
 std::unique_ptr<QpSolver> solver_for(const CondensedProblem& p, const QpSettings& qs) {
   auto solver = make_qp_solver(QpBackend::kDualActiveSet);
   solver->setup(p.P(), p.G(), qs);
-  solver->set_row_structure(p.row_structure());
+  detail::set_row_structure(*solver, p.row_structure());
   return solver;
 }
 
@@ -87,8 +87,8 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   qs.max_iterations = max_iterations_;
   qs.factorization = s.factorization;
   solver_->setup(p.P(), p.G(), qs);
-  solver_->set_row_structure(p.row_structure());
-  solver_from_unconstrained_ = solver_->accepts_unconstrained_point();
+  detail::set_row_structure(*solver_, p.row_structure());
+  solver_from_unconstrained_ = detail::accepts_unconstrained_point(*solver_);
   // Hard state rows (position, velocity, direction) can turn infeasible (a push, a jump of the
   // state): then the same QP with those rows soft is solved, which keeps them as closely as the
   // Δu box and the acceleration bounds allow, before the clamped IC law (which knows no
@@ -140,16 +140,16 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
 
 bool CoupledQp::set_impedance(CondensedProblem& p, const Impedance& imp) noexcept {
   bool ok = p.set_impedance(imp);
-  if (!solver_->update_hessian(p.P())) {
+  if (!detail::update_hessian(*solver_, p.P())) {
     // a backend that cannot refactor in place (qpOASES): set up again (allocates)
     QpSettings qs;
     qs.max_iterations = max_iterations_;
     qs.factorization = settings_.factorization;
     solver_->setup(p.P(), p.G(), qs);
-    solver_->set_row_structure(p.row_structure());
+    detail::set_row_structure(*solver_, p.row_structure());
   }
   // the relaxed variant shares every impedance term (same Δu part, R, dt)
-  if (relaxed_) ok = relaxed_->copy_impedance_terms(p) && relaxed_solver_->update_hessian(relaxed_->P()) && ok;
+  if (relaxed_) ok = relaxed_->copy_impedance_terms(p) && detail::update_hessian(*relaxed_solver_, relaxed_->P()) && ok;
   if (relaxed_) relaxed_p_norm1_ = delta_u_norm1(*relaxed_);
   return ok;
 }
@@ -182,8 +182,8 @@ void CoupledQp::take_run_state(const QpStrategy& from) noexcept {
   const CoupledQp* o = from.coupled();
   if (!o) return;
   // the warm start: the last active sets, re-imposed under the new problems where the rows match
-  solver_->copy_warm_start(*o->solver_);
-  if (relaxed_solver_ && o->relaxed_solver_) relaxed_solver_->copy_warm_start(*o->relaxed_solver_);
+  detail::copy_warm_start(*solver_, *o->solver_);
+  if (relaxed_solver_ && o->relaxed_solver_) detail::copy_warm_start(*relaxed_solver_, *o->relaxed_solver_);
   if (plan_.size() == o->plan_.size()) {
     plan_ = o->plan_;
     plan_ok_ = o->plan_ok_;  // shifted_plan() checks the hard rows at the new state anyway
@@ -236,11 +236,11 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_, ws_);
       if (have_bounds) {
-        r = solver_->solve_from_unconstrained(zu, lb_, ub_, lbA_, ubA_, z_, y_);
+        r = detail::solve_from_unconstrained(*solver_, zu, lb_, ub_, lbA_, ubA_, z_, y_);
       } else {
         // the bounds as the solver asks for them (hard first: the held QP's, the soft QP's if needed)
         const ProblemBounds source(p, x0, in.u_prev, ws_);
-        r = solver_->solve_from_unconstrained_lazy(zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
+        r = detail::solve_from_unconstrained_lazy(*solver_, zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
       }
     } else {
       if (!have_bounds) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
@@ -293,7 +293,7 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
     }
   } else {
     if (is_solved(st)) st = Status::kSolverError;
-    if (st == Status::kTimeLimit) rep.cut_at = solver_->cut_read();  // (MPIC times the cut path from it)
+    if (st == Status::kTimeLimit) rep.cut_at = detail::cut_read(*solver_);  // (MPIC times the cut path from it)
     if (st == Status::kTimeLimit && shifted_plan(p, x0, in, out)) {
       rep.shifted = true;
     } else if (st == Status::kTimeLimit && safe_cut(p, x0, in, out, rep)) {
@@ -408,7 +408,7 @@ bool CoupledQp::relaxed_solve(const CondensedProblem& p, const VectorXd& x0, con
       if (relaxed_speed_[j] && relaxed_w2_[j] > 0.0) rzu_[nu + j] = -w / relaxed_w2_[j];
   }
   Eigen::VectorXd& y = y_;  // empty: multipliers not needed
-  const QpResult r = relaxed_solver_->solve_from_unconstrained(rzu_, rlb_, rub_, rlbA_, rubA_, rz_, y);
+  const QpResult r = detail::solve_from_unconstrained(*relaxed_solver_, rzu_, rlb_, rub_, rlbA_, rubA_, rz_, y);
   if (r.status != QpStatus::kOptimal || !all_finite(rz_.data(), rz_.size())) return false;
   // the variable bounds (Δu box, acceleration on u₀, σ ≥ 0) exactly: with w₁' the solver's
   // steps cancel a large unconstrained slack, which leaves round-off past an active bound

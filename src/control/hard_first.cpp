@@ -62,7 +62,7 @@ void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettin
   same_rows_ = nh == nr_;
   Ph_ = P.topLeftCorner(nu_, nu_);
   hard_->setup(Ph_, Gh, settings);
-  hard_->set_row_structure(held_);
+  detail::set_row_structure(*hard_, held_);
   hq_.setZero(nu_);
   hlb_.setZero(nu_);
   hub_.setZero(nu_);
@@ -170,7 +170,7 @@ QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, c
   last_soft_ = false;
   hq_ = (q ? *q : *z_unc).head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
   const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
-                        : hard_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
+                        : detail::solve_from_unconstrained(*hard_, hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
   held_ok = rh.status == QpStatus::kOptimal && keeps_kkt();
   if (!held_ok) return rh;
   const int ns = nv_ - nu_;
@@ -204,7 +204,7 @@ QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, c
       zs = &zw_;
     }
   }
-  QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : soft_->solve_from_unconstrained(*zs, lb, ub, lbA, ubA, z, y);
+  QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : detail::solve_from_unconstrained(*soft_, *zs, lb, ub, lbA, ubA, z, y);
   r.iterations += held_iterations;
   if (any_speed_ && z.size() == nv_) {
     // With w₁' the unconstrained slack is −w₁'/w₂ (~10⁷ on the coupled loops), and the solver's
@@ -248,7 +248,7 @@ QpResult HardFirstSolver::solve_from_unconstrained(const VectorXd& z_unc, const 
   return run(nullptr, &z_unc, lb, ub, lbA, ubA, z, y);
 }
 
-QpResult HardFirstSolver::solve_from_unconstrained_lazy(const VectorXd& z_unc, const QpBoundsSource& source,
+QpResult HardFirstSolver::solve_from_unconstrained_lazy(const VectorXd& z_unc, const detail::QpBoundsSource& source,
                                                         VectorXd& lb, VectorXd& ub, VectorXd& lbA, VectorXd& ubA,
                                                         VectorXd& z, VectorXd& y) {
   if (!sized(z_unc, lb, ub, lbA, ubA, z)) return QpResult{};
@@ -282,25 +282,25 @@ void HardFirstSolver::set_deadline(const Deadline& d) {
 
 bool HardFirstSolver::update_hessian(const MatrixXd& P) noexcept {
   if (P.rows() != nv_ || P.cols() != nv_) return false;
-  const bool ok = soft_->update_hessian(P);
+  const bool ok = detail::update_hessian(*soft_, P);
   Ph_ = P.topLeftCorner(nu_, nu_);
   set_norms(P);
-  return hard_->update_hessian(Ph_) && ok;
+  return detail::update_hessian(*hard_, Ph_) && ok;
 }
 
-QpWarmStart HardFirstSolver::warm_start(int part) const noexcept {
-  if (part == 1) return hard_->warm_start(0);
+detail::QpWarmStart HardFirstSolver::warm_start(int part) const noexcept {
+  if (part == 1) return detail::warm_start(*hard_, 0);
   if (part != 0) return {};
-  QpWarmStart w = soft_->warm_start(0);
+  detail::QpWarmStart w = detail::warm_start(*soft_, 0);
   w.relaxed = soft_last_;
   return w;
 }
 
 bool HardFirstSolver::copy_warm_start(const QpSolver& from, int part) noexcept {
   if (part != 0) return false;
-  const bool ok = soft_->copy_warm_start(from, 0);
-  hard_->copy_warm_start(from, 1);
-  soft_last_ = from.warm_start(0).relaxed;
+  const bool ok = detail::copy_warm_start(*soft_, from, 0);
+  detail::copy_warm_start(*hard_, from, 1);
+  soft_last_ = detail::warm_start(from, 0).relaxed;
   return ok;
 }
 

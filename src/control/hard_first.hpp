@@ -2,6 +2,7 @@
 #pragma once
 
 #include "mpic/qp/qp_solver.hpp"
+#include "mpic/detail/qp_solver_internals.hpp"
 #include "mpic/detail/row_structure.hpp"
 
 #include <memory>
@@ -28,7 +29,7 @@ namespace mpic {
 ///   w₁' = max(w₁, κ (‖q_Δu‖₁ + ‖P_Δu‖₁ ‖b‖₁)),  κ = 10,  b_i = max(|lb_i|, |ub_i|) of the Δu box,
 /// a bound on the 1-norm of the cost's gradient anywhere in the box, so that the relaxation is the
 /// least the rows allow rather than one the impedance cost buys at the price w₁.
-class HardFirstSolver final : public QpSolver {
+class HardFirstSolver final : public QpSolver, public detail::QpSolverInternals {
  public:
   /// soft: the soft QP's solver; rows: the soft QP's rows (its G has rows.rows() rows and
   /// rows.n_du() Δu columns before the slack columns); soft_linear: w₁.
@@ -42,11 +43,11 @@ class HardFirstSolver final : public QpSolver {
                                     const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                                     const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
   /// From the held QP's bounds of `source` when it has them; the soft QP's only if that is solved.
-  QpResult solve_from_unconstrained_lazy(const Eigen::VectorXd& z_unc, const QpBoundsSource& source,
+  QpResult solve_from_unconstrained_lazy(const Eigen::VectorXd& z_unc, const detail::QpBoundsSource& source,
                                          Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
                                          Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) override;
   bool accepts_unconstrained_point() const override {
-    return soft_->accepts_unconstrained_point() && hard_->accepts_unconstrained_point();
+    return detail::accepts_unconstrained_point(*soft_) && detail::accepts_unconstrained_point(*hard_);
   }
   void reset() override;
   const char* name() const override { return soft_->name(); }
@@ -54,13 +55,13 @@ class HardFirstSolver final : public QpSolver {
   void set_deadline(const Deadline& d) override;
   bool update_hessian(const Eigen::MatrixXd& P) noexcept override;
   /// part 0: the soft solver's (with `relaxed`), part 1: the held QP's solver's.
-  QpWarmStart warm_start(int part = 0) const noexcept override;
+  detail::QpWarmStart warm_start(int part = 0) const noexcept override;
   bool copy_warm_start(const QpSolver& from, int part = 0) noexcept override;
   /// The soft solver's phase (the held QP's solver keeps its own).
-  void set_cold_start_phase(int solves) override { soft_->set_cold_start_phase(solves); }
-  void set_row_structure(const RowStructure& s) override { soft_->set_row_structure(s); }
+  void set_cold_start_phase(int solves) override { detail::set_cold_start_phase(*soft_, solves); }
+  void set_row_structure(const RowStructure& s) override { detail::set_row_structure(*soft_, s); }
   /// The clock read that cut the last solve: the held QP's or the soft QP's, whichever ran last.
-  double cut_read() const noexcept override { return last_soft_ ? soft_->cut_read() : hard_->cut_read(); }
+  double cut_read() const noexcept override { return last_soft_ ? detail::cut_read(*soft_) : detail::cut_read(*hard_); }
 
  private:
   // the held QP's bounds from the soft QP's (no allocation)

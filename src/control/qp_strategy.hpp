@@ -7,6 +7,7 @@
 #include "mpic/mpc/condensed.hpp"
 #include "mpic/control/controller.hpp"
 #include "mpic/qp/qp_solver.hpp"
+#include "mpic/detail/qp_solver_internals.hpp"
 #include "safe_cut.hpp"
 
 #include <memory>
@@ -110,7 +111,7 @@ class CoupledQp final : public QpStrategy {
   bool has_relaxed_path() const { return relaxed_ != nullptr; }
   /// The solver takes the unconstrained point, or the problem has no constraints.
   bool takes_unconstrained_point() const { return solver_from_unconstrained_ || !has_constraints_; }
-  void set_cold_start_phase(int solves) { solver_->set_cold_start_phase(solves); }
+  void set_cold_start_phase(int solves) { detail::set_cold_start_phase(*solver_, solves); }
 
  private:
   // the previous plan shifted by one stage, if it keeps every row at the current state
@@ -124,7 +125,7 @@ class CoupledQp final : public QpStrategy {
   int max_iterations_ = 0;
   bool predict_;                            // false for the per-axis problems (SplitQp predicts)
   std::unique_ptr<QpSolver> solver_;
-  bool solver_from_unconstrained_ = false;  // solver_->accepts_unconstrained_point(), cached
+  bool solver_from_unconstrained_ = false;  // detail::accepts_unconstrained_point(*solver_), cached
   bool solver_active_ = false;              // the backend's last solution had active constraints
   bool box_ready_ = false;  // lb_, ub_ hold the Δu box of a problem without rows (split axes)
   // workspace (ws_: of the problem this strategy was built on)

@@ -121,8 +121,8 @@ bool DasState::refactor(const MatrixXd& P) noexcept {
   return true;
 }
 
-QpWarmStart DasState::warm_start() const noexcept {
-  QpWarmStart w;
+detail::QpWarmStart DasState::warm_start() const noexcept {
+  detail::QpWarmStart w;
   w.n_var = n_;
   w.n_con = nc_;
   w.size = n_warm_;
@@ -132,7 +132,7 @@ QpWarmStart DasState::warm_start() const noexcept {
   return w;
 }
 
-bool DasState::take_warm_start(const QpWarmStart& w) noexcept {
+bool DasState::take_warm_start(const detail::QpWarmStart& w) noexcept {
   if (w.n_var != n_ || w.n_con != nc_ || w.size < 0 || w.size > n_) return false;
   for (int j = 0; j < w.size; ++j) {
     active_idx_[j] = w.index[j];
@@ -236,13 +236,13 @@ void DualActiveSetSolver::set_row_structure(const RowStructure& s) { engine_->se
 void DualActiveSetSolver::set_deadline(const Deadline& d) { engine_->deadline_ = d; }
 bool DualActiveSetSolver::update_hessian(const MatrixXd& P) noexcept { return engine_->update_hessian(P); }
 
-QpWarmStart DualActiveSetSolver::warm_start(int part) const noexcept {
-  if (part != 0) return QpWarmStart{};
+detail::QpWarmStart DualActiveSetSolver::warm_start(int part) const noexcept {
+  if (part != 0) return detail::QpWarmStart{};
   return engine_->warm_start();
 }
 
 bool DualActiveSetSolver::copy_warm_start(const QpSolver& from, int part) noexcept {
-  if (!engine_->take_warm_start(from.warm_start(part))) return false;
+  if (!engine_->take_warm_start(detail::warm_start(from, part))) return false;
   engine_->reimpose_active_set();
   return true;
 }

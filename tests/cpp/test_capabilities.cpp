@@ -158,3 +158,89 @@ TEST(Capabilities, WithoutRelaxedHardAnInfeasibleQpFallsBack) {
   // the relaxed QP brakes the axis at least as hard as the box allows toward the bound
   EXPECT_NEAR(a.u[1], in.u_prev[1] + L.delta_u_min[1], 1e-9);
 }
+
+namespace {
+
+// A backend with the internal fast path (detail::QpSolverInternals::solve_from_unconstrained),
+// named like no built-in one, which counts how the controller reaches it.
+class CountingFastBackend final : public mpic::QpSolver, public mpic::detail::QpSolverInternals {
+ public:
+  mpic::QpCapabilities capabilities() const noexcept override {
+    mpic::QpCapabilities c;
+    c.hard_first = c.relaxed_hard = false;
+    return c;
+  }
+  void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const mpic::QpSettings& s) override {
+    inner_.setup(P, G, s);
+  }
+  mpic::QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
+                       const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                       Eigen::VectorXd& y) override {
+    ++plain_solves;
+    return inner_.solve(q, lb, ub, lbA, ubA, z, y);
+  }
+  mpic::QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
+                                          const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
+                                          const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
+                                          Eigen::VectorXd& y) override {
+    ++fast_solves;
+    return inner_.solve_from_unconstrained(z_unc, lb, ub, lbA, ubA, z, y);
+  }
+  bool accepts_unconstrained_point() const override { return true; }
+  void reset() override { inner_.reset(); }
+  const char* name() const override { return "counting"; }
+  void set_max_iterations(int n) override { inner_.set_max_iterations(n); }
+  int plain_solves = 0, fast_solves = 0;
+
+ private:
+  mpic::DualActiveSetSolver inner_;
+};
+
+}  // namespace
+
+TEST(Capabilities, FastPathsFollowTheInternalInterfaceNotTheName) {
+  // The controller takes the unconstrained-point start of any solver that implements
+  // detail::QpSolverInternals, and solves a public-only backend through QpSolver::solve; both
+  // give the built-in solver's plan (oracle: the built-in path, a cold solve of the same QP).
+  const mpic::Limits L = hard_position_soft_velocity();
+  mpic::MpicSettings s;
+  s.horizon = 10;
+  s.decouple = 0;
+  s.validate();
+  const mpic::Impedance imp = mpic_test::paper_impedance();
+  auto counting = std::make_unique<CountingFastBackend>();
+  CountingFastBackend* c = counting.get();
+  mpic::CondensedProblem pc = mpic::detail::make_problem(imp, L, s);
+  mpic::detail::CoupledQp fast(pc, imp, L, s, true, std::move(counting));
+  Built plain = build(L, true);
+  EXPECT_TRUE(fast.takes_unconstrained_point());
+  EXPECT_FALSE(plain.q->takes_unconstrained_point());
+  EXPECT_FALSE(mpic::detail::accepts_unconstrained_point(plain.q->solver()));
+  EXPECT_EQ(mpic::detail::internals(plain.q->solver()), nullptr);
+  std::mt19937 rng(3302);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  mpic::MpicInput in = input_for(pc);
+  mpic::MpicOutput a = output_for(pc), b = output_for(plain.p);
+  int solved = 0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const int m = pc.m();
+    for (int i = 0; i < m; ++i) {
+      in.x0[i] = 0.03 * U(rng);
+      in.x0[m + i] = 0.004 * U(rng);
+      in.u_prev[i] = 0.05 * U(rng);
+    }
+    Eigen::VectorXd xr = Eigen::VectorXd::Zero(3 * m), ur = Eigen::VectorXd::Zero(m);
+    for (int i = 0; i < m; ++i) xr[m + i] = 0.2 * U(rng);
+    in.set_constant_reference(xr, ur);
+    mpic::detail::StepReport ra, rb;
+    const mpic::Status sa = fast.solve(pc, in.x0, in, a, ra);
+    const mpic::Status sb = plain.q->solve(plain.p, in.x0, in, b, rb);
+    ASSERT_EQ(mpic::is_solved(sa), mpic::is_solved(sb)) << "trial " << trial;
+    if (!mpic::is_solved(sa)) continue;
+    ++solved;
+    EXPECT_NEAR((a.du - b.du).cwiseAbs().maxCoeff(), 0.0, 1e-8) << "trial " << trial;
+  }
+  EXPECT_GT(solved, 10);
+  EXPECT_GT(c->fast_solves, 0);
+  EXPECT_EQ(c->plain_solves, 0);
+}

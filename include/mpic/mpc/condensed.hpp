@@ -5,6 +5,7 @@
 #include "mpic/mpc/limits.hpp"
 #include "mpic/mpc/prediction.hpp"
 #include "mpic/qp/qp_solver.hpp"
+#include "mpic/detail/row_structure.hpp"
 
 #include <memory>
 #include <vector>

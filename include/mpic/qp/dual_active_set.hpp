@@ -4,6 +4,7 @@
 #include <limits>
 #include <memory>
 
+#include "mpic/detail/qp_solver_internals.hpp"
 #include "mpic/qp/qp_solver.hpp"
 
 namespace mpic {
@@ -29,7 +30,7 @@ class DasEngine;  // the iterations on one factorization (src/qp/dual_active_set
 /// between two reads, as estimated from this and earlier solves (1.5 × a running average of
 /// the measured ones), would end past it (QpStatus::kTimeLimit; the active set reached so far is
 /// kept as the next warm start, since it is dual feasible).
-class DualActiveSetSolver final : public QpSolver {
+class DualActiveSetSolver final : public QpSolver, public detail::QpSolverInternals {
  public:
   DualActiveSetSolver();
   ~DualActiveSetSolver() override;
@@ -68,7 +69,7 @@ class DualActiveSetSolver final : public QpSolver {
   /// re-adds the last active set one constraint at a time (its multipliers are recomputed by the
   /// next solve's warm start).
   bool update_hessian(const Eigen::MatrixXd& P) noexcept override;
-  QpWarmStart warm_start(int part = 0) const noexcept override;
+  detail::QpWarmStart warm_start(int part = 0) const noexcept override;
   bool copy_warm_start(const QpSolver& from, int part = 0) noexcept override;
 
   /// Warm solves between two periodic cold starts.

@@ -16,7 +16,6 @@
 #include <string>
 
 #include "mpic/qp/clock.hpp"
-#include "mpic/detail/row_structure.hpp"
 
 namespace mpic {
 
@@ -71,36 +70,6 @@ struct QpResult {
   int n_active = -1;  ///< size of the final active set (−1 if the backend does not tell)
 };
 
-/// The warm start a solver keeps from one solve to the next, as copy_warm_start() reads it:
-/// the last active set of a QP with n_var variables and n_con rows. Valid until the solver's
-/// next call; n_var = −1 when the solver (or the part asked for) keeps none.
-struct QpWarmStart {
-  int n_var = -1, n_con = -1;
-  int size = 0;                       ///< constraints in the active set
-  const int* index = nullptr;         ///< their indices: bounds 0..n_var−1, then rows
-  const signed char* side = nullptr;  ///< +1 lower bound active, −1 upper
-  int solves = 0;                     ///< warm solves since the last periodic cold start
-  bool relaxed = false;               ///< hard-first solvers: the last solution relaxed a soft row
-};
-
-/// The bounds of a QP, computed when a solver asks for them (QpSolver::solve_from_unconstrained_lazy):
-/// a solver that first solves a smaller QP (HardFirstSolver) needs the full bounds only when
-/// that one fails.
-class QpBoundsSource {
- public:
-  virtual ~QpBoundsSource() = default;
-  /// The QP's bounds: lb, ub (one per variable), lbA, ubA (one per row of G).
-  virtual void bounds(Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
-                      Eigen::VectorXd& ubA) const = 0;
-  /// Optional: the bounds of the same QP with its soft rows held hard (RowStructure::held_hard:
-  /// Δu variables only, one row per held row). False, with nothing written, when not available.
-  virtual bool held_bounds(Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
-                           Eigen::VectorXd& ubA) const {
-    (void)lb, (void)ub, (void)lbA, (void)ubA;
-    return false;
-  }
-};
-
 /// What a backend lets the controller build around it (QpSolver::capabilities()). The
 /// controller asks for these instead of testing which backend it has, so that a new backend
 /// keeps the paths below unless it opts out; a backend that opts out degrades as stated.
@@ -119,6 +88,10 @@ struct QpCapabilities {
   bool allocation_free = false;
 };
 
+/// A QP backend: what its users need (setup, solve, settings, the result, its name and its
+/// capabilities). A backend implements these alone; the library's own solvers also have fast
+/// paths the controller uses internally (include/mpic/detail/qp_solver_internals.hpp), which a
+/// backend without them does not miss in correctness.
 class QpSolver {
  public:
   virtual ~QpSolver() = default;
@@ -133,27 +106,6 @@ class QpSolver {
   virtual QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                          const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
                          Eigen::VectorXd& y) = 0;
-  /// Optional: the same solve when the caller already has the unconstrained minimizer
-  /// z_unc = −P⁻¹ q (for MPIC it is the impedance-law rollout, eq. 24, O(H m²) instead of the
-  /// O((mH)²) products 𝓕θ and P⁻¹q). Backends that need q return QpStatus::kError.
-  virtual QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
-                                            const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
-                                            const Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) {
-    (void)z_unc, (void)lb, (void)ub, (void)lbA, (void)ubA, (void)z, (void)y;
-    return QpResult{};
-  }
-  /// solve_from_unconstrained() with the bounds asked from `source` when needed, into lb, ub,
-  /// lbA, ubA (the caller's storage, sized as for solve(); on return they hold the bounds the
-  /// solve used, or are unchanged if it used only the held ones). This default asks for all of
-  /// them first.
-  virtual QpResult solve_from_unconstrained_lazy(const Eigen::VectorXd& z_unc, const QpBoundsSource& source,
-                                                 Eigen::VectorXd& lb, Eigen::VectorXd& ub, Eigen::VectorXd& lbA,
-                                                 Eigen::VectorXd& ubA, Eigen::VectorXd& z, Eigen::VectorXd& y) {
-    source.bounds(lb, ub, lbA, ubA);
-    return solve_from_unconstrained(z_unc, lb, ub, lbA, ubA, z, y);
-  }
-  /// True when solve_from_unconstrained() is implemented.
-  virtual bool accepts_unconstrained_point() const { return false; }
   /// Forgets warm-start information.
   virtual void reset() = 0;
   virtual const char* name() const = 0;
@@ -162,36 +114,6 @@ class QpSolver {
   /// Optional: stop at `d` (see Deadline) from the next solve on, with QpStatus::kTimeLimit.
   /// Backends that cannot keep a deadline ignore it (the built-in solver keeps it).
   virtual void set_deadline(const Deadline& d) { (void)d; }
-  /// Optional: the deadline clock's reading that ended the last solve (kTimeLimit), so that the
-  /// caller can time what follows the cut without reading the clock again; NaN: unknown.
-  virtual double cut_read() const noexcept { return std::numeric_limits<double>::quiet_NaN(); }
-  /// Optional: a new Hessian P of the same size (G stays), in place and without allocation
-  /// (online impedance, MPIC::set_impedance). The built-in solver refactors P and re-imposes
-  /// its last active set under the new P as the next warm start. Returns false when the backend
-  /// cannot (then call setup() again) or P is not positive definite (then nothing changed).
-  virtual bool update_hessian(const Eigen::MatrixXd& P) noexcept {
-    (void)P;
-    return false;
-  }
-  /// Optional: the warm start this solver keeps (part > 0: that of a nested solver, for
-  /// solvers built from several; see copy_warm_start).
-  virtual QpWarmStart warm_start(int part = 0) const noexcept {
-    (void)part;
-    return {};
-  }
-  /// Optional: take from.warm_start(part) (same sizes and rows) as the next warm start,
-  /// re-imposed under this solver's P, without allocation. False when not supported or the
-  /// sizes differ.
-  virtual bool copy_warm_start(const QpSolver& from, int part = 0) noexcept {
-    (void)from, (void)part;
-    return false;
-  }
-  /// Optional: solves to skip before the first periodic cold start, so that solvers running
-  /// side by side cold-start on different steps (see DualActiveSetSolver). Others ignore it.
-  virtual void set_cold_start_phase(int solves) { (void)solves; }
-  /// Optional: the rows of G have the structure s (s.apply(z) = G z), which a backend may use for
-  /// the products G z (setup time; allocates). Ignored by backends that cannot use it.
-  virtual void set_row_structure(const RowStructure& s) { (void)s; }
 };
 
 /// Creates a backend. Throws std::invalid_argument if it was not compiled in.
