@@ -4,6 +4,33 @@
 
 namespace mpic_py {
 
+namespace {
+
+// A message as one datagram by `encode` (fri::encode_monitoring, fri::encode_command); `what`
+// names the function in the error of a message that does not fit.
+template <class Msg, class Encode>
+nb::bytes encoded(const Msg& msg, const std::string& version, Encode encode, const char* what) {
+  const fri::Version ver = parse_version(version);
+  std::uint8_t out[fri::kMaxDatagram];
+  const std::size_t n = encode(msg, ver, out, sizeof out);
+  if (!n) throw nb::value_error((std::string(what) + ": does not fit in 1500 bytes or a field is beyond its cap").c_str());
+  return nb::bytes(reinterpret_cast<const char*>(out), n);
+}
+
+// One datagram by `decode` (fri::decode_monitoring, fri::decode_command): (error text, the dict
+// `to_dict` makes of what was read). The message is large: on the heap, not the stack.
+template <class Msg, class Decode, class ToDict>
+nb::tuple decoded(nb::handle data, const std::string& version, Decode decode, ToDict to_dict) {
+  const View v = view(data);
+  const fri::Version ver = parse_version(version);
+  std::unique_ptr<Msg> msg(new Msg);
+  const fri::Error e = decode(v.p, v.n, ver, *msg);
+  nb::dict d = to_dict(*msg, ver);
+  return nb::make_tuple(fri::to_string(e), d);
+}
+
+}  // namespace
+
 void bind_fri_codec(nb::module_& m) {
   m.attr("MONITOR_MESSAGE_ID") = fri::kMonitorMessageId;
   m.attr("COMMAND_MESSAGE_ID") = fri::kCommandMessageId;
@@ -45,42 +72,22 @@ void bind_fri_codec(nb::module_& m) {
         "Standard reflected CRC-32 (zlib.crc32).");
   m.def("encode_monitoring",
         [](const nb::dict& d, const std::string& version) {
-          fri::MonitoringMessage msg = monitoring_from(d);
-          std::uint8_t out[fri::kMaxDatagram];
-          std::size_t n = fri::encode_monitoring(msg, parse_version(version), out, sizeof out);
-          if (!n) throw nb::value_error("encode_monitoring: does not fit in 1500 bytes or a field is beyond its cap");
-          return nb::bytes(reinterpret_cast<const char*>(out), n);
+          return encoded(monitoring_from(d), version, fri::encode_monitoring, "encode_monitoring");
         },
         "message"_a, "version"_a, "A monitoring message (dict of the protocol's field names) as one datagram.");
   m.def("encode_command",
         [](const nb::dict& d, const std::string& version) {
-          fri::CommandMessage msg = command_from(d);
-          std::uint8_t out[fri::kMaxDatagram];
-          std::size_t n = fri::encode_command(msg, parse_version(version), out, sizeof out);
-          if (!n) throw nb::value_error("encode_command: does not fit in 1500 bytes or a field is beyond its cap");
-          return nb::bytes(reinterpret_cast<const char*>(out), n);
+          return encoded(command_from(d), version, fri::encode_command, "encode_command");
         },
         "message"_a, "version"_a, "A command message (dict) as one datagram.");
   m.def("decode_monitoring",
         [](nb::handle data, const std::string& version) {
-          View v = view(data);
-          fri::Version ver = parse_version(version);
-          auto* msg = new fri::MonitoringMessage;
-          fri::Error e = fri::decode_monitoring(v.p, v.n, ver, *msg);
-          nb::dict d = monitoring_dict(*msg, ver);
-          delete msg;
-          return nb::make_tuple(fri::to_string(e), d);
+          return decoded<fri::MonitoringMessage>(data, version, fri::decode_monitoring, monitoring_dict);
         },
         "data"_a, "version"_a, "(error text, 'ok' when valid; dict of what was read).");
   m.def("decode_command",
         [](nb::handle data, const std::string& version) {
-          View v = view(data);
-          fri::Version ver = parse_version(version);
-          auto* msg = new fri::CommandMessage;
-          fri::Error e = fri::decode_command(v.p, v.n, ver, *msg);
-          nb::dict d = command_dict(*msg, ver);
-          delete msg;
-          return nb::make_tuple(fri::to_string(e), d);
+          return decoded<fri::CommandMessage>(data, version, fri::decode_command, command_dict);
         },
         "data"_a, "version"_a, "(error text; dict of what was read).");
   m.def("detect_version",

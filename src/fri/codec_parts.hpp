@@ -24,6 +24,21 @@ void put_end_of(Writer& w, const MessageEndOf& e) noexcept;
 // prefix and the CRC-32 behind it. Returns the datagram's byte count, 0 when it does not fit.
 std::size_t frame_up(Writer& w, std::uint8_t* out, std::size_t cap, Version v) noexcept;
 
+// One message into `out` (cap bytes, kMaxDatagram at the most): the 2.7 frame's 4 + 4 bytes kept
+// free, `body(w)` writes the message's fields, then the MessageEndOf (versions before 2.7) and the
+// frame. Returns the datagram's byte count, 0 when it does not fit or a field is beyond its cap.
+template <class Body>
+std::size_t encode_message(Version v, const MessageEndOf& end_of, std::uint8_t* out, std::size_t cap,
+                           Body body) noexcept {
+  if (cap > kMaxDatagram) cap = kMaxDatagram;
+  const std::size_t off = v == Version::k27 ? 4 : 0;
+  if (cap < off + 8) return 0;
+  Writer w{out + off, out + cap - off};
+  body(w);
+  if (v != Version::k27) put_end_of(w, end_of);
+  return frame_up(w, out, cap, v);
+}
+
 // ---- decoders (decode_parts.cpp): each reads one sub-message's bytes `r`
 bool dec_header(Reader r, Ctx& c, Header& h) noexcept;
 bool dec_joints(Reader r, Ctx& c, JointValues& j) noexcept;
