@@ -86,4 +86,31 @@ inline mpic::Limits hard_speed_limits(const Eigen::MatrixXd& dirs, double vmax) 
   return L;
 }
 
+/// The oracle of the controller's QP at one step: the QP of eq. 23 that `P` builds at the state x,
+/// the last command u and the reference (eq. 15–22: residual offset, linear term, bounds), solved
+/// from scratch by a cold DualActiveSetSolver (no warm start, a 10,000-iteration cap).
+struct ColdQp {
+  explicit ColdQp(const mpic::CondensedProblem& problem)
+      : P(problem), nv(P.n_var()), nr(P.n_rows()), nu(P.n_du()),
+        cvec(nu), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr), z(nv), y(0) {
+    mpic::QpSettings qs;
+    qs.max_iterations = 10000;
+    solver.setup(P.P(), P.G(), qs);
+    solver.set_warm_start(false);
+  }
+  /// The QP at (x, u, x_ref, u_ref) solved into z.
+  mpic::QpStatus solve(const Eigen::VectorXd& x, const Eigen::VectorXd& u, const mpic::RowMatrixXd& x_ref,
+                       const mpic::RowMatrixXd& u_ref) {
+    P.residual_offset(x, u, x_ref, u_ref, cvec);
+    P.linear_term(cvec, q);
+    P.bounds(x, u, lb, ub, lbA, ubA);
+    return solver.solve(q, lb, ub, lbA, ubA, z, y).status;
+  }
+
+  const mpic::CondensedProblem& P;
+  const int nv, nr, nu;
+  mpic::DualActiveSetSolver solver;
+  Eigen::VectorXd cvec, q, lb, ub, lbA, ubA, z, y;
+};
+
 }  // namespace mpic_test

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "alloc_tracker.hpp"
+#include "loopback_udp.hpp"
 
 namespace fri = mpic::fri;
 
@@ -408,24 +409,8 @@ TEST(FriClient, AutoDetectionNamesTheErrorOfAValidFrame) {
 
 // ---------------------------------------------------------------- the UDP link (loopback)
 namespace {
-int udp_socket(std::uint16_t* port) {
-  int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t n = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
-  *port = ntohs(a.sin_port);
-  return fd;
-}
-void send_to(int fd, std::uint16_t port, const char* text) {
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = htons(port);
-  ::sendto(fd, text, std::strlen(text), 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
-}
+using mpic_test::send_to;
+int udp_socket(std::uint16_t* port) { return mpic_test::loopback_socket(port); }
 std::uint16_t bound_port(const fri::Link& l) {
   sockaddr_in a{};
   socklen_t n = sizeof a;

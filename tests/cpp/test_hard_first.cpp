@@ -15,7 +15,7 @@ namespace {
 namespace {
 // The bounds of a problem at (x0, u_{−1}) on demand, counting the soft QP's (held: offer the
 // held QP's bounds or decline them).
-struct CountingSource final : mpic::QpBoundsSource {
+struct CountingSource final : mpic::detail::QpBoundsSource {
   const mpic::CondensedProblem& p;
   const Eigen::VectorXd &x0, &u_prev;
   bool offer_held;
@@ -127,13 +127,9 @@ TEST(MPIC, HardFirstEqualsTheSoftQp) {
       mpic::MPIC c(imp, L, s);
       ASSERT_EQ(c.decoupled(), decouple != 0);
       const mpic::CondensedProblem& P = c.problem();
-      mpic::DualActiveSetSolver direct;
-      mpic::QpSettings qs;
-      qs.max_iterations = 10000;
-      direct.setup(P.P(), P.G(), qs);
-      direct.set_warm_start(false);
-      const int nv = P.n_var(), nr = P.n_rows(), nu = P.n_du();
-      Eigen::VectorXd cvec(nu), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr), z(nv), y(0);
+      mpic_test::ColdQp direct(P);
+      const int nv = P.n_var(), nu = P.n_du();
+      const Eigen::VectorXd& z = direct.z;
       mpic::MpicInput in = c.make_input();
       mpic::MpicOutput out = c.make_output();
       const auto& A = P.model().A;
@@ -152,10 +148,7 @@ TEST(MPIC, HardFirstEqualsTheSoftQp) {
         in.u_prev = u;
         const mpic::Status st = c.update(in, out);
         ASSERT_TRUE(mpic::is_solved(st)) << "step " << k;
-        P.residual_offset(x, u, in.x_ref, in.u_ref, cvec);
-        P.linear_term(cvec, q);
-        P.bounds(x, u, lb, ub, lbA, ubA);
-        ASSERT_EQ(direct.solve(q, lb, ub, lbA, ubA, z, y).status, mpic::QpStatus::kOptimal);
+        ASSERT_EQ(direct.solve(x, u, in.x_ref, in.u_ref), mpic::QpStatus::kOptimal);
         worst = std::max(worst, (out.du - z.head(nu)).cwiseAbs().maxCoeff());
         worst = std::max(worst, (out.slack_variables - z.tail(nv - nu)).cwiseAbs().maxCoeff());
         if (st == mpic::Status::kSoftConstraintsRelaxed) ++relaxed;
@@ -189,14 +182,9 @@ TEST(MPIC, SoftSpeedRowsFirstKeepWhatTheHardQpKeeps) {
   s.force_feedthrough = false;
   mpic::MPIC c(imp, L, s), ch(imp, Lh, s);
   const mpic::CondensedProblem& P = ch.problem();
-  mpic::DualActiveSetSolver direct;
-  mpic::QpSettings qs;
-  qs.max_iterations = 10000;
-  direct.setup(P.P(), P.G(), qs);
-  direct.set_warm_start(false);
-  const int nv = P.n_var(), nr = P.n_rows(), nu = P.n_du();
-  ASSERT_EQ(nv, nu);
-  Eigen::VectorXd cvec(nu), q(nv), lb(nv), ub(nv), lbA(nr), ubA(nr), z(nv), y(0);
+  mpic_test::ColdQp direct(P);
+  ASSERT_EQ(P.n_var(), P.n_du());
+  const Eigen::VectorXd& z = direct.z;
   mpic::MpicInput in = c.make_input();
   mpic::MpicOutput out = c.make_output();
   const auto& A = P.model().A;
@@ -215,10 +203,7 @@ TEST(MPIC, SoftSpeedRowsFirstKeepWhatTheHardQpKeeps) {
     in.u_prev = u;
     const mpic::Status st = c.update(in, out);
     ASSERT_TRUE(mpic::is_solved(st)) << "step " << k;
-    P.residual_offset(x, u, in.x_ref, in.u_ref, cvec);
-    P.linear_term(cvec, q);
-    P.bounds(x, u, lb, ub, lbA, ubA);
-    if (direct.solve(q, lb, ub, lbA, ubA, z, y).status == mpic::QpStatus::kOptimal) {
+    if (direct.solve(x, u, in.x_ref, in.u_ref) == mpic::QpStatus::kOptimal) {
       ++kept;
       worst = std::max(worst, (out.du - z).cwiseAbs().maxCoeff());
       EXPECT_LE(out.slack_variables.cwiseAbs().maxCoeff(), 1e-12) << "step " << k;

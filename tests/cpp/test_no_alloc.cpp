@@ -9,6 +9,7 @@
 #include <limits>
 #include <random>
 
+#include "closed_loop.hpp"
 #include "common.hpp"
 
 #include "alloc_tracker.hpp"
@@ -19,39 +20,25 @@ namespace {
 /// and returns the number of allocations seen inside update().
 long allocations_in_loop(mpic::MPIC& ctrl, int steps, unsigned seed, bool adversarial) {
   const int m = ctrl.dim();
-  mpic::MpicInput in = ctrl.make_input();
-  mpic::MpicOutput out = ctrl.make_output();
-  const auto& A = ctrl.problem().model().A;
-  const auto& B = ctrl.problem().model().B;
+  mpic_test::ClosedLoop loop(ctrl, steps);
+  mpic::MpicInput& in = loop.in;
   std::mt19937 rng(seed);
   std::normal_distribution<double> N(0.0, 1.0);
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * m), xn(3 * m), u = Eigen::VectorXd::Zero(m);
-  Eigen::VectorXd xr = Eigen::VectorXd::Zero(3 * m), ur = Eigen::VectorXd::Zero(m);
   const double bad[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
                         -std::numeric_limits<double>::infinity(), 1e300, 4.9e-324};
-  ctrl.update(in, out);  // warm-up outside the tracked region
+  ctrl.update(in, loop.out);  // warm-up outside the tracked region
   long allocs = 0;
   for (int k = 0; k < steps; ++k) {
-    for (int i = 0; i < m; ++i) {
-      xr[m + i] = 0.05 * std::sin(0.01 * k + i);
-      xr[i] = 0.05 * 0.01 / ctrl.settings().dt * std::cos(0.01 * k + i);
-    }
-    for (int i = 0; i < m; ++i) x[2 * m + i] = (k > steps / 3 && k < steps / 2) ? 5.0 : 0.0;  // 5 N push
-    in.x0 = x;
-    in.u_prev = u;
-    in.set_constant_reference(xr, ur);
+    loop.load(k);
     if (adversarial && k % 7 == 3) in.x0[k % (3 * m)] = bad[k % 5];
     if (adversarial && k % 11 == 5) in.x_ref(0, k % (3 * m)) = bad[(k / 11) % 5];
     {
       Tracker t;
-      ctrl.update(in, out);
+      ctrl.update(in, loop.out);
       allocs += t.count();
     }
-    EXPECT_TRUE(out.u.allFinite());
-    u = out.u;
-    // plant: p̈ = u − f/M (the push), discrete model as the simulator
-    xn = A * x + B * u;
-    x = xn;
+    EXPECT_TRUE(loop.out.u.allFinite());
+    loop.advance();  // plant: p̈ = u − f/M (the push), discrete model as the simulator
   }
   return allocs;
 }

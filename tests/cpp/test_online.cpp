@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "alloc_tracker_decl.hpp"
+#include "closed_loop.hpp"
 #include "common.hpp"
 
 namespace {
@@ -31,37 +32,22 @@ mpic::Impedance random_full(std::mt19937& rng, int m) {
 // given) switches among the prebuilt ones, inside the tracked region together with update()
 long allocations_switching(mpic::MPIC& ctrl, const std::vector<mpic::Impedance>& imps,
                            const std::vector<mpic::Limits>& lims, int steps, int every) {
-  const int m = ctrl.dim();
-  mpic::MpicInput in = ctrl.make_input();
-  mpic::MpicOutput out = ctrl.make_output();
-  const auto& A = ctrl.problem().model().A;
-  const auto& B = ctrl.problem().model().B;
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * m), xn(3 * m), u = Eigen::VectorXd::Zero(m);
-  Eigen::VectorXd xr = Eigen::VectorXd::Zero(3 * m), ur = Eigen::VectorXd::Zero(m);
-  ctrl.update(in, out);
+  mpic_test::ClosedLoop loop(ctrl, steps);
+  ctrl.update(loop.in, loop.out);
   long allocs = 0;
   for (int k = 0; k < steps; ++k) {
-    for (int i = 0; i < m; ++i) {
-      xr[m + i] = 0.05 * std::sin(0.01 * k + i);
-      xr[i] = 0.05 * 0.01 / ctrl.settings().dt * std::cos(0.01 * k + i);
-      x[2 * m + i] = (k > steps / 3 && k < steps / 2) ? 5.0 : 0.0;
-    }
-    in.x0 = x;
-    in.u_prev = u;
-    in.set_constant_reference(xr, ur);
+    loop.load(k);
     {
       Tracker t;
       if (k % every == 0) {
         ctrl.set_impedance(imps[(k / every) % imps.size()]);
         if (!lims.empty()) ctrl.set_limits(lims[(k / every) % lims.size()]);
       }
-      ctrl.update(in, out);
+      ctrl.update(loop.in, loop.out);
       allocs += t.count();
     }
-    EXPECT_TRUE(out.u.allFinite());
-    u = out.u;
-    xn = A * x + B * u;
-    x = xn;
+    EXPECT_TRUE(loop.out.u.allFinite());
+    loop.advance();
   }
   return allocs;
 }
