@@ -68,17 +68,9 @@ void SplitQp::group_limits(const Limits& lim, std::size_t g, Limits& out) const 
   const std::vector<int>& A = groups_[g];
   for (std::size_t a = 0; a < A.size(); ++a) {
     const int i = A[a];
-    out.position_min[a] = lim.position_min[i];
-    out.position_max[a] = lim.position_max[i];
-    out.velocity_min[a] = lim.velocity_min[i];
-    out.velocity_max[a] = lim.velocity_max[i];
-    out.acceleration_min[a] = lim.acceleration_min[i];
-    out.acceleration_max[a] = lim.acceleration_max[i];
-    out.delta_u_min[a] = lim.delta_u_min[i];
-    out.delta_u_max[a] = lim.delta_u_max[i];
+    for (const LimitField& f : kLimitFields) (out.*f.member)[a] = (lim.*f.member)[i];  // every per-axis field
   }
-  out.soft_position = lim.soft_position;
-  out.soft_velocity = lim.soft_velocity;
+  for (const LimitFlag& f : kLimitFlags) out.*f.member = lim.*f.member;
   if (has_dirs_[g]) {  // (the same number of rows: checked by the callers)
     for (Eigen::Index j = 0; j < lim.velocity_directions.rows(); ++j)
       for (std::size_t a = 0; a < A.size(); ++a) out.velocity_directions(j, static_cast<Eigen::Index>(a)) =

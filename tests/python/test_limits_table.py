@@ -147,3 +147,26 @@ def test_the_task_file_has_every_field_and_checks_it_by_its_rule():
             parse_task({"limits": {f["name"]: ["x", 1, 1]}})
     for flag in mpic.Limits.FLAGS:
         assert getattr(parse_task({"limits": {flag["name"]: False}}).make_limits(), flag["name"]) is False
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_split_path_keeps_every_field(seed):
+    """Per-axis sub-problems (decouple=1) get every box of the table: the same command as the
+    coupled QP (decouple=0), with the box active (the command differs from the unbounded one)."""
+    rng = np.random.default_rng(seed)
+    imp = mpic.Impedance(rng.uniform(1, 3, 3), rng.uniform(20, 60, 3), rng.uniform(200, 600, 3))
+    x0, u = np.zeros(9), np.zeros(3)
+    xr = np.r_[np.zeros(3), rng.uniform(0.1, 0.3, 3) * rng.choice([-1, 1], 3), np.zeros(3)]
+    free = mpic.MPIC(imp, dt=0.002, horizon=10).update(x0, u, xr, np.zeros(3)).u
+    for f, g in BOXES:
+        lim = mpic.Limits(3)
+        b = 0.001 if f["zero"] == "any" else 0.05
+        i = int(rng.integers(3))
+        lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
+        lo[i], hi[i] = -b, b
+        setattr(lim, f["name"], lo)
+        setattr(lim, g["name"], hi)
+        split = mpic.MPIC(imp, dt=0.002, horizon=10, limits=lim, decouple=1).update(x0, u, xr, np.zeros(3)).u
+        coupled = mpic.MPIC(imp, dt=0.002, horizon=10, limits=lim, decouple=0).update(x0, u, xr, np.zeros(3)).u
+        assert abs(coupled[i] - free[i]) > 1e-6, f["name"]           # the box is active
+        np.testing.assert_allclose(split, coupled, rtol=0, atol=1e-7, err_msg=f["name"])
