@@ -385,6 +385,7 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
         cut_dv_[j] = dv, cut_du_[j] = du;
       }
     double worst = 0.0;
+    bool known = true;
     for (int r = 0; r < p.n_rows(); ++r) {
       const ConstraintRow& row = rows[r];
       if (row.slack < 0) continue;
@@ -411,9 +412,25 @@ bool CoupledQp::safe_cut(const CondensedProblem& p, const VectorXd& x0, const Mp
             for (int a = 0; a < m; ++a) val += L.velocity_directions(i, a) * (x0[a] + tk * out.u[a]);
           hi = L.velocity_direction_max[i];
           break;
+        default:
+          known = false;  // a family this closed form does not know: the generic pass below
+          break;
       }
       const double v = row.side > 0 ? lo - val : (row.side < 0 ? val - hi : std::max(lo - val, val - hi));
       if (v > worst) worst = v;
+    }
+    if (!known) {
+      // the generic pass, O(rows · n): the QP's own bounds at this step and G z of the plan, so
+      // a soft row family added later is never counted as met without a case above
+      z_.head(nu) = out.du;
+      z_.tail(ns).setZero();
+      if (!step_bounds_) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);
+      step_bounds_ = true;
+      p.row_structure().apply(z_, gz_, ws_.rows, false);
+      worst = 0.0;
+      for (int r = 0; r < p.n_rows(); ++r)
+        if (rows[r].slack >= 0)
+          worst = std::max(worst, std::max(lbA_[r] - gz_[r], gz_[r] - ubA_[r]) / rows[r].scale);
     }
     out.slack = worst;
   }
