@@ -88,7 +88,7 @@ CoupledQp::CoupledQp(const CondensedProblem& p, const Impedance& imp, const Limi
   qs.factorization = s.factorization;
   solver_->setup(p.P(), p.G(), qs);
   detail::set_row_structure(*solver_, p.row_structure());
-  solver_from_unconstrained_ = detail::accepts_unconstrained_point(*solver_);
+  if (detail::accepts_unconstrained_point(*solver_)) solver_from_unconstrained_ = detail::internals(*solver_);
   // Hard state rows (position, velocity, direction) can turn infeasible (a push, a jump of the
   // state): then the same QP with those rows soft is solved, which keeps them as closely as the
   // Δu box and the acceleration bounds allow, before the clamped IC law (which knows no
@@ -236,11 +236,11 @@ Status CoupledQp::solve_from(const CondensedProblem& p, const VectorXd& x0, cons
       // the backend starts from −P⁻¹q, which is known in closed form: no 𝓕θ, no P⁻¹q product
       if (!zu_ready) p.unconstrained_point(x0, in.u_prev, in.x_ref, in.u_ref, zu_, ws_);
       if (have_bounds) {
-        r = detail::solve_from_unconstrained(*solver_, zu, lb_, ub_, lbA_, ubA_, z_, y_);
+        r = solver_from_unconstrained_->solve_from_unconstrained(zu, lb_, ub_, lbA_, ubA_, z_, y_);
       } else {
         // the bounds as the solver asks for them (hard first: the held QP's, the soft QP's if needed)
         const ProblemBounds source(p, x0, in.u_prev, ws_);
-        r = detail::solve_from_unconstrained_lazy(*solver_, zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
+        r = solver_from_unconstrained_->solve_from_unconstrained_lazy(zu, source, lb_, ub_, lbA_, ubA_, z_, y_);
       }
     } else {
       if (!have_bounds) p.bounds(x0, in.u_prev, lb_, ub_, lbA_, ubA_, ws_);

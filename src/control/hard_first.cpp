@@ -14,7 +14,10 @@ using Eigen::VectorXd;
 
 HardFirstSolver::HardFirstSolver(std::unique_ptr<QpSolver> soft, std::unique_ptr<QpSolver> hard,
                                  const RowStructure& rows, double soft_linear, bool speed_first)
-    : soft_(std::move(soft)), hard_(std::move(hard)), rows_(rows), w1_(soft_linear), speed_first_(speed_first) {}
+    : soft_(std::move(soft)), hard_(std::move(hard)), rows_(rows), w1_(soft_linear), speed_first_(speed_first) {
+  soft_in_ = detail::internals(*soft_);
+  hard_in_ = detail::internals(*hard_);
+}
 
 void HardFirstSolver::setup(const MatrixXd& P, const MatrixXd& G, const QpSettings& settings) {
   nv_ = static_cast<int>(P.rows());
@@ -170,7 +173,7 @@ QpResult HardFirstSolver::held_solve(const VectorXd* q, const VectorXd* z_unc, c
   last_soft_ = false;
   hq_ = (q ? *q : *z_unc).head(nu_);  // the Δu part of q, or of the unconstrained point (P is block diagonal)
   const QpResult rh = q ? hard_->solve(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_)
-                        : detail::solve_from_unconstrained(*hard_, hq_, hlb_, hub_, hlbA, hubA, hz_, hy_);
+                        : (hard_in_ ? hard_in_->solve_from_unconstrained(hq_, hlb_, hub_, hlbA, hubA, hz_, hy_) : QpResult{});
   held_ok = rh.status == QpStatus::kOptimal && keeps_kkt();
   if (!held_ok) return rh;
   const int ns = nv_ - nu_;
@@ -204,7 +207,7 @@ QpResult HardFirstSolver::soft_solve(const VectorXd* q, const VectorXd* z_unc, c
       zs = &zw_;
     }
   }
-  QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : detail::solve_from_unconstrained(*soft_, *zs, lb, ub, lbA, ubA, z, y);
+  QpResult r = qs ? soft_->solve(*qs, lb, ub, lbA, ubA, z, y) : (soft_in_ ? soft_in_->solve_from_unconstrained(*zs, lb, ub, lbA, ubA, z, y) : QpResult{});
   r.iterations += held_iterations;
   if (any_speed_ && z.size() == nv_) {
     // With w₁' the unconstrained slack is −w₁'/w₂ (~10⁷ on the coupled loops), and the solver's

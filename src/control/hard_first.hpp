@@ -88,6 +88,7 @@ class HardFirstSolver final : public QpSolver, public detail::QpSolverInternals 
                       Eigen::VectorXd& z, Eigen::VectorXd& y, int held_iterations);
 
   std::unique_ptr<QpSolver> soft_, hard_;
+  detail::QpSolverInternals *soft_in_, *hard_in_;  // their internal sides (nullptr: none), cached
   RowStructure rows_, held_;
   std::vector<int> lower_, upper_;  // per held row: the soft row of its lower / upper bound (−1: none)
   std::vector<int> lo_dst_, lo_src_, hi_dst_, hi_src_;  // held row ← soft row of each existing side

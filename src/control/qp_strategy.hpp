@@ -110,7 +110,7 @@ class CoupledQp final : public QpStrategy {
   /// The relaxed-hard path is built.
   bool has_relaxed_path() const { return relaxed_ != nullptr; }
   /// The solver takes the unconstrained point, or the problem has no constraints.
-  bool takes_unconstrained_point() const { return solver_from_unconstrained_ || !has_constraints_; }
+  bool takes_unconstrained_point() const { return solver_from_unconstrained_ != nullptr || !has_constraints_; }
   void set_cold_start_phase(int solves) { detail::set_cold_start_phase(*solver_, solves); }
 
  private:
@@ -125,7 +125,8 @@ class CoupledQp final : public QpStrategy {
   int max_iterations_ = 0;
   bool predict_;                            // false for the per-axis problems (SplitQp predicts)
   std::unique_ptr<QpSolver> solver_;
-  bool solver_from_unconstrained_ = false;  // detail::accepts_unconstrained_point(*solver_), cached
+  // the solver's internal side when it takes the unconstrained point (else nullptr), cached
+  detail::QpSolverInternals* solver_from_unconstrained_ = nullptr;
   bool solver_active_ = false;              // the backend's last solution had active constraints
   bool box_ready_ = false;  // lb_, ub_ hold the Δu box of a problem without rows (split axes)
   // workspace (ws_: of the problem this strategy was built on)
