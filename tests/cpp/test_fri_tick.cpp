@@ -25,31 +25,33 @@
 
 #include "alloc_tracker_decl.hpp"
 #include "common.hpp"
+#include "loopback_udp.hpp"
 
 namespace fri = mpic::fri;
 
 namespace {
 
-int robot_socket(std::uint16_t* port) {
-  int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t n = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
-  *port = ntohs(a.sin_port);
-  timeval tv{1, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  return fd;
-}
+using mpic_test::send_to;
+// the robot stand-in's socket: receives time out after 1 s
+int robot_socket(std::uint16_t* port) { return mpic_test::loopback_socket(port, 1); }
 
-void send_to(int fd, std::uint16_t port, const std::uint8_t* p, std::size_t n) {
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = htons(port);
-  ::sendto(fd, p, n, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+// A robot's monitoring message in COMMANDING_ACTIVE, torque mode, EXCELLENT quality, a 2 ms send
+// period: the fields the ticks read present (measured and IPO joint positions, external torques),
+// their values and the sequence counter for the caller to fill.
+fri::MonitoringMessage commanding_monitoring() {
+  fri::MonitoringMessage m;
+  m.header.message_identifier = fri::kMonitorMessageId;
+  m.monitor_data.has = true;
+  m.monitor_data.measured_joint_position.has = m.monitor_data.external_torque.has = true;
+  m.connection_info.has = m.connection_info.has_send_period = m.connection_info.has_receive_multiplier = true;
+  m.connection_info.session_state = fri::COMMANDING_ACTIVE;
+  m.connection_info.quality = fri::EXCELLENT;
+  m.connection_info.send_period = 2;
+  m.connection_info.receive_multiplier = 1;
+  m.ipo_data.has = m.ipo_data.has_client_command_mode = true;
+  m.ipo_data.client_command_mode = fri::TORQUE;
+  m.ipo_data.joint_position.has = true;
+  return m;
 }
 
 }  // namespace
@@ -97,18 +99,7 @@ TEST(FriDriverTick, LoopbackTicksAllocateNothingAndSendTheControllersTorques) {
   std::normal_distribution<double> noise(0.0, 1e-4);
   std::vector<std::vector<std::uint8_t>> dg;
   std::vector<std::uint32_t> seqs;
-  fri::MonitoringMessage m;
-  m.header.message_identifier = fri::kMonitorMessageId;
-  m.monitor_data.has = true;
-  m.monitor_data.measured_joint_position.has = m.monitor_data.external_torque.has = true;
-  m.connection_info.has = m.connection_info.has_send_period = m.connection_info.has_receive_multiplier = true;
-  m.connection_info.session_state = fri::COMMANDING_ACTIVE;
-  m.connection_info.quality = fri::EXCELLENT;
-  m.connection_info.send_period = 2;
-  m.connection_info.receive_multiplier = 1;
-  m.ipo_data.has = m.ipo_data.has_client_command_mode = true;
-  m.ipo_data.client_command_mode = fri::TORQUE;
-  m.ipo_data.joint_position.has = true;
+  fri::MonitoringMessage m = commanding_monitoring();
   for (int k = 0; k < 120; ++k) {
     if (k == 50) continue;
     m.header.sequence_counter = 1000u + static_cast<std::uint32_t>(k);
@@ -267,18 +258,7 @@ TEST(FriDriverTick, WarmUpChangesNothingAndAllocatesNothing) {
   std::mt19937_64 rng(11);
   std::normal_distribution<double> noise(0.0, 2e-4);
   std::vector<std::vector<std::uint8_t>> dg;
-  fri::MonitoringMessage m;
-  m.header.message_identifier = fri::kMonitorMessageId;
-  m.monitor_data.has = true;
-  m.monitor_data.measured_joint_position.has = m.monitor_data.external_torque.has = true;
-  m.connection_info.has = m.connection_info.has_send_period = m.connection_info.has_receive_multiplier = true;
-  m.connection_info.session_state = fri::COMMANDING_ACTIVE;
-  m.connection_info.quality = fri::EXCELLENT;
-  m.connection_info.send_period = 2;
-  m.connection_info.receive_multiplier = 1;
-  m.ipo_data.has = m.ipo_data.has_client_command_mode = true;
-  m.ipo_data.client_command_mode = fri::TORQUE;
-  m.ipo_data.joint_position.has = true;
+  fri::MonitoringMessage m = commanding_monitoring();
   for (int k = 0; k < 100; ++k) {
     if (k == 40) continue;
     m.header.sequence_counter = 500u + static_cast<std::uint32_t>(k);
