@@ -13,8 +13,8 @@
 
 namespace {
 
-// The built-in solver behind a backend that declares no capability.
-class PlainBackend final : public mpic::QpSolver {
+// The built-in solver behind the public interface alone, declaring no capability.
+class ForwardingBackend : public mpic::QpSolver {
  public:
   mpic::QpCapabilities capabilities() const noexcept override {
     mpic::QpCapabilities c;
@@ -27,15 +27,19 @@ class PlainBackend final : public mpic::QpSolver {
   mpic::QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
                        const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
                        Eigen::VectorXd& y) override {
+    ++plain_solves;
     return inner_.solve(q, lb, ub, lbA, ubA, z, y);
   }
   void reset() override { inner_.reset(); }
   const char* name() const override { return "plain"; }
   void set_max_iterations(int n) override { inner_.set_max_iterations(n); }
+  int plain_solves = 0;
 
- private:
+ protected:
   mpic::DualActiveSetSolver inner_;
 };
+
+class PlainBackend final : public ForwardingBackend {};
 
 mpic::Limits hard_position_soft_velocity() {
   mpic::Limits L = mpic_test::paper_limits(false);
@@ -163,22 +167,8 @@ namespace {
 
 // A backend with the internal fast path (detail::QpSolverInternals::solve_from_unconstrained),
 // named like no built-in one, which counts how the controller reaches it.
-class CountingFastBackend final : public mpic::QpSolver, public mpic::detail::QpSolverInternals {
+class CountingFastBackend final : public ForwardingBackend, public mpic::detail::QpSolverInternals {
  public:
-  mpic::QpCapabilities capabilities() const noexcept override {
-    mpic::QpCapabilities c;
-    c.hard_first = c.relaxed_hard = false;
-    return c;
-  }
-  void setup(const Eigen::MatrixXd& P, const Eigen::MatrixXd& G, const mpic::QpSettings& s) override {
-    inner_.setup(P, G, s);
-  }
-  mpic::QpResult solve(const Eigen::VectorXd& q, const Eigen::VectorXd& lb, const Eigen::VectorXd& ub,
-                       const Eigen::VectorXd& lbA, const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
-                       Eigen::VectorXd& y) override {
-    ++plain_solves;
-    return inner_.solve(q, lb, ub, lbA, ubA, z, y);
-  }
   mpic::QpResult solve_from_unconstrained(const Eigen::VectorXd& z_unc, const Eigen::VectorXd& lb,
                                           const Eigen::VectorXd& ub, const Eigen::VectorXd& lbA,
                                           const Eigen::VectorXd& ubA, Eigen::VectorXd& z,
@@ -187,13 +177,8 @@ class CountingFastBackend final : public mpic::QpSolver, public mpic::detail::Qp
     return inner_.solve_from_unconstrained(z_unc, lb, ub, lbA, ubA, z, y);
   }
   bool accepts_unconstrained_point() const override { return true; }
-  void reset() override { inner_.reset(); }
   const char* name() const override { return "counting"; }
-  void set_max_iterations(int n) override { inner_.set_max_iterations(n); }
-  int plain_solves = 0, fast_solves = 0;
-
- private:
-  mpic::DualActiveSetSolver inner_;
+  int fast_solves = 0;
 };
 
 }  // namespace
